@@ -1,0 +1,36 @@
+import numpy as np
+import pytest
+
+import kinematics as k
+
+
+def test_ecef_known_points():
+    assert np.allclose(k.geodetic_to_ecef(0.0, 0.0, 0.0), [6378137.0, 0, 0])
+    x = k.geodetic_to_ecef(np.pi / 2, 0.0, 0.0)
+    assert np.allclose(x, [0, 0, 6356752.314245], atol=1e-6)
+
+
+def test_round_trip_many_points():
+    rng = np.random.default_rng(0)
+    lat = rng.uniform(-np.pi / 2, np.pi / 2, 1000)
+    lon = rng.uniform(-np.pi, np.pi, 1000)
+    alt = rng.uniform(-500, 20000, 1000)
+    la, lo, al = k.ecef_to_geodetic(k.geodetic_to_ecef(lat, lon, alt))
+    assert np.abs(la - lat).max() < 1e-12
+    assert np.abs(np.angle(np.exp(1j * (lo - lon)))).max() < 1e-12
+    assert np.abs(al - alt).max() < 1e-6
+
+
+def test_ned_about_home():
+    lat0, lon0, alt0 = np.radians(-35.3623), np.radians(149.1657), 584.0
+    # 1e-4 deg of latitude north is about 11.09 m at this latitude (meridian arc).
+    ned = k.geodetic_to_ned(lat0 + np.radians(1e-4), lon0, alt0, lat0, lon0, alt0)
+    assert ned[0] == pytest.approx(11.09, abs=0.01)
+    assert abs(ned[1]) < 1e-6
+    # east and up
+    ned = k.geodetic_to_ned(lat0, lon0 + np.radians(1e-4), alt0 + 10, lat0, lon0, alt0)
+    assert ned[1] == pytest.approx(111319.49 * np.cos(lat0) * 1e-4, rel=2e-3)
+    assert ned[2] == pytest.approx(-10.0, abs=1e-3)
+    back = k.ned_to_geodetic(np.array([100.0, -50.0, -20.0]), lat0, lon0, alt0)
+    again = k.geodetic_to_ned(*back, lat0, lon0, alt0)
+    assert np.allclose(again, [100.0, -50.0, -20.0], atol=1e-6)
