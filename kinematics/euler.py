@@ -85,7 +85,10 @@ def euler_to_quat(angles, seq: str) -> np.ndarray:
             l = 3 - n - k
             val = val + _levi(n, l, k) * s3 * pv[l]
         out[..., n + 1] = val
-    return quat_canonical(out)
+    # canonical sign (w >= 0); w == 0 needs the tie rule
+    if np.any(out[..., 0] <= 0):
+        return quat_canonical(out)
+    return out
 
 
 @chunked(1)
@@ -122,25 +125,32 @@ def quat_to_euler(q, seq: str, *, return_singular: bool = False):
     mid = 2.0 * np.arctan2(n_cd, n_ab)
     half_sum = np.arctan2(b, a)
     half_diff = np.arctan2(d, c)
+    e1 = half_sum - half_diff
+    e3 = half_sum + half_diff
     # Lock at the middle angle 0 (n_cd -> 0) or pi (n_ab -> 0) of the proper form.
     lock0 = n_cd <= _FOLD_EPS * n_ab
     lock1 = n_ab <= _FOLD_EPS * n_cd
-    # Extrinsic (e1, e2, e3) = (a3, a2, a1) of ours; folding sets e1 (our a3) to 0.
-    e1 = np.where(lock0 | lock1, 0.0, half_sum - half_diff)
-    e3 = np.where(lock0, 2.0 * half_sum, np.where(lock1, 2.0 * half_diff, half_sum + half_diff))
+    locked = lock0 | lock1
+    if np.any(locked):
+        # Extrinsic (e1, e2, e3) are our (a3, a2, a1): folding sets our a3 to 0.
+        e1 = np.where(locked, 0.0, e1)
+        e3 = np.where(lock0, 2.0 * half_sum, np.where(lock1, 2.0 * half_diff, e3))
     if not proper:
         e3 = e3 * sign
         mid = mid - 0.5 * np.pi
-    out = np.stack([_wrap(e3), mid, _wrap(e1)], axis=-1)
+    out = np.empty(q.shape[:-1] + (3,))
+    out[..., 0] = _wrap(e3)
+    out[..., 1] = mid
+    out[..., 2] = _wrap(e1)
     if return_singular:
-        return out, lock0 | lock1
+        return out, locked
     return out
 
 
 def _wrap(a: np.ndarray) -> np.ndarray:
-    """Wrap to (-pi, pi]."""
-    w = np.remainder(a + np.pi, 2.0 * np.pi) - np.pi
-    return np.where(w == -np.pi, np.pi, w)
+    """Wrap an angle in (-2 pi, 2 pi] to (-pi, pi]."""
+    two_pi = 2.0 * np.pi
+    return a + two_pi * ((a <= -np.pi).astype(np.float64) - (a > np.pi))
 
 
 @chunked(1)

@@ -55,9 +55,10 @@ def quat_canonical(q) -> np.ndarray:
     so that equal rotations always print equal.
     """
     q = as_vectors(q, 4, "q")
-    sign = np.where(q[..., 0] < 0, -1.0, 1.0)
+    sign = np.copysign(1.0, q[..., 0])
     zero_w = q[..., 0] == 0
     if np.any(zero_w):
+        sign = np.where(zero_w, 1.0, sign)
         v = q[..., 1:]
         first = np.take_along_axis(v, np.argmax(v != 0, axis=-1)[..., None], axis=-1)[..., 0]
         sign = np.where(zero_w & (first < 0), -1.0, sign)
@@ -102,18 +103,31 @@ def dcm_to_quat(dcm) -> np.ndarray:
     c10, c11, c12 = c[..., 1, 0], c[..., 1, 1], c[..., 1, 2]
     c20, c21, c22 = c[..., 2, 0], c[..., 2, 1], c[..., 2, 2]
     tr = c00 + c11 + c22
-    t = np.stack([1.0 + tr, 1.0 + 2 * c00 - tr, 1.0 + 2 * c11 - tr, 1.0 + 2 * c22 - tr])
-    m = np.argmax(t, axis=0)
-    tm = np.take_along_axis(t, m[None], axis=0)[0]
+    t0, t1, t2, t3 = 1.0 + tr, 1.0 + 2 * c00 - tr, 1.0 + 2 * c11 - tr, 1.0 + 2 * c22 - tr
+    tm = np.maximum(np.maximum(t0, t1), np.maximum(t2, t3))
+    # One-hot float masks of the pivot (first maximum): cheaper than argmax/choose.
+    i0 = t0 == tm
+    i1 = (t1 == tm) & ~i0
+    i2 = (t2 == tm) & ~(i0 | i1)
+    f0, f1, f2 = i0.astype(np.float64), i1.astype(np.float64), i2.astype(np.float64)
+    f3 = 1.0 - f0 - f1 - f2
     d12, d20, d01 = c12 - c21, c20 - c02, c01 - c10
     s01, s20, s12 = c01 + c10, c20 + c02, c12 + c21
     # Row m of the symmetric matrix 4 b b^T; dividing by 2 sqrt(t_m) = 4 |b_m| gives b.
-    w = np.choose(m, (tm, d12, d20, d01))
-    x = np.choose(m, (d12, tm, s01, s20))
-    y = np.choose(m, (d20, s01, tm, s12))
-    z = np.choose(m, (d01, s20, s12, tm))
-    q = np.stack([w, x, y, z], axis=-1) / (2.0 * np.sqrt(tm))[..., None]
-    return quat_canonical(q)
+    w = f0 * tm + f1 * d12 + f2 * d20 + f3 * d01
+    x = f0 * d12 + f1 * tm + f2 * s01 + f3 * s20
+    y = f0 * d20 + f1 * s01 + f2 * tm + f3 * s12
+    z = f0 * d01 + f1 * s20 + f2 * s12 + f3 * tm
+    # Dividing by the signed value makes w >= 0 (canonical) in the same step.
+    scale = np.copysign(0.5 / np.sqrt(tm), w)
+    out = np.empty(c.shape[:-2] + (4,))
+    out[..., 0] = w * scale
+    out[..., 1] = x * scale
+    out[..., 2] = y * scale
+    out[..., 3] = z * scale
+    if np.any(out[..., 0] == 0):  # 180 deg: apply the tie rule of quat_canonical
+        return quat_canonical(out)
+    return out
 
 
 def quat_rate(q, w) -> np.ndarray:

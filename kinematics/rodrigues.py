@@ -128,9 +128,16 @@ def quat_to_mrp(q) -> np.ndarray:
 def mrp_to_quat(s) -> np.ndarray:
     """Unit quaternion ``((1 - s.s), 2 s) / (1 + s.s)`` of an MRP (Schaub eq. 3.133)."""
     s = as_vectors(s, 3, "mrp")
-    n2 = _sq(s)
+    x, y, z = s[..., 0], s[..., 1], s[..., 2]
+    n2 = x * x + y * y + z * z
     d = 1.0 / (1.0 + n2)
-    return np.concatenate([((1.0 - n2) * d)[..., None], (2.0 * d)[..., None] * s], axis=-1)
+    d2 = 2.0 * d
+    out = np.empty(s.shape[:-1] + (4,))
+    out[..., 0] = (1.0 - n2) * d
+    out[..., 1] = x * d2
+    out[..., 2] = y * d2
+    out[..., 3] = z * d2
+    return out
 
 
 @chunked(1)
@@ -145,7 +152,8 @@ def mrp_to_dcm(s) -> np.ndarray:
 @chunked(2)
 def dcm_to_mrp(dcm) -> np.ndarray:
     """MRP with ``|s| <= 1`` of ``[BN]`` (through Sheppard's quaternion)."""
-    return quat_to_mrp(dcm_to_quat(dcm))
+    q = dcm_to_quat(dcm)  # already canonical, w >= 0
+    return q[..., 1:] / (1.0 + q[..., 0])[..., None]
 
 
 def add_mrp(s1, s2) -> np.ndarray:

@@ -67,8 +67,12 @@ def coning_truth(t, amp=0.05, freq=2.0):
     r = R.from_rotvec(rv)
     # Body rate by central differences of the scipy truth (independent of our integrator).
     h = 1e-6
-    rp = R.from_rotvec(amp * np.stack([np.cos(omega * (t + h)), np.sin(omega * (t + h)), 0 * t], -1))
-    rm = R.from_rotvec(amp * np.stack([np.cos(omega * (t - h)), np.sin(omega * (t - h)), 0 * t], -1))
+    rp = R.from_rotvec(
+        amp * np.stack([np.cos(omega * (t + h)), np.sin(omega * (t + h)), 0 * t], -1)
+    )
+    rm = R.from_rotvec(
+        amp * np.stack([np.cos(omega * (t - h)), np.sin(omega * (t - h)), 0 * t], -1)
+    )
     w = ((r.inv() * rp).as_rotvec() - (r.inv() * rm).as_rotvec()) / (2 * h)
     return scipy_to_quat(r), w
 

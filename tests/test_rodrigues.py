@@ -5,7 +5,13 @@ from scipy.spatial.transform import Rotation as R
 
 import kinematics as k
 
-from .conftest import rotation_vectors, same_rotation_quat, scipy_dcm, scipy_to_quat, unit_quaternions
+from .conftest import (
+    rotation_vectors,
+    same_rotation_quat,
+    scipy_dcm,
+    scipy_to_quat,
+    unit_quaternions,
+)
 
 
 def test_mrp_against_scipy():
