@@ -1,0 +1,175 @@
+"""Typed ingestion events, in SI units.
+
+Every event carries the sender (``sysid``, ``compid``), vehicle time ``t``
+(s since the autopilot booted, from ``time_usec``/``time_boot_ms``; for a
+message without a time field, the latest vehicle time of that sender) and
+``t_host`` (host receive time, s since the epoch). Angles in rad, lat/lon in
+rad, lengths in m, speeds in m/s, accelerations in m/s^2, rates in rad/s,
+magnetic field in gauss. Vectors are tuples of floats in the frame named by
+the field (body FRD or navigation NED).
+
+Downstream code (estimators, zenoh, the web API) consumes these and never
+touches MAVLink.
+"""
+
+from __future__ import annotations
+
+from dataclasses import dataclass
+
+
+@dataclass(slots=True)
+class Event:
+    sysid: int
+    compid: int
+    t: float
+    t_host: float
+
+
+@dataclass(slots=True)
+class ImuSample(Event):
+    """One IMU sample: ``gyro`` (rad/s) and ``accel`` (specific force, m/s^2) in body FRD.
+
+    ``mag`` in gauss (body) or None; ``instance`` 0 for RAW_IMU/SCALED_IMU,
+    1 for SCALED_IMU2, 2 for SCALED_IMU3, the ``id`` of HIGHRES_IMU.
+    """
+
+    gyro: tuple[float, float, float]
+    accel: tuple[float, float, float]
+    mag: tuple[float, float, float] | None
+    instance: int
+    source: str
+
+
+@dataclass(slots=True)
+class AttitudeReport(Event):
+    """The autopilot's attitude: MAVLink 3-2-1 ``roll, pitch, yaw`` (rad), body rates (rad/s).
+
+    ``q`` is the scalar-first quaternion when the message carried one
+    (ATTITUDE_QUATERNION), else None.
+    """
+
+    roll: float
+    pitch: float
+    yaw: float
+    rates: tuple[float, float, float]
+    q: tuple[float, float, float, float] | None
+    source: str
+
+
+@dataclass(slots=True)
+class GpsFix(Event):
+    """A GPS fix as received (GPS_RAW_INT, GPS_INPUT, DataFlash GPS, ULog vehicle_gps_position).
+
+    ``lat``, ``lon`` in rad, ``alt`` m above MSL; ``vel_ned`` (m/s) when the
+    receiver gives it (else None), ``ground_speed`` m/s, ``course`` rad (or
+    None when unknown), ``fix_type`` as MAVLink GPS_FIX_TYPE, ``h_acc``/``v_acc`` m
+    (None when not reported), ``satellites`` (None when unknown).
+    """
+
+    lat: float
+    lon: float
+    alt: float
+    vel_ned: tuple[float, float, float] | None
+    ground_speed: float | None
+    course: float | None
+    fix_type: int
+    h_acc: float | None
+    v_acc: float | None
+    satellites: int | None
+    source: str
+
+
+@dataclass(slots=True)
+class GlobalPosition(Event):
+    """The autopilot's fused position (GLOBAL_POSITION_INT): not a raw GPS fix.
+
+    ``lat``, ``lon`` rad, ``alt`` m MSL, ``relative_alt`` m above home,
+    ``vel_ned`` m/s, ``heading`` rad or None.
+    """
+
+    lat: float
+    lon: float
+    alt: float
+    relative_alt: float
+    vel_ned: tuple[float, float, float]
+    heading: float | None
+
+
+@dataclass(slots=True)
+class LocalPosition(Event):
+    """LOCAL_POSITION_NED: the autopilot's position and velocity in its local NED frame."""
+
+    pos_ned: tuple[float, float, float]
+    vel_ned: tuple[float, float, float]
+
+
+@dataclass(slots=True)
+class Speed(Event):
+    """VFR_HUD: ``ground_speed``, ``airspeed`` (m/s), ``heading`` (rad), ``climb`` (m/s, up)."""
+
+    ground_speed: float
+    airspeed: float
+    heading: float
+    climb: float
+
+
+@dataclass(slots=True)
+class Truth(Event):
+    """Simulator truth (SIM_STATE / SIMSTATE): attitude (rad), ``q`` scalar first,
+    body ``gyro`` (rad/s) and ``accel`` (m/s^2), position ``lat``/``lon`` (rad) and
+    ``alt`` (m, None when not sent) and ``vel_ned`` (m/s, None when not sent)."""
+
+    roll: float
+    pitch: float
+    yaw: float
+    q: tuple[float, float, float, float] | None
+    gyro: tuple[float, float, float] | None
+    accel: tuple[float, float, float] | None
+    lat: float
+    lon: float
+    alt: float | None
+    vel_ned: tuple[float, float, float] | None
+    source: str
+
+
+@dataclass(slots=True)
+class Heartbeat(Event):
+    """HEARTBEAT: MAV_TYPE, MAV_AUTOPILOT, base and custom mode, system status."""
+
+    vehicle_type: int
+    autopilot: int
+    base_mode: int
+    custom_mode: int
+    system_status: int
+    mavlink_version: int
+
+
+@dataclass(slots=True)
+class CommandAck(Event):
+    """COMMAND_ACK addressed to us: ``command`` id and MAV_RESULT ``result``."""
+
+    command: int
+    result: int
+
+
+@dataclass(slots=True)
+class Reboot(Event):
+    """The vehicle's boot clock jumped backwards: a new segment starts.
+
+    ``t`` is the new (small) vehicle time, ``t_before`` the last time of the
+    old segment, ``segment`` the number of the segment that starts (1, 2 ...).
+    """
+
+    t_before: float
+    segment: int
+
+
+@dataclass(slots=True)
+class LinkStatus(Event):
+    """Link health from a live source: ``state`` is "up", "lost" or "reconnecting"."""
+
+    state: str
+    detail: str
+
+
+ESTIMATOR_EVENTS = (ImuSample, AttitudeReport, GpsFix, GlobalPosition, Speed, Truth)

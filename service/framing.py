@@ -1,0 +1,237 @@
+"""MAVLink v1/v2 framing: split a byte stream into CRC-checked frames.
+
+pymavlink's parser drops a whole claimed frame length when a frame fails its
+CRC, which can swallow good frames that follow junk that happened to start
+with a magic byte. This framer resynchronises one byte at a time instead and
+still counts each real bad frame once: a failed candidate is kept pending
+until either a good frame starts inside its claimed span (then it was junk)
+or the scan passes its end (then it was a bad frame, counted by cause and
+message id).
+
+The CRC is the MAVLink X.25 (CRC-16/MCRF4XX) with the message's CRC_EXTRA
+from pymavlink's dialect; ``fastcrc`` computes it when installed (pymavlink
+uses the same), else pymavlink's pure-Python one.
+"""
+
+from __future__ import annotations
+
+import re
+from collections import Counter
+from dataclasses import dataclass, field
+
+from pymavlink.dialects.v20 import ardupilotmega as dialect
+
+try:  # the same CRC function pymavlink picks
+    from fastcrc.crc16 import mcrf4xx as _mcrf4xx
+except ImportError:  # pragma: no cover - exercised only without fastcrc
+    _mcrf4xx = None
+
+MAGIC_V1 = 0xFE
+MAGIC_V2 = 0xFD
+_MAGIC = re.compile(b"[\xfd\xfe]")
+_SIGNED = 0x01
+SIGNATURE_LEN = 13
+
+CRC_EXTRA: dict[int, int] = {mid: cls.crc_extra for mid, cls in dialect.mavlink_map.items()}
+MSG_NAME: dict[int, str] = {mid: cls.msgname for mid, cls in dialect.mavlink_map.items()}
+
+
+def crc_x25(data: bytes, extra: int) -> int:
+    """MAVLink checksum of ``data`` (header after the magic byte, and payload) plus CRC_EXTRA."""
+    if _mcrf4xx is not None:
+        return _mcrf4xx(bytes((extra,)), _mcrf4xx(data))
+    c = dialect.x25crc(data)
+    c.accumulate(bytes((extra,)))
+    return c.crc
+
+
+@dataclass(slots=True)
+class Frame:
+    """One good frame: header fields, the payload (zero-padded to the message's
+    full size, as MAVLink 2 truncates trailing zeros) and the raw bytes."""
+
+    msgid: int
+    sysid: int
+    compid: int
+    seq: int
+    version: int
+    payload: bytes
+    raw: bytes
+
+
+@dataclass
+class FramingStats:
+    """Counts of what the framer saw. ``bad_crc`` and ``unknown_msgid`` are by message id."""
+
+    bytes_in: int = 0
+    frames: int = 0
+    junk_bytes: int = 0
+    bad_crc: Counter = field(default_factory=Counter)
+    unknown_msgid: Counter = field(default_factory=Counter)
+    bad_header: int = 0
+    truncated_bytes: int = 0
+    v1_frames: int = 0
+    v2_frames: int = 0
+    signed_frames: int = 0
+
+    def as_dict(self) -> dict:
+        return {
+            "bytes_in": self.bytes_in,
+            "frames": self.frames,
+            "mavlink1_frames": self.v1_frames,
+            "mavlink2_frames": self.v2_frames,
+            "signed_frames": self.signed_frames,
+            "junk_bytes": self.junk_bytes,
+            "bad_crc": sum(self.bad_crc.values()),
+            "bad_crc_by_msgid": {str(k): v for k, v in sorted(self.bad_crc.items())},
+            "unknown_msgid": sum(self.unknown_msgid.values()),
+            "unknown_msgid_by_id": {str(k): v for k, v in sorted(self.unknown_msgid.items())},
+            "bad_header": self.bad_header,
+            "truncated_bytes": self.truncated_bytes,
+        }
+
+
+# Full payload length of every known message (for zero padding of truncated MAVLink 2).
+PAYLOAD_LEN: dict[int, int] = {mid: cls.unpacker.size for mid, cls in dialect.mavlink_map.items()}
+
+
+class Framer:
+    """Incremental framer: ``feed(bytes) -> list[Frame]``; ``flush()`` at end of stream.
+
+    Every input byte ends up in exactly one of: a good frame, a bad frame
+    (``bad_crc``/``unknown_msgid``/``bad_header``), ``junk_bytes`` or, at the
+    end, ``truncated_bytes``.
+    """
+
+    def __init__(self) -> None:
+        self._buf = bytearray()
+        self.stats = FramingStats()
+        # Failed candidate not yet judged: (start, end, kind, msgid), start == 0
+        # between calls because the buffer is kept from there.
+        self._pending: tuple[int, int, str, int] | None = None
+        self._resume = 0
+
+    def _count_bad(self, kind: str, msgid: int) -> None:
+        if kind == "crc":
+            self.stats.bad_crc[msgid] += 1
+        elif kind == "unknown":
+            self.stats.unknown_msgid[msgid] += 1
+        else:
+            self.stats.bad_header += 1
+
+    def feed(self, data: bytes, final: bool = False) -> list[Frame]:
+        """Frames completed by ``data``. With ``final`` (end of stream) a candidate that
+        claims more bytes than remain is skipped instead of waited for."""
+        stats = self.stats
+        stats.bytes_in += len(data)
+        buf = self._buf
+        buf += data
+        n = len(buf)
+        out: list[Frame] = []
+        pending = self._pending
+        i = self._resume
+        acc = 0  # first byte not yet accounted for
+        while True:
+            if pending is not None and i >= pending[1]:
+                # Scanned past a failed candidate without a good frame inside: a bad frame.
+                self._count_bad(pending[2], pending[3])
+                stats.junk_bytes += pending[0] - acc
+                acc = pending[1]
+                pending = None
+            m = _MAGIC.search(buf, i)
+            if m is None:
+                i = n
+                break
+            i = m.start()
+            if n - i < 3:
+                break
+            magic = buf[i]
+            plen = buf[i + 1]
+            if magic == MAGIC_V1:
+                hlen = 6
+                total = 8 + plen
+                signed = False
+            else:
+                hlen = 10
+                flags = buf[i + 2]
+                if flags & ~_SIGNED:
+                    if pending is None:
+                        pending = (i, i + 12 + plen, "header", -1)
+                    i += 1
+                    continue
+                signed = bool(flags & _SIGNED)
+                total = 12 + plen + (SIGNATURE_LEN if signed else 0)
+            if n - i < total:
+                if not final:
+                    break
+                if pending is None:
+                    pending = (i, n, "truncated", -1)
+                i += 1
+                continue
+            msgid = (
+                buf[i + 5]
+                if magic == MAGIC_V1
+                else buf[i + 7] | (buf[i + 8] << 8) | (buf[i + 9] << 16)
+            )
+            extra = CRC_EXTRA.get(msgid)
+            end_payload = i + hlen + plen
+            if extra is None or (buf[end_payload] | (buf[end_payload + 1] << 8)) != crc_x25(
+                bytes(buf[i + 1 : end_payload]), extra
+            ):
+                if pending is None:
+                    pending = (i, i + total, "unknown" if extra is None else "crc", msgid)
+                i += 1
+                continue
+            # A good frame at i.
+            if pending is not None:
+                if i >= pending[1]:  # pragma: no cover - settled at the loop head
+                    self._count_bad(pending[2], pending[3])
+                    stats.junk_bytes += pending[0] - acc + i - pending[1]
+                else:  # the failed candidate overlaps a good frame: it was junk
+                    stats.junk_bytes += i - acc
+                pending = None
+            else:
+                stats.junk_bytes += i - acc
+            size = PAYLOAD_LEN[msgid]
+            payload = bytes(buf[i + hlen : end_payload])
+            if plen < size:
+                payload += bytes(size - plen)
+            if magic == MAGIC_V1:
+                stats.v1_frames += 1
+                sysid, compid, seq, version = buf[i + 3], buf[i + 4], buf[i + 2], 1
+            else:
+                stats.v2_frames += 1
+                stats.signed_frames += signed
+                sysid, compid, seq, version = buf[i + 5], buf[i + 6], buf[i + 4], 2
+            out.append(
+                Frame(msgid, sysid, compid, seq, version, payload, bytes(buf[i : i + total]))
+            )
+            stats.frames += 1
+            i += total
+            acc = i
+        keep = pending[0] if pending is not None else i
+        if keep > acc:
+            stats.junk_bytes += keep - acc
+        del buf[:keep]
+        if pending is not None:
+            pending = (0, pending[1] - keep, pending[2], pending[3])
+        self._pending = pending
+        self._resume = i - keep
+        return out
+
+    def flush(self) -> list[Frame]:
+        """End of stream: returns the frames still in the buffer behind a candidate
+        that claimed more bytes than remain; counts a pending bad frame; the
+        bytes of an incomplete last frame are ``truncated_bytes``."""
+        out = self.feed(b"", final=True)
+        rest = len(self._buf)
+        p = self._pending
+        if p is not None and p[2] != "truncated" and p[1] <= rest:
+            self._count_bad(p[2], p[3])
+            self.stats.junk_bytes += rest - p[1]
+        else:
+            self.stats.truncated_bytes += rest
+        self._pending = None
+        self._resume = 0
+        self._buf.clear()
+        return out

@@ -1,0 +1,99 @@
+"""Sensor and autopilot-estimate error models of the simulator (deterministic by seed)."""
+
+from __future__ import annotations
+
+import math
+from dataclasses import dataclass
+
+import numpy as np
+
+# Earth field at the default home (CMAC, Canberra), WMM 2025: 57.6 uT, inclination -65.9 deg
+# (points up, southern hemisphere), declination +12.4 deg. In gauss, NED.
+_F, _I, _D = 0.576, math.radians(-65.9), math.radians(12.4)
+EARTH_FIELD_NED = np.array(
+    [_F * math.cos(_I) * math.cos(_D), _F * math.cos(_I) * math.sin(_D), _F * math.sin(_I)]
+)
+
+
+@dataclass
+class ImuErrors:
+    """IMU error model: white noise, constant bias and a random-walk bias drift.
+
+    Defaults are those of a typical flight controller's MEMS IMU after the
+    autopilot's own gyro calibration at boot.
+    """
+
+    gyro_noise: float = 0.002  # rad/s per sample (1 sigma)
+    gyro_bias: float = math.radians(0.3)  # rad/s, 1 sigma of the constant part per axis
+    gyro_drift: float = 2e-4  # rad/s/sqrt(s): bias random walk
+    accel_noise: float = 0.05  # m/s^2 per sample
+    accel_bias: float = 0.05  # m/s^2, 1 sigma per axis
+    vibration: float = 0.0  # m/s^2 extra white noise (motors)
+    mag_noise: float = 0.002  # gauss
+
+    @classmethod
+    def ideal(cls) -> ImuErrors:
+        return cls(0.0, 0.0, 0.0, 0.0, 0.0, 0.0, 0.0)
+
+
+class ImuModel:
+    """Adds the errors of :class:`ImuErrors` to true rates and specific force, block by block."""
+
+    def __init__(self, errors: ImuErrors, rng: np.random.Generator) -> None:
+        self.e = errors
+        self.rng = rng
+        self.gyro_bias = rng.normal(0.0, 1.0, 3) * errors.gyro_bias
+        self.accel_bias = rng.normal(0.0, 1.0, 3) * errors.accel_bias
+
+    def measure(self, gyro: np.ndarray, accel: np.ndarray, mag: np.ndarray, dt: float):
+        n = gyro.shape[0]
+        e, rng = self.e, self.rng
+        walk = rng.normal(0.0, 1.0, (n, 3)) * (e.gyro_drift * math.sqrt(dt))
+        bias = self.gyro_bias + np.cumsum(walk, axis=0)
+        self.gyro_bias = bias[-1].copy() if n else self.gyro_bias
+        g = gyro + bias + rng.normal(0.0, 1.0, (n, 3)) * e.gyro_noise
+        sigma_a = math.hypot(e.accel_noise, e.vibration)
+        a = accel + self.accel_bias + rng.normal(0.0, 1.0, (n, 3)) * sigma_a
+        m = mag + rng.normal(0.0, 1.0, (n, 3)) * e.mag_noise
+        return g, a, m, bias
+
+
+class GaussMarkov:
+    """First-order Gauss-Markov process (per axis): correlation time ``tau`` (s), std ``sigma``."""
+
+    def __init__(self, sigma, tau: float, rng: np.random.Generator) -> None:
+        self.sigma = np.asarray(sigma, dtype=np.float64)
+        self.tau = tau
+        self.rng = rng
+        self.x = rng.normal(0.0, 1.0, self.sigma.shape) * self.sigma
+
+    def sample(self, n: int, dt: float) -> np.ndarray:
+        out = np.empty((n,) + self.sigma.shape)
+        phi = math.exp(-dt / self.tau)
+        q = self.sigma * math.sqrt(1.0 - phi * phi)
+        w = self.rng.normal(0.0, 1.0, out.shape) * q
+        x = self.x
+        for i in range(n):
+            x = phi * x + w[i]
+            out[i] = x
+        self.x = x
+        return out
+
+
+class AutopilotError:
+    """The autopilot's own estimate: truth turned by a slowly varying small rotation.
+
+    Tilt errors of about ``tilt_deg`` and a heading error of about
+    ``heading_deg`` (1 sigma), as sums of two sinusoids with seeded phases, in
+    the navigation frame (``q_ap = delta (x) q_truth``).
+    """
+
+    def __init__(self, rng: np.random.Generator, tilt_deg: float = 0.15, heading_deg: float = 1.0):
+        # a sum of two unit sinusoids has a standard deviation of 1
+        self.amp = np.radians([tilt_deg, tilt_deg, heading_deg])
+        self.periods = rng.uniform(20.0, 90.0, (2, 3))
+        self.phase = rng.uniform(0.0, 2 * math.pi, (2, 3))
+
+    def rotation_vectors(self, t: np.ndarray) -> np.ndarray:
+        arg = 2 * math.pi * t[:, None, None] / self.periods + self.phase
+        return self.amp * np.sin(arg).sum(axis=1)

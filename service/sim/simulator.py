@@ -1,0 +1,328 @@
+"""The built-in simulator: a scenario's truth -> the MAVLink an ArduPilot vehicle emits.
+
+Deterministic for a given seed: the same arguments give the same bytes.
+Streams (rates configurable): HEARTBEAT 1 Hz; RAW_IMU (ArduPilot-scaled, int16
+mG, mrad/s, mgauss) or HIGHRES_IMU (float SI) at ``imu_rate``, with noise,
+bias and bias drift; ATTITUDE and ATTITUDE_QUATERNION (the autopilot's
+estimate: truth plus a small slowly varying error); SIM_STATE (the truth,
+right after each IMU sample, as ArduPilot SITL sends it); GPS_RAW_INT
+(delayed, with correlated noise); GLOBAL_POSITION_INT; VFR_HUD.
+"""
+
+from __future__ import annotations
+
+import math
+from collections.abc import Iterator
+from dataclasses import dataclass, field
+
+import numpy as np
+from pymavlink.dialects.v20 import ardupilotmega as mavlink
+
+import kinematics as k
+
+from .scenarios import Scenario, make_scenario
+from .sensors import EARTH_FIELD_NED, AutopilotError, GaussMarkov, ImuErrors, ImuModel
+
+HOME = (math.radians(-35.3632621), math.radians(149.1652374), 584.0)  # CMAC, lat/lon rad, alt m
+G = k.STANDARD_GRAVITY
+EPOCH0 = 1_750_000_000.0  # host/GPS clock of the simulated boot, fixed for reproducible logs
+_H = 1e-4  # central-difference step (s) for rates and accelerations
+
+
+def _i16(x: np.ndarray) -> np.ndarray:
+    return np.clip(np.rint(x), -32768, 32767).astype(np.int64)
+
+
+class _Sink:
+    """File-like that keeps what pymavlink writes, so ``mav.send`` yields bytes."""
+
+    def __init__(self) -> None:
+        self.buf = b""
+
+    def write(self, b: bytes) -> None:
+        self.buf = bytes(b)
+
+
+@dataclass
+class SimConfig:
+    scenario: str = "square"
+    seed: int = 0
+    imu_rate: float = 50.0
+    attitude_rate: float = 50.0
+    gps_rate: float = 5.0
+    position_rate: float = 10.0
+    vfr_rate: float = 10.0
+    imu_message: str = "RAW_IMU"  # or "HIGHRES_IMU"
+    imu_errors: ImuErrors = field(default_factory=ImuErrors)
+    gps_delay: float = 0.2
+    gps_noise: float = 0.5  # m, horizontal, correlated over 30 s
+    autopilot_tilt_deg: float = 0.15
+    autopilot_heading_deg: float = 1.0
+    truth: bool = True
+    sysid: int = 1
+    compid: int = 1
+    boot_offset: float = 1.0  # boot clock at the simulation's t = 0
+    reboot_at: float | None = None  # simulation time of a reboot (boot clock restarts)
+    reboot_gap: float = 5.0  # s without any message around the reboot
+    mavlink1: bool = False
+
+
+class Simulator:
+    """Generates time-ordered MAVLink frames ``(t, bytes)`` block by block.
+
+    ``t`` is the simulation time (s from the start); ``boot_time(t)`` gives the
+    vehicle's boot clock that the messages carry.
+    """
+
+    def __init__(self, config: SimConfig | None = None, **overrides) -> None:
+        cfg = config or SimConfig()
+        for key, value in overrides.items():
+            if not hasattr(cfg, key):
+                raise TypeError(f"unknown simulator option {key!r}")
+            setattr(cfg, key, value)
+        if cfg.imu_rate <= 0 or cfg.imu_rate > 1000:
+            raise ValueError(f"imu_rate must be in (0, 1000] Hz; got {cfg.imu_rate}")
+        if cfg.imu_message not in ("RAW_IMU", "HIGHRES_IMU"):
+            raise ValueError("imu_message must be RAW_IMU or HIGHRES_IMU")
+        self.cfg = cfg
+        self.scenario: Scenario = make_scenario(cfg.scenario)
+        rng = np.random.default_rng(cfg.seed)
+        self._imu = ImuModel(cfg.imu_errors, np.random.default_rng(rng.integers(1 << 62)))
+        self._ap = AutopilotError(
+            np.random.default_rng(rng.integers(1 << 62)),
+            cfg.autopilot_tilt_deg,
+            cfg.autopilot_heading_deg,
+        )
+        gps_rng = np.random.default_rng(rng.integers(1 << 62))
+        self._gps_err = GaussMarkov(
+            [cfg.gps_noise, cfg.gps_noise, 2 * cfg.gps_noise], 30.0, gps_rng
+        )
+        self._gps_white = np.random.default_rng(rng.integers(1 << 62))
+        self._mav = mavlink.MAVLink(_Sink(), srcSystem=cfg.sysid, srcComponent=cfg.compid)
+        self._t = 0.0
+        self.interval_overrides: dict[str, float] = {}
+
+    # ------------------------------------------------------------------ clocks
+
+    def boot_time(self, t):
+        """Vehicle boot clock (s) at simulation time ``t``; restarts after a reboot."""
+        cfg = self.cfg
+        t = np.asarray(t, dtype=np.float64)
+        b = t + cfg.boot_offset
+        if cfg.reboot_at is not None:
+            b = np.where(t >= cfg.reboot_at, t - cfg.reboot_at - cfg.reboot_gap + 0.5, b)
+        return b
+
+    def _silent(self, t: np.ndarray) -> np.ndarray:
+        cfg = self.cfg
+        if cfg.reboot_at is None:
+            return np.zeros(t.shape, dtype=bool)
+        return (t >= cfg.reboot_at - cfg.reboot_gap / 2) & (t < cfg.reboot_at + cfg.reboot_gap / 2)
+
+    # ------------------------------------------------------------------ truth
+
+    def truth(self, t) -> dict[str, np.ndarray]:
+        """Truth at times ``t``: ``q`` (N, 4), ``gyro`` body rate (rad/s), ``accel``
+        specific force in body (m/s^2), ``vel`` and ``pos`` NED, ``acc_ned``."""
+        t = np.asarray(t, dtype=np.float64)
+        sc = self.scenario
+        q = sc.attitude(t)
+        qm, qp = sc.attitude(t - _H), sc.attitude(t + _H)
+        gyro = k.quat_log(k.quat_multiply(k.quat_conjugate(qm), qp)) / (2 * _H)
+        vel = sc.velocity(t)
+        acc = (sc.velocity(t + _H) - sc.velocity(t - _H)) / (2 * _H)
+        dcm = k.quat_to_dcm(q)
+        f_b = np.einsum("nij,nj->ni", dcm, acc - np.array([0.0, 0.0, G]))
+        return {
+            "t": t,
+            "q": q,
+            "gyro": gyro,
+            "accel": f_b,
+            "vel": vel,
+            "pos": sc.position(t),
+            "acc_ned": acc,
+            "dcm": dcm,
+        }
+
+    # ----------------------------------------------------------------- frames
+
+    def _stream_times(self, rate: float, t0: float, t1: float, offset: float = 0.0) -> np.ndarray:
+        n0 = math.ceil((t0 - offset) * rate - 1e-9)
+        n1 = math.ceil((t1 - offset) * rate - 1e-9)
+        return offset + np.arange(n0, n1) / rate
+
+    def rate_of(self, name: str, default: float) -> float:
+        iv = self.interval_overrides.get(name)
+        return default if iv is None else (1.0 / iv if iv > 0 else 0.0)
+
+    def frames(
+        self, duration: float | None = None, block: float = 1.0
+    ) -> Iterator[tuple[float, bytes]]:
+        """Frames in time order from where the last call stopped, for ``duration`` s (None: for ever)."""
+        end = None if duration is None else self._t + duration
+        while end is None or self._t < end - 1e-12:
+            t1 = self._t + block if end is None else min(self._t + block, end)
+            yield from self._block(self._t, t1)
+            self._t = t1
+
+    def _pack(self, msg) -> bytes:
+        self._mav.send(msg, force_mavlink1=self.cfg.mavlink1)
+        return self._mav.file.buf
+
+    def _block(self, t0: float, t1: float) -> list[tuple[float, bytes]]:
+        cfg = self.cfg
+        out: list[tuple[float, int, bytes]] = []
+        mav = self._mav
+        imu_rate = self.rate_of(cfg.imu_message, cfg.imu_rate)
+        # --- IMU, truth
+        ti = self._stream_times(imu_rate, t0, t1) if imu_rate > 0 else np.empty(0)
+        if ti.size:
+            tr = self.truth(ti)
+            mag_true = np.einsum("nij,j->ni", tr["dcm"], EARTH_FIELD_NED)
+            g, a, m, _ = self._imu.measure(tr["gyro"], tr["accel"], mag_true, 1.0 / imu_rate)
+            boot = self.boot_time(ti)
+            silent = self._silent(ti)
+            euler = k.quat_to_euler(tr["q"], "321")
+            lat, lon, alt = k.ned_to_geodetic(tr["pos"], *HOME)
+            if cfg.imu_message == "RAW_IMU":
+                ai, gi, mi = _i16(a / G * 1000.0), _i16(g * 1000.0), _i16(m * 1000.0)
+            for n in range(ti.size):
+                if silent[n]:
+                    continue
+                us = int(round(boot[n] * 1e6))
+                if cfg.imu_message == "RAW_IMU":
+                    msg = mav.raw_imu_encode(
+                        us, *ai[n].tolist(), *gi[n].tolist(), *mi[n].tolist(), 0, 0
+                    )
+                else:
+                    msg = mav.highres_imu_encode(
+                        us,
+                        *a[n].tolist(),
+                        *g[n].tolist(),
+                        *m[n].tolist(),
+                        1013.0,
+                        0.0,
+                        0.0,
+                        25.0,
+                        0x1FF,
+                        0,
+                    )
+                out.append((ti[n], 0, self._pack(msg)))
+                if cfg.truth:
+                    q = tr["q"][n]
+                    v = tr["vel"][n]
+                    msg = mav.sim_state_encode(
+                        *q.tolist(), euler[n, 2], euler[n, 1], euler[n, 0], *tr["accel"][n].tolist(),
+                        *tr["gyro"][n].tolist(), math.degrees(lat[n]), math.degrees(lon[n]), alt[n],
+                        0.0, 0.0, *v.tolist(), int(round(math.degrees(lat[n]) * 1e7)),
+                        int(round(math.degrees(lon[n]) * 1e7)),
+                    )  # fmt: skip
+                    out.append((ti[n], 1, self._pack(msg)))
+        # --- the autopilot's attitude estimate
+        att_rate = self.rate_of("ATTITUDE", cfg.attitude_rate)
+        ta = (
+            self._stream_times(att_rate, t0, t1, 0.5 / max(imu_rate, 1.0))
+            if att_rate > 0
+            else np.empty(0)
+        )
+        if ta.size:
+            tr = self.truth(ta)
+            delta = k.quat_exp(self._ap.rotation_vectors(ta))
+            q_ap = k.quat_multiply(delta, tr["q"])
+            e = k.quat_to_euler(q_ap, "321")
+            boot_ms = np.rint(self.boot_time(ta) * 1000).astype(np.int64)
+            silent = self._silent(ta)
+            for n in range(ta.size):
+                if silent[n]:
+                    continue
+                w = tr["gyro"][n].tolist()
+                out.append(
+                    (
+                        ta[n],
+                        2,
+                        self._pack(
+                            mav.attitude_encode(int(boot_ms[n]), e[n, 2], e[n, 1], e[n, 0], *w)
+                        ),
+                    )
+                )
+                q = q_ap[n].tolist()
+                out.append(
+                    (
+                        ta[n],
+                        3,
+                        self._pack(
+                            mav.attitude_quaternion_encode(int(boot_ms[n]), *q, *w, [0.0] * 4)
+                        ),
+                    )
+                )
+        # --- GPS (delayed, noisy), fused position, speeds
+        gps_rate = self.rate_of("GPS_RAW_INT", cfg.gps_rate)
+        tg = self._stream_times(gps_rate, t0, t1, 0.013) if gps_rate > 0 else np.empty(0)
+        if tg.size:
+            tr = self.truth(tg - cfg.gps_delay)
+            err = self._gps_err.sample(tg.size, 1.0 / gps_rate)
+            white = self._gps_white.normal(0.0, 1.0, (tg.size, 3)) * np.array([0.1, 0.1, 0.2])
+            pos = tr["pos"] + err + white
+            vel = tr["vel"] + self._gps_white.normal(0.0, 0.05, (tg.size, 3))
+            lat, lon, alt = k.ned_to_geodetic(pos, *HOME)
+            silent = self._silent(tg)
+            for n in range(tg.size):
+                if silent[n]:
+                    continue
+                gs = math.hypot(vel[n, 0], vel[n, 1])
+                cog = math.degrees(math.atan2(vel[n, 1], vel[n, 0])) % 360.0 if gs > 0.2 else 0.0
+                msg = mav.gps_raw_int_encode(
+                    int(round((EPOCH0 + tg[n]) * 1e6)), 3, int(round(math.degrees(lat[n]) * 1e7)),
+                    int(round(math.degrees(lon[n]) * 1e7)), int(round(alt[n] * 1000)), 80, 120,
+                    int(round(gs * 100)), int(round(cog * 100)) % 36000, 14,
+                    int(round((alt[n] + 20.0) * 1000)), 800, 1200, 100, 0, 0,
+                )  # fmt: skip
+                out.append((tg[n], 4, self._pack(msg)))
+        pos_rate = self.rate_of("GLOBAL_POSITION_INT", cfg.position_rate)
+        tp = self._stream_times(pos_rate, t0, t1, 0.027) if pos_rate > 0 else np.empty(0)
+        if tp.size:
+            tr = self.truth(tp)
+            lat, lon, alt = k.ned_to_geodetic(tr["pos"], *HOME)
+            yaw = k.quat_to_euler(tr["q"], "321")[:, 0]
+            boot_ms = np.rint(self.boot_time(tp) * 1000).astype(np.int64)
+            silent = self._silent(tp)
+            for n in range(tp.size):
+                if silent[n]:
+                    continue
+                v = tr["vel"][n]
+                msg = mav.global_position_int_encode(
+                    int(boot_ms[n]), int(round(math.degrees(lat[n]) * 1e7)), int(round(math.degrees(lon[n]) * 1e7)),
+                    int(round(alt[n] * 1000)), int(round(-tr["pos"][n, 2] * 1000)), int(round(v[0] * 100)),
+                    int(round(v[1] * 100)), int(round(v[2] * 100)), int(round(math.degrees(yaw[n]) % 360 * 100)) % 36000,
+                )  # fmt: skip
+                out.append((tp[n], 5, self._pack(msg)))
+        vfr_rate = self.rate_of("VFR_HUD", cfg.vfr_rate)
+        tv = self._stream_times(vfr_rate, t0, t1, 0.041) if vfr_rate > 0 else np.empty(0)
+        if tv.size:
+            tr = self.truth(tv)
+            yaw = k.quat_to_euler(tr["q"], "321")[:, 0]
+            _, _, alt = k.ned_to_geodetic(tr["pos"], *HOME)
+            silent = self._silent(tv)
+            for n in range(tv.size):
+                if silent[n]:
+                    continue
+                v = tr["vel"][n]
+                gs = math.hypot(v[0], v[1])
+                air = float(np.linalg.norm(v))
+                hdg = int(round(math.degrees(yaw[n]))) % 360
+                msg = mav.vfr_hud_encode(air, gs, hdg, 50, float(alt[n]), float(-v[2]))
+                out.append((tv[n], 6, self._pack(msg)))
+        # --- heartbeat
+        th = self._stream_times(1.0, t0, t1, 0.003)
+        silent = self._silent(th)
+        for n in range(th.size):
+            if silent[n]:
+                continue
+            msg = mav.heartbeat_encode(
+                self.scenario.mav_type, mavlink.MAV_AUTOPILOT_ARDUPILOTMEGA,
+                mavlink.MAV_MODE_FLAG_CUSTOM_MODE_ENABLED | mavlink.MAV_MODE_FLAG_SAFETY_ARMED, 4,
+                mavlink.MAV_STATE_ACTIVE,
+            )  # fmt: skip
+            out.append((th[n], 7, self._pack(msg)))
+        out.sort(key=lambda x: (x[0], x[1]))
+        return [(t, b) for t, _, b in out]
