@@ -17,7 +17,7 @@ import numpy as np
 
 import kinematics as k
 
-from .profiles import smooth_step, periodic_pulse, piecewise_smooth_step
+from .profiles import periodic_pulse, piecewise_smooth_step, smooth_step
 
 G = k.STANDARD_GRAVITY
 MAV_TYPE_FIXED_WING = 1
