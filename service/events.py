@@ -69,7 +69,7 @@ class GpsFix(Event):
     lat: float
     lon: float
     alt: float
-    vel_ned: tuple[float, float, float] | None
+    vel_ned: tuple[float, float, float | None] | None
     ground_speed: float | None
     course: float | None
     fix_type: int

@@ -425,7 +425,8 @@ class Ingestor:
             course = None if cog == UINT16_MAX else cog * CDEG
             vel_ned = None
             if gs is not None and course is not None:
-                vel_ned = (gs * math.cos(course), gs * math.sin(course), 0.0)
+                # ground speed and course only: the down velocity is unknown
+                vel_ned = (gs * math.cos(course), gs * math.sin(course), None)
             ev = GpsFix(
                 sysid, compid, t, t_host, lat * DEGE7, lon * DEGE7, alt * 1e-3, vel_ned, gs, course, fix,
                 hacc * 1e-3 if hacc else None, vacc * 1e-3 if vacc else None, None if sats == 255 else sats,

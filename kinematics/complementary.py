@@ -1,0 +1,396 @@
+"""Mahony-style complementary attitude filter on the quaternion, with gyro bias.
+
+Mahony, Hamel and Pflimlin, "Nonlinear Complementary Filters on the Special
+Orthogonal Group", IEEE TAC 53(5), 2008, eqs. (32)-(33) (the "explicit
+complementary filter"):
+
+    w_c   = w_gyro - b + kp e,      db/dt = -ki e,      dq/dt = 1/2 q (x) (0, w_c)
+    e     = v_meas x v_est           (one term per reference direction)
+
+with ``v`` unit vectors in body frame: the "up" direction (measured by the
+accelerometer, estimated as ``-[BN] e_down``) and, for heading, a rotation
+about the navigation down axis by the wrapped difference between a measured
+yaw (tilt-compensated magnetometer plus declination, or GPS course) and the
+estimate. Conventions: body FRD, navigation NED, ``[NB] = R(q)``, rad, s.
+
+The accelerometer is trusted only while ``|f|`` is within ``accel_rejection``
+of g and the body rate is below ``turn_rate_rejection``; with a GPS velocity,
+the centripetal term ``w x v_B`` is removed from the specific force first
+(as ArduPilot's DCM does), so coordinated turns keep their tilt reference.
+
+The per-sample :meth:`update` is plain floats: no numpy on the hot path.
+"""
+
+from __future__ import annotations
+
+import math
+from collections import deque
+from dataclasses import dataclass, field
+
+G = 9.80665
+
+
+@dataclass
+class ComplementarySettings:
+    """Every gain and threshold of the filter, in one place (SI units, rad)."""
+
+    kp: float = 0.5  # 1/s, proportional gain on the tilt error
+    ki: float = 0.01  # 1/s^2, integral gain (gyro bias)
+    kp_heading: float = 0.2  # 1/s, gain on the heading error
+    ki_heading: float = 0.002  # bias about the down axis from the heading error
+    init_seconds: float = 3.0  # high-gain start-up (fast convergence from alignment)
+    init_kp: float = 5.0
+    accel_rejection: float = 0.15  # fraction of g: |f| outside g (1 +- this) -> ignored
+    turn_rate_rejection: float = math.radians(150.0)  # rad/s
+    bias_limit: float = math.radians(5.0)  # rad/s per axis
+    declination: float = 0.0  # rad, added to the magnetic heading
+    gps_heading_min_speed: float = 5.0  # m/s: GPS course as heading above this
+    use_gps_course: bool = True  # only for vehicles that move nose-first
+    use_centripetal: bool = True
+    max_dt: float = 0.5  # s: a longer gap re-seeds the integration step (no huge jump)
+    gps_delay: float = 0.2  # s the GPS velocity lags the IMU (receiver and link latency)
+    kp_gps: float = 1.0  # 1/s, gain on the tilt error from GPS velocity matching
+    gps_valid_s: float = 1.0  # the velocity-matching error is used this long after a fix
+    align_samples: int = 10  # accelerometer samples averaged for the initial tilt
+
+
+@dataclass
+class ComplementaryDiagnostics:
+    """Named flags and values of the last update (cf. imufusion's flags)."""
+
+    initialising: bool = True
+    aligned: bool = False
+    accel_ignored: bool = False
+    accel_ignored_count: int = 0
+    heading_source: str = "none"  # "mag", "gps", "none"
+    tilt_source: str = "none"  # "gps velocity", "accelerometer", "none"
+    centripetal_corrected: bool = False
+    error_angle: float = 0.0  # rad, angle between measured and estimated up
+    heading_error: float = 0.0  # rad
+    bias: tuple[float, float, float] = (0.0, 0.0, 0.0)
+    long_gaps: int = 0
+    samples: int = 0
+    extra: dict = field(default_factory=dict)
+
+
+def _wrap(a: float) -> float:
+    return (a + math.pi) % (2 * math.pi) - math.pi
+
+
+class ComplementaryFilter:
+    """``update(t, gyro, accel, mag=None, vel_ned=None)`` per IMU sample.
+
+    ``gyro`` rad/s and ``accel`` m/s^2 (specific force) in body FRD, ``mag`` in
+    any unit (body), ``vel_ned`` m/s from GPS when fresh, ``acc_ned`` the
+    kinematic acceleration in NED (m/s^2) when known (e.g. from successive GPS
+    velocities): then the whole of it, not just the centripetal part, is
+    removed from the specific force before it is used as the up reference. Before the first
+    update the filter aligns itself from the accelerometer (and magnetometer),
+    unless :meth:`align` was called.
+    """
+
+    def __init__(self, settings: ComplementarySettings | None = None) -> None:
+        self.settings = settings or ComplementarySettings()
+        self.reset()
+
+    def reset(self) -> None:
+        self.q = [1.0, 0.0, 0.0, 0.0]
+        self.bias = [0.0, 0.0, 0.0]
+        self.t: float | None = None
+        self.t0: float | None = None
+        self._gyro_prev: tuple[float, float, float] | None = None
+        self._acc_sum = [0.0, 0.0, 0.0]
+        self._mag_sum = [0.0, 0.0, 0.0]
+        self._n_align = 0
+        self._have_mag = False
+        self._f_hist: deque = deque(maxlen=2048)  # (t, [NB] f dt) increments
+        self._gps_prev: tuple[float, tuple] | None = None
+        self._e_gps: tuple[float, float, float] | None = None  # nav-frame tilt error
+        self._e_gps_t = -1e9
+        self.diag = ComplementaryDiagnostics()
+
+    # ------------------------------------------------------------ alignment
+
+    def align(self, q: tuple[float, float, float, float], t: float | None = None) -> None:
+        """Start from a known attitude (e.g. the autopilot's first ATTITUDE)."""
+        n = math.sqrt(sum(x * x for x in q))
+        self.q = [x / n for x in q]
+        self.diag.aligned = True
+        self.t = t
+        self.t0 = t
+
+    def _align_from_sensors(self, accel, mag) -> None:
+        ax, ay, az = accel
+        # up in body = f/|f|; roll and pitch of the 3-2-1 set (Schaub: gravity along body z)
+        roll = math.atan2(-ay, -az)
+        pitch = math.atan2(ax, math.hypot(ay, az))
+        yaw = 0.0
+        if mag is not None:
+            yaw = self._mag_yaw(mag, roll, pitch)
+        self.q = _quat_from_euler(roll, pitch, yaw)
+        self.diag.aligned = True
+
+    def _mag_yaw(self, mag, roll: float, pitch: float) -> float:
+        mx, my, mz = mag
+        cr, sr = math.cos(roll), math.sin(roll)
+        cp, sp = math.cos(pitch), math.sin(pitch)
+        # de-rotate roll then pitch: horizontal components of the field
+        hx = mx * cp + my * sr * sp + mz * cr * sp
+        hy = my * cr - mz * sr
+        return _wrap(math.atan2(-hy, hx) + self.settings.declination)
+
+    # ----------------------------------------------------- GPS velocity matching
+
+    def gps_velocity(self, t: float, vel_ned) -> None:
+        """A new GPS velocity fix (NED m/s; the down component may be None).
+
+        Velocity matching, as ArduPilot's DCM does it: the change of GPS velocity
+        between two fixes, less gravity, is what the accelerometers should have
+        integrated (rotated to NED with our attitude) over the same interval,
+        shifted by ``gps_delay``. The rotation that takes the measured integral
+        onto the expected one, without its heading part, is the tilt error.
+        """
+        prev = self._gps_prev
+        self._gps_prev = (t, tuple(vel_ned))
+        if prev is None:
+            return
+        t0, v0 = prev
+        span = t - t0
+        if span <= 0 or span > 1.0:
+            return
+        lo, hi = t0 - self.settings.gps_delay, t - self.settings.gps_delay
+        fx = fy = fz = 0.0
+        first = None
+        for ts, ix, iy, iz in self._f_hist:
+            if lo < ts <= hi:
+                if first is None:
+                    first = ts
+                fx += ix
+                fy += iy
+                fz += iz
+        if first is None or first - lo > 0.2 * span:
+            return  # the IMU history does not cover the interval
+        vd1, vd0 = vel_ned[2], v0[2]
+        dvd = vd1 - vd0 if vd1 is not None and vd0 is not None else 0.0
+        ex_n, ey_n, ez_n = vel_ned[0] - v0[0], vel_ned[1] - v0[1], dvd - G * span
+        # rotation vector from measured (f) onto expected (e): f x e / (|f| |e|)
+        nf = math.sqrt(fx * fx + fy * fy + fz * fz)
+        ne = math.sqrt(ex_n * ex_n + ey_n * ey_n + ez_n * ez_n)
+        if nf < 0.5 * G * span or ne < 0.5 * G * span:
+            return
+        cx = (fy * ez_n - fz * ey_n) / (nf * ne)
+        cy = (fz * ex_n - fx * ez_n) / (nf * ne)
+        self._e_gps = (cx, cy, 0.0)  # tilt only: heading comes from the compass or course
+        self._e_gps_t = t
+
+    # ---------------------------------------------------------------- update
+
+    def update(self, t: float, gyro, accel, mag=None, vel_ned=None, acc_ned=None) -> ComplementaryDiagnostics:
+        s = self.settings
+        d = self.diag
+        d.samples += 1
+        if not d.aligned:
+            self._acc_sum[0] += accel[0]
+            self._acc_sum[1] += accel[1]
+            self._acc_sum[2] += accel[2]
+            if mag is not None:
+                self._have_mag = True
+                self._mag_sum[0] += mag[0]
+                self._mag_sum[1] += mag[1]
+                self._mag_sum[2] += mag[2]
+            self._n_align += 1
+            if self._n_align < s.align_samples:
+                self.t = t
+                return d
+            n = self._n_align
+            acc = (self._acc_sum[0] / n, self._acc_sum[1] / n, self._acc_sum[2] / n)
+            m = (
+                (self._mag_sum[0] / n, self._mag_sum[1] / n, self._mag_sum[2] / n)
+                if self._have_mag
+                else None
+            )
+            self._align_from_sensors(acc, m)
+            self.t = t
+            self.t0 = t
+            self._gyro_prev = (gyro[0], gyro[1], gyro[2])
+            return d
+        if self.t0 is None:
+            self.t0 = t
+        dt = 0.0 if self.t is None else t - self.t
+        self.t = t
+        gx, gy, gz = gyro
+        if dt <= 0.0 or dt > s.max_dt:
+            if dt > s.max_dt:
+                d.long_gaps += 1
+            self._gyro_prev = (gx, gy, gz)
+            return d
+        w, x, y, z = self.q
+        bx, by, bz = self.bias
+        initialising = t - self.t0 < s.init_seconds
+        d.initialising = initialising
+        kp = s.init_kp if initialising else s.kp
+
+        # --- estimated up direction in body: -[BN] e_down = -(C02, C12, C22)
+        ux = -2.0 * (x * z - w * y)
+        uy = -2.0 * (y * z + w * x)
+        uz = -(w * w - x * x - y * y + z * z)
+
+        ex = ey = ez = 0.0
+        ax, ay, az = accel
+        d.centripetal_corrected = False
+        if acc_ned is not None and s.use_centripetal:
+            # the whole kinematic acceleration (e.g. from GPS velocity): f_B - [BN] a_N = -g_B
+            an, ae, ad = acc_ned
+            ax -= (w * w + x * x - y * y - z * z) * an + 2.0 * (x * y + w * z) * ae + 2.0 * (x * z - w * y) * ad
+            ay -= 2.0 * (x * y - w * z) * an + (w * w - x * x + y * y - z * z) * ae + 2.0 * (y * z + w * x) * ad
+            az -= 2.0 * (x * z + w * y) * an + 2.0 * (y * z - w * x) * ae + (w * w - x * x - y * y + z * z) * ad
+            d.centripetal_corrected = True
+        elif vel_ned is not None and s.use_centripetal:
+            # v_B = [BN] v_N; the centripetal specific force w x v_B is not gravity
+            vn, ve, vd = vel_ned
+            c00 = w * w + x * x - y * y - z * z
+            c01 = 2.0 * (x * y + w * z)
+            c02 = 2.0 * (x * z - w * y)
+            c10 = 2.0 * (x * y - w * z)
+            c11 = w * w - x * x + y * y - z * z
+            c12 = 2.0 * (y * z + w * x)
+            c20 = 2.0 * (x * z + w * y)
+            c21 = 2.0 * (y * z - w * x)
+            c22 = w * w - x * x - y * y + z * z
+            vbx = c00 * vn + c01 * ve + c02 * vd
+            vby = c10 * vn + c11 * ve + c12 * vd
+            vbz = c20 * vn + c21 * ve + c22 * vd
+            wx_, wy_, wz_ = gx - bx, gy - by, gz - bz
+            ax -= wy_ * vbz - wz_ * vby
+            ay -= wz_ * vbx - wx_ * vbz
+            az -= wx_ * vby - wy_ * vbx
+            d.centripetal_corrected = True
+        # keep [NB] f dt for velocity matching (raw accelerometer, not compensated)
+        rx, ry, rz = accel
+        self._f_hist.append(
+            (
+                t,
+                ((w * w + x * x - y * y - z * z) * rx + 2.0 * (x * y - w * z) * ry + 2.0 * (x * z + w * y) * rz) * dt,
+                (2.0 * (x * y + w * z) * rx + (w * w - x * x + y * y - z * z) * ry + 2.0 * (y * z - w * x) * rz) * dt,
+                (2.0 * (x * z - w * y) * rx + 2.0 * (y * z + w * x) * ry + (w * w - x * x - y * y + z * z) * rz) * dt,
+            )
+        )
+        fn = math.sqrt(ax * ax + ay * ay + az * az)
+        rate = math.sqrt(gx * gx + gy * gy + gz * gz)
+        e_gps = self._e_gps if t - self._e_gps_t <= s.gps_valid_s else None
+        if e_gps is not None:
+            # nav-frame error to body: [BN] e_N, scaled so that kp_gps applies
+            en, ee, ed = e_gps
+            r = s.kp_gps / kp
+            ex = r * ((w * w + x * x - y * y - z * z) * en + 2.0 * (x * y + w * z) * ee + 2.0 * (x * z - w * y) * ed)
+            ey = r * (2.0 * (x * y - w * z) * en + (w * w - x * x + y * y - z * z) * ee + 2.0 * (y * z + w * x) * ed)
+            ez = r * (2.0 * (x * z + w * y) * en + 2.0 * (y * z - w * x) * ee + (w * w - x * x - y * y + z * z) * ed)
+            d.accel_ignored = False
+            d.tilt_source = "gps velocity"
+            d.error_angle = math.asin(min(1.0, math.hypot(en, ee)))
+        elif fn > 0.0 and abs(fn - G) <= s.accel_rejection * G and rate <= s.turn_rate_rejection:
+            mx_, my_, mz_ = ax / fn, ay / fn, az / fn  # measured up
+            ex = my_ * uz - mz_ * uy
+            ey = mz_ * ux - mx_ * uz
+            ez = mx_ * uy - my_ * ux
+            d.accel_ignored = False
+            d.tilt_source = "accelerometer"
+            d.error_angle = math.atan2(
+                math.sqrt(ex * ex + ey * ey + ez * ez), mx_ * ux + my_ * uy + mz_ * uz
+            )
+        else:
+            d.accel_ignored = True
+            d.tilt_source = "none"
+            d.accel_ignored_count += 1
+
+        # --- heading: rotation about the navigation down axis (in body: -u)
+        he = None
+        if mag is not None:
+            roll = math.atan2(2 * (w * x + y * z), 1 - 2 * (x * x + y * y))
+            pitch = math.asin(max(-1.0, min(1.0, 2 * (w * y - z * x))))
+            if abs(pitch) < math.radians(80):
+                he = _wrap(
+                    self._mag_yaw(mag, roll, pitch)
+                    - math.atan2(2 * (w * z + x * y), 1 - 2 * (y * y + z * z))
+                )
+                d.heading_source = "mag"
+        elif (
+            vel_ned is not None
+            and s.use_gps_course
+            and math.hypot(vel_ned[0], vel_ned[1]) >= s.gps_heading_min_speed
+        ):
+            course = math.atan2(vel_ned[1], vel_ned[0])
+            he = _wrap(course - math.atan2(2 * (w * z + x * y), 1 - 2 * (y * y + z * z)))
+            d.heading_source = "gps"
+        if he is not None:
+            d.heading_error = he
+            # down in body is -u: a positive heading error turns about +down
+            k_h = (s.init_kp if initialising else s.kp_heading) * he
+            ex_h, ey_h, ez_h = -ux * he, -uy * he, -uz * he
+        else:
+            k_h = 0.0
+            ex_h = ey_h = ez_h = 0.0
+
+        # --- bias (integral) and corrected rate
+        if not initialising:
+            ki, kih = s.ki, s.ki_heading
+            lim = s.bias_limit
+            bx = min(lim, max(-lim, bx - (ki * ex + kih * ex_h) * dt))
+            by = min(lim, max(-lim, by - (ki * ey + kih * ey_h) * dt))
+            bz = min(lim, max(-lim, bz - (ki * ez + kih * ez_h) * dt))
+            self.bias = [bx, by, bz]
+        gpx, gpy, gpz = self._gyro_prev or (gx, gy, gz)
+        self._gyro_prev = (gx, gy, gz)
+        # trapezoid of the two samples, as in kinematics.propagate
+        cx = 0.5 * (gx + gpx) - bx + kp * ex - k_h * ux
+        cy = 0.5 * (gy + gpy) - by + kp * ey - k_h * uy
+        cz = 0.5 * (gz + gpz) - bz + kp * ez - k_h * uz
+
+        # --- exact quaternion step for the constant corrected rate (q (x) exp(w dt / 2))
+        hx, hy, hz = 0.5 * cx * dt, 0.5 * cy * dt, 0.5 * cz * dt
+        a2 = hx * hx + hy * hy + hz * hz
+        if a2 < 1e-8:
+            c = 1.0 - 0.5 * a2
+            sc = 1.0 - a2 / 6.0
+        else:
+            a = math.sqrt(a2)
+            c = math.cos(a)
+            sc = math.sin(a) / a
+        px, py, pz = hx * sc, hy * sc, hz * sc
+        nw = w * c - x * px - y * py - z * pz
+        nx = w * px + x * c + y * pz - z * py
+        ny = w * py - x * pz + y * c + z * px
+        nz = w * pz + x * py - y * px + z * c
+        inv = 1.0 / math.sqrt(nw * nw + nx * nx + ny * ny + nz * nz)
+        if nw < 0:
+            inv = -inv
+        self.q = [nw * inv, nx * inv, ny * inv, nz * inv]
+        d.bias = (bx, by, bz)
+        return d
+
+    # ------------------------------------------------------------ outputs
+
+    def euler(self) -> tuple[float, float, float]:
+        """MAVLink ``(roll, pitch, yaw)`` (rad) of the estimate."""
+        w, x, y, z = self.q
+        return _euler_from_quat(w, x, y, z)
+
+
+def _euler_from_quat(w: float, x: float, y: float, z: float) -> tuple[float, float, float]:
+    roll = math.atan2(2 * (w * x + y * z), 1 - 2 * (x * x + y * y))
+    pitch = math.asin(max(-1.0, min(1.0, 2 * (w * y - z * x))))
+    yaw = math.atan2(2 * (w * z + x * y), 1 - 2 * (y * y + z * z))
+    return roll, pitch, yaw
+
+
+def _quat_from_euler(roll: float, pitch: float, yaw: float) -> list[float]:
+    cr, sr = math.cos(roll / 2), math.sin(roll / 2)
+    cp, sp = math.cos(pitch / 2), math.sin(pitch / 2)
+    cy, sy = math.cos(yaw / 2), math.sin(yaw / 2)
+    q = [
+        cy * cp * cr + sy * sp * sr,
+        cy * cp * sr - sy * sp * cr,
+        cy * sp * cr + sy * cp * sr,
+        sy * cp * cr - cy * sp * sr,
+    ]
+    return q if q[0] >= 0 else [-v for v in q]

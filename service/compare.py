@@ -1,0 +1,181 @@
+"""Running comparison statistics and divergence alarms (plain floats, per sample)."""
+
+from __future__ import annotations
+
+import math
+from collections import deque
+from dataclasses import dataclass
+
+AXES = ("roll", "pitch", "yaw")
+
+
+def wrap_deg(a: float) -> float:
+    """Wrap an angle in degrees to (-180, 180]."""
+    a = math.fmod(a + 180.0, 360.0)
+    if a <= 0.0:
+        a += 360.0
+    return a - 180.0
+
+
+def euler_error_deg(
+    a: tuple[float, float, float], b: tuple[float, float, float]
+) -> tuple[float, float, float]:
+    """``a - b`` per axis in degrees (rad in), yaw and roll wrapped to (-180, 180]."""
+    return (
+        wrap_deg(math.degrees(a[0] - b[0])),
+        math.degrees(a[1] - b[1]),
+        wrap_deg(math.degrees(a[2] - b[2])),
+    )
+
+
+class ErrorStats:
+    """RMS, max and a recent-window RMS of three error series (degrees)."""
+
+    def __init__(self, window_s: float = 10.0) -> None:
+        self.n = 0
+        self.sq = [0.0, 0.0, 0.0]
+        self.max = [0.0, 0.0, 0.0]
+        self.window_s = window_s
+        self._recent: deque = deque()
+        self._recent_sq = [0.0, 0.0, 0.0]
+        self.last: tuple[float, float, float] | None = None
+
+    def add(self, t: float, err: tuple[float, float, float]) -> None:
+        self.n += 1
+        self.last = err
+        rq = self._recent_sq
+        for i in range(3):
+            e2 = err[i] * err[i]
+            self.sq[i] += e2
+            rq[i] += e2
+            a = abs(err[i])
+            if a > self.max[i]:
+                self.max[i] = a
+        rec = self._recent
+        rec.append((t, err))
+        while rec and (rec[0][0] < t - self.window_s or rec[0][0] > t):
+            _, old = rec.popleft()
+            for i in range(3):
+                rq[i] -= old[i] * old[i]
+
+    def rms(self) -> tuple[float, float, float] | None:
+        if not self.n:
+            return None
+        return tuple(math.sqrt(s / self.n) for s in self.sq)
+
+    def summary(self) -> dict | None:
+        """The contract's ``{"roll_rms_deg", "pitch_rms_deg", "yaw_rms_deg", "samples"}`` plus extras."""
+        if not self.n:
+            return None
+        rms = self.rms()
+        m = len(self._recent)
+        recent = [math.sqrt(max(0.0, s) / m) if m else None for s in self._recent_sq]
+        out = {f"{ax}_rms_deg": round(rms[i], 4) for i, ax in enumerate(AXES)}
+        out["samples"] = self.n
+        out.update({f"{ax}_max_deg": round(self.max[i], 4) for i, ax in enumerate(AXES)})
+        out.update(
+            {
+                f"{ax}_recent_rms_deg": (round(recent[i], 4) if recent[i] is not None else None)
+                for i, ax in enumerate(AXES)
+            }
+        )
+        return out
+
+
+@dataclass
+class AlertSettings:
+    """Divergence alarm thresholds (deg), hold time (s) and hysteresis (fraction of the threshold)."""
+
+    roll_deg: float = 5.0
+    pitch_deg: float = 5.0
+    yaw_deg: float = 15.0
+    hold_s: float = 2.0
+    clear_fraction: float = 0.6
+    clear_hold_s: float = 1.0
+    silence_s: float = 2.0  # one stream silent this long while the other flows
+
+
+class DivergenceMonitor:
+    """Raises an alert when |error| stays above the axis threshold for ``hold_s``;
+    clears it once below ``clear_fraction`` of it for ``clear_hold_s``.
+
+    :meth:`update` returns a list of ``("start"|"end", alert dict)``.
+    """
+
+    def __init__(self, settings: AlertSettings) -> None:
+        self.s = settings
+        self.thr = {"roll": settings.roll_deg, "pitch": settings.pitch_deg, "yaw": settings.yaw_deg}
+        self._above: dict[str, float | None] = dict.fromkeys(AXES)
+        self._below: dict[str, float | None] = dict.fromkeys(AXES)
+        self.active: dict[str, dict] = {}
+        self.closed: list[dict] = []
+
+    def update(self, t: float, err: tuple[float, float, float]) -> list[tuple[str, dict]]:
+        out = []
+        s = self.s
+        for i, ax in enumerate(AXES):
+            a = abs(err[i])
+            thr = self.thr[ax]
+            cur = self.active.get(ax)
+            if cur is None:
+                if a > thr:
+                    since = self._above[ax]
+                    if since is None:
+                        since = self._above[ax] = t
+                    if t - since >= s.hold_s:
+                        cur = {
+                            "start_s": since,
+                            "end_s": None,
+                            "axis": ax,
+                            "peak_deg": round(a, 3),
+                            "threshold_deg": thr,
+                        }
+                        self.active[ax] = cur
+                        self._below[ax] = None
+                        out.append(("start", dict(cur)))
+                else:
+                    self._above[ax] = None
+            else:
+                if a > cur["peak_deg"]:
+                    cur["peak_deg"] = round(a, 3)
+                if a < thr * s.clear_fraction:
+                    since = self._below[ax]
+                    if since is None:
+                        since = self._below[ax] = t
+                    if t - since >= s.clear_hold_s:
+                        cur["end_s"] = t
+                        self.closed.append(cur)
+                        del self.active[ax]
+                        self._above[ax] = None
+                        out.append(("end", dict(cur)))
+                else:
+                    self._below[ax] = None
+        return out
+
+    def raise_silence(self, axis: str, t: float, since: float) -> tuple[str, dict] | None:
+        if axis in self.active:
+            return None
+        cur = {
+            "start_s": since,
+            "end_s": None,
+            "axis": axis,
+            "peak_deg": None,
+            "silent_s": round(t - since, 3),
+        }
+        self.active[axis] = cur
+        return ("start", dict(cur))
+
+    def clear_silence(self, axis: str, t: float) -> tuple[str, dict] | None:
+        cur = self.active.pop(axis, None)
+        if cur is None:
+            return None
+        cur["end_s"] = t
+        cur["silent_s"] = round(t - cur["start_s"], 3)
+        self.closed.append(cur)
+        return ("end", dict(cur))
+
+    def all_alerts(self) -> list[dict]:
+        """Closed and still-open alerts, in start order."""
+        return sorted(
+            self.closed + [dict(a) for a in self.active.values()], key=lambda a: a["start_s"]
+        )

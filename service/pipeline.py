@@ -1,0 +1,702 @@
+"""The per-vehicle pipeline: our own attitude and dead reckoning, compared with the
+autopilot and with truth, and the divergence alarms.
+
+One :class:`VehiclePipeline` per vehicle, fed events by the hub. It holds:
+
+- the complementary filter (the default estimate) and the four gyro-only
+  propagators (quaternion, DCM, MRP, 3-2-1 Euler), seeded from the filter once
+  it has finished initialising (and the magnetic declination is known);
+- planar and strapdown dead reckoning, compared with GPS in NED about the
+  first good fix (home), with the GPS-outage drill;
+- running error statistics and divergence/silence alerts.
+
+Comparisons are made at IMU sample times: the autopilot's attitude is
+interpolated (normalised linear interpolation of quaternions) between the two
+reports around the sample, and simulator truth (SIM_STATE/SIMSTATE) arrives
+right after the IMU sample it belongs to, as ArduPilot sends it.
+
+A vehicle reboot (Reboot event) resets every estimator and starts a new
+segment; statistics run across segments.
+"""
+
+from __future__ import annotations
+
+import math
+from collections import deque
+from dataclasses import dataclass, field
+
+import kinematics as k
+from kinematics.complementary import (
+    ComplementaryFilter,
+    ComplementarySettings,
+    _euler_from_quat,
+    _quat_from_euler,
+)
+from kinematics.navigation import PlanarDeadReckoner, StrapdownNavigator, StrapdownSettings
+from kinematics.propagators import GyroPropagators
+
+from .compare import AlertSettings, DivergenceMonitor, ErrorStats, euler_error_deg
+from .events import (
+    AttitudeReport,
+    Event,
+    GlobalPosition,
+    GpsFix,
+    Heartbeat,
+    ImuSample,
+    LinkStatus,
+    Reboot,
+    Speed,
+    Truth,
+)
+
+IMU_PRIORITY = {"HIGHRES_IMU": 0, "RAW_IMU": 1, "SCALED_IMU": 2, "SCALED_IMU2": 3, "SCALED_IMU3": 4}
+PROPAGATORS = ("quat", "dcm", "mrp", "euler321")
+MAV_TYPE_FIXED_WING = 1
+MAV_TYPE_GROUND_ROVER = 10
+MAV_TYPE_SURFACE_BOAT = 11
+
+
+@dataclass
+class PipelineSettings:
+    """Everything a vehicle pipeline can be tuned with."""
+
+    filter: ComplementarySettings = field(default_factory=ComplementarySettings)
+    strapdown: StrapdownSettings = field(default_factory=StrapdownSettings)
+    alerts: AlertSettings = field(default_factory=AlertSettings)
+    align: str = "sensors"  # "sensors" (accelerometer + magnetometer) or "autopilot"
+    declination_deg: float | None = None  # None: learnt from the autopilot's heading
+    declination_learn_s: float = 10.0
+    min_imu_rate_hz: float = 10.0  # below this gyro integration means nothing
+    gps_outage: tuple[float, float] | None = None  # (start s, seconds) in session time
+    record: bool = False  # keep time series (for analyze reports)
+    publish_rate_hz: float = 25.0  # estimate/error updates to subscribers
+    gps_fresh_s: float = 1.0
+    speed_fresh_s: float = 2.0
+
+
+def _nlerp(q0, q1, a: float):
+    d = q0[0] * q1[0] + q0[1] * q1[1] + q0[2] * q1[2] + q0[3] * q1[3]
+    s = -1.0 if d < 0 else 1.0
+    q = [(1 - a) * q0[i] + a * s * q1[i] for i in range(4)]
+    n = math.sqrt(sum(v * v for v in q))
+    return [v / n for v in q]
+
+
+def _rotate_heading(q, delta: float):
+    """``q_z(delta) (x) q``: turn the attitude about the navigation down axis."""
+    c, s = math.cos(delta / 2), math.sin(delta / 2)
+    w, x, y, z = q
+    return [c * w - s * z, c * x - s * y, c * y + s * x, c * z + s * w]
+
+
+class _Dr:
+    """Dead-reckoning error bookkeeping against GPS (m)."""
+
+    def __init__(self) -> None:
+        self.sq = 0.0
+        self.n = 0
+        self.max = 0.0
+        self.final = None
+
+    def add(self, e: float) -> None:
+        self.sq += e * e
+        self.n += 1
+        self.max = max(self.max, e)
+        self.final = e
+
+    def summary(self, distance: float) -> dict | None:
+        if not self.n:
+            return None
+        return {
+            "rms_error_m": round(math.sqrt(self.sq / self.n), 3),
+            "max_error_m": round(self.max, 3),
+            "final_error_m": round(self.final, 3),
+            "distance_m": round(distance, 2),
+            "fixes": self.n,
+        }
+
+
+class VehiclePipeline:
+    def __init__(self, sysid: int, settings: PipelineSettings | None = None) -> None:
+        self.sysid = sysid
+        self.s = settings or PipelineSettings()
+        self.segment = 0
+        self.segments: list[dict] = []
+        self.reboots = 0
+        self._session_base = 0.0
+        self._seg_t0: float | None = None
+        self._last_t_session = 0.0
+        self._last_t_host: float | None = None
+        self.vehicle_type: int | None = None
+        self.link_state = "up"
+        self.counts: dict[str, int] = {}
+        # comparisons across segments
+        self.own_vs_ap = ErrorStats()
+        self.own_vs_truth = ErrorStats()
+        self.ap_vs_truth = ErrorStats()
+        self.gyro_vs_ap = {n: ErrorStats() for n in PROPAGATORS}
+        self.gyro_vs_truth = {n: ErrorStats() for n in PROPAGATORS}
+        self.accel_tilt_vs_truth = (
+            ErrorStats()
+        )  # a plain accelerometer-tilt "filter", for reference
+        self.alerts = DivergenceMonitor(self.s.alerts)
+        self.dr_planar = _Dr()
+        self.dr_strapdown = _Dr()
+        self.gps_distance = 0.0
+        self.outage_result: dict | None = None
+        self.series: dict[str, list] = {} if self.s.record else None
+        if self.s.record:
+            for key in (
+                "t",
+                "own",
+                "ap",
+                "truth_t",
+                "truth",
+                "own_at_truth",
+                "ap_at_truth",
+                "gyro_err",
+                "dr_t",
+                "dr_planar",
+                "dr_strapdown",
+                "gps_ned",
+            ):
+                self.series[key] = []
+        self.home: tuple[float, float, float] | None = None
+        self.euler_singular_events = 0
+        self.imu_rate_hz = 0.0
+        self._reset_estimators()
+
+    # ------------------------------------------------------------ plumbing
+
+    def _reset_estimators(self) -> None:
+        s = self.s
+        fs = ComplementarySettings(**vars(s.filter))
+        if s.declination_deg is not None:
+            fs.declination = math.radians(s.declination_deg)
+        if self.vehicle_type not in (
+            MAV_TYPE_FIXED_WING,
+            MAV_TYPE_GROUND_ROVER,
+            MAV_TYPE_SURFACE_BOAT,
+        ):
+            fs.use_gps_course = False  # multirotors and subs need not move nose-first
+        self.filter = ComplementaryFilter(fs)
+        self.props: GyroPropagators | None = None
+        self.planar = PlanarDeadReckoner()
+        self.strap = StrapdownNavigator(s.strapdown)
+        self.declination_source = "given" if s.declination_deg is not None else None
+        self._decl_sum = 0.0
+        self._decl_n = 0
+        self._decl_t0: float | None = None
+        self._imu_source: str | None = None
+        self._imu_instance: int | None = None
+        self._t_imu: float | None = None
+        self._imu_dt = 0.0
+        self._last_gyro = (0.0, 0.0, 0.0)
+        self._last_accel = (0.0, 0.0, -k.STANDARD_GRAVITY)
+        self._ap_prev: tuple[float, list[float]] | None = None
+        self._ap_last_t: float | None = None
+        self._ap_compared_t: float | None = None
+        self._have_euler_stream = False
+        self._pending_truth: deque = deque(maxlen=64)
+        self._gps_last: GpsFix | None = None
+        self._gps_acc: tuple[float, float, float] | None = None
+        self._gps_last_t: float | None = None
+        self._gps_fix_key = None
+        self._gps_ned_last: tuple[float, float, float] | None = None
+        self._speed: Speed | None = None
+        self._last_publish = -1e9
+        self._last_status = -1e9
+        self._outage_track: list[tuple[float, float, float]] = []
+        self.own_euler: tuple[float, float, float] | None = None
+        self.autopilot: AttitudeReport | None = None
+        self.truth: Truth | None = None
+        self.global_position: GlobalPosition | None = None
+
+    def _session_time(self, ev: Event) -> float:
+        if self._seg_t0 is None:
+            self._seg_t0 = ev.t
+            self.segments.append(
+                {"segment": self.segment, "start_s": round(self._session_base, 3), "end_s": None}
+            )
+        ts = self._session_base + (ev.t - self._seg_t0)
+        if ts > self._last_t_session:
+            self._last_t_session = ts
+        return ts
+
+    def session_time(self) -> float:
+        return self._last_t_session
+
+    # ---------------------------------------------------------------- input
+
+    def handle(self, ev: Event) -> list[dict]:
+        name = type(ev).__name__
+        self.counts[name] = self.counts.get(name, 0) + 1
+        if isinstance(ev, ImuSample):
+            return self._imu(ev)
+        if isinstance(ev, AttitudeReport):
+            return self._attitude(ev)
+        if isinstance(ev, Truth):
+            return self._truth(ev)
+        if isinstance(ev, GpsFix):
+            return self._gps(ev)
+        if isinstance(ev, Speed):
+            self._speed = ev
+            return []
+        if isinstance(ev, GlobalPosition):
+            self.global_position = ev
+            return []
+        if isinstance(ev, Reboot):
+            return self._reboot(ev)
+        if isinstance(ev, Heartbeat):
+            if ev.vehicle_type != self.vehicle_type:
+                self.vehicle_type = ev.vehicle_type
+                if self.filter.t is None:
+                    self._reset_estimators()
+            return []
+        if isinstance(ev, LinkStatus):
+            self.link_state = ev.state
+            return [{"kind": "status", "link": ev.state, "detail": ev.detail, "t_host": ev.t_host}]
+        return []
+
+    def _reboot(self, ev: Reboot) -> list[dict]:
+        end = self._last_t_session
+        if self.segments:
+            self.segments[-1]["end_s"] = round(end, 3)
+        gap = 0.0
+        if self._last_t_host is not None:
+            gap = max(0.0, ev.t_host - self._last_t_host)
+        self._session_base = end + gap
+        self._seg_t0 = None
+        self.segment += 1
+        self.reboots += 1
+        self._reset_estimators()
+        return [
+            {
+                "kind": "status",
+                "event": "reboot",
+                "segment": self.segment,
+                "t_before": ev.t_before,
+                "t": ev.t,
+            }
+        ]
+
+    # ------------------------------------------------------------------ IMU
+
+    def _imu(self, ev: ImuSample) -> list[dict]:
+        src = ev.source
+        cur = self._imu_source
+        if cur is None or IMU_PRIORITY.get(src, 9) < IMU_PRIORITY.get(cur, 9):
+            self._imu_source = cur = src
+        if src != cur:
+            return []
+        if self._imu_instance is None:
+            self._imu_instance = ev.instance
+        elif ev.instance != self._imu_instance:
+            return []  # one IMU feeds the estimators
+        ts = self._session_time(ev)
+        self._last_t_host = ev.t_host
+        if self._t_imu is not None:
+            dt = ev.t - self._t_imu
+            if dt > 0:
+                self._imu_dt = (
+                    dt if self._imu_dt == 0 else self._imu_dt + 0.05 * (dt - self._imu_dt)
+                )
+                self.imu_rate_hz = 1.0 / self._imu_dt
+        self._t_imu = ev.t
+        self._last_gyro = ev.gyro
+        self._last_accel = ev.accel
+        vel = acc = None
+        if (
+            self._gps_last is not None
+            and ev.t - self._gps_last_t <= self.s.gps_fresh_s
+            and not self._hidden(ts)
+        ):
+            v = self._gps_last.vel_ned
+            if v is not None:
+                vel = (v[0], v[1], v[2] if v[2] is not None else 0.0)
+                acc = self._gps_acc
+        f = self.filter
+        was_init = f.diag.initialising or not f.diag.aligned
+        f.update(ev.t, ev.gyro, ev.accel, ev.mag, vel, acc)
+        out: list[dict] = []
+        if not f.diag.aligned:
+            return out
+        q = f.q
+        # seed the gyro-only propagators once the filter has settled and the heading is known
+        if self.props is None:
+            if not f.diag.initialising and (self.declination_source is not None or ev.mag is None):
+                self.props = GyroPropagators(q)
+        else:
+            self.props.step(
+                ev.gyro[0], ev.gyro[1], ev.gyro[2], self._imu_dt if self._imu_dt > 0 else 0.0
+            )
+            if (
+                self.props.euler.singular
+                and self.props.euler.singular_events > self.euler_singular_events
+            ):
+                self.euler_singular_events = self.props.euler.singular_events
+                out.append(
+                    {
+                        "kind": "status",
+                        "event": "euler_singular",
+                        "t": ev.t,
+                        "pitch_deg": round(math.degrees(_euler_from_quat(*q)[1]), 2),
+                    }
+                )
+        self.own_euler = _euler_from_quat(*q)
+        if was_init and not f.diag.initialising:
+            out.append({"kind": "status", "event": "filter_ready", "t": ev.t})
+        # dead reckoning
+        if not self.planar.started and self._gps_ned_last is not None:
+            n, e, d = self._gps_ned_last
+            self.planar.restart(n, e, ev.t)
+        u = self._forward_speed(ev.t)
+        if u is not None:
+            self.planar.step(ev.t, self.own_euler[2], u, 0.0, ev.gyro[2])
+        self.strap.step(ev.t, q, ev.accel)
+        # silence of the autopilot's attitude while IMU flows
+        if self._ap_last_t is not None and ev.t - self._ap_last_t > self.s.alerts.silence_s:
+            a = self.alerts.raise_silence(
+                "autopilot_attitude_missing", ts, ts - (ev.t - self._ap_last_t)
+            )
+            if a:
+                out.append(self._alert_update(a))
+        if ts - self._last_publish >= 1.0 / self.s.publish_rate_hz:
+            self._last_publish = ts
+            out.append(self.estimate_update(ev))
+        if ts - self._last_status >= 1.0:
+            self._last_status = ts
+            out.append(self.status())
+        return out
+
+    def _forward_speed(self, t: float) -> float | None:
+        sp = self._speed
+        if sp is not None and t - sp.t <= self.s.speed_fresh_s:
+            return sp.ground_speed
+        g = self._gps_last
+        if (
+            g is not None
+            and g.ground_speed is not None
+            and t - self._gps_last_t <= self.s.speed_fresh_s
+        ):
+            return g.ground_speed
+        return None
+
+    # ------------------------------------------------------------- attitude
+
+    def _attitude(self, ev: AttitudeReport) -> list[dict]:
+        if ev.source == "ATTITUDE":
+            self._have_euler_stream = True
+        elif self._have_euler_stream:
+            return []  # ATTITUDE is the reference when both come; the quaternion is a copy
+        ts = self._session_time(ev)
+        self._last_t_host = ev.t_host
+        q_ap = list(ev.q) if ev.q is not None else _quat_from_euler(ev.roll, ev.pitch, ev.yaw)
+        self.autopilot = ev
+        out: list[dict] = []
+        a = (
+            self.alerts.clear_silence("autopilot_attitude_missing", ts)
+            if "autopilot_attitude_missing" in self.alerts.active
+            else None
+        )
+        if a:
+            out.append(self._alert_update(a))
+        if self._t_imu is not None and ev.t - self._t_imu > self.s.alerts.silence_s:
+            a = self.alerts.raise_silence("imu_missing", ts, ts - (ev.t - self._t_imu))
+            if a:
+                out.append(self._alert_update(a))
+        elif "imu_missing" in self.alerts.active:
+            a = self.alerts.clear_silence("imu_missing", ts)
+            if a:
+                out.append(self._alert_update(a))
+        self._ap_last_t = ev.t
+        f = self.filter
+        if not f.diag.aligned and self.s.align == "autopilot":
+            f.align(q_ap, self._t_imu)
+            self.declination_source = self.declination_source or "autopilot alignment"
+        prev = self._ap_prev
+        self._ap_prev = (ev.t, q_ap)
+        if prev is None or ev.t - prev[0] > 1.0 or ev.t <= prev[0]:
+            return out
+        # autopilot vs truth for truth samples bracketed by this report and the last
+        while self._pending_truth and self._pending_truth[0][0] <= ev.t:
+            tt, ts_t, truth_e = self._pending_truth.popleft()
+            if tt >= prev[0]:
+                qa = _nlerp(prev[1], q_ap, (tt - prev[0]) / (ev.t - prev[0]))
+                err = euler_error_deg(_euler_from_quat(*qa), truth_e)
+                self.ap_vs_truth.add(ts_t, err)
+                if self.series is not None:
+                    self.series["ap_at_truth"].append((ts_t, *_euler_from_quat(*qa)))
+        ti = self._t_imu
+        if (
+            ti is None
+            or not (prev[0] <= ti <= ev.t)
+            or ti == self._ap_compared_t
+            or not f.diag.aligned
+        ):
+            return out
+        self._ap_compared_t = ti
+        qa = _nlerp(prev[1], q_ap, (ti - prev[0]) / (ev.t - prev[0]))
+        ap_e = _euler_from_quat(*qa)
+        # heading reference: learn the declination from the autopilot when nobody gave it
+        if self.declination_source is None and not f.diag.initialising:
+            if self._decl_t0 is None:
+                self._decl_t0 = ti
+            self._decl_sum += math.remainder(ap_e[2] - self.own_euler[2], 2 * math.pi)
+            self._decl_n += 1
+            if ti - self._decl_t0 >= self.s.declination_learn_s:
+                delta = self._decl_sum / self._decl_n
+                f.settings.declination += delta
+                f.q = _rotate_heading(f.q, delta)
+                self.own_euler = _euler_from_quat(*f.q)
+                self.declination_source = "autopilot heading"
+                out.append(
+                    {
+                        "kind": "status",
+                        "event": "declination",
+                        "declination_deg": round(math.degrees(f.settings.declination), 3),
+                        "source": self.declination_source,
+                    }
+                )
+            return out
+        own = self.own_euler
+        err = euler_error_deg(own, ap_e)
+        ts_i = self._session_time_of(ti)
+        self.own_vs_ap.add(ts_i, err)
+        for state, alert in self.alerts.update(ts_i, err):
+            out.append(self._alert_update((state, alert)))
+        if self.props is not None:
+            for name, qg in self.props.quats().items():
+                if qg is not None:
+                    self.gyro_vs_ap[name].add(ts_i, euler_error_deg(_euler_from_quat(*qg), ap_e))
+        if self.series is not None:
+            self.series["t"].append(ts_i)
+            self.series["own"].append(own)
+            self.series["ap"].append(ap_e)
+            if self.props is not None:
+                self.series["gyro_err"].append(
+                    (
+                        ts_i,
+                        *(
+                            self.gyro_vs_ap[n].last if self.props.quats()[n] is not None else None
+                            for n in PROPAGATORS
+                        ),
+                    )
+                )
+        if ts_i - self._last_publish >= 1.0 / self.s.publish_rate_hz or self.s.record:
+            out.append(
+                {
+                    "kind": "error",
+                    "t": ti,
+                    "t_session": ts_i,
+                    "roll_deg": err[0],
+                    "pitch_deg": err[1],
+                    "yaw_deg": err[2],
+                }
+            )
+            out.append(self.autopilot_update(ev, ap_e, qa))
+        return out
+
+    def _session_time_of(self, t: float) -> float:
+        return self._session_base + (t - self._seg_t0) if self._seg_t0 is not None else 0.0
+
+    # ---------------------------------------------------------------- truth
+
+    def _truth(self, ev: Truth) -> list[dict]:
+        ts = self._session_time(ev)
+        self.truth = ev
+        truth_e = (ev.roll, ev.pitch, ev.yaw)
+        self._pending_truth.append((ev.t, ts, truth_e))
+        f = self.filter
+        if (
+            self._t_imu is None
+            or abs(ev.t - self._t_imu) > 1e-3
+            or not f.diag.aligned
+            or f.diag.initialising
+        ):
+            return []
+        if self.declination_source is None and self.filter.diag.heading_source == "mag":
+            return []  # yaw not referenced yet
+        err = euler_error_deg(self.own_euler, truth_e)
+        self.own_vs_truth.add(ts, err)
+        # the reference a plain accelerometer-tilt filter would give (no gyro at all)
+        ax, ay, az = self._last_accel
+        tilt = (math.atan2(-ay, -az), math.atan2(ax, math.hypot(ay, az)), ev.yaw)
+        self.accel_tilt_vs_truth.add(ts, euler_error_deg(tilt, truth_e))
+        if self.props is not None:
+            for name, qg in self.props.quats().items():
+                if qg is not None:
+                    self.gyro_vs_truth[name].add(
+                        ts, euler_error_deg(_euler_from_quat(*qg), truth_e)
+                    )
+        if self.series is not None:
+            self.series["truth_t"].append(ts)
+            self.series["truth"].append(truth_e)
+            self.series["own_at_truth"].append(self.own_euler)
+        return []
+
+    # ------------------------------------------------------------------ GPS
+
+    def _hidden(self, ts: float) -> bool:
+        o = self.s.gps_outage
+        return o is not None and o[0] <= ts < o[0] + o[1]
+
+    def _gps(self, ev: GpsFix) -> list[dict]:
+        if ev.fix_type < 3:
+            return []
+        key = (ev.lat, ev.lon, ev.alt, ev.ground_speed)
+        if key == self._gps_fix_key:
+            return []  # the same fix repeated (GPS_RAW_INT is sent faster than fixes come)
+        self._gps_fix_key = key
+        ts = self._session_time(ev)
+        if self.home is None:
+            self.home = (ev.lat, ev.lon, ev.alt)
+        ned = tuple(float(v) for v in k.geodetic_to_ned(ev.lat, ev.lon, ev.alt, *self.home))
+        prev = self._gps_ned_last
+        if prev is not None:
+            self.gps_distance += math.hypot(ned[0] - prev[0], ned[1] - prev[1])
+        self._gps_ned_last = ned
+        out = [
+            {
+                "kind": "gps",
+                "t": ev.t,
+                "t_host": ev.t_host,
+                "lat": math.degrees(ev.lat),
+                "lon": math.degrees(ev.lon),
+                "alt": ev.alt,
+                "ned": ned,
+                "fix_type": ev.fix_type,
+                "satellites": ev.satellites,
+            }
+        ]
+        hidden = self._hidden(ts)
+        o = self.s.gps_outage
+        if hidden:
+            self._outage_track.append((ts, ned[0], ned[1]))
+            return out
+        if o is not None and self._outage_track and self.outage_result is None:
+            # the drill just ended: score the free-running DR against the hidden GPS at its end
+            track = self._outage_track
+            dist = sum(
+                math.hypot(b[1] - a[1], b[2] - a[2]) for a, b in zip(track, track[1:], strict=False)
+            )
+            err = (
+                math.hypot(self.planar.x - ned[0], self.planar.y - ned[1])
+                if self.planar.started
+                else None
+            )
+            serr = (
+                math.hypot(self.strap.p[0] - ned[0], self.strap.p[1] - ned[1])
+                if self.strap.started
+                else None
+            )
+            self.outage_result = {
+                "start_s": o[0], "seconds": o[1],
+                "error_m": None if err is None else round(err, 3),
+                "distance_m": round(dist + math.hypot(ned[0] - track[-1][1], ned[1] - track[-1][2]), 2),
+                "strapdown_error_m": None if serr is None else round(serr, 3),
+            }  # fmt: skip
+        v = ev.vel_ned
+        last = self._gps_last
+        if v is not None and last is not None and last.vel_ned is not None and 0 < ev.t - self._gps_last_t <= 1.0:
+            # kinematic acceleration from successive GPS velocities (down: 0 when unknown)
+            dt = ev.t - self._gps_last_t
+            lv = last.vel_ned
+            ad = (v[2] - lv[2]) / dt if v[2] is not None and lv[2] is not None else 0.0
+            self._gps_acc = ((v[0] - lv[0]) / dt, (v[1] - lv[1]) / dt, ad)
+        else:
+            self._gps_acc = None
+        self._gps_last = ev
+        self._gps_last_t = ev.t
+        if v is not None:
+            self.filter.gps_velocity(ev.t, v)
+        # score, then restart / correct
+        if self.planar.started:
+            self.dr_planar.add(math.hypot(self.planar.x - ned[0], self.planar.y - ned[1]))
+        if self.strap.started:
+            self.dr_strapdown.add(math.hypot(self.strap.p[0] - ned[0], self.strap.p[1] - ned[1]))
+        if self.series is not None:
+            self.series["dr_t"].append(ts)
+            self.series["gps_ned"].append(ned)
+            self.series["dr_planar"].append(
+                (self.planar.x, self.planar.y) if self.planar.started else None
+            )
+            self.series["dr_strapdown"].append(tuple(self.strap.p) if self.strap.started else None)
+        self.planar.restart(ned[0], ned[1], ev.t)
+        v = ev.vel_ned
+        vfix = None if v is None else (v[0], v[1], v[2] if v[2] is not None else self.strap.v[2])
+        if not self.strap.started:
+            self.strap.start(ned, vfix or (0.0, 0.0, 0.0), self._t_imu or ev.t)
+        else:
+            self.strap.correct(ned, vfix, 0.0)
+        out.append(
+            {
+                "kind": "position",
+                "t": ev.t,
+                "planar": (self.planar.x, self.planar.y),
+                "strapdown": tuple(self.strap.p),
+            }
+        )
+        return out
+
+    # -------------------------------------------------------------- outputs
+
+    def _alert_update(self, a) -> dict:
+        state, alert = a
+        return {"kind": "alert", "state": state, **alert}
+
+    def estimate_update(self, ev: ImuSample) -> dict:
+        f = self.filter
+        r, p, y = self.own_euler
+        return {
+            "kind": "estimate", "t": ev.t, "t_host": ev.t_host, "q": list(f.q),
+            "roll": r, "pitch": p, "yaw": y, "rates": list(ev.gyro), "bias": list(f.bias),
+            "accel_ignored": f.diag.accel_ignored, "heading_source": f.diag.heading_source,
+        }  # fmt: skip
+
+    def autopilot_update(self, ev: AttitudeReport, euler, q) -> dict:
+        return {
+            "kind": "autopilot",
+            "t": ev.t,
+            "t_host": ev.t_host,
+            "q": list(q),
+            "roll": euler[0],
+            "pitch": euler[1],
+            "yaw": euler[2],
+        }
+
+    def attitude_validity(self) -> str | None:
+        """None when the attitude comparison means something, else the reason."""
+        if self._imu_source is None:
+            return "no IMU messages (RAW_IMU, SCALED_IMU*, HIGHRES_IMU) from the autopilot"
+        if self.imu_rate_hz and self.imu_rate_hz < self.s.min_imu_rate_hz:
+            return (
+                f"{self._imu_source} arrives at {self.imu_rate_hz:.1f} Hz, below {self.s.min_imu_rate_hz:g} Hz: "
+                "integrating the gyro at that rate means nothing (ask the autopilot for a higher rate)"
+            )
+        return None
+
+    def status(self) -> dict:
+        f = self.filter
+        props = None
+        if self.props is not None:
+            props = {
+                "euler321_singular": self.props.euler.singular,
+                "euler321_singular_events": self.props.euler.singular_events,
+                "euler321_reinits": self.props.euler.reinits,
+                "mrp_switches": self.props.mrp.switches,
+            }
+        return {
+            "kind": "status", "t": self._t_imu, "segment": self.segment, "reboots": self.reboots,
+            "link": self.link_state, "imu_source": self._imu_source, "imu_rate_hz": round(self.imu_rate_hz, 2),
+            "attitude_valid": self.attitude_validity() is None, "reason": self.attitude_validity(),
+            "filter": {
+                "aligned": f.diag.aligned, "initialising": f.diag.initialising,
+                "accel_ignored": f.diag.accel_ignored, "accel_ignored_count": f.diag.accel_ignored_count,
+                "heading_source": f.diag.heading_source, "error_angle_deg": round(math.degrees(f.diag.error_angle), 4),
+                "bias_dps": [round(math.degrees(b), 4) for b in f.bias], "long_gaps": f.diag.long_gaps,
+                "declination_deg": round(math.degrees(f.settings.declination), 3), "declination_source": self.declination_source,
+            },
+            "propagators": props,
+            "alerts_active": list(self.alerts.active.values()),
+        }  # fmt: skip

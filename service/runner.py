@@ -1,0 +1,215 @@
+"""Driving a source through ingestion into the hub.
+
+:func:`pump` is the live service's loop (asyncio): the source is read in a
+thread that hands chunks over, ingestion and the hub run on the loop, and
+replays are paced by the vehicle clock. :func:`run_sync` is the same path
+without threads or pacing, for ``analyze`` and tests.
+"""
+
+from __future__ import annotations
+
+import asyncio
+import logging
+import threading
+import time
+from collections.abc import Callable
+
+from .events import CommandAck, Event, Heartbeat, LinkStatus, Reboot
+from .hub import Hub
+from .ingest import Ingestor
+from .sources.base import Source
+
+log = logging.getLogger("mavkin.runner")
+
+_CONTROL = (Heartbeat, CommandAck, Reboot)
+_END = object()
+
+
+def route(events: list[Event], ingestor: Ingestor, source: Source, hub: Hub) -> None:
+    """Hand control events back to the source and vehicle events to the hub."""
+    if not events:
+        return
+    vehicles = ingestor.vehicles
+    keep = []
+    for ev in events:
+        if isinstance(ev, _CONTROL):
+            source.on_event(ev)
+            if isinstance(ev, CommandAck):
+                continue
+        veh = vehicles.get(ev.sysid)
+        if veh is None:
+            continue
+        if isinstance(ev, Heartbeat) and veh.autopilot_compid != ev.compid:
+            continue
+        keep.append(ev)
+    if keep:
+        hub.publish(keep)
+
+
+def process(item, ingestor: Ingestor, out: list[Event]) -> None:
+    """Ingest one item a source produced: ``(t_host, bytes)`` or an Event."""
+    if isinstance(item, tuple):
+        t_host, data = item
+        out.extend(ingestor.feed(data, t_host))
+    elif isinstance(item, LinkStatus):
+        out.append(item)
+    else:
+        ingestor.ingest_event(item, out)
+
+
+def run_sync(
+    source: Source,
+    ingestor: Ingestor,
+    hub: Hub,
+    progress: Callable[[], None] | None = None,
+    batch: int = 2048,
+) -> None:
+    """Ingest a whole (log) source as fast as possible, on this thread."""
+    items = source.chunks() if source.kind == "mavlink" else source.events()
+    out: list[Event] = []
+    n = 0
+    t_last = 0.0
+    for item in items:
+        process(item, ingestor, out)
+        if isinstance(item, tuple):
+            t_last = item[0]
+        n += 1
+        if len(out) >= batch:
+            route(out, ingestor, source, hub)
+            out = []
+        if progress is not None and n % 4096 == 0:
+            progress()
+    route(out, ingestor, source, hub)
+    route(ingestor.flush(t_last), ingestor, source, hub)
+    if progress is not None:
+        progress()
+
+
+class Pacer:
+    """Paces a replay by the vehicle clock: ``speed`` 1 = as recorded, 0 = no waiting.
+
+    A clock that jumps back (a reboot) or forward by more than ``max_gap``
+    rebases instead of waiting out the gap.
+    """
+
+    def __init__(self, speed: float, max_gap: float = 5.0) -> None:
+        self.speed = speed
+        self.max_gap = max_gap
+        self._t0: float | None = None
+        self._w0 = 0.0
+        self._last = 0.0
+
+    def delay(self, t: float) -> float:
+        if self.speed <= 0 or t <= 0:
+            return 0.0
+        now = time.monotonic()
+        if self._t0 is None or t < self._last - 1.0 or t > self._last + self.max_gap:
+            self._t0, self._w0 = t, now
+        self._last = t
+        d = self._w0 + (t - self._t0) / self.speed - now
+        if d < -0.5:  # we fell behind: do not rush to catch up
+            self._t0, self._w0 = t, now
+            return 0.0
+        return d
+
+
+async def pump(
+    source: Source,
+    ingestor: Ingestor,
+    hub: Hub,
+    *,
+    speed: float = 1.0,
+    stop: asyncio.Event | None = None,
+    on_progress: Callable[[], None] | None = None,
+) -> None:
+    """Run ``source`` until it ends or ``stop`` is set; never loses what was received."""
+    loop = asyncio.get_running_loop()
+    q: asyncio.Queue = asyncio.Queue(maxsize=0 if source.live else 64)
+    failure: list[BaseException] = []
+
+    def put(item) -> bool:
+        if source.live:
+            loop.call_soon_threadsafe(q.put_nowait, item)
+            return True
+        fut = asyncio.run_coroutine_threadsafe(q.put(item), loop)
+        while True:
+            try:
+                fut.result(timeout=0.5)
+                return True
+            except TimeoutError:
+                if stop is not None and stop.is_set():
+                    fut.cancel()
+                    return False
+
+    def reader() -> None:
+        items = source.chunks() if source.kind == "mavlink" else source.events()
+        batch: list = []
+        last = time.monotonic()
+        try:
+            for item in items:
+                batch.append(item)
+                now = time.monotonic()
+                # live: hand over at once; replay: in batches, for throughput
+                if source.live or len(batch) >= 256 or now - last > 0.05:
+                    if not put(batch):
+                        return
+                    batch = []
+                    last = now
+        except Exception as exc:  # reported on the loop, never silently
+            failure.append(exc)
+        finally:
+            if batch:
+                put(batch)
+            try:
+                loop.call_soon_threadsafe(q.put_nowait, _END)
+            except RuntimeError:
+                pass  # the loop is already closed
+
+    thread = threading.Thread(target=reader, name=f"mavkin-{source.name}", daemon=True)
+    thread.start()
+    pacer = None if source.live else Pacer(speed)
+    waiter = asyncio.ensure_future(stop.wait()) if stop is not None else None
+    t_last = 0.0
+    try:
+        while True:
+            getter = asyncio.ensure_future(q.get())
+            done, _ = await asyncio.wait(
+                [getter] + ([waiter] if waiter else []), return_when=asyncio.FIRST_COMPLETED
+            )
+            if getter not in done:
+                getter.cancel()
+                break
+            batch = getter.result()
+            if batch is _END:
+                break
+            for item in batch:
+                out: list[Event] = []
+                process(item, ingestor, out)
+                if isinstance(item, tuple):
+                    t_last = item[0]
+                route(out, ingestor, source, hub)
+                if pacer is not None and out:
+                    d = pacer.delay(out[-1].t)
+                    if d > 0.001:
+                        await asyncio.sleep(d)
+            if on_progress is not None:
+                on_progress()
+    finally:
+        source.close()
+        if waiter is not None:
+            waiter.cancel()
+        # whatever the thread still hands over is ingested, then the tail of the framer
+        while not q.empty():
+            batch = q.get_nowait()
+            if batch is _END:
+                continue
+            for item in batch:
+                out = []
+                process(item, ingestor, out)
+                route(out, ingestor, source, hub)
+        route(ingestor.flush(t_last), ingestor, source, hub)
+        if hasattr(source, "shutdown"):
+            await asyncio.to_thread(thread.join, 2.0)
+            source.shutdown()
+    if failure:
+        raise failure[0]

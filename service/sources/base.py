@@ -1,0 +1,45 @@
+"""What every source gives the ingestion step.
+
+A source is a driver: it produces MAVLink bytes with their host receive time
+(``chunks``), or, for logs that are not MAVLink (DataFlash, ULog), ready
+events (``events``). The runner reads it in a thread for live links, paces
+replays by the vehicle clock, and feeds one :class:`~service.ingest.Ingestor`.
+Sources never see the hub or its subscribers; a live link only hears back
+the control events of its own stream (``on_event``: heartbeats, command
+acks, reboots) so that it can behave as a ground station.
+"""
+
+from __future__ import annotations
+
+from collections.abc import Iterator
+
+from ..events import Event
+
+
+class SourceError(Exception):
+    """A source could not be opened or read; the message says what to do."""
+
+
+class Source:
+    """Base class. ``kind`` is ``"mavlink"`` (``chunks``) or ``"events"`` (``events``)."""
+
+    name: str = "source"
+    kind: str = "mavlink"
+    live: bool = False
+
+    def chunks(self) -> Iterator[tuple[float, bytes] | Event]:
+        """``(t_host, bytes)`` as received; a live link may interleave LinkStatus events."""
+        raise NotImplementedError
+
+    def events(self) -> Iterator[Event]:
+        raise NotImplementedError
+
+    def progress(self) -> tuple[float, float] | None:
+        """``(done, total)`` (e.g. bytes of a file) for a progress bar, or None."""
+        return None
+
+    def on_event(self, event: Event) -> None:
+        """Control feedback from ingestion of this source's own stream (thread-safe)."""
+
+    def close(self) -> None:
+        """Stop producing; safe to call from another thread and more than once."""

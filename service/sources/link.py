@@ -1,0 +1,317 @@
+"""A live MAVLink link, behaving as a ground station.
+
+- Sends HEARTBEAT at 1 Hz as MAV_TYPE_GCS / MAV_AUTOPILOT_INVALID (sysid 255
+  and compid 190 by default).
+- When it first hears a vehicle's autopilot, after a reboot and after the link
+  comes back, asks for the streams mavkin needs with
+  MAV_CMD_SET_MESSAGE_INTERVAL, one command at a time; if a command is refused
+  or not acknowledged within ``ack_timeout`` it falls back to
+  REQUEST_DATA_STREAM for the whole set.
+- No vehicle heartbeat for ``link_timeout`` (3 s) is a lost link, reported as a
+  LinkStatus event; the TCP client reconnects by itself.
+
+All link I/O happens in the reader thread that runs :meth:`chunks`; the
+ingestion loop only hands control events back through :meth:`on_event`.
+"""
+
+from __future__ import annotations
+
+import queue
+import re
+import threading
+import time
+from collections.abc import Iterator
+from dataclasses import dataclass
+
+from pymavlink.dialects.v20 import ardupilotmega as mavlink
+
+from ..events import CommandAck, Event, Heartbeat, LinkStatus, Reboot
+from .base import Source, SourceError
+
+MAV_CMD_SET_MESSAGE_INTERVAL = 511
+MAV_RESULT_ACCEPTED = 0
+MAV_RESULT_DENIED = 2
+MAV_RESULT_UNSUPPORTED = 3
+MAV_AUTOPILOT_INVALID = 8
+MAV_TYPE_GCS = 6
+
+# (message, default rate key) mavkin asks for; "imu" streams use imu_rate.
+WANTED = (
+    ("RAW_IMU", "imu"),
+    ("SCALED_IMU2", "imu"),
+    ("HIGHRES_IMU", "imu"),
+    ("ATTITUDE", "imu"),
+    ("ATTITUDE_QUATERNION", "imu"),
+    ("GLOBAL_POSITION_INT", "other"),
+    ("GPS_RAW_INT", "other"),
+    ("VFR_HUD", "other"),
+    ("LOCAL_POSITION_NED", "other"),
+)
+# REQUEST_DATA_STREAM fallback: (MAV_DATA_STREAM id, rate key)
+FALLBACK_STREAMS = ((1, "imu"), (10, "imu"), (2, "other"), (6, "other"), (11, "other"))
+_MSGID = {cls.msgname: mid for mid, cls in mavlink.mavlink_map.items()}
+
+
+@dataclass
+class LinkSpec:
+    kind: str  # udpin, udpout, tcp, tcpin, serial
+    host: str = ""
+    port: int = 0
+    device: str = ""
+    baud: int = 115200
+
+
+_HOSTPORT = re.compile(r"^(?P<host>[^:]+):(?P<port>\d{1,5})$")
+
+
+def parse_link(spec: str) -> LinkSpec:
+    """Parse a pymavlink-style connection string; SourceError explains a bad one."""
+    hint = (
+        "use udpin:HOST:PORT, udpout:HOST:PORT, tcp:HOST:PORT, tcpin:HOST:PORT "
+        "or a serial device such as /dev/ttyACM0,115200"
+    )
+    s = spec.strip()
+    for prefix, kind in (
+        ("udpin:", "udpin"),
+        ("udp:", "udpin"),
+        ("udpout:", "udpout"),
+        ("tcpin:", "tcpin"),
+        ("tcp:", "tcp"),
+    ):
+        if s.startswith(prefix):
+            m = _HOSTPORT.match(s[len(prefix) :])
+            if not m or not 0 < int(m["port"]) < 65536:
+                raise SourceError(
+                    f"bad connection string {spec!r}: expected {prefix}HOST:PORT; {hint}"
+                )
+            return LinkSpec(kind, m["host"], int(m["port"]))
+    if s.startswith("serial:"):
+        s = s[len("serial:") :].replace(":", ",", 1) if s.count(":") == 2 else s[len("serial:") :]
+    if s.startswith("/dev/") or re.match(r"^COM\d+", s, re.I):
+        device, _, baud = s.partition(",")
+        try:
+            rate = int(baud) if baud else 115200
+        except ValueError:
+            raise SourceError(f"bad baud rate in {spec!r}; {hint}") from None
+        return LinkSpec("serial", device=device, baud=rate)
+    raise SourceError(f"not a log file, 'sim' or a connection string: {spec!r}; {hint}")
+
+
+def open_transport(spec: LinkSpec):
+    try:
+        if spec.kind in ("udpin", "udpout"):
+            from .udp import UdpTransport
+
+            return UdpTransport(spec.host, spec.port, listen=spec.kind == "udpin")
+        if spec.kind == "tcp":
+            from .tcp import TcpClientTransport
+
+            return TcpClientTransport(spec.host, spec.port)
+        if spec.kind == "tcpin":
+            from .tcp import TcpServerTransport
+
+            return TcpServerTransport(spec.host, spec.port)
+        from .serial import SerialTransport
+
+        return SerialTransport(spec.device, spec.baud)
+    except OSError as exc:
+        where = f"{spec.host}:{spec.port}" if spec.host else spec.device
+        raise SourceError(
+            f"cannot open {spec.kind} link on {where}: {exc.strerror or exc}"
+        ) from None
+
+
+class LinkSource(Source):
+    name = "link"
+    kind = "mavlink"
+    live = True
+
+    def __init__(
+        self,
+        spec: str | LinkSpec,
+        *,
+        gcs_sysid: int = 255,
+        gcs_compid: int = 190,
+        imu_rate: float = 50.0,
+        other_rate: float = 10.0,
+        link_timeout: float = 3.0,
+        ack_timeout: float = 1.0,
+        transport=None,
+    ) -> None:
+        self.spec = parse_link(spec) if isinstance(spec, str) else spec
+        self.transport = transport or open_transport(self.spec)
+        self.name = self.transport.describe
+        self.mav = mavlink.MAVLink(None, srcSystem=gcs_sysid, srcComponent=gcs_compid)
+        self.rates = {"imu": imu_rate, "other": other_rate}
+        self.link_timeout = link_timeout
+        self.ack_timeout = ack_timeout
+        self._control: queue.SimpleQueue = queue.SimpleQueue()
+        self._closed = threading.Event()
+        self.target: tuple[int, int] | None = None
+        self.last_vehicle_heartbeat = 0.0
+        self.link_up = False
+        # stream request state
+        self._to_request: list[tuple[str, float]] = []
+        self._awaiting: tuple[str, float] | None = None
+        self.stream_mode: str | None = None  # "interval" or "data_stream"
+        self.requests_sent = 0
+        self.fallbacks = 0
+        self.accepted = 0
+        self.refused: list[str] = []
+        self._last_requested = ""
+
+    # ------------------------------------------------------------ control in
+
+    def on_event(self, event: Event) -> None:
+        if isinstance(event, Heartbeat | CommandAck | Reboot):
+            self._control.put(event)
+
+    # -------------------------------------------------------------- sending
+
+    def _send(self, msg) -> None:
+        self.transport.send(msg.pack(self.mav))
+        self.mav.seq = (self.mav.seq + 1) % 256
+
+    def _heartbeat(self) -> None:
+        self._send(
+            self.mav.heartbeat_encode(
+                MAV_TYPE_GCS, MAV_AUTOPILOT_INVALID, 0, 0, mavlink.MAV_STATE_ACTIVE
+            )
+        )
+
+    def _start_requests(self) -> None:
+        self._to_request = [(name, self.rates[key]) for name, key in WANTED]
+        self._awaiting = None
+        self.stream_mode = "interval"
+        self.accepted = 0
+        self.refused = []
+
+    def _next_request(self, now: float) -> None:
+        if self.target is None:
+            return
+        if self._awaiting is not None:
+            if now - self._awaiting[1] > self.ack_timeout:
+                if self.accepted == 0:
+                    self._fallback()  # the command is not understood at all
+                else:
+                    self._awaiting = None  # one lost ACK: go on with the next
+            return
+        if not self._to_request:
+            return
+        name, rate = self._to_request.pop(0)
+        sysid, compid = self.target
+        interval_us = 1e6 / rate if rate > 0 else -1
+        self._send(
+            self.mav.command_long_encode(
+                sysid,
+                compid,
+                MAV_CMD_SET_MESSAGE_INTERVAL,
+                0,
+                _MSGID[name],
+                interval_us,
+                0,
+                0,
+                0,
+                0,
+                0,
+            )
+        )
+        self.requests_sent += 1
+        self._awaiting = (name, now)
+        self._last_requested = name
+
+    def _fallback(self) -> None:
+        """The autopilot does not know SET_MESSAGE_INTERVAL: ask by data stream."""
+        self._to_request = []
+        self._awaiting = None
+        self.stream_mode = "data_stream"
+        self.fallbacks += 1
+        sysid, compid = self.target
+        for stream, key in FALLBACK_STREAMS:
+            self._send(
+                self.mav.request_data_stream_encode(
+                    sysid, compid, stream, max(1, int(round(self.rates[key]))), 1
+                )
+            )
+
+    def _handle_control(self, ev: Event, now: float, out: list) -> None:
+        if isinstance(ev, Heartbeat):
+            if ev.autopilot == MAV_AUTOPILOT_INVALID or ev.vehicle_type == MAV_TYPE_GCS:
+                return
+            if self.target is None or self.target[0] == ev.sysid:
+                first = self.target is None or not self.link_up
+                self.target = (ev.sysid, ev.compid)
+                self.last_vehicle_heartbeat = now
+                if first:
+                    self.link_up = True
+                    out.append(LinkStatus(ev.sysid, ev.compid, ev.t, time.time(), "up", self.name))
+                    self._start_requests()
+        elif isinstance(ev, CommandAck):
+            if ev.command == MAV_CMD_SET_MESSAGE_INTERVAL and self._awaiting is not None:
+                self._awaiting = None
+                if ev.result == MAV_RESULT_ACCEPTED:
+                    self.accepted += 1
+                elif self.accepted == 0 and ev.result in (
+                    MAV_RESULT_UNSUPPORTED,
+                    MAV_RESULT_DENIED,
+                ):
+                    self._fallback()
+                else:
+                    self.refused.append(self._last_requested)
+        elif isinstance(ev, Reboot):
+            self._start_requests()
+
+    # ------------------------------------------------------------- the loop
+
+    def chunks(self) -> Iterator[tuple[float, bytes] | Event]:
+        next_hb = 0.0
+        status = getattr(self.transport, "status", "up")
+        while not self._closed.is_set():
+            now = time.monotonic()
+            out: list = []
+            while True:
+                try:
+                    self._handle_control(self._control.get_nowait(), now, out)
+                except queue.Empty:
+                    break
+            if now >= next_hb:
+                self._heartbeat()
+                next_hb = now + 1.0
+            self._next_request(now)
+            if self.link_up and now - self.last_vehicle_heartbeat > self.link_timeout:
+                self.link_up = False
+                sysid, compid = self.target
+                out.append(
+                    LinkStatus(
+                        sysid,
+                        compid,
+                        0.0,
+                        time.time(),
+                        "lost",
+                        f"no heartbeat for {self.link_timeout:g} s",
+                    )
+                )
+            st = getattr(self.transport, "status", "up")
+            if st != status:
+                status = st
+                if self.target is not None and st == "reconnecting":
+                    out.append(
+                        LinkStatus(
+                            self.target[0],
+                            self.target[1],
+                            0.0,
+                            time.time(),
+                            "reconnecting",
+                            self.name,
+                        )
+                    )
+            yield from out
+            data = self.transport.recv(0.05)
+            if data:
+                yield time.time(), data
+
+    def close(self) -> None:
+        self._closed.set()
+
+    def shutdown(self) -> None:
+        self.transport.close()

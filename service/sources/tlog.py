@@ -1,0 +1,130 @@
+"""Telemetry logs (``.tlog``): each record is an 8-byte big-endian microsecond
+UNIX timestamp followed by one MAVLink packet.
+
+:class:`TlogSource` replays one; records whose packet start is not where the
+previous record said are resynchronised on the next plausible
+``timestamp + magic`` pair, and the skipped bytes go to the framer (which
+counts them as junk). :class:`TlogWriter` records a live session.
+"""
+
+from __future__ import annotations
+
+import mmap
+import os
+import struct
+import threading
+import time
+from collections.abc import Iterator
+
+from .base import Source, SourceError
+
+_TS = struct.Struct(">Q")
+_MAGICS = (0xFE, 0xFD)
+# A record timestamp must lie within this many seconds of the previous one to
+# count as a resynchronisation point (real files have gaps of minutes).
+_RESYNC_WINDOW_S = 24 * 3600.0
+
+
+def _packet_len(buf, i: int, n: int) -> int | None:
+    """Length of the MAVLink packet starting at ``i``, or None if there is none."""
+    if i + 3 > n:
+        return None
+    m = buf[i]
+    if m == 0xFE:
+        return 8 + buf[i + 1]
+    if m == 0xFD:
+        return 12 + buf[i + 1] + (13 if buf[i + 2] & 1 else 0)
+    return None
+
+
+class TlogSource(Source):
+    name = "tlog"
+    kind = "mavlink"
+    live = False
+
+    def __init__(self, path: str) -> None:
+        self.path = path
+        try:
+            self._f = open(path, "rb")  # noqa: SIM115 - closed in close()
+        except OSError as exc:
+            raise SourceError(f"cannot open log {path!r}: {exc.strerror}") from None
+        self.size = os.fstat(self._f.fileno()).st_size
+        self.pos = 0
+        self.resyncs = 0
+        self._closed = threading.Event()
+
+    def chunks(self) -> Iterator[tuple[float, bytes]]:
+        if self.size == 0:
+            return
+        with mmap.mmap(self._f.fileno(), 0, access=mmap.ACCESS_READ) as buf:
+            n = self.size
+            i = 0
+            last_ts: float | None = None
+            while i + 8 < n and not self._closed.is_set():
+                ts = _TS.unpack_from(buf, i)[0] * 1e-6
+                plen = _packet_len(buf, i + 8, n)
+                if plen is None:
+                    j = self._resync(buf, i + 1, n, last_ts)
+                    # the skipped bytes still go to the framer, which counts them
+                    yield (last_ts or 0.0), bytes(buf[i:j])
+                    self.resyncs += 1
+                    i = j
+                    continue
+                end = min(i + 8 + plen, n)
+                last_ts = ts
+                yield ts, bytes(buf[i + 8 : end])
+                i = end
+                self.pos = i
+            if i < n and not self._closed.is_set():
+                yield (last_ts or 0.0), bytes(buf[i:n])
+            self.pos = n
+
+    @staticmethod
+    def _resync(buf, start: int, n: int, last_ts: float | None) -> int:
+        for j in range(start, n - 9):
+            if buf[j + 8] in _MAGICS:
+                ts = _TS.unpack_from(buf, j)[0] * 1e-6
+                if last_ts is None or abs(ts - last_ts) < _RESYNC_WINDOW_S:
+                    return j
+        return n
+
+    def progress(self) -> tuple[float, float]:
+        return float(self.pos), float(self.size)
+
+    def close(self) -> None:
+        self._closed.set()
+        try:
+            self._f.close()
+        except OSError:
+            pass
+
+
+class TlogWriter:
+    """Appends frames as tlog records; flushed every ``flush_s`` and on close.
+
+    Safe to call from one thread (the service's loop).
+    """
+
+    def __init__(self, path: str, flush_s: float = 0.5) -> None:
+        try:
+            self._f = open(path, "wb")  # noqa: SIM115 - closed in close()
+        except OSError as exc:
+            raise SourceError(f"cannot write recording {path!r}: {exc.strerror}") from None
+        self.path = path
+        self.frames = 0
+        self._flush_s = flush_s
+        self._last_flush = time.monotonic()
+
+    def write(self, t_host: float, raw: bytes) -> None:
+        self._f.write(_TS.pack(int(t_host * 1e6)) + raw)
+        self.frames += 1
+        now = time.monotonic()
+        if now - self._last_flush >= self._flush_s:
+            self._f.flush()
+            self._last_flush = now
+
+    def close(self) -> None:
+        if not self._f.closed:
+            self._f.flush()
+            os.fsync(self._f.fileno())
+            self._f.close()
