@@ -47,10 +47,13 @@ class ComplementarySettings:
     gps_heading_min_speed: float = 5.0  # m/s: GPS course as heading above this
     use_gps_course: bool = True  # only for vehicles that move nose-first
     use_centripetal: bool = True
+    mag_max_pitch: float = math.radians(60.0)  # tilt compensation of the compass fails near 90 deg
     max_dt: float = 0.5  # s: a longer gap re-seeds the integration step (no huge jump)
     gps_delay: float = 0.2  # s the GPS velocity lags the IMU (receiver and link latency)
     kp_gps: float = 1.0  # 1/s, gain on the tilt error from GPS velocity matching
     gps_valid_s: float = 1.0  # the velocity-matching error is used this long after a fix
+    # Heading from velocity matching: observable while accelerating horizontally.
+    gps_heading_min_accel: float = 1.0  # m/s^2 of horizontal acceleration needed
     align_samples: int = 10  # accelerometer samples averaged for the initial tilt
 
 
@@ -70,6 +73,8 @@ class ComplementaryDiagnostics:
     bias: tuple[float, float, float] = (0.0, 0.0, 0.0)
     long_gaps: int = 0
     samples: int = 0
+    gps_heading_updates: int = 0
+    gps_heading_error: float = 0.0  # rad, last heading error seen by velocity matching
     extra: dict = field(default_factory=dict)
 
 
@@ -178,17 +183,34 @@ class ComplementaryFilter:
         ne = math.sqrt(ex_n * ex_n + ey_n * ey_n + ez_n * ez_n)
         if nf < 0.5 * G * span or ne < 0.5 * G * span:
             return
+        # Without a compass, the turn about the vertical from the measured to the
+        # expected horizontal integral is a heading error (observable while
+        # accelerating horizontally); it is split off so that it is not taken for tilt.
+        cz = 0.0
+        nh = math.hypot(ex_n, ey_n)
+        if nh >= self.settings.gps_heading_min_accel * span and math.hypot(fx, fy) > 0.5 * nh:
+            he = math.atan2(fx * ey_n - fy * ex_n, fx * ex_n + fy * ey_n)
+            self.diag.gps_heading_error = he
+            self.diag.gps_heading_updates += 1
+            if not self._have_mag:
+                c, sn = math.cos(he), math.sin(he)
+                fx, fy = c * fx - sn * fy, sn * fx + c * fy
+                cz = he
         cx = (fy * ez_n - fz * ey_n) / (nf * ne)
         cy = (fz * ex_n - fx * ez_n) / (nf * ne)
-        self._e_gps = (cx, cy, 0.0)  # tilt only: heading comes from the compass or course
+        self._e_gps = (cx, cy, cz)
         self._e_gps_t = t
 
     # ---------------------------------------------------------------- update
 
-    def update(self, t: float, gyro, accel, mag=None, vel_ned=None, acc_ned=None) -> ComplementaryDiagnostics:
+    def update(
+        self, t: float, gyro, accel, mag=None, vel_ned=None, acc_ned=None
+    ) -> ComplementaryDiagnostics:
         s = self.settings
         d = self.diag
         d.samples += 1
+        if mag is not None:
+            self._have_mag = True
         if not d.aligned:
             self._acc_sum[0] += accel[0]
             self._acc_sum[1] += accel[1]
@@ -241,9 +263,21 @@ class ComplementaryFilter:
         if acc_ned is not None and s.use_centripetal:
             # the whole kinematic acceleration (e.g. from GPS velocity): f_B - [BN] a_N = -g_B
             an, ae, ad = acc_ned
-            ax -= (w * w + x * x - y * y - z * z) * an + 2.0 * (x * y + w * z) * ae + 2.0 * (x * z - w * y) * ad
-            ay -= 2.0 * (x * y - w * z) * an + (w * w - x * x + y * y - z * z) * ae + 2.0 * (y * z + w * x) * ad
-            az -= 2.0 * (x * z + w * y) * an + 2.0 * (y * z - w * x) * ae + (w * w - x * x - y * y + z * z) * ad
+            ax -= (
+                (w * w + x * x - y * y - z * z) * an
+                + 2.0 * (x * y + w * z) * ae
+                + 2.0 * (x * z - w * y) * ad
+            )
+            ay -= (
+                2.0 * (x * y - w * z) * an
+                + (w * w - x * x + y * y - z * z) * ae
+                + 2.0 * (y * z + w * x) * ad
+            )
+            az -= (
+                2.0 * (x * z + w * y) * an
+                + 2.0 * (y * z - w * x) * ae
+                + (w * w - x * x - y * y + z * z) * ad
+            )
             d.centripetal_corrected = True
         elif vel_ned is not None and s.use_centripetal:
             # v_B = [BN] v_N; the centripetal specific force w x v_B is not gravity
@@ -270,9 +304,24 @@ class ComplementaryFilter:
         self._f_hist.append(
             (
                 t,
-                ((w * w + x * x - y * y - z * z) * rx + 2.0 * (x * y - w * z) * ry + 2.0 * (x * z + w * y) * rz) * dt,
-                (2.0 * (x * y + w * z) * rx + (w * w - x * x + y * y - z * z) * ry + 2.0 * (y * z - w * x) * rz) * dt,
-                (2.0 * (x * z - w * y) * rx + 2.0 * (y * z + w * x) * ry + (w * w - x * x - y * y + z * z) * rz) * dt,
+                (
+                    (w * w + x * x - y * y - z * z) * rx
+                    + 2.0 * (x * y - w * z) * ry
+                    + 2.0 * (x * z + w * y) * rz
+                )
+                * dt,
+                (
+                    2.0 * (x * y + w * z) * rx
+                    + (w * w - x * x + y * y - z * z) * ry
+                    + 2.0 * (y * z - w * x) * rz
+                )
+                * dt,
+                (
+                    2.0 * (x * z - w * y) * rx
+                    + 2.0 * (y * z + w * x) * ry
+                    + (w * w - x * x - y * y + z * z) * rz
+                )
+                * dt,
             )
         )
         fn = math.sqrt(ax * ax + ay * ay + az * az)
@@ -282,9 +331,21 @@ class ComplementaryFilter:
             # nav-frame error to body: [BN] e_N, scaled so that kp_gps applies
             en, ee, ed = e_gps
             r = s.kp_gps / kp
-            ex = r * ((w * w + x * x - y * y - z * z) * en + 2.0 * (x * y + w * z) * ee + 2.0 * (x * z - w * y) * ed)
-            ey = r * (2.0 * (x * y - w * z) * en + (w * w - x * x + y * y - z * z) * ee + 2.0 * (y * z + w * x) * ed)
-            ez = r * (2.0 * (x * z + w * y) * en + 2.0 * (y * z - w * x) * ee + (w * w - x * x - y * y + z * z) * ed)
+            ex = r * (
+                (w * w + x * x - y * y - z * z) * en
+                + 2.0 * (x * y + w * z) * ee
+                + 2.0 * (x * z - w * y) * ed
+            )
+            ey = r * (
+                2.0 * (x * y - w * z) * en
+                + (w * w - x * x + y * y - z * z) * ee
+                + 2.0 * (y * z + w * x) * ed
+            )
+            ez = r * (
+                2.0 * (x * z + w * y) * en
+                + 2.0 * (y * z - w * x) * ee
+                + (w * w - x * x - y * y + z * z) * ed
+            )
             d.accel_ignored = False
             d.tilt_source = "gps velocity"
             d.error_angle = math.asin(min(1.0, math.hypot(en, ee)))
@@ -308,7 +369,7 @@ class ComplementaryFilter:
         if mag is not None:
             roll = math.atan2(2 * (w * x + y * z), 1 - 2 * (x * x + y * y))
             pitch = math.asin(max(-1.0, min(1.0, 2 * (w * y - z * x))))
-            if abs(pitch) < math.radians(80):
+            if abs(pitch) < s.mag_max_pitch:
                 he = _wrap(
                     self._mag_yaw(mag, roll, pitch)
                     - math.atan2(2 * (w * z + x * y), 1 - 2 * (y * y + z * z))
@@ -374,6 +435,13 @@ class ComplementaryFilter:
         """MAVLink ``(roll, pitch, yaw)`` (rad) of the estimate."""
         w, x, y, z = self.q
         return _euler_from_quat(w, x, y, z)
+
+
+def _turn_about_down(q, delta: float) -> list[float]:
+    """``q_z(delta) (x) q``: the attitude turned by ``delta`` (rad) about the navigation down axis."""
+    c, s = math.cos(delta / 2), math.sin(delta / 2)
+    w, x, y, z = q
+    return [c * w - s * z, c * x - s * y, c * y + s * x, c * z + s * w]
 
 
 def _euler_from_quat(w: float, x: float, y: float, z: float) -> tuple[float, float, float]:

@@ -31,6 +31,7 @@ from kinematics.complementary import (
     ComplementarySettings,
     _euler_from_quat,
     _quat_from_euler,
+    _turn_about_down,
 )
 from kinematics.navigation import PlanarDeadReckoner, StrapdownNavigator, StrapdownSettings
 from kinematics.propagators import GyroPropagators
@@ -80,13 +81,6 @@ def _nlerp(q0, q1, a: float):
     q = [(1 - a) * q0[i] + a * s * q1[i] for i in range(4)]
     n = math.sqrt(sum(v * v for v in q))
     return [v / n for v in q]
-
-
-def _rotate_heading(q, delta: float):
-    """``q_z(delta) (x) q``: turn the attitude about the navigation down axis."""
-    c, s = math.cos(delta / 2), math.sin(delta / 2)
-    w, x, y, z = q
-    return [c * w - s * z, c * x - s * y, c * y + s * x, c * z + s * w]
 
 
 class _Dr:
@@ -447,7 +441,7 @@ class VehiclePipeline:
             if ti - self._decl_t0 >= self.s.declination_learn_s:
                 delta = self._decl_sum / self._decl_n
                 f.settings.declination += delta
-                f.q = _rotate_heading(f.q, delta)
+                f.q = _turn_about_down(f.q, delta)
                 self.own_euler = _euler_from_quat(*f.q)
                 self.declination_source = "autopilot heading"
                 out.append(
@@ -598,7 +592,12 @@ class VehiclePipeline:
             }  # fmt: skip
         v = ev.vel_ned
         last = self._gps_last
-        if v is not None and last is not None and last.vel_ned is not None and 0 < ev.t - self._gps_last_t <= 1.0:
+        if (
+            v is not None
+            and last is not None
+            and last.vel_ned is not None
+            and 0 < ev.t - self._gps_last_t <= 1.0
+        ):
             # kinematic acceleration from successive GPS velocities (down: 0 when unknown)
             dt = ev.t - self._gps_last_t
             lv = last.vel_ned
@@ -609,6 +608,13 @@ class VehiclePipeline:
         self._gps_last = ev
         self._gps_last_t = ev.t
         if v is not None:
+            if (
+                v[2] is None
+                and self._speed is not None
+                and ev.t - self._speed.t <= self.s.speed_fresh_s
+            ):
+                # GPS_RAW_INT has no vertical velocity: take the autopilot's climb rate
+                v = (v[0], v[1], -self._speed.climb)
             self.filter.gps_velocity(ev.t, v)
         # score, then restart / correct
         if self.planar.started:
