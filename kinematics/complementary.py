@@ -34,7 +34,9 @@ G = 9.80665
 class ComplementarySettings:
     """Every gain and threshold of the filter, in one place (SI units, rad)."""
 
-    kp: float = 0.5  # 1/s, proportional gain on the tilt error
+    kp: float = (
+        0.1  # 1/s, gain on the accelerometer tilt error (no GPS): averages out accelerations
+    )
     ki: float = 0.01  # 1/s^2, integral gain (gyro bias)
     kp_heading: float = 0.2  # 1/s, gain on the heading error
     ki_heading: float = 0.002  # bias about the down axis from the heading error
@@ -50,7 +52,9 @@ class ComplementarySettings:
     mag_max_pitch: float = math.radians(60.0)  # tilt compensation of the compass fails near 90 deg
     max_dt: float = 0.5  # s: a longer gap re-seeds the integration step (no huge jump)
     gps_delay: float = 0.2  # s the GPS velocity lags the IMU (receiver and link latency)
-    kp_gps: float = 1.0  # 1/s, gain on the tilt error from GPS velocity matching
+    kp_gps: float = (
+        1.0  # 1/s, gain on the tilt error from GPS velocity matching (used instead of kp)
+    )
     gps_valid_s: float = 1.0  # the velocity-matching error is used this long after a fix
     # Heading from velocity matching: observable while accelerating horizontally.
     gps_heading_min_accel: float = 1.0  # m/s^2 of horizontal acceleration needed
@@ -330,7 +334,9 @@ class ComplementaryFilter:
         if e_gps is not None:
             # nav-frame error to body: [BN] e_N, scaled so that kp_gps applies
             en, ee, ed = e_gps
-            r = s.kp_gps / kp
+            r = 1.0
+            if not initialising:
+                kp = s.kp_gps
             ex = r * (
                 (w * w + x * x - y * y - z * z) * en
                 + 2.0 * (x * y + w * z) * ee

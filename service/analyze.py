@@ -1,0 +1,214 @@
+"""``mavkin analyze``: score a whole log as fast as possible.
+
+Runs the log through the same ingestion and per-vehicle pipeline as the live
+service and returns the DESIGN.md JSON object (more keys are extras).
+"""
+
+from __future__ import annotations
+
+import math
+import os
+import time
+
+from .hub import Hub
+from .ingest import Ingestor
+from .pipeline import PROPAGATORS, PipelineSettings, VehiclePipeline
+from .progress import ProgressBar
+from .runner import run_sync
+from .sources import SourceError, open_source
+
+ESTIMATOR_NAME = "complementary"
+
+
+def analyze(
+    path: str,
+    *,
+    settings: PipelineSettings | None = None,
+    progress: bool = True,
+    keep_pipelines: bool = False,
+) -> dict:
+    """Analyse the log at ``path``; raises SourceError for an unreadable input."""
+    if not os.path.isfile(path):
+        raise SourceError(f"no such log file: {path!r}")
+    source = open_source(path)
+    if source.live:
+        raise SourceError(f"{path!r} is not a log file (.tlog, .bin, .ulg)")
+    base = settings or PipelineSettings()
+    base.record = True
+    ingestor = Ingestor()
+    hub = Hub(lambda sysid: VehiclePipeline(sysid, base))
+    hub.ingest = ingestor
+    bar = ProgressBar(1.0, f"analyze {os.path.basename(path)}") if progress else None
+
+    def tick() -> None:
+        if bar is not None:
+            p = source.progress()
+            if p is not None:
+                bar.total = max(p[1], 1.0)
+                bar.update(p[0])
+
+    t0 = time.perf_counter()
+    try:
+        run_sync(source, ingestor, hub, progress=tick)
+    finally:
+        source.close()
+        if bar is not None:
+            bar.close()
+    wall = time.perf_counter() - t0
+    messages = dict(ingestor.stats.messages.most_common())
+    n_msgs = sum(messages.values())
+    vehicles = []
+    for sysid in sorted(ingestor.vehicles):
+        clock = ingestor.vehicles[sysid]
+        pipe = hub.vehicles.get(sysid)
+        if pipe is None:
+            continue
+        vehicles.append(vehicle_report(sysid, clock, pipe))
+    duration = max((hub.vehicles[v["sysid"]].session_time() for v in vehicles), default=0.0)
+    out = {
+        "source": os.path.basename(path),
+        "duration_s": round(duration, 3),
+        "messages": messages,
+        "vehicles": vehicles,
+        "framing": ingestor.framer.stats.as_dict(),
+        "ingest": {
+            "rejected": dict(ingestor.stats.rejected),
+            "other_senders": dict(ingestor.stats.other_senders.most_common()),
+            "decode_errors": dict(ingestor.stats.decode_errors),
+        },
+        "timing": {
+            "wall_s": round(wall, 3),
+            "messages_per_s": round(n_msgs / wall) if wall > 0 else None,
+        },
+    }
+    if keep_pipelines:
+        out["_pipelines"] = hub.vehicles
+    return out
+
+
+def vehicle_report(sysid: int, clock, pipe: VehiclePipeline) -> dict:
+    reason = pipe.attitude_validity()
+    if reason is None and pipe.autopilot is None:
+        reason_ap = "no ATTITUDE or ATTITUDE_QUATERNION from the autopilot"
+    else:
+        reason_ap = None
+    ok = reason is None
+
+    def summ(stats):
+        return stats.summary() if ok else None
+
+    gyro = {
+        name: {
+            "vs_autopilot": summ(pipe.gyro_vs_ap[name]),
+            "vs_truth": summ(pipe.gyro_vs_truth[name]),
+        }
+        for name in PROPAGATORS
+    }
+    attitude = {
+        "estimator": ESTIMATOR_NAME,
+        "vs_autopilot": summ(pipe.own_vs_ap),
+        "vs_truth": summ(pipe.own_vs_truth),
+        "autopilot_vs_truth": pipe.ap_vs_truth.summary(),
+        "gyro_only_vs_autopilot": gyro["quat"]["vs_autopilot"],
+        "gyro_only": gyro,
+        "accel_tilt_vs_truth": summ(pipe.accel_tilt_vs_truth),
+        "reason": reason or reason_ap,
+        "imu_source": pipe._imu_source,
+        "imu_rate_hz": round(pipe.imu_rate_hz, 3),
+        "declination_deg": round(math.degrees(pipe.filter.settings.declination), 3),
+        "declination_source": pipe.declination_source,
+        "euler321_singular_events": pipe.euler_singular_events,
+    }
+    dr_reason = None if pipe.home is not None else "no 3-D GPS fix from the autopilot"
+    dead_reckoning = {
+        "vs_gps": pipe.dr_planar.summary(pipe.gps_distance),
+        "strapdown_vs_gps": pipe.dr_strapdown.summary(pipe.gps_distance),
+        "outage": pipe.outage_result,
+        "reason": dr_reason,
+        "home": None
+        if pipe.home is None
+        else {
+            "lat": math.degrees(pipe.home[0]),
+            "lon": math.degrees(pipe.home[1]),
+            "alt": pipe.home[2],
+        },
+    }
+    segments = [dict(s) for s in pipe.segments]
+    if segments and segments[-1]["end_s"] is None:
+        segments[-1]["end_s"] = round(pipe.session_time(), 3)
+    return {
+        "sysid": sysid,
+        "autopilot_compid": clock.autopilot_compid,
+        "vehicle_type": clock.vehicle_type,
+        "attitude": attitude,
+        "dead_reckoning": dead_reckoning,
+        "alerts": [
+            {k: (round(v, 3) if isinstance(v, float) else v) for k, v in a.items()}
+            for a in pipe.alerts.all_alerts()
+        ],
+        "segments": segments,
+        "reboots": pipe.reboots,
+        "rates": {name: m.as_dict() for name, m in clock.rates.items()},
+    }
+
+
+def format_table(report: dict) -> str:
+    """A readable summary of :func:`analyze`'s result."""
+    lines = [
+        f"{report['source']}: {report['duration_s']:.1f} s, {sum(report['messages'].values())} messages"
+    ]
+    fr = report["framing"]
+    lines.append(
+        f"  framing: {fr['frames']} frames (MAVLink1 {fr['mavlink1_frames']}, MAVLink2 {fr['mavlink2_frames']}), "
+        f"bad CRC {fr['bad_crc']}, unknown id {fr['unknown_msgid']}, junk {fr['junk_bytes']} B, truncated {fr['truncated_bytes']} B"
+    )
+    for v in report["vehicles"]:
+        a = v["attitude"]
+        lines.append(
+            f"vehicle {v['sysid']} (autopilot compid {v['autopilot_compid']}, type {v['vehicle_type']}): "
+            f"{len(v['segments'])} segment(s), {v['reboots']} reboot(s)"
+        )
+        lines.append(
+            f"  IMU: {a['imu_source']} at {a['imu_rate_hz']:.1f} Hz; heading reference {a['declination_source']}"
+        )
+        if a["reason"]:
+            lines.append(f"  attitude: not scored: {a['reason']}")
+        lines.append(f"  {'attitude RMS (deg)':<28}{'roll':>8}{'pitch':>8}{'yaw':>8}{'samples':>9}")
+        for label, key in (
+            ("ours vs autopilot", "vs_autopilot"),
+            ("ours vs truth", "vs_truth"),
+            ("autopilot vs truth", "autopilot_vs_truth"),
+            ("gyro-only vs autopilot", "gyro_only_vs_autopilot"),
+            ("accel tilt vs truth", "accel_tilt_vs_truth"),
+        ):
+            s = a.get(key)
+            if s:
+                lines.append(
+                    f"  {label:<28}{s['roll_rms_deg']:>8.2f}{s['pitch_rms_deg']:>8.2f}{s['yaw_rms_deg']:>8.2f}{s['samples']:>9}"
+                )
+        dr = v["dead_reckoning"]
+        if dr["vs_gps"]:
+            d = dr["vs_gps"]
+            lines.append(
+                f"  dead reckoning vs GPS: RMS {d['rms_error_m']:.2f} m, max {d['max_error_m']:.2f} m over {d['distance_m']:.0f} m"
+            )
+        elif dr["reason"]:
+            lines.append(f"  dead reckoning: {dr['reason']}")
+        if dr["outage"]:
+            o = dr["outage"]
+            pct = (
+                100 * o["error_m"] / o["distance_m"]
+                if o["error_m"] is not None and o["distance_m"]
+                else float("nan")
+            )
+            lines.append(
+                f"  GPS outage {o['start_s']:g}+{o['seconds']:g} s: error {o['error_m']} m after {o['distance_m']} m ({pct:.1f} %)"
+            )
+        lines.append(f"  alerts: {len(v['alerts'])}")
+        for al in v["alerts"][:10]:
+            lines.append(
+                f"    {al['axis']:<28} {al['start_s']:8.1f} .. {al['end_s'] if al['end_s'] is not None else 'open'}  peak {al.get('peak_deg')}"
+            )
+    t = report["timing"]
+    lines.append(f"wall {t['wall_s']:.2f} s, {t['messages_per_s']} messages/s")
+    return "\n".join(lines)

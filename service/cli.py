@@ -1,0 +1,333 @@
+"""The ``mavkin`` command line (see ``mavkin --help``)."""
+
+from __future__ import annotations
+
+import argparse
+import asyncio
+import json
+import logging
+import math
+import os
+import sys
+
+from . import __version__
+
+EPILOG_RUN = """SOURCE is 'sim' (default; 'sim:SCENARIO' picks a scenario), a pymavlink
+connection string (udpin:0.0.0.0:14550, udpout:HOST:PORT, tcp:127.0.0.1:5760,
+tcpin:0.0.0.0:5760, /dev/ttyACM0,115200) or a log file (.tlog, .bin, .ulg)
+replayed at --speed (0 = as fast as possible)."""
+
+
+def _hostport(text: str) -> tuple[str, int]:
+    host, sep, port = text.rpartition(":")
+    if not sep or not port.isdigit() or not 0 < int(port) < 65536:
+        raise argparse.ArgumentTypeError(f"expected HOST:PORT, got {text!r}")
+    return host or "127.0.0.1", int(port)
+
+
+def _outage(text: str) -> tuple[float, float]:
+    try:
+        a, b = text.split(":")
+        start, secs = float(a), float(b)
+    except ValueError:
+        raise argparse.ArgumentTypeError(
+            f"expected START:SECONDS (e.g. 120:30), got {text!r}"
+        ) from None
+    if secs <= 0 or start < 0:
+        raise argparse.ArgumentTypeError("START must be >= 0 and SECONDS > 0")
+    return start, secs
+
+
+def _positive(text: str) -> float:
+    v = float(text)
+    if not v > 0 or not math.isfinite(v):
+        raise argparse.ArgumentTypeError(f"must be a positive number, got {text!r}")
+    return v
+
+
+def _add_estimator_options(p: argparse.ArgumentParser) -> None:
+    g = p.add_argument_group("estimation")
+    g.add_argument(
+        "--align",
+        choices=("sensors", "autopilot"),
+        default="sensors",
+        help="initial attitude from accelerometer+magnetometer (default) or the autopilot's first ATTITUDE",
+    )
+    g.add_argument(
+        "--declination",
+        type=float,
+        metavar="DEG",
+        help="magnetic declination; default: learnt from the autopilot's heading in the first 10 s",
+    )
+    g.add_argument(
+        "--alert-roll-pitch",
+        type=_positive,
+        default=5.0,
+        metavar="DEG",
+        help="divergence threshold (default 5)",
+    )
+    g.add_argument(
+        "--alert-yaw",
+        type=_positive,
+        default=15.0,
+        metavar="DEG",
+        help="divergence threshold (default 15)",
+    )
+    g.add_argument(
+        "--alert-hold",
+        type=_positive,
+        default=2.0,
+        metavar="S",
+        help="seconds above threshold before an alert (default 2)",
+    )
+
+
+def _add_sim_options(p: argparse.ArgumentParser) -> None:
+    from .sim import SCENARIOS
+
+    g = p.add_argument_group("simulator")
+    g.add_argument(
+        "--scenario",
+        choices=sorted(SCENARIOS),
+        default="square",
+        help="trajectory (default square)",
+    )
+    g.add_argument(
+        "--seed", type=int, default=0, help="random seed: same seed, same bytes (default 0)"
+    )
+    g.add_argument(
+        "--imu-rate", type=_positive, default=50.0, metavar="HZ", help="IMU rate (default 50)"
+    )
+    g.add_argument("--imu-message", choices=("RAW_IMU", "HIGHRES_IMU"), default="RAW_IMU")
+
+
+def build_parser() -> argparse.ArgumentParser:
+    parser = argparse.ArgumentParser(
+        prog="mavkin",
+        description="MAVLink ground-station service for attitude monitoring and dead reckoning.",
+    )
+    parser.add_argument("--version", action="version", version=f"mavkin {__version__}")
+    parser.add_argument("-v", "--verbose", action="store_true", help="log more (to stderr)")
+    sub = parser.add_subparsers(dest="command", metavar="COMMAND")
+
+    run = sub.add_parser(
+        "run",
+        help="run the service on a source",
+        description="Ingest a source, run our own estimators, report.",
+        epilog=EPILOG_RUN,
+        formatter_class=argparse.RawDescriptionHelpFormatter,
+    )
+    run.add_argument("source", nargs="?", default="sim", metavar="SOURCE")
+    run.add_argument(
+        "--http",
+        type=_hostport,
+        default=("127.0.0.1", 8000),
+        metavar="HOST:PORT",
+        help="HTTP server (default 127.0.0.1:8000)",
+    )
+    run.add_argument(
+        "--speed",
+        type=float,
+        default=1.0,
+        help="replay speed of logs and the simulator (0 = as fast as possible)",
+    )
+    run.add_argument("--record", metavar="FILE.tlog", help="write every frame received to a tlog")
+    run.add_argument(
+        "--duration", type=_positive, metavar="S", help="stop after this many seconds of the source"
+    )
+    run.add_argument(
+        "--gcs-sysid", type=int, default=255, help="our MAVLink system id on links (default 255)"
+    )
+    run.add_argument(
+        "--stream-rate",
+        type=_positive,
+        default=50.0,
+        metavar="HZ",
+        help="IMU and attitude rate asked of the autopilot (default 50)",
+    )
+    run.add_argument(
+        "--status-every",
+        type=float,
+        default=5.0,
+        metavar="S",
+        help="print a status line every S seconds (0: never)",
+    )
+    _add_estimator_options(run)
+    _add_sim_options(run)
+
+    an = sub.add_parser(
+        "analyze",
+        help="score a log: ours vs the autopilot vs truth, dead reckoning vs GPS",
+        description="Analyse a whole log (.tlog, .bin, .ulg) as fast as possible.",
+    )
+    an.add_argument("file", metavar="FILE")
+    an.add_argument("--json", action="store_true", help="print one JSON object on stdout")
+    an.add_argument(
+        "--report", metavar="FILE.html", help="write a self-contained HTML report with plots"
+    )
+    an.add_argument(
+        "--gps-outage",
+        type=_outage,
+        metavar="START:SECONDS",
+        help="hide GPS from the estimators in this window and score the dead reckoning at its end",
+    )
+    an.add_argument("--no-progress", action="store_true", help="no progress bar")
+    _add_estimator_options(an)
+
+    sim = sub.add_parser(
+        "sim",
+        help="run the built-in simulator into a tlog or as a live MAVLink endpoint",
+        description="The built-in simulator: deterministic scenarios with ArduPilot-like MAVLink and SIM_STATE truth.",
+    )
+    where = sim.add_mutually_exclusive_group(required=True)
+    where.add_argument("--out", metavar="FILE.tlog", help="write a tlog")
+    where.add_argument(
+        "--serve",
+        metavar="URL",
+        help="play live to a link, e.g. udpout:127.0.0.1:14550 or tcpin:0.0.0.0:5760",
+    )
+    sim.add_argument(
+        "--duration",
+        type=_positive,
+        metavar="S",
+        help="seconds to simulate (default: 120 with --out, for ever with --serve)",
+    )
+    sim.add_argument(
+        "--speed",
+        type=float,
+        default=1.0,
+        help="with --serve: 1 = real time, 0 = as fast as possible",
+    )
+    sim.add_argument(
+        "--reboot-at", type=_positive, metavar="S", help="simulate an autopilot reboot at this time"
+    )
+    _add_sim_options(sim)
+    return parser
+
+
+def _pipeline_settings(args):
+    from .compare import AlertSettings
+    from .pipeline import PipelineSettings
+
+    return PipelineSettings(
+        align=args.align,
+        declination_deg=args.declination,
+        alerts=AlertSettings(
+            roll_deg=args.alert_roll_pitch,
+            pitch_deg=args.alert_roll_pitch,
+            yaw_deg=args.alert_yaw,
+            hold_s=args.alert_hold,
+        ),
+        gps_outage=getattr(args, "gps_outage", None),
+    )
+
+
+def _sim_config(args):
+    from .sim import SimConfig
+
+    return SimConfig(
+        scenario=args.scenario,
+        seed=args.seed,
+        imu_rate=args.imu_rate,
+        imu_message=args.imu_message,
+        reboot_at=getattr(args, "reboot_at", None),
+    )
+
+
+def cmd_analyze(args) -> int:
+    from .analyze import analyze, format_table
+
+    settings = _pipeline_settings(args)
+    report = analyze(
+        args.file,
+        settings=settings,
+        progress=not args.no_progress,
+        keep_pipelines=bool(args.report),
+    )
+    pipes = report.pop("_pipelines", {})
+    if args.report:
+        from .report import html_report
+
+        with open(args.report, "w", encoding="utf-8") as f:
+            f.write(html_report(report, pipes))
+        print(f"report written to {args.report}", file=sys.stderr)
+    if args.json:
+        json.dump(report, sys.stdout, allow_nan=False, default=_json_default)
+        sys.stdout.write("\n")
+    else:
+        print(format_table(report))
+    return 0
+
+
+def _json_default(o):
+    if isinstance(o, tuple | set):
+        return list(o)
+    if hasattr(o, "item"):
+        return o.item()
+    raise TypeError(f"not JSON serialisable: {type(o).__name__}")
+
+
+def cmd_sim(args) -> int:
+    from .sim import Simulator
+    from .sim.simulator import EPOCH0
+    from .sources.tlog import TlogWriter
+
+    sim = Simulator(_sim_config(args))
+    if args.out:
+        duration = args.duration or 120.0
+        writer = TlogWriter(args.out)
+        from .progress import ProgressBar
+
+        bar = ProgressBar(duration, f"sim {args.scenario}")
+        try:
+            for t, raw in sim.frames(duration):
+                writer.write(EPOCH0 + t, raw)
+                bar.update(t)
+        finally:
+            writer.close()
+            bar.close()
+        print(
+            f"wrote {writer.frames} frames ({duration:g} s of {args.scenario}) to {args.out}",
+            file=sys.stderr,
+        )
+        return 0
+    from .sim.serve import serve
+
+    return serve(sim, args.serve, duration=args.duration, speed=args.speed)
+
+
+def cmd_run(args) -> int:
+    from .service import run_service
+
+    return asyncio.run(run_service(args, _pipeline_settings(args), _sim_config(args)))
+
+
+def main(argv: list[str] | None = None) -> int:
+    parser = build_parser()
+    args = parser.parse_args(argv)
+    logging.basicConfig(
+        level=logging.INFO if args.verbose else logging.WARNING,
+        format="%(levelname)s %(name)s: %(message)s",
+        stream=sys.stderr,
+    )
+    if args.command is None:
+        args = parser.parse_args(["run", *(argv or sys.argv[1:])])
+    from .sources import SourceError
+
+    try:
+        if args.command == "analyze":
+            return cmd_analyze(args)
+        if args.command == "sim":
+            return cmd_sim(args)
+        return cmd_run(args)
+    except SourceError as exc:
+        print(f"mavkin: {exc}", file=sys.stderr)
+        return 2
+    except KeyboardInterrupt:
+        return 130
+    except BrokenPipeError:
+        os._exit(0)
+
+
+if __name__ == "__main__":  # pragma: no cover
+    sys.exit(main())

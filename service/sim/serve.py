@@ -1,0 +1,91 @@
+"""``mavkin sim --serve URL``: the simulator as a live MAVLink endpoint.
+
+Frames go out in real time (``speed`` 1) to any link transport; what comes
+back is parsed, and MAV_CMD_SET_MESSAGE_INTERVAL / REQUEST_DATA_STREAM are
+honoured for the simulated streams and acknowledged, as an autopilot would.
+"""
+
+from __future__ import annotations
+
+import sys
+import time
+
+from pymavlink.dialects.v20 import ardupilotmega as mavlink
+
+from ..decode import decoder
+from ..framing import MSG_NAME, Framer
+from ..sources.link import open_transport, parse_link
+from .simulator import Simulator
+
+_CMD_ID, _dec_cmd = decoder("COMMAND_LONG", "target_system", "command", "param1", "param2")
+_RDS_ID, _dec_rds = decoder(
+    "REQUEST_DATA_STREAM", "target_system", "req_stream_id", "req_message_rate", "start_stop"
+)
+_STREAMS = {
+    1: ("RAW_IMU", "HIGHRES_IMU"),
+    10: ("ATTITUDE",),
+    6: ("GLOBAL_POSITION_INT",),
+    2: ("GPS_RAW_INT",),
+    11: ("VFR_HUD",),
+}
+SIMULATED = {
+    "RAW_IMU",
+    "HIGHRES_IMU",
+    "ATTITUDE",
+    "ATTITUDE_QUATERNION",
+    "GPS_RAW_INT",
+    "GLOBAL_POSITION_INT",
+    "VFR_HUD",
+}
+
+
+def handle_incoming(sim: Simulator, frames, send) -> None:
+    """Apply stream requests addressed to the simulated vehicle; ``send(bytes)`` replies."""
+    cfg = sim.cfg
+    for fr in frames:
+        if fr.msgid == _CMD_ID:
+            target, command, p1, p2 = _dec_cmd(fr.payload)
+            if target not in (0, cfg.sysid) or command != mavlink.MAV_CMD_SET_MESSAGE_INTERVAL:
+                continue
+            name = MSG_NAME.get(int(p1))
+            result = mavlink.MAV_RESULT_ACCEPTED if name in SIMULATED else mavlink.MAV_RESULT_DENIED
+            if name in SIMULATED:
+                sim.interval_overrides[name] = p2 * 1e-6 if p2 > 0 else (0.0 if p2 < 0 else None)
+                if name == "ATTITUDE":
+                    sim.interval_overrides["ATTITUDE"] = sim.interval_overrides[name]
+            ack = sim._mav.command_ack_encode(command, result, 0, 0, fr.sysid, fr.compid)
+            send(sim._pack(ack))
+        elif fr.msgid == _RDS_ID:
+            target, stream, rate, start = _dec_rds(fr.payload)
+            if target not in (0, cfg.sysid):
+                continue
+            for name in _STREAMS.get(stream, ()):
+                sim.interval_overrides[name] = (1.0 / rate) if start and rate > 0 else 0.0
+
+
+def serve(sim: Simulator, url: str, duration: float | None = None, speed: float = 1.0) -> int:
+    transport = open_transport(parse_link(url))
+    framer = Framer()
+    start = time.time()
+    sent = 0
+    print(
+        f"simulating {sim.cfg.scenario} on {transport.describe} (Ctrl-C to stop)", file=sys.stderr
+    )
+    try:
+        for t, raw in sim.frames(duration, block=0.1):
+            if speed > 0:
+                while True:
+                    delay = start + t / speed - time.time()
+                    data = transport.recv(max(0.0, min(delay, 0.05)))
+                    if data:
+                        handle_incoming(sim, framer.feed(data), transport.send)
+                    if delay <= 0.05:
+                        break
+            transport.send(raw)
+            sent += 1
+    except KeyboardInterrupt:
+        pass
+    finally:
+        transport.close()
+    print(f"sent {sent} frames", file=sys.stderr)
+    return 0
