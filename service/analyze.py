@@ -112,6 +112,8 @@ def vehicle_report(sysid: int, clock, pipe: VehiclePipeline) -> dict:
         "gyro_only_vs_autopilot": gyro["quat"]["vs_autopilot"],
         "gyro_only": gyro,
         "accel_tilt_vs_truth": summ(pipe.accel_tilt_vs_truth),
+        "angle_vs_truth": summ(pipe.angle_vs_truth),
+        "gyro_only_angle_vs_truth": {n: summ(s) for n, s in pipe.gyro_angle_vs_truth.items()},
         "reason": reason or reason_ap,
         "imu_source": pipe._imu_source,
         "imu_rate_hz": round(pipe.imu_rate_hz, 3),

@@ -83,6 +83,35 @@ def _nlerp(q0, q1, a: float):
     return [v / n for v in q]
 
 
+def _angle_deg(q1, q2) -> float:
+    """Angle (deg) of the rotation between two quaternions, sign-insensitive."""
+    d = abs(q1[0] * q2[0] + q1[1] * q2[1] + q1[2] * q2[2] + q1[3] * q2[3])
+    return math.degrees(2.0 * math.acos(min(1.0, d)))
+
+
+class AngleStats:
+    """RMS and max of an angle error (deg)."""
+
+    def __init__(self) -> None:
+        self.n = 0
+        self.sq = 0.0
+        self.max = 0.0
+
+    def add(self, a: float) -> None:
+        self.n += 1
+        self.sq += a * a
+        self.max = max(self.max, a)
+
+    def summary(self) -> dict | None:
+        if not self.n:
+            return None
+        return {
+            "angle_rms_deg": round(math.sqrt(self.sq / self.n), 4),
+            "angle_max_deg": round(self.max, 4),
+            "samples": self.n,
+        }
+
+
 class _Dr:
     """Dead-reckoning error bookkeeping against GPS (m)."""
 
@@ -130,9 +159,10 @@ class VehiclePipeline:
         self.ap_vs_truth = ErrorStats()
         self.gyro_vs_ap = {n: ErrorStats() for n in PROPAGATORS}
         self.gyro_vs_truth = {n: ErrorStats() for n in PROPAGATORS}
-        self.accel_tilt_vs_truth = (
-            ErrorStats()
-        )  # a plain accelerometer-tilt "filter", for reference
+        # a plain accelerometer-tilt "filter", for reference
+        self.accel_tilt_vs_truth = ErrorStats()
+        self.angle_vs_truth = AngleStats()
+        self.gyro_angle_vs_truth = {n: AngleStats() for n in PROPAGATORS}
         self.alerts = DivergenceMonitor(self.s.alerts)
         self.dr_planar = _Dr()
         self.dr_strapdown = _Dr()
@@ -153,6 +183,9 @@ class VehiclePipeline:
                 "dr_planar",
                 "dr_strapdown",
                 "gps_ned",
+                "angle_t",
+                "angle",
+                "gyro_angle",
             ):
                 self.series[key] = []
         self.home: tuple[float, float, float] | None = None
@@ -517,13 +550,23 @@ class VehiclePipeline:
         ax, ay, az = self._last_accel
         tilt = (math.atan2(-ay, -az), math.atan2(ax, math.hypot(ay, az)), ev.yaw)
         self.accel_tilt_vs_truth.add(ts, euler_error_deg(tilt, truth_e))
+        # Euler errors mean little near pitch +-90 deg: the rotation angle always does
+        q_true = list(ev.q) if ev.q is not None else _quat_from_euler(*truth_e)
+        angle = _angle_deg(self.filter.q, q_true)
+        self.angle_vs_truth.add(angle)
+        angles = {}
         if self.props is not None:
             for name, qg in self.props.quats().items():
                 if qg is not None:
                     self.gyro_vs_truth[name].add(
                         ts, euler_error_deg(_euler_from_quat(*qg), truth_e)
                     )
+                    angles[name] = _angle_deg(qg, q_true)
+                    self.gyro_angle_vs_truth[name].add(angles[name])
         if self.series is not None:
+            self.series["angle_t"].append(ts)
+            self.series["angle"].append(angle)
+            self.series["gyro_angle"].append(angles)
             self.series["truth_t"].append(ts)
             self.series["truth"].append(truth_e)
             self.series["own_at_truth"].append(self.own_euler)

@@ -66,3 +66,74 @@ def require(module: str):
         if IN_CI:
             raise
         pytest.skip(f"{module} not installed")
+
+
+# ---------------------------------------------------------------- service helpers
+
+DATA = os.path.join(
+    os.path.dirname(os.path.dirname(os.path.abspath(__file__))), "..", "shared", "data"
+)
+DATA = os.path.normpath(DATA)
+
+
+def shared_log(name: str) -> str:
+    """Path of a log in ../shared/data; fails in CI, skips locally when absent."""
+    path = os.path.join(DATA, name)
+    if not os.path.exists(path):
+        if IN_CI:
+            pytest.fail(f"missing shared data file {path}")
+        pytest.skip(f"{path} not present")
+    return path
+
+
+def write_sim_tlog(path, duration: float, **options) -> str:
+    """Write a simulator tlog (deterministic) and return its path."""
+    from service.sim import Simulator
+    from service.sim.simulator import EPOCH0
+    from service.sources.tlog import TlogWriter
+
+    sim = Simulator(**options)
+    w = TlogWriter(str(path))
+    for t, raw in sim.frames(duration):
+        w.write(EPOCH0 + t, raw)
+    w.close()
+    return str(path)
+
+
+def ingest_all(chunks):
+    """Run ``(t_host, bytes)`` chunks through a fresh Ingestor; return (ingestor, events)."""
+    from service.ingest import Ingestor
+
+    ing = Ingestor()
+    events = []
+    for t, b in chunks:
+        events.extend(ing.feed(b, t))
+    events.extend(ing.flush(0.0))
+    return ing, events
+
+
+def run_pipeline(chunks, settings=None):
+    """Chunks through ingestion and a hub of VehiclePipelines; returns the hub."""
+    from service.hub import Hub
+    from service.ingest import Ingestor
+    from service.pipeline import PipelineSettings, VehiclePipeline
+    from service.runner import process, route
+    from service.sources.base import Source
+
+    s = settings or PipelineSettings(record=True)
+    ing = Ingestor()
+    hub = Hub(lambda sysid: VehiclePipeline(sysid, s))
+    hub.ingest = ing
+    src = Source()
+    for item in chunks:
+        out = []
+        process(item, ing, out)
+        route(out, ing, src, hub)
+    return hub
+
+
+@pytest.fixture(scope="session")
+def square_log(tmp_path_factory):
+    return write_sim_tlog(
+        tmp_path_factory.mktemp("sim") / "square.tlog", 120.0, scenario="square", seed=3
+    )

@@ -41,20 +41,22 @@ class ImuModel:
 
     def __init__(self, errors: ImuErrors, rng: np.random.Generator) -> None:
         self.e = errors
-        self.rng = rng
         self.gyro_bias = rng.normal(0.0, 1.0, 3) * errors.gyro_bias
         self.accel_bias = rng.normal(0.0, 1.0, 3) * errors.accel_bias
+        # one generator per noise stream: the output does not depend on block sizes
+        seeds = rng.integers(1 << 62, size=4)
+        self._walk, self._gn, self._an, self._mn = (np.random.default_rng(int(x)) for x in seeds)
 
     def measure(self, gyro: np.ndarray, accel: np.ndarray, mag: np.ndarray, dt: float):
         n = gyro.shape[0]
-        e, rng = self.e, self.rng
-        walk = rng.normal(0.0, 1.0, (n, 3)) * (e.gyro_drift * math.sqrt(dt))
+        e = self.e
+        walk = self._walk.normal(0.0, 1.0, (n, 3)) * (e.gyro_drift * math.sqrt(dt))
         bias = self.gyro_bias + np.cumsum(walk, axis=0)
         self.gyro_bias = bias[-1].copy() if n else self.gyro_bias
-        g = gyro + bias + rng.normal(0.0, 1.0, (n, 3)) * e.gyro_noise
+        g = gyro + bias + self._gn.normal(0.0, 1.0, (n, 3)) * e.gyro_noise
         sigma_a = math.hypot(e.accel_noise, e.vibration)
-        a = accel + self.accel_bias + rng.normal(0.0, 1.0, (n, 3)) * sigma_a
-        m = mag + rng.normal(0.0, 1.0, (n, 3)) * e.mag_noise
+        a = accel + self.accel_bias + self._an.normal(0.0, 1.0, (n, 3)) * sigma_a
+        m = mag + self._mn.normal(0.0, 1.0, (n, 3)) * e.mag_noise
         return g, a, m, bias
 
 

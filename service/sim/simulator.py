@@ -98,6 +98,7 @@ class Simulator:
             [cfg.gps_noise, cfg.gps_noise, 2 * cfg.gps_noise], 30.0, gps_rng
         )
         self._gps_white = np.random.default_rng(rng.integers(1 << 62))
+        self._gps_vel_noise = np.random.default_rng(rng.integers(1 << 62))
         self._mav = mavlink.MAVLink(_Sink(), srcSystem=cfg.sysid, srcComponent=cfg.compid)
         self._t = 0.0
         self.interval_overrides: dict[str, float] = {}
@@ -110,7 +111,8 @@ class Simulator:
         t = np.asarray(t, dtype=np.float64)
         b = t + cfg.boot_offset
         if cfg.reboot_at is not None:
-            b = np.where(t >= cfg.reboot_at, t - cfg.reboot_at - cfg.reboot_gap + 0.5, b)
+            # the boot clock restarts at 0.5 s when the vehicle speaks again
+            b = np.where(t >= cfg.reboot_at, t - cfg.reboot_at - cfg.reboot_gap / 2 + 0.5, b)
         return b
 
     def _silent(self, t: np.ndarray) -> np.ndarray:
@@ -207,7 +209,7 @@ class Simulator:
                         0x1FF,
                         0,
                     )
-                out.append((ti[n], 0, self._pack(msg)))
+                out.append((ti[n], 0, msg))
                 if cfg.truth:
                     q = tr["q"][n]
                     v = tr["vel"][n]
@@ -217,7 +219,7 @@ class Simulator:
                         0.0, 0.0, *v.tolist(), int(round(math.degrees(lat[n]) * 1e7)),
                         int(round(math.degrees(lon[n]) * 1e7)),
                     )  # fmt: skip
-                    out.append((ti[n], 1, self._pack(msg)))
+                    out.append((ti[n], 1, msg))
         # --- the autopilot's attitude estimate
         att_rate = self.rate_of("ATTITUDE", cfg.attitude_rate)
         ta = (
@@ -240,9 +242,7 @@ class Simulator:
                     (
                         ta[n],
                         2,
-                        self._pack(
-                            mav.attitude_encode(int(boot_ms[n]), e[n, 2], e[n, 1], e[n, 0], *w)
-                        ),
+                        mav.attitude_encode(int(boot_ms[n]), e[n, 2], e[n, 1], e[n, 0], *w),
                     )
                 )
                 q = q_ap[n].tolist()
@@ -250,9 +250,7 @@ class Simulator:
                     (
                         ta[n],
                         3,
-                        self._pack(
-                            mav.attitude_quaternion_encode(int(boot_ms[n]), *q, *w, [0.0] * 4)
-                        ),
+                        mav.attitude_quaternion_encode(int(boot_ms[n]), *q, *w, [0.0] * 4),
                     )
                 )
         # --- GPS (delayed, noisy), fused position, speeds
@@ -263,7 +261,7 @@ class Simulator:
             err = self._gps_err.sample(tg.size, 1.0 / gps_rate)
             white = self._gps_white.normal(0.0, 1.0, (tg.size, 3)) * np.array([0.1, 0.1, 0.2])
             pos = tr["pos"] + err + white
-            vel = tr["vel"] + self._gps_white.normal(0.0, 0.05, (tg.size, 3))
+            vel = tr["vel"] + self._gps_vel_noise.normal(0.0, 0.05, (tg.size, 3))
             lat, lon, alt = k.ned_to_geodetic(pos, *HOME)
             silent = self._silent(tg)
             for n in range(tg.size):
@@ -277,7 +275,7 @@ class Simulator:
                     int(round(gs * 100)), int(round(cog * 100)) % 36000, 14,
                     int(round((alt[n] + 20.0) * 1000)), 800, 1200, 100, 0, 0,
                 )  # fmt: skip
-                out.append((tg[n], 4, self._pack(msg)))
+                out.append((tg[n], 4, msg))
         pos_rate = self.rate_of("GLOBAL_POSITION_INT", cfg.position_rate)
         tp = self._stream_times(pos_rate, t0, t1, 0.027) if pos_rate > 0 else np.empty(0)
         if tp.size:
@@ -295,7 +293,7 @@ class Simulator:
                     int(round(alt[n] * 1000)), int(round(-tr["pos"][n, 2] * 1000)), int(round(v[0] * 100)),
                     int(round(v[1] * 100)), int(round(v[2] * 100)), int(round(math.degrees(yaw[n]) % 360 * 100)) % 36000,
                 )  # fmt: skip
-                out.append((tp[n], 5, self._pack(msg)))
+                out.append((tp[n], 5, msg))
         vfr_rate = self.rate_of("VFR_HUD", cfg.vfr_rate)
         tv = self._stream_times(vfr_rate, t0, t1, 0.041) if vfr_rate > 0 else np.empty(0)
         if tv.size:
@@ -311,7 +309,7 @@ class Simulator:
                 air = float(np.linalg.norm(v))
                 hdg = int(round(math.degrees(yaw[n]))) % 360
                 msg = mav.vfr_hud_encode(air, gs, hdg, 50, float(alt[n]), float(-v[2]))
-                out.append((tv[n], 6, self._pack(msg)))
+                out.append((tv[n], 6, msg))
         # --- heartbeat
         th = self._stream_times(1.0, t0, t1, 0.003)
         silent = self._silent(th)
@@ -323,6 +321,7 @@ class Simulator:
                 mavlink.MAV_MODE_FLAG_CUSTOM_MODE_ENABLED | mavlink.MAV_MODE_FLAG_SAFETY_ARMED, 4,
                 mavlink.MAV_STATE_ACTIVE,
             )  # fmt: skip
-            out.append((th[n], 7, self._pack(msg)))
+            out.append((th[n], 7, msg))
         out.sort(key=lambda x: (x[0], x[1]))
-        return [(t, b) for t, _, b in out]
+        # packed in time order, so that sequence numbers run as on a real link
+        return [(t, self._pack(m)) for t, _, m in out]

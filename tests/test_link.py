@@ -1,0 +1,274 @@
+"""Live links on loopback: the simulator endpoint, a fake autopilot built with
+real pymavlink, stream requests with their fallback, TCP reconnects, link loss."""
+
+import asyncio
+import socket
+import threading
+import time
+
+import pytest
+from pymavlink.dialects.v20 import ardupilotmega as mavlink
+
+from service.events import LinkStatus
+from service.hub import Hub
+from service.ingest import Ingestor
+from service.pipeline import VehiclePipeline
+from service.runner import pump
+from service.sim import Simulator
+from service.sim.serve import serve
+from service.sources.base import SourceError
+from service.sources.link import MAV_CMD_SET_MESSAGE_INTERVAL, LinkSource, parse_link
+
+
+def free_port(kind=socket.SOCK_DGRAM) -> int:
+    s = socket.socket(socket.AF_INET, kind)
+    s.bind(("127.0.0.1", 0))
+    port = s.getsockname()[1]
+    s.close()
+    return port
+
+
+async def run_until(source, cond, timeout=15.0, hub=None):
+    """Pump ``source`` until ``cond(hub)`` holds; fail after ``timeout`` s."""
+    hub = hub or Hub(lambda sysid: VehiclePipeline(sysid))
+    ing = Ingestor()
+    hub.ingest = ing
+    stop = asyncio.Event()
+    task = asyncio.create_task(pump(source, ing, hub, stop=stop))
+    t0 = time.monotonic()
+    ok = False
+    while time.monotonic() - t0 < timeout and not task.done():
+        if cond(hub):
+            ok = True
+            break
+        await asyncio.sleep(0.05)
+    stop.set()
+    await asyncio.wait_for(task, 5.0)
+    return ok, hub
+
+
+class FakeAutopilot(threading.Thread):
+    """A tiny autopilot on UDP or TCP: heartbeats, an IMU stream, answers commands per ``mode``."""
+
+    def __init__(self, mode="ack", transport="udp", port=None, send_heartbeats=True):
+        super().__init__(daemon=True)
+        self.mode = mode
+        self.transport = transport
+        self.port = port
+        self.mav = mavlink.MAVLink(None, srcSystem=1, srcComponent=1)
+        self.parser = mavlink.MAVLink(None)
+        self.parser.robust_parsing = True
+        self.received = []
+        self.stop = threading.Event()
+        self.heartbeats = threading.Event()
+        self.heartbeats.set() if send_heartbeats else None
+        self.sock = None
+        self.conn = None
+
+    def _send(self, msg):
+        data = msg.pack(self.mav)
+        self.mav.seq = (self.mav.seq + 1) % 256
+        try:
+            if self.transport == "udp":
+                self.sock.sendto(data, ("127.0.0.1", self.port))
+            elif self.conn is not None:
+                self.conn.sendall(data)
+        except OSError:
+            pass
+
+    def _handle(self, data):
+        for m in self.parser.parse_buffer(data) or []:
+            if m.get_type() == "BAD_DATA":
+                continue
+            self.received.append(m)
+            if m.get_type() == "COMMAND_LONG" and m.command == MAV_CMD_SET_MESSAGE_INTERVAL:
+                if self.mode == "ack":
+                    self._send(
+                        self.mav.command_ack_encode(
+                            m.command, mavlink.MAV_RESULT_ACCEPTED, 0, 0, 255, 190
+                        )
+                    )
+                elif self.mode == "unsupported":
+                    self._send(
+                        self.mav.command_ack_encode(
+                            m.command, mavlink.MAV_RESULT_UNSUPPORTED, 0, 0, 255, 190
+                        )
+                    )
+
+    def run(self):
+        if self.transport == "udp":
+            self.sock = socket.socket(socket.AF_INET, socket.SOCK_DGRAM)
+            self.sock.bind(("127.0.0.1", 0))
+        else:
+            self.sock = socket.socket(socket.AF_INET, socket.SOCK_STREAM)
+            self.sock.setsockopt(socket.SOL_SOCKET, socket.SO_REUSEADDR, 1)
+            self.sock.bind(("127.0.0.1", self.port))
+            self.sock.listen(1)
+        self.sock.settimeout(0.05)
+        t_boot = time.monotonic()
+        next_hb = 0.0
+        while not self.stop.is_set():
+            now = time.monotonic()
+            if self.transport == "tcp" and self.conn is None:
+                try:
+                    self.conn, _ = self.sock.accept()
+                    self.conn.settimeout(0.02)
+                except OSError:
+                    continue
+            if now >= next_hb and self.heartbeats.is_set():
+                self._send(self.mav.heartbeat_encode(2, 3, 0, 0, 4))
+                next_hb = now + 0.2
+            self._send(
+                self.mav.attitude_encode(int((now - t_boot) * 1000) + 1000, 0.1, 0.0, 0.0, 0, 0, 0)
+            )
+            try:
+                data = self.sock.recv(4096) if self.transport == "udp" else self.conn.recv(4096)
+                if self.transport == "tcp" and not data:
+                    self.conn.close()
+                    self.conn = None
+                    continue
+                self._handle(data)
+            except (TimeoutError, BlockingIOError):
+                pass
+            except OSError:
+                if self.transport == "tcp" and self.conn is not None:
+                    self.conn.close()
+                    self.conn = None
+        for s in (self.conn, self.sock):
+            if s is not None:
+                s.close()
+
+    def types(self, name):
+        return [m for m in self.received if m.get_type() == name]
+
+
+def test_live_udp_session_with_the_simulator_endpoint():
+    port = free_port()
+    sim = Simulator(scenario="hover", seed=1)
+    th = threading.Thread(
+        target=serve, args=(sim, f"udpout:127.0.0.1:{port}"), kwargs={"duration": 30.0}, daemon=True
+    )
+    source = LinkSource(f"udpin:127.0.0.1:{port}", imu_rate=25.0)
+    th.start()
+
+    def cond(hub):
+        p = hub.vehicles.get(1)
+        return p is not None and p.counts.get("ImuSample", 0) > 40 and source.accepted >= 3
+
+    ok, hub = asyncio.run(run_until(source, cond))
+    source.shutdown()
+    assert ok, f"no session: {hub.vehicles}"
+    # the simulator honoured our SET_MESSAGE_INTERVAL for RAW_IMU (25 Hz)
+    assert sim.interval_overrides.get("RAW_IMU") == pytest.approx(0.04)
+    assert source.stream_mode == "interval"
+    assert hub.vehicles[1].counts["AttitudeReport"] > 0
+
+
+@pytest.mark.parametrize("mode", ["ack", "silent", "unsupported"])
+def test_gcs_heartbeat_stream_requests_and_fallback(mode):
+    ap = FakeAutopilot(mode=mode)
+    port = free_port()
+    ap.port = port
+    source = LinkSource(f"udpin:127.0.0.1:{port}", imu_rate=40.0, ack_timeout=0.5)
+    ap.start()
+
+    def cond(_hub):
+        if not [m for m in ap.types("HEARTBEAT") if m.get_srcSystem() == 255]:
+            return False
+        if mode == "ack":
+            return len(ap.types("COMMAND_LONG")) >= 9
+        return len(ap.types("REQUEST_DATA_STREAM")) >= 5
+
+    ok, _ = asyncio.run(run_until(source, cond, timeout=10))
+    ap.stop.set()
+    ap.join(2)
+    source.shutdown()
+    assert ok
+    hbs = [m for m in ap.types("HEARTBEAT") if m.get_srcSystem() == 255]
+    assert hbs and all(
+        m.type == mavlink.MAV_TYPE_GCS and m.autopilot == mavlink.MAV_AUTOPILOT_INVALID for m in hbs
+    )
+    cmds = ap.types("COMMAND_LONG")
+    assert cmds and cmds[0].command == MAV_CMD_SET_MESSAGE_INTERVAL and cmds[0].target_system == 1
+    if mode == "ack":
+        ids = {int(c.param1) for c in cmds}
+        assert mavlink.MAVLINK_MSG_ID_RAW_IMU in ids and mavlink.MAVLINK_MSG_ID_ATTITUDE in ids
+        raw = next(c for c in cmds if int(c.param1) == mavlink.MAVLINK_MSG_ID_RAW_IMU)
+        assert raw.param2 == pytest.approx(25_000)  # 40 Hz
+        assert not ap.types("REQUEST_DATA_STREAM")
+    else:
+        assert source.stream_mode == "data_stream"
+        rds = ap.types("REQUEST_DATA_STREAM")
+        assert {m.req_stream_id for m in rds} >= {1, 2, 6, 10, 11}
+        assert all(m.start_stop == 1 for m in rds)
+
+
+def test_link_loss_is_reported_and_streams_are_asked_again():
+    ap = FakeAutopilot(mode="ack")
+    port = free_port()
+    ap.port = port
+    source = LinkSource(f"udpin:127.0.0.1:{port}", link_timeout=0.5, ack_timeout=0.3)
+    statuses = []
+    hub = Hub(lambda sysid: VehiclePipeline(sysid))
+    hub.subscribe(
+        lambda sysid, u: (
+            statuses.append(u.get("link")) if u.get("kind") == "status" and "link" in u else None
+        )
+    )
+    ap.start()
+    phase = {"n": 0}
+
+    def cond(h):
+        if phase["n"] == 0 and "up" in statuses and source.requests_sent >= 3:
+            ap.heartbeats.clear()  # the vehicle goes quiet
+            phase["n"] = 1
+            phase["sent"] = source.requests_sent
+        elif phase["n"] == 1 and "lost" in statuses:
+            ap.heartbeats.set()
+            phase["n"] = 2
+        elif phase["n"] == 2 and statuses.count("up") >= 2 and source.requests_sent > phase["sent"]:
+            return True
+        return False
+
+    ok, hub = asyncio.run(run_until(source, cond, timeout=15, hub=hub))
+    ap.stop.set()
+    ap.join(2)
+    source.shutdown()
+    assert ok, statuses
+    assert hub.vehicles[1].link_state == "up"
+
+
+def test_tcp_client_reconnects_after_the_peer_restarts():
+    port = free_port(socket.SOCK_STREAM)
+    ap = FakeAutopilot(mode="ack", transport="tcp", port=port)
+    ap.start()
+    source = LinkSource(f"tcp:127.0.0.1:{port}")
+    seen = {}
+
+    def cond(hub):
+        p = hub.vehicles.get(1)
+        n = p.counts.get("AttitudeReport", 0) if p else 0
+        if "restarted" not in seen and n > 20:
+            ap.stop.set()
+            ap.join(2)
+            seen["before"] = n
+            new = FakeAutopilot(mode="ack", transport="tcp", port=port)
+            new.start()
+            seen["restarted"] = new
+        return "restarted" in seen and n > seen["before"] + 20
+
+    ok, _ = asyncio.run(run_until(source, cond, timeout=20))
+    seen.get("restarted") and seen["restarted"].stop.set()
+    source.shutdown()
+    assert ok
+    assert source.transport.reconnects >= 1
+
+
+def test_bad_connection_strings_are_explained():
+    for bad in ("udpin:nowhere", "tcp:host:99999", "foo:1:2", "ttyUSB0"):
+        with pytest.raises(SourceError) as info:
+            parse_link(bad)
+        assert repr(bad) in str(info.value) and "udpin:HOST:PORT" in str(info.value)
+    assert parse_link("/dev/ttyACM0,57600").baud == 57600
+    assert parse_link("udp:0.0.0.0:14550").kind == "udpin"
+    assert isinstance(LinkStatus(1, 1, 0.0, 0.0, "up", ""), LinkStatus)

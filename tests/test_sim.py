@@ -1,0 +1,71 @@
+"""The built-in simulator: deterministic, kinematically consistent, ArduPilot-like."""
+
+import numpy as np
+import pytest
+
+import kinematics as k
+from service.framing import MSG_NAME, Framer
+from service.sim import SCENARIOS, Simulator
+
+
+def test_same_seed_same_bytes_other_seed_other_bytes():
+    a = b"".join(b for _, b in Simulator(scenario="square", seed=4).frames(5))
+    b = b"".join(b for _, b in Simulator(scenario="square", seed=4).frames(5))
+    c = b"".join(b for _, b in Simulator(scenario="square", seed=5).frames(5))
+    assert a == b and a != c
+
+
+def test_block_size_does_not_change_the_output():
+    s1 = Simulator(scenario="rover", seed=1)
+    s2 = Simulator(scenario="rover", seed=1)
+    a = list(s1.frames(6, block=1.0))
+    b = list(s2.frames(6, block=0.25))
+    assert [x[1] for x in a] == [x[1] for x in b]
+
+
+@pytest.mark.parametrize("name", sorted(SCENARIOS))
+def test_truth_is_kinematically_consistent(name):
+    sim = Simulator(scenario=name)
+    t = np.arange(0.0, 200.0, 0.01)
+    tr = sim.truth(t)
+    # body rates integrate to the attitude (independent check with kinematics.propagate)
+    q = k.propagate(tr["gyro"], t, tr["q"][0])
+    assert np.degrees(k.quat_angle_between(q, tr["q"])).max() < 0.02
+    # velocity integrates to position
+    dp = np.cumsum(0.5 * (tr["vel"][1:] + tr["vel"][:-1]) * 0.01, axis=0)
+    assert np.abs(tr["pos"][1:] - tr["pos"][0] - dp).max() < 0.01
+    # specific force = [BN](a - g), and |f| = g when not accelerating is checked by the scenarios' physics
+    assert np.all(np.isfinite(tr["accel"]))
+
+
+def test_aerobatic_goes_through_pitch_90():
+    tr = Simulator(scenario="aerobatic").truth(np.arange(0, 60, 0.01))
+    pitch = k.quat_to_euler(tr["q"], "321")[:, 1]
+    assert np.degrees(pitch).max() > 89.5 and np.degrees(pitch).min() < -89.5
+
+
+def test_streams_rates_and_raw_imu_scaling():
+    sim = Simulator(scenario="hover", imu_rate=100)
+    fr = Framer()
+    frames = []
+    for _, b in sim.frames(10):
+        frames += fr.feed(b)
+    names = [MSG_NAME[f.msgid] for f in frames]
+    assert names.count("RAW_IMU") == 1000 and names.count("SIM_STATE") == 1000
+    assert names.count("ATTITUDE") == 500 and names.count("GPS_RAW_INT") == 50
+    assert names.count("HEARTBEAT") == 10 and names.count("VFR_HUD") == 100
+    from service.decode import decoder
+
+    msgid, dec = decoder("RAW_IMU", "zacc", "zmag")
+    z = [dec(f.payload) for f in frames if f.msgid == msgid]
+    # hovering: about -1000 mG on z, the field points up (negative z) in the southern hemisphere
+    assert all(-1100 < v[0] < -900 for v in z) and all(v[1] < -400 for v in z)
+
+
+def test_bad_options_are_named():
+    with pytest.raises(ValueError, match="unknown scenario 'loop'"):
+        Simulator(scenario="loop")
+    with pytest.raises(TypeError, match="colour"):
+        Simulator(colour="red")
+    with pytest.raises(ValueError, match="imu_rate"):
+        Simulator(imu_rate=0)

@@ -1,0 +1,82 @@
+"""Simulator -> tlog -> replay, recording, and damaged tlogs."""
+
+import asyncio
+import struct
+
+from service.events import Event
+from service.hub import Hub
+from service.ingest import Ingestor
+from service.pipeline import VehiclePipeline
+from service.runner import pump
+from service.sim import Simulator
+from service.sim.simulator import EPOCH0
+from service.sources import open_source
+from service.sources.sim import SimSource
+from service.sources.tlog import TlogSource, TlogWriter
+
+from .conftest import ingest_all, write_sim_tlog
+
+
+def _key(ev: Event):
+    d = {s: getattr(ev, s) for s in ev.__slots__ if s != "t_host"}
+    return type(ev).__name__, tuple(sorted(d.items()))
+
+
+def test_sim_to_tlog_to_replay_gives_the_same_events(tmp_path):
+    path = write_sim_tlog(tmp_path / "a.tlog", 20, scenario="fixed-wing", seed=7)
+    direct = [(EPOCH0 + t, b) for t, b in Simulator(scenario="fixed-wing", seed=7).frames(20)]
+    _, ev_direct = ingest_all(direct)
+    src = TlogSource(path)
+    _, ev_replay = ingest_all(src.chunks())
+    assert len(ev_direct) > 1000
+    assert [_key(e) for e in ev_replay] == [_key(e) for e in ev_direct]
+    # host time comes from the tlog stamps
+    assert abs(ev_replay[-1].t_host - ev_direct[-1].t_host) < 1e-6
+    assert src.progress() == (src.size, src.size)
+
+
+def test_writer_reader_round_trip_and_framing(tmp_path):
+    frames = [b for _, b in Simulator(scenario="hover").frames(2)]
+    w = TlogWriter(str(tmp_path / "r.tlog"))
+    for i, f in enumerate(frames):
+        w.write(1000.0 + i * 0.01, f)
+    w.close()
+    data = (tmp_path / "r.tlog").read_bytes()
+    assert struct.unpack(">Q", data[:8])[0] == 1_000_000_000
+    got = list(TlogSource(str(tmp_path / "r.tlog")).chunks())
+    assert [b for _, b in got] == frames
+    assert abs(got[5][0] - 1000.05) < 1e-6
+
+
+def test_damaged_tlog_resynchronises(tmp_path):
+    path = write_sim_tlog(tmp_path / "d.tlog", 5, scenario="hover")
+    data = bytearray(open(path, "rb").read())
+    # garbage in the middle and a cut at the end
+    mid = len(data) // 2
+    damaged = bytes(data[:mid]) + b"\x00garbage\xfe\x01" + bytes(data[mid:-20])
+    (tmp_path / "x.tlog").write_bytes(damaged)
+    ing, events = ingest_all(TlogSource(str(tmp_path / "x.tlog")).chunks())
+    _, clean = ingest_all(TlogSource(path).chunks())
+    assert len(events) >= len(clean) - 3  # at most the frames the damage touched
+    st = ing.framer.stats
+    assert st.junk_bytes > 0 or sum(st.bad_crc.values()) > 0
+    assert st.truncated_bytes > 0
+
+
+def test_record_then_replay_is_byte_identical(tmp_path):
+    rec = tmp_path / "rec.tlog"
+    writer = TlogWriter(str(rec))
+    hub = Hub(lambda sysid: VehiclePipeline(sysid))
+    hub.subscribe_frames(lambda frame, t_host: writer.write(t_host, frame.raw))
+    ing = Ingestor(on_frame=hub.frame)
+    source = SimSource(Simulator(scenario="square", seed=2).cfg, speed=0.0, duration=15)
+    asyncio.run(pump(source, ing, hub, speed=0.0))
+    writer.close()
+    expected = b"".join(b for _, b in Simulator(scenario="square", seed=2).frames(15))
+    replayed = b"".join(b for _, b in TlogSource(str(rec)).chunks())
+    assert replayed == expected
+    # and replaying the recording through a fresh hub gives the same pipeline state
+    hub2 = Hub(lambda sysid: VehiclePipeline(sysid))
+    asyncio.run(pump(open_source(str(rec)), Ingestor(), hub2, speed=0.0))
+    assert hub2.vehicles[1].counts == hub.vehicles[1].counts
+    assert hub2.vehicles[1].own_vs_ap.summary() == hub.vehicles[1].own_vs_ap.summary()
