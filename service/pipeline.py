@@ -225,6 +225,7 @@ class VehiclePipeline:
         self._ap_compared_t: float | None = None
         self._have_euler_stream = False
         self._pending_truth: deque = deque(maxlen=64)
+        self._truth_wait: deque = deque(maxlen=64)
         self._gps_last: GpsFix | None = None
         self._gps_acc: tuple[float, float, float] | None = None
         self._gps_last_t: float | None = None
@@ -371,6 +372,8 @@ class VehiclePipeline:
                     }
                 )
         self.own_euler = _euler_from_quat(*q)
+        if self._truth_wait:
+            self._score_waiting_truth(ev.t)
         if was_init and not f.diag.initialising:
             out.append({"kind": "status", "event": "filter_ready", "t": ev.t})
         # dead reckoning
@@ -535,42 +538,63 @@ class VehiclePipeline:
         truth_e = (ev.roll, ev.pitch, ev.yaw)
         self._pending_truth.append((ev.t, ts, truth_e))
         f = self.filter
-        if (
-            self._t_imu is None
-            or abs(ev.t - self._t_imu) > 1e-3
-            or not f.diag.aligned
-            or f.diag.initialising
-        ):
+        if self._t_imu is None or not f.diag.aligned or f.diag.initialising:
             return []
-        if self.declination_source is None and self.filter.diag.heading_source == "mag":
+        if self.declination_source is None and f.diag.heading_source == "mag":
             return []  # yaw not referenced yet
-        err = euler_error_deg(self.own_euler, truth_e)
-        self.own_vs_truth.add(ts, err)
+        q_true = list(ev.q) if ev.q is not None else _quat_from_euler(*truth_e)
+        if ev.t <= self._t_imu + 1e-3:
+            self._score_truth(ts, truth_e, q_true, f.q, self.props.quats() if self.props else {})
+        else:
+            # truth between IMU samples (no time field: paired by stream order):
+            # score it once the next sample brackets it
+            self._truth_wait.append(
+                (
+                    ev.t,
+                    ts,
+                    truth_e,
+                    q_true,
+                    self._t_imu,
+                    list(f.q),
+                    self.props.quats() if self.props else {},
+                )
+            )
+        return []
+
+    def _score_waiting_truth(self, t_imu: float) -> None:
+        while self._truth_wait and self._truth_wait[0][0] <= t_imu:
+            tt, ts, truth_e, q_true, t0, q0, props0 = self._truth_wait.popleft()
+            a = (tt - t0) / (t_imu - t0) if t_imu > t0 else 1.0
+            props = {}
+            if self.props is not None:
+                for name, q1 in self.props.quats().items():
+                    p0 = props0.get(name)
+                    props[name] = _nlerp(p0, q1, a) if p0 is not None and q1 is not None else None
+            self._score_truth(ts, truth_e, q_true, _nlerp(q0, self.filter.q, a), props)
+
+    def _score_truth(self, ts: float, truth_e, q_true, own_q, props_q) -> None:
+        own_e = _euler_from_quat(*own_q)
+        self.own_vs_truth.add(ts, euler_error_deg(own_e, truth_e))
         # the reference a plain accelerometer-tilt filter would give (no gyro at all)
         ax, ay, az = self._last_accel
-        tilt = (math.atan2(-ay, -az), math.atan2(ax, math.hypot(ay, az)), ev.yaw)
+        tilt = (math.atan2(-ay, -az), math.atan2(ax, math.hypot(ay, az)), truth_e[2])
         self.accel_tilt_vs_truth.add(ts, euler_error_deg(tilt, truth_e))
         # Euler errors mean little near pitch +-90 deg: the rotation angle always does
-        q_true = list(ev.q) if ev.q is not None else _quat_from_euler(*truth_e)
-        angle = _angle_deg(self.filter.q, q_true)
+        angle = _angle_deg(own_q, q_true)
         self.angle_vs_truth.add(angle)
         angles = {}
-        if self.props is not None:
-            for name, qg in self.props.quats().items():
-                if qg is not None:
-                    self.gyro_vs_truth[name].add(
-                        ts, euler_error_deg(_euler_from_quat(*qg), truth_e)
-                    )
-                    angles[name] = _angle_deg(qg, q_true)
-                    self.gyro_angle_vs_truth[name].add(angles[name])
+        for name, qg in props_q.items():
+            if qg is not None:
+                self.gyro_vs_truth[name].add(ts, euler_error_deg(_euler_from_quat(*qg), truth_e))
+                angles[name] = _angle_deg(qg, q_true)
+                self.gyro_angle_vs_truth[name].add(angles[name])
         if self.series is not None:
             self.series["angle_t"].append(ts)
             self.series["angle"].append(angle)
             self.series["gyro_angle"].append(angles)
             self.series["truth_t"].append(ts)
             self.series["truth"].append(truth_e)
-            self.series["own_at_truth"].append(self.own_euler)
-        return []
+            self.series["own_at_truth"].append(own_e)
 
     # ------------------------------------------------------------------ GPS
 
@@ -588,6 +612,7 @@ class VehiclePipeline:
         ts = self._session_time(ev)
         if self.home is None:
             self.home = (ev.lat, ev.lon, ev.alt)
+            self._declination_from_table(ev)
         ned = tuple(float(v) for v in k.geodetic_to_ned(ev.lat, ev.lon, ev.alt, *self.home))
         prev = self._gps_ned_last
         if prev is not None:
@@ -687,6 +712,30 @@ class VehiclePipeline:
             }
         )
         return out
+
+    def _declination_from_table(self, ev: GpsFix) -> None:
+        """Magnetic declination at home from the world magnetic model tables that
+        pymavlink shares with ArduPilot, unless the user gave one."""
+        if self.declination_source == "given":
+            return
+        try:
+            from pymavlink.mavextra import get_mag_field_ef
+
+            field = get_mag_field_ef(math.degrees(ev.lat), math.degrees(ev.lon))
+        except Exception:  # outside the tables or an older pymavlink: keep learning
+            field = None
+        if not field:
+            return
+        f = self.filter
+        new = math.radians(field[0])
+        delta = new - f.settings.declination
+        f.settings.declination = new
+        if f.diag.aligned and f.diag.heading_source == "mag":
+            f.q = _turn_about_down(f.q, delta)
+            self.own_euler = _euler_from_quat(*f.q)
+            if self.props is not None:  # their seed had the old heading reference
+                self.props = None
+        self.declination_source = "magnetic model at home"
 
     # -------------------------------------------------------------- outputs
 

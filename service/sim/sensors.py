@@ -7,12 +7,19 @@ from dataclasses import dataclass
 
 import numpy as np
 
-# Earth field at the default home (CMAC, Canberra), WMM 2025: 57.6 uT, inclination -65.9 deg
-# (points up, southern hemisphere), declination +12.4 deg. In gauss, NED.
-_F, _I, _D = 0.576, math.radians(-65.9), math.radians(12.4)
-EARTH_FIELD_NED = np.array(
-    [_F * math.cos(_I) * math.cos(_D), _F * math.cos(_I) * math.sin(_D), _F * math.sin(_I)]
-)
+
+def earth_field_ned(lat_deg: float, lon_deg: float) -> np.ndarray:
+    """The earth's magnetic field (gauss, NED) from the world magnetic model tables that
+    pymavlink shares with ArduPilot (declination, inclination, intensity)."""
+    from pymavlink.mavextra import get_mag_field_ef
+
+    d, i, f = get_mag_field_ef(lat_deg, lon_deg)
+    d, i = math.radians(d), math.radians(i)
+    return np.array([f * math.cos(i) * math.cos(d), f * math.cos(i) * math.sin(d), f * math.sin(i)])
+
+
+# At the default home (CMAC, Canberra): about 0.58 gauss, pointing up (-65.8 deg), 12.8 deg east.
+EARTH_FIELD_NED = earth_field_ned(-35.3632621, 149.1652374)
 
 
 @dataclass

@@ -1,0 +1,75 @@
+"""The logs in ../shared/data through ingestion and analysis, with every oddity counted."""
+
+import pytest
+
+from service.analyze import analyze
+from service.sources.tlog import TlogSource
+
+from .conftest import ingest_all, shared_log
+
+
+@pytest.fixture(scope="module")
+def copter_report():
+    return analyze(shared_log("copter_real_cmac_dronekit_flight.tlog"), progress=False)
+
+
+@pytest.fixture(scope="module")
+def sub_report():
+    return analyze(shared_log("sub_real_ardusub_small.tlog"), progress=False)
+
+
+def test_real_copter_ingestion_counts_every_oddity():
+    ing, events = ingest_all(
+        TlogSource(shared_log("copter_real_cmac_dronekit_flight.tlog")).chunks()
+    )
+    st = ing.framer.stats
+    assert st.v1_frames > 70_000 and st.v2_frames == 0
+    # message 142 changed its definition: its CRC fails with today's dialect
+    assert st.bad_crc[142] > 1000 and sum(st.bad_crc.values()) == st.bad_crc[142]
+    assert set(ing.vehicles) == {1}
+    assert ing.vehicles[1].autopilot_compid == 1
+    # the radio (51/68) and the ground station (255/0) are other senders
+    assert ing.stats.other_senders["255/0"] > 0
+    assert ing.vehicles[1].reboots == 1
+
+
+def test_real_copter_analysis(copter_report):
+    r = copter_report
+    (v,) = r["vehicles"]
+    assert v["sysid"] == 1 and v["reboots"] == 1 and len(v["segments"]) == 2
+    a = v["attitude"]
+    # about 3 Hz of RAW_IMU: the numbers would mean nothing, and mavkin says so
+    assert a["vs_autopilot"] is None and "below 10 Hz" in a["reason"]
+    assert a["imu_rate_hz"] < 10
+    assert r["messages"]["RAW_IMU"] == 2856
+    assert r["framing"]["bad_crc_by_msgid"]["142"] > 1000
+
+
+def test_real_sub_analysis(sub_report):
+    r = sub_report
+    (v,) = r["vehicles"]
+    assert v["sysid"] == 1 and v["vehicle_type"] == 12 and v["reboots"] == 0
+    assert v["attitude"]["vs_autopilot"] is None and "Hz" in v["attitude"]["reason"]
+    assert r["framing"]["mavlink2_frames"] > 30_000
+    others = r["ingest"]["other_senders"]
+    assert others["1/220"] > 0 and others["1/100"] > 0 and others["1/194"] > 0
+
+
+@pytest.fixture(scope="module")
+def sitl_report():
+    return analyze(shared_log("copter_guided_square.tlog"), progress=False)
+
+
+def test_sitl_log_scores_ours_and_the_autopilot_against_truth(sitl_report):
+    (v,) = sitl_report["vehicles"]
+    a = v["attitude"]
+    assert a["reason"] is None and a["imu_rate_hz"] > 150
+    ours, ap, tilt = a["vs_truth"], a["autopilot_vs_truth"], a["accel_tilt_vs_truth"]
+    assert ap["roll_rms_deg"] < 0.5 and ap["pitch_rms_deg"] < 0.5  # the README's ~0.15 deg
+    # ours beats a plain accelerometer-tilt filter on roll and pitch
+    assert (
+        ours["roll_rms_deg"] < tilt["roll_rms_deg"]
+        and ours["pitch_rms_deg"] < tilt["pitch_rms_deg"]
+    )
+    assert ours["samples"] > 5000
+    assert v["dead_reckoning"]["vs_gps"]["distance_m"] > 100
