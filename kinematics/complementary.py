@@ -332,22 +332,21 @@ class ComplementaryFilter:
         rate = math.sqrt(gx * gx + gy * gy + gz * gz)
         e_gps = self._e_gps if t - self._e_gps_t <= s.gps_valid_s else None
         if e_gps is not None:
-            # nav-frame error to body: [BN] e_N, scaled so that kp_gps applies
+            # nav-frame error to body: [BN] e_N
             en, ee, ed = e_gps
-            r = 1.0
-            if not initialising:
-                kp = s.kp_gps
-            ex = r * (
+            # the GPS reference lags: a start-up gain would make the loop ring
+            kp = s.kp_gps
+            ex = (
                 (w * w + x * x - y * y - z * z) * en
                 + 2.0 * (x * y + w * z) * ee
                 + 2.0 * (x * z - w * y) * ed
             )
-            ey = r * (
+            ey = (
                 2.0 * (x * y - w * z) * en
                 + (w * w - x * x + y * y - z * z) * ee
                 + 2.0 * (y * z + w * x) * ed
             )
-            ez = r * (
+            ez = (
                 2.0 * (x * z + w * y) * en
                 + 2.0 * (y * z - w * x) * ee
                 + (w * w - x * x - y * y + z * z) * ed

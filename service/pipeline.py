@@ -189,6 +189,7 @@ class VehiclePipeline:
             ):
                 self.series[key] = []
         self.home: tuple[float, float, float] | None = None
+        self._table_declination: float | None = None
         self.euler_singular_events = 0
         self.imu_rate_hz = 0.0
         self._reset_estimators()
@@ -211,6 +212,12 @@ class VehiclePipeline:
         self.planar = PlanarDeadReckoner()
         self.strap = StrapdownNavigator(s.strapdown)
         self.declination_source = "given" if s.declination_deg is not None else None
+        if (
+            self.declination_source is None
+            and getattr(self, "_table_declination", None) is not None
+        ):
+            fs.declination = self._table_declination  # known from an earlier segment's home
+            self.declination_source = "magnetic model at home"
         self._decl_sum = 0.0
         self._decl_n = 0
         self._decl_t0: float | None = None
@@ -727,7 +734,7 @@ class VehiclePipeline:
         if not field:
             return
         f = self.filter
-        new = math.radians(field[0])
+        new = self._table_declination = math.radians(field[0])
         delta = new - f.settings.declination
         f.settings.declination = new
         if f.diag.aligned and f.diag.heading_source == "mag":

@@ -1,0 +1,112 @@
+"""Accuracy of our own estimation on the deterministic simulator (the figures in the README)."""
+
+import numpy as np
+import pytest
+
+from service.analyze import analyze
+from service.pipeline import PipelineSettings
+from service.sim import SimConfig, Simulator
+from service.sim.sensors import ImuErrors
+
+from .conftest import run_pipeline, write_sim_tlog
+
+
+def five_minutes(scenario):
+    sim = Simulator(scenario=scenario, seed=11, imu_rate=50.0)
+    return run_pipeline(sim.frames(300.0), PipelineSettings()).vehicles[1]
+
+
+@pytest.mark.parametrize("scenario", ["square", "fixed-wing"])
+def test_complementary_filter_vs_truth(scenario):
+    p = five_minutes(scenario)
+    s = p.own_vs_truth.summary()
+    assert s["samples"] > 12_000
+    assert s["roll_rms_deg"] <= 1.0 and s["pitch_rms_deg"] <= 1.0
+    assert s["yaw_rms_deg"] <= 3.0
+    # and the autopilot model we compare with is the small error we simulate
+    ap = p.ap_vs_truth.summary()
+    assert ap["roll_rms_deg"] < 0.4 and ap["yaw_rms_deg"] < 2.0
+
+
+@pytest.fixture(scope="module")
+def aerobatic_ideal():
+    cfg = SimConfig(
+        scenario="aerobatic",
+        seed=1,
+        imu_message="HIGHRES_IMU",
+        imu_rate=200.0,
+        imu_errors=ImuErrors.ideal(),
+    )
+    return run_pipeline(Simulator(cfg).frames(120.0), PipelineSettings(record=True)).vehicles[1]
+
+
+def test_aerobatic_propagators_stay_bounded_and_euler_flags_its_singularity(aerobatic_ideal):
+    p = aerobatic_ideal
+    e = p.props.euler
+    assert e.singular_events >= 4 and e.reinits >= 4  # two loops a minute, each through +90 and -90
+    angles = p.series["gyro_angle"]
+    first, last = angles[0], angles[-1]
+    for name in ("quat", "dcm", "mrp"):
+        # bounded: what they carry at the end is their seed error, not growth
+        assert abs(last[name] - first[name]) < 0.5, name
+        assert max(a[name] for a in angles) < first[name] + 1.0
+    # quaternion, DCM and MRP integrate the same samples to the same attitude
+    assert abs(last["quat"] - last["dcm"]) < 1e-4 and abs(last["quat"] - last["mrp"]) < 1e-4
+
+
+def test_aerobatic_filter_recovers_within_5_s():
+    cfg = SimConfig(scenario="aerobatic", seed=1)
+    p = run_pipeline(Simulator(cfg).frames(125.0), PipelineSettings(record=True)).vehicles[1]
+    t = np.array(p.series["angle_t"])
+    a = np.array(p.series["angle"])
+    from service.sim.scenarios import Aerobatic
+
+    ends = [
+        b + k * Aerobatic.period for k in range(2) for _, b in Aerobatic.loops + Aerobatic.rolls
+    ]
+    for end in ends:
+        m = (t >= end + 5.0) & (t < end + 6.0)
+        assert m.any() and a[m].max() < 3.0, (
+            f"not recovered 5 s after the manoeuvre ending at {end} s"
+        )
+
+
+def test_gyro_only_quaternion_integration_error_alone():
+    cfg = SimConfig(
+        scenario="square",
+        seed=2,
+        imu_message="HIGHRES_IMU",
+        imu_rate=200.0,
+        imu_errors=ImuErrors.ideal(),
+    )
+    sim = Simulator(cfg)
+    import kinematics as k
+
+    t = np.arange(0.0, 60.0 + 1e-9, 1 / 200.0)
+    tr = sim.truth(t)
+    q = k.propagate(tr["gyro"], t, tr["q"][0])
+    assert np.degrees(k.quat_angle_between(q[-1], tr["q"][-1])) <= 0.1
+    # the same through MAVLink (float HIGHRES_IMU), ingestion and the per-sample propagator
+    from kinematics.propagators import QuaternionPropagator
+
+    from .conftest import ingest_all
+
+    _, events = ingest_all(sim.frames(60.0))
+    imu = [e for e in events if type(e).__name__ == "ImuSample"]
+    prop = QuaternionPropagator(list(tr["q"][0]))
+    prev = imu[0]
+    for ev in imu[1:]:
+        w = [(a + b) / 2 for a, b in zip(prev.gyro, ev.gyro, strict=True)]
+        prop.step(*w, ev.t - prev.t)
+        prev = ev
+    end = sim.truth(np.array([imu[-1].t - cfg.boot_offset]))["q"][0]
+    assert np.degrees(k.quat_angle_between(prop.quat(), end)) <= 0.1
+
+
+def test_planar_dead_reckoning_through_a_30_s_gps_outage(tmp_path):
+    path = write_sim_tlog(tmp_path / "sq.tlog", 180.0, scenario="square", seed=4)
+    r = analyze(path, settings=PipelineSettings(gps_outage=(100.0, 30.0)), progress=False)
+    o = r["vehicles"][0]["dead_reckoning"]["outage"]
+    assert o["start_s"] == 100.0 and o["seconds"] == 30.0
+    assert o["distance_m"] > 5.0 * 30 * 0.8  # flown at about 5 m/s and more
+    assert o["error_m"] <= 0.05 * o["distance_m"]

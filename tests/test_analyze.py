@@ -1,0 +1,191 @@
+"""``mavkin analyze`` and the command line, run as a user would."""
+
+import json
+import os
+import signal
+import socket
+import subprocess
+import sys
+import time
+import urllib.request
+
+import pytest
+
+from service.analyze import analyze
+from service.sources.tlog import TlogSource
+
+from .conftest import ingest_all, write_sim_tlog
+
+MAVKIN = [sys.executable, "-m", "service.cli"]
+ROOT = os.path.dirname(os.path.dirname(os.path.abspath(__file__)))
+
+
+def mavkin(*args, timeout=120):
+    return subprocess.run(
+        [*MAVKIN, *args], capture_output=True, text=True, timeout=timeout, cwd=ROOT
+    )
+
+
+STATS_KEYS = {"roll_rms_deg", "pitch_rms_deg", "yaw_rms_deg", "samples"}
+
+
+def test_json_contract_on_a_simulator_log(square_log):
+    res = mavkin("analyze", square_log, "--json", "--gps-outage", "60:20")
+    assert res.returncode == 0, res.stderr
+    r = json.loads(res.stdout)  # one JSON object, nothing else on stdout
+    assert set(r) >= {"source", "duration_s", "messages", "vehicles", "timing"}
+    assert r["source"] == "square.tlog" and 119 < r["duration_s"] <= 120.5
+    assert r["messages"]["RAW_IMU"] == 6000
+    (v,) = r["vehicles"]
+    assert v["sysid"] == 1
+    a = v["attitude"]
+    assert a["estimator"] == "complementary"
+    for key in ("vs_autopilot", "vs_truth", "autopilot_vs_truth", "gyro_only_vs_autopilot"):
+        assert set(a[key]) >= STATS_KEYS and a[key]["samples"] > 1000, key
+    # truth is what the simulator sent: the autopilot model is 0.15 deg of tilt error
+    assert a["autopilot_vs_truth"]["roll_rms_deg"] < 0.4
+    dr = v["dead_reckoning"]
+    assert set(dr["vs_gps"]) >= {"rms_error_m", "max_error_m", "final_error_m", "distance_m"}
+    assert set(dr["outage"]) >= {"start_s", "seconds", "error_m", "distance_m"}
+    assert dr["outage"]["start_s"] == 60.0 and dr["outage"]["seconds"] == 20.0
+    assert isinstance(v["alerts"], list)
+    for al in v["alerts"]:
+        assert set(al) >= {"start_s", "end_s", "axis", "peak_deg"}
+    assert set(r["timing"]) == {"wall_s", "messages_per_s"}
+
+
+def test_yaw_wraps_at_180_instead_of_360_degree_errors(square_log):
+    r = analyze(square_log, progress=False, keep_pipelines=True)
+    p = r["_pipelines"][1]
+    yaws = [e[2] for e in p.series["truth"]]
+    assert min(yaws) < -3.0 and max(yaws) > 3.0  # the square flies through 180 deg heading
+    s = r["vehicles"][0]["attitude"]["vs_truth"]
+    assert s["yaw_max_deg"] < 20.0
+
+
+def test_reboot_mid_stream_resets_the_estimators(tmp_path):
+    path = write_sim_tlog(tmp_path / "reboot.tlog", 90.0, scenario="hover", seed=1, reboot_at=45.0)
+    r = analyze(path, progress=False, keep_pipelines=True)
+    (v,) = r["vehicles"]
+    assert v["reboots"] == 1 and len(v["segments"]) == 2
+    assert v["segments"][1]["start_s"] > v["segments"][0]["end_s"]
+    p = r["_pipelines"][1]
+    # the filter was rebuilt at the reboot: it has seen only the second segment's samples
+    assert p.filter.diag.samples < 50 * 46
+    assert v["attitude"]["vs_truth"]["yaw_rms_deg"] < 3.0
+
+
+def test_html_report_is_self_contained(square_log, tmp_path):
+    out = tmp_path / "r.html"
+    res = mavkin("analyze", square_log, "--report", str(out), "--no-progress")
+    assert res.returncode == 0, res.stderr
+    html = out.read_text()
+    assert html.count("<svg") >= 6 and "dead reckoning vs GPS" in html
+    assert (
+        "http://" not in html.replace("http://www.w3.org/2000/svg", "") and "https://" not in html
+    )
+    assert "<script" not in html
+
+
+def test_unreadable_and_empty_inputs(tmp_path):
+    res = mavkin("analyze", str(tmp_path / "missing.tlog"))
+    assert res.returncode == 2 and "missing.tlog" in res.stderr and "Traceback" not in res.stderr
+    junk = tmp_path / "junk.tlog"
+    junk.write_bytes(os.urandom(5000))
+    res = mavkin("analyze", str(junk), "--json")
+    assert res.returncode == 0, res.stderr
+    r = json.loads(res.stdout)
+    assert r["vehicles"] == [] and r["framing"]["frames"] == 0
+
+
+def test_a_log_without_imu_still_reports_what_is_missing(tmp_path):
+    from pymavlink.dialects.v20 import ardupilotmega as mavlink
+
+    from service.sources.tlog import TlogWriter
+
+    m = mavlink.MAVLink(None, srcSystem=1, srcComponent=1)
+    w = TlogWriter(str(tmp_path / "att.tlog"))
+    for i in range(200):
+        w.write(1000 + i * 0.1, m.heartbeat_encode(2, 3, 0, 0, 4).pack(m))
+        w.write(1000 + i * 0.1, m.attitude_encode(i * 100 + 1000, 0.1, 0, 0, 0, 0, 0).pack(m))
+    w.close()
+    r = analyze(str(tmp_path / "att.tlog"), progress=False)
+    a = r["vehicles"][0]["attitude"]
+    assert a["vs_autopilot"] is None and "no IMU" in a["reason"]
+    assert r["vehicles"][0]["dead_reckoning"]["reason"].startswith("no 3-D GPS")
+
+
+def test_cli_help_and_user_errors():
+    res = mavkin("--help")
+    assert res.returncode == 0 and "analyze" in res.stdout and "sim" in res.stdout
+    res = mavkin("run", "--help")
+    assert "udpin:0.0.0.0:14550" in res.stdout and "--record" in res.stdout
+    res = mavkin("run", "serial-port-that-is-not", "--status-every", "0")
+    assert (
+        res.returncode == 2 and "connection string" in res.stderr and "Traceback" not in res.stderr
+    )
+    res = mavkin("analyze", "x.tlog", "--gps-outage", "soon")
+    assert res.returncode == 2 and "START:SECONDS" in res.stderr
+    res = mavkin("sim", "--out", "x.tlog", "--scenario", "loop-the-loop")
+    assert res.returncode == 2 and "invalid choice" in res.stderr
+
+
+def test_sim_out_is_deterministic(tmp_path):
+    a, b = tmp_path / "a.tlog", tmp_path / "b.tlog"
+    for p in (a, b):
+        res = mavkin(
+            "sim", "--out", str(p), "--duration", "10", "--scenario", "rover", "--seed", "9"
+        )
+        assert res.returncode == 0, res.stderr
+    assert a.read_bytes() == b.read_bytes() and a.stat().st_size > 10_000
+
+
+def _free_tcp_port():
+    s = socket.socket()
+    s.bind(("127.0.0.1", 0))
+    port = s.getsockname()[1]
+    s.close()
+    return port
+
+
+def _get(url, timeout=1.0):
+    with urllib.request.urlopen(url, timeout=timeout) as r:
+        return json.loads(r.read())
+
+
+def test_run_serves_the_api_records_and_stops_cleanly_on_sigterm(tmp_path):
+    port = _free_tcp_port()
+    rec = tmp_path / "live.tlog"
+    proc = subprocess.Popen(
+        [*MAVKIN, "run", "sim", "--http", f"127.0.0.1:{port}", "--speed", "4", "--record", str(rec), "--status-every", "0"],
+        cwd=ROOT, stdout=subprocess.PIPE, stderr=subprocess.PIPE, text=True,
+    )  # fmt: skip
+    try:
+        state = None
+        deadline = time.monotonic() + 30
+        while time.monotonic() < deadline:
+            try:
+                health = _get(f"http://127.0.0.1:{port}/api/health")
+                if 1 in health["vehicles"]:
+                    state = _get(f"http://127.0.0.1:{port}/api/vehicles/1/state")
+                    if state["autopilot"] and state["estimate"]:
+                        break
+            except OSError:
+                pass
+            time.sleep(0.2)
+        assert state and state["estimate"] and state["autopilot"], "no state from the live service"
+        assert set(state["estimate"]) >= {"q", "roll", "pitch", "yaw"}
+        page = urllib.request.urlopen(f"http://127.0.0.1:{port}/", timeout=2).read().decode()
+        assert "/api/vehicles" in page and "<script src" not in page
+        with pytest.raises(urllib.error.HTTPError):
+            _get(f"http://127.0.0.1:{port}/api/vehicles/42/state")
+        frames_seen = _get(f"http://127.0.0.1:{port}/api/health")["framing"]["frames"]
+    finally:
+        proc.send_signal(signal.SIGTERM)
+        out, err = proc.communicate(timeout=20)
+    assert proc.returncode == 0, err
+    assert "dashboard http://127.0.0.1" in err and "recorded" in err
+    ing, _ = ingest_all(TlogSource(str(rec)).chunks())
+    st = ing.framer.stats
+    # every frame received was recorded, whole: nothing truncated, nothing lost
+    assert st.frames >= frames_seen and st.truncated_bytes == 0 and st.junk_bytes == 0
