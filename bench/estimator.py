@@ -1,0 +1,111 @@
+"""Per-sample cost of the complementary filter, next to imufusion (x-io's C AHRS) on the same samples.
+
+Both run on 60 s of the simulator's square flight at 200 Hz (gyro, accelerometer,
+magnetometer); the same Python loop drives both, so the loop overhead is in both
+figures. Also prints the four gyro-only propagators' cost.
+"""
+
+from __future__ import annotations
+
+import os
+import sys
+
+_HERE = os.path.dirname(os.path.abspath(__file__))
+sys.path[:] = [p for p in sys.path if os.path.abspath(p or ".") != _HERE]
+sys.path.insert(0, os.path.dirname(_HERE))
+
+import numpy as np  # noqa: E402
+
+from bench._timing import median_time  # noqa: E402
+from kinematics.complementary import ComplementaryFilter  # noqa: E402
+from kinematics.propagators import GyroPropagators  # noqa: E402
+from service.sim import Simulator  # noqa: E402
+
+
+def samples(seconds=60.0, rate=200.0):
+    sim = Simulator(scenario="square", seed=1, imu_rate=rate)
+    t = np.arange(0, seconds, 1 / rate)
+    tr = sim.truth(t)
+    from service.sim.sensors import EARTH_FIELD_NED
+
+    mag = np.einsum("nij,j->ni", tr["dcm"], EARTH_FIELD_NED)
+    g, a, m, _ = sim._imu.measure(tr["gyro"], tr["accel"], mag, 1 / rate)
+    return t, g, a, m
+
+
+def main() -> None:
+    t, g, a, m = samples()
+    n = t.size
+    rows = list(
+        zip(
+            t.tolist(),
+            map(tuple, g.tolist()),
+            map(tuple, a.tolist()),
+            map(tuple, m.tolist()),
+            strict=True,
+        )
+    )
+
+    def ours():
+        f = ComplementaryFilter()
+        up = f.update
+        for ti, gi, ai, mi in rows:
+            up(ti, gi, ai, mi)
+
+    vel = [tuple(v) for v in Simulator(scenario="square", seed=1).truth(t)["vel"].tolist()]
+
+    def ours_gps():
+        f = ComplementaryFilter()
+        up = f.update
+        for i, (ti, gi, ai, mi) in enumerate(rows):
+            up(ti, gi, ai, mi, vel[i])
+            if i % 40 == 0:
+                f.gps_velocity(ti, vel[i])
+
+    def propagators():
+        p = GyroPropagators([1.0, 0.0, 0.0, 0.0])
+        for _, gi, _, _ in rows:
+            p.step(gi[0], gi[1], gi[2], 0.005)
+
+    def empty_loop():
+        for _ti, gi, ai, mi in rows:
+            pass
+
+    base = median_time(empty_loop, repeat=7)
+    t_ours = median_time(ours, repeat=7)
+    print(
+        f"per-sample cost on {n:,} samples at 200 Hz (median of 7; loop overhead {base / n * 1e6:.2f} us included)"
+    )
+    print(f"  mavkin complementary filter : {t_ours / n * 1e6:6.2f} us/sample  (goal <= 6 us)")
+    t_gps = median_time(ours_gps, repeat=7)
+    print(f"    with GPS velocity at 5 Hz : {t_gps / n * 1e6:6.2f} us/sample")
+    try:
+        import imufusion
+    except ImportError:
+        print("  imufusion not installed (pip install imufusion): no comparison")
+        imufusion = None
+    if imufusion is not None:
+        g_deg = np.degrees(g)
+        a_g = a / 9.80665  # imufusion: g units; with its NED convention, FRD specific force as is
+        rows_f = list(zip(g_deg, a_g, m, strict=True))
+
+        def theirs():
+            ahrs = imufusion.Ahrs()
+            st = imufusion.AhrsSettings()
+            st.convention = imufusion.CONVENTION_NED
+            ahrs.set_settings(st)
+            ahrs.set_sample_period(0.005)
+            upd = ahrs.update
+            for gi, ai, mi in rows_f:
+                upd(gi, ai, mi)
+
+        t_f = median_time(theirs, repeat=7)
+        print(
+            f"  imufusion Ahrs.update (C)   : {t_f / n * 1e6:6.2f} us/sample  (ratio ours/imufusion {t_ours / t_f:.2f})"
+        )
+    t_p = median_time(propagators, repeat=7)
+    print(f"  four gyro-only propagators  : {t_p / n * 1e6:6.2f} us/sample")
+
+
+if __name__ == "__main__":
+    main()

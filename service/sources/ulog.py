@@ -1,0 +1,176 @@
+"""PX4 ULog files (``.ulg``), read with pyulog and mapped onto the same events:
+sensor_combined (+ vehicle_magnetometer) -> ImuSample, vehicle_attitude ->
+AttitudeReport, vehicle_gps_position -> GpsFix. Times from ``timestamp`` (us)."""
+
+from __future__ import annotations
+
+import heapq
+import math
+import os
+import threading
+from collections.abc import Iterator
+
+from ..events import AttitudeReport, Event, GpsFix, Heartbeat, ImuSample
+from .base import Source, SourceError
+
+SYSID, COMPID = 1, 1
+TOPICS = [
+    "sensor_combined",
+    "vehicle_attitude",
+    "vehicle_gps_position",
+    "sensor_gps",
+    "vehicle_magnetometer",
+]
+
+
+def _col(d, *names):
+    for n in names:
+        if n in d:
+            return d[n]
+    return None
+
+
+class ULogSource(Source):
+    name = "ulog"
+    kind = "events"
+    live = False
+
+    def __init__(self, path: str) -> None:
+        try:
+            from pyulog import ULog
+        except ImportError:
+            raise SourceError(
+                "reading .ulg needs pyulog: pip install 'mavkin[logs]' (or pyulog)"
+            ) from None
+        self.path = path
+        self.size = os.path.getsize(path)
+        try:
+            self._ulog = ULog(path, TOPICS)
+        except Exception as exc:
+            raise SourceError(f"cannot read ULog {path!r}: {exc}") from None
+        self._closed = threading.Event()
+        self._done = 0
+        self._total = 1
+
+    def _streams(self):
+        data = {d.name: d.data for d in self._ulog.data_list if d.multi_id == 0}
+        mag = data.get("vehicle_magnetometer")
+        mag_t = mag["timestamp"] if mag is not None else None
+        streams = []
+        sc = data.get("sensor_combined")
+        if sc is not None:
+            g = [sc[f"gyro_rad[{i}]"] for i in range(3)]
+            a = [sc[f"accelerometer_m_s2[{i}]"] for i in range(3)]
+            mg = [mag[f"magnetometer_ga[{i}]"] for i in range(3)] if mag is not None else None
+
+            def imu():
+                j = -1
+                for i, ts in enumerate(sc["timestamp"]):
+                    m = None
+                    if mg is not None:
+                        while j + 1 < len(mag_t) and mag_t[j + 1] <= ts:
+                            j += 1
+                        if j >= 0:
+                            m = (float(mg[0][j]), float(mg[1][j]), float(mg[2][j]))
+                    t = ts * 1e-6
+                    yield (
+                        t,
+                        ImuSample(
+                            SYSID,
+                            COMPID,
+                            t,
+                            t,
+                            (float(g[0][i]), float(g[1][i]), float(g[2][i])),
+                            (float(a[0][i]), float(a[1][i]), float(a[2][i])),
+                            m,
+                            0,
+                            "sensor_combined",
+                        ),
+                    )
+
+            streams.append(imu())
+        va = data.get("vehicle_attitude")
+        if va is not None:
+
+            def att():
+                q = [va[f"q[{i}]"] for i in range(4)]
+                for i, ts in enumerate(va["timestamp"]):
+                    w, x, y, z = (float(q[k][i]) for k in range(4))
+                    roll = math.atan2(2 * (w * x + y * z), 1 - 2 * (x * x + y * y))
+                    pitch = math.asin(max(-1.0, min(1.0, 2 * (w * y - z * x))))
+                    yaw = math.atan2(2 * (w * z + x * y), 1 - 2 * (y * y + z * z))
+                    t = ts * 1e-6
+                    yield (
+                        t,
+                        AttitudeReport(
+                            SYSID,
+                            COMPID,
+                            t,
+                            t,
+                            roll,
+                            pitch,
+                            yaw,
+                            (0.0, 0.0, 0.0),
+                            (w, x, y, z),
+                            "vehicle_attitude",
+                        ),
+                    )
+
+            streams.append(att())
+        gp = data.get("vehicle_gps_position", data.get("sensor_gps"))
+        if gp is not None:
+
+            def gps():
+                lat_deg = _col(gp, "latitude_deg")
+                lon_deg = _col(gp, "longitude_deg")
+                lat_e7, lon_e7 = _col(gp, "lat"), _col(gp, "lon")
+                alt_m = _col(gp, "altitude_msl_m")
+                alt_mm = _col(gp, "alt")
+                vn, ve, vd = _col(gp, "vel_n_m_s"), _col(gp, "vel_e_m_s"), _col(gp, "vel_d_m_s")
+                fix = _col(gp, "fix_type")
+                sats = _col(gp, "satellites_used")
+                for i, ts in enumerate(gp["timestamp"]):
+                    lat = float(lat_deg[i]) if lat_deg is not None else float(lat_e7[i]) * 1e-7
+                    lon = float(lon_deg[i]) if lon_deg is not None else float(lon_e7[i]) * 1e-7
+                    alt = float(alt_m[i]) if alt_m is not None else float(alt_mm[i]) * 1e-3
+                    v = (float(vn[i]), float(ve[i]), float(vd[i])) if vn is not None else None
+                    gs = math.hypot(v[0], v[1]) if v else None
+                    t = ts * 1e-6
+                    yield (
+                        t,
+                        GpsFix(
+                            SYSID,
+                            COMPID,
+                            t,
+                            t,
+                            math.radians(lat),
+                            math.radians(lon),
+                            alt,
+                            v,
+                            gs,
+                            math.atan2(v[1], v[0]) if v and gs > 0.5 else None,
+                            int(fix[i]) if fix is not None else 3,
+                            None,
+                            None,
+                            int(sats[i]) if sats is not None else None,
+                            "vehicle_gps_position",
+                        ),
+                    )
+
+            streams.append(gps())
+        self._total = sum(len(d["timestamp"]) for d in data.values())
+        return streams
+
+    def events(self) -> Iterator[Event]:
+        yield Heartbeat(SYSID, COMPID, 0.0, 0.0, 0, 12, 0, 0, 0, 3)
+        for _, ev in heapq.merge(*self._streams(), key=lambda x: x[0]):
+            if self._closed.is_set():
+                return
+            self._done += 1
+            yield ev
+
+    def progress(self) -> tuple[float, float]:
+        return float(self._done), float(self._total)
+
+    def close(self) -> None:
+        self._closed.set()

@@ -1,0 +1,126 @@
+"""Minimal writers of DataFlash (.bin) and ULog (.ulg) files for tests, from simulator data.
+
+They follow the published formats (ArduPilot's LogStructure FMT records; PX4's
+ULog file format) closely enough for pymavlink's DFReader and pyulog to read.
+"""
+
+from __future__ import annotations
+
+import math
+import struct
+
+import numpy as np
+
+import kinematics as k
+from service.sim import HOME, Simulator
+from service.sim.sensors import EARTH_FIELD_NED
+
+
+def sim_samples(scenario="square", seconds=60.0, rate=50.0, seed=1):
+    sim = Simulator(scenario=scenario, seed=seed, imu_rate=rate)
+    t = np.arange(0.0, seconds, 1.0 / rate)
+    tr = sim.truth(t)
+    mag = np.einsum("nij,j->ni", tr["dcm"], EARTH_FIELD_NED)
+    g, a, m, _ = sim._imu.measure(tr["gyro"], tr["accel"], mag, 1.0 / rate)
+    lat, lon, alt = k.ned_to_geodetic(tr["pos"], *HOME)
+    return t + 1.0, tr, g, a, m, (lat, lon, alt)
+
+
+def write_dataflash(path, scenario="square", seconds=60.0):
+    t, tr, g, a, m, (lat, lon, alt) = sim_samples(scenario, seconds)
+    formats = {
+        129: ("IMU", "QBffffff", "TimeUS,I,GyrX,GyrY,GyrZ,AccX,AccY,AccZ"),
+        130: ("ATT", "Qfff", "TimeUS,Roll,Pitch,Yaw"),
+        131: ("GPS", "QBBLLffff", "TimeUS,I,Status,Lat,Lng,Alt,Spd,GCrs,VZ"),
+        132: ("MAG", "QBhhh", "TimeUS,I,MagX,MagY,MagZ"),
+        133: ("SIM", "Qfff", "TimeUS,Roll,Pitch,Yaw"),
+    }
+    pyfmt = {"Q": "Q", "B": "B", "f": "f", "L": "i", "h": "h"}
+    out = bytearray()
+
+    def rec(mtype, fmt, *values):
+        out.extend(
+            b"\xa3\x95"
+            + bytes([mtype])
+            + struct.pack("<" + "".join(pyfmt[c] for c in fmt), *values)
+        )
+
+    for mtype, (name, fmt, cols) in formats.items():
+        length = 3 + struct.calcsize("<" + "".join(pyfmt[c] for c in fmt))
+        out.extend(
+            b"\xa3\x95\x80"
+            + struct.pack("<BB4s16s64s", mtype, length, name.encode(), fmt.encode(), cols.encode())
+        )
+    euler = np.degrees(k.quat_to_euler(tr["q"], "321"))
+    for i in range(t.size):
+        us = int(t[i] * 1e6)
+        rec(132, "QBhhh", us, 0, *(int(round(v * 1000)) for v in m[i]))
+        rec(129, "QBffffff", us, 0, *g[i], *a[i])
+        rec(133, "Qfff", us, euler[i, 2], euler[i, 1], euler[i, 0])
+        if i % 2 == 0:
+            rec(130, "Qfff", us, euler[i, 2], euler[i, 1], euler[i, 0])
+        if i % 10 == 0:
+            v = tr["vel"][i]
+            rec(
+                131,
+                "QBBLLffff",
+                us,
+                0,
+                3,
+                int(round(math.degrees(lat[i]) * 1e7)),
+                int(round(math.degrees(lon[i]) * 1e7)),
+                float(alt[i]),
+                float(math.hypot(v[0], v[1])),
+                float(math.degrees(math.atan2(v[1], v[0])) % 360),
+                float(v[2]),
+            )
+    with open(path, "wb") as f:
+        f.write(out)
+    return str(path)
+
+
+def _ulog_msg(kind: bytes, payload: bytes) -> bytes:
+    return struct.pack("<HB", len(payload), kind[0]) + payload
+
+
+def write_ulog(path, scenario="square", seconds=60.0):
+    t, tr, g, a, m, (lat, lon, alt) = sim_samples(scenario, seconds)
+    formats = [
+        ("sensor_combined", "uint64_t timestamp;float[3] gyro_rad;float[3] accelerometer_m_s2;"),
+        ("vehicle_attitude", "uint64_t timestamp;float[4] q;"),
+        ("vehicle_magnetometer", "uint64_t timestamp;float[3] magnetometer_ga;"),
+        (
+            "vehicle_gps_position",
+            "uint64_t timestamp;int32_t lat;int32_t lon;int32_t alt;float vel_n_m_s;float vel_e_m_s;float vel_d_m_s;uint8_t fix_type;uint8_t satellites_used;",
+        ),
+    ]
+    out = bytearray(b"ULog\x01\x12\x35\x00" + struct.pack("<Q", 0))
+    for name, fields in formats:
+        out += _ulog_msg(b"F", f"{name}:{fields}".encode())
+    for msg_id, (name, _) in enumerate(formats):
+        out += _ulog_msg(b"A", struct.pack("<BH", 0, msg_id) + name.encode())
+    for i in range(t.size):
+        us = int(t[i] * 1e6)
+        out += _ulog_msg(b"D", struct.pack("<HQ3f3f", 0, us, *g[i], *a[i]))
+        out += _ulog_msg(b"D", struct.pack("<HQ3f", 2, us, *m[i]))
+        if i % 2 == 0:
+            out += _ulog_msg(b"D", struct.pack("<HQ4f", 1, us, *tr["q"][i]))
+        if i % 10 == 0:
+            v = tr["vel"][i]
+            out += _ulog_msg(
+                b"D",
+                struct.pack(
+                    "<HQiiifffBB",
+                    3,
+                    us,
+                    int(round(math.degrees(lat[i]) * 1e7)),
+                    int(round(math.degrees(lon[i]) * 1e7)),
+                    int(round(alt[i] * 1000)),
+                    *v,
+                    3,
+                    12,
+                ),
+            )
+    with open(path, "wb") as f:
+        f.write(out)
+    return str(path)
