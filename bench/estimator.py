@@ -68,7 +68,7 @@ def main() -> None:
             p.step(gi[0], gi[1], gi[2], 0.005)
 
     def empty_loop():
-        for _ti, gi, ai, mi in rows:
+        for _row in rows:
             pass
 
     base = median_time(empty_loop, repeat=7)
