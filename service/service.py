@@ -69,9 +69,23 @@ async def run_service(args, settings, sim_config) -> int:
                 )
 
     status = asyncio.create_task(status_lines())
+    bar = None
+    if not source.live and source.progress() is not None:
+        from .progress import ProgressBar
+
+        bar = ProgressBar(1.0, f"replay {args.source}")  # draws only on a terminal
+
+    def progress() -> None:
+        p = source.progress()
+        if bar is not None and p is not None:
+            bar.total = max(p[1], 1.0)
+            bar.update(p[0])
+
     rc = 0
     try:
-        await pump(source, ingestor, hub, speed=args.speed, stop=stop)
+        await pump(source, ingestor, hub, speed=args.speed, stop=stop, on_progress=progress)
+        if bar is not None:
+            bar.close()
         if not stop.is_set() and not source.live:
             print(
                 "mavkin: end of log; still serving the last state (Ctrl-C to stop)",
