@@ -27,6 +27,8 @@ import math
 from collections import deque
 from dataclasses import dataclass, field
 
+from .scalar import attitude_to_quat, quat_step, quat_to_attitude
+
 G = 9.80665
 
 
@@ -136,7 +138,7 @@ class ComplementaryFilter:
         yaw = 0.0
         if mag is not None:
             yaw = self._mag_yaw(mag, roll, pitch)
-        self.q = _quat_from_euler(roll, pitch, yaw)
+        self.q = attitude_to_quat(roll, pitch, yaw)
         self.diag.aligned = True
 
     def _mag_yaw(self, mag, roll: float, pitch: float) -> float:
@@ -412,25 +414,9 @@ class ComplementaryFilter:
         cy = 0.5 * (gy + gpy) - by + kp * ey - k_h * uy
         cz = 0.5 * (gz + gpz) - bz + kp * ez - k_h * uz
 
-        # --- exact quaternion step for the constant corrected rate (q (x) exp(w dt / 2))
-        hx, hy, hz = 0.5 * cx * dt, 0.5 * cy * dt, 0.5 * cz * dt
-        a2 = hx * hx + hy * hy + hz * hz
-        if a2 < 1e-8:
-            c = 1.0 - 0.5 * a2
-            sc = 1.0 - a2 / 6.0
-        else:
-            a = math.sqrt(a2)
-            c = math.cos(a)
-            sc = math.sin(a) / a
-        px, py, pz = hx * sc, hy * sc, hz * sc
-        nw = w * c - x * px - y * py - z * pz
-        nx = w * px + x * c + y * pz - z * py
-        ny = w * py - x * pz + y * c + z * px
-        nz = w * pz + x * py - y * px + z * c
-        inv = 1.0 / math.sqrt(nw * nw + nx * nx + ny * ny + nz * nz)
-        if nw < 0:
-            inv = -inv
-        self.q = [nw * inv, nx * inv, ny * inv, nz * inv]
+        # exact quaternion step for the constant corrected rate, q (x) exp(w dt / 2)
+        q = quat_step(self.q, cx, cy, cz, dt)
+        self.q = q if q[0] >= 0 else [-v for v in q]
         d.bias = (bx, by, bz)
         return d
 
@@ -439,31 +425,4 @@ class ComplementaryFilter:
     def euler(self) -> tuple[float, float, float]:
         """MAVLink ``(roll, pitch, yaw)`` (rad) of the estimate."""
         w, x, y, z = self.q
-        return _euler_from_quat(w, x, y, z)
-
-
-def _turn_about_down(q, delta: float) -> list[float]:
-    """``q_z(delta) (x) q``: the attitude turned by ``delta`` (rad) about the navigation down axis."""
-    c, s = math.cos(delta / 2), math.sin(delta / 2)
-    w, x, y, z = q
-    return [c * w - s * z, c * x - s * y, c * y + s * x, c * z + s * w]
-
-
-def _euler_from_quat(w: float, x: float, y: float, z: float) -> tuple[float, float, float]:
-    roll = math.atan2(2 * (w * x + y * z), 1 - 2 * (x * x + y * y))
-    pitch = math.asin(max(-1.0, min(1.0, 2 * (w * y - z * x))))
-    yaw = math.atan2(2 * (w * z + x * y), 1 - 2 * (y * y + z * z))
-    return roll, pitch, yaw
-
-
-def _quat_from_euler(roll: float, pitch: float, yaw: float) -> list[float]:
-    cr, sr = math.cos(roll / 2), math.sin(roll / 2)
-    cp, sp = math.cos(pitch / 2), math.sin(pitch / 2)
-    cy, sy = math.cos(yaw / 2), math.sin(yaw / 2)
-    q = [
-        cy * cp * cr + sy * sp * sr,
-        cy * cp * sr - sy * sp * cr,
-        cy * sp * cr + sy * cp * sr,
-        sy * cp * cr - cy * sp * sr,
-    ]
-    return q if q[0] >= 0 else [-v for v in q]
+        return quat_to_attitude(w, x, y, z)

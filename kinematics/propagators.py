@@ -17,7 +17,7 @@ from __future__ import annotations
 
 import math
 
-from .complementary import _euler_from_quat, _quat_from_euler
+from .scalar import attitude_to_quat, quat_step, quat_to_attitude
 
 
 class QuaternionPropagator:
@@ -27,21 +27,7 @@ class QuaternionPropagator:
         self.q = list(q)
 
     def step(self, wx: float, wy: float, wz: float, dt: float) -> None:
-        w, x, y, z = self.q
-        hx, hy, hz = 0.5 * wx * dt, 0.5 * wy * dt, 0.5 * wz * dt
-        a2 = hx * hx + hy * hy + hz * hz
-        if a2 < 1e-8:
-            c, sc = 1.0 - 0.5 * a2, 1.0 - a2 / 6.0
-        else:
-            a = math.sqrt(a2)
-            c, sc = math.cos(a), math.sin(a) / a
-        px, py, pz = hx * sc, hy * sc, hz * sc
-        nw = w * c - x * px - y * py - z * pz
-        nx = w * px + x * c + y * pz - z * py
-        ny = w * py - x * pz + y * c + z * px
-        nz = w * pz + x * py - y * px + z * c
-        inv = 1.0 / math.sqrt(nw * nw + nx * nx + ny * ny + nz * nz)
-        self.q = [nw * inv, nx * inv, ny * inv, nz * inv]
+        self.q = quat_step(self.q, wx, wy, wz, dt)
 
     def quat(self) -> list[float]:
         return self.q if self.q[0] >= 0 else [-v for v in self.q]
@@ -173,7 +159,7 @@ class Euler321Propagator:
     name = "euler321"
 
     def __init__(self, q, singular_deg: float = 85.0, resume_deg: float = 80.0) -> None:
-        self.roll, self.pitch, self.yaw = _euler_from_quat(*q)
+        self.roll, self.pitch, self.yaw = quat_to_attitude(*q)
         self.limit = math.radians(singular_deg)
         self.resume = math.radians(resume_deg)
         self.singular = abs(self.pitch) > self.limit
@@ -190,7 +176,7 @@ class Euler321Propagator:
     def step(self, p: float, q: float, r: float, dt: float, reference_quat=None) -> None:
         if self.singular:
             if reference_quat is not None:
-                roll, pitch, yaw = _euler_from_quat(*reference_quat)
+                roll, pitch, yaw = quat_to_attitude(*reference_quat)
                 if abs(pitch) < self.resume:
                     self.roll, self.pitch, self.yaw = roll, pitch, yaw
                     self.singular = False
@@ -218,7 +204,7 @@ class Euler321Propagator:
     def quat(self) -> list[float] | None:
         if self.singular:
             return None
-        return _quat_from_euler(self.roll, self.pitch, self.yaw)
+        return attitude_to_quat(self.roll, self.pitch, self.yaw)
 
 
 class GyroPropagators:

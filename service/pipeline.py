@@ -26,15 +26,10 @@ from collections import deque
 from dataclasses import dataclass, field
 
 import kinematics as k
-from kinematics.complementary import (
-    ComplementaryFilter,
-    ComplementarySettings,
-    _euler_from_quat,
-    _quat_from_euler,
-    _turn_about_down,
-)
+from kinematics.complementary import ComplementaryFilter, ComplementarySettings
 from kinematics.navigation import PlanarDeadReckoner, StrapdownNavigator, StrapdownSettings
 from kinematics.propagators import GyroPropagators
+from kinematics.scalar import attitude_to_quat, quat_to_attitude, turn_about_down
 
 from .compare import AlertSettings, DivergenceMonitor, ErrorStats, euler_error_deg
 from .events import (
@@ -375,10 +370,10 @@ class VehiclePipeline:
                         "kind": "status",
                         "event": "euler_singular",
                         "t": ev.t,
-                        "pitch_deg": round(math.degrees(_euler_from_quat(*q)[1]), 2),
+                        "pitch_deg": round(math.degrees(quat_to_attitude(*q)[1]), 2),
                     }
                 )
-        self.own_euler = _euler_from_quat(*q)
+        self.own_euler = quat_to_attitude(*q)
         if self._truth_wait:
             self._score_waiting_truth(ev.t)
         if was_init and not f.diag.initialising:
@@ -428,7 +423,7 @@ class VehiclePipeline:
             return []  # ATTITUDE is the reference when both come; the quaternion is a copy
         ts = self._session_time(ev)
         self._last_t_host = ev.t_host
-        q_ap = list(ev.q) if ev.q is not None else _quat_from_euler(ev.roll, ev.pitch, ev.yaw)
+        q_ap = list(ev.q) if ev.q is not None else attitude_to_quat(ev.roll, ev.pitch, ev.yaw)
         self.autopilot = ev
         out: list[dict] = []
         a = (
@@ -460,10 +455,10 @@ class VehiclePipeline:
             tt, ts_t, truth_e = self._pending_truth.popleft()
             if tt >= prev[0]:
                 qa = _nlerp(prev[1], q_ap, (tt - prev[0]) / (ev.t - prev[0]))
-                err = euler_error_deg(_euler_from_quat(*qa), truth_e)
+                err = euler_error_deg(quat_to_attitude(*qa), truth_e)
                 self.ap_vs_truth.add(ts_t, err)
                 if self.series is not None:
-                    self.series["ap_at_truth"].append((ts_t, *_euler_from_quat(*qa)))
+                    self.series["ap_at_truth"].append((ts_t, *quat_to_attitude(*qa)))
         ti = self._t_imu
         if (
             ti is None
@@ -474,7 +469,7 @@ class VehiclePipeline:
             return out
         self._ap_compared_t = ti
         qa = _nlerp(prev[1], q_ap, (ti - prev[0]) / (ev.t - prev[0]))
-        ap_e = _euler_from_quat(*qa)
+        ap_e = quat_to_attitude(*qa)
         # heading reference: learn the declination from the autopilot when nobody gave it
         if self.declination_source is None and not f.diag.initialising:
             if self._decl_t0 is None:
@@ -484,8 +479,8 @@ class VehiclePipeline:
             if ti - self._decl_t0 >= self.s.declination_learn_s:
                 delta = self._decl_sum / self._decl_n
                 f.settings.declination += delta
-                f.q = _turn_about_down(f.q, delta)
-                self.own_euler = _euler_from_quat(*f.q)
+                f.q = turn_about_down(f.q, delta)
+                self.own_euler = quat_to_attitude(*f.q)
                 self.declination_source = "autopilot heading"
                 out.append(
                     {
@@ -505,7 +500,7 @@ class VehiclePipeline:
         if self.props is not None:
             for name, qg in self.props.quats().items():
                 if qg is not None:
-                    self.gyro_vs_ap[name].add(ts_i, euler_error_deg(_euler_from_quat(*qg), ap_e))
+                    self.gyro_vs_ap[name].add(ts_i, euler_error_deg(quat_to_attitude(*qg), ap_e))
         if self.series is not None:
             self.series["t"].append(ts_i)
             self.series["own"].append(own)
@@ -549,7 +544,7 @@ class VehiclePipeline:
             return []
         if self.declination_source is None and f.diag.heading_source == "mag":
             return []  # yaw not referenced yet
-        q_true = list(ev.q) if ev.q is not None else _quat_from_euler(*truth_e)
+        q_true = list(ev.q) if ev.q is not None else attitude_to_quat(*truth_e)
         if ev.t <= self._t_imu + 1e-3:
             self._score_truth(ts, truth_e, q_true, f.q, self.props.quats() if self.props else {})
         else:
@@ -580,7 +575,7 @@ class VehiclePipeline:
             self._score_truth(ts, truth_e, q_true, _nlerp(q0, self.filter.q, a), props)
 
     def _score_truth(self, ts: float, truth_e, q_true, own_q, props_q) -> None:
-        own_e = _euler_from_quat(*own_q)
+        own_e = quat_to_attitude(*own_q)
         self.own_vs_truth.add(ts, euler_error_deg(own_e, truth_e))
         # the reference a plain accelerometer-tilt filter would give (no gyro at all)
         ax, ay, az = self._last_accel
@@ -592,7 +587,7 @@ class VehiclePipeline:
         angles = {}
         for name, qg in props_q.items():
             if qg is not None:
-                self.gyro_vs_truth[name].add(ts, euler_error_deg(_euler_from_quat(*qg), truth_e))
+                self.gyro_vs_truth[name].add(ts, euler_error_deg(quat_to_attitude(*qg), truth_e))
                 angles[name] = _angle_deg(qg, q_true)
                 self.gyro_angle_vs_truth[name].add(angles[name])
         if self.series is not None:
@@ -738,8 +733,8 @@ class VehiclePipeline:
         delta = new - f.settings.declination
         f.settings.declination = new
         if f.diag.aligned and f.diag.heading_source == "mag":
-            f.q = _turn_about_down(f.q, delta)
-            self.own_euler = _euler_from_quat(*f.q)
+            f.q = turn_about_down(f.q, delta)
+            self.own_euler = quat_to_attitude(*f.q)
             if self.props is not None:  # their seed had the old heading reference
                 self.props = None
         self.declination_source = "magnetic model at home"

@@ -7,8 +7,9 @@ import pytest
 from scipy.spatial.transform import Rotation as R
 
 import kinematics as k
-from kinematics.complementary import ComplementaryFilter, ComplementarySettings, _quat_from_euler
+from kinematics.complementary import ComplementaryFilter, ComplementarySettings
 from kinematics.propagators import GyroPropagators
+from kinematics.scalar import attitude_to_quat
 
 from .conftest import scipy_to_quat
 
@@ -42,7 +43,7 @@ def test_aligns_from_the_accelerometer_and_magnetometer():
 def test_converges_from_a_wrong_attitude_and_learns_the_gyro_bias():
     bias = np.radians([0.5, -0.3, 0.2])
     f = ComplementaryFilter(ComplementarySettings(init_seconds=0.0))
-    f.align(_quat_from_euler(math.radians(8), math.radians(-6), 0.0), 0.0)
+    f.align(attitude_to_quat(math.radians(8), math.radians(-6), 0.0), 0.0)
     field = (0.23, 0.0, -0.53)
     static_run(f, 300, gyro=tuple(bias), mag=field)
     roll, pitch, yaw = np.degrees(f.euler())
@@ -70,7 +71,7 @@ def test_centripetal_correction_keeps_tilt_in_a_coordinated_turn():
     for centripetal in (False, True):
         settings.use_centripetal = centripetal
         f = ComplementaryFilter(settings)
-        f.align(_quat_from_euler(phi, 0.0, 0.0), 0.0)
+        f.align(attitude_to_quat(phi, 0.0, 0.0), 0.0)
         psi = 0.0
         for i in range(1, 3001):
             t = i / 100

@@ -1,0 +1,59 @@
+"""Plain-float versions of a few conversions, for per-sample hot paths.
+
+Same conventions and names as the batch functions (``[NB] = R(q)``, scalar
+first, MAVLink 3-2-1 angles in rad), but on Python floats: a numpy call on one
+3-vector costs more than the arithmetic itself.
+"""
+
+from __future__ import annotations
+
+import math
+
+
+def quat_to_attitude(w: float, x: float, y: float, z: float) -> tuple[float, float, float]:
+    """MAVLink ``(roll, pitch, yaw)`` of a unit quaternion (cf. :func:`kinematics.quat_to_attitude`)."""
+    roll = math.atan2(2 * (w * x + y * z), 1 - 2 * (x * x + y * y))
+    pitch = math.asin(max(-1.0, min(1.0, 2 * (w * y - z * x))))
+    yaw = math.atan2(2 * (w * z + x * y), 1 - 2 * (y * y + z * z))
+    return roll, pitch, yaw
+
+
+def attitude_to_quat(roll: float, pitch: float, yaw: float) -> list[float]:
+    """Canonical quaternion of MAVLink roll, pitch, yaw (cf. :func:`kinematics.attitude_to_quat`)."""
+    cr, sr = math.cos(roll / 2), math.sin(roll / 2)
+    cp, sp = math.cos(pitch / 2), math.sin(pitch / 2)
+    cy, sy = math.cos(yaw / 2), math.sin(yaw / 2)
+    q = [
+        cy * cp * cr + sy * sp * sr,
+        cy * cp * sr - sy * sp * cr,
+        cy * sp * cr + sy * cp * sr,
+        sy * cp * cr - cy * sp * sr,
+    ]
+    return q if q[0] >= 0 else [-v for v in q]
+
+
+def turn_about_down(q, delta: float) -> list[float]:
+    """``q_z(delta) (x) q``: the attitude turned by ``delta`` (rad) about the navigation down axis."""
+    c, s = math.cos(delta / 2), math.sin(delta / 2)
+    w, x, y, z = q
+    return [c * w - s * z, c * x - s * y, c * y + s * x, c * z + s * w]
+
+
+def quat_step(q, wx: float, wy: float, wz: float, dt: float) -> list[float]:
+    """Exact step for a constant body rate: ``q (x) exp(w dt / 2)``, renormalised
+    (cf. :func:`kinematics.quat_step`); not sign-canonical."""
+    w, x, y, z = q
+    hx, hy, hz = 0.5 * wx * dt, 0.5 * wy * dt, 0.5 * wz * dt
+    a2 = hx * hx + hy * hy + hz * hz
+    if a2 < 1e-8:
+        c, sc = 1.0 - 0.5 * a2, 1.0 - a2 / 6.0
+    else:
+        a = math.sqrt(a2)
+        c, sc = math.cos(a), math.sin(a) / a
+    px, py, pz = hx * sc, hy * sc, hz * sc
+    nw = w * c - x * px - y * py - z * pz
+    nx = w * px + x * c + y * pz - z * py
+    ny = w * py - x * pz + y * c + z * px
+    nz = w * pz + x * py - y * px + z * c
+    inv = 1.0 / math.sqrt(nw * nw + nx * nx + ny * ny + nz * nz)
+    return [nw * inv, nx * inv, ny * inv, nz * inv]
