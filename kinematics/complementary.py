@@ -53,7 +53,10 @@ class ComplementarySettings:
     use_centripetal: bool = True
     mag_max_pitch: float = math.radians(60.0)  # tilt compensation of the compass fails near 90 deg
     max_dt: float = 0.5  # s: a longer gap re-seeds the integration step (no huge jump)
-    gps_delay: float = 0.2  # s the GPS velocity lags the IMU (receiver and link latency)
+    # s the GPS velocity lags the IMU (receiver and link latency); None: estimated
+    # from the data, as the candidate whose shifted IMU integral matches best
+    gps_delay: float | None = None
+    gps_delay_candidates: tuple[float, ...] = (0.0, 0.05, 0.1, 0.15, 0.2, 0.25, 0.3)
     kp_gps: float = (
         1.0  # 1/s, gain on the tilt error from GPS velocity matching (used instead of kp)
     )
@@ -80,6 +83,7 @@ class ComplementaryDiagnostics:
     long_gaps: int = 0
     samples: int = 0
     gps_heading_updates: int = 0
+    gps_delay: float | None = None  # s, the GPS delay in use (estimated unless given)
     gps_heading_error: float = 0.0  # rad, last heading error seen by velocity matching
     extra: dict = field(default_factory=dict)
 
@@ -118,6 +122,14 @@ class ComplementaryFilter:
         self._gps_prev: tuple[float, tuple] | None = None
         self._e_gps: tuple[float, float, float] | None = None  # nav-frame tilt error
         self._e_gps_t = -1e9
+        self._delay_score = [0.0] * len(self.settings.gps_delay_candidates)
+        self._delay_index = (
+            self.settings.gps_delay_candidates.index(0.1)
+            if 0.1 in self.settings.gps_delay_candidates
+            else 0
+        )
+        self._delay_updates = 0
+        self._last_dv = None
         self.diag = ComplementaryDiagnostics()
 
     # ------------------------------------------------------------ alignment
@@ -169,21 +181,14 @@ class ComplementaryFilter:
         span = t - t0
         if span <= 0 or span > 1.0:
             return
-        lo, hi = t0 - self.settings.gps_delay, t - self.settings.gps_delay
-        fx = fy = fz = 0.0
-        first = None
-        for ts, ix, iy, iz in self._f_hist:
-            if lo < ts <= hi:
-                if first is None:
-                    first = ts
-                fx += ix
-                fy += iy
-                fz += iz
-        if first is None or first - lo > 0.2 * span:
-            return  # the IMU history does not cover the interval
         vd1, vd0 = vel_ned[2], v0[2]
         dvd = vd1 - vd0 if vd1 is not None and vd0 is not None else 0.0
         ex_n, ey_n, ez_n = vel_ned[0] - v0[0], vel_ned[1] - v0[1], dvd - G * span
+        self._last_dv = (ex_n, ey_n)
+        sums = self._window_sums(t0, t)
+        if sums is None:
+            return  # the IMU history does not cover the interval
+        fx, fy, fz = sums
         # rotation vector from measured (f) onto expected (e): f x e / (|f| |e|)
         nf = math.sqrt(fx * fx + fy * fy + fz * fz)
         ne = math.sqrt(ex_n * ex_n + ey_n * ey_n + ez_n * ez_n)
@@ -206,6 +211,40 @@ class ComplementaryFilter:
         cy = (fz * ex_n - fx * ez_n) / (nf * ne)
         self._e_gps = (cx, cy, cz)
         self._e_gps_t = t
+
+    def _window_sums(self, t0: float, t: float) -> tuple[float, float, float] | None:
+        """``[NB] f dt`` summed over ``(t0 - delay, t - delay]``, for the delay in use; with
+        ``gps_delay`` None (automatic) also scores every candidate delay and keeps
+        the one whose integral has matched the GPS velocity changes best."""
+        s = self.settings
+        cands = s.gps_delay_candidates if s.gps_delay is None else (s.gps_delay,)
+        span = t - t0
+        sums = [[0.0, 0.0, 0.0, None] for _ in cands]
+        for ts, ix, iy, iz in self._f_hist:
+            for k, d in enumerate(cands):
+                if t0 - d < ts <= t - d:
+                    acc = sums[k]
+                    if acc[3] is None:
+                        acc[3] = ts
+                    acc[0] += ix
+                    acc[1] += iy
+                    acc[2] += iz
+        use = self._delay_index if s.gps_delay is None else 0
+        pick = sums[use]
+        if pick[3] is None or pick[3] - (t0 - cands[use]) > 0.2 * span:
+            return None
+        if s.gps_delay is None:
+            vd = self._last_dv
+            if vd is not None:
+                for k, acc in enumerate(sums):
+                    if acc[3] is not None and acc[3] - (t0 - cands[k]) <= 0.2 * span:
+                        r = (acc[0] - vd[0]) ** 2 + (acc[1] - vd[1]) ** 2
+                        self._delay_score[k] += 0.02 * (r - self._delay_score[k])
+                self._delay_updates += 1
+                if self._delay_updates >= 25:
+                    self._delay_index = min(range(len(cands)), key=self._delay_score.__getitem__)
+            self.diag.gps_delay = cands[self._delay_index]
+        return pick[0], pick[1], pick[2]
 
     # ---------------------------------------------------------------- update
 
@@ -305,31 +344,33 @@ class ComplementaryFilter:
             ay -= wz_ * vbx - wx_ * vbz
             az -= wx_ * vby - wy_ * vbx
             d.centripetal_corrected = True
-        # keep [NB] f dt for velocity matching (raw accelerometer, not compensated)
+        # keep [NB] f dt for velocity matching (raw accelerometer, not compensated),
+        # from the first GPS velocity on
         rx, ry, rz = accel
-        self._f_hist.append(
-            (
-                t,
+        if self._gps_prev is not None:
+            self._f_hist.append(
                 (
-                    (w * w + x * x - y * y - z * z) * rx
-                    + 2.0 * (x * y - w * z) * ry
-                    + 2.0 * (x * z + w * y) * rz
+                    t,
+                    (
+                        (w * w + x * x - y * y - z * z) * rx
+                        + 2.0 * (x * y - w * z) * ry
+                        + 2.0 * (x * z + w * y) * rz
+                    )
+                    * dt,
+                    (
+                        2.0 * (x * y + w * z) * rx
+                        + (w * w - x * x + y * y - z * z) * ry
+                        + 2.0 * (y * z - w * x) * rz
+                    )
+                    * dt,
+                    (
+                        2.0 * (x * z - w * y) * rx
+                        + 2.0 * (y * z + w * x) * ry
+                        + (w * w - x * x - y * y + z * z) * rz
+                    )
+                    * dt,
                 )
-                * dt,
-                (
-                    2.0 * (x * y + w * z) * rx
-                    + (w * w - x * x + y * y - z * z) * ry
-                    + 2.0 * (y * z - w * x) * rz
-                )
-                * dt,
-                (
-                    2.0 * (x * z - w * y) * rx
-                    + 2.0 * (y * z + w * x) * ry
-                    + (w * w - x * x - y * y + z * z) * rz
-                )
-                * dt,
             )
-        )
         fn = math.sqrt(ax * ax + ay * ay + az * az)
         rate = math.sqrt(gx * gx + gy * gy + gz * gz)
         e_gps = self._e_gps if t - self._e_gps_t <= s.gps_valid_s else None
@@ -402,10 +443,12 @@ class ComplementaryFilter:
         # --- bias (integral) and corrected rate
         if not initialising:
             ki, kih = s.ki, s.ki_heading
+            bx -= (ki * ex + kih * ex_h) * dt
+            by -= (ki * ey + kih * ey_h) * dt
+            bz -= (ki * ez + kih * ez_h) * dt
             lim = s.bias_limit
-            bx = min(lim, max(-lim, bx - (ki * ex + kih * ex_h) * dt))
-            by = min(lim, max(-lim, by - (ki * ey + kih * ey_h) * dt))
-            bz = min(lim, max(-lim, bz - (ki * ez + kih * ez_h) * dt))
+            if abs(bx) > lim or abs(by) > lim or abs(bz) > lim:
+                bx, by, bz = (min(lim, max(-lim, b)) for b in (bx, by, bz))
             self.bias = [bx, by, bz]
         gpx, gpy, gpz = self._gyro_prev or (gx, gy, gz)
         self._gyro_prev = (gx, gy, gz)

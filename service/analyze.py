@@ -120,6 +120,7 @@ def vehicle_report(sysid: int, clock, pipe: VehiclePipeline) -> dict:
         "declination_deg": round(math.degrees(pipe.filter.settings.declination), 3),
         "declination_source": pipe.declination_source,
         "euler321_singular_events": pipe.euler_singular_events,
+        "gps_delay_s": pipe.filter.diag.gps_delay,
     }
     dr_reason = None if pipe.home is not None else "no 3-D GPS fix from the autopilot"
     dead_reckoning = {

@@ -796,6 +796,7 @@ class VehiclePipeline:
                 "heading_source": f.diag.heading_source, "error_angle_deg": round(math.degrees(f.diag.error_angle), 4),
                 "bias_dps": [round(math.degrees(b), 4) for b in f.bias], "long_gaps": f.diag.long_gaps,
                 "declination_deg": round(math.degrees(f.settings.declination), 3), "declination_source": self.declination_source,
+                "gps_delay_s": f.diag.gps_delay,
             },
             "propagators": props,
             "alerts_active": list(self.alerts.active.values()),
