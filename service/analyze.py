@@ -115,7 +115,7 @@ def vehicle_report(sysid: int, clock, pipe: VehiclePipeline) -> dict:
         "angle_vs_truth": summ(pipe.angle_vs_truth),
         "gyro_only_angle_vs_truth": {n: summ(s) for n, s in pipe.gyro_angle_vs_truth.items()},
         "reason": reason or reason_ap,
-        "imu_source": pipe._imu_source,
+        "imu_source": pipe.imu_source,
         "imu_rate_hz": round(pipe.imu_rate_hz, 3),
         "declination_deg": round(math.degrees(pipe.filter.settings.declination), 3),
         "declination_source": pipe.declination_source,

@@ -39,7 +39,7 @@ def vehicle_state(p) -> dict:
     err = p.own_vs_ap.last
     return {
         "sysid": p.sysid,
-        "t": p._t_imu,
+        "t": p.t_imu,
         "segment": p.segment,
         "estimate": None if p.own_euler is None else {"q": list(p.filter.q), **_deg(p.own_euler)},
         "autopilot": None if ap is None else {"t": ap.t, **_deg((ap.roll, ap.pitch, ap.yaw))},
@@ -49,13 +49,13 @@ def vehicle_state(p) -> dict:
             "strapdown_ned": list(p.strap.p) if p.strap.started else None,
         },
         "gps": None
-        if p._gps_last is None
+        if p.last_gps is None
         else {
-            "t": p._gps_last.t,
-            "lat": math.degrees(p._gps_last.lat),
-            "lon": math.degrees(p._gps_last.lon),
-            "alt": p._gps_last.alt,
-            "fix_type": p._gps_last.fix_type,
+            "t": p.last_gps.t,
+            "lat": math.degrees(p.last_gps.lat),
+            "lon": math.degrees(p.last_gps.lon),
+            "alt": p.last_gps.alt,
+            "fix_type": p.last_gps.fix_type,
         },
         "status": p.status(),
     }

@@ -254,7 +254,23 @@ class VehiclePipeline:
         return ts
 
     def session_time(self) -> float:
+        """Seconds since this vehicle's first message, across reboots (segments)."""
         return self._last_t_session
+
+    @property
+    def t_imu(self) -> float | None:
+        """Vehicle time (s) of the last IMU sample used."""
+        return self._t_imu
+
+    @property
+    def imu_source(self) -> str | None:
+        """The IMU message feeding the estimators (e.g. RAW_IMU)."""
+        return self._imu_source
+
+    @property
+    def last_gps(self) -> GpsFix | None:
+        """The last new GPS fix used (not one hidden by a GPS-outage drill)."""
+        return self._gps_last
 
     # ---------------------------------------------------------------- input
 
