@@ -40,16 +40,13 @@ def main() -> None:
     q = k.euler_to_quat(euler, "321")
     c = k.quat_to_dcm(q)
     s = k.dcm_to_mrp(c)
-    e_back = k.quat_to_euler(k.mrp_to_quat(s), "321")
-
-    def mrp_to_euler(x):
-        return k.quat_to_euler(k.mrp_to_quat(x), "321")
+    e_back = k.mrp_to_euler(s, "321")
 
     ours = [
         ("euler321 -> quat", lambda: k.euler_to_quat(euler, "321")),
         ("quat -> dcm", lambda: k.quat_to_dcm(q)),
         ("dcm -> mrp", lambda: k.dcm_to_mrp(c)),
-        ("mrp -> euler321", lambda: mrp_to_euler(s)),
+        ("mrp -> euler321", lambda: k.mrp_to_euler(s, "321")),
     ]
     # scipy: active rotations, scalar-last quaternions, [NB] matrices; the
     # transposes and reorderings to our conventions are not timed.

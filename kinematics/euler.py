@@ -23,6 +23,7 @@ import numpy as np
 from ._array import as_matrices, as_vectors, chunked
 from .errors import SingularityError
 from .quaternion import dcm_to_quat, quat_canonical, quat_conjugate, quat_multiply, quat_to_dcm
+from .rodrigues import mrp_to_quat
 
 SEQUENCES = (
     "121", "123", "131", "132", "212", "213",
@@ -120,8 +121,9 @@ def quat_to_euler(q, seq: str, *, return_singular: bool = False):
         a, b, c, d = w, qi, qj, qk
     else:
         a, b, c, d = w - qj, qi + qk, qj + w, qk - qi
-    n_ab = np.hypot(a, b)
-    n_cd = np.hypot(c, d)
+    # |q| = 1, so no overflow: the plain root is enough and faster than hypot
+    n_ab = np.sqrt(a * a + b * b)
+    n_cd = np.sqrt(c * c + d * d)
     mid = 2.0 * np.arctan2(n_cd, n_ab)
     half_sum = np.arctan2(b, a)
     half_diff = np.arctan2(d, c)
@@ -166,6 +168,12 @@ def dcm_to_euler(dcm, seq: str, *, return_singular: bool = False):
     See :func:`quat_to_euler` for ranges and the handling of gimbal lock.
     """
     return quat_to_euler(dcm_to_quat(as_matrices(dcm)), seq, return_singular=return_singular)
+
+
+@chunked(1)
+def mrp_to_euler(mrp, seq: str) -> np.ndarray:
+    """Euler angles of sequence ``seq`` from MRPs (through the quaternion, block by block)."""
+    return quat_to_euler(mrp_to_quat(mrp), seq)
 
 
 def euler_singular(angles, seq: str, tol: float = DEFAULT_SINGULAR_TOL) -> np.ndarray:
