@@ -166,3 +166,11 @@ def test_batch_shapes():
     e = np.zeros((2, 5, 3))
     assert k.euler_to_dcm(e, "321").shape == (2, 5, 3, 3)
     assert k.dcm_to_euler(np.broadcast_to(np.eye(3), (4, 3, 3)), "313").shape == (4, 3)
+
+
+@pytest.mark.parametrize("seq", ["321", "313", "123"])
+def test_mrp_to_euler_matches_scipy(seq):
+    r = R.random(10_000, random_state=9)  # more than one block of the batch code
+    ref = r.as_euler(scipy_seq(seq))
+    got = k.mrp_to_euler(r.as_mrp(), seq)
+    assert np.abs(np.angle(np.exp(1j * (got - ref)))).max() < 1e-12
