@@ -76,3 +76,61 @@ class Hub:
                     except Exception:
                         self.subscriber_errors[getattr(cb, "__qualname__", repr(cb))] += 1
                         log.exception("update subscriber failed")
+
+
+class Mailbox:
+    """A subscriber that can never slow the hub down, for outlets that send at their own pace.
+
+    Keeps the latest update per ``(sysid, kind)`` (counting the ones a newer
+    update replaced before anybody took them) and, for kinds that must not be
+    coalesced (alerts by default), a bounded queue that drops its oldest entry,
+    counted, when full. Memory is bounded whatever the consumer does. A
+    consumer on the hub's loop may await :meth:`wait`.
+    """
+
+    def __init__(self, queued_kinds: tuple[str, ...] = ("alert",), maxlen: int = 1024) -> None:
+        from collections import deque
+
+        self.latest: dict[tuple[int, str], Update] = {}
+        self.queue: deque = deque(maxlen=maxlen)
+        self.queued_kinds = frozenset(queued_kinds)
+        self.replaced = 0
+        self.dropped = 0
+        self._event = None
+
+    def __call__(self, sysid: int, update: Update) -> None:
+        kind = update.get("kind", "")
+        if kind in self.queued_kinds:
+            if len(self.queue) == self.queue.maxlen:
+                self.dropped += 1
+            self.queue.append((sysid, update))
+        else:
+            key = (sysid, kind)
+            if key in self.latest:
+                self.replaced += 1
+            self.latest[key] = update
+        if self._event is not None:
+            self._event.set()
+
+    def take(self) -> tuple[dict[tuple[int, str], Update], list[tuple[int, Update]]]:
+        """Everything new since the last call: ``(latest per key, queued in order)``."""
+        latest, self.latest = self.latest, {}
+        queued = list(self.queue)
+        self.queue.clear()
+        if self._event is not None:
+            self._event.clear()
+        return latest, queued
+
+    async def wait(self, timeout: float | None = None) -> bool:
+        """Wait until something new arrives (True) or ``timeout`` passes (False)."""
+        import asyncio
+
+        if self._event is None:
+            self._event = asyncio.Event()
+        if self.latest or self.queue:
+            return True
+        try:
+            await asyncio.wait_for(self._event.wait(), timeout)
+            return True
+        except TimeoutError:
+            return False

@@ -235,6 +235,7 @@ class VehiclePipeline:
         self._gps_ned_last: tuple[float, float, float] | None = None
         self._speed: Speed | None = None
         self._last_publish = -1e9
+        self._last_publish_cmp = -1e9  # comparisons are decimated on their own clock
         self._last_status = -1e9
         self._outage_track: list[tuple[float, float, float]] = []
         self.own_euler: tuple[float, float, float] | None = None
@@ -531,7 +532,8 @@ class VehiclePipeline:
                         ),
                     )
                 )
-        if ts_i - self._last_publish >= 1.0 / self.s.publish_rate_hz or self.s.record:
+        if ts_i - self._last_publish_cmp >= 1.0 / self.s.publish_rate_hz:
+            self._last_publish_cmp = ts_i
             out.append(
                 {
                     "kind": "error",

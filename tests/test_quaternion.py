@@ -90,3 +90,13 @@ def test_angle_between():
     q2 = k.attitude_to_quat(0.0, 0.0, 0.3)
     assert k.quat_angle_between(q1, q2) == pytest.approx(0.2)
     assert k.quat_angle_between(q1, -q1) == pytest.approx(0.0, abs=1e-15)
+
+
+@given(unit_quaternions(), unit_quaternions())
+def test_add_sub_prv(q1, q2):
+    p1, p2 = k.quat_to_prv(q1), k.quat_to_prv(q2)
+    p = k.add_prv(p1, p2)
+    assert np.abs(k.prv_to_dcm(p) - k.quat_to_dcm(q2) @ k.quat_to_dcm(q1)).max() < 1e-12
+    assert np.abs(k.prv_to_dcm(k.sub_prv(p, p1)) - k.quat_to_dcm(q2)).max() < 1e-12
+    # the PRV angle is in [0, pi]
+    assert np.linalg.norm(p) <= np.pi + 1e-12
