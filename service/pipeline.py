@@ -514,24 +514,18 @@ class VehiclePipeline:
         self.own_vs_ap.add(ts_i, err)
         for state, alert in self.alerts.update(ts_i, err):
             out.append(self._alert_update((state, alert)))
+        gyro_errs = {}
         if self.props is not None:
             for name, qg in self.props.quats().items():
                 if qg is not None:
-                    self.gyro_vs_ap[name].add(ts_i, euler_error_deg(quat_to_attitude(*qg), ap_e))
+                    gyro_errs[name] = euler_error_deg(quat_to_attitude(*qg), ap_e)
+                    self.gyro_vs_ap[name].add(ts_i, gyro_errs[name])
         if self.series is not None:
             self.series["t"].append(ts_i)
             self.series["own"].append(own)
             self.series["ap"].append(ap_e)
             if self.props is not None:
-                self.series["gyro_err"].append(
-                    (
-                        ts_i,
-                        *(
-                            self.gyro_vs_ap[n].last if self.props.quats()[n] is not None else None
-                            for n in PROPAGATORS
-                        ),
-                    )
-                )
+                self.series["gyro_err"].append((ts_i, *(gyro_errs.get(n) for n in PROPAGATORS)))
         if ts_i - self._last_publish_cmp >= 1.0 / self.s.publish_rate_hz:
             self._last_publish_cmp = ts_i
             out.append(

@@ -185,7 +185,6 @@ def html_report(report: dict, pipelines: dict) -> str:
                 if tt:
                     series.append(("truth", tt, [math.degrees(e[i]) for e in s["truth"]]))
                 parts.append(svg_lines(series, f"{axis}", "deg"))
-            errs = [("ours - autopilot", t, [None] * 0)]
             from .compare import euler_error_deg
 
             e = [euler_error_deg(o, ap) for o, ap in zip(s["own"], s["ap"], strict=False)]

@@ -51,8 +51,6 @@ def handle_incoming(sim: Simulator, frames, send) -> None:
             result = mavlink.MAV_RESULT_ACCEPTED if name in SIMULATED else mavlink.MAV_RESULT_DENIED
             if name in SIMULATED:
                 sim.interval_overrides[name] = p2 * 1e-6 if p2 > 0 else (0.0 if p2 < 0 else None)
-                if name == "ATTITUDE":
-                    sim.interval_overrides["ATTITUDE"] = sim.interval_overrides[name]
             ack = sim._mav.command_ack_encode(command, result, 0, 0, fr.sysid, fr.compid)
             send(sim._pack(ack))
         elif fr.msgid == _RDS_ID:
