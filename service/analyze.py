@@ -75,6 +75,7 @@ def analyze(
             "rejected": dict(ingestor.stats.rejected),
             "other_senders": dict(ingestor.stats.other_senders.most_common()),
             "decode_errors": dict(ingestor.stats.decode_errors),
+            "sequence": ingestor.stats.as_dict()["sequence"],
         },
         "timing": {
             "wall_s": round(wall, 3),

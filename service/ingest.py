@@ -86,10 +86,17 @@ class IngestStats:
     other_senders: Counter = field(default_factory=Counter)
     decode_errors: Counter = field(default_factory=Counter)
     events: int = 0
+    # link loss from MAVLink sequence numbers, by "sysid/compid": frames missing in between
+    seq_lost: Counter = field(default_factory=Counter)
+    seq_received: Counter = field(default_factory=Counter)
 
     def as_dict(self) -> dict:
         return {
             "messages": dict(self.messages.most_common()),
+            "sequence": {
+                k: {"received": self.seq_received[k], "lost": self.seq_lost[k]}
+                for k in sorted(self.seq_received)
+            },
             "rejected": dict(self.rejected),
             "other_senders": dict(self.other_senders.most_common()),
             "decode_errors": dict(self.decode_errors),
@@ -119,6 +126,7 @@ class Ingestor:
         self.stats = IngestStats()
         self.vehicles: dict[int, VehicleClock] = {}
         self.on_frame = on_frame
+        self._seq: dict[tuple[int, int], int] = {}
         self._handlers: dict[int, Callable] = {}
         self._build_handlers()
 
@@ -140,6 +148,15 @@ class Ingestor:
     def ingest_frame(self, frame: Frame, t_host: float, out: list[Event]) -> None:
         if self.on_frame is not None:
             self.on_frame(frame, t_host)
+        sender = (frame.sysid, frame.compid)
+        last = self._seq.get(sender)
+        key = f"{frame.sysid}/{frame.compid}"
+        self.stats.seq_received[key] += 1
+        if last is not None:
+            gap = (frame.seq - last - 1) & 0xFF
+            if gap < 128:  # a larger jump is a restart or reordering, not a loss
+                self.stats.seq_lost[key] += gap
+        self._seq[sender] = frame.seq
         name = MSG_NAME[frame.msgid]
         self.stats.messages[name] += 1
         handler = self._handlers.get(frame.msgid)

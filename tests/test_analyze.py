@@ -12,6 +12,7 @@ import urllib.request
 import pytest
 
 from service.analyze import analyze
+from service.pipeline import PipelineSettings
 from service.sources.tlog import TlogSource
 
 from .conftest import ingest_all, write_sim_tlog
@@ -189,3 +190,18 @@ def test_run_serves_the_api_records_and_stops_cleanly_on_sigterm(tmp_path):
     st = ing.framer.stats
     # every frame received was recorded, whole: nothing truncated, nothing lost
     assert st.frames >= frames_seen and st.truncated_bytes == 0 and st.junk_bytes == 0
+
+
+def test_align_autopilot_starts_from_the_autopilots_attitude(square_log):
+    r = analyze(
+        square_log,
+        settings=PipelineSettings(align="autopilot"),
+        progress=False,
+        keep_pipelines=True,
+    )
+    p = r["_pipelines"][1]
+    a = r["vehicles"][0]["attitude"]
+    assert p.filter.diag.aligned and a["vs_autopilot"]["samples"] > 5000
+    # from the first comparison on, ours is close to the autopilot
+    first = p.series["own"][0], p.series["ap"][0]
+    assert max(abs(x - y) for x, y in zip(*first, strict=True)) < 0.05

@@ -165,3 +165,14 @@ def test_malformed_payload_never_stops_ingestion():
     out = ing.feed(d, 0.0)
     assert len([e for e in out if isinstance(e, AttitudeReport)]) == 1
     assert ing.stats.rejected["ATTITUDE_QUATERNION: not a unit quaternion"] == 1
+
+
+def test_lost_frames_counted_from_sequence_numbers():
+    frames = [b for _, b in Simulator(scenario="hover").frames(2)]
+    kept = [f for i, f in enumerate(frames) if i % 10 != 3]  # drop one frame in ten
+    ing = Ingestor()
+    for f in kept:
+        ing.feed(f, 0.0)
+    seq = ing.stats.as_dict()["sequence"]["1/1"]
+    assert seq["received"] == len(kept)
+    assert seq["lost"] == len(frames) - len(kept) - (1 if (len(frames) - 1) % 10 == 3 else 0)
