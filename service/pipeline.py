@@ -234,6 +234,7 @@ class VehiclePipeline:
         self._gps_fix_key = None
         self._gps_ned_last: tuple[float, float, float] | None = None
         self._speed: Speed | None = None
+        self._climb_hist: deque = deque(maxlen=64)
         self._last_publish = -1e9
         self._last_publish_cmp = -1e9  # comparisons are decimated on their own clock
         self._last_status = -1e9
@@ -288,6 +289,7 @@ class VehiclePipeline:
             return self._gps(ev)
         if isinstance(ev, Speed):
             self._speed = ev
+            self._climb_hist.append((ev.t, ev.climb))
             return []
         if isinstance(ev, GlobalPosition):
             self.global_position = ev
@@ -417,6 +419,19 @@ class VehiclePipeline:
             self._last_status = ts
             out.append(self.status())
         return out
+
+    def _climb_at(self, t: float) -> float:
+        """VFR_HUD climb rate (m/s, up) interpolated at vehicle time ``t``."""
+        h = self._climb_hist
+        prev = None
+        for ti, c in reversed(h):
+            if ti <= t:
+                if prev is None or prev[0] == ti:
+                    return c
+                a = (t - ti) / (prev[0] - ti)
+                return c + a * (prev[1] - c)
+            prev = (ti, c)
+        return h[0][1] if h else 0.0
 
     def _forward_speed(self, t: float) -> float | None:
         sp = self._speed
@@ -695,8 +710,10 @@ class VehiclePipeline:
                 and self._speed is not None
                 and ev.t - self._speed.t <= self.s.speed_fresh_s
             ):
-                # GPS_RAW_INT has no vertical velocity: take the autopilot's climb rate
-                v = (v[0], v[1], -self._speed.climb)
+                # GPS_RAW_INT has no vertical velocity: take the autopilot's climb
+                # rate at the time the fix describes (it lags by the GPS delay)
+                delay = self.filter.diag.gps_delay or 0.0
+                v = (v[0], v[1], -self._climb_at(ev.t - delay))
             self.filter.gps_velocity(ev.t, v)
         # score, then restart / correct
         if self.planar.started:
