@@ -15,9 +15,10 @@ def _decimate(xs, ys, n=1500):
 
 
 def svg_lines(
-    series: list[tuple[str, list, list]], title: str, ylabel: str, width=900, height=220
+    series: list[tuple[str, list, list]], title: str, ylabel: str, width=900, height=220, wrap=None
 ) -> str:
-    """A line plot of ``(label, x, y)`` series (None values break a line)."""
+    """A line plot of ``(label, x, y)`` series (None values break a line; with ``wrap``,
+    so does a jump of more than half of it, e.g. yaw passing +-180 deg)."""
     pts = [
         (x, y)
         for _, xs, ys in series
@@ -63,11 +64,14 @@ def svg_lines(
     for i, (label, xs, ys) in enumerate(series):
         xs, ys = _decimate(xs, ys)
         color = COLORS[i % len(COLORS)]
-        path, pen = [], False
+        path, pen, prev = [], False, None
         for x, y in zip(xs, ys, strict=False):
             if y is None or not math.isfinite(y):
                 pen = False
                 continue
+            if wrap is not None and prev is not None and abs(y - prev) > wrap / 2:
+                pen = False
+            prev = y
             path.append(f"{'L' if pen else 'M'}{sx(x):.1f},{sy(y):.1f}")
             pen = True
         out.append(f'<path d="{" ".join(path)}" fill="none" stroke="{color}" stroke-width="1.2"/>')
@@ -184,7 +188,9 @@ def html_report(report: dict, pipelines: dict) -> str:
                 ]
                 if tt:
                     series.append(("truth", tt, [math.degrees(e[i]) for e in s["truth"]]))
-                parts.append(svg_lines(series, f"{axis}", "deg"))
+                parts.append(
+                    svg_lines(series, f"{axis}", "deg", wrap=360.0 if axis != "pitch" else None)
+                )
             from .compare import euler_error_deg
 
             e = [euler_error_deg(o, ap) for o, ap in zip(s["own"], s["ap"], strict=False)]
