@@ -220,12 +220,17 @@ class ComplementaryFilter:
         cands = s.gps_delay_candidates if s.gps_delay is None else (s.gps_delay,)
         span = t - t0
         sums = [[0.0, 0.0, 0.0, None] for _ in cands]
-        for ts, ix, iy, iz in self._f_hist:
+        oldest = t0 - max(cands)
+        hist = self._f_hist
+        while hist and hist[0][0] <= oldest - 1.0:
+            hist.popleft()  # older than any window can reach
+        for ts, ix, iy, iz in reversed(hist):
+            if ts <= oldest:
+                break
             for k, d in enumerate(cands):
                 if t0 - d < ts <= t - d:
                     acc = sums[k]
-                    if acc[3] is None:
-                        acc[3] = ts
+                    acc[3] = ts  # going backwards: ends as the first sample in the window
                     acc[0] += ix
                     acc[1] += iy
                     acc[2] += iz
@@ -305,7 +310,9 @@ class ComplementaryFilter:
         ex = ey = ez = 0.0
         ax, ay, az = accel
         d.centripetal_corrected = False
-        if acc_ned is not None and s.use_centripetal:
+        # while GPS velocity matching gives the tilt, the accelerometer is not needed
+        e_gps = self._e_gps if t - self._e_gps_t <= s.gps_valid_s else None
+        if e_gps is None and acc_ned is not None and s.use_centripetal:
             # the whole kinematic acceleration (e.g. from GPS velocity): f_B - [BN] a_N = -g_B
             an, ae, ad = acc_ned
             ax -= (
@@ -324,7 +331,7 @@ class ComplementaryFilter:
                 + (w * w - x * x - y * y + z * z) * ad
             )
             d.centripetal_corrected = True
-        elif vel_ned is not None and s.use_centripetal:
+        elif e_gps is None and vel_ned is not None and s.use_centripetal:
             # v_B = [BN] v_N; the centripetal specific force w x v_B is not gravity
             vn, ve, vd = vel_ned
             c00 = w * w + x * x - y * y - z * z
@@ -373,7 +380,6 @@ class ComplementaryFilter:
             )
         fn = math.sqrt(ax * ax + ay * ay + az * az)
         rate = math.sqrt(gx * gx + gy * gy + gz * gz)
-        e_gps = self._e_gps if t - self._e_gps_t <= s.gps_valid_s else None
         if e_gps is not None:
             # nav-frame error to body: [BN] e_N
             en, ee, ed = e_gps
