@@ -157,6 +157,9 @@ def test_live_udp_session_with_the_simulator_endpoint():
 
     ok, hub = asyncio.run(run_until(source, cond))
     source.shutdown()
+    done.set()
+    th.join(5)
+    assert not th.is_alive()
     assert ok, f"no session: {hub.vehicles}"
     # the simulator honoured our SET_MESSAGE_INTERVAL for RAW_IMU (25 Hz)
     assert sim.interval_overrides.get("RAW_IMU") == pytest.approx(0.04)

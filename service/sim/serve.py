@@ -61,7 +61,10 @@ def handle_incoming(sim: Simulator, frames, send) -> None:
                 sim.interval_overrides[name] = (1.0 / rate) if start and rate > 0 else 0.0
 
 
-def serve(sim: Simulator, url: str, duration: float | None = None, speed: float = 1.0) -> int:
+def serve(
+    sim: Simulator, url: str, duration: float | None = None, speed: float = 1.0, stop=None
+) -> int:
+    """Play ``sim`` to ``url`` until ``duration`` (None: for ever), Ctrl-C or ``stop.set()``."""
     transport = open_transport(parse_link(url))
     framer = Framer()
     start = time.time()
@@ -71,6 +74,8 @@ def serve(sim: Simulator, url: str, duration: float | None = None, speed: float 
     )
     try:
         for t, raw in sim.frames(duration, block=0.1):
+            if stop is not None and stop.is_set():
+                break
             if speed > 0:
                 while True:
                     delay = start + t / speed - time.time()
