@@ -145,8 +145,12 @@ class FakeAutopilot(threading.Thread):
 def test_live_udp_session_with_the_simulator_endpoint():
     port = free_port()
     sim = Simulator(scenario="hover", seed=1)
+    done = threading.Event()
     th = threading.Thread(
-        target=serve, args=(sim, f"udpout:127.0.0.1:{port}"), kwargs={"duration": 30.0}, daemon=True
+        target=serve,
+        args=(sim, f"udpout:127.0.0.1:{port}"),
+        kwargs={"duration": 30.0, "stop": done},
+        daemon=True,
     )
     source = LinkSource(f"udpin:127.0.0.1:{port}", imu_rate=25.0)
     th.start()
