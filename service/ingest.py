@@ -86,16 +86,15 @@ class IngestStats:
     other_senders: Counter = field(default_factory=Counter)
     decode_errors: Counter = field(default_factory=Counter)
     events: int = 0
-    # link loss from MAVLink sequence numbers, by "sysid/compid": frames missing in between
-    seq_lost: Counter = field(default_factory=Counter)
-    seq_received: Counter = field(default_factory=Counter)
+    # per sender (sysid, compid): [last sequence number, frames received, frames lost]
+    seq: dict = field(default_factory=dict)
 
     def as_dict(self) -> dict:
         return {
             "messages": dict(self.messages.most_common()),
             "sequence": {
-                k: {"received": self.seq_received[k], "lost": self.seq_lost[k]}
-                for k in sorted(self.seq_received)
+                f"{a}/{b}": {"received": v[1], "lost": v[2]}
+                for (a, b), v in sorted(self.seq.items())
             },
             "rejected": dict(self.rejected),
             "other_senders": dict(self.other_senders.most_common()),
@@ -126,7 +125,7 @@ class Ingestor:
         self.stats = IngestStats()
         self.vehicles: dict[int, VehicleClock] = {}
         self.on_frame = on_frame
-        self._seq: dict[tuple[int, int], int] = {}
+        self._seq = self.stats.seq
         self._handlers: dict[int, Callable] = {}
         self._build_handlers()
 
@@ -148,15 +147,15 @@ class Ingestor:
     def ingest_frame(self, frame: Frame, t_host: float, out: list[Event]) -> None:
         if self.on_frame is not None:
             self.on_frame(frame, t_host)
-        sender = (frame.sysid, frame.compid)
-        last = self._seq.get(sender)
-        key = f"{frame.sysid}/{frame.compid}"
-        self.stats.seq_received[key] += 1
-        if last is not None:
-            gap = (frame.seq - last - 1) & 0xFF
+        st = self._seq.get((frame.sysid, frame.compid))
+        if st is None:
+            self._seq[(frame.sysid, frame.compid)] = [frame.seq, 1, 0]
+        else:
+            gap = (frame.seq - st[0] - 1) & 0xFF
             if gap < 128:  # a larger jump is a restart or reordering, not a loss
-                self.stats.seq_lost[key] += gap
-        self._seq[sender] = frame.seq
+                st[2] += gap
+            st[0] = frame.seq
+            st[1] += 1
         name = MSG_NAME[frame.msgid]
         self.stats.messages[name] += 1
         handler = self._handlers.get(frame.msgid)
