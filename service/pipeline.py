@@ -344,8 +344,8 @@ class VehiclePipeline:
             return []  # one IMU feeds the estimators
         ts = self._session_time(ev)
         self._last_t_host = ev.t_host
+        dt = 0.0 if self._t_imu is None else ev.t - self._t_imu
         if self._t_imu is not None:
-            dt = ev.t - self._t_imu
             if dt > 0:
                 self._imu_dt = (
                     dt if self._imu_dt == 0 else self._imu_dt + 0.05 * (dt - self._imu_dt)
@@ -376,9 +376,8 @@ class VehiclePipeline:
             if not f.diag.initialising and (self.declination_source is not None or ev.mag is None):
                 self.props = GyroPropagators(q)
         else:
-            self.props.step(
-                ev.gyro[0], ev.gyro[1], ev.gyro[2], self._imu_dt if self._imu_dt > 0 else 0.0
-            )
+            # the actual interval of this sample (the propagators skip dt <= 0)
+            self.props.step(ev.gyro[0], ev.gyro[1], ev.gyro[2], dt)
             if (
                 self.props.euler.singular
                 and self.props.euler.singular_events > self.euler_singular_events
@@ -392,6 +391,7 @@ class VehiclePipeline:
                         "pitch_deg": round(math.degrees(quat_to_attitude(*q)[1]), 2),
                     }
                 )
+        prev_yaw = self.own_euler[2] if self.own_euler is not None else None
         self.own_euler = quat_to_attitude(*q)
         if self._truth_wait:
             self._score_waiting_truth(ev.t)
@@ -403,7 +403,14 @@ class VehiclePipeline:
             self.planar.restart(n, e, ev.t)
         u = self._forward_speed(ev.t)
         if u is not None:
-            self.planar.step(ev.t, self.own_euler[2], u, 0.0, ev.gyro[2])
+            # heading rate in the navigation frame over this step (not the body z rate)
+            yaw = self.own_euler[2]
+            rate = (
+                math.remainder(yaw - prev_yaw, 2 * math.pi) / dt
+                if prev_yaw is not None and dt > 0
+                else 0.0
+            )
+            self.planar.step(ev.t, yaw, u, 0.0, rate)
         self.strap.step(ev.t, q, ev.accel)
         # silence of the autopilot's attitude while IMU flows
         if self._ap_last_t is not None and ev.t - self._ap_last_t > self.s.alerts.silence_s:
