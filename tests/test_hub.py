@@ -76,3 +76,25 @@ def test_pipeline_updates_reach_a_mailbox():
     est = latest[(1, "estimate")]
     assert set(est) >= {"t", "t_host", "q", "roll", "pitch", "yaw"}
     assert box.replaced > 100  # decimated to publish_rate_hz, still many per key
+
+
+def test_two_vehicles_in_one_stream_get_their_own_pipelines(tmp_path):
+    from service.analyze import analyze
+    from service.sim.simulator import EPOCH0
+    from service.sources.tlog import TlogWriter
+
+    a = Simulator(scenario="square", seed=1, sysid=1).frames(60)
+    b = Simulator(scenario="rover", seed=2, sysid=7).frames(60)
+    merged = sorted(list(a) + list(b), key=lambda x: x[0])
+    path = str(tmp_path / "two.tlog")
+    w = TlogWriter(path)
+    for t, raw in merged:
+        w.write(EPOCH0 + t, raw)
+    w.close()
+    r = analyze(path, progress=False)
+    by_id = {v["sysid"]: v for v in r["vehicles"]}
+    assert set(by_id) == {1, 7}
+    assert by_id[1]["vehicle_type"] == 2 and by_id[7]["vehicle_type"] == 10
+    for v in by_id.values():
+        assert v["attitude"]["vs_truth"]["roll_rms_deg"] < 2.0
+        assert v["dead_reckoning"]["vs_gps"]["fixes"] > 200
