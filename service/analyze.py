@@ -124,10 +124,13 @@ def vehicle_report(sysid: int, clock, pipe: VehiclePipeline) -> dict:
         "gps_delay_s": pipe.filter.diag.gps_delay,
     }
     dr_reason = None if pipe.home is not None else "no 3-D GPS fix from the autopilot"
+    if dr_reason is None and reason is not None:
+        dr_reason = "dead reckoning needs our own heading: " + reason
+    dr_ok = dr_reason is None
     dead_reckoning = {
-        "vs_gps": pipe.dr_planar.summary(pipe.gps_distance),
-        "strapdown_vs_gps": pipe.dr_strapdown.summary(pipe.gps_distance),
-        "outage": pipe.outage_result,
+        "vs_gps": pipe.dr_planar.summary(pipe.gps_distance) if dr_ok else None,
+        "strapdown_vs_gps": pipe.dr_strapdown.summary(pipe.gps_distance) if dr_ok else None,
+        "outage": pipe.outage_result if dr_ok else None,
         "reason": dr_reason,
         "home": None
         if pipe.home is None
@@ -177,7 +180,7 @@ def format_table(report: dict) -> str:
         )
         if a["reason"]:
             lines.append(f"  attitude: not scored: {a['reason']}")
-        lines.append(f"  {'attitude RMS (deg)':<28}{'roll':>8}{'pitch':>8}{'yaw':>8}{'samples':>9}")
+        rows = []
         for label, key in (
             ("ours vs autopilot", "vs_autopilot"),
             ("ours vs truth", "vs_truth"),
@@ -187,9 +190,14 @@ def format_table(report: dict) -> str:
         ):
             s = a.get(key)
             if s:
-                lines.append(
+                rows.append(
                     f"  {label:<28}{s['roll_rms_deg']:>8.2f}{s['pitch_rms_deg']:>8.2f}{s['yaw_rms_deg']:>8.2f}{s['samples']:>9}"
                 )
+        if rows:
+            lines.append(
+                f"  {'attitude RMS (deg)':<28}{'roll':>8}{'pitch':>8}{'yaw':>8}{'samples':>9}"
+            )
+            lines.extend(rows)
         dr = v["dead_reckoning"]
         if dr["vs_gps"]:
             d = dr["vs_gps"]

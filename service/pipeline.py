@@ -534,8 +534,9 @@ class VehiclePipeline:
         err = euler_error_deg(own, ap_e)
         ts_i = self._session_time_of(ti)
         self.own_vs_ap.add(ts_i, err)
-        for state, alert in self.alerts.update(ts_i, err):
-            out.append(self._alert_update((state, alert)))
+        if self.attitude_validity() is None:  # an alert on a meaningless estimate is noise
+            for state, alert in self.alerts.update(ts_i, err):
+                out.append(self._alert_update((state, alert)))
         gyro_errs = {}
         if self.props is not None:
             for name, qg in self.props.quats().items():

@@ -41,6 +41,9 @@ def test_real_copter_analysis(copter_report):
     # about 3 Hz of RAW_IMU: the numbers would mean nothing, and mavkin says so
     assert a["vs_autopilot"] is None and "below 10 Hz" in a["reason"]
     assert a["imu_rate_hz"] < 10
+    # the dead reckoning runs on our heading: not scored either, and says so
+    assert v["dead_reckoning"]["vs_gps"] is None and "heading" in v["dead_reckoning"]["reason"]
+    assert v["alerts"] == []  # no divergence alarms from an estimate that means nothing
     assert r["messages"]["RAW_IMU"] == 2856
     assert r["framing"]["bad_crc_by_msgid"]["142"] > 1000
 
