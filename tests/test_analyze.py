@@ -205,3 +205,28 @@ def test_align_autopilot_starts_from_the_autopilots_attitude(square_log):
     # from the first comparison on, ours is close to the autopilot
     first = p.series["own"][0], p.series["ap"][0]
     assert max(abs(x - y) for x, y in zip(*first, strict=True)) < 0.05
+
+
+def test_silence_alerts_when_one_stream_stops(tmp_path):
+    from service.framing import MSG_NAME, Framer
+    from service.sim import Simulator
+    from service.sim.simulator import EPOCH0
+    from service.sources.tlog import TlogWriter
+
+    fr = Framer()
+    w = TlogWriter(str(tmp_path / "gaps.tlog"))
+    for t, raw in Simulator(scenario="hover", seed=1).frames(70):
+        (f,) = fr.feed(raw)
+        name = MSG_NAME[f.msgid]
+        if name in ("ATTITUDE", "ATTITUDE_QUATERNION") and 30 <= t < 36:
+            continue  # the autopilot's attitude stops while the IMU flows
+        if name == "RAW_IMU" and 50 <= t < 55:
+            continue  # and later the reverse
+        w.write(EPOCH0 + t, raw)
+    w.close()
+    r = analyze(str(tmp_path / "gaps.tlog"), progress=False)
+    alerts = {a["axis"]: a for a in r["vehicles"][0]["alerts"]}
+    ap = alerts["autopilot_attitude_missing"]
+    assert 29.5 < ap["start_s"] < 31.0 and 35.5 < ap["end_s"] < 37.0
+    imu = alerts["imu_missing"]
+    assert 49.5 < imu["start_s"] < 51.0 and 54.5 < imu["end_s"] < 56.0
