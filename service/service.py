@@ -20,10 +20,15 @@ from .sources.tlog import TlogWriter
 async def run_service(args, settings, sim_config) -> int:
     import uvicorn
 
+    # the link options only matter (and are only used) when SOURCE is a live link
     source = open_source(
-        args.source, speed=args.speed, sim_config=sim_config, duration=args.duration,
-        **({"gcs_sysid": args.gcs_sysid, "imu_rate": args.stream_rate} if not args.source.startswith("sim") and not args.source.lower().endswith((".tlog", ".bin", ".ulg")) else {}),
-    )  # fmt: skip
+        args.source,
+        speed=args.speed,
+        sim_config=sim_config,
+        duration=args.duration,
+        gcs_sysid=args.gcs_sysid,
+        imu_rate=args.stream_rate,
+    )
     hub = Hub(lambda sysid: VehiclePipeline(sysid, settings))
     recorder = None
     if args.record:
