@@ -98,8 +98,8 @@ PAYLOAD_LEN: dict[int, int] = {mid: cls.unpacker.size for mid, cls in dialect.ma
 class Framer:
     """Incremental framer: ``feed(bytes) -> list[Frame]``; ``flush()`` at end of stream.
 
-    Every input byte ends up in exactly one of: a good frame, a bad frame
-    (``bad_crc``/``unknown_msgid``/``bad_header``), ``junk_bytes`` or, at the
+    Every input byte ends up in a good frame, a bad frame (counted per frame in
+    ``bad_crc``/``unknown_msgid``/``bad_header``), ``junk_bytes`` or, at the
     end, ``truncated_bytes``.
     """
 
@@ -184,7 +184,7 @@ class Framer:
                 continue
             # A good frame at i.
             if pending is not None:
-                if i >= pending[1]:  # pragma: no cover - settled at the loop head
+                if i >= pending[1]:  # the search jumped past the candidate's end: a bad frame
                     self._count_bad(pending[2], pending[3])
                     stats.junk_bytes += pending[0] - acc + i - pending[1]
                 else:  # the failed candidate overlaps a good frame: it was junk
