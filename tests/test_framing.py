@@ -134,3 +134,19 @@ def test_random_bytes_never_crash(data):
     for f in out:  # anything accepted passed a real CRC
         assert f.raw[0] in (0xFE, 0xFD)
     assert fr.stats.bytes_in == len(data)
+
+
+def test_bad_frame_then_junk_is_counted_exactly():
+    m = mavlink.MAVLink(None, srcSystem=1, srcComponent=1)
+    for seq in range(256):  # a frame with no magic byte after its first
+        m.seq = seq
+        bad = bytearray(m.heartbeat_encode(2, 3, 0, 0, 4).pack(m))
+        bad[-1] ^= 0x01  # break the CRC
+        if 0xFD not in bad[1:] and 0xFE not in bad[1:]:
+            break
+    good = m.attitude_encode(10, 0.1, 0.2, 0.3, 0, 0, 0).pack(m)
+    junk = bytes(range(10, 20))
+    fr = Framer()
+    out = fr.feed(bytes(bad) + junk + good) + fr.flush()
+    assert [f.raw for f in out] == [good]
+    assert sum(fr.stats.bad_crc.values()) == 1 and fr.stats.junk_bytes == len(junk)
