@@ -279,3 +279,51 @@ def test_bad_connection_strings_are_explained():
     assert parse_link("/dev/ttyACM0,57600").baud == 57600
     assert parse_link("udp:0.0.0.0:14550").kind == "udpin"
     assert isinstance(LinkStatus(1, 1, 0.0, 0.0, "up", ""), LinkStatus)
+
+
+def test_serial_link_over_a_pseudo_terminal():
+    import os
+    import tty
+
+    master, slave = os.openpty()
+    tty.setraw(slave)
+    device = os.ttyname(slave)
+    sim = Simulator(scenario="hover", seed=3)
+    frames = [b for _, b in sim.frames(3)]
+    stop = threading.Event()
+    got_from_gcs = bytearray()
+
+    def autopilot():
+        # a serial autopilot: writes its stream to the line and reads what the GCS sends
+        os.set_blocking(master, False)
+        for f in frames:
+            if stop.is_set():
+                break
+            os.write(master, f)
+            try:
+                got_from_gcs.extend(os.read(master, 4096))
+            except BlockingIOError:
+                pass
+            time.sleep(0.001)
+
+    th = threading.Thread(target=autopilot, daemon=True)
+    source = LinkSource(f"{device},57600")
+    th.start()
+
+    def cond(hub):
+        p = hub.vehicles.get(1)
+        return p is not None and p.counts.get("ImuSample", 0) >= 100 and len(got_from_gcs) > 0
+
+    ok, hub = asyncio.run(run_until(source, cond, timeout=15))
+    stop.set()
+    th.join(5)
+    source.shutdown()
+    os.close(master)
+    os.close(slave)
+    assert ok
+    assert hub.vehicles[1].counts["AttitudeReport"] > 50
+    # the ground station's heartbeat went down the serial line
+    from service.framing import MSG_NAME, Framer
+
+    sent = Framer().feed(bytes(got_from_gcs))
+    assert "HEARTBEAT" in {MSG_NAME[f.msgid] for f in sent}
