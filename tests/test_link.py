@@ -327,3 +327,28 @@ def test_serial_link_over_a_pseudo_terminal():
 
     sent = Framer().feed(bytes(got_from_gcs))
     assert "HEARTBEAT" in {MSG_NAME[f.msgid] for f in sent}
+
+
+def test_tcp_server_link_with_the_simulator_connecting_to_it():
+    port = free_port(socket.SOCK_STREAM)
+    source = LinkSource(f"tcpin:127.0.0.1:{port}")  # mavkin listens
+    done = threading.Event()
+    sim = Simulator(scenario="rover", seed=4)
+    th = threading.Thread(
+        target=serve,
+        args=(sim, f"tcp:127.0.0.1:{port}"),
+        kwargs={"duration": 30.0, "stop": done},
+        daemon=True,
+    )
+    th.start()
+
+    def cond(hub):
+        p = hub.vehicles.get(1)
+        return p is not None and p.counts.get("ImuSample", 0) > 40 and source.accepted >= 2
+
+    ok, hub = asyncio.run(run_until(source, cond))
+    done.set()
+    th.join(5)
+    source.shutdown()
+    assert ok
+    assert hub.vehicles[1].vehicle_type == 10
