@@ -53,6 +53,17 @@ def is_symmetric(seq: str) -> bool:
     return i == k
 
 
+def _half_cos_sin(a: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+    """``cos(a/2), sin(a/2)`` from one ``tan(a/4)`` (half the transcendental calls):
+    with ``t = tan(a/4)``, ``sin = 2t/(1+t^2)`` and ``cos = (1-t^2)/(1+t^2)``, which
+    hold for every angle; at the poles of tan (a = 2 pi + 4 k pi) the float result
+    is about 1.6e16 and the formulas give the limits (cos -1, sin 0)."""
+    t = np.tan(0.25 * a)
+    t2 = t * t
+    inv = 1.0 / (1.0 + t2)
+    return (1.0 - t2) * inv, 2.0 * t * inv
+
+
 @chunked(1)
 def euler_to_quat(angles, seq: str) -> np.ndarray:
     """Quaternion (scalar first, canonical sign) of Euler angles of sequence ``seq``.
@@ -62,10 +73,9 @@ def euler_to_quat(angles, seq: str) -> np.ndarray:
     """
     i, j, k = _parse(seq)
     a = as_vectors(angles, 3, "angles")
-    h = 0.5 * a
-    c1, s1 = np.cos(h[..., 0]), np.sin(h[..., 0])
-    c2, s2 = np.cos(h[..., 1]), np.sin(h[..., 1])
-    c3, s3 = np.cos(h[..., 2]), np.sin(h[..., 2])
+    c1, s1 = _half_cos_sin(a[..., 0])
+    c2, s2 = _half_cos_sin(a[..., 1])
+    c3, s3 = _half_cos_sin(a[..., 2])
     # p = q_i (x) q_j with i != j: (c1 c2, s1 c2 e_i + c1 s2 e_j + s1 s2 e_i x e_j)
     m = 3 - i - j
     e_ij = _levi(i, j, m)
@@ -125,10 +135,12 @@ def quat_to_euler(q, seq: str, *, return_singular: bool = False):
     n_ab = np.sqrt(a * a + b * b)
     n_cd = np.sqrt(c * c + d * d)
     mid = 2.0 * np.arctan2(n_cd, n_ab)
-    half_sum = np.arctan2(b, a)
-    half_diff = np.arctan2(d, c)
-    e1 = half_sum - half_diff
-    e3 = half_sum + half_diff
+    # e1 = half_sum - half_diff and e3 = half_sum + half_diff, with half_sum =
+    # atan2(b, a) and half_diff = atan2(d, c), each as one atan2 of the angle
+    # difference / sum identities, so they come out already in (-pi, pi].
+    ac, bd, bc, ad = a * c, b * d, b * c, a * d
+    e1 = np.arctan2(bc - ad, ac + bd)
+    e3 = np.arctan2(bc + ad, ac - bd)
     # Lock at the middle angle 0 (n_cd -> 0) or pi (n_ab -> 0) of the proper form.
     lock0 = n_cd <= _FOLD_EPS * n_ab
     lock1 = n_ab <= _FOLD_EPS * n_cd
@@ -136,14 +148,16 @@ def quat_to_euler(q, seq: str, *, return_singular: bool = False):
     if np.any(locked):
         # Extrinsic (e1, e2, e3) are our (a3, a2, a1): folding sets our a3 to 0.
         e1 = np.where(locked, 0.0, e1)
-        e3 = np.where(lock0, 2.0 * half_sum, np.where(lock1, 2.0 * half_diff, e3))
+        folded = np.where(lock0, 2.0 * np.arctan2(b, a), 2.0 * np.arctan2(d, c))
+        e3 = np.where(locked, _wrap(folded), e3)
     if not proper:
-        e3 = e3 * sign
+        if sign < 0:
+            e3 = np.where(e3 == np.pi, np.pi, -e3)  # keep (-pi, pi]
         mid = mid - 0.5 * np.pi
     out = np.empty(q.shape[:-1] + (3,))
-    out[..., 0] = _wrap(e3)
+    out[..., 0] = e3
     out[..., 1] = mid
-    out[..., 2] = _wrap(e1)
+    out[..., 2] = e1
     if return_singular:
         return out, locked
     return out
