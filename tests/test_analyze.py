@@ -180,6 +180,17 @@ def test_run_serves_the_api_records_and_stops_cleanly_on_sigterm(tmp_path):
         assert "/api/vehicles" in page and "<script src" not in page
         with pytest.raises(urllib.error.HTTPError):
             _get(f"http://127.0.0.1:{port}/api/vehicles/42/state")
+        metrics = _get(f"http://127.0.0.1:{port}/api/vehicles/1/metrics")
+        assert set(metrics) >= {"vs_autopilot", "vs_truth", "dead_reckoning", "alerts"}
+        vehicles = _get(f"http://127.0.0.1:{port}/api/vehicles")
+        assert vehicles[0]["sysid"] == 1 and vehicles[0]["vehicle_type"] == 2
+        paths = _get(f"http://127.0.0.1:{port}/openapi.json")["paths"]
+        assert {
+            "/api/health",
+            "/api/vehicles",
+            "/api/vehicles/{sysid}/state",
+            "/api/vehicles/{sysid}/metrics",
+        } <= set(paths)
         frames_seen = _get(f"http://127.0.0.1:{port}/api/health")["framing"]["frames"]
     finally:
         proc.send_signal(signal.SIGTERM)
