@@ -18,6 +18,14 @@ from .runner import run_sync
 from .sources import SourceError, open_source
 
 ESTIMATOR_NAME = "complementary"
+# (label, key under "attitude") of the comparisons shown by the table and the report
+COMPARISONS = (
+    ("ours vs autopilot", "vs_autopilot"),
+    ("ours vs truth", "vs_truth"),
+    ("autopilot vs truth", "autopilot_vs_truth"),
+    ("gyro-only vs autopilot", "gyro_only_vs_autopilot"),
+    ("accel tilt vs truth", "accel_tilt_vs_truth"),
+)
 
 
 def analyze(
@@ -181,13 +189,7 @@ def format_table(report: dict) -> str:
         if a["reason"]:
             lines.append(f"  attitude: not scored: {a['reason']}")
         rows = []
-        for label, key in (
-            ("ours vs autopilot", "vs_autopilot"),
-            ("ours vs truth", "vs_truth"),
-            ("autopilot vs truth", "autopilot_vs_truth"),
-            ("gyro-only vs autopilot", "gyro_only_vs_autopilot"),
-            ("accel tilt vs truth", "accel_tilt_vs_truth"),
-        ):
+        for label, key in COMPARISONS:
             s = a.get(key)
             if s:
                 rows.append(

@@ -6,6 +6,8 @@ import html
 import json
 import math
 
+from .analyze import COMPARISONS
+
 COLORS = ("#1f77b4", "#d62728", "#2ca02c", "#9467bd", "#ff7f0e")
 
 
@@ -160,12 +162,7 @@ def html_report(report: dict, pipelines: dict) -> str:
         if a["reason"]:
             parts.append(f"<p><strong>Attitude not scored:</strong> {html.escape(a['reason'])}</p>")
         rows = []
-        for label, key in (
-            ("ours vs autopilot", "vs_autopilot"),
-            ("ours vs truth", "vs_truth"),
-            ("autopilot vs truth", "autopilot_vs_truth"),
-            ("gyro-only vs autopilot", "gyro_only_vs_autopilot"),
-        ):
+        for label, key in COMPARISONS:
             s = a.get(key)
             if s:
                 rows.append(
