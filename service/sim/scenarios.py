@@ -182,6 +182,20 @@ class Square(_Multirotor):
         return out
 
 
+def _turns(tau, n, turns, width: float, period: float):
+    """Yaw rate (rad/s) and heading (rad) of smooth constant-rate turns
+    ``(start, end, deg/s)``, periodic in ``period``; the heading keeps what the
+    ``n`` whole periods before turned."""
+    r = np.zeros_like(tau)
+    psi = np.zeros_like(tau)
+    for a, b, rate in turns:
+        v, integ = periodic_pulse(tau, a, b, width, period)
+        r += math.radians(rate) * v
+        psi += math.radians(rate) * integ
+    net = sum(math.radians(rate) * (b - a) for a, b, rate in turns)
+    return r, psi + n * net
+
+
 class _Integrated(Scenario):
     """Scenarios whose position is the integral of an analytic velocity, periodic in time.
 
@@ -228,18 +242,11 @@ class FixedWing(_Integrated):
 
     def _angles(self, t):
         tau = np.mod(t, self.period)
-        n = np.floor(t / self.period)
-        r = np.zeros_like(t)
-        psi = np.zeros_like(t)
-        for a, b, rate in self.turns:
-            v, integ = periodic_pulse(tau, a, b, 1.0, self.period)
-            r += math.radians(rate) * v
-            psi += math.radians(rate) * integ
+        r, psi = _turns(tau, np.floor(t / self.period), self.turns, 1.0, self.period)
         gamma = np.zeros_like(t)
         for a, b, deg in self.climbs:
             gamma += math.radians(deg) * periodic_pulse(tau, a, b, 1.5, self.period)[0]
-        net = sum(math.radians(rate) * (b - a) for a, b, rate in self.turns)
-        return psi + n * net, r, gamma
+        return psi, r, gamma
 
     def attitude(self, t):
         t = np.asarray(t, dtype=np.float64)
@@ -299,16 +306,9 @@ class Rover(_Integrated):
 
     def _state(self, t):
         tau = np.mod(t, self.period)
-        n = np.floor(t / self.period)
         u = 4.0 * periodic_pulse(tau, 6.0, 84.0, 1.2, self.period)[0]
-        r = np.zeros_like(t)
-        psi = np.zeros_like(t)
-        for a, b, rate in self.turns:
-            v, integ = periodic_pulse(tau, a, b, 0.8, self.period)
-            r += math.radians(rate) * v
-            psi += math.radians(rate) * integ
-        net = sum(math.radians(rate) * (b - a) for a, b, rate in self.turns)
-        return u, r, psi + n * net, tau
+        r, psi = _turns(tau, np.floor(t / self.period), self.turns, 0.8, self.period)
+        return u, r, psi, tau
 
     def attitude(self, t):
         t = np.asarray(t, dtype=np.float64)
