@@ -11,11 +11,10 @@ class RateMeter:
 
     ``rate_hz`` is an exponential average of recent intervals (about the
     last 20 messages); ``mean_rate_hz`` is count over span; ``max_gap_s`` the
-    longest interval. Times going backwards (a reboot) start a new span.
+    longest interval. A time going backwards (a reboot) adds no interval.
     """
 
     count: int = 0
-    first: float = 0.0
     last: float = 0.0
     span: float = 0.0
     avg_interval: float = 0.0
@@ -24,9 +23,7 @@ class RateMeter:
     def seen(self, t: float) -> None:
         if self.count:
             dt = t - self.last
-            if dt < 0:  # new segment: restart the span, keep the count
-                self.first = t - self.span
-            else:
+            if dt >= 0:  # negative across a reboot: no interval to count
                 if dt > self.max_gap:
                     self.max_gap = dt
                 self.avg_interval = (
@@ -35,8 +32,6 @@ class RateMeter:
                     else self.avg_interval + 0.05 * (dt - self.avg_interval)
                 )
                 self.span += dt
-        else:
-            self.first = t
         self.last = t
         self.count += 1
 

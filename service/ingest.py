@@ -103,6 +103,25 @@ class IngestStats:
         }
 
 
+def _imu_problem(gyro, accel) -> str | None:
+    """Why an IMU sample (rad/s, m/s^2) cannot be used, or None."""
+    if not _finite(*gyro, *accel):
+        return "non-finite"
+    if (
+        max(abs(gyro[0]), abs(gyro[1]), abs(gyro[2])) > MAX_GYRO
+        or max(abs(accel[0]), abs(accel[1]), abs(accel[2])) > MAX_ACCEL
+    ):
+        return "out of range"
+    return None
+
+
+def _attitude_problem(roll: float, pitch: float, yaw: float, rates) -> str | None:
+    """Why a reported attitude (rad, rad/s) cannot be used, or None."""
+    if not _finite(roll, pitch, yaw, *rates) or abs(pitch) > 1.6 or abs(roll) > 7 or abs(yaw) > 7:
+        return "out of range"
+    return None
+
+
 def _finite(*values: float) -> bool:
     for v in values:
         if not math.isfinite(v):
@@ -191,8 +210,9 @@ class Ingestor:
         if veh.autopilot_compid is None:
             veh.autopilot_compid = ev.compid
         name = type(ev).__name__
-        if not self._valid(ev):
-            self.stats.rejected[f"{name}: invalid"] += 1
+        problem = self._problem(ev)
+        if problem is not None:
+            self.stats.rejected[f"{name}: {problem}"] += 1
             return
         self._clock(veh, ev.t, ev.t_host, ev.sysid, ev.compid, out)
         self._emit(veh, name, ev, out)
@@ -241,17 +261,16 @@ class Ingestor:
         self.stats.rejected[f"{name}: {cause}"] += 1
 
     @staticmethod
-    def _valid(ev: Event) -> bool:
+    def _problem(ev: Event) -> str | None:
+        """Why a pre-decoded event cannot be used (the frame handlers check the same), or None."""
         if isinstance(ev, ImuSample):
-            g, a = ev.gyro, ev.accel
-            if not _finite(*g, *a):
-                return False
-            return max(abs(x) for x in g) <= MAX_GYRO and max(abs(x) for x in a) <= MAX_ACCEL
+            return _imu_problem(ev.gyro, ev.accel)
         if isinstance(ev, AttitudeReport):
-            return _finite(ev.roll, ev.pitch, ev.yaw, *ev.rates) and abs(ev.pitch) <= 1.6
+            return _attitude_problem(ev.roll, ev.pitch, ev.yaw, ev.rates)
         if isinstance(ev, GpsFix | GlobalPosition):
-            return _finite(ev.lat, ev.lon, ev.alt) and abs(ev.lat) <= math.pi / 2
-        return True
+            if not _finite(ev.lat, ev.lon, ev.alt) or abs(ev.lat) > math.pi / 2:
+                return "out of range"
+        return None
 
     # ------------------------------------------------------------- handlers
 
@@ -282,13 +301,9 @@ class Ingestor:
                 v = dec(payload)
                 gyro = (v[4] * gyr, v[5] * gyr, v[6] * gyr)
                 accel = (v[1] * acc, v[2] * acc, v[3] * acc)
-                if not _finite(*gyro, *accel):
-                    return self._reject(msgname, "non-finite")
-                if (
-                    max(abs(gyro[0]), abs(gyro[1]), abs(gyro[2])) > MAX_GYRO
-                    or max(abs(accel[0]), abs(accel[1]), abs(accel[2])) > MAX_ACCEL
-                ):
-                    return self._reject(msgname, "out of range")
+                problem = _imu_problem(gyro, accel)
+                if problem is not None:
+                    return self._reject(msgname, problem)
                 m = (v[7] * mag, v[8] * mag, v[9] * mag)
                 if not _finite(*m) or max(abs(m[0]), abs(m[1]), abs(m[2])) > MAX_MAG:
                     m = None
@@ -348,7 +363,7 @@ class Ingestor:
 
         def attitude(payload, sysid, compid, t_host, veh, out):
             ms, r, p, y, wr, wp, wy = dec_att(payload)
-            if not _finite(r, p, y, wr, wp, wy) or abs(p) > 1.6 or abs(r) > 7 or abs(y) > 7:
+            if _attitude_problem(r, p, y, (wr, wp, wy)) is not None:
                 return self._reject("ATTITUDE", "out of range")
             t = self._clock(veh, ms * 1e-3, t_host, sysid, compid, out)
             ev = AttitudeReport(sysid, compid, t, t_host, r, p, y, (wr, wp, wy), None, "ATTITUDE")

@@ -176,3 +176,37 @@ def test_lost_frames_counted_from_sequence_numbers():
     seq = ing.stats.as_dict()["sequence"]["1/1"]
     assert seq["received"] == len(kept)
     assert seq["lost"] == len(frames) - len(kept) - (1 if (len(frames) - 1) % 10 == 3 else 0)
+
+
+def test_pre_decoded_events_pass_the_same_checks():
+    ing = Ingestor()
+    out = []
+    ing.ingest_event(
+        ImuSample(1, 1, 1.0, 1.0, (0.0, 0.0, 0.0), (0.0, 0.0, -9.8), None, 0, "IMU"), out
+    )
+    ing.ingest_event(
+        ImuSample(1, 1, 1.01, 1.0, (float("nan"), 0.0, 0.0), (0.0, 0.0, -9.8), None, 0, "IMU"), out
+    )
+    ing.ingest_event(
+        ImuSample(1, 1, 1.02, 1.0, (99.0, 0.0, 0.0), (0.0, 0.0, -9.8), None, 0, "IMU"), out
+    )
+    assert len(out) == 1
+    assert (
+        ing.stats.rejected["ImuSample: non-finite"] == 1
+        and ing.stats.rejected["ImuSample: out of range"] == 1
+    )
+
+
+def test_rate_meter():
+    from service.health import RateMeter
+
+    m = RateMeter()
+    for i in range(101):
+        m.seen(10.0 + i * 0.02)
+    m.seen(12.5)  # a 0.5 s gap
+    m.seen(0.3)  # a reboot: no interval
+    m.seen(0.32)
+    d = m.as_dict()
+    assert d["count"] == 104 and d["max_gap_s"] == pytest.approx(0.5)
+    assert d["mean_rate_hz"] == pytest.approx(103 / (2.0 + 0.5 + 0.02))
+    assert m.rate_hz > 20  # the recent intervals, not the gap, dominate
