@@ -114,5 +114,7 @@ def test_euler_propagator_flags_pitch_90_and_reinitialises():
     assert (
         np.degrees(k.quat_angle_between(q, scipy_to_quat(R.from_euler("Y", n * dt * 0.5)))) < 1e-6
     )
-    assert gp.mrp.switches >= 0 and np.degrees(k.quat_angle_between(gp.quats()["mrp"], q)) < 1e-6
+    # the MRP went round the short way: through |s| = 1 at 180 deg, never beyond
+    assert np.linalg.norm(gp.mrp.s) <= 1.0 + 1e-12
+    assert np.degrees(k.quat_angle_between(gp.quats()["mrp"], q)) < 1e-6
     assert np.degrees(k.quat_angle_between(gp.quats()["euler321"], q)) < 1.0

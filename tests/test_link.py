@@ -9,7 +9,6 @@ import time
 import pytest
 from pymavlink.dialects.v20 import ardupilotmega as mavlink
 
-from service.events import LinkStatus
 from service.hub import Hub
 from service.ingest import Ingestor
 from service.pipeline import VehiclePipeline
@@ -278,7 +277,6 @@ def test_bad_connection_strings_are_explained():
         assert repr(bad) in str(info.value) and "udpin:HOST:PORT" in str(info.value)
     assert parse_link("/dev/ttyACM0,57600").baud == 57600
     assert parse_link("udp:0.0.0.0:14550").kind == "udpin"
-    assert isinstance(LinkStatus(1, 1, 0.0, 0.0, "up", ""), LinkStatus)
 
 
 def test_serial_link_over_a_pseudo_terminal():
