@@ -207,10 +207,7 @@ class VehiclePipeline:
         self.planar = PlanarDeadReckoner()
         self.strap = StrapdownNavigator(s.strapdown)
         self.declination_source = "given" if s.declination_deg is not None else None
-        if (
-            self.declination_source is None
-            and getattr(self, "_table_declination", None) is not None
-        ):
+        if self.declination_source is None and self._table_declination is not None:
             fs.declination = self._table_declination  # known from an earlier segment's home
             self.declination_source = "magnetic model at home"
         self._decl_sum = 0.0
