@@ -47,8 +47,9 @@ def crc_x25(data: bytes, extra: int) -> int:
 
 @dataclass(slots=True)
 class Frame:
-    """One good frame: header fields, the payload (zero-padded to the message's
-    full size, as MAVLink 2 truncates trailing zeros) and the raw bytes."""
+    """One good frame: header fields, the payload (exactly the message's full size:
+    zero-padded, as MAVLink 2 truncates trailing zeros, or cut to size when the
+    sender's dialect is longer) and the raw bytes."""
 
     msgid: int
     sysid: int
@@ -73,6 +74,7 @@ class FramingStats:
     v1_frames: int = 0
     v2_frames: int = 0
     signed_frames: int = 0
+    long_payload: int = 0
 
     def as_dict(self) -> dict:
         return {
@@ -88,6 +90,7 @@ class FramingStats:
             "unknown_msgid_by_id": {str(k): v for k, v in sorted(self.unknown_msgid.items())},
             "bad_header": self.bad_header,
             "truncated_bytes": self.truncated_bytes,
+            "long_payload": self.long_payload,
         }
 
 
@@ -196,6 +199,11 @@ class Framer:
             payload = bytes(buf[i + hlen : end_payload])
             if plen < size:
                 payload += bytes(size - plen)
+            elif plen > size:
+                # A newer dialect's extension fields (or a lie): keep what we know, as
+                # pymavlink does, so the decoder always unpacks exactly ``size`` bytes.
+                payload = payload[:size]
+                stats.long_payload += 1
             if magic == MAGIC_V1:
                 stats.v1_frames += 1
                 sysid, compid, seq, version = buf[i + 3], buf[i + 4], buf[i + 2], 1

@@ -181,24 +181,31 @@ class Ingestor:
         if handler is None:
             return
         sysid, compid = frame.sysid, frame.compid
-        if frame.msgid == 0:  # HEARTBEAT always; it also picks the autopilot
-            handler(frame.payload, sysid, compid, t_host, None, out)
-            return
-        veh = self.vehicles.get(sysid)
-        if name in ESTIMATOR_MSGS or name == "COMMAND_ACK":
-            if veh is None:
-                if compid != MAV_COMP_ID_AUTOPILOT1 or name == "COMMAND_ACK":
-                    self.stats.other_senders[f"{sysid}/{compid}"] += 1
-                    return
-                veh = self._vehicle(sysid)
-            ap = veh.autopilot_compid
-            if name != "COMMAND_ACK" and compid != (MAV_COMP_ID_AUTOPILOT1 if ap is None else ap):
-                self.stats.other_senders[f"{sysid}/{compid}"] += 1
+        veh = None
+        if frame.msgid != 0:  # HEARTBEAT is always handled: it also picks the autopilot
+            veh = self._vehicle_for(name, sysid, compid)
+            if veh is False:
                 return
         try:
             handler(frame.payload, sysid, compid, t_host, veh, out)
         except Exception as exc:  # a malformed payload must never stop ingestion
             self.stats.decode_errors[f"{name}: {type(exc).__name__}"] += 1
+
+    def _vehicle_for(self, name: str, sysid: int, compid: int) -> VehicleClock | None | bool:
+        """The vehicle a message from ``sysid/compid`` belongs to; ``False`` when it comes
+        from a sender that is not the vehicle's autopilot (counted, not used)."""
+        veh = self.vehicles.get(sysid)
+        if name in ESTIMATOR_MSGS or name == "COMMAND_ACK":
+            if veh is None:
+                if compid != MAV_COMP_ID_AUTOPILOT1 or name == "COMMAND_ACK":
+                    self.stats.other_senders[f"{sysid}/{compid}"] += 1
+                    return False
+                veh = self._vehicle(sysid)
+            ap = veh.autopilot_compid
+            if name != "COMMAND_ACK" and compid != (MAV_COMP_ID_AUTOPILOT1 if ap is None else ap):
+                self.stats.other_senders[f"{sysid}/{compid}"] += 1
+                return False
+        return veh
 
     def ingest_event(self, ev: Event, out: list[Event]) -> None:
         """Take a pre-decoded event (DataFlash/ULog replay) through clocks and checks."""

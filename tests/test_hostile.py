@@ -1,0 +1,111 @@
+"""Hostile input from the link: frames that are valid on the wire but lie about their size."""
+
+import json
+import socket
+import subprocess
+import sys
+import time
+import urllib.request
+
+from pymavlink.dialects.v20 import ardupilotmega as mavlink
+
+from service.framing import CRC_EXTRA, PAYLOAD_LEN, crc_x25
+from service.ingest import Ingestor
+
+
+def v2_frame(msgid: int, payload: bytes, sysid=1, compid=1, seq=0) -> bytes:
+    """A CRC-valid, unsigned MAVLink 2 frame with any payload length (built by hand: pymavlink
+    would never encode a wrong length)."""
+    header = bytes(
+        (len(payload), 0, 0, seq, sysid, compid, msgid & 0xFF, (msgid >> 8) & 0xFF, msgid >> 16)
+    )
+    crc = crc_x25(header + payload, CRC_EXTRA[msgid])
+    return b"\xfd" + header + payload + bytes((crc & 0xFF, crc >> 8))
+
+
+def heartbeat_payload() -> bytes:
+    mav = mavlink.MAVLink(None, srcSystem=1, srcComponent=1)
+    msg = mav.heartbeat_encode(2, 3, 81, 4, 4)
+    return msg.pack(mav)[10:-2]  # the 9-byte payload of a real heartbeat
+
+
+def test_overlong_heartbeat_is_decoded_like_pymavlink():
+    long_hb = v2_frame(0, heartbeat_payload() + bytes(range(1, 12)))  # 20 bytes, 9 expected
+    ref = mavlink.MAVLink(None)
+    ref.robust_parsing = True
+    (msg,) = ref.parse_buffer(long_hb)
+    assert msg.get_type() == "HEARTBEAT"
+
+    ing = Ingestor()
+    events = ing.feed(long_hb, 1.0)
+    (hb,) = events
+    assert (hb.vehicle_type, hb.autopilot, hb.base_mode, hb.custom_mode, hb.system_status) == (
+        msg.type,
+        msg.autopilot,
+        msg.base_mode,
+        msg.custom_mode,
+        msg.system_status,
+    )
+    assert ing.framer.stats.long_payload == 1
+    assert ing.stats.decode_errors == {}
+
+
+def test_overlong_payload_of_every_handled_message_never_raises():
+    ing = Ingestor()
+    for msgid in sorted(ing._handlers):
+        size = PAYLOAD_LEN[msgid]
+        # all 0xFF bytes: NaN floats, extreme integers, then 40 bytes past the end
+        ing.feed(v2_frame(msgid, b"\xff" * (size + 40)), 1.0)
+    assert ing.framer.stats.long_payload == len(ing._handlers)
+    assert ing.framer.stats.frames == len(ing._handlers)
+
+
+def _free_port(kind) -> int:
+    s = socket.socket(socket.AF_INET, kind)
+    s.bind(("127.0.0.1", 0))
+    port = s.getsockname()[1]
+    s.close()
+    return port
+
+
+def _get(url: str, timeout=1.0):
+    with urllib.request.urlopen(url, timeout=timeout) as r:
+        return json.loads(r.read())
+
+
+def test_overlong_heartbeat_datagram_does_not_kill_mavkin_run():
+    udp = _free_port(socket.SOCK_DGRAM)
+    http = _free_port(socket.SOCK_STREAM)
+    proc = subprocess.Popen(
+        [sys.executable, "-m", "service.cli", "run", f"udpin:127.0.0.1:{udp}",
+         "--http", f"127.0.0.1:{http}", "--status-every", "0"],
+        stdout=subprocess.DEVNULL, stderr=subprocess.PIPE,
+    )  # fmt: skip
+    try:
+        deadline = time.monotonic() + 20
+        while True:
+            try:
+                _get(f"http://127.0.0.1:{http}/api/health")
+                break
+            except OSError:
+                assert proc.poll() is None, proc.stderr.read().decode()
+                assert time.monotonic() < deadline, "service did not come up"
+                time.sleep(0.1)
+        sock = socket.socket(socket.AF_INET, socket.SOCK_DGRAM)
+        good = v2_frame(0, heartbeat_payload(), seq=1)
+        deadline = time.monotonic() + 10
+        health = {}
+        while time.monotonic() < deadline:
+            sock.sendto(v2_frame(0, heartbeat_payload() + b"\x01" * 30), ("127.0.0.1", udp))
+            sock.sendto(good, ("127.0.0.1", udp))
+            health = _get(f"http://127.0.0.1:{http}/api/health")
+            if health["framing"]["long_payload"] >= 3 and health["vehicles"] == [1]:
+                break
+            time.sleep(0.05)
+        sock.close()
+        assert proc.poll() is None, proc.stderr.read().decode()
+        assert health["framing"]["long_payload"] >= 3
+        assert health["vehicles"] == [1]
+    finally:
+        proc.terminate()
+        proc.wait(10)
