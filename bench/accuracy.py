@@ -19,13 +19,12 @@ sys.path[:] = [p for p in sys.path if os.path.abspath(p or ".") != _HERE]
 sys.path.insert(0, os.path.dirname(_HERE))
 
 import numpy as np  # noqa: E402
-
-from service.analyze import analyze  # noqa: E402
-from service.events import ImuSample, Truth  # noqa: E402
-from service.ingest import Ingestor  # noqa: E402
-from service.sim import Simulator  # noqa: E402
-from service.sim.simulator import EPOCH0  # noqa: E402
-from service.sources.tlog import TlogSource, TlogWriter  # noqa: E402
+from mavkin.commands.analyze import analyze  # noqa: E402
+from mavkin.events import ImuSample, Truth  # noqa: E402
+from mavkin.ingest import Ingestor  # noqa: E402
+from mavkin.sim import Simulator  # noqa: E402
+from mavkin.sim.simulator import EPOCH0  # noqa: E402
+from mavkin.sources.tlog import TlogSource, TlogWriter  # noqa: E402
 
 SITL = os.path.join(os.path.dirname(_HERE), "..", "shared", "data", "copter_guided_square.tlog")
 

@@ -15,18 +15,18 @@ sys.path[:] = [p for p in sys.path if os.path.abspath(p or ".") != _HERE]
 sys.path.insert(0, os.path.dirname(_HERE))
 
 import numpy as np  # noqa: E402
+from mavkin.kinematics.complementary import ComplementaryFilter  # noqa: E402
+from mavkin.kinematics.propagators import GyroPropagators  # noqa: E402
+from mavkin.sim import Simulator  # noqa: E402
 
 from bench._timing import median_time  # noqa: E402
-from kinematics.complementary import ComplementaryFilter  # noqa: E402
-from kinematics.propagators import GyroPropagators  # noqa: E402
-from service.sim import Simulator  # noqa: E402
 
 
 def samples(seconds=60.0, rate=200.0):
     sim = Simulator(scenario="square", seed=1, imu_rate=rate)
     t = np.arange(0, seconds, 1 / rate)
     tr = sim.truth(t)
-    from service.sim.sensors import EARTH_FIELD_NED
+    from mavkin.sim.sensors import EARTH_FIELD_NED
 
     mag = np.einsum("nij,j->ni", tr["dcm"], EARTH_FIELD_NED)
     g, a, m, _ = sim._imu.measure(tr["gyro"], tr["accel"], mag, 1 / rate)

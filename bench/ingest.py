@@ -17,13 +17,13 @@ _HERE = os.path.dirname(os.path.abspath(__file__))
 sys.path[:] = [p for p in sys.path if os.path.abspath(p or ".") != _HERE]
 sys.path.insert(0, os.path.dirname(_HERE))
 
+from mavkin.ingest import Ingestor  # noqa: E402
+from mavkin.sim import Simulator  # noqa: E402
+from mavkin.sim.simulator import EPOCH0  # noqa: E402
+from mavkin.sources.tlog import TlogSource, TlogWriter  # noqa: E402
 from pymavlink.dialects.v20 import ardupilotmega as mavlink  # noqa: E402
 
 from bench._timing import median_time  # noqa: E402
-from service.ingest import Ingestor  # noqa: E402
-from service.sim import Simulator  # noqa: E402
-from service.sim.simulator import EPOCH0  # noqa: E402
-from service.sources.tlog import TlogSource, TlogWriter  # noqa: E402
 
 MINUTES = float(os.environ.get("MAVKIN_BENCH_MINUTES", 10))
 

@@ -27,9 +27,8 @@ import math
 from collections import deque
 from dataclasses import dataclass, field
 
+from .deadreckoning import STANDARD_GRAVITY as G
 from .scalar import attitude_to_quat, quat_step, quat_to_attitude
-
-G = 9.80665
 
 
 @dataclass

@@ -16,8 +16,8 @@ from collections import Counter
 from collections.abc import Callable
 from typing import Any
 
-from .events import Event
-from .framing import Frame
+from mavkin.events import Event
+from mavkin.mavlink.framing import Frame
 
 log = logging.getLogger("mavkin.hub")
 

@@ -14,10 +14,10 @@ import threading
 import time
 from collections.abc import Callable
 
-from .events import CommandAck, Event, Heartbeat, LinkStatus, Reboot
-from .hub import Hub
-from .ingest import Ingestor
-from .sources.base import Source
+from mavkin.events import CommandAck, Event, Heartbeat, LinkStatus, Reboot
+from mavkin.hub import Hub
+from mavkin.ingest import Ingestor
+from mavkin.sources.base import Source
 
 log = logging.getLogger("mavkin.runner")
 

@@ -88,9 +88,9 @@ def shared_log(name: str) -> str:
 
 def write_sim_tlog(path, duration: float, **options) -> str:
     """Write a simulator tlog (deterministic) and return its path."""
-    from service.sim import Simulator
-    from service.sim.simulator import EPOCH0
-    from service.sources.tlog import TlogWriter
+    from mavkin.sim import Simulator
+    from mavkin.sim.simulator import EPOCH0
+    from mavkin.sources.tlog import TlogWriter
 
     sim = Simulator(**options)
     w = TlogWriter(str(path))
@@ -102,7 +102,7 @@ def write_sim_tlog(path, duration: float, **options) -> str:
 
 def ingest_all(chunks):
     """Run ``(t_host, bytes)`` chunks through a fresh Ingestor; return (ingestor, events)."""
-    from service.ingest import Ingestor
+    from mavkin.ingest import Ingestor
 
     ing = Ingestor()
     events = []
@@ -114,11 +114,11 @@ def ingest_all(chunks):
 
 def run_pipeline(chunks, settings=None):
     """Chunks through ingestion and a hub of VehiclePipelines; returns the hub."""
-    from service.hub import Hub
-    from service.ingest import Ingestor
-    from service.pipeline import PipelineSettings, VehiclePipeline
-    from service.runner import process, route
-    from service.sources.base import Source
+    from mavkin.hub import Hub
+    from mavkin.ingest import Ingestor
+    from mavkin.runner import process, route
+    from mavkin.sources.base import Source
+    from mavkin.vehicle.pipeline import PipelineSettings, VehiclePipeline
 
     s = settings or PipelineSettings(record=True)
     ing = Ingestor()

@@ -10,10 +10,9 @@ import math
 import struct
 
 import numpy as np
-
-import kinematics as k
-from service.sim import HOME, Simulator
-from service.sim.sensors import EARTH_FIELD_NED
+from mavkin import kinematics as k
+from mavkin.sim import HOME, Simulator
+from mavkin.sim.sensors import EARTH_FIELD_NED
 
 
 def sim_samples(scenario="square", seconds=60.0, rate=50.0, seed=1):

@@ -2,11 +2,10 @@
 
 import numpy as np
 import pytest
-
-from service.analyze import analyze
-from service.pipeline import PipelineSettings
-from service.sim import SimConfig, Simulator
-from service.sim.sensors import ImuErrors
+from mavkin.commands.analyze import analyze
+from mavkin.sim import SimConfig, Simulator
+from mavkin.sim.sensors import ImuErrors
+from mavkin.vehicle.pipeline import PipelineSettings
 
 from .conftest import run_pipeline, write_sim_tlog
 
@@ -59,7 +58,7 @@ def test_aerobatic_filter_recovers_within_5_s():
     p = run_pipeline(Simulator(cfg).frames(125.0), PipelineSettings(record=True)).vehicles[1]
     t = np.array(p.series["angle_t"])
     a = np.array(p.series["angle"])
-    from service.sim.scenarios import Aerobatic
+    from mavkin.sim.scenarios import Aerobatic
 
     ends = [
         b + k * Aerobatic.period for k in range(2) for _, b in Aerobatic.loops + Aerobatic.rolls
@@ -80,14 +79,14 @@ def test_gyro_only_quaternion_integration_error_alone():
         imu_errors=ImuErrors.ideal(),
     )
     sim = Simulator(cfg)
-    import kinematics as k
+    from mavkin import kinematics as k
 
     t = np.arange(0.0, 60.0 + 1e-9, 1 / 200.0)
     tr = sim.truth(t)
     q = k.propagate(tr["gyro"], t, tr["q"][0])
     assert np.degrees(k.quat_angle_between(q[-1], tr["q"][-1])) <= 0.1
     # the same through MAVLink (float HIGHRES_IMU), ingestion and the per-sample propagator
-    from kinematics.propagators import QuaternionPropagator
+    from mavkin.kinematics.propagators import QuaternionPropagator
 
     from .conftest import ingest_all
 

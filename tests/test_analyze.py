@@ -10,14 +10,13 @@ import time
 import urllib.request
 
 import pytest
-
-from service.analyze import analyze
-from service.pipeline import PipelineSettings
-from service.sources.tlog import TlogSource
+from mavkin.commands.analyze import analyze
+from mavkin.sources.tlog import TlogSource
+from mavkin.vehicle.pipeline import PipelineSettings
 
 from .conftest import ingest_all, write_sim_tlog
 
-MAVKIN = [sys.executable, "-m", "service.cli"]
+MAVKIN = [sys.executable, "-m", "mavkin"]
 ROOT = os.path.dirname(os.path.dirname(os.path.abspath(__file__)))
 
 
@@ -100,9 +99,8 @@ def test_unreadable_and_empty_inputs(tmp_path):
 
 
 def test_a_log_without_imu_still_reports_what_is_missing(tmp_path):
+    from mavkin.sources.tlog import TlogWriter
     from pymavlink.dialects.v20 import ardupilotmega as mavlink
-
-    from service.sources.tlog import TlogWriter
 
     m = mavlink.MAVLink(None, srcSystem=1, srcComponent=1)
     w = TlogWriter(str(tmp_path / "att.tlog"))
@@ -219,10 +217,11 @@ def test_align_autopilot_starts_from_the_autopilots_attitude(square_log):
 
 
 def test_silence_alerts_when_one_stream_stops(tmp_path):
-    from service.framing import MSG_NAME, Framer
-    from service.sim import Simulator
-    from service.sim.simulator import EPOCH0
-    from service.sources.tlog import TlogWriter
+    from mavkin.mavlink.framing import Framer
+    from mavkin.mavlink.messages import MSG_NAME
+    from mavkin.sim import Simulator
+    from mavkin.sim.simulator import EPOCH0
+    from mavkin.sources.tlog import TlogWriter
 
     fr = Framer()
     w = TlogWriter(str(tmp_path / "gaps.tlog"))

@@ -1,8 +1,7 @@
 import numpy as np
 from hypothesis import given
 from hypothesis import strategies as st
-
-import kinematics as k
+from mavkin import kinematics as k
 
 vec = st.lists(st.floats(-10, 10), min_size=3, max_size=3).map(np.array)
 

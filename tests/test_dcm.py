@@ -1,9 +1,8 @@
 import numpy as np
 import pytest
 from hypothesis import given
+from mavkin import kinematics as k
 from scipy.linalg import expm
-
-import kinematics as k
 
 from .conftest import unit_quaternions
 

@@ -3,11 +3,11 @@
 import struct
 
 import pytest
+from mavkin.mavlink.decode import decoder
+from mavkin.mavlink.framing import Framer
+from mavkin.mavlink.messages import MSG_NAME
+from mavkin.sim import Simulator
 from pymavlink.dialects.v20 import ardupilotmega as mavlink
-
-from service.decode import decoder
-from service.framing import MSG_NAME, Framer
-from service.sim import Simulator
 
 from .conftest import shared_log
 

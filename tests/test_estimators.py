@@ -4,12 +4,11 @@ import math
 
 import numpy as np
 import pytest
+from mavkin import kinematics as k
+from mavkin.kinematics.complementary import ComplementaryFilter, ComplementarySettings
+from mavkin.kinematics.propagators import GyroPropagators
+from mavkin.kinematics.scalar import attitude_to_quat
 from scipy.spatial.transform import Rotation as R
-
-import kinematics as k
-from kinematics.complementary import ComplementaryFilter, ComplementarySettings
-from kinematics.propagators import GyroPropagators
-from kinematics.scalar import attitude_to_quat
 
 from .conftest import scipy_to_quat
 

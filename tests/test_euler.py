@@ -2,9 +2,8 @@ import numpy as np
 import pytest
 from hypothesis import given
 from hypothesis import strategies as st
+from mavkin import kinematics as k
 from scipy.spatial.transform import Rotation as R
-
-import kinematics as k
 
 from .conftest import scipy_dcm, scipy_to_quat, unit_quaternions
 

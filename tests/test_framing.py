@@ -4,9 +4,9 @@ import random
 
 from hypothesis import given, settings
 from hypothesis import strategies as st
+from mavkin.mavlink.framing import Framer
+from mavkin.mavlink.messages import MSG_NAME
 from pymavlink.dialects.v20 import ardupilotmega as mavlink
-
-from service.framing import MSG_NAME, Framer
 
 
 class _Sink:

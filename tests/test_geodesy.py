@@ -1,7 +1,6 @@
 import numpy as np
 import pytest
-
-import kinematics as k
+from mavkin import kinematics as k
 
 
 def test_ecef_known_points():

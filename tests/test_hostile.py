@@ -7,10 +7,9 @@ import sys
 import time
 import urllib.request
 
+from mavkin.ingest import Ingestor
+from mavkin.mavlink.framing import CRC_EXTRA, PAYLOAD_LEN, crc_x25
 from pymavlink.dialects.v20 import ardupilotmega as mavlink
-
-from service.framing import CRC_EXTRA, PAYLOAD_LEN, crc_x25
-from service.ingest import Ingestor
 
 
 def v2_frame(msgid: int, payload: bytes, sysid=1, compid=1, seq=0) -> bytes:
@@ -77,7 +76,7 @@ def test_overlong_heartbeat_datagram_does_not_kill_mavkin_run():
     udp = _free_port(socket.SOCK_DGRAM)
     http = _free_port(socket.SOCK_STREAM)
     proc = subprocess.Popen(
-        [sys.executable, "-m", "service.cli", "run", f"udpin:127.0.0.1:{udp}",
+        [sys.executable, "-m", "mavkin", "run", f"udpin:127.0.0.1:{udp}",
          "--http", f"127.0.0.1:{http}", "--status-every", "0"],
         stdout=subprocess.DEVNULL, stderr=subprocess.PIPE,
     )  # fmt: skip

@@ -2,9 +2,9 @@
 
 import asyncio
 
-from service.hub import Hub, Mailbox
-from service.pipeline import PipelineSettings, VehiclePipeline
-from service.sim import Simulator
+from mavkin.hub import Hub, Mailbox
+from mavkin.sim import Simulator
+from mavkin.vehicle.pipeline import PipelineSettings, VehiclePipeline
 
 
 def test_mailbox_keeps_the_latest_and_every_alert_with_bounded_memory():
@@ -31,9 +31,9 @@ def test_a_failing_subscriber_is_counted_and_never_stops_ingestion():
     hub = Hub(lambda sysid: VehiclePipeline(sysid, PipelineSettings()))
     hub.subscribe(broken)
     hub.subscribe(lambda sysid, u: calls.append(u["kind"]))
-    from service.ingest import Ingestor
-    from service.runner import process, route
-    from service.sources.base import Source
+    from mavkin.ingest import Ingestor
+    from mavkin.runner import process, route
+    from mavkin.sources.base import Source
 
     ing, src = Ingestor(), Source()
     for item in sim.frames(10):
@@ -58,9 +58,9 @@ def test_mailbox_wakes_a_consumer_on_the_loop():
 
 
 def test_pipeline_updates_reach_a_mailbox():
-    from service.ingest import Ingestor
-    from service.runner import process, route
-    from service.sources.base import Source
+    from mavkin.ingest import Ingestor
+    from mavkin.runner import process, route
+    from mavkin.sources.base import Source
 
     box = Mailbox()
     hub = Hub(lambda sysid: VehiclePipeline(sysid, PipelineSettings()))
@@ -79,9 +79,9 @@ def test_pipeline_updates_reach_a_mailbox():
 
 
 def test_two_vehicles_in_one_stream_get_their_own_pipelines(tmp_path):
-    from service.analyze import analyze
-    from service.sim.simulator import EPOCH0
-    from service.sources.tlog import TlogWriter
+    from mavkin.commands.analyze import analyze
+    from mavkin.sim.simulator import EPOCH0
+    from mavkin.sources.tlog import TlogWriter
 
     a = Simulator(scenario="square", seed=1, sysid=1).frames(60)
     b = Simulator(scenario="rover", seed=2, sysid=7).frames(60)

@@ -3,11 +3,10 @@
 import math
 
 import pytest
+from mavkin.events import AttitudeReport, GpsFix, Heartbeat, ImuSample, Reboot, Speed, Truth
+from mavkin.ingest import Ingestor
+from mavkin.sim import Simulator
 from pymavlink.dialects.v20 import ardupilotmega as mavlink
-
-from service.events import AttitudeReport, GpsFix, Heartbeat, ImuSample, Reboot, Speed, Truth
-from service.ingest import Ingestor
-from service.sim import Simulator
 
 
 def pack(msg, sysid=1, compid=1, v1=False):
@@ -198,7 +197,7 @@ def test_pre_decoded_events_pass_the_same_checks():
 
 
 def test_rate_meter():
-    from service.health import RateMeter
+    from mavkin.ingest.rates import RateMeter
 
     m = RateMeter()
     for i in range(101):

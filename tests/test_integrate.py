@@ -1,8 +1,7 @@
 import numpy as np
 import pytest
+from mavkin import kinematics as k
 from scipy.spatial.transform import Rotation as R
-
-import kinematics as k
 
 from .conftest import scipy_to_quat
 

@@ -7,16 +7,16 @@ import threading
 import time
 
 import pytest
+from mavkin.hub import Hub
+from mavkin.ingest import Ingestor
+from mavkin.mavlink.messages import MAV_CMD_SET_MESSAGE_INTERVAL
+from mavkin.runner import pump
+from mavkin.sim import Simulator
+from mavkin.sim.serve import serve
+from mavkin.sources.link import LinkSource
+from mavkin.transport import TransportError, parse_link
+from mavkin.vehicle.pipeline import VehiclePipeline
 from pymavlink.dialects.v20 import ardupilotmega as mavlink
-
-from service.hub import Hub
-from service.ingest import Ingestor
-from service.pipeline import VehiclePipeline
-from service.runner import pump
-from service.sim import Simulator
-from service.sim.serve import serve
-from service.sources.base import SourceError
-from service.sources.link import MAV_CMD_SET_MESSAGE_INTERVAL, LinkSource, parse_link
 
 
 def free_port(kind=socket.SOCK_DGRAM) -> int:
@@ -272,7 +272,7 @@ def test_tcp_client_reconnects_after_the_peer_restarts():
 
 def test_bad_connection_strings_are_explained():
     for bad in ("udpin:nowhere", "tcp:host:99999", "foo:1:2", "ttyUSB0"):
-        with pytest.raises(SourceError) as info:
+        with pytest.raises(TransportError) as info:
             parse_link(bad)
         assert repr(bad) in str(info.value) and "udpin:HOST:PORT" in str(info.value)
     assert parse_link("/dev/ttyACM0,57600").baud == 57600
@@ -321,7 +321,8 @@ def test_serial_link_over_a_pseudo_terminal():
     assert ok
     assert hub.vehicles[1].counts["AttitudeReport"] > 50
     # the ground station's heartbeat went down the serial line
-    from service.framing import MSG_NAME, Framer
+    from mavkin.mavlink.framing import Framer
+    from mavkin.mavlink.messages import MSG_NAME
 
     sent = Framer().feed(bytes(got_from_gcs))
     assert "HEARTBEAT" in {MSG_NAME[f.msgid] for f in sent}

@@ -3,10 +3,9 @@
 import math
 
 import pytest
-
-from service.analyze import analyze
-from service.events import AttitudeReport, GpsFix, ImuSample
-from service.sources import SourceError, open_source
+from mavkin.commands.analyze import analyze
+from mavkin.events import AttitudeReport, GpsFix, ImuSample
+from mavkin.sources import SourceError, open_source
 
 from .logwriters import write_dataflash, write_ulog
 

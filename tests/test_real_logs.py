@@ -1,9 +1,8 @@
 """The logs in ../shared/data through ingestion and analysis, with every oddity counted."""
 
 import pytest
-
-from service.analyze import analyze
-from service.sources.tlog import TlogSource
+from mavkin.commands.analyze import analyze
+from mavkin.sources.tlog import TlogSource
 
 from .conftest import ingest_all, shared_log
 

@@ -1,9 +1,8 @@
 import numpy as np
 import pytest
 from hypothesis import given
+from mavkin import kinematics as k
 from scipy.spatial.transform import Rotation as R
-
-import kinematics as k
 
 from .conftest import (
     rotation_vectors,

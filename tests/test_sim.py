@@ -2,10 +2,10 @@
 
 import numpy as np
 import pytest
-
-import kinematics as k
-from service.framing import MSG_NAME, Framer
-from service.sim import SCENARIOS, Simulator
+from mavkin import kinematics as k
+from mavkin.mavlink.framing import Framer
+from mavkin.mavlink.messages import MSG_NAME
+from mavkin.sim import SCENARIOS, Simulator
 
 
 def test_same_seed_same_bytes_other_seed_other_bytes():
@@ -54,7 +54,7 @@ def test_streams_rates_and_raw_imu_scaling():
     assert names.count("RAW_IMU") == 1000 and names.count("SIM_STATE") == 1000
     assert names.count("ATTITUDE") == 500 and names.count("GPS_RAW_INT") == 50
     assert names.count("HEARTBEAT") == 10 and names.count("VFR_HUD") == 100
-    from service.decode import decoder
+    from mavkin.mavlink.decode import decoder
 
     msgid, dec = decoder("RAW_IMU", "zacc", "zmag")
     z = [dec(f.payload) for f in frames if f.msgid == msgid]

@@ -3,16 +3,16 @@
 import asyncio
 import struct
 
-from service.events import Event
-from service.hub import Hub
-from service.ingest import Ingestor
-from service.pipeline import VehiclePipeline
-from service.runner import pump
-from service.sim import Simulator
-from service.sim.simulator import EPOCH0
-from service.sources import open_source
-from service.sources.sim import SimSource
-from service.sources.tlog import TlogSource, TlogWriter
+from mavkin.events import Event
+from mavkin.hub import Hub
+from mavkin.ingest import Ingestor
+from mavkin.runner import pump
+from mavkin.sim import Simulator
+from mavkin.sim.simulator import EPOCH0
+from mavkin.sources import open_source
+from mavkin.sources.sim import SimSource
+from mavkin.sources.tlog import TlogSource, TlogWriter
+from mavkin.vehicle.pipeline import VehiclePipeline
 
 from .conftest import ingest_all, write_sim_tlog
 

@@ -14,15 +14,11 @@ from __future__ import annotations
 import math
 
 import numpy as np
-
-import kinematics as k
-
-from .profiles import periodic_pulse, piecewise_smooth_step, smooth_step
+from mavkin import kinematics as k
+from mavkin.mavlink.messages import MAV_TYPE_FIXED_WING, MAV_TYPE_GROUND_ROVER, MAV_TYPE_QUADROTOR
+from mavkin.sim.profiles import periodic_pulse, piecewise_smooth_step, smooth_step
 
 G = k.STANDARD_GRAVITY
-MAV_TYPE_FIXED_WING = 1
-MAV_TYPE_QUADROTOR = 2
-MAV_TYPE_GROUND_ROVER = 10
 
 
 class Scenario:

@@ -10,12 +10,12 @@ from __future__ import annotations
 import sys
 import time
 
+from mavkin.mavlink.decode import decoder
+from mavkin.mavlink.framing import Framer
+from mavkin.mavlink.messages import MSG_NAME
+from mavkin.sim.simulator import Simulator
+from mavkin.transport import open_transport, parse_link
 from pymavlink.dialects.v20 import ardupilotmega as mavlink
-
-from ..decode import decoder
-from ..framing import MSG_NAME, Framer
-from ..sources.link import open_transport, parse_link
-from .simulator import Simulator
 
 _CMD_ID, _dec_cmd = decoder("COMMAND_LONG", "target_system", "command", "param1", "param2")
 _RDS_ID, _dec_rds = decoder(

@@ -16,12 +16,10 @@ from collections.abc import Iterator
 from dataclasses import dataclass, field
 
 import numpy as np
+from mavkin import kinematics as k
+from mavkin.sim.scenarios import Scenario, make_scenario
+from mavkin.sim.sensors import EARTH_FIELD_NED, AutopilotError, GaussMarkov, ImuErrors, ImuModel
 from pymavlink.dialects.v20 import ardupilotmega as mavlink
-
-import kinematics as k
-
-from .scenarios import Scenario, make_scenario
-from .sensors import EARTH_FIELD_NED, AutopilotError, GaussMarkov, ImuErrors, ImuModel
 
 HOME = (math.radians(-35.3632621), math.radians(149.1652374), 584.0)  # CMAC, lat/lon rad, alt m
 G = k.STANDARD_GRAVITY

@@ -4,7 +4,7 @@ from __future__ import annotations
 
 import os
 
-from .base import Source, SourceError
+from mavkin.sources.base import Source, SourceError
 
 LOG_SUFFIXES = (".tlog", ".bin", ".ulg")
 
@@ -18,8 +18,8 @@ def open_source(
     """
     s = spec.strip()
     if s == "sim" or s.startswith("sim:"):
-        from ..sim import SimConfig
-        from .sim import SimSource
+        from mavkin.sim import SimConfig
+        from mavkin.sources.sim import SimSource
 
         cfg = sim_config or SimConfig()
         if ":" in s:
@@ -33,17 +33,17 @@ def open_source(
         if not os.path.exists(s):
             raise SourceError(f"log file not found: {s!r}")
         if lower.endswith(".bin"):
-            from .dataflash import DataFlashSource
+            from mavkin.sources.dataflash import DataFlashSource
 
             return DataFlashSource(s)
         if lower.endswith(".ulg"):
-            from .ulog import ULogSource
+            from mavkin.sources.ulog import ULogSource
 
             return ULogSource(s)
-        from .tlog import TlogSource
+        from mavkin.sources.tlog import TlogSource
 
         return TlogSource(s)
-    from .link import LinkSource
+    from mavkin.sources.link import LinkSource
 
     return LinkSource(s, **link_options)
 

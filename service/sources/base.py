@@ -13,7 +13,7 @@ from __future__ import annotations
 
 from collections.abc import Iterator
 
-from ..events import Event
+from mavkin.events import Event
 
 
 class SourceError(Exception):

@@ -9,8 +9,8 @@ import os
 import threading
 from collections.abc import Iterator
 
-from ..events import AttitudeReport, Event, GpsFix, Heartbeat, ImuSample, Truth
-from .base import Source, SourceError
+from mavkin.events import AttitudeReport, Event, GpsFix, Heartbeat, ImuSample, Truth
+from mavkin.sources.base import Source, SourceError
 
 DEG = math.pi / 180.0
 SYSID, COMPID = 1, 1

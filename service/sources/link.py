@@ -17,23 +17,23 @@ ingestion loop only hands control events back through :meth:`on_event`.
 from __future__ import annotations
 
 import queue
-import re
 import threading
 import time
 from collections.abc import Iterator
-from dataclasses import dataclass
 
+from mavkin.events import CommandAck, Event, Heartbeat, LinkStatus, Reboot
+from mavkin.mavlink.messages import (
+    MAV_AUTOPILOT_INVALID,
+    MAV_CMD_SET_MESSAGE_INTERVAL,
+    MAV_RESULT_ACCEPTED,
+    MAV_RESULT_DENIED,
+    MAV_RESULT_UNSUPPORTED,
+    MAV_TYPE_GCS,
+    MSG_ID,
+)
+from mavkin.sources.base import Source, SourceError
+from mavkin.transport import LinkSpec, TransportError, open_transport, parse_link
 from pymavlink.dialects.v20 import ardupilotmega as mavlink
-
-from ..events import CommandAck, Event, Heartbeat, LinkStatus, Reboot
-from .base import Source, SourceError
-
-MAV_CMD_SET_MESSAGE_INTERVAL = 511
-MAV_RESULT_ACCEPTED = 0
-MAV_RESULT_DENIED = 2
-MAV_RESULT_UNSUPPORTED = 3
-MAV_AUTOPILOT_INVALID = 8
-MAV_TYPE_GCS = 6
 
 # (message, default rate key) mavkin asks for; "imu" streams use imu_rate.
 WANTED = (
@@ -49,76 +49,6 @@ WANTED = (
 )
 # REQUEST_DATA_STREAM fallback: (MAV_DATA_STREAM id, rate key)
 FALLBACK_STREAMS = ((1, "imu"), (10, "imu"), (2, "other"), (6, "other"), (11, "other"))
-_MSGID = {cls.msgname: mid for mid, cls in mavlink.mavlink_map.items()}
-
-
-@dataclass
-class LinkSpec:
-    kind: str  # udpin, udpout, tcp, tcpin, serial
-    host: str = ""
-    port: int = 0
-    device: str = ""
-    baud: int = 115200
-
-
-_HOSTPORT = re.compile(r"^(?P<host>[^:]+):(?P<port>\d{1,5})$")
-
-
-def parse_link(spec: str) -> LinkSpec:
-    """Parse a pymavlink-style connection string; SourceError explains a bad one."""
-    hint = (
-        "use udpin:HOST:PORT, udpout:HOST:PORT, tcp:HOST:PORT, tcpin:HOST:PORT "
-        "or a serial device such as /dev/ttyACM0,115200"
-    )
-    s = spec.strip()
-    for prefix, kind in (
-        ("udpin:", "udpin"),
-        ("udp:", "udpin"),
-        ("udpout:", "udpout"),
-        ("tcpin:", "tcpin"),
-        ("tcp:", "tcp"),
-    ):
-        if s.startswith(prefix):
-            m = _HOSTPORT.match(s[len(prefix) :])
-            if not m or not 0 < int(m["port"]) < 65536:
-                raise SourceError(
-                    f"bad connection string {spec!r}: expected {prefix}HOST:PORT; {hint}"
-                )
-            return LinkSpec(kind, m["host"], int(m["port"]))
-    if s.startswith("serial:"):
-        s = s[len("serial:") :].replace(":", ",", 1) if s.count(":") == 2 else s[len("serial:") :]
-    if s.startswith("/dev/") or re.match(r"^COM\d+", s, re.I):
-        device, _, baud = s.partition(",")
-        try:
-            rate = int(baud) if baud else 115200
-        except ValueError:
-            raise SourceError(f"bad baud rate in {spec!r}; {hint}") from None
-        return LinkSpec("serial", device=device, baud=rate)
-    raise SourceError(f"not a log file, 'sim' or a connection string: {spec!r}; {hint}")
-
-
-def open_transport(spec: LinkSpec):
-    try:
-        if spec.kind in ("udpin", "udpout"):
-            from .udp import UdpTransport
-
-            return UdpTransport(spec.host, spec.port, listen=spec.kind == "udpin")
-        if spec.kind == "tcp":
-            from .tcp import TcpClientTransport
-
-            return TcpClientTransport(spec.host, spec.port)
-        if spec.kind == "tcpin":
-            from .tcp import TcpServerTransport
-
-            return TcpServerTransport(spec.host, spec.port)
-        from .serial import SerialTransport
-
-        return SerialTransport(spec.device, spec.baud)
-    except OSError as exc:
-        where = f"{spec.host}:{spec.port}" if spec.host else spec.device
-        raise SourceError(
-            f"cannot open {spec.kind} link on {where}: {exc.strerror or exc}"
-        ) from None
 
 
 class LinkSource(Source):
@@ -138,8 +68,11 @@ class LinkSource(Source):
         ack_timeout: float = 1.0,
         transport=None,
     ) -> None:
-        self.spec = parse_link(spec) if isinstance(spec, str) else spec
-        self.transport = transport or open_transport(self.spec)
+        try:
+            self.spec = parse_link(spec) if isinstance(spec, str) else spec
+            self.transport = transport or open_transport(self.spec)
+        except TransportError as exc:
+            raise SourceError(str(exc)) from None
         self.name = self.transport.describe
         self.mav = mavlink.MAVLink(None, srcSystem=gcs_sysid, srcComponent=gcs_compid)
         self.rates = {"imu": imu_rate, "other": other_rate}
@@ -207,7 +140,7 @@ class LinkSource(Source):
                 compid,
                 MAV_CMD_SET_MESSAGE_INTERVAL,
                 0,
-                _MSGID[name],
+                MSG_ID[name],
                 interval_us,
                 0,
                 0,

@@ -6,8 +6,8 @@ import threading
 import time
 from collections.abc import Iterator
 
-from ..sim import SimConfig, Simulator
-from .base import Source
+from mavkin.sim import SimConfig, Simulator
+from mavkin.sources.base import Source
 
 
 class SimSource(Source):

@@ -16,7 +16,7 @@ import threading
 import time
 from collections.abc import Iterator
 
-from .base import Source, SourceError
+from mavkin.sources.base import Source, SourceError
 
 _TS = struct.Struct(">Q")
 _MAGICS = (0xFE, 0xFD)

@@ -10,8 +10,8 @@ import os
 import threading
 from collections.abc import Iterator
 
-from ..events import AttitudeReport, Event, GpsFix, Heartbeat, ImuSample
-from .base import Source, SourceError
+from mavkin.events import AttitudeReport, Event, GpsFix, Heartbeat, ImuSample
+from mavkin.sources.base import Source, SourceError
 
 SYSID, COMPID = 1, 1
 TOPICS = [

@@ -16,8 +16,7 @@ from collections import Counter
 from collections.abc import Callable
 from dataclasses import dataclass, field
 
-from .decode import decoder
-from .events import (
+from mavkin.events import (
     AttitudeReport,
     CommandAck,
     Event,
@@ -30,10 +29,19 @@ from .events import (
     Speed,
     Truth,
 )
-from .framing import MSG_NAME, Frame, Framer
-from .health import RateMeter
+from mavkin.ingest.rates import RateMeter
+from mavkin.kinematics import STANDARD_GRAVITY
+from mavkin.mavlink.decode import decoder
+from mavkin.mavlink.framing import Frame, Framer
+from mavkin.mavlink.messages import (
+    MAV_AUTOPILOT_INVALID,
+    MAV_COMP_ID_AUTOPILOT1,
+    MAV_TYPE_GCS,
+    MSG_NAME,
+)
 
-G = 9.80665  # ArduPilot's GRAVITY_MSS: RAW_IMU/SCALED_IMU accel is in mG of this
+# RAW_IMU/SCALED_IMU accel is in mG of standard gravity (ArduPilot's GRAVITY_MSS)
+G = STANDARD_GRAVITY
 MG = G * 1e-3
 MRAD = 1e-3
 MGAUSS = 1e-3
@@ -42,9 +50,6 @@ DEGE7 = 1e-7 * DEG
 CDEG = 0.01 * DEG
 UINT16_MAX = 65535
 
-MAV_TYPE_GCS = 6
-MAV_AUTOPILOT_INVALID = 8
-MAV_COMP_ID_AUTOPILOT1 = 1
 # time_usec above this (s) is UNIX time, not time since boot (ArduPilot's GPS_RAW_INT).
 EPOCH_THRESHOLD_S = 1e9
 # A boot clock that goes back by more than this (s) is a reboot, not jitter between streams.

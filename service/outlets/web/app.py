@@ -9,13 +9,13 @@ import math
 import os
 import time
 
+import mavkin.web
 from fastapi import FastAPI, HTTPException
 from fastapi.responses import FileResponse
+from mavkin import __version__
+from mavkin.hub import Hub
 
-from . import __version__
-from .hub import Hub
-
-WEB_DIR = os.path.join(os.path.dirname(os.path.dirname(os.path.abspath(__file__))), "web")
+WEB_DIR = os.path.dirname(os.path.abspath(mavkin.web.__file__))
 
 
 def _deg(e):

@@ -6,7 +6,7 @@ import html
 import json
 import math
 
-from .analyze import COMPARISONS
+from mavkin.commands.analyze import COMPARISONS
 
 COLORS = ("#1f77b4", "#d62728", "#2ca02c", "#9467bd", "#ff7f0e")
 
@@ -188,7 +188,7 @@ def html_report(report: dict, pipelines: dict) -> str:
                 parts.append(
                     svg_lines(series, f"{axis}", "deg", wrap=360.0 if axis != "pitch" else None)
                 )
-            from .compare import euler_error_deg
+            from mavkin.vehicle.compare import euler_error_deg
 
             e = [euler_error_deg(o, ap) for o, ap in zip(s["own"], s["ap"], strict=False)]
             errs = [

@@ -4,7 +4,7 @@ from __future__ import annotations
 
 import time
 
-from .base import SourceError
+from mavkin.transport import TransportError
 
 
 class SerialTransport:
@@ -12,7 +12,7 @@ class SerialTransport:
         try:
             import serial
         except ImportError:  # pragma: no cover - pyserial is a dependency
-            raise SourceError("serial links need pyserial: pip install pyserial") from None
+            raise TransportError("serial links need pyserial: pip install pyserial") from None
         self._serial_mod = serial
         self.device, self.baud = device, baud
         self.describe = f"{device},{baud}"
@@ -20,7 +20,7 @@ class SerialTransport:
         self.status = "reconnecting"
         self._open()
         if self.port is None:
-            raise SourceError(
+            raise TransportError(
                 f"cannot open serial port {device!r}: {self._error}. Check the device name "
                 "and that you may use it (e.g. membership of the dialout group)."
             )

@@ -25,14 +25,8 @@ import math
 from collections import deque
 from dataclasses import dataclass, field
 
-import kinematics as k
-from kinematics.complementary import ComplementaryFilter, ComplementarySettings
-from kinematics.navigation import PlanarDeadReckoner, StrapdownNavigator, StrapdownSettings
-from kinematics.propagators import GyroPropagators
-from kinematics.scalar import attitude_to_quat, quat_to_attitude, turn_about_down
-
-from .compare import AlertSettings, DivergenceMonitor, ErrorStats, euler_error_deg
-from .events import (
+from mavkin import kinematics as k
+from mavkin.events import (
     AttitudeReport,
     Event,
     GlobalPosition,
@@ -44,12 +38,19 @@ from .events import (
     Speed,
     Truth,
 )
+from mavkin.kinematics.complementary import ComplementaryFilter, ComplementarySettings
+from mavkin.kinematics.navigation import PlanarDeadReckoner, StrapdownNavigator, StrapdownSettings
+from mavkin.kinematics.propagators import GyroPropagators
+from mavkin.kinematics.scalar import attitude_to_quat, quat_to_attitude, turn_about_down
+from mavkin.mavlink.messages import (
+    MAV_TYPE_FIXED_WING,
+    MAV_TYPE_GROUND_ROVER,
+    MAV_TYPE_SURFACE_BOAT,
+)
+from mavkin.vehicle.compare import AlertSettings, DivergenceMonitor, ErrorStats, euler_error_deg
 
 IMU_PRIORITY = {"HIGHRES_IMU": 0, "RAW_IMU": 1, "SCALED_IMU": 2, "SCALED_IMU2": 3, "SCALED_IMU3": 4}
 PROPAGATORS = ("quat", "dcm", "mrp", "euler321")
-MAV_TYPE_FIXED_WING = 1
-MAV_TYPE_GROUND_ROVER = 10
-MAV_TYPE_SURFACE_BOAT = 11
 
 
 @dataclass

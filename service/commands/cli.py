@@ -10,7 +10,7 @@ import math
 import os
 import sys
 
-from . import __version__
+from mavkin import __version__
 
 EPILOG_RUN = """SOURCE is 'sim' (default; 'sim:SCENARIO' picks a scenario), a pymavlink
 connection string (udpin:0.0.0.0:14550, udpout:HOST:PORT, tcp:127.0.0.1:5760,
@@ -83,7 +83,7 @@ def _add_estimator_options(p: argparse.ArgumentParser) -> None:
 
 
 def _add_sim_options(p: argparse.ArgumentParser) -> None:
-    from .sim import SCENARIOS
+    from mavkin.sim import SCENARIOS
 
     g = p.add_argument_group("simulator")
     g.add_argument(
@@ -206,8 +206,8 @@ def build_parser() -> argparse.ArgumentParser:
 
 
 def _pipeline_settings(args):
-    from .compare import AlertSettings
-    from .pipeline import PipelineSettings
+    from mavkin.vehicle.compare import AlertSettings
+    from mavkin.vehicle.pipeline import PipelineSettings
 
     return PipelineSettings(
         align=args.align,
@@ -223,7 +223,7 @@ def _pipeline_settings(args):
 
 
 def _sim_config(args):
-    from .sim import SimConfig
+    from mavkin.sim import SimConfig
 
     return SimConfig(
         scenario=args.scenario,
@@ -235,7 +235,7 @@ def _sim_config(args):
 
 
 def cmd_analyze(args) -> int:
-    from .analyze import analyze, format_table
+    from mavkin.commands.analyze import analyze, format_table
 
     settings = _pipeline_settings(args)
     report = analyze(
@@ -246,7 +246,7 @@ def cmd_analyze(args) -> int:
     )
     pipes = report.pop("_pipelines", {})
     if args.report:
-        from .report import html_report
+        from mavkin.outlets.report import html_report
 
         with open(args.report, "w", encoding="utf-8") as f:
             f.write(html_report(report, pipes))
@@ -268,15 +268,15 @@ def _json_default(o):
 
 
 def cmd_sim(args) -> int:
-    from .sim import Simulator
-    from .sim.simulator import EPOCH0
-    from .sources.tlog import TlogWriter
+    from mavkin.sim import Simulator
+    from mavkin.sim.simulator import EPOCH0
+    from mavkin.sources.tlog import TlogWriter
 
     sim = Simulator(_sim_config(args))
     if args.out:
         duration = args.duration or 120.0
         writer = TlogWriter(args.out)
-        from .progress import ProgressBar
+        from mavkin.commands.progress import ProgressBar
 
         bar = ProgressBar(duration, f"sim {args.scenario}")
         try:
@@ -291,13 +291,13 @@ def cmd_sim(args) -> int:
             file=sys.stderr,
         )
         return 0
-    from .sim.serve import serve
+    from mavkin.sim.serve import serve
 
     return serve(sim, args.serve, duration=args.duration, speed=args.speed)
 
 
 def cmd_run(args) -> int:
-    from .service import run_service
+    from mavkin.commands.run import run_service
 
     return asyncio.run(run_service(args, _pipeline_settings(args), _sim_config(args)))
 
@@ -312,7 +312,8 @@ def main(argv: list[str] | None = None) -> int:
     )
     if args.command is None:
         args = parser.parse_args(["run", *(argv or sys.argv[1:])])
-    from .sources import SourceError
+    from mavkin.sources import SourceError
+    from mavkin.transport import TransportError
 
     try:
         if args.command == "analyze":
@@ -320,7 +321,7 @@ def main(argv: list[str] | None = None) -> int:
         if args.command == "sim":
             return cmd_sim(args)
         return cmd_run(args)
-    except SourceError as exc:
+    except (SourceError, TransportError) as exc:
         print(f"mavkin: {exc}", file=sys.stderr)
         return 2
     except KeyboardInterrupt:

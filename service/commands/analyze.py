@@ -10,12 +10,12 @@ import math
 import os
 import time
 
-from .hub import Hub
-from .ingest import Ingestor
-from .pipeline import PROPAGATORS, PipelineSettings, VehiclePipeline
-from .progress import ProgressBar
-from .runner import run_sync
-from .sources import SourceError, open_source
+from mavkin.commands.progress import ProgressBar
+from mavkin.hub import Hub
+from mavkin.ingest import Ingestor
+from mavkin.runner import run_sync
+from mavkin.sources import SourceError, open_source
+from mavkin.vehicle.pipeline import PROPAGATORS, PipelineSettings, VehiclePipeline
 
 ESTIMATOR_NAME = "complementary"
 # (label, key under "attitude") of the comparisons shown by the table and the report

@@ -33,7 +33,6 @@ _SIGNED = 0x01
 SIGNATURE_LEN = 13
 
 CRC_EXTRA: dict[int, int] = {mid: cls.crc_extra for mid, cls in dialect.mavlink_map.items()}
-MSG_NAME: dict[int, str] = {mid: cls.msgname for mid, cls in dialect.mavlink_map.items()}
 
 
 def crc_x25(data: bytes, extra: int) -> int:

@@ -8,13 +8,13 @@ import signal
 import sys
 import time
 
-from .api import create_app
-from .hub import Hub
-from .ingest import Ingestor
-from .pipeline import VehiclePipeline
-from .runner import pump
-from .sources import open_source
-from .sources.tlog import TlogWriter
+from mavkin.hub import Hub
+from mavkin.ingest import Ingestor
+from mavkin.outlets.web.app import create_app
+from mavkin.runner import pump
+from mavkin.sources import open_source
+from mavkin.sources.tlog import TlogWriter
+from mavkin.vehicle.pipeline import VehiclePipeline
 
 
 async def run_service(args, settings, sim_config) -> int:
@@ -76,7 +76,7 @@ async def run_service(args, settings, sim_config) -> int:
     status = asyncio.create_task(status_lines())
     bar = None
     if not source.live and source.progress() is not None:
-        from .progress import ProgressBar
+        from mavkin.commands.progress import ProgressBar
 
         bar = ProgressBar(1.0, f"replay {args.source}")  # draws only on a terminal
 

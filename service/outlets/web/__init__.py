@@ -1,0 +1,1 @@
+"""The web outlet: FastAPI REST + websocket over the hub, and the dashboard."""

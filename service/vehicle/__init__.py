@@ -1,0 +1,1 @@
+"""The per-vehicle pipeline: our own estimation, comparisons with the autopilot and truth, alerts."""
