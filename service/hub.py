@@ -1,70 +1,61 @@
 """The hub: one pipeline per vehicle, fed by ingestion, watched by subscribers.
 
-Ingestion calls :meth:`Hub.publish` with the events of each chunk and
-:meth:`Hub.frame` with every good raw frame. Subscribers (recording, zenoh,
-the web API) register callbacks; a callback must return at once (hand the
-update to its own queue or keep the latest) because it runs on the
-ingestion path. A subscriber that raises is counted and dropped from that
-call, never allowed to stop ingestion. Subscribers never reach back into the
-sources.
+The session calls :meth:`Hub.publish` with the events of each chunk.
+Subscribers (zenoh, the web API) register callbacks; a callback must return
+at once (hand the update to its own queue or keep the latest, e.g. a
+:class:`Mailbox`) because it runs on the ingestion path. A subscriber that
+raises is counted and dropped from that call, never allowed to stop
+ingestion. Subscribers never reach back into the sources.
 """
 
 from __future__ import annotations
 
+import asyncio
 import logging
-from collections import Counter
+from collections import Counter, deque
 from collections.abc import Callable
-from typing import Any
+from typing import TYPE_CHECKING
 
 from mavkin.events import Event
-from mavkin.mavlink.framing import Frame
+from mavkin.vehicle.pipeline import VehiclePipeline
+from mavkin.vehicle.updates import Update
+
+if TYPE_CHECKING:  # the hub reads the ingestor's counters for status; it never calls it
+    from mavkin.ingest import Ingestor
 
 log = logging.getLogger("mavkin.hub")
 
-Update = dict[str, Any]
+Subscriber = Callable[[int, Update], None]
 
 
 class Hub:
-    def __init__(self, pipeline_factory: Callable[[int], Any]) -> None:
+    """Vehicles by sysid; ``ingest`` is the Ingestor feeding this hub (read for status)."""
+
+    def __init__(
+        self, pipeline_factory: Callable[[int], VehiclePipeline], ingest: Ingestor | None = None
+    ) -> None:
         self._factory = pipeline_factory
-        self.vehicles: dict[int, Any] = {}
-        self._frame_subs: list[Callable[[Frame, float], None]] = []
-        self._update_subs: list[Callable[[int, Update], None]] = []
+        self.ingest = ingest
+        self.vehicles: dict[int, VehiclePipeline] = {}
+        self._subs: list[Subscriber] = []
         self.subscriber_errors: Counter = Counter()
-        self.ingest = None  # the Ingestor feeding this hub, for status
 
-    # --------------------------------------------------------------- wiring
+    def subscribe(self, callback: Subscriber) -> None:
+        """``callback(sysid, update)`` for every pipeline update."""
+        self._subs.append(callback)
 
-    def subscribe_frames(self, callback: Callable[[Frame, float], None]) -> None:
-        self._frame_subs.append(callback)
+    def unsubscribe(self, callback: Subscriber) -> None:
+        if callback in self._subs:
+            self._subs.remove(callback)
 
-    def subscribe(self, callback: Callable[[int, Update], None]) -> None:
-        """``callback(sysid, update)`` for every pipeline update (a dict with a ``kind``)."""
-        self._update_subs.append(callback)
-
-    def unsubscribe(self, callback) -> None:
-        for subs in (self._update_subs, self._frame_subs):
-            if callback in subs:
-                subs.remove(callback)
-
-    # ---------------------------------------------------------------- input
-
-    def frame(self, frame: Frame, t_host: float) -> None:
-        for cb in self._frame_subs:
-            try:
-                cb(frame, t_host)
-            except Exception:  # a subscriber must never stop ingestion
-                self.subscriber_errors[getattr(cb, "__qualname__", repr(cb))] += 1
-                log.exception("frame subscriber failed")
-
-    def pipeline(self, sysid: int):
+    def pipeline(self, sysid: int) -> VehiclePipeline:
         p = self.vehicles.get(sysid)
         if p is None:
             p = self.vehicles[sysid] = self._factory(sysid)
         return p
 
     def publish(self, events: list[Event]) -> None:
-        subs = self._update_subs
+        subs = self._subs
         for ev in events:
             updates = self.pipeline(ev.sysid).handle(ev)
             if not updates or not subs:
@@ -81,31 +72,27 @@ class Hub:
 class Mailbox:
     """A subscriber that can never slow the hub down, for outlets that send at their own pace.
 
-    Keeps the latest update per ``(sysid, kind)`` (counting the ones a newer
-    update replaced before anybody took them) and, for kinds that must not be
-    coalesced (alerts by default), a bounded queue that drops its oldest entry,
-    counted, when full. Memory is bounded whatever the consumer does. A
-    consumer on the hub's loop may await :meth:`wait`.
+    Keeps the latest state update per ``(sysid, kind)`` (counting the ones a
+    newer update replaced before anybody took them) and, for event updates
+    (``Update.queued``: alerts, reboots, link changes...), a bounded queue that
+    drops its oldest entry, counted, when full. Memory is bounded whatever the
+    consumer does. A consumer on the hub's loop may await :meth:`wait`.
     """
 
-    def __init__(self, queued_kinds: tuple[str, ...] = ("alert",), maxlen: int = 1024) -> None:
-        from collections import deque
-
+    def __init__(self, maxlen: int = 1024) -> None:
         self.latest: dict[tuple[int, str], Update] = {}
-        self.queue: deque = deque(maxlen=maxlen)
-        self.queued_kinds = frozenset(queued_kinds)
+        self.queue: deque[tuple[int, Update]] = deque(maxlen=maxlen)
         self.replaced = 0
         self.dropped = 0
-        self._event = None
+        self._event: asyncio.Event | None = None
 
     def __call__(self, sysid: int, update: Update) -> None:
-        kind = update.get("kind", "")
-        if kind in self.queued_kinds:
+        if update.queued:
             if len(self.queue) == self.queue.maxlen:
                 self.dropped += 1
             self.queue.append((sysid, update))
         else:
-            key = (sysid, kind)
+            key = (sysid, update.kind)
             if key in self.latest:
                 self.replaced += 1
             self.latest[key] = update
@@ -123,8 +110,6 @@ class Mailbox:
 
     async def wait(self, timeout: float | None = None) -> bool:
         """Wait until something new arrives (True) or ``timeout`` passes (False)."""
-        import asyncio
-
         if self._event is None:
             self._event = asyncio.Event()
         if self.latest or self.queue:

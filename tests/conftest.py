@@ -114,22 +114,12 @@ def ingest_all(chunks):
 
 def run_pipeline(chunks, settings=None):
     """Chunks through ingestion and a hub of VehiclePipelines; returns the hub."""
-    from mavkin.hub import Hub
-    from mavkin.ingest import Ingestor
-    from mavkin.runner import process, route
-    from mavkin.sources.base import Source
-    from mavkin.vehicle.pipeline import PipelineSettings, VehiclePipeline
+    from mavkin.session import Session
+    from mavkin.vehicle.pipeline import PipelineSettings
 
-    s = settings or PipelineSettings(record=True)
-    ing = Ingestor()
-    hub = Hub(lambda sysid: VehiclePipeline(sysid, s))
-    hub.ingest = ing
-    src = Source()
-    for item in chunks:
-        out = []
-        process(item, ing, out)
-        route(out, ing, src, hub)
-    return hub
+    session = Session(settings or PipelineSettings(record=True))
+    session.feed(chunks)
+    return session.hub
 
 
 @pytest.fixture(scope="session")

@@ -2,23 +2,43 @@
 
 import asyncio
 
-from mavkin.hub import Hub, Mailbox
+from mavkin.hub import Mailbox
+from mavkin.session import Session
 from mavkin.sim import Simulator
-from mavkin.vehicle.pipeline import PipelineSettings, VehiclePipeline
+from mavkin.vehicle.pipeline import PipelineSettings
+from mavkin.vehicle.updates import (
+    AlertUpdate,
+    EstimateUpdate,
+    LinkUpdate,
+    RebootUpdate,
+    StatusUpdate,
+)
 
 
-def test_mailbox_keeps_the_latest_and_every_alert_with_bounded_memory():
+def test_mailbox_keeps_the_latest_state_and_queues_events_in_bounded_memory():
     box = Mailbox(maxlen=4)
     for i in range(10_000):
-        box(1, {"kind": "estimate", "i": i})
-        box(2, {"kind": "estimate", "i": -i})
+        box(1, EstimateUpdate(i, 0.0))
+        box(2, EstimateUpdate(-i, 0.0))
     for i in range(6):
-        box(1, {"kind": "alert", "i": i})
+        box(1, AlertUpdate(i, 0.0, "start", {"axis": "roll"}))
     latest, queued = box.take()
-    assert latest[(1, "estimate")]["i"] == 9999 and latest[(2, "estimate")]["i"] == -9999
+    assert latest[(1, "estimate")].t == 9999 and latest[(2, "estimate")].t == -9999
     assert len(latest) == 2 and box.replaced == 2 * 9999
-    assert [u["i"] for _, u in queued] == [2, 3, 4, 5] and box.dropped == 2
+    # the queue is bounded: the two oldest alerts are dropped, and counted
+    assert [u.t for _, u in queued] == [2, 3, 4, 5] and box.dropped == 2
     assert box.take() == ({}, [])
+
+
+def test_a_reboot_or_link_change_is_never_overwritten_by_a_status_snapshot():
+    box = Mailbox()
+    box(1, RebootUpdate(1.0, 0.0, 1, 300.0))
+    box(1, LinkUpdate(1.0, 0.0, "lost", "no heartbeat"))
+    for i in range(5):
+        box(1, StatusUpdate(float(i), 0.0, {"link": "up"}))
+    latest, queued = box.take()
+    assert [u.kind for _, u in queued] == ["reboot", "link"]
+    assert latest[(1, "status")].t == 4.0
 
 
 def test_a_failing_subscriber_is_counted_and_never_stops_ingestion():
@@ -27,29 +47,20 @@ def test_a_failing_subscriber_is_counted_and_never_stops_ingestion():
     def broken(sysid, update):
         raise RuntimeError("subscriber bug")
 
-    sim = Simulator(scenario="hover", seed=1)
-    hub = Hub(lambda sysid: VehiclePipeline(sysid, PipelineSettings()))
-    hub.subscribe(broken)
-    hub.subscribe(lambda sysid, u: calls.append(u["kind"]))
-    from mavkin.ingest import Ingestor
-    from mavkin.runner import process, route
-    from mavkin.sources.base import Source
-
-    ing, src = Ingestor(), Source()
-    for item in sim.frames(10):
-        out = []
-        process(item, ing, out)
-        route(out, ing, src, hub)
-    assert sum(hub.subscriber_errors.values()) > 0
+    session = Session()
+    session.hub.subscribe(broken)
+    session.hub.subscribe(lambda sysid, u: calls.append(u.kind))
+    session.feed(Simulator(scenario="hover", seed=1).frames(10))
+    assert sum(session.hub.subscriber_errors.values()) > 0
     assert "estimate" in calls and "status" in calls
-    assert hub.vehicles[1].counts["ImuSample"] == 500
+    assert session.hub.vehicles[1].counts["ImuSample"] == 500
 
 
 def test_mailbox_wakes_a_consumer_on_the_loop():
     async def main():
         box = Mailbox()
         assert not await box.wait(0.01)
-        asyncio.get_running_loop().call_later(0.01, box, 1, {"kind": "status"})
+        asyncio.get_running_loop().call_later(0.01, box, 1, StatusUpdate(0.0, 0.0))
         assert await box.wait(2.0)
         latest, _ = box.take()
         return latest
@@ -57,25 +68,32 @@ def test_mailbox_wakes_a_consumer_on_the_loop():
     assert (1, "status") in asyncio.run(main())
 
 
-def test_pipeline_updates_reach_a_mailbox():
-    from mavkin.ingest import Ingestor
-    from mavkin.runner import process, route
-    from mavkin.sources.base import Source
-
+def test_pipeline_updates_reach_a_mailbox_decimated_to_the_publish_rate():
     box = Mailbox()
-    hub = Hub(lambda sysid: VehiclePipeline(sysid, PipelineSettings()))
-    hub.subscribe(box)
-    ing, src = Ingestor(), Source()
-    for item in Simulator(scenario="square", seed=1).frames(30):
-        out = []
-        process(item, ing, out)
-        route(out, ing, src, hub)
+    estimates = []
+    session = Session(PipelineSettings(publish_rate_hz=10.0))
+    session.hub.subscribe(box)
+    session.hub.subscribe(lambda s, u: estimates.append(u.t) if u.kind == "estimate" else None)
+    session.feed(Simulator(scenario="square", seed=1).frames(30))
     latest, _ = box.take()
     kinds = {k for _, k in latest}
-    assert {"estimate", "autopilot", "error", "gps", "position", "status"} <= kinds
-    est = latest[(1, "estimate")]
-    assert set(est) >= {"t", "t_host", "q", "roll", "pitch", "yaw"}
-    assert box.replaced > 100  # decimated to publish_rate_hz, still many per key
+    assert {"estimate", "autopilot", "error", "gps", "position", "status", "truth"} <= kinds
+    est = latest[(1, "estimate")].payload()
+    assert set(est) >= {"kind", "t", "t_host", "q", "roll", "pitch", "yaw"}
+    # 50 Hz IMU decimated to 10 Hz: one estimate every 0.1 s of vehicle time
+    gaps = [b - a for a, b in zip(estimates, estimates[1:], strict=False)]
+    assert len(gaps) > 100 and all(abs(g - 0.1) < 1e-6 for g in gaps[1:])
+
+
+def test_publish_rate_zero_gives_every_imu_sample():
+    ts = []
+    session = Session(PipelineSettings(publish_rate_hz=0.0))
+    session.hub.subscribe(lambda s, u: ts.append(u.t) if u.kind == "estimate" else None)
+    session.feed(Simulator(scenario="hover", seed=1, imu_rate=50.0).frames(10))
+    # from alignment on, one estimate per 50 Hz IMU sample, the last one included
+    gaps = [b - a for a, b in zip(ts, ts[1:], strict=False)]
+    assert len(ts) > 400 and all(abs(g - 0.02) < 1e-6 for g in gaps)
+    assert ts[-1] == session.hub.vehicles[1].t_imu
 
 
 def test_two_vehicles_in_one_stream_get_their_own_pipelines(tmp_path):

@@ -7,15 +7,13 @@ import threading
 import time
 
 import pytest
-from mavkin.hub import Hub
-from mavkin.ingest import Ingestor
 from mavkin.mavlink.messages import MAV_CMD_SET_MESSAGE_INTERVAL
-from mavkin.runner import pump
+from mavkin.session import Session
 from mavkin.sim import Simulator
 from mavkin.sim.serve import serve
 from mavkin.sources.link import LinkSource
 from mavkin.transport import TransportError, parse_link
-from mavkin.vehicle.pipeline import VehiclePipeline
+from mavkin.vehicle.updates import LinkUpdate
 from pymavlink.dialects.v20 import ardupilotmega as mavlink
 
 
@@ -27,13 +25,12 @@ def free_port(kind=socket.SOCK_DGRAM) -> int:
     return port
 
 
-async def run_until(source, cond, timeout=15.0, hub=None):
+async def run_until(source, cond, timeout=15.0, session=None):
     """Pump ``source`` until ``cond(hub)`` holds; fail after ``timeout`` s."""
-    hub = hub or Hub(lambda sysid: VehiclePipeline(sysid))
-    ing = Ingestor()
-    hub.ingest = ing
+    session = session or Session()
+    hub = session.hub
     stop = asyncio.Event()
-    task = asyncio.create_task(pump(source, ing, hub, stop=stop))
+    task = asyncio.create_task(session.pump(source, stop=stop))
     t0 = time.monotonic()
     ok = False
     while time.monotonic() - t0 < timeout and not task.done():
@@ -215,11 +212,9 @@ def test_link_loss_is_reported_and_streams_are_asked_again():
     ap.port = port
     source = LinkSource(f"udpin:127.0.0.1:{port}", link_timeout=0.5, ack_timeout=0.3)
     statuses = []
-    hub = Hub(lambda sysid: VehiclePipeline(sysid))
-    hub.subscribe(
-        lambda sysid, u: (
-            statuses.append(u.get("link")) if u.get("kind") == "status" and "link" in u else None
-        )
+    session = Session()
+    session.hub.subscribe(
+        lambda sysid, u: statuses.append(u.state) if isinstance(u, LinkUpdate) else None
     )
     ap.start()
     phase = {"n": 0}
@@ -236,7 +231,7 @@ def test_link_loss_is_reported_and_streams_are_asked_again():
             return True
         return False
 
-    ok, hub = asyncio.run(run_until(source, cond, timeout=15, hub=hub))
+    ok, hub = asyncio.run(run_until(source, cond, timeout=15, session=session))
     ap.stop.set()
     ap.join(2)
     source.shutdown()

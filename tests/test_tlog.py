@@ -4,15 +4,12 @@ import asyncio
 import struct
 
 from mavkin.events import Event
-from mavkin.hub import Hub
-from mavkin.ingest import Ingestor
-from mavkin.runner import pump
+from mavkin.session import Session
 from mavkin.sim import Simulator
 from mavkin.sim.simulator import EPOCH0
 from mavkin.sources import open_source
 from mavkin.sources.sim import SimSource
 from mavkin.sources.tlog import TlogSource, TlogWriter
-from mavkin.vehicle.pipeline import VehiclePipeline
 
 from .conftest import ingest_all, write_sim_tlog
 
@@ -66,17 +63,18 @@ def test_damaged_tlog_resynchronises(tmp_path):
 def test_record_then_replay_is_byte_identical(tmp_path):
     rec = tmp_path / "rec.tlog"
     writer = TlogWriter(str(rec))
-    hub = Hub(lambda sysid: VehiclePipeline(sysid))
-    hub.subscribe_frames(lambda frame, t_host: writer.write(t_host, frame.raw))
-    ing = Ingestor(on_frame=hub.frame)
+    session = Session()
+    session.subscribe_frames(lambda frame, t_host: writer.write(t_host, frame.raw))
+    hub = session.hub
     source = SimSource(Simulator(scenario="square", seed=2).cfg, speed=0.0, duration=15)
-    asyncio.run(pump(source, ing, hub, speed=0.0))
+    asyncio.run(session.pump(source, speed=0.0))
     writer.close()
     expected = b"".join(b for _, b in Simulator(scenario="square", seed=2).frames(15))
     replayed = b"".join(b for _, b in TlogSource(str(rec)).chunks())
     assert replayed == expected
     # and replaying the recording through a fresh hub gives the same pipeline state
-    hub2 = Hub(lambda sysid: VehiclePipeline(sysid))
-    asyncio.run(pump(open_source(str(rec)), Ingestor(), hub2, speed=0.0))
+    session2 = Session()
+    hub2 = session2.hub
+    asyncio.run(session2.pump(open_source(str(rec)), speed=0.0))
     assert hub2.vehicles[1].counts == hub.vehicles[1].counts
     assert hub2.vehicles[1].own_vs_ap.summary() == hub.vehicles[1].own_vs_ap.summary()

@@ -11,9 +11,7 @@ import os
 import time
 
 from mavkin.commands.progress import ProgressBar
-from mavkin.hub import Hub
-from mavkin.ingest import Ingestor
-from mavkin.runner import run_sync
+from mavkin.session import Session
 from mavkin.sources import SourceError, open_source
 from mavkin.vehicle.pipeline import PROPAGATORS, PipelineSettings, VehiclePipeline
 
@@ -43,9 +41,8 @@ def analyze(
         raise SourceError(f"{path!r} is not a log file (.tlog, .bin, .ulg)")
     base = settings or PipelineSettings()
     base.record = True
-    ingestor = Ingestor()
-    hub = Hub(lambda sysid: VehiclePipeline(sysid, base))
-    hub.ingest = ingestor
+    session = Session(base)
+    ingestor, hub = session.ingestor, session.hub
     bar = ProgressBar(1.0, f"analyze {os.path.basename(path)}") if progress else None
 
     def tick() -> None:
@@ -57,7 +54,7 @@ def analyze(
 
     t0 = time.perf_counter()
     try:
-        run_sync(source, ingestor, hub, progress=tick)
+        session.run_sync(source, progress=tick)
     finally:
         source.close()
         if bar is not None:

@@ -8,13 +8,10 @@ import signal
 import sys
 import time
 
-from mavkin.hub import Hub
-from mavkin.ingest import Ingestor
 from mavkin.outlets.web.app import create_app
-from mavkin.runner import pump
+from mavkin.session import Session
 from mavkin.sources import open_source
 from mavkin.sources.tlog import TlogWriter
-from mavkin.vehicle.pipeline import VehiclePipeline
 
 
 async def run_service(args, settings, sim_config) -> int:
@@ -29,13 +26,12 @@ async def run_service(args, settings, sim_config) -> int:
         gcs_sysid=args.gcs_sysid,
         imu_rate=args.stream_rate,
     )
-    hub = Hub(lambda sysid: VehiclePipeline(sysid, settings))
+    session = Session(settings)
+    hub = session.hub
     recorder = None
     if args.record:
         recorder = TlogWriter(args.record)
-        hub.subscribe_frames(lambda frame, t_host: recorder.write(t_host, frame.raw))
-    ingestor = Ingestor(on_frame=hub.frame)
-    hub.ingest = ingestor
+        session.subscribe_frames(lambda frame, t_host: recorder.write(t_host, frame.raw))
     host, port = args.http
     app = create_app(hub, source_name=getattr(source, "name", args.source))
     server = uvicorn.Server(
@@ -88,7 +84,7 @@ async def run_service(args, settings, sim_config) -> int:
 
     rc = 0
     try:
-        await pump(source, ingestor, hub, speed=args.speed, stop=stop, on_progress=progress)
+        await session.pump(source, speed=args.speed, stop=stop, on_progress=progress)
         if bar is not None:
             bar.close()
         if not stop.is_set() and not source.live:

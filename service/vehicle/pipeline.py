@@ -48,6 +48,22 @@ from mavkin.mavlink.messages import (
     MAV_TYPE_SURFACE_BOAT,
 )
 from mavkin.vehicle.compare import AlertSettings, DivergenceMonitor, ErrorStats, euler_error_deg
+from mavkin.vehicle.updates import (
+    AlertUpdate,
+    AutopilotUpdate,
+    DeclinationUpdate,
+    ErrorUpdate,
+    EstimateUpdate,
+    EulerSingularUpdate,
+    FilterReadyUpdate,
+    GpsUpdate,
+    LinkUpdate,
+    PositionUpdate,
+    RebootUpdate,
+    StatusUpdate,
+    TruthUpdate,
+    Update,
+)
 
 IMU_PRIORITY = {"HIGHRES_IMU": 0, "RAW_IMU": 1, "SCALED_IMU": 2, "SCALED_IMU2": 3, "SCALED_IMU3": 4}
 PROPAGATORS = ("quat", "dcm", "mrp", "euler321")
@@ -66,7 +82,7 @@ class PipelineSettings:
     min_imu_rate_hz: float = 10.0  # below this gyro integration means nothing
     gps_outage: tuple[float, float] | None = None  # (start s, seconds) in session time
     record: bool = False  # keep time series (for analyze reports)
-    publish_rate_hz: float = 25.0  # estimate/error updates to subscribers
+    publish_rate_hz: float = 50.0  # estimate, autopilot, error, truth updates (0: every sample)
     gps_fresh_s: float = 1.0
     speed_fresh_s: float = 2.0
 
@@ -233,7 +249,8 @@ class VehiclePipeline:
         self._gps_ned_last: tuple[float, float, float] | None = None
         self._speed: Speed | None = None
         self._climb_hist: deque = deque(maxlen=64)
-        self._last_publish = -1e9
+        self._next_publish = -1e9
+        self._last_publish_truth = -1e9
         self._last_publish_cmp = -1e9  # comparisons are decimated on their own clock
         self._last_status = -1e9
         self._outage_track: list[tuple[float, float, float]] = []
@@ -274,7 +291,7 @@ class VehiclePipeline:
 
     # ---------------------------------------------------------------- input
 
-    def handle(self, ev: Event) -> list[dict]:
+    def handle(self, ev: Event) -> list[Update]:
         name = type(ev).__name__
         self.counts[name] = self.counts.get(name, 0) + 1
         if isinstance(ev, ImuSample):
@@ -302,10 +319,10 @@ class VehiclePipeline:
             return []
         if isinstance(ev, LinkStatus):
             self.link_state = ev.state
-            return [{"kind": "status", "link": ev.state, "detail": ev.detail, "t_host": ev.t_host}]
+            return [LinkUpdate(self._t_imu, ev.t_host, ev.state, ev.detail)]
         return []
 
-    def _reboot(self, ev: Reboot) -> list[dict]:
+    def _reboot(self, ev: Reboot) -> list[Update]:
         end = self._last_t_session
         if self.segments:
             self.segments[-1]["end_s"] = round(end, 3)
@@ -317,19 +334,11 @@ class VehiclePipeline:
         self.segment += 1
         self.reboots += 1
         self._reset_estimators()
-        return [
-            {
-                "kind": "status",
-                "event": "reboot",
-                "segment": self.segment,
-                "t_before": ev.t_before,
-                "t": ev.t,
-            }
-        ]
+        return [RebootUpdate(ev.t, ev.t_host, self.segment, ev.t_before)]
 
     # ------------------------------------------------------------------ IMU
 
-    def _imu(self, ev: ImuSample) -> list[dict]:
+    def _imu(self, ev: ImuSample) -> list[Update]:
         src = ev.source
         cur = self._imu_source
         if cur is None or IMU_PRIORITY.get(src, 9) < IMU_PRIORITY.get(cur, 9):
@@ -365,7 +374,7 @@ class VehiclePipeline:
         f = self.filter
         was_init = f.diag.initialising or not f.diag.aligned
         f.update(ev.t, ev.gyro, ev.accel, ev.mag, vel, acc)
-        out: list[dict] = []
+        out: list[Update] = []
         if not f.diag.aligned:
             return out
         q = f.q
@@ -381,20 +390,14 @@ class VehiclePipeline:
                 and self.props.euler.singular_events > self.euler_singular_events
             ):
                 self.euler_singular_events = self.props.euler.singular_events
-                out.append(
-                    {
-                        "kind": "status",
-                        "event": "euler_singular",
-                        "t": ev.t,
-                        "pitch_deg": round(math.degrees(quat_to_attitude(*q)[1]), 2),
-                    }
-                )
+                pitch = round(math.degrees(quat_to_attitude(*q)[1]), 2)
+                out.append(EulerSingularUpdate(ev.t, ev.t_host, pitch))
         prev_yaw = self.own_euler[2] if self.own_euler is not None else None
         self.own_euler = quat_to_attitude(*q)
         if self._truth_wait:
             self._score_waiting_truth(ev.t)
         if was_init and not f.diag.initialising:
-            out.append({"kind": "status", "event": "filter_ready", "t": ev.t})
+            out.append(FilterReadyUpdate(ev.t, ev.t_host))
         # dead reckoning
         if not self.planar.started and self._gps_ned_last is not None:
             n, e, d = self._gps_ned_last
@@ -417,13 +420,26 @@ class VehiclePipeline:
             )
             if a:
                 out.append(self._alert_update(a))
-        if ts - self._last_publish >= 1.0 / self.s.publish_rate_hz:
-            self._last_publish = ts
+        if self._publish_due(ts):
             out.append(self.estimate_update(ev))
         if ts - self._last_status >= 1.0:
             self._last_status = ts
-            out.append(self.status())
+            out.append(self.status_update())
         return out
+
+    def _publish_due(self, ts: float) -> bool:
+        """Decimation of the estimate updates to ``publish_rate_hz`` (0: every sample)."""
+        rate = self.s.publish_rate_hz
+        if rate <= 0:
+            return True
+        period = 1.0 / rate
+        # on a grid (with room for rounding), so that 200 Hz IMU gives exactly 50 Hz, never 40
+        if ts < self._next_publish - 1e-4 * period:
+            return False
+        self._next_publish += period
+        if self._next_publish <= ts:  # the first one, or after a gap: restart the grid
+            self._next_publish = ts + period
+        return True
 
     def _climb_at(self, t: float) -> float:
         """VFR_HUD climb rate (m/s, up) interpolated at vehicle time ``t``."""
@@ -453,7 +469,7 @@ class VehiclePipeline:
 
     # ------------------------------------------------------------- attitude
 
-    def _attitude(self, ev: AttitudeReport) -> list[dict]:
+    def _attitude(self, ev: AttitudeReport) -> list[Update]:
         if ev.source == "ATTITUDE":
             self._have_euler_stream = True
         elif self._have_euler_stream:
@@ -462,7 +478,7 @@ class VehiclePipeline:
         self._last_t_host = ev.t_host
         q_ap = list(ev.q) if ev.q is not None else attitude_to_quat(ev.roll, ev.pitch, ev.yaw)
         self.autopilot = ev
-        out: list[dict] = []
+        out: list[Update] = []
         a = (
             self.alerts.clear_silence("autopilot_attitude_missing", ts)
             if "autopilot_attitude_missing" in self.alerts.active
@@ -519,14 +535,8 @@ class VehiclePipeline:
                 f.q = turn_about_down(f.q, delta)
                 self.own_euler = quat_to_attitude(*f.q)
                 self.declination_source = "autopilot heading"
-                out.append(
-                    {
-                        "kind": "status",
-                        "event": "declination",
-                        "declination_deg": round(math.degrees(f.settings.declination), 3),
-                        "source": self.declination_source,
-                    }
-                )
+                decl = round(math.degrees(f.settings.declination), 3)
+                out.append(DeclinationUpdate(ti, ev.t_host, decl, self.declination_source))
             return out
         own = self.own_euler
         err = euler_error_deg(own, ap_e)
@@ -547,19 +557,11 @@ class VehiclePipeline:
             self.series["ap"].append(ap_e)
             if self.props is not None:
                 self.series["gyro_err"].append((ts_i, *(gyro_errs.get(n) for n in PROPAGATORS)))
-        if ts_i - self._last_publish_cmp >= 1.0 / self.s.publish_rate_hz:
+        rate = self.s.publish_rate_hz
+        if rate <= 0 or ts_i - self._last_publish_cmp >= 0.999 / rate:
             self._last_publish_cmp = ts_i
-            out.append(
-                {
-                    "kind": "error",
-                    "t": ti,
-                    "t_session": ts_i,
-                    "roll_deg": err[0],
-                    "pitch_deg": err[1],
-                    "yaw_deg": err[2],
-                }
-            )
-            out.append(self.autopilot_update(ev, ap_e, qa))
+            out.append(ErrorUpdate(ti, ev.t_host, ts_i, err[0], err[1], err[2]))
+            out.append(AutopilotUpdate(ti, ev.t_host, tuple(qa), *ap_e))
         return out
 
     def _session_time_of(self, t: float) -> float:
@@ -567,17 +569,24 @@ class VehiclePipeline:
 
     # ---------------------------------------------------------------- truth
 
-    def _truth(self, ev: Truth) -> list[dict]:
+    def _truth(self, ev: Truth) -> list[Update]:
         ts = self._session_time(ev)
         self.truth = ev
         truth_e = (ev.roll, ev.pitch, ev.yaw)
         self._pending_truth.append((ev.t, ts, truth_e))
+        q_true = list(ev.q) if ev.q is not None else attitude_to_quat(*truth_e)
+        out: list[Update] = []
+        rate = self.s.publish_rate_hz
+        if rate <= 0 or ts - self._last_publish_truth >= 0.999 / rate:
+            self._last_publish_truth = ts
+            s = -1.0 if q_true[0] < 0 else 1.0
+            qc = (s * q_true[0], s * q_true[1], s * q_true[2], s * q_true[3])
+            out.append(TruthUpdate(ev.t, ev.t_host, qc, *truth_e))
         f = self.filter
         if self._t_imu is None or not f.diag.aligned or f.diag.initialising:
-            return []
+            return out
         if self.declination_source is None and f.diag.heading_source == "mag":
-            return []  # yaw not referenced yet
-        q_true = list(ev.q) if ev.q is not None else attitude_to_quat(*truth_e)
+            return out  # yaw not referenced yet
         if ev.t <= self._t_imu + 1e-3:
             self._score_truth(ts, truth_e, q_true, f.q, self.props.quats() if self.props else {})
         else:
@@ -594,7 +603,7 @@ class VehiclePipeline:
                     self.props.quats() if self.props else {},
                 )
             )
-        return []
+        return out
 
     def _score_waiting_truth(self, t_imu: float) -> None:
         while self._truth_wait and self._truth_wait[0][0] <= t_imu:
@@ -637,7 +646,7 @@ class VehiclePipeline:
         o = self.s.gps_outage
         return o is not None and o[0] <= ts < o[0] + o[1]
 
-    def _gps(self, ev: GpsFix) -> list[dict]:
+    def _gps(self, ev: GpsFix) -> list[Update]:
         if ev.fix_type < 3:
             return []
         key = (ev.lat, ev.lon, ev.alt, ev.ground_speed)
@@ -653,23 +662,17 @@ class VehiclePipeline:
         if prev is not None:
             self.gps_distance += math.hypot(ned[0] - prev[0], ned[1] - prev[1])
         self._gps_ned_last = ned
-        out = [
-            {
-                "kind": "gps",
-                "t": ev.t,
-                "t_host": ev.t_host,
-                "lat": math.degrees(ev.lat),
-                "lon": math.degrees(ev.lon),
-                "alt": ev.alt,
-                "ned": ned,
-                "fix_type": ev.fix_type,
-                "satellites": ev.satellites,
-            }
-        ]
+        out: list[Update] = [
+            GpsUpdate(
+                ev.t, ev.t_host, math.degrees(ev.lat), math.degrees(ev.lon), ev.alt, ned,
+                ev.vel_ned, ev.fix_type, ev.satellites,
+            )
+        ]  # fmt: skip
         hidden = self._hidden(ts)
         o = self.s.gps_outage
         if hidden:
             self._outage_track.append((ts, ned[0], ned[1]))
+            out.append(self._position_update(ev, outage=True))
             return out
         if o is not None and self._outage_track and self.outage_result is None:
             # the drill just ended: score the free-running DR against the hidden GPS at its end
@@ -740,15 +743,13 @@ class VehiclePipeline:
             self.strap.start(ned, vfix or (0.0, 0.0, 0.0), self._t_imu or ev.t)
         else:
             self.strap.correct(ned, vfix, 0.0)
-        out.append(
-            {
-                "kind": "position",
-                "t": ev.t,
-                "planar": (self.planar.x, self.planar.y),
-                "strapdown": tuple(self.strap.p),
-            }
-        )
+        out.append(self._position_update(ev, outage=False))
         return out
+
+    def _position_update(self, ev: GpsFix, outage: bool) -> PositionUpdate:
+        return PositionUpdate(
+            ev.t, ev.t_host, (self.planar.x, self.planar.y), tuple(self.strap.p), outage
+        )
 
     def _declination_from_table(self, ev: GpsFix) -> None:
         """Magnetic declination at home from the world magnetic model tables that
@@ -776,29 +777,17 @@ class VehiclePipeline:
 
     # -------------------------------------------------------------- outputs
 
-    def _alert_update(self, a) -> dict:
+    def _alert_update(self, a) -> AlertUpdate:
         state, alert = a
-        return {"kind": "alert", "state": state, **alert}
+        return AlertUpdate(self._t_imu, self._last_t_host, state, alert)
 
-    def estimate_update(self, ev: ImuSample) -> dict:
+    def estimate_update(self, ev: ImuSample) -> EstimateUpdate:
         f = self.filter
         r, p, y = self.own_euler
-        return {
-            "kind": "estimate", "t": ev.t, "t_host": ev.t_host, "q": list(f.q),
-            "roll": r, "pitch": p, "yaw": y, "rates": list(ev.gyro), "bias": list(f.bias),
-            "accel_ignored": f.diag.accel_ignored, "heading_source": f.diag.heading_source,
-        }  # fmt: skip
-
-    def autopilot_update(self, ev: AttitudeReport, euler, q) -> dict:
-        return {
-            "kind": "autopilot",
-            "t": ev.t,
-            "t_host": ev.t_host,
-            "q": list(q),
-            "roll": euler[0],
-            "pitch": euler[1],
-            "yaw": euler[2],
-        }
+        return EstimateUpdate(
+            ev.t, ev.t_host, tuple(f.q), r, p, y, ev.gyro, tuple(f.bias),
+            f.diag.accel_ignored, f.diag.heading_source,
+        )  # fmt: skip
 
     def attitude_validity(self) -> str | None:
         """None when the attitude comparison means something, else the reason."""
@@ -811,6 +800,9 @@ class VehiclePipeline:
             )
         return None
 
+    def status_update(self) -> StatusUpdate:
+        return StatusUpdate(self._t_imu, self._last_t_host, self.status())
+
     def status(self) -> dict:
         f = self.filter
         props = None
@@ -822,7 +814,7 @@ class VehiclePipeline:
                 "mrp_switches": self.props.mrp.switches,
             }
         return {
-            "kind": "status", "t": self._t_imu, "segment": self.segment, "reboots": self.reboots,
+            "t": self._t_imu, "segment": self.segment, "reboots": self.reboots,
             "link": self.link_state, "imu_source": self._imu_source, "imu_rate_hz": round(self.imu_rate_hz, 2),
             "attitude_valid": self.attitude_validity() is None, "reason": self.attitude_validity(),
             "filter": {

@@ -1,0 +1,75 @@
+"""One stream's wiring, the same for ``run``, ``analyze`` and the tests.
+
+A :class:`Session` owns an :class:`~mavkin.ingest.Ingestor`, a
+:class:`~mavkin.hub.Hub` of :class:`~mavkin.vehicle.pipeline.VehiclePipeline`
+(one per vehicle, all with the same settings) and the subscribers of raw
+frames (the recorder). Drive it with :meth:`run_sync` (a log, as fast as
+possible, on this thread), :meth:`pump` (the live asyncio loop) or
+:meth:`feed` (items already in hand).
+"""
+
+from __future__ import annotations
+
+import asyncio
+import logging
+from collections import Counter
+from collections.abc import Callable, Iterable
+
+from mavkin.hub import Hub
+from mavkin.ingest import Ingestor
+from mavkin.mavlink.framing import Frame
+from mavkin.runner import process, pump, route, run_sync
+from mavkin.sources.base import Source
+from mavkin.vehicle.pipeline import PipelineSettings, VehiclePipeline
+
+log = logging.getLogger("mavkin.session")
+
+FrameSubscriber = Callable[[Frame, float], None]
+
+
+class Session:
+    def __init__(self, settings: PipelineSettings | None = None) -> None:
+        self.settings = settings or PipelineSettings()
+        self.ingestor = Ingestor()
+        self.hub = Hub(self._new_pipeline, self.ingestor)
+        self._frame_subs: list[FrameSubscriber] = []
+        self.frame_subscriber_errors: Counter = Counter()
+
+    def _new_pipeline(self, sysid: int) -> VehiclePipeline:
+        return VehiclePipeline(sysid, self.settings)
+
+    def subscribe_frames(self, callback: FrameSubscriber) -> None:
+        """``callback(frame, t_host)`` for every good frame, before it is decoded."""
+        self._frame_subs.append(callback)
+        self.ingestor.on_frame = self._frame  # only then: analyze pays nothing per frame
+
+    def _frame(self, frame: Frame, t_host: float) -> None:
+        for cb in self._frame_subs:
+            try:
+                cb(frame, t_host)
+            except Exception:  # a subscriber must never stop ingestion
+                self.frame_subscriber_errors[getattr(cb, "__qualname__", repr(cb))] += 1
+                log.exception("frame subscriber failed")
+
+    def feed(self, items: Iterable, source: Source | None = None) -> None:
+        """Ingest items a source produced (``(t_host, bytes)`` or events) on this thread."""
+        src = source or Source()
+        for item in items:
+            out: list = []
+            process(item, self.ingestor, out)
+            route(out, self.ingestor, src, self.hub)
+
+    def run_sync(self, source: Source, progress: Callable[[], None] | None = None) -> None:
+        """A whole log through ingestion and the pipelines as fast as possible."""
+        run_sync(source, self.ingestor, self.hub, progress=progress)
+
+    async def pump(
+        self,
+        source: Source,
+        *,
+        speed: float = 1.0,
+        stop: asyncio.Event | None = None,
+        on_progress: Callable[[], None] | None = None,
+    ) -> None:
+        """The live loop: ``source`` until it ends or ``stop`` is set."""
+        await pump(source, self.ingestor, self.hub, speed=speed, stop=stop, on_progress=on_progress)

@@ -1,0 +1,226 @@
+"""What a vehicle pipeline tells its subscribers: one typed dataclass per kind of update.
+
+Every update has a ``kind`` (its name on the wire: zenoh key, websocket frame
+type), the vehicle time ``t`` (s since boot; for an estimate, the time of the
+IMU sample it includes) and the host time ``t_host`` (s since the epoch).
+Angles are radians, positions metres in local NED about the vehicle's home.
+
+Two families:
+
+- *states* (``estimate``, ``autopilot``, ``error``, ``truth``, ``gps``,
+  ``position``, ``status``): a newer one supersedes an older one, so an outlet
+  that is behind may keep only the latest of each kind;
+- *events* (``alert``, ``reboot``, ``link``, ``filter_ready``,
+  ``declination``, ``euler_singular``): each one matters, so outlets queue them
+  (``queued = True``) and never let a state overwrite them.
+
+``payload()`` gives the JSON object that zenoh and the web API publish.
+"""
+
+from __future__ import annotations
+
+import math
+from dataclasses import asdict, dataclass, field
+from typing import Any, ClassVar
+
+
+@dataclass(slots=True)
+class Update:
+    kind: ClassVar[str] = "update"
+    queued: ClassVar[bool] = False
+
+    t: float | None
+    t_host: float | None
+
+    def payload(self) -> dict[str, Any]:
+        d = asdict(self)
+        d["kind"] = self.kind
+        return d
+
+
+def _attitude(q, roll: float, pitch: float, yaw: float) -> dict[str, Any]:
+    return {
+        "q": list(q),
+        "roll": roll,
+        "pitch": pitch,
+        "yaw": yaw,
+        "roll_deg": math.degrees(roll),
+        "pitch_deg": math.degrees(pitch),
+        "yaw_deg": math.degrees(yaw),
+    }
+
+
+@dataclass(slots=True)
+class AttitudeUpdate(Update):
+    """An attitude: ``q`` scalar-first ([NB] = R(q), body FRD to NED) and its 3-2-1 angles."""
+
+    q: tuple[float, float, float, float] = (1.0, 0.0, 0.0, 0.0)
+    roll: float = 0.0
+    pitch: float = 0.0
+    yaw: float = 0.0
+
+    def payload(self) -> dict[str, Any]:
+        return {"kind": self.kind, "t": self.t, "t_host": self.t_host, **_attitude(
+            self.q, self.roll, self.pitch, self.yaw
+        )}  # fmt: skip
+
+
+@dataclass(slots=True)
+class EstimateUpdate(AttitudeUpdate):
+    """Our own attitude estimate, with the body rates (rad/s) and gyro bias (rad/s) used."""
+
+    kind: ClassVar[str] = "estimate"
+    rates: tuple[float, float, float] = (0.0, 0.0, 0.0)
+    bias: tuple[float, float, float] = (0.0, 0.0, 0.0)
+    accel_ignored: bool = False
+    heading_source: str | None = None
+
+    def payload(self) -> dict[str, Any]:
+        d = AttitudeUpdate.payload(self)
+        d.update(
+            rates=list(self.rates),
+            bias=list(self.bias),
+            accel_ignored=self.accel_ignored,
+            heading_source=self.heading_source,
+        )
+        return d
+
+
+@dataclass(slots=True)
+class AutopilotUpdate(AttitudeUpdate):
+    """The autopilot's attitude, interpolated to the time of our IMU sample ``t``."""
+
+    kind: ClassVar[str] = "autopilot"
+
+
+@dataclass(slots=True)
+class TruthUpdate(AttitudeUpdate):
+    """Simulator truth (SIM_STATE, SIMSTATE or mavkin's own simulator)."""
+
+    kind: ClassVar[str] = "truth"
+
+
+@dataclass(slots=True)
+class ErrorUpdate(Update):
+    """Own minus autopilot, 3-2-1 angles in degrees (yaw wrapped to (-180, 180])."""
+
+    kind: ClassVar[str] = "error"
+    t_session: float = 0.0
+    roll_deg: float = 0.0
+    pitch_deg: float = 0.0
+    yaw_deg: float = 0.0
+
+    def payload(self) -> dict[str, Any]:
+        d = asdict(self)
+        d["kind"] = self.kind
+        d.update(
+            roll=math.radians(self.roll_deg),
+            pitch=math.radians(self.pitch_deg),
+            yaw=math.radians(self.yaw_deg),
+        )
+        return d
+
+
+@dataclass(slots=True)
+class GpsUpdate(Update):
+    """A new GPS fix: ``lat``/``lon`` in degrees, ``alt`` m (MSL), ``ned`` m about home."""
+
+    kind: ClassVar[str] = "gps"
+    lat: float = 0.0
+    lon: float = 0.0
+    alt: float = 0.0
+    ned: tuple[float, float, float] = (0.0, 0.0, 0.0)
+    vel_ned: tuple[float | None, float | None, float | None] | None = None
+    fix_type: int = 0
+    satellites: int | None = None
+
+
+@dataclass(slots=True)
+class PositionUpdate(Update):
+    """Dead reckoning at a GPS fix, before it restarts: north, east (m) about home."""
+
+    kind: ClassVar[str] = "position"
+    planar: tuple[float, float] = (0.0, 0.0)
+    strapdown: tuple[float, float, float] = (0.0, 0.0, 0.0)
+    outage: bool = False  # GPS hidden from the estimators (a drill)
+
+
+@dataclass(slots=True)
+class StatusUpdate(Update):
+    """A snapshot of link, rates and estimator health (about 1 Hz)."""
+
+    kind: ClassVar[str] = "status"
+    status: dict[str, Any] = field(default_factory=dict)
+
+    def payload(self) -> dict[str, Any]:
+        return {"kind": self.kind, "t": self.t, "t_host": self.t_host, **self.status}
+
+
+@dataclass(slots=True)
+class AlertUpdate(Update):
+    """A divergence or silence alert starting (``state`` "start") or ending ("end")."""
+
+    kind: ClassVar[str] = "alert"
+    queued: ClassVar[bool] = True
+    state: str = "start"
+    alert: dict[str, Any] = field(default_factory=dict)
+
+    def payload(self) -> dict[str, Any]:
+        return {
+            "kind": self.kind,
+            "t": self.t,
+            "t_host": self.t_host,
+            "state": self.state,
+            **self.alert,
+        }
+
+
+@dataclass(slots=True)
+class RebootUpdate(Update):
+    """The vehicle rebooted (its boot clock went back): estimators restart, a new segment."""
+
+    kind: ClassVar[str] = "reboot"
+    queued: ClassVar[bool] = True
+    segment: int = 0
+    t_before: float = 0.0
+
+
+@dataclass(slots=True)
+class LinkUpdate(Update):
+    """The link to the vehicle went ``up`` or ``lost``."""
+
+    kind: ClassVar[str] = "link"
+    queued: ClassVar[bool] = True
+    state: str = "up"
+    detail: str = ""
+
+
+@dataclass(slots=True)
+class FilterReadyUpdate(Update):
+    """Our filter finished initialising."""
+
+    kind: ClassVar[str] = "filter_ready"
+    queued: ClassVar[bool] = True
+
+
+@dataclass(slots=True)
+class DeclinationUpdate(Update):
+    """The heading reference was set: magnetic declination (deg) and where it came from."""
+
+    kind: ClassVar[str] = "declination"
+    queued: ClassVar[bool] = True
+    declination_deg: float = 0.0
+    source: str = ""
+
+
+@dataclass(slots=True)
+class EulerSingularUpdate(Update):
+    """The gyro-only 3-2-1 Euler propagator passed its singularity (pitch near +-90 deg)."""
+
+    kind: ClassVar[str] = "euler_singular"
+    queued: ClassVar[bool] = True
+    pitch_deg: float = 0.0
+
+
+STATE_KINDS = ("estimate", "autopilot", "error", "truth", "gps", "position", "status")
+EVENT_KINDS = ("alert", "reboot", "link", "filter_ready", "declination", "euler_singular")
