@@ -18,12 +18,12 @@ def five_minutes(scenario):
 @pytest.mark.parametrize("scenario", ["square", "fixed-wing"])
 def test_complementary_filter_vs_truth(scenario):
     p = five_minutes(scenario)
-    s = p.own_vs_truth.summary()
+    s = p.vs_truth.own.summary()
     assert s["samples"] > 12_000
     assert s["roll_rms_deg"] <= 1.0 and s["pitch_rms_deg"] <= 1.0
     assert s["yaw_rms_deg"] <= 3.0
     # and the autopilot model we compare with is the small error we simulate
-    ap = p.ap_vs_truth.summary()
+    ap = p.vs_truth.autopilot.summary()
     assert ap["roll_rms_deg"] < 0.4 and ap["yaw_rms_deg"] < 2.0
 
 

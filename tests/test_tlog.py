@@ -77,4 +77,4 @@ def test_record_then_replay_is_byte_identical(tmp_path):
     hub2 = session2.hub
     asyncio.run(session2.pump(open_source(str(rec)), speed=0.0))
     assert hub2.vehicles[1].counts == hub.vehicles[1].counts
-    assert hub2.vehicles[1].own_vs_ap.summary() == hub.vehicles[1].own_vs_ap.summary()
+    assert hub2.vehicles[1].vs_autopilot.own.summary() == hub.vehicles[1].vs_autopilot.own.summary()

@@ -105,21 +105,21 @@ def vehicle_report(sysid: int, clock, pipe: VehiclePipeline) -> dict:
 
     gyro = {
         name: {
-            "vs_autopilot": summ(pipe.gyro_vs_ap[name]),
-            "vs_truth": summ(pipe.gyro_vs_truth[name]),
+            "vs_autopilot": summ(pipe.vs_autopilot.gyro[name]),
+            "vs_truth": summ(pipe.vs_truth.gyro[name]),
         }
         for name in PROPAGATORS
     }
     attitude = {
         "estimator": ESTIMATOR_NAME,
-        "vs_autopilot": summ(pipe.own_vs_ap),
-        "vs_truth": summ(pipe.own_vs_truth),
-        "autopilot_vs_truth": pipe.ap_vs_truth.summary(),
+        "vs_autopilot": summ(pipe.vs_autopilot.own),
+        "vs_truth": summ(pipe.vs_truth.own),
+        "autopilot_vs_truth": pipe.vs_truth.autopilot.summary(),
         "gyro_only_vs_autopilot": gyro["quat"]["vs_autopilot"],
         "gyro_only": gyro,
-        "accel_tilt_vs_truth": summ(pipe.accel_tilt_vs_truth),
-        "angle_vs_truth": summ(pipe.angle_vs_truth),
-        "gyro_only_angle_vs_truth": {n: summ(s) for n, s in pipe.gyro_angle_vs_truth.items()},
+        "accel_tilt_vs_truth": summ(pipe.vs_truth.accel_tilt),
+        "angle_vs_truth": summ(pipe.vs_truth.angle),
+        "gyro_only_angle_vs_truth": {n: summ(s) for n, s in pipe.vs_truth.gyro_angle.items()},
         "reason": reason or reason_ap,
         "imu_source": pipe.imu_source,
         "imu_rate_hz": round(pipe.imu_rate_hz, 3),
@@ -128,21 +128,21 @@ def vehicle_report(sysid: int, clock, pipe: VehiclePipeline) -> dict:
         "euler321_singular_events": pipe.euler_singular_events,
         "gps_delay_s": pipe.filter.diag.gps_delay,
     }
-    dr_reason = None if pipe.home is not None else "no 3-D GPS fix from the autopilot"
+    dr_reason = None if pipe.gps.home is not None else "no 3-D GPS fix from the autopilot"
     if dr_reason is None and reason is not None:
         dr_reason = "dead reckoning needs our own heading: " + reason
     dr_ok = dr_reason is None
     dead_reckoning = {
-        "vs_gps": pipe.dr_planar.summary(pipe.gps_distance) if dr_ok else None,
-        "strapdown_vs_gps": pipe.dr_strapdown.summary(pipe.gps_distance) if dr_ok else None,
-        "outage": pipe.outage_result if dr_ok else None,
+        "vs_gps": pipe.dr.planar_stats.summary(pipe.gps.distance) if dr_ok else None,
+        "strapdown_vs_gps": pipe.dr.strapdown_stats.summary(pipe.gps.distance) if dr_ok else None,
+        "outage": pipe.dr.outage_result if dr_ok else None,
         "reason": dr_reason,
         "home": None
-        if pipe.home is None
+        if pipe.gps.home is None
         else {
-            "lat": math.degrees(pipe.home[0]),
-            "lon": math.degrees(pipe.home[1]),
-            "alt": pipe.home[2],
+            "lat": math.degrees(pipe.gps.home[0]),
+            "lon": math.degrees(pipe.gps.home[1]),
+            "alt": pipe.gps.home[2],
         },
     }
     segments = [dict(s) for s in pipe.segments]

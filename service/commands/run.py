@@ -57,7 +57,7 @@ async def run_service(args, settings, sim_config) -> int:
         while True:
             await asyncio.sleep(args.status_every)
             for sysid, p in sorted(hub.vehicles.items()):
-                e = p.own_vs_ap.summary()
+                e = p.vs_autopilot.own.summary()
                 err = (
                     f"ours-autopilot RMS roll {e['roll_rms_deg']:.2f} pitch {e['pitch_rms_deg']:.2f} yaw {e['yaw_rms_deg']:.2f} deg"
                     if e

@@ -179,3 +179,68 @@ class DivergenceMonitor:
         return sorted(
             self.closed + [dict(a) for a in self.active.values()], key=lambda a: a["start_s"]
         )
+
+
+def angle_between_deg(q1, q2) -> float:
+    """Angle (deg) of the rotation between two quaternions, sign-insensitive."""
+    d = abs(q1[0] * q2[0] + q1[1] * q2[1] + q1[2] * q2[2] + q1[3] * q2[3])
+    return math.degrees(2.0 * math.acos(min(1.0, d)))
+
+
+def nlerp(q0, q1, a: float) -> list[float]:
+    """Normalised linear interpolation of unit quaternions (shortest way), ``a`` in [0, 1]."""
+    d = q0[0] * q1[0] + q0[1] * q1[1] + q0[2] * q1[2] + q0[3] * q1[3]
+    s = -1.0 if d < 0 else 1.0
+    q = [(1 - a) * q0[i] + a * s * q1[i] for i in range(4)]
+    n = math.sqrt(sum(v * v for v in q))
+    return [v / n for v in q]
+
+
+class AngleStats:
+    """RMS and max of an angle error (deg)."""
+
+    def __init__(self) -> None:
+        self.n = 0
+        self.sq = 0.0
+        self.max = 0.0
+
+    def add(self, a: float) -> None:
+        self.n += 1
+        self.sq += a * a
+        self.max = max(self.max, a)
+
+    def summary(self) -> dict | None:
+        if not self.n:
+            return None
+        return {
+            "angle_rms_deg": round(math.sqrt(self.sq / self.n), 4),
+            "angle_max_deg": round(self.max, 4),
+            "samples": self.n,
+        }
+
+
+class DistanceStats:
+    """RMS, max and last of a position error against GPS (m)."""
+
+    def __init__(self) -> None:
+        self.sq = 0.0
+        self.n = 0
+        self.max = 0.0
+        self.final = None
+
+    def add(self, e: float) -> None:
+        self.sq += e * e
+        self.n += 1
+        self.max = max(self.max, e)
+        self.final = e
+
+    def summary(self, distance: float) -> dict | None:
+        if not self.n:
+            return None
+        return {
+            "rms_error_m": round(math.sqrt(self.sq / self.n), 3),
+            "max_error_m": round(self.max, 3),
+            "final_error_m": round(self.final, 3),
+            "distance_m": round(distance, 2),
+            "fixes": self.n,
+        }

@@ -36,7 +36,7 @@ def _deg(e):
 def vehicle_state(p) -> dict:
     """Latest own, autopilot, error, dead reckoning and GPS of one pipeline (SI, rad)."""
     ap = p.autopilot
-    err = p.own_vs_ap.last
+    err = p.vs_autopilot.own.last
     return {
         "sysid": p.sysid,
         "t": p.t_imu,
@@ -45,8 +45,8 @@ def vehicle_state(p) -> dict:
         "autopilot": None if ap is None else {"t": ap.t, **_deg((ap.roll, ap.pitch, ap.yaw))},
         "error_deg": None if err is None else {"roll": err[0], "pitch": err[1], "yaw": err[2]},
         "position": {
-            "planar_ned": [p.planar.x, p.planar.y] if p.planar.started else None,
-            "strapdown_ned": list(p.strap.p) if p.strap.started else None,
+            "planar_ned": [p.dr.planar.x, p.dr.planar.y] if p.dr.planar.started else None,
+            "strapdown_ned": list(p.dr.strap.p) if p.dr.strap.started else None,
         },
         "gps": None
         if p.last_gps is None
@@ -111,13 +111,13 @@ def create_app(hub: Hub, source_name: str = "") -> FastAPI:
     def metrics(sysid: int) -> dict:
         p = _pipe(sysid)
         return {
-            "vs_autopilot": p.own_vs_ap.summary(),
-            "vs_truth": p.own_vs_truth.summary(),
-            "autopilot_vs_truth": p.ap_vs_truth.summary(),
-            "gyro_only_vs_autopilot": {n: s.summary() for n, s in p.gyro_vs_ap.items()},
+            "vs_autopilot": p.vs_autopilot.own.summary(),
+            "vs_truth": p.vs_truth.own.summary(),
+            "autopilot_vs_truth": p.vs_truth.autopilot.summary(),
+            "gyro_only_vs_autopilot": {n: s.summary() for n, s in p.vs_autopilot.gyro.items()},
             "dead_reckoning": {
-                "vs_gps": p.dr_planar.summary(p.gps_distance),
-                "strapdown_vs_gps": p.dr_strapdown.summary(p.gps_distance),
+                "vs_gps": p.dr.planar_stats.summary(p.gps.distance),
+                "strapdown_vs_gps": p.dr.strapdown_stats.summary(p.gps.distance),
             },
             "alerts": p.alerts.all_alerts(),
         }

@@ -1,0 +1,103 @@
+"""GPS and speed as the estimators use them: new fixes only, home, NED about it,
+the kinematic acceleration between fixes, and the autopilot's speed and climb."""
+
+from __future__ import annotations
+
+import math
+from collections import deque
+
+from mavkin import kinematics as k
+from mavkin.events import GpsFix, Speed
+
+
+class GpsTrack:
+    def __init__(self) -> None:
+        self.home: tuple[float, float, float] | None = None  # lat, lon (rad), alt (m)
+        self.distance = 0.0  # horizontal track length (m), across segments
+        self.reset()
+
+    def reset(self) -> None:
+        self.last: GpsFix | None = None  # the last fix used by the estimators
+        self.last_t: float | None = None
+        self.acc: tuple[float, float, float] | None = None
+        self.ned_last: tuple[float, float, float] | None = None
+        self.speed: Speed | None = None
+        self._climb: deque = deque(maxlen=64)
+        self._key = None
+
+    def is_new(self, ev: GpsFix) -> bool:
+        """A 3-D fix we have not seen (GPS_RAW_INT is sent faster than fixes come)."""
+        if ev.fix_type < 3:
+            return False
+        key = (ev.lat, ev.lon, ev.alt, ev.ground_speed)
+        if key == self._key:
+            return False
+        self._key = key
+        return True
+
+    def place(self, ev: GpsFix) -> tuple[float, float, float]:
+        """NED (m) of a new fix about home (the first fix is home); adds to the distance."""
+        if self.home is None:
+            self.home = (ev.lat, ev.lon, ev.alt)
+        ned = tuple(float(v) for v in k.geodetic_to_ned(ev.lat, ev.lon, ev.alt, *self.home))
+        prev = self.ned_last
+        if prev is not None:
+            self.distance += math.hypot(ned[0] - prev[0], ned[1] - prev[1])
+        self.ned_last = ned
+        return ned
+
+    def use(self, ev: GpsFix) -> None:
+        """A fix the estimators take: kinematic acceleration from the one before (down: 0
+        when unknown)."""
+        v = ev.vel_ned
+        last = self.last
+        if (
+            v is not None
+            and last is not None
+            and last.vel_ned is not None
+            and 0 < ev.t - self.last_t <= 1.0
+        ):
+            dt = ev.t - self.last_t
+            lv = last.vel_ned
+            ad = (v[2] - lv[2]) / dt if v[2] is not None and lv[2] is not None else 0.0
+            self.acc = ((v[0] - lv[0]) / dt, (v[1] - lv[1]) / dt, ad)
+        else:
+            self.acc = None
+        self.last = ev
+        self.last_t = ev.t
+
+    def take_speed(self, ev: Speed) -> None:
+        self.speed = ev
+        self._climb.append((ev.t, ev.climb))
+
+    def fresh_velocity(self, t: float, fresh_s: float):
+        """``(vel_ned, acc_ned)`` of the last fix if it is recent, else ``(None, None)``."""
+        if self.last is None or t - self.last_t > fresh_s:
+            return None, None
+        v = self.last.vel_ned
+        if v is None:
+            return None, None
+        return (v[0], v[1], v[2] if v[2] is not None else 0.0), self.acc
+
+    def climb_at(self, t: float) -> float:
+        """VFR_HUD climb rate (m/s, up) interpolated at vehicle time ``t``."""
+        h = self._climb
+        prev = None
+        for ti, c in reversed(h):
+            if ti <= t:
+                if prev is None or prev[0] == ti:
+                    return c
+                a = (t - ti) / (prev[0] - ti)
+                return c + a * (prev[1] - c)
+            prev = (ti, c)
+        return h[0][1] if h else 0.0
+
+    def forward_speed(self, t: float, fresh_s: float) -> float | None:
+        """Ground speed (m/s) from VFR_HUD, else from GPS, if recent."""
+        sp = self.speed
+        if sp is not None and t - sp.t <= fresh_s:
+            return sp.ground_speed
+        g = self.last
+        if g is not None and g.ground_speed is not None and t - self.last_t <= fresh_s:
+            return g.ground_speed
+        return None

@@ -1,0 +1,52 @@
+"""Which IMU stream feeds the estimators, and its rate."""
+
+from __future__ import annotations
+
+from mavkin.events import ImuSample
+from mavkin.kinematics import STANDARD_GRAVITY
+
+# lower is preferred: HIGHRES_IMU is SI floats, RAW_IMU the first IMU in integers
+IMU_PRIORITY = {"HIGHRES_IMU": 0, "RAW_IMU": 1, "SCALED_IMU": 2, "SCALED_IMU2": 3, "SCALED_IMU3": 4}
+
+
+class ImuSelector:
+    """Picks one IMU message type and one instance; tracks the sample interval.
+
+    ``rate_hz`` (an exponential average of recent intervals) survives a reset,
+    so status keeps reporting the rate across a reboot until new samples come.
+    """
+
+    def __init__(self) -> None:
+        self.rate_hz = 0.0
+        self.reset()
+
+    def reset(self) -> None:
+        self.source: str | None = None
+        self.instance: int | None = None
+        self.t: float | None = None  # vehicle time of the last sample used
+        self._dt = 0.0
+        self.gyro = (0.0, 0.0, 0.0)
+        self.accel = (0.0, 0.0, -STANDARD_GRAVITY)
+
+    def accept(self, ev: ImuSample) -> bool:
+        """Whether this sample is the one stream that feeds the estimators."""
+        src = ev.source
+        cur = self.source
+        if cur is None or IMU_PRIORITY.get(src, 9) < IMU_PRIORITY.get(cur, 9):
+            self.source = cur = src
+        if src != cur:
+            return False
+        if self.instance is None:
+            self.instance = ev.instance
+        return ev.instance == self.instance
+
+    def advance(self, ev: ImuSample) -> float:
+        """Take an accepted sample; returns its interval (s, 0 for the first)."""
+        dt = 0.0 if self.t is None else ev.t - self.t
+        if self.t is not None and dt > 0:
+            self._dt = dt if self._dt == 0 else self._dt + 0.05 * (dt - self._dt)
+            self.rate_hz = 1.0 / self._dt
+        self.t = ev.t
+        self.gyro = ev.gyro
+        self.accel = ev.accel
+        return dt

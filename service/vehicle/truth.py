@@ -1,0 +1,103 @@
+"""Scores against simulator truth (SIM_STATE, SIMSTATE, or mavkin's own simulator).
+
+Truth has no time field in ArduPilot's SITL: it is paired by stream order with
+the IMU sample before it (or, when it lies between two samples, interpolated
+once the next sample brackets it), and with the autopilot's reports around it.
+"""
+
+from __future__ import annotations
+
+import math
+from collections import deque
+
+from mavkin.events import Truth
+from mavkin.kinematics.scalar import attitude_to_quat, quat_to_attitude
+from mavkin.vehicle.compare import AngleStats, ErrorStats, angle_between_deg, euler_error_deg, nlerp
+from mavkin.vehicle.series import SeriesRecorder
+
+PROPAGATORS = ("quat", "dcm", "mrp", "euler321")
+
+
+class TruthScorer:
+    """Own, autopilot, gyro-only and accelerometer-tilt errors against truth (deg)."""
+
+    def __init__(self, series: SeriesRecorder | None) -> None:
+        self.series = series
+        self.own = ErrorStats()
+        self.autopilot = ErrorStats()
+        self.gyro = {n: ErrorStats() for n in PROPAGATORS}
+        # a plain accelerometer-tilt "filter", for reference
+        self.accel_tilt = ErrorStats()
+        self.angle = AngleStats()
+        self.gyro_angle = {n: AngleStats() for n in PROPAGATORS}
+        self.latest: Truth | None = None
+        self.reset()
+
+    def reset(self) -> None:
+        # truth waiting for the autopilot report after it; and for the IMU sample after it
+        self._for_autopilot: deque = deque(maxlen=64)
+        self._for_imu: deque = deque(maxlen=64)
+
+    def take(self, ev: Truth, ts: float) -> tuple[tuple[float, float, float], list[float]]:
+        """A truth sample arrives: keep it for the autopilot comparison; returns its
+        3-2-1 angles and quaternion."""
+        self.latest = ev
+        truth_e = (ev.roll, ev.pitch, ev.yaw)
+        self._for_autopilot.append((ev.t, ts, truth_e))
+        q_true = list(ev.q) if ev.q is not None else attitude_to_quat(*truth_e)
+        return truth_e, q_true
+
+    @property
+    def waiting(self) -> bool:
+        """Truth samples wait for the next IMU sample to be scored."""
+        return bool(self._for_imu)
+
+    def score_own(self, ev: Truth, ts, truth_e, q_true, t_imu, own_q, props_q, accel) -> None:
+        """Score our estimate now if truth is at or before the last IMU sample, else later."""
+        if ev.t <= t_imu + 1e-3:
+            self._score(ts, truth_e, q_true, own_q, props_q, accel)
+        else:
+            self._for_imu.append((ev.t, ts, truth_e, q_true, t_imu, list(own_q), props_q))
+
+    def imu(self, t_imu: float, own_q, props_q, accel) -> None:
+        """A new IMU sample: score the truth it brackets, interpolating ours to its time."""
+        wait = self._for_imu
+        while wait and wait[0][0] <= t_imu:
+            tt, ts, truth_e, q_true, t0, q0, props0 = wait.popleft()
+            a = (tt - t0) / (t_imu - t0) if t_imu > t0 else 1.0
+            props = {}
+            if props_q:
+                for name, q1 in props_q.items():
+                    p0 = props0.get(name)
+                    props[name] = nlerp(p0, q1, a) if p0 is not None and q1 is not None else None
+            self._score(ts, truth_e, q_true, nlerp(q0, own_q, a), props, accel)
+
+    def autopilot_report(self, t0: float, q0, t1: float, q1) -> None:
+        """Autopilot reports at ``t0`` and ``t1``: score the truth between them."""
+        pend = self._for_autopilot
+        while pend and pend[0][0] <= t1:
+            tt, ts_t, truth_e = pend.popleft()
+            if tt >= t0:
+                qa = nlerp(q0, q1, (tt - t0) / (t1 - t0))
+                ap_e = quat_to_attitude(*qa)
+                self.autopilot.add(ts_t, euler_error_deg(ap_e, truth_e))
+                if self.series is not None:
+                    self.series.autopilot_at_truth(ts_t, ap_e)
+
+    def _score(self, ts: float, truth_e, q_true, own_q, props_q, accel) -> None:
+        own_e = quat_to_attitude(*own_q)
+        self.own.add(ts, euler_error_deg(own_e, truth_e))
+        ax, ay, az = accel
+        tilt = (math.atan2(-ay, -az), math.atan2(ax, math.hypot(ay, az)), truth_e[2])
+        self.accel_tilt.add(ts, euler_error_deg(tilt, truth_e))
+        # Euler errors mean little near pitch +-90 deg: the rotation angle always does
+        angle = angle_between_deg(own_q, q_true)
+        self.angle.add(angle)
+        angles = {}
+        for name, qg in props_q.items():
+            if qg is not None:
+                self.gyro[name].add(ts, euler_error_deg(quat_to_attitude(*qg), truth_e))
+                angles[name] = angle_between_deg(qg, q_true)
+                self.gyro_angle[name].add(angles[name])
+        if self.series is not None:
+            self.series.truth(ts, truth_e, own_e, angle, angles)
