@@ -8,6 +8,7 @@ import time
 import urllib.request
 
 from mavkin.ingest import Ingestor
+from mavkin.ingest.handlers import HANDLERS
 from mavkin.mavlink.framing import CRC_EXTRA, PAYLOAD_LEN, crc_x25
 from pymavlink.dialects.v20 import ardupilotmega as mavlink
 
@@ -51,12 +52,12 @@ def test_overlong_heartbeat_is_decoded_like_pymavlink():
 
 def test_overlong_payload_of_every_handled_message_never_raises():
     ing = Ingestor()
-    for msgid in sorted(ing._handlers):
+    for msgid in sorted(HANDLERS):
         size = PAYLOAD_LEN[msgid]
         # all 0xFF bytes: NaN floats, extreme integers, then 40 bytes past the end
         ing.feed(v2_frame(msgid, b"\xff" * (size + 40)), 1.0)
-    assert ing.framer.stats.long_payload == len(ing._handlers)
-    assert ing.framer.stats.frames == len(ing._handlers)
+    assert ing.framer.stats.long_payload == len(HANDLERS)
+    assert ing.framer.stats.frames == len(HANDLERS)
 
 
 def _free_port(kind) -> int:

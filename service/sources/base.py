@@ -3,7 +3,7 @@
 A source is a driver: it produces MAVLink bytes with their host receive time
 (``chunks``), or, for logs that are not MAVLink (DataFlash, ULog), ready
 events (``events``). The runner reads it in a thread for live links, paces
-replays by the vehicle clock, and feeds one :class:`~service.ingest.Ingestor`.
+replays by the vehicle clock, and feeds one :class:`~mavkin.ingest.Ingestor`.
 Sources never see the hub or its subscribers; a live link only hears back
 the control events of its own stream (``on_event``: heartbeats, command
 acks, reboots) so that it can behave as a ground station.

@@ -1,0 +1,388 @@
+"""One handler per MAVLink message mavkin consumes: payload -> typed SI event.
+
+Each handler decodes the fields it needs (one ``struct`` unpack, see
+:mod:`mavkin.mavlink.decode`), converts units once, checks the values, and
+hands the event to the ingestor (``ing.clock`` for the vehicle's boot clock,
+``ing.emit`` to count and output it, ``ing.reject`` for an implausible value).
+The ingestor calls each one inside a guard that counts any exception by
+message, so a handler never stops ingestion.
+"""
+
+from __future__ import annotations
+
+import math
+from collections.abc import Callable
+from typing import TYPE_CHECKING
+
+from mavkin.events import (
+    AttitudeReport,
+    CommandAck,
+    GlobalPosition,
+    GpsFix,
+    Heartbeat,
+    ImuSample,
+    LocalPosition,
+    Speed,
+    Truth,
+)
+from mavkin.ingest.checks import (
+    CDEG,
+    DEG,
+    DEGE7,
+    MAX_MAG,
+    MG,
+    MGAUSS,
+    MRAD,
+    UINT16_MAX,
+    attitude_problem,
+    finite,
+    imu_problem,
+)
+from mavkin.mavlink.decode import decoder
+
+if TYPE_CHECKING:
+    from mavkin.ingest.ingestor import Ingestor
+
+Handler = Callable[..., None]
+HANDLERS: dict[int, Handler] = {}  # by message id
+
+
+def imu(msgname: str, instance: int | None, time_field: str, acc: float, gyr: float, mag: float):
+    fields = [
+        time_field,
+        "xacc",
+        "yacc",
+        "zacc",
+        "xgyro",
+        "ygyro",
+        "zgyro",
+        "xmag",
+        "ymag",
+        "zmag",
+    ]
+    if instance is None:
+        fields.append("id")
+    msgid, dec = decoder(msgname, *fields)
+    tscale = 1e-6 if time_field == "time_usec" else 1e-3
+
+    def handle(
+        ing: Ingestor, payload: bytes, sysid: int, compid: int, t_host: float, veh, out: list
+    ) -> None:
+        v = dec(payload)
+        gyro = (v[4] * gyr, v[5] * gyr, v[6] * gyr)
+        accel = (v[1] * acc, v[2] * acc, v[3] * acc)
+        problem = imu_problem(gyro, accel)
+        if problem is not None:
+            return ing.reject(msgname, problem)
+        m = (v[7] * mag, v[8] * mag, v[9] * mag)
+        if not finite(*m) or max(abs(m[0]), abs(m[1]), abs(m[2])) > MAX_MAG:
+            m = None
+        elif m == (0.0, 0.0, 0.0):
+            m = None  # no magnetometer
+        t = ing.clock(veh, v[0] * tscale, t_host, sysid, compid, out)
+        inst = instance if instance is not None else int(v[10])
+        ing.emit(
+            veh,
+            msgname,
+            ImuSample(sysid, compid, t, t_host, gyro, accel, m, inst, msgname),
+            out,
+        )
+
+    HANDLERS[msgid] = handle
+
+
+imu("RAW_IMU", None, "time_usec", MG, MRAD, MGAUSS)
+imu("SCALED_IMU", 0, "time_boot_ms", MG, MRAD, MGAUSS)
+imu("SCALED_IMU2", 1, "time_boot_ms", MG, MRAD, MGAUSS)
+imu("SCALED_IMU3", 2, "time_boot_ms", MG, MRAD, MGAUSS)
+imu("HIGHRES_IMU", None, "time_usec", 1.0, 1.0, 1.0)
+
+msgid, dec_hb = decoder(
+    "HEARTBEAT",
+    "type",
+    "autopilot",
+    "base_mode",
+    "custom_mode",
+    "system_status",
+    "mavlink_version",
+)
+
+
+def heartbeat(
+    ing: Ingestor, payload: bytes, sysid: int, compid: int, t_host: float, _veh, out: list
+) -> None:
+    v = dec_hb(payload)
+    known = ing.vehicles.get(sysid)
+    t = known.t if known is not None and known.t is not None else 0.0
+    hb = Heartbeat(sysid, compid, t, t_host, v[0], v[1], v[2], v[3], v[4], v[5])
+    veh = ing.heartbeat_vehicle(sysid, compid, hb)
+    if veh is not None and veh.autopilot_compid == compid:
+        ing.emit(veh, "HEARTBEAT", hb, out)
+    else:
+        ing.stats.other_senders[f"{sysid}/{compid}"] += 1
+        out.append(hb)  # links still want to see every heartbeat
+
+
+HANDLERS[msgid] = heartbeat
+
+msgid, dec_att = decoder(
+    "ATTITUDE",
+    "time_boot_ms",
+    "roll",
+    "pitch",
+    "yaw",
+    "rollspeed",
+    "pitchspeed",
+    "yawspeed",
+)
+
+
+def attitude(
+    ing: Ingestor, payload: bytes, sysid: int, compid: int, t_host: float, veh, out: list
+) -> None:
+    ms, r, p, y, wr, wp, wy = dec_att(payload)
+    if attitude_problem(r, p, y, (wr, wp, wy)) is not None:
+        return ing.reject("ATTITUDE", "out of range")
+    t = ing.clock(veh, ms * 1e-3, t_host, sysid, compid, out)
+    ev = AttitudeReport(sysid, compid, t, t_host, r, p, y, (wr, wp, wy), None, "ATTITUDE")
+    ing.emit(veh, "ATTITUDE", ev, out)
+
+
+HANDLERS[msgid] = attitude
+
+msgid, dec_aq = decoder(
+    "ATTITUDE_QUATERNION",
+    "time_boot_ms",
+    "q1",
+    "q2",
+    "q3",
+    "q4",
+    "rollspeed",
+    "pitchspeed",
+    "yawspeed",
+)
+
+
+def attitude_q(
+    ing: Ingestor, payload: bytes, sysid: int, compid: int, t_host: float, veh, out: list
+) -> None:
+    ms, w, x, y, z, wr, wp, wy = dec_aq(payload)
+    n = math.sqrt(w * w + x * x + y * y + z * z)
+    if not finite(n, wr, wp, wy) or abs(n - 1.0) > 0.1:
+        return ing.reject("ATTITUDE_QUATERNION", "not a unit quaternion")
+    if w < 0:
+        n = -n
+    w, x, y, z = w / n, x / n, y / n, z / n
+    # 3-2-1 angles of [NB] = R(q) (MAVLink: body to NED)
+    roll = math.atan2(2 * (w * x + y * z), 1 - 2 * (x * x + y * y))
+    pitch = math.asin(max(-1.0, min(1.0, 2 * (w * y - z * x))))
+    yaw = math.atan2(2 * (w * z + x * y), 1 - 2 * (y * y + z * z))
+    t = ing.clock(veh, ms * 1e-3, t_host, sysid, compid, out)
+    ev = AttitudeReport(
+        sysid,
+        compid,
+        t,
+        t_host,
+        roll,
+        pitch,
+        yaw,
+        (wr, wp, wy),
+        (w, x, y, z),
+        "ATTITUDE_QUATERNION",
+    )
+    ing.emit(veh, "ATTITUDE_QUATERNION", ev, out)
+
+
+HANDLERS[msgid] = attitude_q
+
+msgid, dec_gpi = decoder(
+    "GLOBAL_POSITION_INT",
+    "time_boot_ms",
+    "lat",
+    "lon",
+    "alt",
+    "relative_alt",
+    "vx",
+    "vy",
+    "vz",
+    "hdg",
+)
+
+
+def global_pos(
+    ing: Ingestor, payload: bytes, sysid: int, compid: int, t_host: float, veh, out: list
+) -> None:
+    ms, lat, lon, alt, rel, vx, vy, vz, hdg = dec_gpi(payload)
+    if lat == 0 and lon == 0:
+        return ing.reject("GLOBAL_POSITION_INT", "no position")
+    if abs(lat) > 900_000_000 or abs(lon) > 1_800_000_000:
+        return ing.reject("GLOBAL_POSITION_INT", "out of range")
+    t = ing.clock(veh, ms * 1e-3, t_host, sysid, compid, out)
+    ev = GlobalPosition(
+        sysid, compid, t, t_host, lat * DEGE7, lon * DEGE7, alt * 1e-3, rel * 1e-3,
+        (vx * 0.01, vy * 0.01, vz * 0.01), None if hdg == UINT16_MAX else hdg * CDEG,
+    )  # fmt: skip
+    ing.emit(veh, "GLOBAL_POSITION_INT", ev, out)
+
+
+HANDLERS[msgid] = global_pos
+
+msgid, dec_gps = decoder(
+    "GPS_RAW_INT", "time_usec", "fix_type", "lat", "lon", "alt", "vel", "cog", "satellites_visible",
+    "h_acc", "v_acc",
+)  # fmt: skip
+
+
+def gps_raw(
+    ing: Ingestor, payload: bytes, sysid: int, compid: int, t_host: float, veh, out: list
+) -> None:
+    us, fix, lat, lon, alt, vel, cog, sats, hacc, vacc = dec_gps(payload)
+    if abs(lat) > 900_000_000 or abs(lon) > 1_800_000_000:
+        return ing.reject("GPS_RAW_INT", "out of range")
+    # GPS_RAW_INT.time_usec is the receiver's clock (UNIX time on ArduPilot,
+    # offset by seconds on some vehicles), not the boot clock.
+    t = ing.clock(veh, None, t_host, sysid, compid, out)
+    gs = None if vel == UINT16_MAX else vel * 0.01
+    course = None if cog == UINT16_MAX else cog * CDEG
+    vel_ned = None
+    if gs is not None and course is not None:
+        # ground speed and course only: the down velocity is unknown
+        vel_ned = (gs * math.cos(course), gs * math.sin(course), None)
+    ev = GpsFix(
+        sysid, compid, t, t_host, lat * DEGE7, lon * DEGE7, alt * 1e-3, vel_ned, gs, course, fix,
+        hacc * 1e-3 if hacc else None, vacc * 1e-3 if vacc else None, None if sats == 255 else sats,
+        "GPS_RAW_INT",
+    )  # fmt: skip
+    ing.emit(veh, "GPS_RAW_INT", ev, out)
+
+
+HANDLERS[msgid] = gps_raw
+
+msgid, dec_gin = decoder(
+    "GPS_INPUT", "time_usec", "fix_type", "lat", "lon", "alt", "vn", "ve", "vd", "horiz_accuracy",
+    "vert_accuracy", "satellites_visible",
+)  # fmt: skip
+
+
+def gps_input(
+    ing: Ingestor, payload: bytes, sysid: int, compid: int, t_host: float, veh, out: list
+) -> None:
+    us, fix, lat, lon, alt, vn, ve, vd, hacc, vacc, sats = dec_gin(payload)
+    if not finite(alt, vn, ve, vd) or abs(lat) > 900_000_000 or abs(lon) > 1_800_000_000:
+        return ing.reject("GPS_INPUT", "out of range")
+    t = ing.clock(veh, None, t_host, sysid, compid, out)  # receiver clock, as above
+    ev = GpsFix(
+        sysid, compid, t, t_host, lat * DEGE7, lon * DEGE7, alt, (vn, ve, vd), math.hypot(vn, ve),
+        math.atan2(ve, vn) if math.hypot(vn, ve) > 0.5 else None, fix, hacc or None, vacc or None,
+        sats, "GPS_INPUT",
+    )  # fmt: skip
+    ing.emit(veh, "GPS_INPUT", ev, out)
+
+
+HANDLERS[msgid] = gps_input
+
+msgid, dec_vfr = decoder("VFR_HUD", "airspeed", "groundspeed", "heading", "climb")
+
+
+def vfr(
+    ing: Ingestor, payload: bytes, sysid: int, compid: int, t_host: float, veh, out: list
+) -> None:
+    air, gs, hdg, climb = dec_vfr(payload)
+    if not finite(air, gs, climb) or gs < 0 or gs > 200:
+        return ing.reject("VFR_HUD", "out of range")
+    t = ing.clock(veh, None, t_host, sysid, compid, out)
+    ing.emit(veh, "VFR_HUD", Speed(sysid, compid, t, t_host, gs, air, hdg * DEG, climb), out)
+
+
+HANDLERS[msgid] = vfr
+
+msgid, dec_lp = decoder("LOCAL_POSITION_NED", "time_boot_ms", "x", "y", "z", "vx", "vy", "vz")
+
+
+def local_pos(
+    ing: Ingestor, payload: bytes, sysid: int, compid: int, t_host: float, veh, out: list
+) -> None:
+    ms, x, y, z, vx, vy, vz = dec_lp(payload)
+    if not finite(x, y, z, vx, vy, vz):
+        return ing.reject("LOCAL_POSITION_NED", "non-finite")
+    t = ing.clock(veh, ms * 1e-3, t_host, sysid, compid, out)
+    ing.emit(
+        veh,
+        "LOCAL_POSITION_NED",
+        LocalPosition(sysid, compid, t, t_host, (x, y, z), (vx, vy, vz)),
+        out,
+    )
+
+
+HANDLERS[msgid] = local_pos
+
+msgid, dec_ss = decoder(
+    "SIMSTATE",
+    "roll",
+    "pitch",
+    "yaw",
+    "xacc",
+    "yacc",
+    "zacc",
+    "xgyro",
+    "ygyro",
+    "zgyro",
+    "lat",
+    "lng",
+)
+
+
+def simstate(
+    ing: Ingestor, payload: bytes, sysid: int, compid: int, t_host: float, veh, out: list
+) -> None:
+    r, p, y, ax, ay, az, gx, gy, gz, lat, lng = dec_ss(payload)
+    if not finite(r, p, y, ax, ay, az, gx, gy, gz):
+        return ing.reject("SIMSTATE", "non-finite")
+    t = ing.clock(veh, None, t_host, sysid, compid, out)
+    ev = Truth(
+        sysid, compid, t, t_host, r, p, y, None, (gx, gy, gz), (ax, ay, az), lat * DEGE7, lng * DEGE7,
+        None, None, "SIMSTATE",
+    )  # fmt: skip
+    ing.emit(veh, "SIMSTATE", ev, out)
+
+
+HANDLERS[msgid] = simstate
+
+msgid, dec_sim = decoder(
+    "SIM_STATE", "q1", "q2", "q3", "q4", "roll", "pitch", "yaw", "xacc", "yacc", "zacc", "xgyro",
+    "ygyro", "zgyro", "lat", "lon", "alt", "vn", "ve", "vd", "lat_int", "lon_int",
+)  # fmt: skip
+
+
+def sim_state(
+    ing: Ingestor, payload: bytes, sysid: int, compid: int, t_host: float, veh, out: list
+) -> None:
+    v = dec_sim(payload)
+    if not finite(*v[:19]):
+        return ing.reject("SIM_STATE", "non-finite")
+    t = ing.clock(veh, None, t_host, sysid, compid, out)
+    if v[19] or v[20]:
+        lat, lon = v[19] * DEGE7, v[20] * DEGE7
+    else:
+        lat, lon = v[13] * DEG, v[14] * DEG
+    ev = Truth(
+        sysid, compid, t, t_host, v[4], v[5], v[6], (v[0], v[1], v[2], v[3]), (v[10], v[11], v[12]),
+        (v[7], v[8], v[9]), lat, lon, v[15], (v[16], v[17], v[18]), "SIM_STATE",
+    )  # fmt: skip
+    ing.emit(veh, "SIM_STATE", ev, out)
+
+
+HANDLERS[msgid] = sim_state
+
+msgid, dec_ack = decoder("COMMAND_ACK", "command", "result")
+
+
+def command_ack(
+    ing: Ingestor, payload: bytes, sysid: int, compid: int, t_host: float, veh, out: list
+) -> None:
+    command, result = dec_ack(payload)
+    t = veh.t if veh is not None and veh.t is not None else 0.0
+    out.append(CommandAck(sysid, compid, t, t_host, command, result))
+
+
+HANDLERS[msgid] = command_ack
