@@ -28,7 +28,7 @@ from collections import deque
 from dataclasses import dataclass, field
 
 from .deadreckoning import STANDARD_GRAVITY as G
-from .scalar import attitude_to_quat, quat_step, quat_to_attitude
+from .scalar import attitude_to_quat, quat_step, quat_to_attitude, wrap_pi
 
 
 @dataclass
@@ -85,10 +85,6 @@ class ComplementaryDiagnostics:
     gps_delay: float | None = None  # s, the GPS delay in use (estimated unless given)
     gps_heading_error: float = 0.0  # rad, last heading error seen by velocity matching
     extra: dict = field(default_factory=dict)
-
-
-def _wrap(a: float) -> float:
-    return (a + math.pi) % (2 * math.pi) - math.pi
 
 
 class ComplementaryFilter:
@@ -159,7 +155,7 @@ class ComplementaryFilter:
         # de-rotate roll then pitch: horizontal components of the field
         hx = mx * cp + my * sr * sp + mz * cr * sp
         hy = my * cr - mz * sr
-        return _wrap(math.atan2(-hy, hx) + self.settings.declination)
+        return wrap_pi(math.atan2(-hy, hx) + self.settings.declination)
 
     # ----------------------------------------------------- GPS velocity matching
 
@@ -423,7 +419,7 @@ class ComplementaryFilter:
             roll = math.atan2(2 * (w * x + y * z), 1 - 2 * (x * x + y * y))
             pitch = math.asin(max(-1.0, min(1.0, 2 * (w * y - z * x))))
             if abs(pitch) < s.mag_max_pitch:
-                he = _wrap(
+                he = wrap_pi(
                     self._mag_yaw(mag, roll, pitch)
                     - math.atan2(2 * (w * z + x * y), 1 - 2 * (y * y + z * z))
                 )
@@ -434,7 +430,7 @@ class ComplementaryFilter:
             and math.hypot(vel_ned[0], vel_ned[1]) >= s.gps_heading_min_speed
         ):
             course = math.atan2(vel_ned[1], vel_ned[0])
-            he = _wrap(course - math.atan2(2 * (w * z + x * y), 1 - 2 * (y * y + z * z)))
+            he = wrap_pi(course - math.atan2(2 * (w * z + x * y), 1 - 2 * (y * y + z * z)))
             d.heading_source = "gps"
         if he is not None:
             d.heading_error = he

@@ -10,6 +10,11 @@ from __future__ import annotations
 import math
 
 
+def wrap_pi(a: float) -> float:
+    """An angle (rad) wrapped to [-pi, pi] (IEEE remainder: exact, no rounding)."""
+    return math.remainder(a, 2.0 * math.pi)
+
+
 def quat_to_attitude(w: float, x: float, y: float, z: float) -> tuple[float, float, float]:
     """MAVLink ``(roll, pitch, yaw)`` of a unit quaternion (cf. :func:`kinematics.quat_to_attitude`)."""
     roll = math.atan2(2 * (w * x + y * z), 1 - 2 * (x * x + y * y))

@@ -4,6 +4,8 @@ import math
 
 import numpy as np
 import pytest
+from hypothesis import given
+from hypothesis import strategies as st
 from mavkin import kinematics as k
 from mavkin.kinematics.complementary import ComplementaryFilter, ComplementarySettings
 from mavkin.kinematics.propagators import GyroPropagators
@@ -117,3 +119,13 @@ def test_euler_propagator_flags_pitch_90_and_reinitialises():
     assert np.linalg.norm(gp.mrp.s) <= 1.0 + 1e-12
     assert np.degrees(k.quat_angle_between(gp.quats()["mrp"], q)) < 1e-6
     assert np.degrees(k.quat_angle_between(gp.quats()["euler321"], q)) < 1.0
+
+
+@given(st.floats(-1e4, 1e4, allow_nan=False))
+def test_wrap_pi_against_the_complex_argument(a):
+    from mavkin.kinematics.scalar import wrap_pi
+
+    w = wrap_pi(a)
+    assert -math.pi <= w <= math.pi
+    # same direction as the unwrapped angle (numpy's complex argument is independent of it)
+    assert abs(math.remainder(w - float(np.angle(np.exp(1j * a))), 2 * math.pi)) < 1e-9

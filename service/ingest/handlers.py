@@ -38,6 +38,7 @@ from mavkin.ingest.checks import (
     finite,
     imu_problem,
 )
+from mavkin.kinematics.scalar import quat_to_attitude
 from mavkin.mavlink.decode import decoder
 
 if TYPE_CHECKING:
@@ -173,10 +174,7 @@ def attitude_q(
     if w < 0:
         n = -n
     w, x, y, z = w / n, x / n, y / n, z / n
-    # 3-2-1 angles of [NB] = R(q) (MAVLink: body to NED)
-    roll = math.atan2(2 * (w * x + y * z), 1 - 2 * (x * x + y * y))
-    pitch = math.asin(max(-1.0, min(1.0, 2 * (w * y - z * x))))
-    yaw = math.atan2(2 * (w * z + x * y), 1 - 2 * (y * y + z * z))
+    roll, pitch, yaw = quat_to_attitude(w, x, y, z)  # [NB] = R(q): MAVLink's body to NED
     t = ing.clock(veh, ms * 1e-3, t_host, sysid, compid, out)
     ev = AttitudeReport(
         sysid,

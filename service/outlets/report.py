@@ -6,7 +6,7 @@ import html
 import json
 import math
 
-from mavkin.commands.analyze import COMPARISONS
+from mavkin.vehicle.scores import COMPARISONS
 
 COLORS = ("#1f77b4", "#d62728", "#2ca02c", "#9467bd", "#ff7f0e")
 

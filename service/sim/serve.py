@@ -51,8 +51,7 @@ def handle_incoming(sim: Simulator, frames, send) -> None:
             result = mavlink.MAV_RESULT_ACCEPTED if name in SIMULATED else mavlink.MAV_RESULT_DENIED
             if name in SIMULATED:
                 sim.interval_overrides[name] = p2 * 1e-6 if p2 > 0 else (0.0 if p2 < 0 else None)
-            ack = sim._mav.command_ack_encode(command, result, 0, 0, fr.sysid, fr.compid)
-            send(sim._pack(ack))
+            send(sim.command_ack(command, result, fr.sysid, fr.compid))
         elif fr.msgid == _RDS_ID:
             target, stream, rate, start = _dec_rds(fr.payload)
             if target not in (0, cfg.sysid):

@@ -165,6 +165,13 @@ class Simulator:
             yield from self._block(self._t, t1)
             self._t = t1
 
+    def command_ack(
+        self, command: int, result: int, target_system: int, target_component: int
+    ) -> bytes:
+        """The bytes of a COMMAND_ACK from the simulated autopilot (next sequence number)."""
+        ack = self._mav.command_ack_encode(command, result, 0, 0, target_system, target_component)
+        return self._pack(ack)
+
     def _pack(self, msg) -> bytes:
         self._mav.send(msg, force_mavlink1=self.cfg.mavlink1)
         return self._mav.file.buf

@@ -11,6 +11,7 @@ import threading
 from collections.abc import Iterator
 
 from mavkin.events import AttitudeReport, Event, GpsFix, Heartbeat, ImuSample
+from mavkin.kinematics.scalar import quat_to_attitude
 from mavkin.sources.base import Source, SourceError
 
 SYSID, COMPID = 1, 1
@@ -96,9 +97,7 @@ class ULogSource(Source):
                 q = [va[f"q[{i}]"] for i in range(4)]
                 for i, ts in enumerate(va["timestamp"]):
                     w, x, y, z = (float(q[k][i]) for k in range(4))
-                    roll = math.atan2(2 * (w * x + y * z), 1 - 2 * (x * x + y * y))
-                    pitch = math.asin(max(-1.0, min(1.0, 2 * (w * y - z * x))))
-                    yaw = math.atan2(2 * (w * z + x * y), 1 - 2 * (y * y + z * z))
+                    roll, pitch, yaw = quat_to_attitude(w, x, y, z)
                     t = ts * 1e-6
                     yield (
                         t,

@@ -15,6 +15,7 @@ from mavkin.kinematics.navigation import (
     StrapdownNavigator,
     StrapdownSettings,
 )
+from mavkin.kinematics.scalar import wrap_pi
 from mavkin.vehicle.compare import DistanceStats
 from mavkin.vehicle.series import SeriesRecorder
 from mavkin.vehicle.updates import PositionUpdate
@@ -57,11 +58,7 @@ class DeadReckoningMonitor:
             self.planar.restart(ned_last[0], ned_last[1], t)
         if u is not None:
             # heading rate in the navigation frame over this step (not the body z rate)
-            rate = (
-                math.remainder(yaw - prev_yaw, 2 * math.pi) / dt
-                if prev_yaw is not None and dt > 0
-                else 0.0
-            )
+            rate = wrap_pi(yaw - prev_yaw) / dt if prev_yaw is not None and dt > 0 else 0.0
             self.planar.step(t, yaw, u, 0.0, rate)
         self.strap.step(t, q, accel)
 

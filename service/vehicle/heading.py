@@ -12,7 +12,7 @@ import logging
 import math
 
 from mavkin.kinematics.complementary import ComplementaryFilter, ComplementarySettings
-from mavkin.kinematics.scalar import turn_about_down
+from mavkin.kinematics.scalar import turn_about_down, wrap_pi
 from mavkin.vehicle.updates import DeclinationUpdate
 
 log = logging.getLogger("mavkin.heading")
@@ -89,7 +89,7 @@ class HeadingReference:
         """One autopilot comparison while learning; at the end, turn the filter."""
         if self._t0 is None:
             self._t0 = t
-        self._sum += math.remainder(ap_yaw - own_yaw, 2 * math.pi)
+        self._sum += wrap_pi(ap_yaw - own_yaw)
         self._n += 1
         if t - self._t0 < self.learn_s:
             return None

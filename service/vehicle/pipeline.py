@@ -27,7 +27,6 @@ segments. :meth:`VehiclePipeline.handle` returns typed updates
 from __future__ import annotations
 
 import math
-from dataclasses import dataclass, field
 
 from mavkin.events import (
     AttitudeReport,
@@ -42,7 +41,6 @@ from mavkin.events import (
     Truth,
 )
 from mavkin.kinematics.complementary import ComplementaryFilter, ComplementarySettings
-from mavkin.kinematics.navigation import StrapdownSettings
 from mavkin.kinematics.propagators import GyroPropagators
 from mavkin.kinematics.scalar import quat_to_attitude
 from mavkin.mavlink.messages import (
@@ -52,17 +50,19 @@ from mavkin.mavlink.messages import (
 )
 from mavkin.vehicle.autopilot import AutopilotComparator
 from mavkin.vehicle.clock import SegmentClock
-from mavkin.vehicle.compare import AlertSettings, DivergenceMonitor
+from mavkin.vehicle.compare import DivergenceMonitor
 from mavkin.vehicle.deadreckoning import DeadReckoningMonitor
 from mavkin.vehicle.gps import GpsTrack
 from mavkin.vehicle.heading import ALIGNED, HeadingReference
 from mavkin.vehicle.imu import IMU_PRIORITY, ImuSelector
 from mavkin.vehicle.series import SeriesRecorder
+from mavkin.vehicle.settings import PipelineSettings
 from mavkin.vehicle.silence import SilenceWatch
 from mavkin.vehicle.truth import PROPAGATORS, TruthScorer
 from mavkin.vehicle.updates import (
     AlertUpdate,
     AutopilotUpdate,
+    Decimator,
     ErrorUpdate,
     EstimateUpdate,
     EulerSingularUpdate,
@@ -79,44 +79,6 @@ __all__ = ["IMU_PRIORITY", "PROPAGATORS", "PipelineSettings", "VehiclePipeline"]
 
 # vehicles that move nose-first, so that the GPS course is a heading reference
 NOSE_FIRST = (MAV_TYPE_FIXED_WING, MAV_TYPE_GROUND_ROVER, MAV_TYPE_SURFACE_BOAT)
-
-
-@dataclass
-class PipelineSettings:
-    """Everything a vehicle pipeline can be tuned with."""
-
-    filter: ComplementarySettings = field(default_factory=ComplementarySettings)
-    strapdown: StrapdownSettings = field(default_factory=StrapdownSettings)
-    alerts: AlertSettings = field(default_factory=AlertSettings)
-    align: str = "sensors"  # "sensors" (accelerometer + magnetometer) or "autopilot"
-    declination_deg: float | None = None  # None: magnetic model at home, else learnt
-    declination_learn_s: float = 10.0
-    min_imu_rate_hz: float = 10.0  # below this gyro integration means nothing
-    gps_outage: tuple[float, float] | None = None  # (start s, seconds) in session time
-    record: bool = False  # keep time series (for analyze reports)
-    publish_rate_hz: float = 50.0  # estimate, autopilot, error, truth updates (0: every sample)
-    gps_fresh_s: float = 1.0
-    speed_fresh_s: float = 2.0
-
-
-class Decimator:
-    """Lets one update through per ``1/rate`` s of session time, on a grid (0: all)."""
-
-    def __init__(self, rate_hz: float) -> None:
-        self.period = 1.0 / rate_hz if rate_hz > 0 else 0.0
-        self._next = -1e9
-
-    def due(self, ts: float) -> bool:
-        p = self.period
-        if p == 0.0:
-            return True
-        # with room for rounding, so that 200 Hz gives exactly 50 Hz, never 40
-        if ts < self._next - 1e-4 * p:
-            return False
-        self._next += p
-        if self._next <= ts:  # the first one, or after a gap: restart the grid
-            self._next = ts + p
-        return True
 
 
 class VehiclePipeline:

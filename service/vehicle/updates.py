@@ -222,5 +222,25 @@ class EulerSingularUpdate(Update):
     pitch_deg: float = 0.0
 
 
+class Decimator:
+    """Lets one update through per ``1/rate`` s of session time, on a grid (0: all)."""
+
+    def __init__(self, rate_hz: float) -> None:
+        self.period = 1.0 / rate_hz if rate_hz > 0 else 0.0
+        self._next = -1e9
+
+    def due(self, ts: float) -> bool:
+        p = self.period
+        if p == 0.0:
+            return True
+        # with room for rounding, so that 200 Hz gives exactly 50 Hz, never 40
+        if ts < self._next - 1e-4 * p:
+            return False
+        self._next += p
+        if self._next <= ts:  # the first one, or after a gap: restart the grid
+            self._next = ts + p
+        return True
+
+
 STATE_KINDS = ("estimate", "autopilot", "error", "truth", "gps", "position", "status")
 EVENT_KINDS = ("alert", "reboot", "link", "filter_ready", "declination", "euler_singular")

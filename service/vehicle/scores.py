@@ -1,0 +1,91 @@
+"""What a vehicle pipeline scored, as the ``analyze --json`` object of one vehicle
+(DESIGN.md), and the comparisons the table and the report show."""
+
+from __future__ import annotations
+
+import math
+
+from mavkin.vehicle.pipeline import PROPAGATORS, VehiclePipeline
+
+ESTIMATOR_NAME = "complementary"
+# (label, key under "attitude") of the comparisons shown by the table and the report
+COMPARISONS = (
+    ("ours vs autopilot", "vs_autopilot"),
+    ("ours vs truth", "vs_truth"),
+    ("autopilot vs truth", "autopilot_vs_truth"),
+    ("gyro-only vs autopilot", "gyro_only_vs_autopilot"),
+    ("accel tilt vs truth", "accel_tilt_vs_truth"),
+)
+
+
+def vehicle_report(sysid: int, clock, pipe: VehiclePipeline) -> dict:
+    """One vehicle's scores; ``clock`` is its ingestion state (autopilot, type, rates)."""
+    reason = pipe.attitude_validity()
+    if reason is None and pipe.autopilot is None:
+        reason_ap = "no ATTITUDE or ATTITUDE_QUATERNION from the autopilot"
+    else:
+        reason_ap = None
+    ok = reason is None
+
+    def summ(stats):
+        return stats.summary() if ok else None
+
+    gyro = {
+        name: {
+            "vs_autopilot": summ(pipe.vs_autopilot.gyro[name]),
+            "vs_truth": summ(pipe.vs_truth.gyro[name]),
+        }
+        for name in PROPAGATORS
+    }
+    attitude = {
+        "estimator": ESTIMATOR_NAME,
+        "vs_autopilot": summ(pipe.vs_autopilot.own),
+        "vs_truth": summ(pipe.vs_truth.own),
+        "autopilot_vs_truth": pipe.vs_truth.autopilot.summary(),
+        "gyro_only_vs_autopilot": gyro["quat"]["vs_autopilot"],
+        "gyro_only": gyro,
+        "accel_tilt_vs_truth": summ(pipe.vs_truth.accel_tilt),
+        "angle_vs_truth": summ(pipe.vs_truth.angle),
+        "gyro_only_angle_vs_truth": {n: summ(s) for n, s in pipe.vs_truth.gyro_angle.items()},
+        "reason": reason or reason_ap,
+        "imu_source": pipe.imu_source,
+        "imu_rate_hz": round(pipe.imu_rate_hz, 3),
+        "declination_deg": round(math.degrees(pipe.filter.settings.declination), 3),
+        "declination_source": pipe.declination_source,
+        "euler321_singular_events": pipe.euler_singular_events,
+        "gps_delay_s": pipe.filter.diag.gps_delay,
+    }
+    dr_reason = None if pipe.gps.home is not None else "no 3-D GPS fix from the autopilot"
+    if dr_reason is None and reason is not None:
+        dr_reason = "dead reckoning needs our own heading: " + reason
+    dr_ok = dr_reason is None
+    dead_reckoning = {
+        "vs_gps": pipe.dr.planar_stats.summary(pipe.gps.distance) if dr_ok else None,
+        "strapdown_vs_gps": pipe.dr.strapdown_stats.summary(pipe.gps.distance) if dr_ok else None,
+        "outage": pipe.dr.outage_result if dr_ok else None,
+        "reason": dr_reason,
+        "home": None
+        if pipe.gps.home is None
+        else {
+            "lat": math.degrees(pipe.gps.home[0]),
+            "lon": math.degrees(pipe.gps.home[1]),
+            "alt": pipe.gps.home[2],
+        },
+    }
+    segments = [dict(s) for s in pipe.segments]
+    if segments and segments[-1]["end_s"] is None:
+        segments[-1]["end_s"] = round(pipe.session_time(), 3)
+    return {
+        "sysid": sysid,
+        "autopilot_compid": clock.autopilot_compid,
+        "vehicle_type": clock.vehicle_type,
+        "attitude": attitude,
+        "dead_reckoning": dead_reckoning,
+        "alerts": [
+            {k: (round(v, 3) if isinstance(v, float) else v) for k, v in a.items()}
+            for a in pipe.alerts.all_alerts()
+        ],
+        "segments": segments,
+        "reboots": pipe.reboots,
+        "rates": {name: m.as_dict() for name, m in clock.rates.items()},
+    }

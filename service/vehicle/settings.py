@@ -1,0 +1,27 @@
+"""The settings of a vehicle pipeline: every gain and threshold in one object."""
+
+from __future__ import annotations
+
+from dataclasses import dataclass, field
+
+from mavkin.kinematics.complementary import ComplementarySettings
+from mavkin.kinematics.navigation import StrapdownSettings
+from mavkin.vehicle.compare import AlertSettings
+
+
+@dataclass
+class PipelineSettings:
+    """Everything a vehicle pipeline can be tuned with."""
+
+    filter: ComplementarySettings = field(default_factory=ComplementarySettings)
+    strapdown: StrapdownSettings = field(default_factory=StrapdownSettings)
+    alerts: AlertSettings = field(default_factory=AlertSettings)
+    align: str = "sensors"  # "sensors" (accelerometer + magnetometer) or "autopilot"
+    declination_deg: float | None = None  # None: magnetic model at home, else learnt
+    declination_learn_s: float = 10.0
+    min_imu_rate_hz: float = 10.0  # below this gyro integration means nothing
+    gps_outage: tuple[float, float] | None = None  # (start s, seconds) in session time
+    record: bool = False  # keep time series (for analyze reports)
+    publish_rate_hz: float = 50.0  # estimate, autopilot, error, truth updates (0: every sample)
+    gps_fresh_s: float = 1.0
+    speed_fresh_s: float = 2.0
