@@ -156,7 +156,7 @@ def test_run_serves_the_api_records_and_stops_cleanly_on_sigterm(tmp_path):
     port = _free_tcp_port()
     rec = tmp_path / "live.tlog"
     proc = subprocess.Popen(
-        [*MAVKIN, "run", "sim", "--http", f"127.0.0.1:{port}", "--speed", "4", "--record", str(rec), "--status-every", "0"],
+        [*MAVKIN, "run", "sim", "--http", f"127.0.0.1:{port}", "--speed", "4", "--record", str(rec), "--status-every", "0", "--no-zenoh"],
         cwd=ROOT, stdout=subprocess.PIPE, stderr=subprocess.PIPE, text=True,
     )  # fmt: skip
     try:
@@ -189,7 +189,7 @@ def test_run_serves_the_api_records_and_stops_cleanly_on_sigterm(tmp_path):
             "/api/vehicles/{sysid}/state",
             "/api/vehicles/{sysid}/metrics",
         } <= set(paths)
-        frames_seen = _get(f"http://127.0.0.1:{port}/api/health")["framing"]["frames"]
+        frames_seen = _get(f"http://127.0.0.1:{port}/api/health")["ingest"]["framing"]["frames"]
     finally:
         proc.send_signal(signal.SIGTERM)
         out, err = proc.communicate(timeout=20)

@@ -78,7 +78,7 @@ def test_overlong_heartbeat_datagram_does_not_kill_mavkin_run():
     http = _free_port(socket.SOCK_STREAM)
     proc = subprocess.Popen(
         [sys.executable, "-m", "mavkin", "run", f"udpin:127.0.0.1:{udp}",
-         "--http", f"127.0.0.1:{http}", "--status-every", "0"],
+         "--http", f"127.0.0.1:{http}", "--status-every", "0", "--no-zenoh"],
         stdout=subprocess.DEVNULL, stderr=subprocess.PIPE,
     )  # fmt: skip
     try:
@@ -99,12 +99,12 @@ def test_overlong_heartbeat_datagram_does_not_kill_mavkin_run():
             sock.sendto(v2_frame(0, heartbeat_payload() + b"\x01" * 30), ("127.0.0.1", udp))
             sock.sendto(good, ("127.0.0.1", udp))
             health = _get(f"http://127.0.0.1:{http}/api/health")
-            if health["framing"]["long_payload"] >= 3 and health["vehicles"] == [1]:
+            if health["ingest"]["framing"]["long_payload"] >= 3 and health["vehicles"] == [1]:
                 break
             time.sleep(0.05)
         sock.close()
         assert proc.poll() is None, proc.stderr.read().decode()
-        assert health["framing"]["long_payload"] >= 3
+        assert health["ingest"]["framing"]["long_payload"] >= 3
         assert health["vehicles"] == [1]
     finally:
         proc.terminate()

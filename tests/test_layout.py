@@ -25,6 +25,7 @@ RANK = {
     "sources": 3,
     "hub": 3,
     "runner": 4,
+    "view": 4,
     "session": 5,
     "outlets": 6,
     "commands": 7,

@@ -14,8 +14,84 @@ from mavkin import __version__
 
 EPILOG_RUN = """SOURCE is 'sim' (default; 'sim:SCENARIO' picks a scenario), a pymavlink
 connection string (udpin:0.0.0.0:14550, udpout:HOST:PORT, tcp:127.0.0.1:5760,
-tcpin:0.0.0.0:5760, /dev/ttyACM0,115200) or a log file (.tlog, .bin, .ulg)
-replayed at --speed (0 = as fast as possible)."""
+tcpin:0.0.0.0:5760, /dev/ttyACM0,115200), a log file (.tlog, .bin, .ulg)
+replayed at --speed (0 = as fast as possible), or 'zenoh': no source of its
+own, the vehicles of every mavkin ingest node on the zenoh network.
+
+The estimates are published on zenoh under PREFIX/vehicle/SYSID/... (see
+'mavkin listen'); the HTTP API and dashboard serve 127.0.0.1:8000."""
+
+
+def _add_zenoh_options(p: argparse.ArgumentParser, publishing: bool = True) -> None:
+    g = p.add_argument_group("zenoh")
+    g.add_argument(
+        "--zenoh-mode",
+        choices=("peer", "client", "router"),
+        default="peer",
+        help="zenoh session mode (default peer)",
+    )
+    g.add_argument(
+        "--zenoh-connect",
+        action="append",
+        default=[],
+        metavar="EP",
+        help="endpoint to connect to, e.g. tcp/127.0.0.1:7447 (repeatable)",
+    )
+    g.add_argument(
+        "--zenoh-listen",
+        action="append",
+        default=[],
+        metavar="EP",
+        help="endpoint to listen on, e.g. tcp/0.0.0.0:7447 (repeatable)",
+    )
+    g.add_argument(
+        "--zenoh-prefix", default="mavkin", metavar="PREFIX", help="key prefix (default mavkin)"
+    )
+    g.add_argument(
+        "--zenoh-config",
+        metavar="FILE.json5",
+        help="a zenoh config file, passed to zenoh as is (TLS, access control, ...)",
+    )
+    g.add_argument(
+        "--zenoh-scouting",
+        choices=("on", "off"),
+        help="multicast scouting (default: on for a peer without --zenoh-connect, else off)",
+    )
+    if publishing:
+        g.add_argument(
+            "--zenoh-rate",
+            type=_rate,
+            default=50.0,
+            metavar="HZ",
+            help="estimate/autopilot/error/truth keys per second (default 50; 0 = every IMU sample)",
+        )
+        g.add_argument("--no-zenoh", action="store_true", help="do not publish on zenoh")
+
+
+def _rate(text: str) -> float:
+    try:
+        v = float(text)
+    except ValueError:
+        raise argparse.ArgumentTypeError(f"expected a rate in Hz, got {text!r}") from None
+    if not (v >= 0 and math.isfinite(v)):
+        raise argparse.ArgumentTypeError(f"must be >= 0 Hz, got {text!r}")
+    return v
+
+
+def zenoh_options(args):
+    from mavkin.outlets.zenoh.options import ZenohOptions
+
+    scouting = getattr(args, "zenoh_scouting", None)
+    return ZenohOptions(
+        enabled=not getattr(args, "no_zenoh", False),
+        mode=args.zenoh_mode,
+        connect=list(args.zenoh_connect),
+        listen=list(args.zenoh_listen),
+        prefix=args.zenoh_prefix,
+        rate_hz=getattr(args, "zenoh_rate", 50.0),
+        config_file=args.zenoh_config,
+        scouting=None if scouting is None else scouting == "on",
+    )
 
 
 def _hostport(text: str) -> tuple[str, int]:
@@ -126,6 +202,24 @@ def build_parser() -> argparse.ArgumentParser:
         help="HTTP server (default 127.0.0.1:8000)",
     )
     run.add_argument(
+        "--token",
+        default=os.environ.get("MAVKIN_TOKEN"),
+        metavar="T",
+        help="require 'Authorization: Bearer T' (websocket: ?token=T); default $MAVKIN_TOKEN",
+    )
+    run.add_argument(
+        "--insecure",
+        action="store_true",
+        help="allow a non-loopback --http without a token",
+    )
+    run.add_argument(
+        "--cors",
+        action="append",
+        default=[],
+        metavar="ORIGIN",
+        help="allow this web origin to call the API from a browser (repeatable; default none)",
+    )
+    run.add_argument(
         "--speed",
         type=float,
         default=1.0,
@@ -152,8 +246,25 @@ def build_parser() -> argparse.ArgumentParser:
         metavar="S",
         help="print a status line every S seconds (0: never)",
     )
+    _add_zenoh_options(run)
     _add_estimator_options(run)
     _add_sim_options(run)
+
+    listen = sub.add_parser(
+        "listen",
+        help="print what mavkin publishes on zenoh",
+        description="Subscribe to mavkin's zenoh keys and print each sample (Ctrl-C to stop).",
+    )
+    listen.add_argument(
+        "keyexpr",
+        nargs="?",
+        metavar="KEYEXPR",
+        help="zenoh key expression (default PREFIX/**, e.g. mavkin/vehicle/1/estimate/*)",
+    )
+    listen.add_argument("--json", action="store_true", help="one JSON object a line")
+    listen.add_argument("--count", type=int, metavar="N", help="stop after N samples")
+    listen.add_argument("--duration", type=_positive, metavar="S", help="stop after S seconds")
+    _add_zenoh_options(listen, publishing=False)
 
     an = sub.add_parser(
         "analyze",
@@ -297,9 +408,24 @@ def cmd_sim(args) -> int:
 
 
 def cmd_run(args) -> int:
-    from mavkin.commands.run import run_service
+    from mavkin.commands.run import RunOptions, run_service
 
-    return asyncio.run(run_service(args, _pipeline_settings(args), _sim_config(args)))
+    opts = RunOptions(
+        source=args.source, http=args.http, token=args.token or None, insecure=args.insecure,
+        cors=list(args.cors), speed=args.speed, record=args.record, duration=args.duration,
+        gcs_sysid=args.gcs_sysid, stream_rate=args.stream_rate, status_every=args.status_every,
+        zenoh=zenoh_options(args), settings=_pipeline_settings(args), sim=_sim_config(args),
+    )  # fmt: skip
+    return asyncio.run(run_service(opts))
+
+
+def cmd_listen(args) -> int:
+    from mavkin.commands.listen import listen
+
+    return listen(
+        zenoh_options(args), args.keyexpr, as_json=args.json, count=args.count,
+        duration=args.duration,
+    )  # fmt: skip
 
 
 def main(argv: list[str] | None = None) -> int:
@@ -312,6 +438,7 @@ def main(argv: list[str] | None = None) -> int:
     )
     if args.command is None:
         args = parser.parse_args(["run", *(argv or sys.argv[1:])])
+    from mavkin.outlets.zenoh.options import ZenohConfigError
     from mavkin.sources import SourceError
     from mavkin.transport import TransportError
 
@@ -320,8 +447,10 @@ def main(argv: list[str] | None = None) -> int:
             return cmd_analyze(args)
         if args.command == "sim":
             return cmd_sim(args)
+        if args.command == "listen":
+            return cmd_listen(args)
         return cmd_run(args)
-    except (SourceError, TransportError) as exc:
+    except (SourceError, TransportError, ZenohConfigError) as exc:
         print(f"mavkin: {exc}", file=sys.stderr)
         return 2
     except KeyboardInterrupt:

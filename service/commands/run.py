@@ -1,80 +1,236 @@
-"""The live service: a source, ingestion, the hub, recording and the HTTP API on one loop."""
+"""``mavkin run``: the live service on one asyncio loop.
+
+``mavkin run SOURCE``: a source, ingestion, the per-vehicle pipelines, and their
+outlets (the web API and dashboard, zenoh, the recorder). ``mavkin run zenoh``:
+no source of its own; the vehicles of every ingest node on a zenoh network,
+served by the same API and dashboard.
+"""
 
 from __future__ import annotations
 
 import asyncio
 import contextlib
 import signal
+import socket
 import sys
 import time
+from dataclasses import dataclass, field
 
 from mavkin.outlets.web.app import create_app
+from mavkin.outlets.web.context import ActionError, WebContext
+from mavkin.outlets.web.security import is_loopback
+from mavkin.outlets.zenoh.options import ZenohOptions, open_session
 from mavkin.session import Session
-from mavkin.sources import open_source
+from mavkin.sim import SimConfig
+from mavkin.sources import SourceError, open_source
 from mavkin.sources.tlog import TlogWriter
+from mavkin.vehicle.pipeline import PipelineSettings
+from mavkin.view.store import VehicleStore
+
+WS_MAX_BYTES = 64 * 1024  # a dashboard sends nothing big
 
 
-async def run_service(args, settings, sim_config) -> int:
+@dataclass
+class RunOptions:
+    """Everything ``mavkin run`` is told (the CLI builds it; tests may too)."""
+
+    source: str = "sim"
+    http: tuple[str, int] = ("127.0.0.1", 8000)
+    token: str | None = None
+    insecure: bool = False
+    cors: list[str] = field(default_factory=list)
+    speed: float = 1.0
+    record: str | None = None
+    duration: float | None = None
+    gcs_sysid: int = 255
+    stream_rate: float = 50.0
+    status_every: float = 5.0
+    zenoh: ZenohOptions = field(default_factory=ZenohOptions)
+    settings: PipelineSettings = field(default_factory=PipelineSettings)
+    sim: SimConfig = field(default_factory=SimConfig)
+
+
+def check_http(opts: RunOptions) -> None:
+    """Refuse to serve beyond this machine without a token, unless told ``--insecure``."""
+    host = opts.http[0]
+    if not is_loopback(host) and opts.token is None and not opts.insecure:
+        raise SourceError(
+            f"--http {host}:{opts.http[1]} serves beyond this machine: give --token TOKEN "
+            "(or MAVKIN_TOKEN), or --insecure to serve without one"
+        )
+
+
+def _bind(host: str, port: int) -> socket.socket:
+    family = socket.AF_INET6 if ":" in host else socket.AF_INET
+    sock = socket.socket(family, socket.SOCK_STREAM)
+    sock.setsockopt(socket.SOL_SOCKET, socket.SO_REUSEADDR, 1)
+    try:
+        sock.bind((host, port))
+    except OSError as exc:
+        sock.close()
+        raise SourceError(
+            f"cannot serve HTTP on {host}:{port}: {exc.strerror or exc} (choose another --http)"
+        ) from None
+    sock.listen(128)
+    sock.setblocking(False)
+    return sock
+
+
+class LocalActions:
+    """The web outlet's actions on this process's pipelines (on the loop)."""
+
+    def __init__(self, session: Session) -> None:
+        self.session = session
+
+    def _pipe(self, sysid: int):
+        p = self.session.hub.vehicles.get(sysid)
+        if p is None:
+            raise ActionError(404, f"no vehicle with sysid {sysid}")
+        return p
+
+    async def realign(self, sysid: int) -> str:
+        return self._pipe(sysid).realign()
+
+    async def gps_outage(self, sysid: int, seconds: float) -> str:
+        return self._pipe(sysid).gps_outage(seconds)
+
+    async def run(self, sysid: int, name: str, params: dict) -> str:
+        """For zenoh's action queryable: ``name`` is realign or gps-outage."""
+        if name == "realign":
+            return await self.realign(sysid)
+        if name == "gps-outage":
+            try:
+                seconds = float(params.get("seconds", 30))
+            except ValueError:
+                raise ActionError(
+                    422, f"seconds must be a number, got {params.get('seconds')!r}"
+                ) from None
+            if not 0 < seconds <= 600:
+                raise ActionError(422, f"seconds must be in (0, 600], got {seconds:g}")
+            return await self.gps_outage(sysid, seconds)
+        raise ActionError(404, f"no action {name!r}: realign or gps-outage")
+
+
+def _say(text: str) -> None:
+    print(f"mavkin: {text}", file=sys.stderr, flush=True)
+
+
+async def run_service(opts: RunOptions) -> int:
+    """Run until the source ends (then keep serving) or SIGINT/SIGTERM; returns the exit code."""
     import uvicorn
 
-    # the link options only matter (and are only used) when SOURCE is a live link
-    source = open_source(
-        args.source,
-        speed=args.speed,
-        sim_config=sim_config,
-        duration=args.duration,
-        gcs_sysid=args.gcs_sysid,
-        imu_rate=args.stream_rate,
-    )
-    session = Session(settings)
-    hub = session.hub
-    recorder = None
-    if args.record:
-        recorder = TlogWriter(args.record)
-        session.subscribe_frames(lambda frame, t_host: recorder.write(t_host, frame.raw))
-    host, port = args.http
-    app = create_app(hub, source_name=getattr(source, "name", args.source))
+    check_http(opts)
+    viewer = opts.source == "zenoh"
+    if viewer and not opts.zenoh.enabled:
+        raise SourceError("'mavkin run zenoh' takes its vehicles from zenoh: drop --no-zenoh")
+    source = None
+    if not viewer:
+        # the link options only matter (and are only used) when SOURCE is a live link
+        source = open_source(
+            opts.source, speed=opts.speed, sim_config=opts.sim, duration=opts.duration,
+            gcs_sysid=opts.gcs_sysid, imu_rate=opts.stream_rate,
+        )  # fmt: skip
+    sock = _bind(*opts.http)
+    loop = asyncio.get_running_loop()
+    store = VehicleStore()
+    zsession = open_session(opts.zenoh) if opts.zenoh.enabled else None
+    session = publisher = consumer = recorder = None
+    actions = None
+    if source is not None:
+        settings = opts.settings
+        if zsession is not None:
+            settings.publish_rate_hz = opts.zenoh.rate_hz
+        session = Session(settings)
+        session.hub.subscribe(store.subscriber())
+        actions = LocalActions(session)
+        if opts.record:
+            recorder = TlogWriter(opts.record)
+            session.subscribe_frames(lambda frame, t_host: recorder.write(t_host, frame.raw))
+        if zsession is not None:
+            from mavkin.outlets.zenoh.publisher import ZenohPublisher
+
+            publisher = ZenohPublisher(zsession, opts.zenoh.prefix, actions=actions.run, loop=loop)
+            session.hub.subscribe(publisher)
+    else:
+        from mavkin.outlets.zenoh.consumer import ZenohActions, ZenohVehicles
+
+        consumer = ZenohVehicles(zsession, store, loop, opts.zenoh.prefix)
+        actions = ZenohActions(zsession, opts.zenoh.prefix)
+
+    def health() -> dict:
+        out: dict = {}
+        if session is not None:
+            ing = session.ingestor
+            out["ingest"] = {
+                "framing": ing.framer.stats.as_dict(),
+                **ing.stats.as_dict(),
+                "subscriber_errors": dict(session.hub.subscriber_errors),
+            }
+        if publisher is not None:
+            out["zenoh"] = {"publisher": publisher.stats()}
+        elif consumer is not None:
+            out["zenoh"] = {"consumer": consumer.stats()}
+        return out
+
+    name = "zenoh" if viewer else source.name
+    ctx = WebContext(store=store, source=name, actions=actions, health=health, token=opts.token)
+    app = create_app(ctx, cors=opts.cors)
     server = uvicorn.Server(
-        uvicorn.Config(app, host=host, port=port, log_level="warning", lifespan="off")
-    )
+        uvicorn.Config(
+            app, log_level="warning", lifespan="off", ws_max_size=WS_MAX_BYTES,
+            ws_ping_interval=10.0, ws_ping_timeout=10.0,
+        )
+    )  # fmt: skip
     server.install_signal_handlers = lambda: None  # we own SIGINT/SIGTERM
     stop = asyncio.Event()
-    loop = asyncio.get_running_loop()
     for sig in (signal.SIGINT, signal.SIGTERM):
         with contextlib.suppress(NotImplementedError):
             loop.add_signal_handler(sig, stop.set)
-    web = asyncio.create_task(server.serve())
-    await asyncio.sleep(0)
-    print(
-        f"mavkin: source {source.name}; dashboard http://{host}:{port}/ (Ctrl-C to stop)",
-        file=sys.stderr,
-        flush=True,
-    )
+    web = asyncio.create_task(server.serve(sockets=[sock]))
+    host, port = opts.http
+    shown = f"[{host}]" if ":" in host else host
+    _say(f"source {name}; dashboard http://{shown}:{port}/ (Ctrl-C to stop)")
+    if zsession is not None:
+        z = opts.zenoh
+        _say(
+            f"zenoh {z.mode} under '{z.prefix}/'" + (f", connect {z.connect}" if z.connect else "")
+        )
+    status = asyncio.create_task(_status_lines(store, opts.status_every))
+    rc = 0
+    try:
+        if source is not None:
+            await _pump(session, source, opts, stop)
+        else:
+            n = await consumer.fetch_state()
+            _say(f"{n} vehicle(s) on zenoh so far")
+            await stop.wait()
+    except OSError as exc:
+        _say(str(exc))
+        rc = 1
+    finally:
+        status.cancel()
+        server.should_exit = True
+        with contextlib.suppress(Exception):
+            await asyncio.wait_for(web, 5.0)
+        if publisher is not None:
+            publisher.close()
+        if consumer is not None:
+            consumer.close()
+        if zsession is not None:
+            zsession.close()
+        if recorder is not None:
+            recorder.close()
+            _say(f"recorded {recorder.frames} frames to {recorder.path}")
+        sock.close()
+    return rc
 
-    async def status_lines():
-        if args.status_every <= 0:
-            return
-        while True:
-            await asyncio.sleep(args.status_every)
-            for sysid, p in sorted(hub.vehicles.items()):
-                e = p.vs_autopilot.own.summary()
-                err = (
-                    f"ours-autopilot RMS roll {e['roll_rms_deg']:.2f} pitch {e['pitch_rms_deg']:.2f} yaw {e['yaw_rms_deg']:.2f} deg"
-                    if e
-                    else "no comparison yet"
-                )
-                print(
-                    f"[{time.strftime('%H:%M:%S')}] vehicle {sysid}: IMU {p.imu_rate_hz:.0f} Hz, {err}, alerts {len(p.alerts.active)}",
-                    file=sys.stderr,
-                    flush=True,
-                )
 
-    status = asyncio.create_task(status_lines())
+async def _pump(session: Session, source, opts: RunOptions, stop: asyncio.Event) -> None:
     bar = None
     if not source.live and source.progress() is not None:
         from mavkin.commands.progress import ProgressBar
 
-        bar = ProgressBar(1.0, f"replay {args.source}")  # draws only on a terminal
+        bar = ProgressBar(1.0, f"replay {opts.source}")  # draws only on a terminal
 
     def progress() -> None:
         p = source.progress()
@@ -82,27 +238,33 @@ async def run_service(args, settings, sim_config) -> int:
             bar.total = max(p[1], 1.0)
             bar.update(p[0])
 
-    rc = 0
-    try:
-        await session.pump(source, speed=args.speed, stop=stop, on_progress=progress)
-        if bar is not None:
-            bar.close()
-        if not stop.is_set() and not source.live:
+    await session.pump(source, speed=opts.speed, stop=stop, on_progress=progress)
+    if bar is not None:
+        bar.close()
+    if not stop.is_set() and not source.live:
+        _say("end of log; still serving the last state (Ctrl-C to stop)")
+        await stop.wait()
+
+
+async def _status_lines(store: VehicleStore, every: float) -> None:
+    if every <= 0:
+        return
+    while True:
+        await asyncio.sleep(every)
+        for sysid, v in sorted(store.vehicles.items()):
+            st = v.latest.get("status") or {}
+            e = (st.get("metrics") or {}).get("vs_autopilot")
+            err = (
+                f"ours-autopilot RMS roll {e['roll_rms_deg']:.2f} pitch {e['pitch_rms_deg']:.2f} "
+                f"yaw {e['yaw_rms_deg']:.2f} deg"
+                if e
+                else "no comparison yet"
+            )
+            rate = st.get("imu_rate_hz") or 0.0
+            link = "online" if v.online else "OFFLINE"
             print(
-                "mavkin: end of log; still serving the last state (Ctrl-C to stop)",
+                f"[{time.strftime('%H:%M:%S')}] vehicle {sysid} {link}: IMU {rate:.0f} Hz, {err}, "
+                f"alerts {len(v.active_alerts)}",
                 file=sys.stderr,
                 flush=True,
             )
-            await stop.wait()
-    except OSError as exc:
-        print(f"mavkin: {exc}", file=sys.stderr)
-        rc = 1
-    finally:
-        status.cancel()
-        server.should_exit = True
-        with contextlib.suppress(Exception):
-            await asyncio.wait_for(web, 5.0)
-        if recorder is not None:
-            recorder.close()
-            print(f"mavkin: recorded {recorder.frames} frames to {recorder.path}", file=sys.stderr)
-    return rc

@@ -102,13 +102,15 @@ class DivergenceMonitor:
     :meth:`update` returns a list of ``("start"|"end", alert dict)``.
     """
 
-    def __init__(self, settings: AlertSettings) -> None:
+    def __init__(self, settings: AlertSettings, max_closed: int = 1000) -> None:
         self.s = settings
         self.thr = {"roll": settings.roll_deg, "pitch": settings.pitch_deg, "yaw": settings.yaw_deg}
         self._above: dict[str, float | None] = dict.fromkeys(AXES)
         self._below: dict[str, float | None] = dict.fromkeys(AXES)
         self.active: dict[str, dict] = {}
-        self.closed: list[dict] = []
+        # the latest closed alerts (a live service runs for weeks), and how many in all
+        self.closed: deque[dict] = deque(maxlen=max_closed)
+        self.closed_total = 0
 
     def update(self, t: float, err: tuple[float, float, float]) -> list[tuple[str, dict]]:
         out = []
@@ -144,7 +146,7 @@ class DivergenceMonitor:
                         since = self._below[ax] = t
                     if t - since >= s.clear_hold_s:
                         cur["end_s"] = t
-                        self.closed.append(cur)
+                        self._close(cur)
                         del self.active[ax]
                         self._above[ax] = None
                         out.append(("end", dict(cur)))
@@ -171,13 +173,17 @@ class DivergenceMonitor:
             return None
         cur["end_s"] = t
         cur["silent_s"] = round(t - cur["start_s"], 3)
-        self.closed.append(cur)
+        self._close(cur)
         return ("end", dict(cur))
+
+    def _close(self, alert: dict) -> None:
+        self.closed.append(alert)
+        self.closed_total += 1
 
     def all_alerts(self) -> list[dict]:
         """Closed and still-open alerts, in start order."""
         return sorted(
-            self.closed + [dict(a) for a in self.active.values()], key=lambda a: a["start_s"]
+            [*self.closed, *(dict(a) for a in self.active.values())], key=lambda a: a["start_s"]
         )
 
 

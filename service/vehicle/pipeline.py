@@ -77,6 +77,7 @@ from mavkin.vehicle.updates import (
 
 __all__ = ["IMU_PRIORITY", "PROPAGATORS", "PipelineSettings", "VehiclePipeline"]
 
+RECENT_ALERTS = 100  # alerts in the 1 Hz metrics
 # vehicles that move nose-first, so that the GPS course is a heading reference
 NOSE_FIRST = (MAV_TYPE_FIXED_WING, MAV_TYPE_GROUND_ROVER, MAV_TYPE_SURFACE_BOAT)
 
@@ -169,6 +170,22 @@ class VehiclePipeline:
     def declination_source(self) -> str | None:
         return self.heading.source
 
+    # -------------------------------------------------------------- actions
+
+    def realign(self) -> str:
+        """Restart our estimators from the sensors, as at start-up (statistics keep running)."""
+        self._reset_estimators()
+        return f"vehicle {self.sysid}: our filter restarts alignment at the next IMU sample"
+
+    def gps_outage(self, seconds: float) -> str:
+        """A dead-reckoning drill: hide GPS from our estimators for ``seconds`` from now."""
+        start = self.clock.now
+        self.dr.drill(start, seconds)
+        return (
+            f"vehicle {self.sysid}: GPS hidden from {start:.1f} s for {seconds:g} s of session "
+            "time; the dead-reckoning error at its end is in metrics.dead_reckoning.outage"
+        )
+
     # ---------------------------------------------------------------- input
 
     def handle(self, ev: Event) -> list[Update]:
@@ -197,6 +214,7 @@ class VehiclePipeline:
                 self.vehicle_type = ev.vehicle_type
                 if self.filter.t is None:
                     self._reset_estimators()
+                return [self.status_update()]  # a new vehicle (or type) is news at once
             return []
         if isinstance(ev, LinkStatus):
             self.link_state = ev.state
@@ -383,7 +401,27 @@ class VehiclePipeline:
         return None
 
     def status_update(self) -> StatusUpdate:
-        return StatusUpdate(self.imu.t, self.clock.last_t_host, self.status())
+        """The 1 Hz snapshot: status and the running scores (so that a remote view has both)."""
+        return StatusUpdate(
+            self.imu.t, self.clock.last_t_host, {**self.status(), "metrics": self.metrics()}
+        )
+
+    def metrics(self) -> dict:
+        """Running error statistics (deg) and dead-reckoning scores (m) so far."""
+        dist = self.gps.distance
+        return {
+            "vs_autopilot": self.vs_autopilot.own.summary(),
+            "vs_truth": self.vs_truth.own.summary(),
+            "autopilot_vs_truth": self.vs_truth.autopilot.summary(),
+            "gyro_only_vs_autopilot": {n: s.summary() for n, s in self.vs_autopilot.gyro.items()},
+            "dead_reckoning": {
+                "vs_gps": self.dr.planar_stats.summary(dist),
+                "strapdown_vs_gps": self.dr.strapdown_stats.summary(dist),
+                "outage": self.dr.outage_result,
+            },
+            "alerts": self.alerts.all_alerts()[-RECENT_ALERTS:],  # the latest, in start order
+            "alerts_total": self.alerts.closed_total + len(self.alerts.active),
+        }
 
     def status(self) -> dict:
         f = self.filter
@@ -396,7 +434,7 @@ class VehiclePipeline:
                 "mrp_switches": self.props.mrp.switches,
             }
         return {
-            "t": self.imu.t, "segment": self.clock.segment, "reboots": self.clock.reboots,
+            "t": self.imu.t, "vehicle_type": self.vehicle_type, "segment": self.clock.segment, "reboots": self.clock.reboots,
             "link": self.link_state, "imu_source": self.imu.source, "imu_rate_hz": round(self.imu.rate_hz, 2),
             "attitude_valid": self.attitude_validity() is None, "reason": self.attitude_validity(),
             "filter": {

@@ -19,6 +19,7 @@ Two families:
 
 from __future__ import annotations
 
+import json
 import math
 from dataclasses import asdict, dataclass, field
 from typing import Any, ClassVar
@@ -244,3 +245,21 @@ class Decimator:
 
 STATE_KINDS = ("estimate", "autopilot", "error", "truth", "gps", "position", "status")
 EVENT_KINDS = ("alert", "reboot", "link", "filter_ready", "declination", "euler_singular")
+
+
+def to_json(payload: dict[str, Any]) -> str:
+    """Compact JSON of a payload; a NaN or infinity (not JSON) goes out as null."""
+    try:
+        return json.dumps(payload, allow_nan=False, separators=(",", ":"))
+    except ValueError:
+        return json.dumps(_finite_or_none(payload), separators=(",", ":"))
+
+
+def _finite_or_none(v: Any) -> Any:
+    if isinstance(v, float):
+        return v if math.isfinite(v) else None
+    if isinstance(v, dict):
+        return {k: _finite_or_none(x) for k, x in v.items()}
+    if isinstance(v, list | tuple):
+        return [_finite_or_none(x) for x in v]
+    return v

@@ -1,0 +1,40 @@
+"""What the web outlet is given: the store it reads, the actions it may take, and
+facts for /api/health. One object, passed in (no globals)."""
+
+from __future__ import annotations
+
+import time
+from collections.abc import Callable
+from dataclasses import dataclass, field
+from typing import Any, Protocol
+
+from mavkin.view.store import VehicleStore
+
+
+class ActionError(Exception):
+    """An action that cannot be done; ``status`` is the HTTP status to answer with."""
+
+    def __init__(self, status: int, message: str) -> None:
+        super().__init__(message)
+        self.status = status
+
+
+class Actions(Protocol):
+    """What the dashboard's buttons do. Implemented on the vehicle pipelines (local) or
+    over zenoh (the ingest node's pipelines). Each returns a sentence saying what was done,
+    or raises :class:`ActionError`."""
+
+    async def realign(self, sysid: int) -> str: ...
+
+    async def gps_outage(self, sysid: int, seconds: float) -> str: ...
+
+
+@dataclass
+class WebContext:
+    store: VehicleStore
+    source: str
+    actions: Actions | None = None
+    health: Callable[[], dict[str, Any]] | None = None  # extra counts (ingest, zenoh)
+    token: str | None = None
+    started: float = field(default_factory=time.time)
+    ws_clients: int = 0

@@ -1,0 +1,215 @@
+"""Response models of the HTTP API: every field named, with its unit (OpenAPI at /docs).
+
+Angles are radians unless the field name ends in ``_deg``; positions metres
+(local NED about the vehicle's home, the first GPS fix); ``t`` is vehicle time
+(s since boot), ``t_host`` host time (s since the UNIX epoch).
+"""
+
+from __future__ import annotations
+
+from pydantic import BaseModel, ConfigDict, Field
+
+
+class _Open(BaseModel):
+    # payloads may carry more than the contract names; keep it, typed where named
+    model_config = ConfigDict(extra="allow")
+
+
+class Attitude(_Open):
+    t: float | None = Field(None, description="vehicle time of the IMU sample, s")
+    t_host: float | None = Field(None, description="host time, s since the epoch")
+    q: list[float] = Field(description="quaternion (w, x, y, z), body FRD to NED, w >= 0")
+    roll: float = Field(description="3-2-1 roll, rad")
+    pitch: float = Field(description="3-2-1 pitch, rad")
+    yaw: float = Field(description="3-2-1 yaw (heading from true north), rad")
+    roll_deg: float | None = Field(None, description="roll, deg")
+    pitch_deg: float | None = Field(None, description="pitch, deg")
+    yaw_deg: float | None = Field(None, description="yaw, deg")
+
+
+class Estimate(Attitude):
+    rates: list[float] | None = Field(None, description="body rates p, q, r used, rad/s")
+    bias: list[float] | None = Field(None, description="estimated gyro bias, rad/s")
+    accel_ignored: bool | None = Field(None, description="accelerometer not trusted this sample")
+    heading_source: str | None = Field(None, description="mag, gps_course, none")
+
+
+class AttitudeError(_Open):
+    t: float | None = Field(None, description="vehicle time, s")
+    t_host: float | None = None
+    t_session: float | None = Field(None, description="s since this vehicle's first message")
+    roll_deg: float = Field(description="own minus autopilot roll, deg")
+    pitch_deg: float = Field(description="own minus autopilot pitch, deg")
+    yaw_deg: float = Field(description="own minus autopilot yaw, wrapped to (-180, 180], deg")
+
+
+class Gps(_Open):
+    t: float | None = None
+    t_host: float | None = None
+    lat: float = Field(description="latitude, deg")
+    lon: float = Field(description="longitude, deg")
+    alt: float = Field(description="altitude (MSL), m")
+    ned: list[float] = Field(description="north, east, down about home, m")
+    vel_ned: list[float | None] | None = Field(
+        None, description="velocity NED, m/s (down may be null)"
+    )
+    fix_type: int = Field(description="GPS_FIX_TYPE: 3 = 3-D")
+    satellites: int | None = None
+
+
+class Position(_Open):
+    t: float | None = None
+    t_host: float | None = None
+    planar: list[float] = Field(description="planar dead reckoning north, east about home, m")
+    strapdown: list[float] = Field(description="strapdown north, east, down about home, m")
+    outage: bool = Field(False, description="GPS hidden from the estimators (a drill)")
+
+
+class Alert(_Open):
+    axis: str = Field(description="roll, pitch, yaw, autopilot_attitude_missing, imu_missing")
+    start_s: float = Field(description="session time the alert started, s")
+    end_s: float | None = Field(None, description="session time it ended, s; null while active")
+    peak_deg: float | None = Field(None, description="largest error while active, deg")
+    threshold_deg: float | None = None
+    silent_s: float | None = Field(None, description="for silence alerts: how long, s")
+    state: str | None = Field(None, description="start or end (in streams)")
+
+
+class ErrorSummary(_Open):
+    roll_rms_deg: float
+    pitch_rms_deg: float
+    yaw_rms_deg: float
+    samples: int
+    roll_max_deg: float | None = None
+    pitch_max_deg: float | None = None
+    yaw_max_deg: float | None = None
+    roll_recent_rms_deg: float | None = Field(None, description="RMS over the last 10 s, deg")
+    pitch_recent_rms_deg: float | None = None
+    yaw_recent_rms_deg: float | None = None
+
+
+class DistanceSummary(_Open):
+    rms_error_m: float
+    max_error_m: float
+    final_error_m: float
+    distance_m: float = Field(description="horizontal GPS track length, m")
+    fixes: int
+
+
+class DeadReckoningMetrics(_Open):
+    vs_gps: DistanceSummary | None = Field(None, description="planar DR over each fix interval")
+    strapdown_vs_gps: DistanceSummary | None = None
+    outage: dict | None = Field(
+        None, description="the last GPS-outage drill: error_m after distance_m"
+    )
+
+
+class Metrics(_Open):
+    vs_autopilot: ErrorSummary | None = None
+    vs_truth: ErrorSummary | None = None
+    autopilot_vs_truth: ErrorSummary | None = None
+    gyro_only_vs_autopilot: dict[str, ErrorSummary | None] = Field(
+        default_factory=dict, description="quat, dcm, mrp, euler321: gyro integration alone"
+    )
+    dead_reckoning: DeadReckoningMetrics | None = None
+    alerts: list[Alert] = Field(default_factory=list, description="the latest alerts, at most 100")
+    alerts_total: int = 0
+
+
+class FilterStatus(_Open):
+    aligned: bool
+    initialising: bool
+    accel_ignored: bool
+    accel_ignored_count: int
+    heading_source: str | None
+    error_angle_deg: float
+    bias_dps: list[float] = Field(description="gyro bias, deg/s")
+    long_gaps: int
+    declination_deg: float
+    declination_source: str | None
+    gps_delay_s: float | None
+
+
+class Status(_Open):
+    t: float | None = None
+    t_host: float | None = None
+    vehicle_type: int | None = Field(None, description="MAV_TYPE from its HEARTBEAT")
+    segment: int = 0
+    reboots: int = 0
+    link: str = Field("up", description="up or lost")
+    imu_source: str | None = None
+    imu_rate_hz: float = 0.0
+    attitude_valid: bool = False
+    reason: str | None = Field(None, description="why the attitude is not scored, in words")
+    filter: FilterStatus | None = None
+    propagators: dict | None = Field(None, description="euler321_singular, mrp_switches, ...")
+    alerts_active: list[Alert] = Field(default_factory=list)
+    metrics: Metrics | None = None
+
+
+class VehicleState(BaseModel):
+    sysid: int
+    online: bool = Field(description="link up (local) or liveliness token present (zenoh)")
+    t: float | None = Field(None, description="vehicle time of the latest estimate, s")
+    t_host: float | None = None
+    estimate: Estimate | None = None
+    autopilot: Attitude | None = None
+    error: AttitudeError | None = None
+    truth: Attitude | None = None
+    position: Position | None = None
+    gps: Gps | None = None
+    status: Status | None = None
+    alerts_active: list[Alert] = Field(default_factory=list)
+
+
+class VehicleSummary(BaseModel):
+    sysid: int
+    online: bool
+    vehicle_type: int | None = Field(None, description="MAV_TYPE from its HEARTBEAT")
+    link: str | None = None
+    imu_source: str | None = None
+    imu_rate_hz: float | None = None
+    segment: int | None = None
+    attitude_valid: bool | None = None
+    reason: str | None = None
+    age_s: float | None = Field(None, description="seconds since the last update from it")
+
+
+class History(BaseModel):
+    sysid: int
+    seconds: float
+    hz: float | None
+    t: list[float] = Field(description="vehicle time, s")
+    own_roll: list[float | None]
+    own_pitch: list[float | None]
+    own_yaw: list[float | None]
+    ap_roll: list[float | None]
+    ap_pitch: list[float | None]
+    ap_yaw: list[float | None]
+    truth_roll: list[float | None]
+    truth_pitch: list[float | None]
+    truth_yaw: list[float | None]
+    err_roll_deg: list[float | None]
+    err_pitch_deg: list[float | None]
+    err_yaw_deg: list[float | None]
+    track: list[list[float | bool | None]] = Field(
+        description="[t, gps_n, gps_e, planar_n, planar_e, strapdown_n, strapdown_e, outage]"
+    )
+    alerts: list[Alert] = Field(default_factory=list, description="alerts in the window")
+
+
+class Health(BaseModel):
+    status: str = "ok"
+    version: str
+    source: str
+    uptime_s: float
+    vehicles: list[int]
+    ingest: dict | None = Field(None, description="framing and ingestion counts (local sources)")
+    zenoh: dict | None = Field(None, description="publisher or consumer counts")
+    websocket_clients: int = 0
+
+
+class ActionResult(BaseModel):
+    sysid: int
+    action: str
+    detail: str

@@ -1,0 +1,27 @@
+"""GET /api/health: is it up, what does it read, what has it counted."""
+
+from __future__ import annotations
+
+import time
+
+from fastapi import APIRouter, Request
+from mavkin import __version__
+from mavkin.outlets.web.context import WebContext
+from mavkin.outlets.web.models import Health
+
+router = APIRouter()
+
+
+@router.get("/api/health", response_model=Health)
+async def health(request: Request) -> Health:
+    ctx: WebContext = request.app.state.ctx
+    extra = ctx.health() if ctx.health is not None else {}
+    return Health(
+        version=__version__,
+        source=ctx.source,
+        uptime_s=round(time.time() - ctx.started, 3),
+        vehicles=sorted(ctx.store.vehicles),
+        ingest=extra.get("ingest"),
+        zenoh=extra.get("zenoh"),
+        websocket_clients=ctx.ws_clients,
+    )

@@ -1,0 +1,147 @@
+"""The vehicles: list, latest state, history, export, running metrics."""
+
+from __future__ import annotations
+
+import csv
+import io
+import json
+import time
+from collections.abc import Iterator
+
+from fastapi import APIRouter, HTTPException, Query, Request
+from fastapi.responses import StreamingResponse
+from mavkin.outlets.web.context import WebContext
+from mavkin.outlets.web.models import History, Metrics, VehicleState, VehicleSummary
+from mavkin.view.store import COLUMNS, HISTORY_S, VehicleView
+
+router = APIRouter()
+
+
+def view_of(request: Request, sysid: int) -> VehicleView:
+    ctx: WebContext = request.app.state.ctx
+    v = ctx.store.vehicles.get(sysid)
+    if v is None:
+        known = sorted(ctx.store.vehicles)
+        raise HTTPException(
+            404, f"no vehicle with sysid {sysid} (known: {known or 'none yet'}); see /api/vehicles"
+        )
+    return v
+
+
+@router.get("/api/vehicles", response_model=list[VehicleSummary])
+async def vehicles(request: Request) -> list[VehicleSummary]:
+    ctx: WebContext = request.app.state.ctx
+    now = time.time()
+    out = []
+    for sysid, v in sorted(ctx.store.vehicles.items()):
+        st = v.latest.get("status") or {}
+        out.append(
+            VehicleSummary(
+                sysid=sysid, online=v.online, vehicle_type=st.get("vehicle_type"), link=st.get("link"), imu_source=st.get("imu_source"),
+                imu_rate_hz=st.get("imu_rate_hz"), segment=st.get("segment"),
+                attitude_valid=st.get("attitude_valid"), reason=st.get("reason"),
+                age_s=round(now - v.last_host, 3) if v.last_host else None,
+            )
+        )  # fmt: skip
+    return out
+
+
+def state_of(v: VehicleView) -> dict:
+    latest = v.latest
+    est = latest.get("estimate")
+    status = latest.get("status")
+    return {
+        "sysid": v.sysid,
+        "online": v.online,
+        "t": est.get("t") if est else None,
+        "t_host": est.get("t_host") if est else None,
+        "estimate": est,
+        "autopilot": latest.get("autopilot"),
+        "error": latest.get("error"),
+        "truth": latest.get("truth"),
+        "position": latest.get("position"),
+        "gps": latest.get("gps"),
+        "status": status,
+        "alerts_active": list(v.active_alerts.values()),
+    }
+
+
+@router.get("/api/vehicles/{sysid}/state", response_model=VehicleState)
+async def state(request: Request, sysid: int) -> dict:
+    return state_of(view_of(request, sysid))
+
+
+@router.get("/api/vehicles/{sysid}/history", response_model=History)
+async def history(
+    request: Request,
+    sysid: int,
+    seconds: float = Query(60.0, gt=0, le=HISTORY_S, description="window, s (at most 600)"),
+    hz: float | None = Query(None, gt=0, le=100, description="at most this many rows a second"),
+) -> dict:
+    v = view_of(request, sysid)
+    cols = v.history_columns(seconds, hz)
+    t0 = cols["t"][0] if cols["t"] else None
+    track = [list(p) for p in v.track if t0 is None or (p[0] is not None and p[0] >= t0 - 1.0)]
+    if hz and track:
+        keep = max(1, int(len(track) / max(1.0, seconds * min(hz, 5.0))))
+        track = track[::keep]
+    return {
+        "sysid": sysid,
+        "seconds": seconds,
+        "hz": hz,
+        **cols,
+        "track": track,
+        "alerts": list(v.alerts),
+    }
+
+
+@router.get("/api/vehicles/{sysid}/metrics", response_model=Metrics)
+async def metrics(request: Request, sysid: int) -> dict:
+    v = view_of(request, sysid)
+    st = v.latest.get("status") or {}
+    m = st.get("metrics")
+    if m is None:
+        raise HTTPException(409, f"vehicle {sysid} has sent no status yet: try again in a second")
+    return m
+
+
+@router.get(
+    "/api/vehicles/{sysid}/export",
+    responses={200: {"content": {"text/csv": {}, "application/x-ndjson": {}}}},
+)
+async def export(
+    request: Request,
+    sysid: int,
+    start: float = Query(0.0, ge=0, description="vehicle time, s"),
+    end: float = Query(1e9, ge=0, description="vehicle time, s"),
+    format: str = Query("csv", pattern="^(csv|jsonl)$"),
+) -> StreamingResponse:
+    """History rows with ``start <= t <= end`` (vehicle time, s; angles rad; errors deg),
+    streamed as CSV (a header line first) or JSON lines."""
+    v = view_of(request, sysid)
+    if end < start:
+        raise HTTPException(422, f"end ({end}) is before start ({start})")
+    rows = list(v.rows_between(start, end))  # a snapshot: the ring moves on meanwhile
+
+    def as_csv() -> Iterator[str]:
+        buf = io.StringIO()
+        w = csv.writer(buf)
+        w.writerow(COLUMNS)
+        for i, r in enumerate(rows):
+            w.writerow(["" if x is None else repr(x) for x in r])
+            if i % 500 == 499:
+                yield buf.getvalue()
+                buf.seek(0)
+                buf.truncate()
+        yield buf.getvalue()
+
+    def as_jsonl() -> Iterator[str]:
+        for r in rows:
+            yield json.dumps(dict(zip(COLUMNS, r, strict=True))) + "\n"
+
+    name = f"mavkin-{sysid}-{start:g}-{end:g}.{format}"
+    return StreamingResponse(
+        as_csv() if format == "csv" else as_jsonl(),
+        media_type="text/csv" if format == "csv" else "application/x-ndjson",
+        headers={"Content-Disposition": f'attachment; filename="{name}"'},
+    )

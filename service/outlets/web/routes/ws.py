@@ -1,0 +1,160 @@
+"""WS /ws?vehicle={sysid|all}&rate={hz}: live frames for the dashboard.
+
+Each client has its own latest-value slot: a timer at ``rate`` (default 20 Hz,
+at most 60) sends the newest state of each vehicle that changed since the last
+frame, so a slow client skips frames and never builds a queue, and nothing it
+does reaches ingestion or the other clients. Alerts and events are never
+skipped: each client keeps them in a bounded queue (overflow counted in the
+next frame's ``dropped``) and they go out before the state.
+
+Frames are JSON objects with a ``type``: ``hello`` (once), ``state`` (own,
+autopilot, error, truth, position, GPS; ``t`` is vehicle time), ``status`` (at
+about 1 Hz), ``alert`` (start or end), ``event`` (reboot, link, ...).
+"""
+
+from __future__ import annotations
+
+import asyncio
+import math
+from collections import deque
+from typing import Any
+
+from fastapi import APIRouter, WebSocket, WebSocketDisconnect
+from mavkin.outlets.web.context import WebContext
+from mavkin.outlets.web.routes.vehicles import state_of
+from mavkin.outlets.web.security import websocket_allowed
+from mavkin.vehicle.updates import to_json
+from starlette.responses import PlainTextResponse
+
+router = APIRouter()
+
+DEFAULT_RATE = 20.0
+MAX_RATE = 60.0
+QUEUE_MAX = 256  # alerts and events waiting for one client
+STATE = ("estimate", "autopilot", "error", "truth", "position", "gps")
+
+
+class Client:
+    """One websocket client's slot: which vehicles changed, and the queued alerts."""
+
+    def __init__(self, want: int | None) -> None:
+        self.want = want
+        self.dirty: set[int] = set()
+        self.status_dirty: set[int] = set()
+        self.queue: deque[tuple[int, dict[str, Any]]] = deque(maxlen=QUEUE_MAX)
+        self.dropped = 0
+        self.wake = asyncio.Event()
+
+    def on_payload(self, sysid: int, p: dict[str, Any]) -> None:  # on the hot path: O(1)
+        if self.want is not None and sysid != self.want:
+            return
+        kind = p.get("kind")
+        if kind in STATE:
+            self.dirty.add(sysid)
+        elif kind == "status":
+            self.status_dirty.add(sysid)
+        else:
+            if len(self.queue) == QUEUE_MAX:
+                self.dropped += 1
+            self.queue.append((sysid, p))
+            self.wake.set()
+
+
+def _parse(ws: WebSocket) -> tuple[int | None, float] | str:
+    vehicle = ws.query_params.get("vehicle", "all")
+    rate_s = ws.query_params.get("rate", str(DEFAULT_RATE))
+    want = None
+    if vehicle != "all":
+        if not vehicle.isdigit() or not 0 < int(vehicle) < 256:
+            return f"vehicle must be a sysid (1-255) or 'all', got {vehicle!r}"
+        want = int(vehicle)
+    try:
+        rate = float(rate_s)
+    except ValueError:
+        return f"rate must be a number of Hz, got {rate_s!r}"
+    if not (math.isfinite(rate) and 0 < rate <= MAX_RATE):
+        return f"rate must be above 0 and at most {MAX_RATE:g} Hz, got {rate_s}"
+    return want, rate
+
+
+@router.websocket("/ws")
+async def websocket(ws: WebSocket) -> None:
+    ctx: WebContext = ws.app.state.ctx
+    if not websocket_allowed(ws):
+        await ws.send_denial_response(
+            PlainTextResponse("missing or wrong token: add ?token=TOKEN", status_code=401)
+        )
+        return
+    parsed = _parse(ws)
+    if isinstance(parsed, str):
+        await ws.send_denial_response(PlainTextResponse(parsed, status_code=422))
+        return
+    want, rate = parsed
+    await ws.accept()
+    client = Client(want)
+    store = ctx.store
+    store.listeners.append(client.on_payload)
+    ctx.ws_clients += 1
+    client.dirty.update(store.vehicles if want is None else [want])
+    client.status_dirty.update(client.dirty)
+    receiver = asyncio.create_task(_receive(ws))
+    try:
+        await ws.send_text(
+            to_json(
+                {"type": "hello", "rate": rate, "vehicle": want, "vehicles": sorted(store.vehicles)}
+            )
+        )
+        period = 1.0 / rate
+        loop = asyncio.get_running_loop()
+        next_t = loop.time()
+        while not receiver.done():
+            next_t += period
+            delay = next_t - loop.time()
+            if delay < 0:  # fell behind (a slow client): skip, never catch up in a burst
+                next_t = loop.time()
+                delay = 0
+            try:
+                await asyncio.wait_for(client.wake.wait(), delay)
+            except TimeoutError:
+                pass
+            client.wake.clear()
+            await _send_frames(ws, client, store)
+    except (WebSocketDisconnect, RuntimeError, OSError):
+        pass
+    finally:
+        receiver.cancel()
+        store.listeners.remove(client.on_payload)
+        ctx.ws_clients -= 1
+
+
+async def _send_frames(ws: WebSocket, client: Client, store) -> None:
+    while client.queue:
+        sysid, p = client.queue.popleft()
+        kind = p.get("kind")
+        frame_type = "alert" if kind == "alert" else "event"
+        await ws.send_text(to_json({"type": frame_type, "sysid": sysid, **p, "kind": kind}))
+    for sysid in sorted(client.status_dirty):
+        v = store.vehicles.get(sysid)
+        if v is not None and v.latest.get("status") is not None:
+            await ws.send_text(
+                to_json(
+                    {"type": "status", "sysid": sysid, "online": v.online, **v.latest["status"]}
+                )
+            )
+    client.status_dirty.clear()
+    dirty, client.dirty = client.dirty, set()
+    for sysid in sorted(dirty):
+        v = store.vehicles.get(sysid)
+        if v is not None:
+            frame = state_of(v)
+            frame.pop("status", None)
+            await ws.send_text(to_json({"type": "state", "dropped": client.dropped, **frame}))
+
+
+async def _receive(ws: WebSocket) -> None:
+    """Read (and ignore) what the client sends, so that a close is seen at once."""
+    try:
+        while True:
+            await ws.receive_text()
+    except (WebSocketDisconnect, RuntimeError, KeyError):
+        return

@@ -1,0 +1,221 @@
+"""Publishing the hub's updates on zenoh.
+
+The hub callback only appends to a bounded queue (the oldest entry is dropped,
+and counted, when zenoh cannot keep up); a thread of the outlet's own encodes
+and puts. So a zenoh network that is slow or gone never slows ingestion. The
+high-rate keys (estimate, autopilot, error, truth) are best effort with
+congestion control DROP; the rest (alerts, events, status, GPS, position) are
+reliable and BLOCK, which only ever blocks this thread.
+
+Also: a queryable ``{prefix}/vehicle/{sysid}/state`` that answers with the
+latest of everything, and a liveliness token ``{prefix}/vehicle/{sysid}/alive``
+held while the vehicle's link is up.
+"""
+
+from __future__ import annotations
+
+import asyncio
+import logging
+import threading
+import time
+from collections import Counter, deque
+from collections.abc import Awaitable, Callable
+from typing import Any
+
+from mavkin.outlets.zenoh.keys import HIGH_RATE, SUFFIX, vehicle_key
+from mavkin.vehicle.updates import Update, to_json
+
+log = logging.getLogger("mavkin.zenoh")
+
+QUEUE_MAX = 8192  # updates waiting for the publishing thread
+
+# ``await actions(sysid, name, params)`` -> what was done, in words (raises ActionError)
+ActionRunner = Callable[[int, str, dict], Awaitable[str]]
+
+
+class ZenohPublisher:
+    """A hub subscriber (``hub.subscribe(publisher)``); ``close()`` at exit."""
+
+    def __init__(
+        self,
+        session,
+        prefix: str = "mavkin",
+        queue_max: int = QUEUE_MAX,
+        actions: ActionRunner | None = None,
+        loop: asyncio.AbstractEventLoop | None = None,
+    ) -> None:
+        import zenoh
+
+        self._z = zenoh
+        self.session = session
+        self.prefix = prefix
+        self._queue: deque[tuple[int, Update]] = deque()
+        self._queue_max = queue_max
+        self.dropped = 0
+        self.published: Counter = Counter()
+        self.errors: Counter = Counter()
+        self._wake = threading.Event()
+        self._stop = threading.Event()
+        self._publishers: dict[tuple[int, str], Any] = {}
+        self._tokens: dict[int, Any] = {}
+        self._latest: dict[int, dict[str, Any]] = {}
+        self._lock = threading.Lock()  # _latest between this thread and the queryable's
+        self._queryable = session.declare_queryable(f"{prefix}/vehicle/*/state", self._on_query)
+        self._actions, self._loop = actions, loop
+        self._action_q = None
+        if actions is not None and loop is not None:
+            self._action_q = session.declare_queryable(
+                f"{prefix}/vehicle/*/action/*", self._on_action
+            )
+        self._thread = threading.Thread(target=self._run, name="mavkin-zenoh", daemon=True)
+        self._thread.start()
+
+    # ------------------------------------------------------- the hub's side
+
+    def __call__(self, sysid: int, update: Update) -> None:
+        q = self._queue
+        if len(q) >= self._queue_max:
+            q.popleft()
+            self.dropped += 1
+        q.append((sysid, update))
+        self._wake.set()
+
+    # ----------------------------------------------------- the thread's side
+
+    def _run(self) -> None:
+        q = self._queue
+        while not self._stop.is_set():
+            self._wake.wait(0.5)
+            self._wake.clear()
+            while q:
+                sysid, update = q.popleft()
+                try:
+                    self._publish(sysid, update)
+                except Exception as exc:  # zenoh errors must never end the outlet
+                    self.errors[type(exc).__name__] += 1
+                    log.debug("zenoh put failed: %s", exc)
+
+    def _publisher(self, sysid: int, kind: str):
+        key = (sysid, SUFFIX[kind])
+        pub = self._publishers.get(key)
+        if pub is None:
+            z = self._z
+            fast = kind in HIGH_RATE
+            pub = self._publishers[key] = self.session.declare_publisher(
+                vehicle_key(self.prefix, sysid, key[1]),
+                encoding=z.Encoding.APPLICATION_JSON,
+                congestion_control=z.CongestionControl.DROP if fast else z.CongestionControl.BLOCK,
+                reliability=z.Reliability.BEST_EFFORT if fast else z.Reliability.RELIABLE,
+                priority=z.Priority.DATA if fast else z.Priority.INTERACTIVE_HIGH,
+            )
+        return pub
+
+    def _publish(self, sysid: int, update: Update) -> None:
+        kind = update.kind
+        payload = update.payload()
+        if sysid not in self._tokens and (kind != "link" or payload.get("state") == "up"):
+            self._set_alive(sysid, True)
+        if kind == "link":
+            self._set_alive(sysid, payload.get("state") == "up")
+        self._publisher(sysid, kind).put(to_json(payload))
+        self.published[kind] += 1
+        with self._lock:
+            latest = self._latest.setdefault(sysid, {})
+            if kind == "alert":
+                active = latest.setdefault("alerts_active", {})
+                if payload.get("state") == "start":
+                    active[payload.get("axis", "?")] = payload
+                else:
+                    active.pop(payload.get("axis", "?"), None)
+            elif SUFFIX[kind] != "event":
+                latest[kind] = payload
+
+    def _set_alive(self, sysid: int, alive: bool) -> None:
+        tok = self._tokens.get(sysid)
+        if alive and tok is None:
+            self._tokens[sysid] = self.session.liveliness().declare_token(
+                vehicle_key(self.prefix, sysid, "alive")
+            )
+        elif not alive and tok is not None:
+            tok.undeclare()
+            self._tokens[sysid] = None  # known, link down (not re-declared by data)
+
+    # -------------------------------------------------------- the queryable
+
+    def state(self, sysid: int) -> dict[str, Any]:
+        with self._lock:
+            latest = dict(self._latest.get(sysid, {}))
+            active = dict(latest.pop("alerts_active", {}))
+        return {
+            "sysid": sysid,
+            "online": self._tokens.get(sysid) is not None,
+            "t_host": time.time(),
+            **latest,
+            "alerts_active": list(active.values()),
+        }
+
+    def _on_query(self, query) -> None:
+        z = self._z
+        asked = query.key_expr
+        with self._lock:
+            sysids = sorted(self._latest)
+        for sysid in sysids:
+            key = vehicle_key(self.prefix, sysid, "state")
+            if z.KeyExpr(key).intersects(asked):
+                try:
+                    query.reply(
+                        key, to_json(self.state(sysid)), encoding=z.Encoding.APPLICATION_JSON
+                    )
+                except Exception as exc:
+                    self.errors[type(exc).__name__] += 1
+
+    def _on_action(self, query) -> None:
+        """``{prefix}/vehicle/{sysid}/action/{realign|gps-outage}[?seconds=S]``: run it on
+        the event loop (where the pipelines live) and reply with what was done."""
+        z = self._z
+        key = str(query.key_expr)
+        parts = key.split("/")
+        try:
+            sysid, name = int(parts[-3]), parts[-1]
+            params = dict(query.parameters) if query.parameters else {}
+            fut = asyncio.run_coroutine_threadsafe(self._actions(sysid, name, params), self._loop)
+            detail = fut.result(timeout=5.0)
+            query.reply(key, to_json({"sysid": sysid, "action": name, "detail": detail}),
+                        encoding=z.Encoding.APPLICATION_JSON)  # fmt: skip
+        except Exception as exc:  # the asker gets the reason; we keep serving
+            status = getattr(exc, "status", 400)
+            query.reply_err(to_json({"status": status, "detail": str(exc) or type(exc).__name__}))
+
+    # -------------------------------------------------------------- the end
+
+    def flush(self, timeout: float = 2.0) -> bool:
+        """Wait until the queue is empty (True) or ``timeout`` passes."""
+        deadline = time.monotonic() + timeout
+        while self._queue and time.monotonic() < deadline:
+            self._wake.set()
+            time.sleep(0.005)
+        return not self._queue
+
+    def close(self) -> None:
+        self.flush(1.0)
+        self._stop.set()
+        self._wake.set()
+        self._thread.join(2.0)
+        for tok in self._tokens.values():
+            if tok is not None:
+                tok.undeclare()
+        self._tokens.clear()
+        self._queryable.undeclare()
+        if self._action_q is not None:
+            self._action_q.undeclare()
+        for pub in self._publishers.values():
+            pub.undeclare()
+        self._publishers.clear()
+
+    def stats(self) -> dict[str, Any]:
+        return {
+            "published": dict(self.published),
+            "queued": len(self._queue),
+            "dropped": self.dropped,
+            "errors": dict(self.errors),
+        }

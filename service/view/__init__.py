@@ -1,0 +1,1 @@
+"""What a dashboard sees of each vehicle, local or from zenoh."""
