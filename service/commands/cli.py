@@ -114,6 +114,12 @@ def _outage(text: str) -> tuple[float, float]:
     return start, secs
 
 
+def _sysid(text: str) -> int:
+    if not text.isdigit() or not 0 < int(text) < 255:
+        raise argparse.ArgumentTypeError(f"a MAVLink system id is 1-254, got {text!r}")
+    return int(text)
+
+
 def _positive(text: str) -> float:
     v = float(text)
     if not v > 0 or not math.isfinite(v):
@@ -175,6 +181,12 @@ def _add_sim_options(p: argparse.ArgumentParser) -> None:
         "--imu-rate", type=_positive, default=50.0, metavar="HZ", help="IMU rate (default 50)"
     )
     g.add_argument("--imu-message", choices=("RAW_IMU", "HIGHRES_IMU"), default="RAW_IMU")
+    g.add_argument(
+        "--sysid",
+        type=_sysid,
+        default=1,
+        help="MAVLink system id of the simulated vehicle (default 1)",
+    )
 
 
 def build_parser() -> argparse.ArgumentParser:
@@ -341,6 +353,7 @@ def _sim_config(args):
         seed=args.seed,
         imu_rate=args.imu_rate,
         imu_message=args.imu_message,
+        sysid=args.sysid,
         reboot_at=getattr(args, "reboot_at", None),
     )
 

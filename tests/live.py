@@ -1,0 +1,102 @@
+"""Helpers for tests that run mavkin as a real process on loopback, with bounded waits."""
+
+from __future__ import annotations
+
+import json
+import os
+import signal
+import socket
+import subprocess
+import sys
+import tempfile
+import time
+import urllib.error
+import urllib.request
+
+ROOT = os.path.dirname(os.path.dirname(os.path.abspath(__file__)))
+
+
+def free_port(kind=socket.SOCK_STREAM) -> int:
+    s = socket.socket(socket.AF_INET, kind)
+    s.bind(("127.0.0.1", 0))
+    port = s.getsockname()[1]
+    s.close()
+    return port
+
+
+def wait_for(cond, timeout: float = 20.0, every: float = 0.05, what: str = "condition"):
+    """Poll ``cond()`` until it returns something true; fail after ``timeout`` s."""
+    deadline = time.monotonic() + timeout
+    while True:
+        value = cond()
+        if value:
+            return value
+        if time.monotonic() > deadline:
+            raise AssertionError(f"timed out after {timeout:g} s waiting for {what}")
+        time.sleep(every)
+
+
+def get_json(url: str, timeout: float = 2.0, headers: dict | None = None):
+    req = urllib.request.Request(url, headers=headers or {})
+    with urllib.request.urlopen(req, timeout=timeout) as r:
+        return json.loads(r.read())
+
+
+def try_json(url: str, **kw):
+    try:
+        return get_json(url, **kw)
+    except (OSError, ValueError):
+        return None
+
+
+class Mavkin:
+    """``mavkin ARGS`` as a subprocess with its HTTP API on a free loopback port."""
+
+    def __init__(self, *args: str, http: bool = True) -> None:
+        self.port = free_port() if http else None
+        extra = ["--http", f"127.0.0.1:{self.port}", "--status-every", "0"] if http else []
+        self.cmd = [sys.executable, "-m", "mavkin", *args, *extra]
+        # stderr to a file: a pipe nobody reads would block the process once full
+        self._err = tempfile.TemporaryFile("w+")
+        self.proc = subprocess.Popen(
+            self.cmd, cwd=ROOT, stdout=subprocess.DEVNULL, stderr=self._err, text=True
+        )
+        self.stderr = ""
+
+    @property
+    def url(self) -> str:
+        return f"http://127.0.0.1:{self.port}"
+
+    def api(self, path: str, **kw):
+        return get_json(self.url + path, **kw)
+
+    def wait_up(self, timeout: float = 30.0) -> Mavkin:
+        def up():
+            if self.proc.poll() is not None:
+                raise AssertionError(f"mavkin exited: {self.read_stderr()}")
+            return try_json(self.url + "/api/health")
+
+        wait_for(up, timeout, what=f"{' '.join(self.cmd[3:])} to serve")
+        return self
+
+    def stop(self, timeout: float = 20.0) -> int:
+        if self.proc.poll() is None:
+            self.proc.send_signal(signal.SIGTERM)
+        try:
+            self.proc.wait(timeout=timeout)
+        except subprocess.TimeoutExpired:
+            self.proc.kill()
+            self.proc.wait()
+            raise AssertionError(f"mavkin did not stop on SIGTERM: {self.read_stderr()}") from None
+        self.stderr = self.read_stderr()
+        return self.proc.returncode
+
+    def read_stderr(self) -> str:
+        self._err.seek(0)
+        return self._err.read()
+
+    def __enter__(self) -> Mavkin:
+        return self
+
+    def __exit__(self, *exc) -> None:
+        self.stop()

@@ -1,0 +1,221 @@
+"""The zenoh outlet with real zenoh on loopback: a router in this process, mavkin as
+real processes (an ingest node, a dashboard node fed from zenoh), subscribers here."""
+
+import json
+import math
+import threading
+import time
+import urllib.request
+
+import pytest
+
+from .conftest import require
+from .live import Mavkin, free_port, try_json, wait_for
+
+zenoh = require("zenoh")
+
+KEYS = (
+    "estimate/attitude", "autopilot/attitude", "error/attitude", "truth/attitude",
+    "estimate/position", "gps", "status", "event",
+)  # fmt: skip
+
+
+def _config(mode, listen=(), connect=()):
+    c = zenoh.Config()
+    c.insert_json5("mode", json.dumps(mode))
+    c.insert_json5("scouting/multicast/enabled", "false")  # tests never announce themselves
+    if listen:
+        c.insert_json5("listen/endpoints", json.dumps(list(listen)))
+    if connect:
+        c.insert_json5("connect/endpoints", json.dumps(list(connect)))
+    return c
+
+
+class Router:
+    def __init__(self):
+        self.endpoint = f"tcp/127.0.0.1:{free_port()}"
+        self.session = zenoh.open(_config("router", listen=[self.endpoint]))
+
+    def restart(self):
+        self.session.close()
+
+    def client(self):
+        return zenoh.open(_config("client", connect=[self.endpoint]))
+
+
+class Collector:
+    """Every sample under a key expression, with its key, JSON value and encoding."""
+
+    def __init__(self, session, keyexpr="mavkin/**"):
+        self.samples = []
+        self.lock = threading.Lock()
+        self.sub = session.declare_subscriber(keyexpr, self._on)
+
+    def _on(self, s):
+        with self.lock:
+            self.samples.append(
+                (str(s.key_expr), json.loads(s.payload.to_string()), str(s.encoding))
+            )
+
+    def by_key(self, suffix):
+        with self.lock:
+            return [v for k, v, _ in self.samples if k.endswith(suffix)]
+
+
+def _ingest(router, *extra):
+    return Mavkin(
+        "run", "sim", "--zenoh-mode", "client", "--zenoh-connect", router.endpoint, *extra
+    ).wait_up()
+
+
+@pytest.fixture(scope="module")
+def router():
+    r = Router()
+    yield r
+    r.session.close()
+
+
+@pytest.fixture(scope="module")
+def ingest(router):
+    with _ingest(router, "--zenoh-rate", "0", "--imu-rate", "50") as m:
+        yield m
+
+
+def test_every_key_with_si_payloads_and_every_imu_sample_at_rate_zero(router, ingest):
+    s = router.client()
+    try:
+        col = Collector(s)
+        wait_for(lambda: len(col.by_key("estimate/attitude")) >= 150 and col.by_key("status"),
+                 30, what="estimates and a status")  # fmt: skip
+        with col.lock:
+            keys = {k for k, _, _ in col.samples}
+            encodings = {e for _, _, e in col.samples}
+        assert {f"mavkin/vehicle/1/{k}" for k in KEYS} - keys <= {"mavkin/vehicle/1/event"}
+        assert encodings == {"application/json"}
+        est = col.by_key("estimate/attitude")
+        for p in est:
+            q = p["q"]
+            assert abs(math.sqrt(sum(x * x for x in q)) - 1.0) < 1e-9 and q[0] >= 0
+            assert abs(p["roll"]) <= math.pi and abs(p["pitch"]) <= math.pi / 2 + 1e-9
+            assert abs(p["t_host"] - time.time()) < 3600 * 24 * 365 * 10
+            # the angles are those of q (radians), independently of mavkin's own conversion
+            w, x, y, z = q
+            assert abs(math.atan2(2 * (w * z + x * y), 1 - 2 * (y * y + z * z)) - p["yaw"]) < 1e-9
+        ts = [p["t"] for p in est]
+        gaps = [b - a for a, b in zip(ts, ts[1:], strict=False)]
+        # --zenoh-rate 0: every 50 Hz IMU sample, none missing on loopback
+        assert all(abs(g - 0.02) < 1e-6 for g in gaps), sorted(set(round(g, 4) for g in gaps))
+        gps = col.by_key("gps")[-1]
+        assert -90 <= gps["lat"] <= 90 and len(gps["ned"]) == 3 and gps["fix_type"] >= 3
+        truth = col.by_key("truth/attitude")[-1]
+        assert set(truth) >= {"t", "t_host", "q", "roll", "pitch", "yaw"}
+        err = col.by_key("error/attitude")[-1]
+        assert abs(err["roll"] - math.radians(err["roll_deg"])) < 1e-12
+        status = col.by_key("status")
+        assert status[-1]["imu_source"] == "RAW_IMU" and status[-1]["metrics"]["vs_autopilot"]
+        # status at 1 Hz of vehicle time
+        st = [p["t"] for p in status]
+        assert all(0.9 < b - a < 1.1 for a, b in zip(st, st[1:], strict=False))
+    finally:
+        s.close()
+
+
+def test_a_late_subscriber_gets_the_full_state_at_once(router, ingest):
+    wait_for(lambda: (try_json(ingest.url + "/api/vehicles") or [None])[0], 20, what="a vehicle")
+    s = router.client()
+    try:
+        replies = list(s.get("mavkin/vehicle/*/state", timeout=5.0))
+        oks = [r.ok for r in replies if r.ok is not None]
+        assert [str(o.key_expr) for o in oks] == ["mavkin/vehicle/1/state"]
+        state = json.loads(oks[0].payload.to_string())
+        assert state["online"] is True
+        for kind in ("estimate", "autopilot", "error", "truth", "gps", "position", "status"):
+            assert state[kind]["kind"] == kind and "t_host" in state[kind], kind
+    finally:
+        s.close()
+
+
+def test_a_dashboard_fed_from_zenoh_shows_the_ingest_nodes_vehicle(router, ingest):
+    with Mavkin(
+        "run", "zenoh", "--zenoh-mode", "client", "--zenoh-connect", router.endpoint
+    ) as view:
+        view.wait_up()
+        state = wait_for(lambda: (try_json(view.url + "/api/vehicles/1/state") or {}).get("estimate"),
+                         20, what="the vehicle on the zenoh-fed dashboard")  # fmt: skip
+        # the same estimate as the ingest node's own history at that vehicle time
+        hist = ingest.api("/api/vehicles/1/history?seconds=30")
+        i = hist["t"].index(state["t"])
+        assert hist["own_roll"][i] == state["roll"] and hist["own_yaw"][i] == state["yaw"]
+        vehicles = view.api("/api/vehicles")
+        assert vehicles[0]["sysid"] == 1 and vehicles[0]["online"] is True
+        assert view.api("/api/health")["source"] == "zenoh"
+        # the buttons work through zenoh: the drill runs on the ingest node's pipeline
+        req = urllib.request.Request(
+            view.url + "/api/vehicles/1/gps-outage?seconds=5", method="POST"
+        )
+        with urllib.request.urlopen(req, timeout=10) as r:
+            assert "GPS hidden" in json.loads(r.read())["detail"]
+        wait_for(lambda: (try_json(ingest.url + "/api/vehicles/1/state") or {}).get("position", {}).get("outage"),
+                 10, what="the drill on the ingest node")  # fmt: skip
+
+
+def test_liveliness_goes_with_the_ingest_process_and_the_dashboard_marks_it_offline(router):
+    s = router.client()
+    alive = []
+    sub = s.liveliness().declare_subscriber(
+        "mavkin/vehicle/*/alive", lambda smp: alive.append((str(smp.key_expr), str(smp.kind)))
+    )
+    try:
+        with Mavkin(
+            "run", "zenoh", "--zenoh-mode", "client", "--zenoh-connect", router.endpoint
+        ) as view:
+            view.wait_up()
+            node = _ingest(router, "--sysid", "7")
+            wait_for(
+                lambda: ("mavkin/vehicle/7/alive", "SampleKind.PUT") in alive, 20, what="a token"
+            )
+            wait_for(lambda: [v for v in (try_json(view.url + "/api/vehicles") or []) if v["sysid"] == 7 and v["online"]],
+                     20, what="the vehicle online")  # fmt: skip
+            assert node.stop() == 0
+            wait_for(
+                lambda: ("mavkin/vehicle/7/alive", "SampleKind.DELETE") in alive,
+                10,
+                what="no token",
+            )
+            off = wait_for(lambda: [v for v in (try_json(view.url + "/api/vehicles") or []) if v["sysid"] == 7 and not v["online"]],
+                           10, what="the vehicle offline")  # fmt: skip
+            assert off[0]["sysid"] == 7
+    finally:
+        sub.undeclare()
+        s.close()
+
+
+def test_router_gone_does_not_slow_ingestion_and_publishing_resumes():
+    r = Router()
+    node = _ingest(r)
+    try:
+
+        def frames():
+            return node.api("/api/health")["ingest"]["framing"]["frames"]
+
+        wait_for(lambda: frames() > 200, 20, what="frames")
+        t0, f0 = time.monotonic(), frames()
+        time.sleep(2.0)  # a measurement window, not a wait for something to happen
+        rate_before = (frames() - f0) / (time.monotonic() - t0)
+        r.session.close()  # the router goes
+        t1, f1 = time.monotonic(), frames()
+        time.sleep(2.0)
+        rate_during = (frames() - f1) / (time.monotonic() - t1)
+        assert node.api("/api/vehicles/1/state")["estimate"] is not None
+        assert rate_during > 0.8 * rate_before, (rate_before, rate_during)
+        # the router comes back on the same endpoint: samples flow again
+        r.session = zenoh.open(_config("router", listen=[r.endpoint]))
+        s = r.client()
+        try:
+            col = Collector(s)
+            wait_for(lambda: len(col.by_key("estimate/attitude")) > 10, 20, what="publishing again")
+        finally:
+            s.close()
+    finally:
+        node.stop()
+        r.session.close()
