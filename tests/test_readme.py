@@ -11,7 +11,8 @@ def test_readme_python_example_runs():
     blocks = re.findall(r"```python\n(.*?)```", text, re.S)
     assert blocks, "the README has a Python example"
     namespace: dict = {}
-    exec(compile(blocks[0], "README.md", "exec"), namespace)
+    (block,) = [b for b in blocks if "mavkin import kinematics" in b]
+    exec(compile(block, "README.md", "exec"), namespace)
     k, C = namespace["k"], namespace["C"]
     assert abs(k.euler_to_dcm(k.dcm_to_euler(C, "123"), "123") - C).max() < 1e-14
     assert namespace["qs"].shape == (100_000, 4)

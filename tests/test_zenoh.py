@@ -219,3 +219,17 @@ def test_router_gone_does_not_slow_ingestion_and_publishing_resumes():
     finally:
         node.stop()
         r.session.close()
+
+
+def test_the_readme_subscriber_example_runs_against_a_live_service(router, ingest, capsys):
+    import os
+    import re
+
+    readme = open(os.path.join(os.path.dirname(os.path.dirname(__file__)), "README.md")).read()
+    (block,) = [b for b in re.findall(r"```python\n(.*?)```", readme, re.S) if "zenoh" in b]
+    assert "tcp/127.0.0.1:7447" in block
+    exec(compile(block.replace("tcp/127.0.0.1:7447", router.endpoint), "README.md", "exec"), {})
+    lines = capsys.readouterr().out.splitlines()
+    assert lines[0].startswith("vehicle 1 yaw ")
+    est = [ln for ln in lines if ln.startswith("mavkin/vehicle/1/estimate/attitude ")]
+    assert len(est) == 50
