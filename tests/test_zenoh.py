@@ -233,3 +233,47 @@ def test_the_readme_subscriber_example_runs_against_a_live_service(router, inges
     assert lines[0].startswith("vehicle 1 yaw ")
     est = [ln for ln in lines if ln.startswith("mavkin/vehicle/1/estimate/attitude ")]
     assert len(est) == 50
+
+
+def test_listen_with_a_zenoh_config_file_prints_json_lines(router, ingest, tmp_path):
+    import subprocess
+    import sys
+
+    cfg = tmp_path / "client.json5"
+    cfg.write_text(
+        "{ mode: 'client', // a zenoh config, as zenoh documents it\n"
+        f"  connect: {{ endpoints: ['{router.endpoint}'] }},\n"
+        "  scouting: { multicast: { enabled: false } } }\n"
+    )
+    res = subprocess.run(
+        [sys.executable, "-m", "mavkin", "listen", "mavkin/vehicle/1/estimate/attitude",
+         "--zenoh-config", str(cfg), "--json", "--count", "5", "--duration", "20"],
+        capture_output=True, text=True, timeout=40,
+    )  # fmt: skip
+    assert res.returncode == 0, res.stderr
+    lines = [json.loads(ln) for ln in res.stdout.splitlines()]
+    assert len(lines) == 5
+    assert {ln["key"] for ln in lines} == {"mavkin/vehicle/1/estimate/attitude"}
+    assert all(set(ln["value"]) >= {"t", "q", "roll"} for ln in lines)
+
+
+def test_listen_ends_cleanly_on_ctrl_c(router, ingest):
+    import signal
+    import subprocess
+    import sys
+
+    proc = subprocess.Popen(
+        [sys.executable, "-m", "mavkin", "listen", "--zenoh-mode", "client",
+         "--zenoh-connect", router.endpoint],
+        stdout=subprocess.PIPE, stderr=subprocess.PIPE, text=True,
+    )  # fmt: skip
+    guard = threading.Timer(30.0, proc.kill)  # readline below must not wait for ever
+    guard.start()
+    first = proc.stdout.readline()
+    assert first.startswith("mavkin/vehicle/1/")
+    proc.send_signal(signal.SIGINT)
+    try:
+        _, err = proc.communicate(timeout=10)
+    finally:
+        guard.cancel()
+    assert proc.returncode == 0 and "Traceback" not in err
