@@ -16,7 +16,7 @@ zenoh = require("zenoh")
 
 KEYS = (
     "estimate/attitude", "autopilot/attitude", "error/attitude", "truth/attitude",
-    "estimate/position", "gps", "status", "event",
+    "estimate/position", "gps", "status", "event", "alert",
 )  # fmt: skip
 
 
@@ -77,7 +77,9 @@ def router():
 
 @pytest.fixture(scope="module")
 def ingest(router):
-    with _ingest(router, "--zenoh-rate", "0", "--imu-rate", "50") as m:
+    # a low alert threshold, so that alerts start and end within seconds
+    with _ingest(router, "--zenoh-rate", "0", "--imu-rate", "50", "--alert-roll-pitch", "0.3",
+                 "--alert-hold", "0.5") as m:  # fmt: skip
         yield m
 
 
@@ -85,8 +87,8 @@ def test_every_key_with_si_payloads_and_every_imu_sample_at_rate_zero(router, in
     s = router.client()
     try:
         col = Collector(s)
-        wait_for(lambda: len(col.by_key("estimate/attitude")) >= 150 and col.by_key("status"),
-                 30, what="estimates and a status")  # fmt: skip
+        wait_for(lambda: len(col.by_key("estimate/attitude")) >= 150 and col.by_key("status")
+                 and col.by_key("alert"), 30, what="estimates, a status and an alert")  # fmt: skip
         with col.lock:
             keys = {k for k, _, _ in col.samples}
             encodings = {e for _, _, e in col.samples}
@@ -111,6 +113,9 @@ def test_every_key_with_si_payloads_and_every_imu_sample_at_rate_zero(router, in
         assert set(truth) >= {"t", "t_host", "q", "roll", "pitch", "yaw"}
         err = col.by_key("error/attitude")[-1]
         assert abs(err["roll"] - math.radians(err["roll_deg"])) < 1e-12
+        alert = col.by_key("alert")[0]
+        assert alert["state"] == "start" and alert["axis"] in ("roll", "pitch")
+        assert alert["peak_deg"] > 0.3 and alert["end_s"] is None
         status = col.by_key("status")
         assert status[-1]["imu_source"] == "RAW_IMU" and status[-1]["metrics"]["vs_autopilot"]
         # status at 1 Hz of vehicle time
