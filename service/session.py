@@ -36,7 +36,7 @@ class Session:
         self.frame_subscriber_errors: Counter = Counter()
 
     def _new_pipeline(self, sysid: int) -> VehiclePipeline:
-        return VehiclePipeline(sysid, self.settings)
+        return VehiclePipeline(sysid, self.settings, lambda: self.ingestor.link_report(sysid))
 
     def subscribe_frames(self, callback: FrameSubscriber) -> None:
         """``callback(frame, t_host)`` for every good frame, before it is decoded."""

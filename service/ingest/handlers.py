@@ -118,6 +118,7 @@ def heartbeat(
     hb = Heartbeat(sysid, compid, t, t_host, v[0], v[1], v[2], v[3], v[4], v[5])
     veh = ing.heartbeat_vehicle(sysid, compid, hb)
     if veh is not None and veh.autopilot_compid == compid:
+        veh.last_heartbeat_host = t_host
         ing.emit(veh, "HEARTBEAT", hb, out)
     else:
         ing.stats.other_senders[f"{sysid}/{compid}"] += 1

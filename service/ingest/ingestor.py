@@ -54,6 +54,8 @@ class VehicleClock:
     segment: int = 0
     reboots: int = 0
     rates: dict[str, RateMeter] = field(default_factory=dict)
+    last_heartbeat_host: float | None = None
+    last_host: float | None = None
 
 
 @dataclass
@@ -213,8 +215,34 @@ class Ingestor:
         if meter is None:
             meter = veh.rates[name] = RateMeter()
         meter.seen(ev.t)
+        veh.last_host = ev.t_host
         self.stats.events += 1
         out.append(ev)
+
+    def link_report(self, sysid: int) -> dict:
+        """What the link from one vehicle looks like: message rates (Hz, by vehicle time),
+        its autopilot's frames received and lost (sequence numbers), the stream's bad
+        frames by cause, and host times (s since the epoch) of the last heartbeat and message."""
+        veh = self.vehicles.get(sysid)
+        if veh is None:
+            return {}
+        seq = self._seq.get((sysid, veh.autopilot_compid)) if veh.autopilot_compid else None
+        fs = self.framer.stats
+        return {
+            "rates_hz": {n: round(m.rate_hz, 2) for n, m in sorted(veh.rates.items())},
+            "received": seq[1] if seq else 0,
+            "lost": seq[2] if seq else 0,
+            "last_heartbeat_host": veh.last_heartbeat_host,
+            "last_message_host": veh.last_host,
+            "bad_frames": {
+                "bad_crc": sum(fs.bad_crc.values()),
+                "unknown_msgid": sum(fs.unknown_msgid.values()),
+                "bad_header": fs.bad_header,
+                "junk_bytes": fs.junk_bytes,
+            },
+            "rejected": sum(self.stats.rejected.values()),
+            "decode_errors": sum(self.stats.decode_errors.values()),
+        }
 
     def reject(self, name: str, cause: str) -> None:
         self.stats.rejected[f"{name}: {cause}"] += 1

@@ -27,6 +27,7 @@ segments. :meth:`VehiclePipeline.handle` returns typed updates
 from __future__ import annotations
 
 import math
+from collections.abc import Callable
 
 from mavkin.events import (
     AttitudeReport,
@@ -83,8 +84,16 @@ NOSE_FIRST = (MAV_TYPE_FIXED_WING, MAV_TYPE_GROUND_ROVER, MAV_TYPE_SURFACE_BOAT)
 
 
 class VehiclePipeline:
-    def __init__(self, sysid: int, settings: PipelineSettings | None = None) -> None:
+    def __init__(
+        self,
+        sysid: int,
+        settings: PipelineSettings | None = None,
+        link_report: Callable[[], dict] | None = None,
+    ) -> None:
+        """``link_report()``, if given, describes the vehicle's link for the 1 Hz status
+        (rates, frames lost, bad frames: what ingestion counted)."""
         self.sysid = sysid
+        self._link_report = link_report
         self.s = s = settings or PipelineSettings()
         self.vehicle_type: int | None = None
         self.link_state = "up"
@@ -402,9 +411,10 @@ class VehiclePipeline:
 
     def status_update(self) -> StatusUpdate:
         """The 1 Hz snapshot: status and the running scores (so that a remote view has both)."""
-        return StatusUpdate(
-            self.imu.t, self.clock.last_t_host, {**self.status(), "metrics": self.metrics()}
-        )
+        extra = {"metrics": self.metrics()}
+        if self._link_report is not None:
+            extra["link_stats"] = self._link_report()
+        return StatusUpdate(self.imu.t, self.clock.last_t_host, {**self.status(), **extra})
 
     def metrics(self) -> dict:
         """Running error statistics (deg) and dead-reckoning scores (m) so far."""
@@ -425,6 +435,7 @@ class VehiclePipeline:
 
     def status(self) -> dict:
         f = self.filter
+        a = self.s.alerts
         props = None
         if self.props is not None:
             props = {
@@ -447,4 +458,5 @@ class VehiclePipeline:
             },
             "propagators": props,
             "alerts_active": list(self.alerts.active.values()),
+            "alert_thresholds_deg": {"roll": a.roll_deg, "pitch": a.pitch_deg, "yaw": a.yaw_deg},
         }  # fmt: skip

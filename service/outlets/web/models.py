@@ -130,6 +130,17 @@ class FilterStatus(_Open):
     gps_delay_s: float | None
 
 
+class LinkStats(_Open):
+    rates_hz: dict[str, float] = Field(default_factory=dict, description="by message, Hz")
+    received: int = Field(0, description="frames from the autopilot")
+    lost: int = Field(0, description="frames lost (MAVLink sequence numbers)")
+    last_heartbeat_host: float | None = Field(None, description="host time, s since the epoch")
+    last_message_host: float | None = None
+    bad_frames: dict[str, int] = Field(default_factory=dict, description="whole stream, by cause")
+    rejected: int = Field(0, description="implausible values dropped")
+    decode_errors: int = 0
+
+
 class Status(_Open):
     t: float | None = None
     t_host: float | None = None
@@ -144,7 +155,9 @@ class Status(_Open):
     filter: FilterStatus | None = None
     propagators: dict | None = Field(None, description="euler321_singular, mrp_switches, ...")
     alerts_active: list[Alert] = Field(default_factory=list)
+    alert_thresholds_deg: dict[str, float] | None = Field(None, description="roll, pitch, yaw")
     metrics: Metrics | None = None
+    link_stats: LinkStats | None = None
 
 
 class VehicleState(BaseModel):

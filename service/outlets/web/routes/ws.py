@@ -16,6 +16,7 @@ from __future__ import annotations
 
 import asyncio
 import math
+import time
 from collections import deque
 from typing import Any
 
@@ -148,6 +149,7 @@ async def _send_frames(ws: WebSocket, client: Client, store) -> None:
         if v is not None:
             frame = state_of(v)
             frame.pop("status", None)
+            frame["sent_host"] = time.time()  # with estimate.t_host: our own delay
             await ws.send_text(to_json({"type": "state", "dropped": client.dropped, **frame}))
 
 
