@@ -70,11 +70,11 @@ class Mavkin:
     def api(self, path: str, **kw):
         return get_json(self.url + path, **kw)
 
-    def wait_up(self, timeout: float = 30.0) -> Mavkin:
+    def wait_up(self, timeout: float = 30.0, headers: dict | None = None) -> Mavkin:
         def up():
             if self.proc.poll() is not None:
                 raise AssertionError(f"mavkin exited: {self.read_stderr()}")
-            return try_json(self.url + "/api/health")
+            return try_json(self.url + "/api/health", headers=headers)
 
         wait_for(up, timeout, what=f"{' '.join(self.cmd[3:])} to serve")
         return self

@@ -107,19 +107,20 @@ async def websocket(ws: WebSocket) -> None:
         )
         period = 1.0 / rate
         loop = asyncio.get_running_loop()
-        next_t = loop.time()
+        next_state = loop.time()
         while not receiver.done():
-            next_t += period
-            delay = next_t - loop.time()
-            if delay < 0:  # fell behind (a slow client): skip, never catch up in a burst
-                next_t = loop.time()
-                delay = 0
-            try:
-                await asyncio.wait_for(client.wake.wait(), delay)
+            try:  # alerts and events wake us at once; the state waits for its tick
+                await asyncio.wait_for(client.wake.wait(), max(0.0, next_state - loop.time()))
             except TimeoutError:
                 pass
             client.wake.clear()
-            await _send_frames(ws, client, store)
+            await _send_queued(ws, client)
+            now = loop.time()
+            if now >= next_state:
+                await _send_state(ws, client, store)
+                next_state += period
+                if next_state < now:  # fell behind (a slow client): skip, never burst
+                    next_state = now + period
     except (WebSocketDisconnect, RuntimeError, OSError):
         pass
     finally:
@@ -128,12 +129,15 @@ async def websocket(ws: WebSocket) -> None:
         ctx.ws_clients -= 1
 
 
-async def _send_frames(ws: WebSocket, client: Client, store) -> None:
+async def _send_queued(ws: WebSocket, client: Client) -> None:
     while client.queue:
         sysid, p = client.queue.popleft()
         kind = p.get("kind")
         frame_type = "alert" if kind == "alert" else "event"
         await ws.send_text(to_json({"type": frame_type, "sysid": sysid, **p, "kind": kind}))
+
+
+async def _send_state(ws: WebSocket, client: Client, store) -> None:
     for sysid in sorted(client.status_dirty):
         v = store.vehicles.get(sysid)
         if v is not None and v.latest.get("status") is not None:

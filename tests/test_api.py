@@ -1,0 +1,301 @@
+"""The HTTP API and websocket against a real service (``mavkin run sim`` on a free loopback
+port), with httpx and a real websocket client."""
+
+import csv
+import io
+import json
+import re
+import subprocess
+import sys
+import threading
+import time
+
+import httpx
+import pytest
+from mavkin.view.store import COLUMNS
+
+from .conftest import require
+from .live import ROOT, Mavkin, free_port, wait_for
+
+require("websockets")
+from websockets.exceptions import WebSocketException  # noqa: E402
+from websockets.sync.client import connect  # noqa: E402
+
+WS_ERRORS = (OSError, TimeoutError, WebSocketException)
+
+
+def _ws(url: str, **kw):
+    """An open websocket connection (a context manager too)."""
+    return connect(url, proxy=None, open_timeout=5, **kw)
+
+
+@pytest.fixture(scope="module")
+def service():
+    # a low alert threshold, so that alerts start and end within seconds
+    m = Mavkin("run", "sim", "--no-zenoh", "--alert-roll-pitch", "0.1", "--alert-hold", "0.2")
+    m.wait_up()
+
+    def seconds_of_history():
+        h = httpx.get(m.url + "/api/vehicles/1/history?seconds=60")
+        return (
+            h.status_code == 200
+            and len(h.json()["t"]) > 1
+            and h.json()["t"][-1] - h.json()["t"][0] > 6
+        )
+
+    wait_for(seconds_of_history, 30, what="6 s of history")
+    yield m
+    assert m.stop() == 0, m.stderr
+
+
+@pytest.fixture()
+def http(service):
+    with httpx.Client(base_url=service.url, timeout=5.0) as c:
+        yield c
+
+
+def test_every_endpoint_answers_in_its_documented_shape(http):
+    health = http.get("/api/health").json()
+    assert health["status"] == "ok" and health["vehicles"] == [1]
+    assert health["ingest"]["framing"]["frames"] > 0
+    (v,) = http.get("/api/vehicles").json()
+    assert v["sysid"] == 1 and v["online"] is True and v["vehicle_type"] == 2
+    st = wait_for(lambda: (s := http.get("/api/vehicles/1/state").json())["error"] and s, 10,
+                  what="a comparison")  # fmt: skip
+    for key in ("estimate", "autopilot", "error", "truth", "gps", "position", "status"):
+        assert st[key] is not None, key
+    assert set(st["estimate"]) >= {"t", "t_host", "q", "roll", "pitch", "yaw", "roll_deg"}
+    assert set(st["autopilot"]) >= {"t", "t_host", "q", "roll", "pitch", "yaw"}
+    assert abs(st["estimate"]["roll_deg"] - st["estimate"]["roll"] * 57.29577951308232) < 1e-9
+    hist = http.get("/api/vehicles/1/history", params={"seconds": 5, "hz": 10}).json()
+    assert set(COLUMNS) <= set(hist) and len(hist["t"]) >= 10
+    assert all(0.099 < b - a < 0.2 for a, b in zip(hist["t"], hist["t"][1:], strict=False))
+    assert hist["t"][-1] - hist["t"][0] <= 5.0
+    m = wait_for(lambda: http.get("/api/vehicles/1/metrics"), 10, what="metrics")
+    assert m.status_code == 200 and m.json()["vs_autopilot"]["samples"] > 0
+    schema = http.get("/openapi.json").json()
+    paths = set(schema["paths"])
+    assert {
+        "/api/health", "/api/vehicles", "/api/vehicles/{sysid}/state",
+        "/api/vehicles/{sysid}/history", "/api/vehicles/{sysid}/export",
+        "/api/vehicles/{sysid}/metrics", "/api/vehicles/{sysid}/realign",
+        "/api/vehicles/{sysid}/gps-outage",
+    } <= paths  # fmt: skip
+    # typed responses: the schema names the fields, with their units
+    est = schema["components"]["schemas"]["Estimate"]["properties"]
+    assert "rad" in est["roll"]["description"] and "rad/s" in est["rates"]["description"]
+
+
+def test_bad_parameters_get_422_and_unknown_vehicles_404(http):
+    for path, params in (
+        ("/api/vehicles/1/history", {"seconds": 1e9}),
+        ("/api/vehicles/1/history", {"seconds": -1}),
+        ("/api/vehicles/1/history", {"hz": 0}),
+        ("/api/vehicles/1/export", {"format": "xml"}),
+        ("/api/vehicles/1/export", {"start": 10, "end": 5}),
+        ("/api/vehicles/abc/state", {}),
+    ):
+        r = http.get(path, params=params)
+        assert r.status_code == 422, (path, params, r.text)
+    for seconds in (0, -5, 1e6):
+        assert (
+            http.post("/api/vehicles/1/gps-outage", params={"seconds": seconds}).status_code == 422
+        )
+    r = http.get("/api/vehicles/42/state")
+    assert r.status_code == 404 and "no vehicle with sysid 42" in r.json()["detail"]
+    assert http.post("/api/vehicles/42/realign").status_code == 404
+
+
+def test_export_of_a_range_as_csv_and_json_lines(http):
+    t_end = http.get("/api/vehicles/1/state").json()["t"]
+    start, end = t_end - 4.0, t_end - 1.0
+    r = http.get("/api/vehicles/1/export", params={"start": start, "end": end, "format": "csv"})
+    assert r.status_code == 200 and r.headers["content-type"].startswith("text/csv")
+    rows = list(csv.reader(io.StringIO(r.text)))
+    assert tuple(rows[0]) == COLUMNS
+    ts = [float(row[0]) for row in rows[1:]]
+    assert len(ts) > 50 and all(start <= t <= end for t in ts) and ts == sorted(ts)
+    r = http.get("/api/vehicles/1/export", params={"start": start, "end": end, "format": "jsonl"})
+    lines = [json.loads(ln) for ln in r.text.splitlines()]
+    assert [ln["t"] for ln in lines] == ts
+    assert all(isinstance(ln["own_roll"], float) for ln in lines)
+
+
+def test_the_gps_outage_drill_and_realign_on_the_live_stream(http):
+    r = http.post("/api/vehicles/1/gps-outage", params={"seconds": 3})
+    assert r.status_code == 200 and "GPS hidden" in r.json()["detail"]
+    wait_for(lambda: http.get("/api/vehicles/1/state").json()["position"]["outage"], 10,
+             what="fixes hidden by the drill")  # fmt: skip
+    out = wait_for(lambda: http.get("/api/vehicles/1/metrics").json()["dead_reckoning"]["outage"],
+                   15, what="the drill's score")  # fmt: skip
+    assert out["seconds"] == 3 and out["error_m"] is not None and out["distance_m"] >= 0
+    r = http.post("/api/vehicles/1/realign")
+    assert r.status_code == 200 and "restarts alignment" in r.json()["detail"]
+    # the filter goes through initialisation again, then is aligned
+    wait_for(lambda: http.get("/api/vehicles/1/state").json()["status"]["filter"]["initialising"],
+             5, every=0.02, what="re-initialisation")  # fmt: skip
+    wait_for(lambda: not http.get("/api/vehicles/1/state").json()["status"]["filter"]["initialising"],
+             20, what="alignment again")  # fmt: skip
+
+
+def test_docs_and_redoc_are_served_with_no_internet(http):
+    for page in ("/docs", "/redoc"):
+        html = http.get(page).text
+        refs = re.findall(r'(?:src|href)="([^"]+)"', html)
+        assert refs, page
+        for ref in refs:
+            assert not ref.startswith(("http:", "https:", "//")), (page, ref)
+            assert http.get(ref).status_code == 200, ref
+        assert "fonts.googleapis" not in html and "cdn.jsdelivr" not in html
+
+
+def test_static_files_cannot_escape_the_web_folder(service):
+    assert httpx.get(service.url + "/static/app.js").status_code == 200
+    for path in ("/static/../pyproject.toml", "/static/%2e%2e/pyproject.toml",
+                 "/static/..%2fpyproject.toml", "/static/%2e%2e%2f%2e%2e%2fetc/passwd",
+                 "/static//etc/passwd"):  # fmt: skip
+        # raw paths, as an attacker sends them (no client-side normalisation)
+        with httpx.Client(base_url=service.url) as c:
+            r = c.send(c.build_request("GET", httpx.URL(service.url + path)))
+        assert r.status_code in (400, 404), (path, r.status_code)
+        assert "build-system" not in r.text and "root:" not in r.text
+
+
+def test_cors_is_closed_by_default(http):
+    r = http.get("/api/health", headers={"Origin": "http://evil.example"})
+    assert "access-control-allow-origin" not in r.headers
+    r = http.options(
+        "/api/health",
+        headers={"Origin": "http://evil.example", "Access-Control-Request-Method": "GET"},
+    )
+    assert "access-control-allow-origin" not in r.headers
+
+
+def _ws_url(service, **params):
+    q = "&".join(f"{k}={v}" for k, v in params.items())
+    return f"ws://127.0.0.1:{service.port}/ws?{q}"
+
+
+def test_websocket_rejects_bad_parameters(service):
+    for params in ({"rate": 1000}, {"rate": 0}, {"rate": "fast"}, {"vehicle": "abc"}):
+        with pytest.raises(WS_ERRORS) as info:
+            _ws(_ws_url(service, **params)).close()
+        assert "422" in str(info.value), params
+
+
+def _rss_kb(pid: int) -> int:
+    with open(f"/proc/{pid}/status") as f:
+        return int(re.search(r"VmRSS:\s+(\d+)", f.read()).group(1))
+
+
+def test_a_slow_websocket_client_skips_frames_and_slows_nobody(service):
+    """One client never reads, one reads once a second, one reads as fast as frames come:
+    the fast one keeps its 20 Hz, both readers get every alert, memory stays bounded."""
+    stop = threading.Event()
+    got = {"fast": [], "slow": []}
+    ready = {"fast": threading.Event(), "slow": threading.Event()}
+
+    def drain(ws, into, timeout, until=None, seconds=3.0):
+        """What has come, until a gap of ``timeout``, ``until`` is set or ``seconds`` pass."""
+        end = time.monotonic() + seconds
+        while (until is None or not until.is_set()) and time.monotonic() < end:
+            try:
+                into.append(json.loads(ws.recv(timeout=timeout)))
+            except TimeoutError:
+                return
+
+    def reader(name, pause):
+        with _ws(_ws_url(service, vehicle=1, rate=20)) as ws:
+            assert json.loads(ws.recv(timeout=5))["type"] == "hello"
+            ready[name].set()
+            while not stop.is_set():
+                if pause:  # wakes now and then and takes what has come
+                    stop.wait(pause)
+                    drain(ws, got[name], 0.05, seconds=1.0)
+                else:
+                    drain(ws, got[name], 1.0, until=stop, seconds=60.0)
+            if pause:
+                drain(ws, got[name], 0.5, seconds=3.0)  # the rest: alerts are never skipped
+
+    stuck = _ws(_ws_url(service, vehicle=1, rate=60), close_timeout=1)  # connected, never reads
+    rss0 = _rss_kb(service.proc.pid)
+    threads = [threading.Thread(target=reader, args=a) for a in (("fast", 0), ("slow", 2.0))]
+    for t in threads:
+        t.start()
+    assert ready["fast"].wait(10) and ready["slow"].wait(10)
+    t0 = time.monotonic()
+    health_ms = []
+    while time.monotonic() - t0 < 10.0:  # the API stays quick meanwhile
+        h0 = time.monotonic()
+        assert httpx.get(service.url + "/api/health", timeout=2.0).status_code == 200
+        health_ms.append((time.monotonic() - h0) * 1e3)
+        stop.wait(0.5)
+    stop.set()
+    for t in threads:
+        t.join(10)
+        assert not t.is_alive()
+    stuck.close()
+    rss1 = _rss_kb(service.proc.pid)
+    states = [f for f in got["fast"] if f["type"] == "state"]
+    rate = len(states) / 10.0
+    assert 16.0 <= rate <= 21.0, rate  # 20 Hz, whatever the other two do
+    assert all(f["t"] is not None for f in states)
+
+    def alerts(name):
+        return [(f["axis"], f["start_s"], f["state"]) for f in got[name] if f["type"] == "alert"]
+
+    assert alerts("fast"), "the low threshold should start and end alerts"
+    # every alert the fast reader saw (both were connected throughout), the slow one saw too
+    assert set(alerts("fast")) <= set(alerts("slow"))
+    assert rss1 - rss0 < 30_000, (rss0, rss1)  # kB
+    assert max(health_ms) < 1000.0
+
+
+def test_with_a_token_rest_and_websocket_answer_401_without_it():
+    token = "s3cret-token"
+    with Mavkin("run", "sim", "--no-zenoh", "--token", token) as m:
+        m.wait_up(headers={"Authorization": f"Bearer {token}"})
+        assert httpx.get(m.url + "/api/health").status_code == 401
+        assert (
+            httpx.get(m.url + "/api/health", headers={"Authorization": "Bearer wrong"}).status_code
+            == 401
+        )
+        # the token in the wrong place (a query parameter on REST) is not accepted
+        assert httpx.get(m.url + "/api/health", params={"token": token}).status_code == 401
+        assert httpx.get(m.url + "/api/vehicles/1/state").status_code == 401
+        assert httpx.post(m.url + "/api/vehicles/1/realign").status_code == 401
+        assert httpx.get(m.url + "/").status_code == 200  # the page holds no data
+        with pytest.raises(WS_ERRORS) as info:
+            _ws(f"ws://127.0.0.1:{m.port}/ws?vehicle=all").close()
+        assert "401" in str(info.value)
+        with pytest.raises(WS_ERRORS):
+            _ws(f"ws://127.0.0.1:{m.port}/ws?token=nope").close()
+        with _ws(f"ws://127.0.0.1:{m.port}/ws?token={token}") as ws:
+            assert json.loads(ws.recv(timeout=5))["type"] == "hello"
+
+
+def test_a_non_loopback_http_without_a_token_refuses_to_start():
+    res = subprocess.run(
+        [sys.executable, "-m", "mavkin", "run", "sim", "--no-zenoh", "--http", f"0.0.0.0:{free_port()}"],
+        cwd=ROOT, capture_output=True, text=True, timeout=60, env={"PATH": "/usr/bin:/bin"},
+    )  # fmt: skip
+    assert res.returncode == 2
+    assert "--token" in res.stderr and "--insecure" in res.stderr and "Traceback" not in res.stderr
+
+
+def test_a_busy_http_port_is_a_clear_error():
+    import socket
+
+    s = socket.socket()
+    s.bind(("127.0.0.1", 0))
+    s.listen(1)
+    port = s.getsockname()[1]
+    try:
+        res = subprocess.run(
+            [sys.executable, "-m", "mavkin", "run", "sim", "--no-zenoh", "--http", f"127.0.0.1:{port}"],
+            cwd=ROOT, capture_output=True, text=True, timeout=60,
+        )  # fmt: skip
+    finally:
+        s.close()
+    assert res.returncode == 2 and f"cannot serve HTTP on 127.0.0.1:{port}" in res.stderr
+    assert "Traceback" not in res.stderr
