@@ -2,6 +2,7 @@
 
 from __future__ import annotations
 
+import importlib
 import os
 
 import numpy as np
@@ -61,7 +62,7 @@ def same_rotation_quat(a, b, atol=1e-12) -> bool:
 def require(module: str):
     """Import a module; skip locally when missing, fail in CI (where everything must exist)."""
     try:
-        return __import__(module)
+        return importlib.import_module(module)
     except ImportError:
         if IN_CI:
             raise

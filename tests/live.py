@@ -52,8 +52,8 @@ def try_json(url: str, **kw):
 class Mavkin:
     """``mavkin ARGS`` as a subprocess with its HTTP API on a free loopback port."""
 
-    def __init__(self, *args: str, http: bool = True) -> None:
-        self.port = free_port() if http else None
+    def __init__(self, *args: str, http: bool = True, port: int | None = None) -> None:
+        self.port = (port or free_port()) if http else None
         extra = ["--http", f"127.0.0.1:{self.port}", "--status-every", "0"] if http else []
         self.cmd = [sys.executable, "-m", "mavkin", *args, *extra]
         # stderr to a file: a pipe nobody reads would block the process once full

@@ -1,0 +1,169 @@
+"""The dashboard in a real headless Chromium (Debian's, driven by Playwright) against a real
+service. Screenshots go to .artifacts/ (not committed)."""
+
+import os
+import shutil
+import statistics
+
+import httpx
+import pytest
+
+from .conftest import IN_CI, require
+from .live import ROOT, Mavkin, wait_for
+
+CHROMIUM = shutil.which("chromium") or "/usr/bin/chromium"
+ARTIFACTS = os.path.join(ROOT, ".artifacts")
+FLAGS = [
+    "--no-sandbox", "--disable-gpu", "--disable-quic", "--no-first-run",
+    "--disable-background-networking", "--disable-component-update", "--disable-sync",
+]  # fmt: skip
+
+
+@pytest.fixture(scope="module")
+def browser():
+    sync_api = require("playwright.sync_api")
+    if not os.path.exists(CHROMIUM):
+        if IN_CI:
+            pytest.fail("chromium is not installed (.ci/run installs Debian's package)")
+        pytest.skip("chromium not installed")
+    os.makedirs(ARTIFACTS, exist_ok=True)
+    with sync_api.sync_playwright() as p:
+        b = p.chromium.launch(executable_path=CHROMIUM, args=FLAGS)
+        yield b
+        b.close()
+
+
+class Page:
+    """A page with its console errors collected."""
+
+    def __init__(self, browser, url, width=1280, height=900):
+        self.errors = []
+        self.ctx = browser.new_context(viewport={"width": width, "height": height})
+        self.page = self.ctx.new_page()
+        self.page.on("console", lambda m: self.errors.append(m.text) if m.type == "error" else None)
+        self.page.on("pageerror", lambda e: self.errors.append(str(e)))
+        self.page.goto(url)
+
+    def js(self, expr):
+        return self.page.evaluate(expr)
+
+    def text(self, sel):
+        return self.page.locator(sel).inner_text()
+
+    def wait(self, expr, timeout=20.0, what=None):
+        return wait_for(lambda: self.js(expr), timeout, every=0.1, what=what or expr)
+
+    def shot(self, name):
+        self.page.screenshot(path=os.path.join(ARTIFACTS, name), full_page=True)
+
+    def close(self):
+        self.ctx.close()
+
+
+@pytest.fixture(scope="module")
+def service():
+    with Mavkin("run", "sim", "--no-zenoh") as m:
+        m.wait_up()
+        yield m
+
+
+def _canvas(p, cid):
+    return p.js(f"document.getElementById('{cid}').toDataURL()")
+
+
+def test_the_dashboard_shows_live_numbers_that_match_the_api(browser, service):
+    p = Page(browser, service.url + "/")
+    try:
+        p.wait("window.mavkin.last && window.mavkin.last.estimate && window.mavkin.last.autopilot",
+               what="a state frame")  # fmt: skip
+        p.wait("window.mavkin.frames > 40", what="frames")
+        before = {c: _canvas(p, c) for c in ("horizon", "chart-roll", "chart-err", "heading")}
+        t0 = p.js("window.mavkin.last.t")
+        p.wait(f"window.mavkin.last.t > {t0} + 1.5", what="1.5 s of vehicle time")
+        after = {c: _canvas(p, c) for c in before}
+        for c in ("horizon", "chart-roll", "chart-err"):
+            assert after[c] != before[c], f"{c} did not change"
+        # what the page shows is what the API says (the vehicle moves on: small tolerance)
+        shown = {ax: float(p.text(f"#own-{ax}")) for ax in ("roll", "pitch", "yaw")}
+        api = httpx.get(service.url + "/api/vehicles/1/state").json()["estimate"]
+        for ax, tol in (("roll", 2.0), ("pitch", 2.0), ("yaw", 5.0)):
+            d = (shown[ax] - api[ax + "_deg"] + 180) % 360 - 180
+            assert abs(d) < tol, (ax, shown[ax], api[ax + "_deg"])
+        assert float(p.text("#ap-roll")) == pytest.approx(api["roll_deg"], abs=3.0)
+        assert p.text("#conn") == "live" and p.text("#link-pill") == "link up"
+        assert "RAW_IMU" in p.text("#link")
+        times = p.js("window.mavkin.frameTimes")
+        med, p95 = statistics.median(times), sorted(times)[int(0.95 * len(times))]
+        print(f"\ndashboard draw time per frame at 20 Hz: median {med:.2f} ms, p95 {p95:.2f} ms "
+              f"over {len(times)} frames")  # fmt: skip
+        assert p95 < 50.0  # 20 Hz leaves 50 ms a frame
+        p.shot("dashboard-laptop.png")
+        assert p.errors == []
+    finally:
+        p.close()
+
+
+def test_the_outage_drill_shows_on_the_map(browser, service):
+    p = Page(browser, service.url + "/")
+    try:
+        p.wait("window.mavkin.last && window.mavkin.last.gps", what="a GPS fix")
+        p.page.fill("#outage-seconds", "4")
+        p.page.click("#btn-outage")
+        p.wait("document.getElementById('action-result').textContent.includes('GPS hidden')",
+               what="the drill's answer")  # fmt: skip
+        p.wait(
+            "Number(document.getElementById('map').dataset.outageFixes) > 3", what="hidden fixes"
+        )
+        p.shot("dashboard-drill.png")
+        p.wait("document.getElementById('outage-result').textContent.includes('planar DR')",
+               15, what="the drill's score")  # fmt: skip
+        assert p.errors == []
+    finally:
+        p.close()
+
+
+def test_a_phone_sized_viewport_has_no_horizontal_scroll(browser, service):
+    p = Page(browser, service.url + "/", width=390, height=844)
+    try:
+        p.wait("window.mavkin.frames > 10", what="frames")
+        sw, cw = p.js(
+            "[document.documentElement.scrollWidth, document.documentElement.clientWidth]"
+        )
+        assert sw <= cw, (sw, cw)
+        p.shot("dashboard-phone.png")
+        assert p.errors == []
+    finally:
+        p.close()
+
+
+def test_the_page_reconnects_when_the_service_restarts(browser):
+    m = Mavkin("run", "sim", "--no-zenoh").wait_up()
+    port = m.port
+    p = Page(browser, m.url + "/")
+    try:
+        p.wait("window.mavkin.frames > 5", what="frames")
+        assert m.stop() == 0
+        p.wait("document.getElementById('conn').textContent.startsWith('reconnecting')",
+               10, what="the page to notice")  # fmt: skip
+        m = Mavkin("run", "sim", "--no-zenoh", port=port).wait_up()
+        p.wait("document.getElementById('conn').textContent === 'live'", 30, what="live again")
+        n = p.js("window.mavkin.frames")
+        p.wait(f"window.mavkin.frames > {n} + 10", what="frames from the new service")
+        assert p.js("window.mavkin.reconnects") >= 1
+        # the connection errors of a restart are the browser's own; no script error
+        assert not [e for e in p.errors if "TypeError" in e or "ReferenceError" in e]
+    finally:
+        p.close()
+        m.stop()
+
+
+def test_no_vehicles_yet_is_said_in_words(browser):
+    with Mavkin("run", "zenoh", "--zenoh-scouting", "off") as m:
+        m.wait_up()
+        p = Page(browser, m.url + "/")
+        try:
+            p.wait("!document.getElementById('no-vehicles').hidden", 10, what="the notice")
+            assert "No vehicles yet" in p.text("#no-vehicles")
+            assert p.errors == []
+        finally:
+            p.close()
