@@ -2,6 +2,7 @@
 
 import json
 import os
+import re
 import signal
 import socket
 import subprocess
@@ -175,7 +176,11 @@ def test_run_serves_the_api_records_and_stops_cleanly_on_sigterm(tmp_path):
         assert state and state["estimate"] and state["autopilot"], "no state from the live service"
         assert set(state["estimate"]) >= {"q", "roll", "pitch", "yaw"}
         page = urllib.request.urlopen(f"http://127.0.0.1:{port}/", timeout=2).read().decode()
-        assert "/api/vehicles" in page and "<script src" not in page
+        # the dashboard and everything it loads come from this service, nothing from outside
+        refs = re.findall(r'(?:src|href)="([^"]+)"', page)
+        assert "/static/app.js" in refs and all(r.startswith("/") for r in refs), refs
+        app_js = urllib.request.urlopen(f"http://127.0.0.1:{port}/static/app.js", timeout=2).read()
+        assert b"/api/vehicles" in app_js and b"http://" not in app_js
         with pytest.raises(urllib.error.HTTPError):
             _get(f"http://127.0.0.1:{port}/api/vehicles/42/state")
         metrics = _get(f"http://127.0.0.1:{port}/api/vehicles/1/metrics")

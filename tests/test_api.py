@@ -217,7 +217,8 @@ def test_a_slow_websocket_client_skips_frames_and_slows_nobody(service):
             if pause:
                 drain(ws, got[name], 0.5, seconds=3.0)  # the rest: alerts are never skipped
 
-    stuck = _ws(_ws_url(service, vehicle=1, rate=60), close_timeout=1)  # connected, never reads
+    stuck_conn = _ws(_ws_url(service, vehicle=1, rate=60), close_timeout=1)
+    stuck = stuck_conn.__enter__()  # connected, never reads
     rss0 = _rss_kb(service.proc.pid)
     threads = [threading.Thread(target=reader, args=a) for a in (("fast", 0), ("slow", 2.0))]
     for t in threads:
@@ -234,7 +235,7 @@ def test_a_slow_websocket_client_skips_frames_and_slows_nobody(service):
     for t in threads:
         t.join(10)
         assert not t.is_alive()
-    stuck.close()
+    stuck_conn.__exit__(None, None, None)
     rss1 = _rss_kb(service.proc.pid)
     states = [f for f in got["fast"] if f["type"] == "state"]
     rate = len(states) / 10.0
