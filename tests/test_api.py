@@ -189,8 +189,9 @@ def _rss_kb(pid: int) -> int:
 
 
 def test_a_slow_websocket_client_skips_frames_and_slows_nobody(service):
-    """One client never reads, one reads once a second, one reads as fast as frames come:
-    the fast one keeps its 20 Hz, both readers get every alert, memory stays bounded."""
+    """One client never reads, one reads in bursts every 2 s, one as fast as frames come:
+    the fast one keeps its 20 Hz, both readers get every alert and event, memory and the
+    API's answer time stay bounded."""
     stop = threading.Event()
     got = {"fast": [], "slow": []}
     ready = {"fast": threading.Event(), "slow": threading.Event()}
@@ -224,6 +225,8 @@ def test_a_slow_websocket_client_skips_frames_and_slows_nobody(service):
     for t in threads:
         t.start()
     assert ready["fast"].wait(10) and ready["slow"].wait(10)
+    # a realign now: the filter initialises again, and says so (an event) when it is ready
+    assert httpx.post(service.url + "/api/vehicles/1/realign").status_code == 200
     t0 = time.monotonic()
     health_ms = []
     while time.monotonic() - t0 < 10.0:  # the API stays quick meanwhile
@@ -242,12 +245,17 @@ def test_a_slow_websocket_client_skips_frames_and_slows_nobody(service):
     assert 16.0 <= rate <= 21.0, rate  # 20 Hz, whatever the other two do
     assert all(f["t"] is not None for f in states)
 
-    def alerts(name):
-        return [(f["axis"], f["start_s"], f["state"]) for f in got[name] if f["type"] == "alert"]
+    def queued(name):  # alerts and events: each one matters
+        return [
+            (f["kind"], f.get("axis"), f.get("start_s"), f.get("state"), f.get("t"))
+            for f in got[name]
+            if f["type"] in ("alert", "event")
+        ]
 
-    assert alerts("fast"), "the low threshold should start and end alerts"
-    # every alert the fast reader saw (both were connected throughout), the slow one saw too
-    assert set(alerts("fast")) <= set(alerts("slow"))
+    assert ("filter_ready", None, None, None) in {q[:4] for q in queued("fast")}
+    # every alert and event the fast reader saw (both were connected throughout), the slow one
+    # saw too, although it skipped most state frames
+    assert set(queued("fast")) <= set(queued("slow"))
     assert rss1 - rss0 < 30_000, (rss0, rss1)  # kB
     assert max(health_ms) < 1000.0
 
