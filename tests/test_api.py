@@ -219,7 +219,7 @@ def test_a_slow_websocket_client_skips_frames_and_slows_nobody(service):
                 drain(ws, got[name], 0.5, seconds=3.0)  # the rest: alerts are never skipped
 
     stuck_conn = _ws(_ws_url(service, vehicle=1, rate=60), close_timeout=1)
-    stuck = stuck_conn.__enter__()  # connected, never reads
+    stuck_conn.__enter__()  # connected, never reads
     rss0 = _rss_kb(service.proc.pid)
     threads = [threading.Thread(target=reader, args=a) for a in (("fast", 0), ("slow", 2.0))]
     for t in threads:

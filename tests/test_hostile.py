@@ -109,3 +109,40 @@ def test_overlong_heartbeat_datagram_does_not_kill_mavkin_run():
     finally:
         proc.terminate()
         proc.wait(10)
+
+
+def test_crafted_ids_cannot_grow_the_counters():
+    """20,000 frames with different unknown 24-bit message ids, and as many heartbeats from
+    random senders (half with a bad CRC): every table keyed by what a sender picks stays
+    within its limit; the totals go on counting."""
+    import random
+
+    from mavkin.ingest.ingestor import MAX_SENDERS
+
+    rng = random.Random(1)
+    ok = [b for b in range(256) if b not in (0xFD, 0xFE)]  # no magic bytes inside a frame
+
+    def byte():
+        return rng.choice(ok)
+
+    ing = Ingestor()
+    n = 20_000
+    for i in range(n):
+        header = bytes((0, 0, 0, byte(), byte(), byte(), byte(), byte(), byte() | 0x40))
+        ing.feed(b"\xfd" + header + b"\x00\x00", 0.0)  # an id no dialect knows
+        hb = v2_frame(0, heartbeat_payload(), sysid=byte() or 1, compid=byte(), seq=byte())
+        if i % 2:
+            hb = hb[:-2] + bytes((hb[-2] ^ 0x55, hb[-1]))  # a bad CRC
+        ing.feed(hb, 0.0)
+    ing.flush(0.0)
+    fs = ing.framer.stats
+    assert len(fs.unknown_msgid) <= fs.unknown_msgid.limit + 1
+    # counted, beyond the limit under "other" (a few crafted frames whose random CRC bytes
+    # start a candidate frame are taken as one bad run with their neighbour)
+    assert sum(fs.unknown_msgid.values()) > 0.98 * n and sum(fs.bad_crc.values()) > 0.95 * n / 2
+    assert fs.frames == n // 2
+    assert fs.unknown_msgid["other"] > 0
+    assert len(ing.stats.seq) <= MAX_SENDERS and ing.stats.untracked_frames > 0
+    assert len(ing.stats.other_senders) <= ing.stats.other_senders.limit + 1
+    d = fs.as_dict()
+    assert list(d["unknown_msgid_by_id"])[-1] == "other" and len(d["unknown_msgid_by_id"]) <= 65

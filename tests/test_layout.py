@@ -15,6 +15,7 @@ FOLDERS = {"service": "mavkin", "kinematics": "mavkin.kinematics", "web": "mavki
 RANK = {
     "": 0,  # mavkin/__init__.py: the version only
     "kinematics": 0,
+    "counting": 0,
     "events": 1,
     "mavlink": 1,
     "transport": 1,

@@ -121,7 +121,7 @@ def heartbeat(
         veh.last_heartbeat_host = t_host
         ing.emit(veh, "HEARTBEAT", hb, out)
     else:
-        ing.stats.other_senders[f"{sysid}/{compid}"] += 1
+        ing.stats.other_senders.add(f"{sysid}/{compid}")
         out.append(hb)  # links still want to see every heartbeat
 
 

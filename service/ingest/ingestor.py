@@ -17,6 +17,7 @@ from collections import Counter
 from collections.abc import Callable
 from dataclasses import dataclass, field
 
+from mavkin.counting import BoundedCounter
 from mavkin.events import (
     Event,
     Heartbeat,
@@ -42,6 +43,9 @@ ESTIMATOR_MSGS = frozenset(
 )  # fmt: skip
 
 
+MAX_SENDERS = 256  # (sysid, compid) pairs followed for sequence loss; a sender picks them
+
+
 @dataclass
 class VehicleClock:
     """Per-vehicle state of ingestion: the autopilot's component, its boot clock, segment."""
@@ -64,10 +68,11 @@ class IngestStats:
     cause, messages from non-autopilot senders (by ``"sysid/compid"``)."""
 
     messages: Counter = field(default_factory=Counter)
-    rejected: Counter = field(default_factory=Counter)
-    other_senders: Counter = field(default_factory=Counter)
-    decode_errors: Counter = field(default_factory=Counter)
+    rejected: BoundedCounter = field(default_factory=BoundedCounter)
+    other_senders: BoundedCounter = field(default_factory=BoundedCounter)
+    decode_errors: BoundedCounter = field(default_factory=BoundedCounter)
     events: int = 0
+    untracked_frames: int = 0  # from senders past MAX_SENDERS: not in ``seq``
     # per sender (sysid, compid): [last sequence number, frames received, frames lost]
     seq: dict = field(default_factory=dict)
 
@@ -82,6 +87,7 @@ class IngestStats:
             "other_senders": dict(self.other_senders.most_common()),
             "decode_errors": dict(self.decode_errors),
             "events": self.events,
+            "untracked_frames": self.untracked_frames,
         }
 
 
@@ -122,7 +128,10 @@ class Ingestor:
             self.on_frame(frame, t_host)
         st = self._seq.get((frame.sysid, frame.compid))
         if st is None:
-            self._seq[(frame.sysid, frame.compid)] = [frame.seq, 1, 0]
+            if len(self._seq) < MAX_SENDERS:
+                self._seq[(frame.sysid, frame.compid)] = [frame.seq, 1, 0]
+            else:
+                self.stats.untracked_frames += 1
         else:
             gap = (frame.seq - st[0] - 1) & 0xFF
             if gap < 128:  # a larger jump is a restart or reordering, not a loss
@@ -143,7 +152,7 @@ class Ingestor:
         try:
             handler(self, frame.payload, sysid, compid, t_host, veh, out)
         except Exception as exc:  # a malformed payload must never stop ingestion
-            self.stats.decode_errors[f"{name}: {type(exc).__name__}"] += 1
+            self.stats.decode_errors.add(f"{name}: {type(exc).__name__}")
 
     def _vehicle_for(self, name: str, sysid: int, compid: int) -> VehicleClock | None | bool:
         """The vehicle a message from ``sysid/compid`` belongs to; ``False`` when it comes
@@ -152,12 +161,12 @@ class Ingestor:
         if name in ESTIMATOR_MSGS or name == "COMMAND_ACK":
             if veh is None:
                 if compid != MAV_COMP_ID_AUTOPILOT1 or name == "COMMAND_ACK":
-                    self.stats.other_senders[f"{sysid}/{compid}"] += 1
+                    self.stats.other_senders.add(f"{sysid}/{compid}")
                     return False
                 veh = self._vehicle(sysid)
             ap = veh.autopilot_compid
             if name != "COMMAND_ACK" and compid != (MAV_COMP_ID_AUTOPILOT1 if ap is None else ap):
-                self.stats.other_senders[f"{sysid}/{compid}"] += 1
+                self.stats.other_senders.add(f"{sysid}/{compid}")
                 return False
         return veh
 
@@ -173,7 +182,7 @@ class Ingestor:
         name = type(ev).__name__
         problem = event_problem(ev)
         if problem is not None:
-            self.stats.rejected[f"{name}: {problem}"] += 1
+            self.stats.rejected.add(f"{name}: {problem}")
             return
         self.clock(veh, ev.t, ev.t_host, ev.sysid, ev.compid, out)
         self.emit(veh, name, ev, out)
@@ -245,4 +254,4 @@ class Ingestor:
         }
 
     def reject(self, name: str, cause: str) -> None:
-        self.stats.rejected[f"{name}: {cause}"] += 1
+        self.stats.rejected.add(f"{name}: {cause}")

@@ -16,9 +16,9 @@ uses the same), else pymavlink's pure-Python one.
 from __future__ import annotations
 
 import re
-from collections import Counter
 from dataclasses import dataclass, field
 
+from mavkin.counting import BoundedCounter
 from pymavlink.dialects.v20 import ardupilotmega as dialect
 
 try:  # the same CRC function pymavlink picks
@@ -66,8 +66,8 @@ class FramingStats:
     bytes_in: int = 0
     frames: int = 0
     junk_bytes: int = 0
-    bad_crc: Counter = field(default_factory=Counter)
-    unknown_msgid: Counter = field(default_factory=Counter)
+    bad_crc: BoundedCounter = field(default_factory=BoundedCounter)
+    unknown_msgid: BoundedCounter = field(default_factory=BoundedCounter)
     bad_header: int = 0
     truncated_bytes: int = 0
     v1_frames: int = 0
@@ -84,13 +84,18 @@ class FramingStats:
             "signed_frames": self.signed_frames,
             "junk_bytes": self.junk_bytes,
             "bad_crc": sum(self.bad_crc.values()),
-            "bad_crc_by_msgid": {str(k): v for k, v in sorted(self.bad_crc.items())},
+            "bad_crc_by_msgid": _by_id(self.bad_crc),
             "unknown_msgid": sum(self.unknown_msgid.values()),
-            "unknown_msgid_by_id": {str(k): v for k, v in sorted(self.unknown_msgid.items())},
+            "unknown_msgid_by_id": _by_id(self.unknown_msgid),
             "bad_header": self.bad_header,
             "truncated_bytes": self.truncated_bytes,
             "long_payload": self.long_payload,
         }
+
+
+def _by_id(c: BoundedCounter) -> dict[str, int]:
+    # ids in numeric order, then "other" (ids past the counter's limit)
+    return {str(k): v for k, v in sorted(c.items(), key=lambda kv: (isinstance(kv[0], str), kv[0]))}
 
 
 # Full payload length of every known message (for zero padding of truncated MAVLink 2).
@@ -115,9 +120,9 @@ class Framer:
 
     def _count_bad(self, kind: str, msgid: int) -> None:
         if kind == "crc":
-            self.stats.bad_crc[msgid] += 1
+            self.stats.bad_crc.add(msgid)
         elif kind == "unknown":
-            self.stats.unknown_msgid[msgid] += 1
+            self.stats.unknown_msgid.add(msgid)
         else:
             self.stats.bad_header += 1
 
