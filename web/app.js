@@ -185,8 +185,14 @@
   function onAlert(a) {
     const key = a.axis + "@" + a.start_s;
     const known = S.alerts.find((x) => x.key === key);
-    if (known) Object.assign(known, a);
-    else S.alerts.push(Object.assign({ key }, a));
+    // vehicle times of the start and end frames, to mark the alert on the charts
+    const ends = a.state === "end" || (a.end_s !== null && a.end_s !== undefined);
+    if (known) {
+      Object.assign(known, a);
+      if (ends) known.t_end = a.t;
+    } else {
+      S.alerts.push(Object.assign({ key, t_start: a.t, t_end: ends ? a.t : null }, a));
+    }
     if (S.alerts.length > 200) S.alerts.shift();
     if (a.state === "start" || (a.end_s === null && a.state !== "end")) S.active[a.axis] = a;
     else delete S.active[a.axis];
@@ -441,7 +447,14 @@
     }
     for (let s = 0; s <= WINDOW_S; s += 10) ctx.fillText(`-${WINDOW_S - s}s`, left + (s / WINDOW_S) * (w - left - 30), h - 3);
     ctx.fillText(opts.label, left + 4, 12);
-    // alert spans (session time is not vehicle time: mark by the alert's own times when we have them)
+    // alerts, shaded from their start frame to their end frame (vehicle time)
+    for (const a of opts.spans || []) {
+      const t1 = a.t_end === null || a.t_end === undefined ? now : a.t_end;
+      if (a.t_start === null || a.t_start === undefined || t1 < now - WINDOW_S) continue;
+      ctx.fillStyle = "rgba(255, 107, 107, 0.18)";
+      const x0 = Math.max(left, x(a.t_start));
+      ctx.fillRect(x0, 4, Math.max(2, x(t1) - x0), h - 20);
+    }
     for (const v of opts.marks || []) {
       ctx.strokeStyle = css("--bad");
       ctx.setLineDash([4, 4]);
@@ -487,13 +500,14 @@
         { y: pick(s.truth, i), color: css("--truth"), dash: [2, 3], wrap: ax !== "pitch" },
         { y: pick(s.ap, i), color: css("--ap"), dash: [6, 4], wrap: ax !== "pitch" },
         { y: pick(s.own, i), color: css("--own"), width: 2, wrap: ax !== "pitch" },
-      ], { label: `${ax} (deg)`, min: 4, range: ax === "yaw" ? [-180, 180] : null });
+      ], { label: `${ax} (deg)`, min: 4, range: ax === "yaw" ? [-180, 180] : null,
+        spans: S.alerts.filter((a) => a.axis === ax) });
     });
     const th = S.thresholds;
     const marks = [];
     for (const v of [th.roll, th.pitch]) marks.push(v, -v);
     const errs = axes.map((ax, i) => ({ y: s.err.map((e) => (e ? e[i] : null)), color: css(`--${ax}`) }));
-    drawChart($("chart-err"), s.t, errs, { label: "ours minus autopilot (deg)", min: 2, marks });
+    drawChart($("chart-err"), s.t, errs, { label: "ours minus autopilot (deg)", min: 2, marks, spans: S.alerts });
   }
 
   function drawMap() {
