@@ -34,6 +34,7 @@ class ImuSelector:
         cur = self.source
         if cur is None or IMU_PRIORITY.get(src, 9) < IMU_PRIORITY.get(cur, 9):
             self.source = cur = src
+            self.instance = None  # the instance numbers of another message mean other IMUs
         if src != cur:
             return False
         if self.instance is None:
