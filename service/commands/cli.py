@@ -6,11 +6,19 @@ import argparse
 import asyncio
 import json
 import logging
-import math
 import os
 import sys
 
 from mavkin import __version__
+from mavkin.commands.options import (
+    add_estimator_options,
+    add_sim_options,
+    add_zenoh_options,
+    hostport,
+    outage,
+    positive,
+    zenoh_options,
+)
 
 EPILOG_RUN = """SOURCE is 'sim' (default; 'sim:SCENARIO' picks a scenario), a pymavlink
 connection string (udpin:0.0.0.0:14550, udpout:HOST:PORT, tcp:127.0.0.1:5760,
@@ -20,173 +28,6 @@ own, the vehicles of every mavkin ingest node on the zenoh network.
 
 The estimates are published on zenoh under PREFIX/vehicle/SYSID/... (see
 'mavkin listen'); the HTTP API and dashboard serve 127.0.0.1:8000."""
-
-
-def _add_zenoh_options(p: argparse.ArgumentParser, publishing: bool = True) -> None:
-    g = p.add_argument_group("zenoh")
-    g.add_argument(
-        "--zenoh-mode",
-        choices=("peer", "client", "router"),
-        default="peer",
-        help="zenoh session mode (default peer)",
-    )
-    g.add_argument(
-        "--zenoh-connect",
-        action="append",
-        default=[],
-        metavar="EP",
-        help="endpoint to connect to, e.g. tcp/127.0.0.1:7447 (repeatable)",
-    )
-    g.add_argument(
-        "--zenoh-listen",
-        action="append",
-        default=[],
-        metavar="EP",
-        help="endpoint to listen on, e.g. tcp/0.0.0.0:7447 (repeatable)",
-    )
-    g.add_argument(
-        "--zenoh-prefix", default="mavkin", metavar="PREFIX", help="key prefix (default mavkin)"
-    )
-    g.add_argument(
-        "--zenoh-config",
-        metavar="FILE.json5",
-        help="a zenoh config file, passed to zenoh as is (TLS, access control, ...)",
-    )
-    g.add_argument(
-        "--zenoh-scouting",
-        choices=("on", "off"),
-        help="multicast scouting (default: on for a peer without --zenoh-connect, else off)",
-    )
-    if publishing:
-        g.add_argument(
-            "--zenoh-rate",
-            type=_rate,
-            default=50.0,
-            metavar="HZ",
-            help="estimate/autopilot/error/truth keys per second (default 50; 0 = every IMU sample)",
-        )
-        g.add_argument("--no-zenoh", action="store_true", help="do not publish on zenoh")
-
-
-def _rate(text: str) -> float:
-    try:
-        v = float(text)
-    except ValueError:
-        raise argparse.ArgumentTypeError(f"expected a rate in Hz, got {text!r}") from None
-    if not (v >= 0 and math.isfinite(v)):
-        raise argparse.ArgumentTypeError(f"must be >= 0 Hz, got {text!r}")
-    return v
-
-
-def zenoh_options(args):
-    from mavkin.outlets.zenoh.options import ZenohOptions
-
-    scouting = getattr(args, "zenoh_scouting", None)
-    return ZenohOptions(
-        enabled=not getattr(args, "no_zenoh", False),
-        mode=args.zenoh_mode,
-        connect=list(args.zenoh_connect),
-        listen=list(args.zenoh_listen),
-        prefix=args.zenoh_prefix,
-        rate_hz=getattr(args, "zenoh_rate", 50.0),
-        config_file=args.zenoh_config,
-        scouting=None if scouting is None else scouting == "on",
-    )
-
-
-def _hostport(text: str) -> tuple[str, int]:
-    host, sep, port = text.rpartition(":")
-    if not sep or not port.isdigit() or not 0 < int(port) < 65536:
-        raise argparse.ArgumentTypeError(f"expected HOST:PORT, got {text!r}")
-    return host or "127.0.0.1", int(port)
-
-
-def _outage(text: str) -> tuple[float, float]:
-    try:
-        a, b = text.split(":")
-        start, secs = float(a), float(b)
-    except ValueError:
-        raise argparse.ArgumentTypeError(
-            f"expected START:SECONDS (e.g. 120:30), got {text!r}"
-        ) from None
-    if secs <= 0 or start < 0:
-        raise argparse.ArgumentTypeError("START must be >= 0 and SECONDS > 0")
-    return start, secs
-
-
-def _sysid(text: str) -> int:
-    if not text.isdigit() or not 0 < int(text) < 255:
-        raise argparse.ArgumentTypeError(f"a MAVLink system id is 1-254, got {text!r}")
-    return int(text)
-
-
-def _positive(text: str) -> float:
-    v = float(text)
-    if not v > 0 or not math.isfinite(v):
-        raise argparse.ArgumentTypeError(f"must be a positive number, got {text!r}")
-    return v
-
-
-def _add_estimator_options(p: argparse.ArgumentParser) -> None:
-    g = p.add_argument_group("estimation")
-    g.add_argument(
-        "--align",
-        choices=("sensors", "autopilot"),
-        default="sensors",
-        help="initial attitude from accelerometer+magnetometer (default) or the autopilot's first ATTITUDE",
-    )
-    g.add_argument(
-        "--declination",
-        type=float,
-        metavar="DEG",
-        help="magnetic declination; default: learnt from the autopilot's heading in the first 10 s",
-    )
-    g.add_argument(
-        "--alert-roll-pitch",
-        type=_positive,
-        default=5.0,
-        metavar="DEG",
-        help="divergence threshold (default 5)",
-    )
-    g.add_argument(
-        "--alert-yaw",
-        type=_positive,
-        default=15.0,
-        metavar="DEG",
-        help="divergence threshold (default 15)",
-    )
-    g.add_argument(
-        "--alert-hold",
-        type=_positive,
-        default=2.0,
-        metavar="S",
-        help="seconds above threshold before an alert (default 2)",
-    )
-
-
-def _add_sim_options(p: argparse.ArgumentParser) -> None:
-    from mavkin.sim import SCENARIOS
-
-    g = p.add_argument_group("simulator")
-    g.add_argument(
-        "--scenario",
-        choices=sorted(SCENARIOS),
-        default="square",
-        help="trajectory (default square)",
-    )
-    g.add_argument(
-        "--seed", type=int, default=0, help="random seed: same seed, same bytes (default 0)"
-    )
-    g.add_argument(
-        "--imu-rate", type=_positive, default=50.0, metavar="HZ", help="IMU rate (default 50)"
-    )
-    g.add_argument("--imu-message", choices=("RAW_IMU", "HIGHRES_IMU"), default="RAW_IMU")
-    g.add_argument(
-        "--sysid",
-        type=_sysid,
-        default=1,
-        help="MAVLink system id of the simulated vehicle (default 1)",
-    )
 
 
 def build_parser() -> argparse.ArgumentParser:
@@ -208,7 +49,7 @@ def build_parser() -> argparse.ArgumentParser:
     run.add_argument("source", nargs="?", default="sim", metavar="SOURCE")
     run.add_argument(
         "--http",
-        type=_hostport,
+        type=hostport,
         default=("127.0.0.1", 8000),
         metavar="HOST:PORT",
         help="HTTP server (default 127.0.0.1:8000)",
@@ -239,14 +80,14 @@ def build_parser() -> argparse.ArgumentParser:
     )
     run.add_argument("--record", metavar="FILE.tlog", help="write every frame received to a tlog")
     run.add_argument(
-        "--duration", type=_positive, metavar="S", help="stop after this many seconds of the source"
+        "--duration", type=positive, metavar="S", help="stop after this many seconds of the source"
     )
     run.add_argument(
         "--gcs-sysid", type=int, default=255, help="our MAVLink system id on links (default 255)"
     )
     run.add_argument(
         "--stream-rate",
-        type=_positive,
+        type=positive,
         default=50.0,
         metavar="HZ",
         help="IMU and attitude rate asked of the autopilot (default 50)",
@@ -258,9 +99,9 @@ def build_parser() -> argparse.ArgumentParser:
         metavar="S",
         help="print a status line every S seconds (0: never)",
     )
-    _add_zenoh_options(run)
-    _add_estimator_options(run)
-    _add_sim_options(run)
+    add_zenoh_options(run)
+    add_estimator_options(run)
+    add_sim_options(run)
 
     listen = sub.add_parser(
         "listen",
@@ -275,8 +116,8 @@ def build_parser() -> argparse.ArgumentParser:
     )
     listen.add_argument("--json", action="store_true", help="one JSON object a line")
     listen.add_argument("--count", type=int, metavar="N", help="stop after N samples")
-    listen.add_argument("--duration", type=_positive, metavar="S", help="stop after S seconds")
-    _add_zenoh_options(listen, publishing=False)
+    listen.add_argument("--duration", type=positive, metavar="S", help="stop after S seconds")
+    add_zenoh_options(listen, publishing=False)
 
     an = sub.add_parser(
         "analyze",
@@ -290,12 +131,12 @@ def build_parser() -> argparse.ArgumentParser:
     )
     an.add_argument(
         "--gps-outage",
-        type=_outage,
+        type=outage,
         metavar="START:SECONDS",
         help="hide GPS from the estimators in this window and score the dead reckoning at its end",
     )
     an.add_argument("--no-progress", action="store_true", help="no progress bar")
-    _add_estimator_options(an)
+    add_estimator_options(an)
 
     sim = sub.add_parser(
         "sim",
@@ -311,7 +152,7 @@ def build_parser() -> argparse.ArgumentParser:
     )
     sim.add_argument(
         "--duration",
-        type=_positive,
+        type=positive,
         metavar="S",
         help="seconds to simulate (default: 120 with --out, for ever with --serve)",
     )
@@ -322,9 +163,9 @@ def build_parser() -> argparse.ArgumentParser:
         help="with --serve: 1 = real time, 0 = as fast as possible",
     )
     sim.add_argument(
-        "--reboot-at", type=_positive, metavar="S", help="simulate an autopilot reboot at this time"
+        "--reboot-at", type=positive, metavar="S", help="simulate an autopilot reboot at this time"
     )
-    _add_sim_options(sim)
+    add_sim_options(sim)
     return parser
 
 

@@ -59,6 +59,7 @@ from mavkin.vehicle.imu import IMU_PRIORITY, ImuSelector
 from mavkin.vehicle.series import SeriesRecorder
 from mavkin.vehicle.settings import PipelineSettings
 from mavkin.vehicle.silence import SilenceWatch
+from mavkin.vehicle.status import vehicle_metrics, vehicle_status
 from mavkin.vehicle.truth import PROPAGATORS, TruthScorer
 from mavkin.vehicle.updates import (
     AlertUpdate,
@@ -78,7 +79,6 @@ from mavkin.vehicle.updates import (
 
 __all__ = ["IMU_PRIORITY", "PROPAGATORS", "PipelineSettings", "VehiclePipeline"]
 
-RECENT_ALERTS = 100  # alerts in the 1 Hz metrics
 # vehicles that move nose-first, so that the GPS course is a heading reference
 NOSE_FIRST = (MAV_TYPE_FIXED_WING, MAV_TYPE_GROUND_ROVER, MAV_TYPE_SURFACE_BOAT)
 
@@ -418,45 +418,8 @@ class VehiclePipeline:
 
     def metrics(self) -> dict:
         """Running error statistics (deg) and dead-reckoning scores (m) so far."""
-        dist = self.gps.distance
-        return {
-            "vs_autopilot": self.vs_autopilot.own.summary(),
-            "vs_truth": self.vs_truth.own.summary(),
-            "autopilot_vs_truth": self.vs_truth.autopilot.summary(),
-            "gyro_only_vs_autopilot": {n: s.summary() for n, s in self.vs_autopilot.gyro.items()},
-            "dead_reckoning": {
-                "vs_gps": self.dr.planar_stats.summary(dist),
-                "strapdown_vs_gps": self.dr.strapdown_stats.summary(dist),
-                "outage": self.dr.outage_result,
-            },
-            "alerts": self.alerts.all_alerts()[-RECENT_ALERTS:],  # the latest, in start order
-            "alerts_total": self.alerts.closed_total + len(self.alerts.active),
-        }
+        return vehicle_metrics(self)
 
     def status(self) -> dict:
-        f = self.filter
-        a = self.s.alerts
-        props = None
-        if self.props is not None:
-            props = {
-                "euler321_singular": self.props.euler.singular,
-                "euler321_singular_events": self.props.euler.singular_events,
-                "euler321_reinits": self.props.euler.reinits,
-                "mrp_switches": self.props.mrp.switches,
-            }
-        return {
-            "t": self.imu.t, "vehicle_type": self.vehicle_type, "segment": self.clock.segment, "reboots": self.clock.reboots,
-            "link": self.link_state, "imu_source": self.imu.source, "imu_rate_hz": round(self.imu.rate_hz, 2),
-            "attitude_valid": self.attitude_validity() is None, "reason": self.attitude_validity(),
-            "filter": {
-                "aligned": f.diag.aligned, "initialising": f.diag.initialising,
-                "accel_ignored": f.diag.accel_ignored, "accel_ignored_count": f.diag.accel_ignored_count,
-                "heading_source": f.diag.heading_source, "error_angle_deg": round(math.degrees(f.diag.error_angle), 4),
-                "bias_dps": [round(math.degrees(b), 4) for b in f.bias], "long_gaps": f.diag.long_gaps,
-                "declination_deg": round(math.degrees(f.settings.declination), 3), "declination_source": self.heading.source,
-                "gps_delay_s": f.diag.gps_delay,
-            },
-            "propagators": props,
-            "alerts_active": list(self.alerts.active.values()),
-            "alert_thresholds_deg": {"roll": a.roll_deg, "pitch": a.pitch_deg, "yaw": a.yaw_deg},
-        }  # fmt: skip
+        """Link, IMU, filter and propagator health, active alerts and thresholds."""
+        return vehicle_status(self)

@@ -1,0 +1,173 @@
+"""The options that several commands share, with validators that explain a bad value."""
+
+from __future__ import annotations
+
+import argparse
+import math
+
+
+def add_zenoh_options(p: argparse.ArgumentParser, publishing: bool = True) -> None:
+    g = p.add_argument_group("zenoh")
+    g.add_argument(
+        "--zenoh-mode",
+        choices=("peer", "client", "router"),
+        default="peer",
+        help="zenoh session mode (default peer)",
+    )
+    g.add_argument(
+        "--zenoh-connect",
+        action="append",
+        default=[],
+        metavar="EP",
+        help="endpoint to connect to, e.g. tcp/127.0.0.1:7447 (repeatable)",
+    )
+    g.add_argument(
+        "--zenoh-listen",
+        action="append",
+        default=[],
+        metavar="EP",
+        help="endpoint to listen on, e.g. tcp/0.0.0.0:7447 (repeatable)",
+    )
+    g.add_argument(
+        "--zenoh-prefix", default="mavkin", metavar="PREFIX", help="key prefix (default mavkin)"
+    )
+    g.add_argument(
+        "--zenoh-config",
+        metavar="FILE.json5",
+        help="a zenoh config file, passed to zenoh as is (TLS, access control, ...)",
+    )
+    g.add_argument(
+        "--zenoh-scouting",
+        choices=("on", "off"),
+        help="multicast scouting (default: on for a peer without --zenoh-connect, else off)",
+    )
+    if publishing:
+        g.add_argument(
+            "--zenoh-rate",
+            type=rate,
+            default=50.0,
+            metavar="HZ",
+            help="estimate/autopilot/error/truth keys per second (default 50; 0 = every IMU sample)",
+        )
+        g.add_argument("--no-zenoh", action="store_true", help="do not publish on zenoh")
+
+
+def rate(text: str) -> float:
+    try:
+        v = float(text)
+    except ValueError:
+        raise argparse.ArgumentTypeError(f"expected a rate in Hz, got {text!r}") from None
+    if not (v >= 0 and math.isfinite(v)):
+        raise argparse.ArgumentTypeError(f"must be >= 0 Hz, got {text!r}")
+    return v
+
+
+def zenoh_options(args):
+    from mavkin.outlets.zenoh.options import ZenohOptions
+
+    scouting = getattr(args, "zenoh_scouting", None)
+    return ZenohOptions(
+        enabled=not getattr(args, "no_zenoh", False),
+        mode=args.zenoh_mode,
+        connect=list(args.zenoh_connect),
+        listen=list(args.zenoh_listen),
+        prefix=args.zenoh_prefix,
+        rate_hz=getattr(args, "zenoh_rate", 50.0),
+        config_file=args.zenoh_config,
+        scouting=None if scouting is None else scouting == "on",
+    )
+
+
+def hostport(text: str) -> tuple[str, int]:
+    host, sep, port = text.rpartition(":")
+    if not sep or not port.isdigit() or not 0 < int(port) < 65536:
+        raise argparse.ArgumentTypeError(f"expected HOST:PORT, got {text!r}")
+    return host or "127.0.0.1", int(port)
+
+
+def outage(text: str) -> tuple[float, float]:
+    try:
+        a, b = text.split(":")
+        start, secs = float(a), float(b)
+    except ValueError:
+        raise argparse.ArgumentTypeError(
+            f"expected START:SECONDS (e.g. 120:30), got {text!r}"
+        ) from None
+    if secs <= 0 or start < 0:
+        raise argparse.ArgumentTypeError("START must be >= 0 and SECONDS > 0")
+    return start, secs
+
+
+def sysid(text: str) -> int:
+    if not text.isdigit() or not 0 < int(text) < 255:
+        raise argparse.ArgumentTypeError(f"a MAVLink system id is 1-254, got {text!r}")
+    return int(text)
+
+
+def positive(text: str) -> float:
+    v = float(text)
+    if not v > 0 or not math.isfinite(v):
+        raise argparse.ArgumentTypeError(f"must be a positive number, got {text!r}")
+    return v
+
+
+def add_estimator_options(p: argparse.ArgumentParser) -> None:
+    g = p.add_argument_group("estimation")
+    g.add_argument(
+        "--align",
+        choices=("sensors", "autopilot"),
+        default="sensors",
+        help="initial attitude from accelerometer+magnetometer (default) or the autopilot's first ATTITUDE",
+    )
+    g.add_argument(
+        "--declination",
+        type=float,
+        metavar="DEG",
+        help="magnetic declination; default: the world magnetic model at the first GPS fix (without GPS, learnt from the autopilot's heading over 10 s)",
+    )
+    g.add_argument(
+        "--alert-roll-pitch",
+        type=positive,
+        default=5.0,
+        metavar="DEG",
+        help="divergence threshold (default 5)",
+    )
+    g.add_argument(
+        "--alert-yaw",
+        type=positive,
+        default=15.0,
+        metavar="DEG",
+        help="divergence threshold (default 15)",
+    )
+    g.add_argument(
+        "--alert-hold",
+        type=positive,
+        default=2.0,
+        metavar="S",
+        help="seconds above threshold before an alert (default 2)",
+    )
+
+
+def add_sim_options(p: argparse.ArgumentParser) -> None:
+    from mavkin.sim import SCENARIOS
+
+    g = p.add_argument_group("simulator")
+    g.add_argument(
+        "--scenario",
+        choices=sorted(SCENARIOS),
+        default="square",
+        help="trajectory (default square)",
+    )
+    g.add_argument(
+        "--seed", type=int, default=0, help="random seed: same seed, same bytes (default 0)"
+    )
+    g.add_argument(
+        "--imu-rate", type=positive, default=50.0, metavar="HZ", help="IMU rate (default 50)"
+    )
+    g.add_argument("--imu-message", choices=("RAW_IMU", "HIGHRES_IMU"), default="RAW_IMU")
+    g.add_argument(
+        "--sysid",
+        type=sysid,
+        default=1,
+        help="MAVLink system id of the simulated vehicle (default 1)",
+    )

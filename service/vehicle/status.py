@@ -1,0 +1,59 @@
+"""What a vehicle pipeline reports about itself: status and running metrics (the 1 Hz
+snapshot that the API, the dashboard and zenoh show)."""
+
+from __future__ import annotations
+
+import math
+from typing import TYPE_CHECKING
+
+if TYPE_CHECKING:
+    from mavkin.vehicle.pipeline import VehiclePipeline
+
+RECENT_ALERTS = 100  # alerts in the 1 Hz metrics
+
+
+def vehicle_metrics(p: VehiclePipeline) -> dict:
+    """Running error statistics (deg) and dead-reckoning scores (m) so far."""
+    dist = p.gps.distance
+    return {
+        "vs_autopilot": p.vs_autopilot.own.summary(),
+        "vs_truth": p.vs_truth.own.summary(),
+        "autopilot_vs_truth": p.vs_truth.autopilot.summary(),
+        "gyro_only_vs_autopilot": {n: s.summary() for n, s in p.vs_autopilot.gyro.items()},
+        "dead_reckoning": {
+            "vs_gps": p.dr.planar_stats.summary(dist),
+            "strapdown_vs_gps": p.dr.strapdown_stats.summary(dist),
+            "outage": p.dr.outage_result,
+        },
+        "alerts": p.alerts.all_alerts()[-RECENT_ALERTS:],  # the latest, in start order
+        "alerts_total": p.alerts.closed_total + len(p.alerts.active),
+    }
+
+
+def vehicle_status(p: VehiclePipeline) -> dict:
+    f = p.filter
+    a = p.s.alerts
+    props = None
+    if p.props is not None:
+        props = {
+            "euler321_singular": p.props.euler.singular,
+            "euler321_singular_events": p.props.euler.singular_events,
+            "euler321_reinits": p.props.euler.reinits,
+            "mrp_switches": p.props.mrp.switches,
+        }
+    return {
+        "t": p.imu.t, "vehicle_type": p.vehicle_type, "segment": p.clock.segment, "reboots": p.clock.reboots,
+        "link": p.link_state, "imu_source": p.imu.source, "imu_rate_hz": round(p.imu.rate_hz, 2),
+        "attitude_valid": p.attitude_validity() is None, "reason": p.attitude_validity(),
+        "filter": {
+            "aligned": f.diag.aligned, "initialising": f.diag.initialising,
+            "accel_ignored": f.diag.accel_ignored, "accel_ignored_count": f.diag.accel_ignored_count,
+            "heading_source": f.diag.heading_source, "error_angle_deg": round(math.degrees(f.diag.error_angle), 4),
+            "bias_dps": [round(math.degrees(b), 4) for b in f.bias], "long_gaps": f.diag.long_gaps,
+            "declination_deg": round(math.degrees(f.settings.declination), 3), "declination_source": p.heading.source,
+            "gps_delay_s": f.diag.gps_delay,
+        },
+        "propagators": props,
+        "alerts_active": list(p.alerts.active.values()),
+        "alert_thresholds_deg": {"roll": a.roll_deg, "pitch": a.pitch_deg, "yaw": a.yaw_deg},
+    }  # fmt: skip
