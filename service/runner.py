@@ -12,6 +12,7 @@ import asyncio
 import logging
 import threading
 import time
+from collections import deque
 from collections.abc import Callable
 
 from mavkin.events import CommandAck, Event, Heartbeat, LinkStatus, Reboot
@@ -22,7 +23,6 @@ from mavkin.sources.base import Source
 log = logging.getLogger("mavkin.runner")
 
 _CONTROL = (Heartbeat, CommandAck, Reboot)
-_END = object()
 
 
 def route(events: list[Event], ingestor: Ingestor, source: Source, hub: Hub) -> None:
@@ -113,6 +113,101 @@ class Pacer:
         return d
 
 
+class Handoff:
+    """Items from a source's reader thread to the event loop, bounded by ``capacity``.
+
+    A live source never waits: when the loop falls behind and the buffer is full, the
+    oldest items are dropped and counted (``dropped``; ``overloaded`` while that happened
+    in the last ``OVERLOAD_S``), so memory and latency stay bounded whatever a sender
+    does. A replay waits for room instead: a file can wait, a radio cannot.
+    """
+
+    OVERLOAD_S = 5.0
+
+    def __init__(self, loop: asyncio.AbstractEventLoop, capacity: int, drop_oldest: bool) -> None:
+        self._loop = loop
+        self.capacity = capacity
+        self.drop_oldest = drop_oldest
+        self._items: deque = deque()
+        self._room = threading.Condition()
+        self._ready = asyncio.Event()
+        self._woken = False
+        self.ended = False
+        self.dropped = 0
+        self._last_drop: float | None = None
+
+    @property
+    def queued(self) -> int:
+        return len(self._items)
+
+    @property
+    def overloaded(self) -> bool:
+        t = self._last_drop
+        return t is not None and time.monotonic() - t < self.OVERLOAD_S
+
+    def put(self, items: list, stop: threading.Event | asyncio.Event | None = None) -> bool:
+        """From the reader thread. False when ``stop`` was set while waiting for room."""
+        with self._room:
+            q = self._items
+            if self.drop_oldest:
+                extra = len(q) + len(items) - self.capacity
+                if extra > 0:
+                    for _ in range(min(extra, len(q))):
+                        q.popleft()
+                    self.dropped += extra
+                    self._last_drop = time.monotonic()
+                    items = items[-self.capacity :]
+            else:
+                while len(q) + len(items) > self.capacity and q:
+                    if not self._room.wait(0.5) and stop is not None and stop.is_set():
+                        return False
+            q.extend(items)
+            wake = not self._woken
+            self._woken = True
+        if wake:
+            self._wake()
+        return True
+
+    def end(self) -> None:
+        """From the reader thread: nothing more will come."""
+        with self._room:
+            self.ended = True
+            self._woken = True
+        self._wake()
+
+    def _wake(self) -> None:
+        try:
+            self._loop.call_soon_threadsafe(self._ready.set)
+        except RuntimeError:
+            pass  # the loop is already closed
+
+    async def take(self) -> list:
+        """On the loop: everything queued (waits while nothing is); [] once ended and empty."""
+        while True:
+            with self._room:
+                if self._items:
+                    out = list(self._items)
+                    self._items.clear()
+                    self._room.notify_all()
+                    return out
+                if self.ended:
+                    return []
+                self._woken = False
+                self._ready.clear()
+            await self._ready.wait()
+
+    def take_nowait(self) -> list:
+        with self._room:
+            out = list(self._items)
+            self._items.clear()
+            self._room.notify_all()
+            return out
+
+
+LIVE_CAPACITY = 50_000  # datagrams or reads (at most ~15 MB of MAVLink)
+REPLAY_CAPACITY = 16_384
+
+
 async def pump(
     source: Source,
     ingestor: Ingestor,
@@ -121,25 +216,16 @@ async def pump(
     speed: float = 1.0,
     stop: asyncio.Event | None = None,
     on_progress: Callable[[], None] | None = None,
+    handoff: Handoff | None = None,
 ) -> None:
-    """Run ``source`` until it ends or ``stop`` is set; never loses what was received."""
+    """Run ``source`` until it ends or ``stop`` is set. A replay loses nothing; a live
+    source that outruns ingestion loses its oldest chunks, counted in ``handoff``."""
     loop = asyncio.get_running_loop()
-    q: asyncio.Queue = asyncio.Queue(maxsize=0 if source.live else 64)
+    hand = handoff or Handoff(
+        loop, LIVE_CAPACITY if source.live else REPLAY_CAPACITY, drop_oldest=source.live
+    )
     failure: list[BaseException] = []
-
-    def put(item) -> bool:
-        if source.live:
-            loop.call_soon_threadsafe(q.put_nowait, item)
-            return True
-        fut = asyncio.run_coroutine_threadsafe(q.put(item), loop)
-        while True:
-            try:
-                fut.result(timeout=0.5)
-                return True
-            except TimeoutError:
-                if stop is not None and stop.is_set():
-                    fut.cancel()
-                    return False
+    stopped = threading.Event()  # the reader thread cannot wait on an asyncio.Event
 
     def reader() -> None:
         items = source.chunks() if source.kind == "mavlink" else source.events()
@@ -151,7 +237,7 @@ async def pump(
                 now = time.monotonic()
                 # live: hand over at once; replay: in batches, for throughput
                 if source.live or len(batch) >= 256 or now - last > 0.05:
-                    if not put(batch):
+                    if not hand.put(batch, stopped):
                         return
                     batch = []
                     last = now
@@ -159,11 +245,8 @@ async def pump(
             failure.append(exc)
         finally:
             if batch:
-                put(batch)
-            try:
-                loop.call_soon_threadsafe(q.put_nowait, _END)
-            except RuntimeError:
-                pass  # the loop is already closed
+                hand.put(batch, stopped)
+            hand.end()
 
     thread = threading.Thread(target=reader, name=f"mavkin-{source.name}", daemon=True)
     thread.start()
@@ -172,7 +255,7 @@ async def pump(
     t_last = 0.0
     try:
         while True:
-            getter = asyncio.ensure_future(q.get())
+            getter = asyncio.ensure_future(hand.take())
             done, _ = await asyncio.wait(
                 [getter] + ([waiter] if waiter else []), return_when=asyncio.FIRST_COMPLETED
             )
@@ -180,7 +263,7 @@ async def pump(
                 getter.cancel()
                 break
             batch = getter.result()
-            if batch is _END:
+            if not batch:  # ended
                 break
             for item in batch:
                 out: list[Event] = []
@@ -195,18 +278,15 @@ async def pump(
             if on_progress is not None:
                 on_progress()
     finally:
+        stopped.set()
         source.close()
         if waiter is not None:
             waiter.cancel()
         # whatever the thread still hands over is ingested, then the tail of the framer
-        while not q.empty():
-            batch = q.get_nowait()
-            if batch is _END:
-                continue
-            for item in batch:
-                out = []
-                process(item, ingestor, out)
-                route(out, ingestor, source, hub)
+        for item in hand.take_nowait():
+            out = []
+            process(item, ingestor, out)
+            route(out, ingestor, source, hub)
         route(ingestor.flush(t_last), ingestor, source, hub)
         if hasattr(source, "shutdown"):
             await asyncio.to_thread(thread.join, 2.0)

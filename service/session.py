@@ -18,7 +18,15 @@ from collections.abc import Callable, Iterable
 from mavkin.hub import Hub
 from mavkin.ingest import Ingestor
 from mavkin.mavlink.framing import Frame
-from mavkin.runner import process, pump, route, run_sync
+from mavkin.runner import (
+    LIVE_CAPACITY,
+    REPLAY_CAPACITY,
+    Handoff,
+    process,
+    pump,
+    route,
+    run_sync,
+)
 from mavkin.sources.base import Source
 from mavkin.vehicle.pipeline import PipelineSettings, VehiclePipeline
 
@@ -33,6 +41,7 @@ class Session:
         self.ingestor = Ingestor()
         self.hub = Hub(self._new_pipeline, self.ingestor)
         self._frame_subs: list[FrameSubscriber] = []
+        self.handoff: Handoff | None = None
         self.frame_subscriber_errors: Counter = Counter()
 
     def _new_pipeline(self, sysid: int) -> VehiclePipeline:
@@ -72,4 +81,20 @@ class Session:
         on_progress: Callable[[], None] | None = None,
     ) -> None:
         """The live loop: ``source`` until it ends or ``stop`` is set."""
-        await pump(source, self.ingestor, self.hub, speed=speed, stop=stop, on_progress=on_progress)
+        self.handoff = Handoff(
+            asyncio.get_running_loop(),
+            LIVE_CAPACITY if source.live else REPLAY_CAPACITY,
+            drop_oldest=source.live,
+        )
+        await pump(
+            source, self.ingestor, self.hub, speed=speed, stop=stop, on_progress=on_progress,
+            handoff=self.handoff,
+        )  # fmt: skip
+
+    def queue_report(self) -> dict | None:
+        """The hand-over from the source's thread: queued, dropped (live only), overloaded."""
+        h = self.handoff
+        if h is None:
+            return None
+        return {"queued": h.queued, "capacity": h.capacity, "dropped": h.dropped,
+                "overloaded": h.overloaded}  # fmt: skip

@@ -146,3 +146,130 @@ def test_crafted_ids_cannot_grow_the_counters():
     assert len(ing.stats.other_senders) <= ing.stats.other_senders.limit + 1
     d = fs.as_dict()
     assert list(d["unknown_msgid_by_id"])[-1] == "other" and len(d["unknown_msgid_by_id"]) <= 65
+
+
+def test_the_live_handoff_drops_the_oldest_and_counts_while_a_replay_waits():
+    import asyncio
+    import threading
+
+    from mavkin.runner import Handoff
+
+    async def main():
+        loop = asyncio.get_running_loop()
+        live = Handoff(loop, capacity=100, drop_oldest=True)
+        for i in range(25):
+            assert live.put(list(range(i * 10, i * 10 + 10)))
+        assert live.dropped == 150 and live.overloaded
+        got = await live.take()
+        assert got == list(range(150, 250))  # the newest 100, in order
+
+        replay = Handoff(loop, capacity=10, drop_oldest=False)
+        stop = threading.Event()
+        done = []
+
+        def writer():
+            for i in range(5):
+                done.append(replay.put([i] * 6, stop))
+            replay.end()
+
+        t = threading.Thread(target=writer)
+        t.start()
+        seen = []
+        while True:
+            batch = await replay.take()
+            if not batch:
+                break
+            assert len(batch) <= 12
+            seen.extend(batch)
+        t.join(5)
+        assert seen == [i for i in range(5) for _ in range(6)] and replay.dropped == 0
+        assert done == [True] * 5
+
+    asyncio.run(main())
+
+
+def _rss_kb(pid: int) -> int:
+    import re
+
+    with open(f"/proc/{pid}/status") as f:
+        return int(re.search(r"VmRSS:\s+(\d+)", f.read()).group(1))
+
+
+def test_a_udp_flood_neither_swells_nor_stalls_the_service_and_the_vehicle_goes_on():
+    """A real vehicle (the simulator, real time) and, from another port, a flood of junk and
+    crafted frames as fast as one process sends for 10 s: the health endpoint answers
+    within 1 s throughout, memory stays bounded, and the estimate goes on afterwards."""
+    import random
+    import threading
+
+    from .live import Mavkin, get_json, wait_for
+
+    udp = _free_port(socket.SOCK_DGRAM)
+    node = Mavkin("run", f"udpin:127.0.0.1:{udp}", "--no-zenoh").wait_up()
+    sim = subprocess.Popen(
+        [sys.executable, "-m", "mavkin", "sim", "--serve", f"udpout:127.0.0.1:{udp}"],
+        stdout=subprocess.DEVNULL, stderr=subprocess.DEVNULL,
+    )  # fmt: skip
+    try:
+        state = lambda: get_json(node.url + "/api/vehicles/1/state")  # noqa: E731
+        wait_for(lambda: (s := _try(state)) and s["estimate"] and s["t"] > 3, 30, what="a vehicle")
+        rng = random.Random(7)
+        junk = [bytes(rng.randrange(256) for _ in range(rng.randrange(1, 280))) for _ in range(200)]
+        junk += [  # crafted frames with ids no dialect knows
+            b"\xfd" + bytes((40, 0, 0, 0, 9, 9)) + rng.randrange(20000, 1 << 24).to_bytes(3, "little")
+            + b"\x00" * 42
+            for _ in range(200)
+        ]  # fmt: skip
+        stop = threading.Event()
+        sent = [0]
+
+        def flood():
+            s = socket.socket(socket.AF_INET, socket.SOCK_DGRAM)
+            while not stop.is_set():
+                for d in junk:
+                    s.sendto(d, ("127.0.0.1", udp))
+                sent[0] += len(junk)
+            s.close()
+
+        rss0 = _rss_kb(node.proc.pid)
+        t = threading.Thread(target=flood)
+        t.start()
+        worst, rss_max = 0.0, rss0
+        t0 = time.monotonic()
+        try:
+            while time.monotonic() - t0 < 10.0:
+                h0 = time.monotonic()
+                get_json(node.url + "/api/health", timeout=2.0)
+                worst = max(worst, time.monotonic() - h0)
+                rss_max = max(rss_max, _rss_kb(node.proc.pid))
+                time.sleep(0.2)
+        finally:
+            stop.set()
+            t.join(5)
+        health = get_json(node.url + "/api/health")
+        q = health["ingest"]["queue"]
+        print(f"\nflood: {sent[0]} datagrams sent in 10 s, {health['ingest']['framing']['bytes_in'] / 1e6:.0f} MB "
+              f"read by mavkin (the kernel drops the rest), {q['dropped']} dropped at the hand-over, "
+              f"health worst {worst * 1e3:.0f} ms, RSS +{(rss_max - rss0) / 1e3:.1f} MB")  # fmt: skip
+        assert worst < 1.0, worst
+        assert rss_max - rss0 < 150_000, (
+            rss0,
+            rss_max,
+        )  # kB: the hand-over and counters are bounded
+        fr = health["ingest"]["framing"]
+        assert fr["junk_bytes"] > 0 and fr["unknown_msgid"] > 0 and sent[0] > 10_000
+        assert len(fr["unknown_msgid_by_id"]) <= 65
+        t_after = state()["t"]
+        wait_for(lambda: state()["t"] > t_after + 2.0, 10, what="the estimate to go on")
+        assert node.proc.poll() is None
+    finally:
+        sim.terminate()
+        sim.wait(10)
+        node.stop()
+
+
+def _try(fn):
+    try:
+        return fn()
+    except OSError:
+        return None

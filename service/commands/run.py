@@ -162,6 +162,7 @@ async def run_service(opts: RunOptions) -> int:
         if session is not None:
             ing = session.ingestor
             out["ingest"] = {
+                "queue": session.queue_report(),
                 "framing": ing.framer.stats.as_dict(),
                 **ing.stats.as_dict(),
                 "subscriber_errors": dict(session.hub.subscriber_errors),
