@@ -346,3 +346,41 @@ def test_tcp_server_link_with_the_simulator_connecting_to_it():
     source.shutdown()
     assert ok
     assert hub.vehicles[1].vehicle_type == 10
+
+
+def test_udpin_answers_only_the_autopilot_and_never_a_stranger():
+    """A stranger on the network speaks first (a ground station's heartbeat, junk) and keeps
+    sending: our heartbeats and stream requests go to the autopilot only."""
+    port = free_port()
+    stranger = socket.socket(socket.AF_INET, socket.SOCK_DGRAM)
+    stranger.bind(("127.0.0.1", 0))
+    stranger.settimeout(0.05)
+    stranger_addr = stranger.getsockname()
+    gcs = mavlink.MAVLink(None, srcSystem=200, srcComponent=190)
+    fake_gcs = gcs.heartbeat_encode(
+        mavlink.MAV_TYPE_GCS, mavlink.MAV_AUTOPILOT_INVALID, 0, 0, 4
+    ).pack(gcs)
+    source = LinkSource(f"udpin:127.0.0.1:{port}", ack_timeout=0.3)
+    ap = FakeAutopilot(mode="ack")
+    ap.port = port
+    heard = []
+
+    def cond(hub):
+        stranger.sendto(fake_gcs, ("127.0.0.1", port))
+        stranger.sendto(b"\xfe\x05junk", ("127.0.0.1", port))
+        try:
+            heard.append(stranger.recv(4096))
+        except TimeoutError:
+            pass
+        if hub.vehicles.get(1) is None and not ap.is_alive():
+            ap.start()  # the autopilot comes after the stranger
+        return len(ap.types("COMMAND_LONG")) >= 3 and len(ap.types("HEARTBEAT")) >= 2
+
+    ok, hub = asyncio.run(run_until(source, cond, timeout=15))
+    ap.stop.set()
+    ap.join(2)
+    source.shutdown()
+    stranger.close()
+    assert ok, "the autopilot got no heartbeats or stream requests"
+    assert heard == []  # nothing was ever sent to the stranger
+    assert source.transport.foreign > 0 and source.transport.peers != [stranger_addr]

@@ -22,6 +22,7 @@ import time
 from collections.abc import Iterator
 
 from mavkin.events import CommandAck, Event, Heartbeat, LinkStatus, Reboot
+from mavkin.mavlink.heartbeat import autopilot_heartbeat
 from mavkin.mavlink.messages import (
     MAV_AUTOPILOT_INVALID,
     MAV_CMD_SET_MESSAGE_INTERVAL,
@@ -77,6 +78,8 @@ class LinkSource(Source):
         self.mav = mavlink.MAVLink(None, srcSystem=gcs_sysid, srcComponent=gcs_compid)
         self.rates = {"imu": imu_rate, "other": other_rate}
         self.link_timeout = link_timeout
+        if hasattr(self.transport, "silence_s"):
+            self.transport.silence_s = link_timeout
         self.ack_timeout = ack_timeout
         self._control: queue.SimpleQueue = queue.SimpleQueue()
         self._closed = threading.Event()
@@ -241,6 +244,8 @@ class LinkSource(Source):
             yield from out
             data = self.transport.recv(0.05)
             if data:
+                if getattr(self.transport, "wants_peer", False) and autopilot_heartbeat(data):
+                    self.transport.lock(self.transport.last_addr)
                 yield time.time(), data
 
     def close(self) -> None:

@@ -1,10 +1,18 @@
-"""UDP transports: ``udpin:HOST:PORT`` listens (replies go to whoever sent last),
-``udpout:HOST:PORT`` sends to a fixed address and reads the replies."""
+r"""UDP transports: ``udpin:HOST:PORT`` listens, ``udpout:HOST:PORT`` sends to a fixed
+address and reads the replies.
+
+A listening transport answers one peer only: the one its user :meth:`UdpTransport.lock`\ s
+onto (the link locks onto the peer that sends the autopilot's HEARTBEAT). Datagrams from
+other peers are delivered and counted in ``foreign``, never answered, so no host on the
+network can redirect our heartbeats and stream requests to itself. The lock moves only
+after the peer has been silent for ``silence_s``.
+"""
 
 from __future__ import annotations
 
 import select
 import socket
+import time
 
 
 class UdpTransport:
@@ -22,6 +30,10 @@ class UdpTransport:
             )
         self.status = "up"
         self.describe = f"udp{'in' if listen else 'out'}:{host}:{port}"
+        self.silence_s = 3.0
+        self.last_addr: tuple[str, int] | None = None
+        self.foreign = 0  # datagrams from peers other than the locked one
+        self._peer_seen = 0.0
 
     def recv(self, timeout: float) -> bytes:
         r, _, _ = select.select([self.sock], [], [], timeout)
@@ -31,9 +43,25 @@ class UdpTransport:
             data, addr = self.sock.recvfrom(65535)
         except OSError:  # e.g. ICMP port unreachable on udpout before the peer starts
             return b""
-        if self.listen and addr not in self.peers:
-            self.peers = [addr]  # reply to the latest sender, like other ground stations
+        self.last_addr = addr
+        if self.listen and self.peers:
+            if addr == self.peers[0]:
+                self._peer_seen = time.monotonic()
+            else:
+                self.foreign += 1
         return data
+
+    @property
+    def wants_peer(self) -> bool:
+        """Listening, and no peer yet, or the peer has been silent for ``silence_s``."""
+        return self.listen and (
+            not self.peers or time.monotonic() - self._peer_seen > self.silence_s
+        )
+
+    def lock(self, addr: tuple[str, int]) -> None:
+        """Answer ``addr`` only, from now on."""
+        self.peers = [addr]
+        self._peer_seen = time.monotonic()
 
     def send(self, data: bytes) -> None:
         for peer in self.peers:

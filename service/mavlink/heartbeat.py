@@ -1,0 +1,21 @@
+"""Is there an autopilot's HEARTBEAT in these bytes? (For a link choosing its peer.)"""
+
+from __future__ import annotations
+
+from mavkin.mavlink.decode import decoder
+from mavkin.mavlink.framing import Framer
+from mavkin.mavlink.messages import MAV_AUTOPILOT_INVALID, MAV_TYPE_GCS
+
+_HB_ID, _dec = decoder("HEARTBEAT", "type", "autopilot")
+
+
+def autopilot_heartbeat(data: bytes) -> bool:
+    """True when ``data`` (a whole datagram) holds a CRC-valid HEARTBEAT of a vehicle: not
+    a ground station's (MAV_TYPE_GCS) and not MAV_AUTOPILOT_INVALID."""
+    framer = Framer()
+    for frame in framer.feed(data) + framer.flush():
+        if frame.msgid == _HB_ID:
+            vtype, autopilot = _dec(frame.payload)
+            if vtype != MAV_TYPE_GCS and autopilot != MAV_AUTOPILOT_INVALID:
+                return True
+    return False
