@@ -245,3 +245,33 @@ def test_silence_alerts_when_one_stream_stops(tmp_path):
     assert 29.5 < ap["start_s"] < 31.0 and 35.5 < ap["end_s"] < 37.0
     imu = alerts["imu_missing"]
     assert 49.5 < imu["start_s"] < 51.0 and 54.5 < imu["end_s"] < 56.0
+
+
+def test_analyze_many_logs_and_a_folder_one_failure_never_stops_the_others(tmp_path):
+    (tmp_path / "logs").mkdir()
+    a = write_sim_tlog(tmp_path / "logs" / "a.tlog", 40.0, scenario="square", seed=1)
+    b = write_sim_tlog(tmp_path / "logs" / "b.tlog", 30.0, scenario="rover", seed=2)
+    bad = tmp_path / "logs" / "c.ulg"
+    bad.write_bytes(b"not a ULog at all" * 3)
+    single = json.loads(mavkin("analyze", a, "--json", "--no-progress").stdout)
+    res = mavkin("analyze", str(tmp_path / "logs"), "--json", "--jobs", "2", "--no-progress")
+    assert res.returncode == 0, res.stderr
+    out = json.loads(res.stdout)
+    assert [r["source"] for r in out["logs"]] == ["a.tlog", "b.tlog", "c.ulg"]
+    first = dict(out["logs"][0])
+    first.pop("timing"), single.pop("timing")
+    assert first == single  # the same analysis as one log alone, on a worker process
+    assert out["logs"][1]["vehicles"][0]["vehicle_type"] == 10
+    assert set(out["logs"][2]) >= {"source", "error"} and "c.ulg" in out["logs"][2]["path"]
+    assert "cannot read ULog" in out["logs"][2]["error"]
+    s = out["summary"]
+    assert s["logs"] == 3 and s["failed"] == 1 and s["vehicles"] == 2
+    assert s["duration_s"] == pytest.approx(
+        out["logs"][0]["duration_s"] + out["logs"][1]["duration_s"]
+    )
+    table = mavkin("analyze", a, b, str(bad), "--jobs", "1", "--no-progress")
+    assert table.returncode == 0 and "3 logs (1 failed)" in table.stdout
+    assert "1 of 3 logs failed" in table.stderr
+    rows = [ln for ln in table.stdout.splitlines() if ln.startswith(("a.tlog", "b.tlog", "c.ulg"))]
+    assert len(rows) == 3 and "cannot read ULog" in rows[2]
+    assert mavkin("analyze", a, b, "--report", str(tmp_path / "r.html")).returncode == 2

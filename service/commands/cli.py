@@ -124,7 +124,15 @@ def build_parser() -> argparse.ArgumentParser:
         help="score a log: ours vs the autopilot vs truth, dead reckoning vs GPS",
         description="Analyse a whole log (.tlog, .bin, .ulg) as fast as possible.",
     )
-    an.add_argument("file", metavar="FILE")
+    an.add_argument(
+        "file", metavar="FILE", nargs="+", help="logs (.tlog, .bin, .ulg) or folders of logs"
+    )
+    an.add_argument(
+        "--jobs",
+        type=int,
+        metavar="N",
+        help="with several logs: worker processes (default: the core count)",
+    )
     an.add_argument("--json", action="store_true", help="print one JSON object on stdout")
     an.add_argument(
         "--report", metavar="FILE.html", help="write a self-contained HTML report with plots"
@@ -199,12 +207,21 @@ def _sim_config(args):
     )
 
 
+def _dump(obj) -> None:
+    json.dump(obj, sys.stdout, allow_nan=False, default=_json_default)
+    sys.stdout.write("\n")
+
+
 def cmd_analyze(args) -> int:
     from mavkin.commands.analyze import analyze, format_table
+    from mavkin.commands.fleet import expand, main_many
 
     settings = _pipeline_settings(args)
+    paths = expand(args.file)
+    if len(paths) > 1 or os.path.isdir(args.file[0]):
+        return main_many(args, settings, paths, _dump)
     report = analyze(
-        args.file,
+        paths[0],
         settings=settings,
         progress=not args.no_progress,
         keep_pipelines=bool(args.report),
@@ -217,8 +234,7 @@ def cmd_analyze(args) -> int:
             f.write(html_report(report, pipes))
         print(f"report written to {args.report}", file=sys.stderr)
     if args.json:
-        json.dump(report, sys.stdout, allow_nan=False, default=_json_default)
-        sys.stdout.write("\n")
+        _dump(report)
     else:
         print(format_table(report))
     return 0

@@ -4,6 +4,7 @@ AttitudeReport, GPS -> GpsFix, SIM -> Truth. Times from ``TimeUS``."""
 
 from __future__ import annotations
 
+import logging
 import math
 import os
 import threading
@@ -13,6 +14,7 @@ from mavkin.events import AttitudeReport, Event, GpsFix, Heartbeat, ImuSample, T
 from mavkin.sources.base import Source, SourceError
 
 DEG = math.pi / 180.0
+log = logging.getLogger("mavkin.dataflash")
 SYSID, COMPID = 1, 1
 
 
@@ -48,7 +50,11 @@ class DataFlashSource(Source):
         while not self._closed.is_set():
             try:
                 m = r.recv_msg()
-            except Exception:  # a damaged record: DFReader cannot go on past it
+            except Exception as exc:  # a damaged record: DFReader cannot go on past it
+                log.warning(
+                    "DataFlash %s: reading stopped at byte %s of %s: %s",
+                    self.path, getattr(r, "offset", "?"), self.size, exc,
+                )  # fmt: skip
                 break
             if m is None:
                 break
