@@ -133,6 +133,16 @@ def build_parser() -> argparse.ArgumentParser:
         metavar="N",
         help="with several logs: worker processes (default: the core count)",
     )
+    an.add_argument(
+        "--dask",
+        metavar="SCHEDULER",
+        help="send the work to a Dask cluster, e.g. tcp://HOST:8786 (pip install 'mavkin[fleet]')",
+    )
+    an.add_argument(
+        "--dask-send",
+        action="store_true",
+        help="with --dask: send each log's bytes (the workers do not share the paths)",
+    )
     an.add_argument("--json", action="store_true", help="print one JSON object on stdout")
     an.add_argument(
         "--report", metavar="FILE.html", help="write a self-contained HTML report with plots"
@@ -218,7 +228,7 @@ def cmd_analyze(args) -> int:
 
     settings = _pipeline_settings(args)
     paths = expand(args.file)
-    if len(paths) > 1 or os.path.isdir(args.file[0]):
+    if len(paths) > 1 or os.path.isdir(args.file[0]) or args.dask:
         return main_many(args, settings, paths, _dump)
     report = analyze(
         paths[0],

@@ -50,14 +50,78 @@ def analyze_one(path: str, settings: PipelineSettings) -> dict:
         }
 
 
+def analyze_bytes(name: str, data: bytes, settings: PipelineSettings) -> dict:
+    """On a Dask worker that cannot see the file: the log's bytes, analysed from a temporary
+    file of the same suffix (the reader picks the format from it)."""
+    import tempfile
+
+    suffix = os.path.splitext(name)[1]
+    with tempfile.TemporaryDirectory() as d:
+        path = os.path.join(d, os.path.basename(name) or f"log{suffix}")
+        with open(path, "wb") as f:
+            f.write(data)
+        out = analyze_one(path, settings)
+    if "path" in out:
+        out["path"] = name
+    return out
+
+
+def _on_dask(paths, settings, scheduler: str, send: bool, bar) -> list[dict]:
+    try:
+        from distributed import Client
+        from distributed import as_completed as dask_completed
+    except ImportError:
+        raise SourceError("--dask needs dask.distributed: pip install 'mavkin[fleet]'") from None
+    try:
+        client = Client(scheduler, timeout=5)
+    except (OSError, TimeoutError) as exc:
+        raise SourceError(f"cannot reach the Dask scheduler {scheduler!r}: {exc}") from None
+    results: list[dict | None] = [None] * len(paths)
+    try:
+        futures = {}
+        for i, p in enumerate(paths):
+            if send:
+                try:
+                    with open(p, "rb") as f:
+                        data = f.read()
+                except OSError as exc:
+                    results[i] = {"source": os.path.basename(p), "path": p, "error": str(exc)}
+                    continue
+                fut = client.submit(analyze_bytes, p, data, settings, pure=False)
+            else:
+                fut = client.submit(analyze_one, p, settings, pure=False)
+            futures[fut] = i
+        for n, fut in enumerate(dask_completed(list(futures)), 1):
+            i = futures[fut]
+            try:
+                results[i] = fut.result()
+            except Exception as exc:  # a worker lost, or the task failed there
+                results[i] = {"source": os.path.basename(paths[i]), "path": paths[i],
+                              "error": f"on the cluster: {type(exc).__name__}: {exc}"}  # fmt: skip
+            if bar is not None:
+                bar.update(n)
+    finally:
+        client.close()
+    return results
+
+
 def analyze_many(
-    paths: list[str], settings: PipelineSettings, jobs: int | None = None, progress: bool = True
+    paths: list[str],
+    settings: PipelineSettings,
+    jobs: int | None = None,
+    progress: bool = True,
+    dask: str | None = None,
+    dask_send: bool = False,
 ) -> dict:
-    """``{"logs": [...in the order given...], "summary": {...}}``."""
+    """``{"logs": [...in the order given...], "summary": {...}}``: on ``jobs`` local
+    processes, or on the Dask cluster at ``dask`` (workers read the paths, or get the
+    bytes with ``dask_send``)."""
     jobs = max(1, jobs or os.cpu_count() or 1)
     results: list[dict | None] = [None] * len(paths)
     bar = ProgressBar(len(paths), f"analyze {len(paths)} logs") if progress else None
-    if jobs == 1:
+    if dask:
+        results = _on_dask(paths, settings, dask, dask_send, bar)
+    elif jobs == 1:
         for i, p in enumerate(paths):
             results[i] = analyze_one(p, settings)
             if bar is not None:
@@ -139,7 +203,10 @@ def format_fleet_table(result: dict) -> str:
 def main_many(args, settings: PipelineSettings, paths: list[str], dump) -> int:
     if args.report:
         raise SourceError("--report takes one log: give a single FILE")
-    result = analyze_many(paths, settings, jobs=args.jobs, progress=not args.no_progress)
+    result = analyze_many(
+        paths, settings, jobs=args.jobs, progress=not args.no_progress, dask=args.dask,
+        dask_send=args.dask_send,
+    )  # fmt: skip
     if args.json:
         dump(result)
     else:
