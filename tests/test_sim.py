@@ -69,3 +69,34 @@ def test_bad_options_are_named():
         Simulator(colour="red")
     with pytest.raises(ValueError, match="imu_rate"):
         Simulator(imu_rate=0)
+
+
+def test_sim_vehicles_gives_distinct_sysids_on_one_stream(tmp_path):
+    import subprocess
+    import sys
+
+    from mavkin.sources.tlog import TlogSource
+
+    from .conftest import ingest_all
+
+    out = tmp_path / "three.tlog"
+    res = subprocess.run(
+        [sys.executable, "-m", "mavkin", "sim", "--out", str(out), "--vehicles", "3",
+         "--sysid", "7", "--duration", "5"],
+        capture_output=True, text=True, timeout=60,
+    )  # fmt: skip
+    assert res.returncode == 0, res.stderr
+    ing, events = ingest_all(TlogSource(str(out)).chunks())
+    assert sorted(ing.vehicles) == [7, 8, 9]
+    ts = [e.t_host for e in events]
+    assert ts == sorted(ts)  # one stream in time order
+    per = {
+        s: sum(1 for e in events if e.sysid == s and type(e).__name__ == "ImuSample")
+        for s in (7, 8, 9)
+    }
+    assert all(240 <= n <= 260 for n in per.values()), per  # 50 Hz each for 5 s
+    bad = subprocess.run(
+        [sys.executable, "-m", "mavkin", "sim", "--out", str(out), "--vehicles", "0"],
+        capture_output=True, text=True, timeout=60,
+    )  # fmt: skip
+    assert bad.returncode == 2 and "--vehicles" in bad.stderr

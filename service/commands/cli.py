@@ -181,6 +181,13 @@ def build_parser() -> argparse.ArgumentParser:
         help="with --serve: 1 = real time, 0 = as fast as possible",
     )
     sim.add_argument(
+        "--vehicles",
+        type=int,
+        default=1,
+        metavar="N",
+        help="N simulated vehicles on one link (sysids SYSID..SYSID+N-1, seeds SEED..SEED+N-1)",
+    )
+    sim.add_argument(
         "--reboot-at", type=positive, metavar="S", help="simulate an autopilot reboot at this time"
     )
     add_sim_options(sim)
@@ -260,10 +267,19 @@ def _json_default(o):
 
 def cmd_sim(args) -> int:
     from mavkin.sim import Simulator
+    from mavkin.sim.serve import merged_frames
     from mavkin.sim.simulator import EPOCH0
     from mavkin.sources.tlog import TlogWriter
 
-    sim = Simulator(_sim_config(args))
+    if not 1 <= args.vehicles <= 256 - args.sysid:
+        from mavkin.sources import SourceError
+
+        raise SourceError(f"--vehicles must be 1..{256 - args.sysid} (sysids from {args.sysid})")
+    sims = []
+    for i in range(args.vehicles):
+        cfg = _sim_config(args)
+        cfg.sysid, cfg.seed = args.sysid + i, args.seed + i
+        sims.append(Simulator(cfg))
     if args.out:
         duration = args.duration or 120.0
         writer = TlogWriter(args.out)
@@ -271,7 +287,7 @@ def cmd_sim(args) -> int:
 
         bar = ProgressBar(duration, f"sim {args.scenario}")
         try:
-            for t, raw in sim.frames(duration):
+            for t, raw in merged_frames(sims, duration, block=10.0):
                 writer.write(EPOCH0 + t, raw)
                 bar.update(t)
         finally:
@@ -284,7 +300,7 @@ def cmd_sim(args) -> int:
         return 0
     from mavkin.sim.serve import serve
 
-    return serve(sim, args.serve, duration=args.duration, speed=args.speed)
+    return serve(sims, args.serve, duration=args.duration, speed=args.speed)
 
 
 def cmd_run(args) -> int:

@@ -7,6 +7,7 @@ honoured for the simulated streams and acknowledged, as an autopilot would.
 
 from __future__ import annotations
 
+import heapq
 import sys
 import time
 
@@ -60,19 +61,29 @@ def handle_incoming(sim: Simulator, frames, send) -> None:
                 sim.interval_overrides[name] = (1.0 / rate) if start and rate > 0 else 0.0
 
 
+def merged_frames(sims: list[Simulator], duration: float | None, block: float = 0.1):
+    """The frames of several simulated vehicles, in time order."""
+    return heapq.merge(*(s.frames(duration, block=block) for s in sims), key=lambda f: f[0])
+
+
 def serve(
-    sim: Simulator, url: str, duration: float | None = None, speed: float = 1.0, stop=None
+    sim: Simulator | list[Simulator],
+    url: str,
+    duration: float | None = None,
+    speed: float = 1.0,
+    stop=None,
 ) -> int:
-    """Play ``sim`` to ``url`` until ``duration`` (None: for ever), Ctrl-C or ``stop.set()``."""
+    """Play ``sim`` (one or several vehicles on one link) to ``url`` until ``duration``
+    (None: for ever), Ctrl-C or ``stop.set()``."""
+    sims = sim if isinstance(sim, list) else [sim]
     transport = open_transport(parse_link(url))
     framer = Framer()
     start = time.time()
     sent = 0
-    print(
-        f"simulating {sim.cfg.scenario} on {transport.describe} (Ctrl-C to stop)", file=sys.stderr
-    )
+    what = sims[0].cfg.scenario if len(sims) == 1 else f"{len(sims)} vehicles"
+    print(f"simulating {what} on {transport.describe} (Ctrl-C to stop)", file=sys.stderr)
     try:
-        for t, raw in sim.frames(duration, block=0.1):
+        for t, raw in merged_frames(sims, duration):
             if stop is not None and stop.is_set():
                 break
             if speed > 0:
@@ -80,7 +91,9 @@ def serve(
                     delay = start + t / speed - time.time()
                     data = transport.recv(max(0.0, min(delay, 0.05)))
                     if data:
-                        handle_incoming(sim, framer.feed(data), transport.send)
+                        frames = framer.feed(data)
+                        for s in sims:  # each answers what is addressed to its sysid
+                            handle_incoming(s, frames, transport.send)
                     if delay <= 0.05:
                         break
             transport.send(raw)

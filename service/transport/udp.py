@@ -14,12 +14,17 @@ import select
 import socket
 import time
 
+RCVBUF_BYTES = 4 << 20  # asked for; Linux caps it at net.core.rmem_max (x2)
+
 
 class UdpTransport:
     def __init__(self, host: str, port: int, listen: bool) -> None:
         self.listen = listen
         self.sock = socket.socket(socket.AF_INET, socket.SOCK_DGRAM)
         self.sock.setsockopt(socket.SOL_SOCKET, socket.SO_REUSEADDR, 1)
+        # room for bursts (many vehicles, a reader thread descheduled for a moment): the
+        # kernel drops what does not fit, unseen by anyone
+        self.sock.setsockopt(socket.SOL_SOCKET, socket.SO_RCVBUF, RCVBUF_BYTES)
         self.peers: list[tuple[str, int]] = []
         if listen:
             self.sock.bind((host, port))

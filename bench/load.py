@@ -1,0 +1,138 @@
+"""Vehicles per core: N simulated vehicles over UDP loopback into one ``mavkin run``.
+
+For each N: the frames of N simulated vehicles (RAW_IMU, ATTITUDE, ATTITUDE_QUATERNION,
+SIM_STATE at 50 Hz, GPS at 5 Hz, ...) are made beforehand and sent in real time from
+this process to ``mavkin run udpin:...`` (zenoh client of a router here, estimates at
+10 Hz). Printed: datagrams sent vs framed by mavkin, frames dropped at mavkin's hand-over,
+mavkin's CPU share (of one core), and the latency of vehicle 1's published estimates from
+the datagram that carried their IMU sample (p50 / p99). Goal: 100 vehicles on one core
+with no drops.
+"""
+
+from __future__ import annotations
+
+import json
+import os
+import socket
+import subprocess
+import sys
+import threading
+import time
+
+_HERE = os.path.dirname(os.path.abspath(__file__))
+sys.path[:] = [p for p in sys.path if os.path.abspath(p or ".") != _HERE]
+sys.path.insert(0, os.path.dirname(_HERE))
+
+from mavkin.outlets.zenoh.options import ZenohOptions, open_session  # noqa: E402
+from mavkin.sim import Simulator  # noqa: E402
+from mavkin.sim.serve import merged_frames  # noqa: E402
+
+SECONDS = float(os.environ.get("MAVKIN_BENCH_LOAD_S", 15))
+COUNTS = [int(n) for n in os.environ.get("MAVKIN_BENCH_VEHICLES", "10,50,100").split(",")]
+RAW_IMU = 27
+
+
+def _port(kind=socket.SOCK_STREAM) -> int:
+    s = socket.socket(socket.AF_INET, kind)
+    s.bind(("127.0.0.1", 0))
+    p = s.getsockname()[1]
+    s.close()
+    return p
+
+
+def _cpu_s(pid: int) -> float:
+    with open(f"/proc/{pid}/stat") as f:
+        fields = f.read().rsplit(")", 1)[1].split()
+    return (int(fields[11]) + int(fields[12])) / os.sysconf("SC_CLK_TCK")
+
+
+def _health(port: int) -> dict:
+    import urllib.request
+
+    with urllib.request.urlopen(f"http://127.0.0.1:{port}/api/health", timeout=5) as r:
+        return json.loads(r.read())
+
+
+def run(n: int) -> str:
+    sims = [Simulator(scenario="square", seed=i, sysid=i + 1) for i in range(n)]
+    frames = list(merged_frames(sims, SECONDS + 8.0, block=10.0))
+    endpoint = f"tcp/127.0.0.1:{_port()}"
+    router = open_session(ZenohOptions(mode="router", listen=[endpoint], scouting=False))
+    udp, http = _port(socket.SOCK_DGRAM), _port()
+    proc = subprocess.Popen(
+        [sys.executable, "-m", "mavkin", "run", f"udpin:127.0.0.1:{udp}", "--http",
+         f"127.0.0.1:{http}", "--status-every", "0", "--zenoh-mode", "client",
+         "--zenoh-connect", endpoint, "--zenoh-rate", "10"],
+        stderr=subprocess.DEVNULL,
+    )  # fmt: skip
+    sub_s = open_session(ZenohOptions(mode="client", connect=[endpoint]))
+    sent_t: dict[float, float] = {}
+    lat: list[float] = []
+    lock = threading.Lock()
+
+    def on_estimate(sample) -> None:
+        now = time.perf_counter()
+        t = json.loads(sample.payload.to_string())["t"]
+        with lock:
+            t0 = sent_t.pop(round(t, 6), None)
+        if t0 is not None:
+            lat.append(now - t0)
+
+    sub = sub_s.declare_subscriber("mavkin/vehicle/1/estimate/attitude", on_estimate)
+    for _ in range(100):
+        try:
+            _health(http)
+            break
+        except OSError:
+            time.sleep(0.1)
+    sock = socket.socket(socket.AF_INET, socket.SOCK_DGRAM)
+    sock.setsockopt(socket.SOL_SOCKET, socket.SO_SNDBUF, 1 << 22)
+    start = time.perf_counter()
+    sent = 0
+    cpu0 = w0 = None
+    for t, raw in frames:
+        if cpu0 is None and t > 8.0:  # measure after the filters have settled
+            cpu0, w0 = _cpu_s(proc.pid), time.perf_counter()
+            frames0 = _health(http)["ingest"]["framing"]["frames"]
+            sent0 = sent
+        delay = start + t - time.perf_counter()
+        if delay > 0:
+            time.sleep(delay)
+        if cpu0 is not None and raw[0] == 0xFD and raw[7] == RAW_IMU and raw[5] == 1:
+            with lock:
+                sent_t[round(int.from_bytes(raw[10:18], "little") * 1e-6, 6)] = time.perf_counter()
+        sock.sendto(raw, ("127.0.0.1", udp))
+        sent += 1
+    time.sleep(1.0)
+    wall = time.perf_counter() - w0
+    cpu = _cpu_s(proc.pid) - cpu0
+    h = _health(http)
+    framed = h["ingest"]["framing"]["frames"] - frames0
+    dropped = h["ingest"]["queue"]["dropped"]
+    sub.undeclare()
+    proc.terminate()
+    proc.wait(10)
+    sub_s.close()
+    router.close()
+    lat.sort()
+    p = (
+        (lambda q: lat[min(len(lat) - 1, int(q * len(lat)))] * 1e3)
+        if lat
+        else (lambda q: float("nan"))
+    )
+    return (
+        f"{n:4d} vehicles: {sent - sent0:7d} datagrams sent, {framed:7d} framed "
+        f"({100 * framed / max(1, sent - sent0):5.1f} %), {dropped} dropped at the hand-over, "
+        f"mavkin CPU {100 * cpu / wall:5.1f} % of one core, vehicle 1 latency "
+        f"p50 {p(0.5):.1f} ms p99 {p(0.99):.1f} ms ({len(lat)} samples)"
+    )
+
+
+def main() -> None:
+    print(f"{os.cpu_count()} cores, {SECONDS:g} s measured per run")
+    for n in COUNTS:
+        print(run(n), flush=True)
+
+
+if __name__ == "__main__":
+    main()
