@@ -275,3 +275,40 @@ def test_analyze_many_logs_and_a_folder_one_failure_never_stops_the_others(tmp_p
     rows = [ln for ln in table.stdout.splitlines() if ln.startswith(("a.tlog", "b.tlog", "c.ulg"))]
     assert len(rows) == 3 and "cannot read ULog" in rows[2]
     assert mavkin("analyze", a, b, "--report", str(tmp_path / "r.html")).returncode == 2
+
+
+def test_series_csv_reproduces_the_scores_with_independent_arithmetic(tmp_path, square_log):
+    import csv
+
+    import numpy as np
+
+    out = tmp_path / "series.csv"
+    res = mavkin("analyze", square_log, "--json", "--no-progress", "--series", str(out))
+    assert res.returncode == 0, res.stderr
+    att = json.loads(res.stdout)["vehicles"][0]["attitude"]
+    with open(out, newline="") as f:
+        rows = list(csv.reader(f))
+    assert rows[0] == ["t", "segment", "own_roll", "own_pitch", "own_yaw", "ap_roll", "ap_pitch",
+                       "ap_yaw", "truth_roll", "truth_pitch", "truth_yaw"]  # fmt: skip
+    num = np.array([[float(v) if v else np.nan for v in r] for r in rows[1:]])
+    t = num[:, 0]
+    assert np.all(np.diff(t) >= 0) and set(num[:, 1]) == {0.0}
+    own, ap, tr = num[:, 2:5], num[:, 5:8], num[:, 8:11]
+    has_truth = ~np.isnan(tr[:, 0])
+    cmp_rows = ~has_truth & ~np.isnan(ap[:, 0])
+
+    def rms_deg(a, b, i):
+        d = np.degrees(a[:, i] - b[:, i])
+        if i != 1:  # roll and yaw wrap at 180 deg
+            d = (d + 180.0) % 360.0 - 180.0
+        return float(np.sqrt(np.mean(d**2)))
+
+    for i, ax in enumerate(("roll", "pitch", "yaw")):
+        assert rms_deg(own[has_truth], tr[has_truth], i) == pytest.approx(
+            att["vs_truth"][f"{ax}_rms_deg"], abs=2e-4
+        )
+        assert rms_deg(own[cmp_rows], ap[cmp_rows], i) == pytest.approx(
+            att["vs_autopilot"][f"{ax}_rms_deg"], abs=2e-4
+        )
+    assert has_truth.sum() == att["vs_truth"]["samples"]
+    assert cmp_rows.sum() == att["vs_autopilot"]["samples"]

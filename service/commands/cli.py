@@ -128,6 +128,11 @@ def build_parser() -> argparse.ArgumentParser:
         "file", metavar="FILE", nargs="+", help="logs (.tlog, .bin, .ulg) or folders of logs"
     )
     an.add_argument(
+        "--series",
+        metavar="FILE.csv",
+        help="write ours, the autopilot's and truth at each sample (vehicle time, rad) as CSV",
+    )
+    an.add_argument(
         "--jobs",
         type=int,
         metavar="N",
@@ -224,6 +229,26 @@ def _sim_config(args):
     )
 
 
+def write_series(path: str, pipes: dict) -> None:
+    """``--series``: one CSV (several vehicles: one per vehicle, ``NAME-SYSID.csv``)."""
+    import csv
+
+    from mavkin.vehicle.series import SERIES_COLUMNS, series_rows
+
+    recorded = {s: p.series for s, p in sorted(pipes.items()) if p.series is not None}
+    stem, ext = os.path.splitext(path)
+    for sysid, rec in recorded.items():
+        out = path if len(recorded) == 1 else f"{stem}-{sysid}{ext or '.csv'}"
+        with open(out, "w", newline="", encoding="utf-8") as f:
+            w = csv.writer(f)
+            w.writerow(SERIES_COLUMNS)
+            n = 0
+            for row in series_rows(rec):
+                w.writerow(["" if v is None else repr(v) for v in row])
+                n += 1
+        print(f"series of vehicle {sysid} ({n} rows) written to {out}", file=sys.stderr)
+
+
 def _dump(obj) -> None:
     json.dump(obj, sys.stdout, allow_nan=False, default=_json_default)
     sys.stdout.write("\n")
@@ -241,9 +266,11 @@ def cmd_analyze(args) -> int:
         paths[0],
         settings=settings,
         progress=not args.no_progress,
-        keep_pipelines=bool(args.report),
+        keep_pipelines=bool(args.report or args.series),
     )
     pipes = report.pop("_pipelines", {})
+    if args.series:
+        write_series(args.series, pipes)
     if args.report:
         from mavkin.outlets.report import html_report
 

@@ -201,8 +201,8 @@ def format_fleet_table(result: dict) -> str:
 
 
 def main_many(args, settings: PipelineSettings, paths: list[str], dump) -> int:
-    if args.report:
-        raise SourceError("--report takes one log: give a single FILE")
+    if args.report or args.series:
+        raise SourceError("--report and --series take one log: give a single FILE")
     result = analyze_many(
         paths, settings, jobs=args.jobs, progress=not args.no_progress, dask=args.dask,
         dask_send=args.dask_send,

@@ -216,6 +216,8 @@ class VehiclePipeline:
             return []
         if isinstance(ev, Reboot):
             self.clock.reboot(ev)
+            if self.series is not None:
+                self.series.segment = self.clock.segment
             self._reset_estimators()
             return [RebootUpdate(ev.t, ev.t_host, self.clock.segment, ev.t_before)]
         if isinstance(ev, Heartbeat):
@@ -322,7 +324,7 @@ class VehiclePipeline:
             for a in self.alerts.update(ts_i, err):
                 out.append(self._alert_update(a))
         if self.series is not None:
-            self.series.comparison(ts_i, own, ap_e, gyro_errs, PROPAGATORS)
+            self.series.comparison(ts_i, own, ap_e, gyro_errs, PROPAGATORS, ti)
         if self._comparisons.due(ts_i):
             out.append(ErrorUpdate(ti, ev.t_host, ts_i, err[0], err[1], err[2]))
             out.append(AutopilotUpdate(ti, ev.t_host, tuple(qa), *ap_e))

@@ -55,7 +55,7 @@ class TruthScorer:
     def score_own(self, ev: Truth, ts, truth_e, q_true, t_imu, own_q, props_q, accel) -> None:
         """Score our estimate now if truth is at or before the last IMU sample, else later."""
         if ev.t <= t_imu + 1e-3:
-            self._score(ts, truth_e, q_true, own_q, props_q, accel)
+            self._score(ts, truth_e, q_true, own_q, props_q, accel, ev.t)
         else:
             self._for_imu.append((ev.t, ts, truth_e, q_true, t_imu, list(own_q), props_q))
 
@@ -70,7 +70,7 @@ class TruthScorer:
                 for name, q1 in props_q.items():
                     p0 = props0.get(name)
                     props[name] = nlerp(p0, q1, a) if p0 is not None and q1 is not None else None
-            self._score(ts, truth_e, q_true, nlerp(q0, own_q, a), props, accel)
+            self._score(ts, truth_e, q_true, nlerp(q0, own_q, a), props, accel, tt)
 
     def autopilot_report(self, t0: float, q0, t1: float, q1) -> None:
         """Autopilot reports at ``t0`` and ``t1``: score the truth between them."""
@@ -84,7 +84,7 @@ class TruthScorer:
                 if self.series is not None:
                     self.series.autopilot_at_truth(ts_t, ap_e)
 
-    def _score(self, ts: float, truth_e, q_true, own_q, props_q, accel) -> None:
+    def _score(self, ts: float, truth_e, q_true, own_q, props_q, accel, t=None) -> None:
         own_e = quat_to_attitude(*own_q)
         self.own.add(ts, euler_error_deg(own_e, truth_e))
         ax, ay, az = accel
@@ -100,4 +100,4 @@ class TruthScorer:
                 angles[name] = angle_between_deg(qg, q_true)
                 self.gyro_angle[name].add(angles[name])
         if self.series is not None:
-            self.series.truth(ts, truth_e, own_e, angle, angles)
+            self.series.truth(ts, truth_e, own_e, angle, angles, t)
