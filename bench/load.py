@@ -14,7 +14,6 @@ from __future__ import annotations
 import json
 import os
 import socket
-import subprocess
 import sys
 import threading
 import time
@@ -23,21 +22,14 @@ _HERE = os.path.dirname(os.path.abspath(__file__))
 sys.path[:] = [p for p in sys.path if os.path.abspath(p or ".") != _HERE]
 sys.path.insert(0, os.path.dirname(_HERE))
 
-from mavkin.outlets.zenoh.options import ZenohOptions, open_session  # noqa: E402
 from mavkin.sim import Simulator  # noqa: E402
 from mavkin.sim.serve import merged_frames  # noqa: E402
+
+from bench._live import LiveNode  # noqa: E402
 
 SECONDS = float(os.environ.get("MAVKIN_BENCH_LOAD_S", 15))
 COUNTS = [int(n) for n in os.environ.get("MAVKIN_BENCH_VEHICLES", "10,50,100").split(",")]
 RAW_IMU = 27
-
-
-def _port(kind=socket.SOCK_STREAM) -> int:
-    s = socket.socket(socket.AF_INET, kind)
-    s.bind(("127.0.0.1", 0))
-    p = s.getsockname()[1]
-    s.close()
-    return p
 
 
 def _cpu_s(pid: int) -> float:
@@ -56,16 +48,8 @@ def _health(port: int) -> dict:
 def run(n: int) -> str:
     sims = [Simulator(scenario="square", seed=i, sysid=i + 1) for i in range(n)]
     frames = list(merged_frames(sims, SECONDS + 8.0, block=10.0))
-    endpoint = f"tcp/127.0.0.1:{_port()}"
-    router = open_session(ZenohOptions(mode="router", listen=[endpoint], scouting=False))
-    udp, http = _port(socket.SOCK_DGRAM), _port()
-    proc = subprocess.Popen(
-        [sys.executable, "-m", "mavkin", "run", f"udpin:127.0.0.1:{udp}", "--http",
-         f"127.0.0.1:{http}", "--status-every", "0", "--zenoh-mode", "client",
-         "--zenoh-connect", endpoint, "--zenoh-rate", "10"],
-        stderr=subprocess.DEVNULL,
-    )  # fmt: skip
-    sub_s = open_session(ZenohOptions(mode="client", connect=[endpoint]))
+    node = LiveNode(zenoh_rate=10)
+    proc, udp, http, sub_s = node.proc, node.udp, node.http, node.session
     sent_t: dict[float, float] = {}
     lat: list[float] = []
     lock = threading.Lock()
@@ -110,10 +94,7 @@ def run(n: int) -> str:
     framed = h["ingest"]["framing"]["frames"] - frames0
     dropped = h["ingest"]["queue"]["dropped"]
     sub.undeclare()
-    proc.terminate()
-    proc.wait(10)
-    sub_s.close()
-    router.close()
+    node.close()
     lat.sort()
     p = (
         (lambda q: lat[min(len(lat) - 1, int(q * len(lat)))] * 1e3)

@@ -15,7 +15,6 @@ from __future__ import annotations
 import json
 import os
 import socket
-import subprocess
 import sys
 import threading
 import time
@@ -31,31 +30,16 @@ from mavkin.session import Session  # noqa: E402
 from mavkin.sim import Simulator  # noqa: E402
 from mavkin.vehicle.pipeline import PipelineSettings  # noqa: E402
 
+from bench._live import LiveNode, free_port  # noqa: E402
 from bench._timing import median_time  # noqa: E402
 
 SECONDS = float(os.environ.get("MAVKIN_BENCH_ZENOH_S", 15))
 RAW_IMU = 27
 
 
-def _port(kind=socket.SOCK_STREAM) -> int:
-    s = socket.socket(socket.AF_INET, kind)
-    s.bind(("127.0.0.1", 0))
-    p = s.getsockname()[1]
-    s.close()
-    return p
-
-
 def latency() -> list[float]:
-    endpoint = f"tcp/127.0.0.1:{_port()}"
-    router = open_session(ZenohOptions(mode="router", listen=[endpoint], scouting=False))
-    udp = _port(socket.SOCK_DGRAM)
-    proc = subprocess.Popen(
-        [sys.executable, "-m", "mavkin", "run", f"udpin:127.0.0.1:{udp}", "--http",
-         f"127.0.0.1:{_port()}", "--status-every", "0", "--zenoh-mode", "client",
-         "--zenoh-connect", endpoint, "--zenoh-rate", "0"],
-        stderr=subprocess.DEVNULL,
-    )  # fmt: skip
-    sub_session = open_session(ZenohOptions(mode="client", connect=[endpoint]))
+    node = LiveNode(zenoh_rate=0)
+    udp, sub_session = node.udp, node.session
     sent: dict[float, float] = {}
     lat: list[float] = []
     lock = threading.Lock()
@@ -85,10 +69,7 @@ def latency() -> list[float]:
         sock.sendto(raw, ("127.0.0.1", udp))
     time.sleep(0.5)
     sub.undeclare()
-    proc.terminate()
-    proc.wait(10)
-    sub_session.close()
-    router.close()
+    node.close()
     return lat
 
 
@@ -101,7 +82,7 @@ def cost() -> tuple[float, float, float, int]:
         pub = zs = None
         if with_zenoh:
             # nobody listening; with ``gone``, the peer it is told to reach is not there
-            connect = [f"tcp/127.0.0.1:{_port()}"] if gone else []
+            connect = [f"tcp/127.0.0.1:{free_port()}"] if gone else []
             zs = open_session(ZenohOptions(mode="peer", connect=connect, scouting=False))
             pub = ZenohPublisher(zs, "mavkin-bench")
             s.hub.subscribe(pub)

@@ -61,11 +61,9 @@ def test_overlong_payload_of_every_handled_message_never_raises():
 
 
 def _free_port(kind) -> int:
-    s = socket.socket(socket.AF_INET, kind)
-    s.bind(("127.0.0.1", 0))
-    port = s.getsockname()[1]
-    s.close()
-    return port
+    from .live import free_port
+
+    return free_port(kind)
 
 
 def _get(url: str, timeout=1.0):

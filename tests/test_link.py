@@ -16,13 +16,11 @@ from mavkin.transport import TransportError, parse_link
 from mavkin.vehicle.updates import LinkUpdate
 from pymavlink.dialects.v20 import ardupilotmega as mavlink
 
+from . import live
+
 
 def free_port(kind=socket.SOCK_DGRAM) -> int:
-    s = socket.socket(socket.AF_INET, kind)
-    s.bind(("127.0.0.1", 0))
-    port = s.getsockname()[1]
-    s.close()
-    return port
+    return live.free_port(kind)
 
 
 async def run_until(source, cond, timeout=15.0, session=None):
