@@ -2,9 +2,12 @@
 
 from __future__ import annotations
 
+import json
 import socket
 import subprocess
 import sys
+import threading
+import time
 
 from mavkin.outlets.zenoh.options import ZenohOptions, open_session
 
@@ -37,3 +40,43 @@ class LiveNode:
         self.proc.wait(10)
         self.session.close()
         self.router.close()
+
+
+class LatencyProbe:
+    """Times vehicle 1's estimates on zenoh from the moment the datagram that carried
+    their IMU sample was sent (``sent(t_usec)`` just before sending it)."""
+
+    def __init__(self, session, key: str = "mavkin/vehicle/1/estimate/attitude") -> None:
+        self._sent: dict[float, float] = {}
+        self.latencies: list[float] = []
+        self._lock = threading.Lock()
+        self._sub = session.declare_subscriber(key, self._on)
+
+    def sent(self, time_usec: int) -> None:
+        with self._lock:
+            self._sent[round(time_usec * 1e-6, 6)] = time.perf_counter()
+
+    def _on(self, sample) -> None:
+        now = time.perf_counter()
+        t = json.loads(sample.payload.to_string())["t"]
+        with self._lock:
+            t0 = self._sent.pop(round(t, 6), None)
+        if t0 is not None:
+            self.latencies.append(now - t0)
+
+    def close(self) -> list[float]:
+        self._sub.undeclare()
+        return sorted(self.latencies)
+
+
+def raw_imu_time_usec(raw: bytes, sysid: int | None = None) -> int | None:
+    """``time_usec`` of a MAVLink 2 RAW_IMU frame (from ``sysid`` if given), else None."""
+    if (
+        raw[0] != 0xFD
+        or raw[7] != 27
+        or raw[8]
+        or raw[9]
+        or (sysid is not None and raw[5] != sysid)
+    ):
+        return None
+    return int.from_bytes(raw[10:18], "little")  # the first field of the payload, uint64

@@ -15,7 +15,6 @@ import json
 import os
 import socket
 import sys
-import threading
 import time
 
 _HERE = os.path.dirname(os.path.abspath(__file__))
@@ -25,11 +24,10 @@ sys.path.insert(0, os.path.dirname(_HERE))
 from mavkin.sim import Simulator  # noqa: E402
 from mavkin.sim.serve import merged_frames  # noqa: E402
 
-from bench._live import LiveNode  # noqa: E402
+from bench._live import LatencyProbe, LiveNode, raw_imu_time_usec  # noqa: E402
 
 SECONDS = float(os.environ.get("MAVKIN_BENCH_LOAD_S", 15))
 COUNTS = [int(n) for n in os.environ.get("MAVKIN_BENCH_VEHICLES", "10,50,100").split(",")]
-RAW_IMU = 27
 
 
 def _cpu_s(pid: int) -> float:
@@ -50,19 +48,7 @@ def run(n: int) -> str:
     frames = list(merged_frames(sims, SECONDS + 8.0, block=10.0))
     node = LiveNode(zenoh_rate=10)
     proc, udp, http, sub_s = node.proc, node.udp, node.http, node.session
-    sent_t: dict[float, float] = {}
-    lat: list[float] = []
-    lock = threading.Lock()
-
-    def on_estimate(sample) -> None:
-        now = time.perf_counter()
-        t = json.loads(sample.payload.to_string())["t"]
-        with lock:
-            t0 = sent_t.pop(round(t, 6), None)
-        if t0 is not None:
-            lat.append(now - t0)
-
-    sub = sub_s.declare_subscriber("mavkin/vehicle/1/estimate/attitude", on_estimate)
+    probe = LatencyProbe(sub_s)
     for _ in range(100):
         try:
             _health(http)
@@ -82,9 +68,9 @@ def run(n: int) -> str:
         delay = start + t - time.perf_counter()
         if delay > 0:
             time.sleep(delay)
-        if cpu0 is not None and raw[0] == 0xFD and raw[7] == RAW_IMU and raw[5] == 1:
-            with lock:
-                sent_t[round(int.from_bytes(raw[10:18], "little") * 1e-6, 6)] = time.perf_counter()
+        t_usec = raw_imu_time_usec(raw, sysid=1) if cpu0 is not None else None
+        if t_usec is not None:
+            probe.sent(t_usec)
         sock.sendto(raw, ("127.0.0.1", udp))
         sent += 1
     time.sleep(1.0)
@@ -93,9 +79,8 @@ def run(n: int) -> str:
     h = _health(http)
     framed = h["ingest"]["framing"]["frames"] - frames0
     dropped = h["ingest"]["queue"]["dropped"]
-    sub.undeclare()
+    lat = probe.close()
     node.close()
-    lat.sort()
     p = (
         (lambda q: lat[min(len(lat) - 1, int(q * len(lat)))] * 1e3)
         if lat

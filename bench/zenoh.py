@@ -12,11 +12,9 @@
 
 from __future__ import annotations
 
-import json
 import os
 import socket
 import sys
-import threading
 import time
 
 _HERE = os.path.dirname(os.path.abspath(__file__))
@@ -30,7 +28,7 @@ from mavkin.session import Session  # noqa: E402
 from mavkin.sim import Simulator  # noqa: E402
 from mavkin.vehicle.pipeline import PipelineSettings  # noqa: E402
 
-from bench._live import LiveNode, free_port  # noqa: E402
+from bench._live import LatencyProbe, LiveNode, free_port, raw_imu_time_usec  # noqa: E402
 from bench._timing import median_time  # noqa: E402
 
 SECONDS = float(os.environ.get("MAVKIN_BENCH_ZENOH_S", 15))
@@ -40,19 +38,7 @@ RAW_IMU = 27
 def latency() -> list[float]:
     node = LiveNode(zenoh_rate=0)
     udp, sub_session = node.udp, node.session
-    sent: dict[float, float] = {}
-    lat: list[float] = []
-    lock = threading.Lock()
-
-    def on_estimate(sample) -> None:
-        now = time.perf_counter()
-        t = json.loads(sample.payload.to_string())["t"]
-        with lock:
-            t0 = sent.pop(round(t, 6), None)
-        if t0 is not None:
-            lat.append(now - t0)
-
-    sub = sub_session.declare_subscriber("mavkin/vehicle/1/estimate/attitude", on_estimate)
+    probe = LatencyProbe(sub_session)
     time.sleep(2.0)  # the service starts (imports, zenoh session)
     sim = Simulator(scenario="square", seed=1, imu_rate=200.0)
     sock = socket.socket(socket.AF_INET, socket.SOCK_DGRAM)
@@ -61,14 +47,12 @@ def latency() -> list[float]:
         delay = start + t - time.perf_counter()
         if delay > 0:
             time.sleep(delay)
-        if raw[7] == RAW_IMU and raw[0] == 0xFD and t > 5.0:  # after the filter has aligned
-            # time_usec is the first field of RAW_IMU's payload (uint64, little-endian)
-            t_usec = int.from_bytes(raw[10:18], "little")
-            with lock:
-                sent[round(t_usec * 1e-6, 6)] = time.perf_counter()
+        t_usec = raw_imu_time_usec(raw)
+        if t_usec is not None and t > 5.0:  # after the filter has aligned
+            probe.sent(t_usec)
         sock.sendto(raw, ("127.0.0.1", udp))
     time.sleep(0.5)
-    sub.undeclare()
+    lat = probe.close()
     node.close()
     return lat
 
