@@ -16,12 +16,12 @@ import os
 import socket
 import sys
 import time
+from importlib.metadata import version
 
 _HERE = os.path.dirname(os.path.abspath(__file__))
 sys.path[:] = [p for p in sys.path if os.path.abspath(p or ".") != _HERE]
 sys.path.insert(0, os.path.dirname(_HERE))
 
-import zenoh  # noqa: E402
 from mavkin.outlets.zenoh.options import ZenohOptions, open_session  # noqa: E402
 from mavkin.outlets.zenoh.publisher import ZenohPublisher  # noqa: E402
 from mavkin.session import Session  # noqa: E402
@@ -83,9 +83,7 @@ def cost() -> tuple[float, float, float, int]:
 
 
 def main() -> None:
-    print(
-        f"zenoh {zenoh.__version__ if hasattr(zenoh, '__version__') else ''}, {os.cpu_count()} cores"
-    )
+    print(f"eclipse-zenoh {version('eclipse-zenoh')}, {os.cpu_count()} cores")
     lat = sorted(latency())
     if lat:
         p = lambda q: lat[min(len(lat) - 1, int(q * len(lat)))] * 1e3  # noqa: E731
