@@ -382,3 +382,35 @@ def test_udpin_answers_only_the_autopilot_and_never_a_stranger():
     assert ok, "the autopilot got no heartbeats or stream requests"
     assert heard == []  # nothing was ever sent to the stranger
     assert source.transport.foreign > 0 and source.transport.peers != [stranger_addr]
+
+
+def test_tcp_sends_are_finished_or_fail_never_cut_short():
+    from mavkin.transport.tcp import send_all
+
+    a, b = socket.socketpair()
+    a.setblocking(False)
+    a.setsockopt(socket.SOL_SOCKET, socket.SO_SNDBUF, 4096)
+    data = bytes(range(256)) * 8192  # 2 MB: far more than the socket buffers hold
+    got = bytearray()
+
+    def read():
+        while len(got) < len(data):
+            chunk = b.recv(65536)
+            if not chunk:
+                break
+            got.extend(chunk)
+
+    r = threading.Thread(target=read)
+    r.start()
+    send_all(a, data, timeout=10.0)
+    r.join(10)
+    assert bytes(got) == data  # whole, in order: no frame cut in two
+    # a peer that reads nothing: the send gives up after its timeout, it does not hang
+    c, d = socket.socketpair()
+    c.setblocking(False)
+    t0 = time.monotonic()
+    with pytest.raises(TimeoutError):
+        send_all(c, data, timeout=0.3)
+    assert time.monotonic() - t0 < 2.0
+    for s in (a, b, c, d):
+        s.close()

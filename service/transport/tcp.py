@@ -7,6 +7,27 @@ import select
 import socket
 import time
 
+SEND_TIMEOUT_S = 1.0  # a peer that takes nothing for this long is gone
+
+
+def send_all(sock: socket.socket, data: bytes, timeout: float = SEND_TIMEOUT_S) -> None:
+    """All of ``data`` on a non-blocking socket (``sendall`` there may stop part-way, which
+    would cut a MAVLink frame in two); raises TimeoutError if the peer takes nothing for
+    ``timeout`` s, OSError if the connection fails."""
+    view = memoryview(data)
+    deadline = time.monotonic() + timeout
+    while view:
+        try:
+            n = sock.send(view)
+        except BlockingIOError:
+            n = 0
+        view = view[n:]
+        if view:
+            left = deadline - time.monotonic()
+            if left <= 0:
+                raise TimeoutError(f"peer took no data for {timeout:g} s")
+            select.select([], [sock], [], left)
+
 
 class TcpClientTransport:
     """A TCP client that never gives up: on refusal or EOF it retries every
@@ -78,8 +99,8 @@ class TcpClientTransport:
         if self.sock is None:
             return
         try:
-            self.sock.sendall(data)
-        except OSError:
+            send_all(self.sock, data)
+        except OSError:  # TimeoutError included: the peer is gone, reconnect
             self._drop()
 
     def close(self) -> None:
@@ -123,9 +144,11 @@ class TcpServerTransport:
     def send(self, data: bytes) -> None:
         if self.conn is not None:
             try:
-                self.conn.sendall(data)
-            except OSError:
-                pass
+                send_all(self.conn, data)
+            except OSError:  # the client is gone: wait for the next one
+                self.conn.close()
+                self.conn = None
+                self.status = "waiting"
 
     def close(self) -> None:
         if self.conn is not None:
