@@ -36,9 +36,12 @@ FrameSubscriber = Callable[[Frame, float], None]
 
 
 class Session:
-    def __init__(self, settings: PipelineSettings | None = None) -> None:
+    def __init__(
+        self, settings: PipelineSettings | None = None, signed_only: bytes | None = None
+    ) -> None:
+        """``signed_only``: accept only frames signed with this MAVLink 2 key."""
         self.settings = settings or PipelineSettings()
-        self.ingestor = Ingestor()
+        self.ingestor = Ingestor(signed_only=signed_only)
         self.hub = Hub(self._new_pipeline, self.ingestor)
         self._frame_subs: list[FrameSubscriber] = []
         self.handoff: Handoff | None = None

@@ -73,6 +73,16 @@ def build_parser() -> argparse.ArgumentParser:
         help="allow this web origin to call the API from a browser (repeatable; default none)",
     )
     run.add_argument(
+        "--signing-key",
+        metavar="FILE",
+        help="MAVLink 2 signing key (32 bytes, 64 hex digits or a passphrase): sign what we send",
+    )
+    run.add_argument(
+        "--signed-only",
+        action="store_true",
+        help="with --signing-key: drop (and count) frames not signed with it, or replayed",
+    )
+    run.add_argument(
         "--speed",
         type=float,
         default=1.0,
@@ -337,6 +347,7 @@ def cmd_run(args) -> int:
         source=args.source, http=args.http, token=args.token or None, insecure=args.insecure,
         cors=list(args.cors), speed=args.speed, record=args.record, duration=args.duration,
         gcs_sysid=args.gcs_sysid, stream_rate=args.stream_rate, status_every=args.status_every,
+        signing_key=args.signing_key, signed_only=args.signed_only,
         zenoh=zenoh_options(args), settings=_pipeline_settings(args), sim=_sim_config(args),
     )  # fmt: skip
     return asyncio.run(run_service(opts))
@@ -361,6 +372,7 @@ def main(argv: list[str] | None = None) -> int:
     )
     if args.command is None:
         args = parser.parse_args(["run", *(argv or sys.argv[1:])])
+    from mavkin.mavlink.signing import SigningKeyError
     from mavkin.outlets.zenoh.options import ZenohConfigError
     from mavkin.sources import SourceError
     from mavkin.transport import TransportError
@@ -373,7 +385,7 @@ def main(argv: list[str] | None = None) -> int:
         if args.command == "listen":
             return cmd_listen(args)
         return cmd_run(args)
-    except (SourceError, TransportError, ZenohConfigError) as exc:
+    except (SourceError, TransportError, ZenohConfigError, SigningKeyError) as exc:
         print(f"mavkin: {exc}", file=sys.stderr)
         return 2
     except KeyboardInterrupt:

@@ -16,6 +16,7 @@ import sys
 import time
 from dataclasses import dataclass, field
 
+from mavkin.mavlink.signing import load_key, strip_setup_signing
 from mavkin.outlets.web.app import create_app
 from mavkin.outlets.web.context import ActionError, WebContext
 from mavkin.outlets.web.security import is_loopback
@@ -45,6 +46,8 @@ class RunOptions:
     gcs_sysid: int = 255
     stream_rate: float = 50.0
     status_every: float = 5.0
+    signing_key: str | None = None  # a key file (never the key itself)
+    signed_only: bool = False
     zenoh: ZenohOptions = field(default_factory=ZenohOptions)
     settings: PipelineSettings = field(default_factory=PipelineSettings)
     sim: SimConfig = field(default_factory=SimConfig)
@@ -123,12 +126,18 @@ async def run_service(opts: RunOptions) -> int:
     viewer = opts.source == "zenoh"
     if viewer and not opts.zenoh.enabled:
         raise SourceError("'mavkin run zenoh' takes its vehicles from zenoh: drop --no-zenoh")
+    key = None
+    if opts.signing_key:
+        key = load_key(opts.signing_key)
+    elif opts.signed_only:
+        raise SourceError("--signed-only needs --signing-key FILE (the key to check against)")
     source = None
     if not viewer:
         # the link options only matter (and are only used) when SOURCE is a live link
         source = open_source(
             opts.source, speed=opts.speed, sim_config=opts.sim, duration=opts.duration,
             gcs_sysid=opts.gcs_sysid, imu_rate=opts.stream_rate,
+            **({"signing_key": key} if key is not None else {}),
         )  # fmt: skip
     sock = _bind(*opts.http)
     loop = asyncio.get_running_loop()
@@ -140,12 +149,17 @@ async def run_service(opts: RunOptions) -> int:
         settings = opts.settings
         if zsession is not None:
             settings.publish_rate_hz = opts.zenoh.rate_hz
-        session = Session(settings)
+        session = Session(settings, signed_only=key if opts.signed_only else None)
         session.hub.subscribe(store.subscriber())
         actions = LocalActions(session)
         if opts.record:
             recorder = TlogWriter(opts.record)
-            session.subscribe_frames(lambda frame, t_host: recorder.write(t_host, frame.raw))
+            # SETUP_SIGNING carries a key: it never goes into a recording
+            session.subscribe_frames(
+                lambda frame, t_host: (
+                    recorder.write(t_host, frame.raw) if strip_setup_signing(frame) else None
+                )
+            )
         if zsession is not None:
             from mavkin.outlets.zenoh.publisher import ZenohPublisher
 

@@ -33,6 +33,7 @@ from mavkin.mavlink.messages import (
     MAV_TYPE_GCS,
     MSG_NAME,
 )
+from mavkin.mavlink.signing import SignatureChecker
 
 ESTIMATOR_MSGS = frozenset(
     {
@@ -71,6 +72,7 @@ class IngestStats:
     rejected: BoundedCounter = field(default_factory=BoundedCounter)
     other_senders: BoundedCounter = field(default_factory=BoundedCounter)
     decode_errors: BoundedCounter = field(default_factory=BoundedCounter)
+    signing: BoundedCounter = field(default_factory=BoundedCounter)  # rejected, by cause
     events: int = 0
     untracked_frames: int = 0  # from senders past MAX_SENDERS: not in ``seq``
     # per sender (sysid, compid): [last sequence number, frames received, frames lost]
@@ -86,6 +88,7 @@ class IngestStats:
             "rejected": dict(self.rejected),
             "other_senders": dict(self.other_senders.most_common()),
             "decode_errors": dict(self.decode_errors),
+            "signing_rejected": dict(self.signing),
             "events": self.events,
             "untracked_frames": self.untracked_frames,
         }
@@ -101,7 +104,14 @@ class Ingestor:
     ``on_frame`` (if given) is called with every good frame, for recording.
     """
 
-    def __init__(self, on_frame: Callable[[Frame, float], None] | None = None) -> None:
+    def __init__(
+        self,
+        on_frame: Callable[[Frame, float], None] | None = None,
+        signed_only: bytes | None = None,
+    ) -> None:
+        """``signed_only``: a MAVLink 2 signing key; frames not signed with it (or replayed)
+        are counted in ``stats.signing`` by cause and go no further than ``on_frame``."""
+        self._signatures = SignatureChecker(signed_only) if signed_only else None
         self.framer = Framer()
         self.stats = IngestStats()
         self.vehicles: dict[int, VehicleClock] = {}
@@ -126,6 +136,11 @@ class Ingestor:
     def ingest_frame(self, frame: Frame, t_host: float, out: list[Event]) -> None:
         if self.on_frame is not None:
             self.on_frame(frame, t_host)
+        if self._signatures is not None:
+            cause = self._signatures.check(frame)
+            if cause is not None:
+                self.stats.signing.add(cause)
+                return
         st = self._seq.get((frame.sysid, frame.compid))
         if st is None:
             if len(self._seq) < MAX_SENDERS:

@@ -32,6 +32,7 @@ from mavkin.mavlink.messages import (
     MAV_TYPE_GCS,
     MSG_ID,
 )
+from mavkin.mavlink.signing import now_timestamp
 from mavkin.sources.base import Source, SourceError
 from mavkin.transport import LinkSpec, TransportError, open_transport, parse_link
 from pymavlink.dialects.v20 import ardupilotmega as mavlink
@@ -68,6 +69,7 @@ class LinkSource(Source):
         link_timeout: float = 3.0,
         ack_timeout: float = 1.0,
         transport=None,
+        signing_key: bytes | None = None,
     ) -> None:
         try:
             self.spec = parse_link(spec) if isinstance(spec, str) else spec
@@ -76,6 +78,11 @@ class LinkSource(Source):
             raise SourceError(str(exc)) from None
         self.name = self.transport.describe
         self.mav = mavlink.MAVLink(None, srcSystem=gcs_sysid, srcComponent=gcs_compid)
+        if signing_key is not None:  # MAVLink 2 signing of everything we send
+            self.mav.signing.secret_key = signing_key
+            self.mav.signing.sign_outgoing = True
+            self.mav.signing.link_id = 0
+            self.mav.signing.timestamp = now_timestamp()
         self.rates = {"imu": imu_rate, "other": other_rate}
         self.link_timeout = link_timeout
         if hasattr(self.transport, "silence_s"):
