@@ -201,7 +201,9 @@ def test_a_slow_websocket_client_skips_frames_and_slows_nobody(service):
         end = time.monotonic() + seconds
         while (until is None or not until.is_set()) and time.monotonic() < end:
             try:
-                into.append(json.loads(ws.recv(timeout=timeout)))
+                frame = json.loads(ws.recv(timeout=timeout))
+                frame["_received"] = time.monotonic()
+                into.append(frame)
             except TimeoutError:
                 return
 
@@ -234,6 +236,7 @@ def test_a_slow_websocket_client_skips_frames_and_slows_nobody(service):
         assert httpx.get(service.url + "/api/health", timeout=2.0).status_code == 200
         health_ms.append((time.monotonic() - h0) * 1e3)
         stop.wait(0.5)
+    t1 = time.monotonic()
     stop.set()
     for t in threads:
         t.join(10)
@@ -241,7 +244,8 @@ def test_a_slow_websocket_client_skips_frames_and_slows_nobody(service):
     stuck_conn.__exit__(None, None, None)
     rss1 = _rss_kb(service.proc.pid)
     states = [f for f in got["fast"] if f["type"] == "state"]
-    rate = len(states) / 10.0
+    in_window = [f for f in states if t0 <= f["_received"] <= t1]
+    rate = len(in_window) / (t1 - t0)
     assert 16.0 <= rate <= 21.0, rate  # 20 Hz, whatever the other two do
     assert all(f["t"] is not None for f in states)
 
