@@ -414,3 +414,34 @@ def test_tcp_sends_are_finished_or_fail_never_cut_short():
     assert time.monotonic() - t0 < 2.0
     for s in (a, b, c, d):
         s.close()
+
+
+def test_the_udpin_lock_moves_only_after_the_peer_is_silent():
+    from mavkin.transport.udp import UdpTransport
+
+    from .live import wait_for
+
+    port = free_port()
+    t = UdpTransport("127.0.0.1", port, listen=True)
+    t.silence_s = 0.3
+    a, b = (socket.socket(socket.AF_INET, socket.SOCK_DGRAM) for _ in range(2))
+    try:
+        assert t.wants_peer  # nobody yet: nothing is sent anywhere
+        a.sendto(b"x", ("127.0.0.1", port))
+        assert t.recv(1.0) == b"x"
+        t.lock(t.last_addr)
+        assert not t.wants_peer
+        b.sendto(b"y", ("127.0.0.1", port))
+        assert t.recv(1.0) == b"y" and t.foreign == 1
+        assert [p[1] for p in t.peers] == [a.getsockname()[1]]
+        a.sendto(b"z", ("127.0.0.1", port))  # the peer speaks: the lock holds
+        assert t.recv(1.0) == b"z" and not t.wants_peer
+        wait_for(lambda: t.wants_peer, 5.0, what="the peer's silence to free the lock")
+        t.lock(("127.0.0.1", b.getsockname()[1]))
+        t.send(b"hello")
+        b.settimeout(2.0)
+        assert b.recv(100) == b"hello"
+    finally:
+        a.close()
+        b.close()
+        t.close()
