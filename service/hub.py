@@ -1,18 +1,18 @@
 """The hub: one pipeline per vehicle, fed by ingestion, watched by subscribers.
 
 The session calls :meth:`Hub.publish` with the events of each chunk.
-Subscribers (zenoh, the web API) register callbacks; a callback must return
-at once (hand the update to its own queue or keep the latest, e.g. a
-:class:`Mailbox`) because it runs on the ingestion path. A subscriber that
+Subscribers (zenoh, the web view) register callbacks; a callback must return
+at once (hand the update to its own bounded queue, or keep the latest, as
+:class:`~mavkin.view.store.VehicleStore` does) because it runs on the
+ingestion path. A subscriber that
 raises is counted and dropped from that call, never allowed to stop
 ingestion. Subscribers never reach back into the sources.
 """
 
 from __future__ import annotations
 
-import asyncio
 import logging
-from collections import Counter, deque
+from collections import Counter
 from collections.abc import Callable
 from typing import TYPE_CHECKING
 
@@ -67,55 +67,3 @@ class Hub:
                     except Exception:
                         self.subscriber_errors[getattr(cb, "__qualname__", repr(cb))] += 1
                         log.exception("update subscriber failed")
-
-
-class Mailbox:
-    """A subscriber that can never slow the hub down, for outlets that send at their own pace.
-
-    Keeps the latest state update per ``(sysid, kind)`` (counting the ones a
-    newer update replaced before anybody took them) and, for event updates
-    (``Update.queued``: alerts, reboots, link changes...), a bounded queue that
-    drops its oldest entry, counted, when full. Memory is bounded whatever the
-    consumer does. A consumer on the hub's loop may await :meth:`wait`.
-    """
-
-    def __init__(self, maxlen: int = 1024) -> None:
-        self.latest: dict[tuple[int, str], Update] = {}
-        self.queue: deque[tuple[int, Update]] = deque(maxlen=maxlen)
-        self.replaced = 0
-        self.dropped = 0
-        self._event: asyncio.Event | None = None
-
-    def __call__(self, sysid: int, update: Update) -> None:
-        if update.queued:
-            if len(self.queue) == self.queue.maxlen:
-                self.dropped += 1
-            self.queue.append((sysid, update))
-        else:
-            key = (sysid, update.kind)
-            if key in self.latest:
-                self.replaced += 1
-            self.latest[key] = update
-        if self._event is not None:
-            self._event.set()
-
-    def take(self) -> tuple[dict[tuple[int, str], Update], list[tuple[int, Update]]]:
-        """Everything new since the last call: ``(latest per key, queued in order)``."""
-        latest, self.latest = self.latest, {}
-        queued = list(self.queue)
-        self.queue.clear()
-        if self._event is not None:
-            self._event.clear()
-        return latest, queued
-
-    async def wait(self, timeout: float | None = None) -> bool:
-        """Wait until something new arrives (True) or ``timeout`` passes (False)."""
-        if self._event is None:
-            self._event = asyncio.Event()
-        if self.latest or self.queue:
-            return True
-        try:
-            await asyncio.wait_for(self._event.wait(), timeout)
-            return True
-        except TimeoutError:
-            return False

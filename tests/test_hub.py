@@ -1,8 +1,5 @@
 """The hub: pipelines per vehicle, subscribers that cannot stop or slow ingestion."""
 
-import asyncio
-
-from mavkin.hub import Mailbox
 from mavkin.session import Session
 from mavkin.sim import Simulator
 from mavkin.vehicle.pipeline import PipelineSettings
@@ -13,32 +10,37 @@ from mavkin.vehicle.updates import (
     RebootUpdate,
     StatusUpdate,
 )
+from mavkin.view.store import ALERTS_KEPT, VehicleStore
+
+HISTORY_ROWS = VehicleStore().view(1).history.maxlen
 
 
-def test_mailbox_keeps_the_latest_state_and_queues_events_in_bounded_memory():
-    box = Mailbox(maxlen=4)
-    for i in range(10_000):
-        box(1, EstimateUpdate(i, 0.0))
-        box(2, EstimateUpdate(-i, 0.0))
-    for i in range(6):
-        box(1, AlertUpdate(i, 0.0, "start", {"axis": "roll"}))
-    latest, queued = box.take()
-    assert latest[(1, "estimate")].t == 9999 and latest[(2, "estimate")].t == -9999
-    assert len(latest) == 2 and box.replaced == 2 * 9999
-    # the queue is bounded: the two oldest alerts are dropped, and counted
-    assert [u.t for _, u in queued] == [2, 3, 4, 5] and box.dropped == 2
-    assert box.take() == ({}, [])
+def test_the_view_keeps_the_latest_state_and_bounded_rings():
+    store = VehicleStore()
+    on_update = store.subscriber()
+    for i in range(HISTORY_ROWS + 5_000):
+        t = i / 50.0
+        on_update(1, EstimateUpdate(t, 0.0))
+        on_update(2, EstimateUpdate(-1.0 - t, 0.0))  # never in a row: t goes back
+    for i in range(ALERTS_KEPT + 50):
+        on_update(1, AlertUpdate(float(i), 0.0, "start", {"axis": "roll", "start_s": float(i)}))
+    v1, v2 = store.vehicles[1], store.vehicles[2]
+    assert v1.latest["estimate"]["t"] == (HISTORY_ROWS + 4_999) / 50.0
+    assert len(v1.history) == HISTORY_ROWS and v1.history[-1][0] == v1.latest["estimate"]["t"]
+    assert len(v1.alerts) == ALERTS_KEPT and v1.alerts[-1]["start_s"] == ALERTS_KEPT + 49
+    assert v2.latest["estimate"]["t"] < 0
 
 
 def test_a_reboot_or_link_change_is_never_overwritten_by_a_status_snapshot():
-    box = Mailbox()
-    box(1, RebootUpdate(1.0, 0.0, 1, 300.0))
-    box(1, LinkUpdate(1.0, 0.0, "lost", "no heartbeat"))
+    store = VehicleStore()
+    on_update = store.subscriber()
+    on_update(1, RebootUpdate(1.0, 0.0, 1, 300.0))
+    on_update(1, LinkUpdate(1.0, 0.0, "lost", "no heartbeat"))
     for i in range(5):
-        box(1, StatusUpdate(float(i), 0.0, {"link": "up"}))
-    latest, queued = box.take()
-    assert [u.kind for _, u in queued] == ["reboot", "link"]
-    assert latest[(1, "status")].t == 4.0
+        on_update(1, StatusUpdate(float(i), 0.0, {"link": "up"}))
+    v = store.vehicles[1]
+    assert [e["kind"] for e in v.events] == ["reboot", "link"]
+    assert v.latest["status"]["t"] == 4.0 and v.online is False
 
 
 def test_a_failing_subscriber_is_counted_and_never_stops_ingestion():
@@ -56,29 +58,16 @@ def test_a_failing_subscriber_is_counted_and_never_stops_ingestion():
     assert session.hub.vehicles[1].counts["ImuSample"] == 500
 
 
-def test_mailbox_wakes_a_consumer_on_the_loop():
-    async def main():
-        box = Mailbox()
-        assert not await box.wait(0.01)
-        asyncio.get_running_loop().call_later(0.01, box, 1, StatusUpdate(0.0, 0.0))
-        assert await box.wait(2.0)
-        latest, _ = box.take()
-        return latest
-
-    assert (1, "status") in asyncio.run(main())
-
-
-def test_pipeline_updates_reach_a_mailbox_decimated_to_the_publish_rate():
-    box = Mailbox()
+def test_pipeline_updates_reach_the_view_decimated_to_the_publish_rate():
+    store = VehicleStore()
     estimates = []
     session = Session(PipelineSettings(publish_rate_hz=10.0))
-    session.hub.subscribe(box)
+    session.hub.subscribe(store.subscriber())
     session.hub.subscribe(lambda s, u: estimates.append(u.t) if u.kind == "estimate" else None)
     session.feed(Simulator(scenario="square", seed=1).frames(30))
-    latest, _ = box.take()
-    kinds = {k for _, k in latest}
-    assert {"estimate", "autopilot", "error", "gps", "position", "status", "truth"} <= kinds
-    est = latest[(1, "estimate")].payload()
+    latest = store.vehicles[1].latest
+    assert {"estimate", "autopilot", "error", "gps", "position", "status", "truth"} <= set(latest)
+    est = latest["estimate"]
     assert set(est) >= {"kind", "t", "t_host", "q", "roll", "pitch", "yaw"}
     # 50 Hz IMU decimated to 10 Hz: one estimate every 0.1 s of vehicle time
     gaps = [b - a for a, b in zip(estimates, estimates[1:], strict=False)]

@@ -12,7 +12,9 @@ Two families:
   that is behind may keep only the latest of each kind;
 - *events* (``alert``, ``reboot``, ``link``, ``filter_ready``,
   ``declination``, ``euler_singular``): each one matters, so outlets queue them
-  (``queued = True``) and never let a state overwrite them.
+  and never let a state overwrite them.
+
+``STATE_KINDS`` and ``EVENT_KINDS`` at the end name the two families.
 
 ``payload()`` gives the JSON object that zenoh and the web API publish.
 """
@@ -28,7 +30,6 @@ from typing import Any, ClassVar
 @dataclass(slots=True)
 class Update:
     kind: ClassVar[str] = "update"
-    queued: ClassVar[bool] = False
 
     t: float | None
     t_host: float | None
@@ -162,7 +163,6 @@ class AlertUpdate(Update):
     """A divergence or silence alert starting (``state`` "start") or ending ("end")."""
 
     kind: ClassVar[str] = "alert"
-    queued: ClassVar[bool] = True
     state: str = "start"
     alert: dict[str, Any] = field(default_factory=dict)
 
@@ -181,7 +181,6 @@ class RebootUpdate(Update):
     """The vehicle rebooted (its boot clock went back): estimators restart, a new segment."""
 
     kind: ClassVar[str] = "reboot"
-    queued: ClassVar[bool] = True
     segment: int = 0
     t_before: float = 0.0
 
@@ -191,7 +190,6 @@ class LinkUpdate(Update):
     """The link to the vehicle went ``up`` or ``lost``."""
 
     kind: ClassVar[str] = "link"
-    queued: ClassVar[bool] = True
     state: str = "up"
     detail: str = ""
 
@@ -201,7 +199,6 @@ class FilterReadyUpdate(Update):
     """Our filter finished initialising."""
 
     kind: ClassVar[str] = "filter_ready"
-    queued: ClassVar[bool] = True
 
 
 @dataclass(slots=True)
@@ -209,7 +206,6 @@ class DeclinationUpdate(Update):
     """The heading reference was set: magnetic declination (deg) and where it came from."""
 
     kind: ClassVar[str] = "declination"
-    queued: ClassVar[bool] = True
     declination_deg: float = 0.0
     source: str = ""
 
@@ -219,7 +215,6 @@ class EulerSingularUpdate(Update):
     """The gyro-only 3-2-1 Euler propagator passed its singularity (pitch near +-90 deg)."""
 
     kind: ClassVar[str] = "euler_singular"
-    queued: ClassVar[bool] = True
     pitch_deg: float = 0.0
 
 

@@ -18,7 +18,7 @@ from collections import deque
 from collections.abc import Callable
 from typing import Any
 
-from mavkin.vehicle.updates import Update
+from mavkin.vehicle.updates import STATE_KINDS, Update
 
 MAX_VEHICLES = 255  # MAVLink system ids
 HISTORY_S = 600.0  # seconds of history kept per vehicle
@@ -31,7 +31,6 @@ COLUMNS = (
     "t", "own_roll", "own_pitch", "own_yaw", "ap_roll", "ap_pitch", "ap_yaw",
     "truth_roll", "truth_pitch", "truth_yaw", "err_roll_deg", "err_pitch_deg", "err_yaw_deg",
 )  # fmt: skip
-STATE_KINDS = ("estimate", "autopilot", "error", "truth", "gps", "position", "status")
 FRESH_S = 0.5  # autopilot/truth/error older than this (vehicle time) are not put in a row
 
 Listener = Callable[[int, dict[str, Any]], None]

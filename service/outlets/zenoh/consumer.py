@@ -17,12 +17,12 @@ from collections import deque
 from typing import Any
 
 from mavkin.outlets.zenoh.keys import KIND_OF, parse_vehicle_key
+from mavkin.vehicle.updates import STATE_KINDS
 from mavkin.view.store import VehicleStore
 
 log = logging.getLogger("mavkin.zenoh")
 
 QUEUE_MAX = 8192
-STATE_KINDS = ("estimate", "autopilot", "error", "truth", "gps", "position", "status")
 
 
 class ZenohVehicles:

@@ -24,7 +24,7 @@ from fastapi import APIRouter, WebSocket, WebSocketDisconnect
 from mavkin.outlets.web.context import WebContext
 from mavkin.outlets.web.routes.vehicles import state_of
 from mavkin.outlets.web.security import websocket_allowed
-from mavkin.vehicle.updates import to_json
+from mavkin.vehicle.updates import STATE_KINDS, to_json
 from starlette.responses import PlainTextResponse
 
 router = APIRouter()
@@ -32,7 +32,7 @@ router = APIRouter()
 DEFAULT_RATE = 20.0
 MAX_RATE = 60.0
 QUEUE_MAX = 256  # alerts and events waiting for one client
-STATE = ("estimate", "autopilot", "error", "truth", "position", "gps")
+STATE = tuple(k for k in STATE_KINDS if k != "status")  # status has frames of its own
 
 
 class Client:
