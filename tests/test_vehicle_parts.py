@@ -243,3 +243,27 @@ def test_the_decimator_keeps_the_rate_on_a_grid(imu_hz, rate):
     assert len(ts) == pytest.approx((rate or imu_hz) * 10, abs=1)
     gaps = [b - a for a, b in zip(ts, ts[1:], strict=False)]
     assert max(gaps) <= (1.0 / rate if rate else 0) + 1.0 / imu_hz + 1e-9
+
+
+def test_gps_velocity_for_the_filter_takes_the_climb_at_the_time_the_fix_describes():
+    g = GpsTrack()
+    g.take_speed(Speed(1, 1, 9.8, 1009.8, 5.0, 6.0, 0.0, 1.0))
+    g.take_speed(Speed(1, 1, 10.0, 1010.0, 5.0, 6.0, 0.0, 3.0))
+    ev = fix(10.0, vel=(4.0, 3.0, None))
+    # 0.1 s of GPS delay: the climb at 9.9 s (2 m/s up) is 2 m/s down-negative in NED
+    assert g.velocity_for_filter(ev, 2.0, 0.1) == pytest.approx((4.0, 3.0, -2.0))
+    assert g.velocity_for_filter(fix(10.0, vel=(1.0, 2.0, 0.5)), 2.0, 0.1) == (1.0, 2.0, 0.5)
+    assert g.velocity_for_filter(fix(20.0, vel=(1.0, 2.0, None)), 2.0, 0.1) == (1.0, 2.0, None)
+    assert g.velocity_for_filter(fix(10.0, vel=None), 2.0, 0.1) is None
+
+
+def test_an_imu_too_slow_to_integrate_is_said_in_words():
+    s = ImuSelector()
+    assert "no IMU messages" in s.unusable_reason(10.0)
+    for k in range(20):  # 4 Hz, as telemetry radios give
+        ev = imu(k * 0.25)
+        s.accept(ev)
+        s.advance(ev)
+    reason = s.unusable_reason(10.0)
+    assert "RAW_IMU arrives at 4.0 Hz, below 10 Hz" in reason
+    assert s.unusable_reason(2.0) is None

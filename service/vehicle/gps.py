@@ -70,6 +70,18 @@ class GpsTrack:
         self.speed = ev
         self._climb.append((ev.t, ev.climb))
 
+    def velocity_for_filter(self, ev: GpsFix, fresh_s: float, gps_delay: float):
+        """The fix's NED velocity (m/s) for velocity matching, or None. GPS_RAW_INT has no
+        vertical velocity: the autopilot's climb rate (VFR_HUD, if recent) at the time the
+        fix describes (it lags by the GPS delay) stands in for it."""
+        v = ev.vel_ned
+        if v is None:
+            return None
+        sp = self.speed
+        if v[2] is None and sp is not None and ev.t - sp.t <= fresh_s:
+            v = (v[0], v[1], -self.climb_at(ev.t - gps_delay))
+        return v
+
     def fresh_velocity(self, t: float, fresh_s: float):
         """``(vel_ned, acc_ned)`` of the last fix if it is recent, else ``(None, None)``."""
         if self.last is None or t - self.last_t > fresh_s:

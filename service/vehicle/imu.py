@@ -28,6 +28,19 @@ class ImuSelector:
         self.gyro = (0.0, 0.0, 0.0)
         self.accel = (0.0, 0.0, -STANDARD_GRAVITY)
 
+    def unusable_reason(self, min_rate_hz: float) -> str | None:
+        """Why gyro integration on this stream means nothing, in words, or None."""
+        src = self.source
+        if src is None:
+            return "no IMU messages (RAW_IMU, SCALED_IMU*, HIGHRES_IMU) from the autopilot"
+        rate = self.rate_hz
+        if rate and rate < min_rate_hz:
+            return (
+                f"{src} arrives at {rate:.1f} Hz, below {min_rate_hz:g} Hz: integrating the gyro "
+                "at that rate means nothing (ask the autopilot for a higher rate)"
+            )
+        return None
+
     def accept(self, ev: ImuSample) -> bool:
         """Whether this sample is the one stream that feeds the estimators."""
         src = ev.source

@@ -372,13 +372,8 @@ class VehiclePipeline:
             out.append(self.dr.update(ev, outage=True))
             return out
         g.use(ev)
-        v = ev.vel_ned
+        v = g.velocity_for_filter(ev, self.s.speed_fresh_s, self.filter.diag.gps_delay or 0.0)
         if v is not None:
-            if v[2] is None and g.speed is not None and ev.t - g.speed.t <= self.s.speed_fresh_s:
-                # GPS_RAW_INT has no vertical velocity: take the autopilot's climb rate
-                # at the time the fix describes (it lags by the GPS delay)
-                delay = self.filter.diag.gps_delay or 0.0
-                v = (v[0], v[1], -g.climb_at(ev.t - delay))
             self.filter.gps_velocity(ev.t, v)
         self.dr.fix(ev, ts, ned, self.imu.t)
         out.append(self.dr.update(ev, outage=False))
@@ -400,16 +395,7 @@ class VehiclePipeline:
 
     def attitude_validity(self) -> str | None:
         """None when the attitude comparison means something, else the reason."""
-        src = self.imu.source
-        if src is None:
-            return "no IMU messages (RAW_IMU, SCALED_IMU*, HIGHRES_IMU) from the autopilot"
-        rate, floor = self.imu.rate_hz, self.s.min_imu_rate_hz
-        if rate and rate < floor:
-            return (
-                f"{src} arrives at {rate:.1f} Hz, below {floor:g} Hz: integrating the gyro "
-                "at that rate means nothing (ask the autopilot for a higher rate)"
-            )
-        return None
+        return self.imu.unusable_reason(self.s.min_imu_rate_hz)
 
     def status_update(self) -> StatusUpdate:
         """The 1 Hz snapshot: status and the running scores (so that a remote view has both)."""

@@ -48,13 +48,11 @@ class VehicleView:
         self.alerts: deque[dict[str, Any]] = deque(maxlen=ALERTS_KEPT)
         self.active_alerts: dict[str, dict[str, Any]] = {}
         self.events: deque[dict[str, Any]] = deque(maxlen=EVENTS_KEPT)
-        self.updates = 0
         self.last_host = 0.0
         self._last_row_t: float | None = None
 
     def apply(self, p: dict[str, Any]) -> None:
         kind = p.get("kind")
-        self.updates += 1
         self.last_host = time.time()
         if kind in STATE_KINDS:
             self.latest[kind] = p

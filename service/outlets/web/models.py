@@ -217,6 +217,7 @@ class Health(BaseModel):
     source: str
     uptime_s: float
     vehicles: list[int]
+    vehicles_dropped: int = Field(0, description="updates of vehicles past the 255 kept")
     ingest: dict | None = Field(None, description="framing and ingestion counts (local sources)")
     zenoh: dict | None = Field(None, description="publisher or consumer counts")
     websocket_clients: int = 0

@@ -21,6 +21,7 @@ async def health(request: Request) -> Health:
         source=ctx.source,
         uptime_s=round(time.time() - ctx.started, 3),
         vehicles=sorted(ctx.store.vehicles),
+        vehicles_dropped=ctx.store.dropped_vehicles,
         ingest=extra.get("ingest"),
         zenoh=extra.get("zenoh"),
         websocket_clients=ctx.ws_clients,
