@@ -100,8 +100,6 @@ def test_arrows_point_one_way():
                 dst = _layer(t)
                 if dst in ("", "__version__") or dst == src:
                     continue
-                if dst == "kinematics" and src == "kinematics":
-                    continue
                 if RANK.get(dst, 99) >= RANK[src]:
                     wrong.append(f"{name} ({src}) imports {t} ({dst})")
     assert wrong == []
