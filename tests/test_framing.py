@@ -6,6 +6,7 @@ from hypothesis import given, settings
 from hypothesis import strategies as st
 from mavkin.mavlink.framing import Framer
 from mavkin.mavlink.messages import MSG_NAME
+from mavkin.sim import Simulator
 from pymavlink.dialects.v20 import ardupilotmega as mavlink
 
 
@@ -150,3 +151,17 @@ def test_bad_frame_then_junk_is_counted_exactly():
     out = fr.feed(bytes(bad) + junk + good) + fr.flush()
     assert [f.raw for f in out] == [good]
     assert sum(fr.stats.bad_crc.values()) == 1 and fr.stats.junk_bytes == len(junk)
+
+
+def test_junk_after_a_bad_frame_is_not_held_in_memory():
+    good = Simulator(scenario="hover").frames(0.1)
+    first = next(iter(good))[1]
+    bad = bytearray(first)
+    bad[-1] ^= 0xFF  # a CRC failure: a candidate kept pending while its span is scanned
+    fr = Framer()
+    fr.feed(bytes(bad))
+    for _ in range(1000):  # 1 MB without a magic byte
+        fr.feed(b"\x00" * 1000)
+        assert fr.buffered <= 280  # never more than one frame's span
+    assert sum(fr.stats.bad_crc.values()) == 1
+    assert fr.stats.junk_bytes == 1_000_000

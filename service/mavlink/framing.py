@@ -118,6 +118,11 @@ class Framer:
         self._pending: tuple[int, int, str, int] | None = None
         self._resume = 0
 
+    @property
+    def buffered(self) -> int:
+        """Bytes held back for a frame not yet complete (at most one frame's span)."""
+        return len(self._buf)
+
     def _count_bad(self, kind: str, msgid: int) -> None:
         if kind == "crc":
             self.stats.bad_crc.add(msgid)
@@ -139,17 +144,18 @@ class Framer:
         i = self._resume
         acc = 0  # first byte not yet accounted for
         while True:
-            if pending is not None and i >= pending[1]:
+            m = _MAGIC.search(buf, i)
+            i = n if m is None else m.start()
+            # (a "truncated" candidate claims up to n: flush() judges it)
+            if pending is not None and i >= pending[1] and pending[2] != "truncated":
                 # Scanned past a failed candidate without a good frame inside: a bad frame.
+                # Judged before the candidate at i, which may be the next bad frame.
                 self._count_bad(pending[2], pending[3])
                 stats.junk_bytes += pending[0] - acc
                 acc = pending[1]
                 pending = None
-            m = _MAGIC.search(buf, i)
             if m is None:
-                i = n
                 break
-            i = m.start()
             if n - i < 3:
                 break
             magic = buf[i]
@@ -162,8 +168,11 @@ class Framer:
                 hlen = 10
                 flags = buf[i + 2]
                 if flags & ~_SIGNED:
+                    # unknown flags: the frame cannot be read; its span is claimed as
+                    # pymavlink claims it (signature included when bit 0 is set)
                     if pending is None:
-                        pending = (i, i + 12 + plen, "header", -1)
+                        span = 12 + plen + (SIGNATURE_LEN if flags & _SIGNED else 0)
+                        pending = (i, i + span, "header", -1)
                     i += 1
                     continue
                 signed = bool(flags & _SIGNED)
@@ -190,15 +199,9 @@ class Framer:
                 i += 1
                 continue
             # A good frame at i.
-            if pending is not None:
-                if i >= pending[1]:  # the search jumped past the candidate's end: a bad frame
-                    self._count_bad(pending[2], pending[3])
-                    stats.junk_bytes += pending[0] - acc + i - pending[1]
-                else:  # the failed candidate overlaps a good frame: it was junk
-                    stats.junk_bytes += i - acc
-                pending = None
-            else:
-                stats.junk_bytes += i - acc
+            # (a failed candidate still pending overlaps this good frame: it was junk)
+            stats.junk_bytes += i - acc
+            pending = None
             size = PAYLOAD_LEN[msgid]
             payload = bytes(buf[i + hlen : end_payload])
             if plen < size:
