@@ -14,7 +14,7 @@ from mavkin.vehicle.gps import GpsTrack
 from mavkin.vehicle.heading import GIVEN, LEARNT, MODEL, HeadingReference, model_declination_deg
 from mavkin.vehicle.imu import ImuSelector
 from mavkin.vehicle.series import SeriesRecorder
-from mavkin.vehicle.silence import AP_MISSING, IMU_MISSING, SilenceWatch
+from mavkin.vehicle.silence import AP_MISSING, GPS_MISSING, IMU_MISSING, SilenceWatch
 from mavkin.vehicle.truth import TruthScorer
 from mavkin.vehicle.updates import Decimator
 from scipy.spatial.transform import Rotation
@@ -218,7 +218,7 @@ def test_truth_between_imu_samples_is_scored_against_our_interpolated_estimate()
 
 def test_silence_alerts_start_and_end():
     mon = DivergenceMonitor(AlertSettings(silence_s=2.0))
-    w = SilenceWatch(mon, 2.0)
+    w = SilenceWatch(mon, 2.0, 3.0)
     assert w.attitude(0.0, 0.0, 0.0) == []
     assert w.imu(1.0, 1.0) == []
     (a,) = w.imu(2.5, 2.5)  # the autopilot's attitude has been quiet for 2.5 s
@@ -229,6 +229,19 @@ def test_silence_alerts_start_and_end():
     assert b[0] == "start" and b[1]["axis"] == IMU_MISSING
     assert [x[0] for x in w.attitude(6.1, 6.1, 6.05)] == ["end"]
     assert mon.closed_total == 2
+
+
+def test_gps_silence_only_after_a_first_fix_and_ends_with_the_next():
+    mon = DivergenceMonitor(AlertSettings(silence_s=2.0))
+    w = SilenceWatch(mon, 2.0, 3.0)
+    assert w.imu(10.0, 10.0) == []  # no fix ever: a log without GPS raises nothing
+    assert w.gps(10.0, 10.0) == []
+    assert w.imu(12.9, 12.9) == []
+    (a,) = w.imu(13.1, 13.1)
+    assert a[0] == "start" and a[1]["axis"] == GPS_MISSING and a[1]["start_s"] == 10.0
+    assert w.imu(14.0, 14.0) == []  # raised once
+    (b,) = w.gps(15.0, 15.0)
+    assert b[0] == "end" and b[1]["silent_s"] == 5.0
 
 
 # ------------------------------------------------------------------- Decimator

@@ -58,7 +58,7 @@ from mavkin.vehicle.heading import ALIGNED, HeadingReference
 from mavkin.vehicle.imu import IMU_PRIORITY, ImuSelector
 from mavkin.vehicle.series import SeriesRecorder
 from mavkin.vehicle.settings import PipelineSettings
-from mavkin.vehicle.silence import SilenceWatch
+from mavkin.vehicle.silence import IMU_MISSING, SilenceWatch
 from mavkin.vehicle.status import vehicle_metrics, vehicle_status
 from mavkin.vehicle.truth import PROPAGATORS, TruthScorer
 from mavkin.vehicle.updates import (
@@ -98,6 +98,10 @@ class VehiclePipeline:
         self.vehicle_type: int | None = None
         self.link_state = "up"
         self.counts: dict[str, int] = {}
+        # Samples no newer than the last of their stream (a duplicated or reordered
+        # datagram): dropped, counted by type. Streams are (type, message, instance).
+        self.stale: dict[str, int] = {}
+        self._stream_t: dict[tuple, float] = {}
         self.euler_singular_events = 0
         self.series = SeriesRecorder() if s.record else None
         self.clock = SegmentClock()
@@ -108,7 +112,7 @@ class VehiclePipeline:
         self.vs_autopilot = AutopilotComparator()
         self.vs_truth = TruthScorer(self.series)
         self.alerts = DivergenceMonitor(s.alerts)
-        self.silence = SilenceWatch(self.alerts, s.alerts.silence_s)
+        self.silence = SilenceWatch(self.alerts, s.alerts.silence_s, s.alerts.gps_silence_s)
         self.global_position: GlobalPosition | None = None
         self._reset_estimators()
 
@@ -200,6 +204,13 @@ class VehiclePipeline:
     def handle(self, ev: Event) -> list[Update]:
         name = type(ev).__name__
         self.counts[name] = self.counts.get(name, 0) + 1
+        if isinstance(ev, ImuSample | AttitudeReport | Truth):
+            key = (name, ev.source, getattr(ev, "instance", 0))
+            last = self._stream_t.get(key)
+            if last is not None and ev.t <= last:
+                self.stale[name] = self.stale.get(name, 0) + 1
+                return []
+            self._stream_t[key] = ev.t
         if isinstance(ev, ImuSample):
             return self._imu(ev)
         if isinstance(ev, AttitudeReport):
@@ -215,6 +226,7 @@ class VehiclePipeline:
             self.global_position = ev
             return []
         if isinstance(ev, Reboot):
+            self._stream_t.clear()  # a new boot clock starts again from zero
             self.clock.reboot(ev)
             if self.series is not None:
                 self.series.segment = self.clock.segment
@@ -248,7 +260,7 @@ class VehiclePipeline:
         f.update(ev.t, ev.gyro, ev.accel, ev.mag, vel, acc)
         out: list[Update] = []
         if not f.diag.aligned:
-            return out
+            return self._status_due(ts, out)  # status goes on while nothing is aligned
         q = f.q
         # seed the gyro-only propagators once the filter has settled and the heading is known
         if self.props is None:
@@ -274,6 +286,9 @@ class VehiclePipeline:
             out.append(self._alert_update(a))
         if self._estimates.due(ts):
             out.append(self.estimate_update(ev))
+        return self._status_due(ts, out)
+
+    def _status_due(self, ts: float, out: list[Update]) -> list[Update]:
         if ts - self._last_status >= 1.0:
             self._last_status = ts
             out.append(self.status_update())
@@ -294,6 +309,9 @@ class VehiclePipeline:
         out: list[Update] = [
             self._alert_update(a) for a in self.silence.attitude(ev.t, ts, self.imu.t)
         ]
+        if IMU_MISSING in self.alerts.active:
+            # the IMU path makes the 1 Hz snapshot; while it is silent, this one does
+            self._status_due(ts, out)
         f = self.filter
         if not f.diag.aligned and self.s.align == "autopilot":
             f.align(q_ap, self.imu.t)
@@ -354,19 +372,22 @@ class VehiclePipeline:
 
     def _gps(self, ev: GpsFix) -> list[Update]:
         g = self.gps
+        out: list[Update] = []
+        if ev.fix_type >= 3:  # the receiver has a 3-D fix (repeated, as GPS_RAW_INT is)
+            out += [self._alert_update(a) for a in self.silence.gps(ev.t, self.clock.of(ev))]
         if not g.is_new(ev):
-            return []
+            return out
         ts = self.clock.of(ev)
         if g.home is None and self.heading.at_home(ev.lat, ev.lon, self.filter):
             self.own_euler = quat_to_attitude(*self.filter.q)
             self.props = None  # their seed had the old heading reference
         ned = g.place(ev)
-        out: list[Update] = [
+        out.append(
             GpsUpdate(
                 ev.t, ev.t_host, math.degrees(ev.lat), math.degrees(ev.lon), ev.alt, ned,
                 ev.vel_ned, ev.fix_type, ev.satellites,
             )
-        ]  # fmt: skip
+        )  # fmt: skip
         if self.dr.hidden(ts):
             self.dr.hidden_fix(ts, ned)
             out.append(self.dr.update(ev, outage=True))

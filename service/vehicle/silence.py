@@ -1,4 +1,5 @@
-"""Silence alerts: the autopilot's attitude stops while the IMU flows, or the reverse."""
+"""Silence alerts: the autopilot's attitude stops while the IMU flows, or the reverse;
+no new 3-D GPS fix for a while once there has been one."""
 
 from __future__ import annotations
 
@@ -6,6 +7,7 @@ from mavkin.vehicle.compare import DivergenceMonitor
 
 AP_MISSING = "autopilot_attitude_missing"
 IMU_MISSING = "imu_missing"
+GPS_MISSING = "gps_missing"
 
 
 class SilenceWatch:
@@ -14,21 +16,40 @@ class SilenceWatch:
     Each method returns the ``(state, alert)`` pairs that changed.
     """
 
-    def __init__(self, alerts: DivergenceMonitor, silence_s: float) -> None:
+    def __init__(self, alerts: DivergenceMonitor, silence_s: float, gps_silence_s: float) -> None:
         self.alerts = alerts
         self.silence_s = silence_s
+        self.gps_silence_s = gps_silence_s
         self.reset()
 
     def reset(self) -> None:
         self.last_attitude_t: float | None = None
+        self.last_gps_t: float | None = None
 
     def imu(self, t: float, ts: float) -> list:
         """An IMU sample at vehicle time ``t`` (session time ``ts``)."""
+        out = []
         last = self.last_attitude_t
         if last is not None and t - last > self.silence_s:
             a = self.alerts.raise_silence(AP_MISSING, ts, ts - (t - last))
-            return [a] if a else []
-        return []
+            if a:
+                out.append(a)
+        last = self.last_gps_t
+        if last is not None and t - last > self.gps_silence_s:
+            a = self.alerts.raise_silence(GPS_MISSING, ts, ts - (t - last))
+            if a:
+                out.append(a)
+        return out
+
+    def gps(self, t: float, ts: float) -> list:
+        """A new 3-D GPS fix at vehicle time ``t``."""
+        self.last_gps_t = t
+        a = (
+            self.alerts.clear_silence(GPS_MISSING, ts)
+            if GPS_MISSING in self.alerts.active
+            else None
+        )
+        return [a] if a else []
 
     def attitude(self, t: float, ts: float, t_imu: float | None) -> list:
         """An autopilot attitude report at ``t``; ``t_imu`` is the last IMU sample's time."""
