@@ -160,7 +160,8 @@ def test_long_and_short_payloads_are_cut_and_padded_and_counted():
 
 def test_signatures_are_judged_like_pymavlink_with_the_key():
     judged = {"signed": 0, "bad_signature": 0}
-    for c in CASES:
+    # made now: a signature older than a minute is refused as a replay, by both
+    for c in fuzz_cases(SEED, N_CASES):
         if c.kind not in judged:
             continue
         (f,), _ = frames_of(c.data)
