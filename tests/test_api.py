@@ -183,6 +183,56 @@ def test_websocket_rejects_bad_parameters(service):
         assert "422" in str(info.value), params
 
 
+def _clients(service) -> int:
+    return httpx.get(service.url + "/api/health").json()["websocket_clients"]
+
+
+def test_a_client_gone_mid_websocket_is_let_go_and_the_others_go_on(service):
+    """A client that vanishes without a close frame (its socket reset) is dropped within
+    2 s; another client's stream never stops."""
+    import socket
+    import struct
+
+    with _ws(_ws_url(service, vehicle=1, rate=20)) as other:
+        assert json.loads(other.recv(timeout=5))["type"] == "hello"
+        base = _clients(service)
+        raw = socket.create_connection(("127.0.0.1", service.port), timeout=5)
+        raw.sendall(
+            b"GET /ws?vehicle=1&rate=60 HTTP/1.1\r\nHost: 127.0.0.1\r\nUpgrade: websocket\r\n"
+            b"Connection: Upgrade\r\nSec-WebSocket-Key: dGhlIHNhbXBsZSBub25jZQ==\r\n"
+            b"Sec-WebSocket-Version: 13\r\n\r\n"
+        )
+        assert raw.recv(4096).startswith(b"HTTP/1.1 101")
+        wait_for(lambda: _clients(service) == base + 1, 5, what="the raw client counted")
+        # gone mid-stream: no close frame, the connection reset (SO_LINGER 0)
+        raw.setsockopt(socket.SOL_SOCKET, socket.SO_LINGER, struct.pack("ii", 1, 0))
+        raw.close()
+        t_gone = time.monotonic()
+        wait_for(lambda: _clients(service) == base, 5, what="the vanished client let go")
+        assert time.monotonic() - t_gone < 2.0
+        # the other client kept getting state frames throughout
+        end = time.monotonic() + 1.0
+        states = 0
+        while time.monotonic() < end:
+            states += json.loads(other.recv(timeout=2))["type"] == "state"
+        assert states >= 10
+
+
+def test_an_oversized_websocket_message_closes_only_that_client(service):
+    from mavkin.commands.run import WS_MAX_BYTES
+
+    with _ws(_ws_url(service, vehicle=1, rate=5), max_size=None) as big:
+        assert json.loads(big.recv(timeout=5))["type"] == "hello"
+        big.send("x" * (WS_MAX_BYTES + 1))
+        with pytest.raises(WS_ERRORS) as info:
+            for _ in range(100):
+                big.recv(timeout=5)
+        assert "1009" in str(info.value)  # "message too big"
+    assert httpx.get(service.url + "/api/health").status_code == 200
+    with _ws(_ws_url(service, vehicle=1, rate=5)) as ws:
+        assert json.loads(ws.recv(timeout=5))["type"] == "hello"
+
+
 def _rss_kb(pid: int) -> int:
     with open(f"/proc/{pid}/status") as f:
         return int(re.search(r"VmRSS:\s+(\d+)", f.read()).group(1))

@@ -223,9 +223,13 @@ def test_link_loss_is_reported_and_streams_are_asked_again():
             phase["n"] = 1
             phase["sent"] = source.requests_sent
         elif phase["n"] == 1 and "lost" in statuses:
+            assert h.vehicles[1].status()["link"] == "lost"  # visible while it lasts
             ap.heartbeats.set()
             phase["n"] = 2
-        elif phase["n"] == 2 and statuses.count("up") >= 2 and source.requests_sent > phase["sent"]:
+            phase["resumed"] = time.monotonic()
+        elif phase["n"] == 2 and statuses.count("up") >= 2 and "up_again" not in phase:
+            phase["up_again"] = time.monotonic()
+        elif "up_again" in phase and source.requests_sent > phase["sent"]:
             return True
         return False
 
@@ -235,6 +239,8 @@ def test_link_loss_is_reported_and_streams_are_asked_again():
     source.shutdown()
     assert ok, statuses
     assert hub.vehicles[1].link_state == "up"
+    # recovery within 2 s of the vehicle speaking again (the cond loop polls every 50 ms)
+    assert phase["up_again"] - phase["resumed"] < 2.0
 
 
 def test_tcp_client_reconnects_after_the_peer_restarts():
@@ -249,11 +255,14 @@ def test_tcp_client_reconnects_after_the_peer_restarts():
         n = p.counts.get("AttitudeReport", 0) if p else 0
         if "restarted" not in seen and n > 20:
             ap.stop.set()
-            ap.join(2)
+            ap.join(2)  # the peer closes: our side sees the reset
             seen["before"] = n
             new = FakeAutopilot(mode="ack", transport="tcp", port=port)
             new.start()
             seen["restarted"] = new
+            seen["t_restart"] = time.monotonic()
+        if "restarted" in seen and "t_back" not in seen and n > seen["before"]:
+            seen["t_back"] = time.monotonic()
         return "restarted" in seen and n > seen["before"] + 20
 
     ok, _ = asyncio.run(run_until(source, cond, timeout=20))
@@ -261,6 +270,8 @@ def test_tcp_client_reconnects_after_the_peer_restarts():
     source.shutdown()
     assert ok
     assert source.transport.reconnects >= 1
+    # data flows again within 2 s of the peer's restart (retries back off to at most 1 s)
+    assert seen["t_back"] - seen["t_restart"] < 2.0
 
 
 def test_bad_connection_strings_are_explained():

@@ -34,7 +34,7 @@ class TcpClientTransport:
     ``retry_s`` (doubling to ``max_retry_s``); ``status`` is "up" or "reconnecting"."""
 
     def __init__(
-        self, host: str, port: int, retry_s: float = 0.2, max_retry_s: float = 2.0
+        self, host: str, port: int, retry_s: float = 0.2, max_retry_s: float = 1.0
     ) -> None:
         self.addr = (host, port)
         self.sock: socket.socket | None = None
