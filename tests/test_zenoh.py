@@ -282,3 +282,61 @@ def test_listen_ends_cleanly_on_ctrl_c(router, ingest):
     finally:
         guard.cancel()
     assert proc.returncode == 0 and "Traceback" not in err
+
+
+def test_an_access_controlled_router_serves_mavkin_nodes_and_refuses_outsiders(tmp_path):
+    """docker/zenoh-acl.json5 (zenoh's user-password authentication and access control):
+    mavkin's users get every key; an authenticated outsider gets nothing from mavkin and
+    cannot trigger an action; a wrong password cannot even connect."""
+    import os
+
+    from .live import ROOT
+
+    users = tmp_path / "users.txt"
+    users.write_text("mavkin-ingest:ingest-pw\nmavkin-listen:listen-pw\noutsider:outsider-pw\n")
+    cfg = zenoh.Config.from_file(os.path.join(ROOT, "docker", "zenoh-acl.json5"))
+    endpoint = f"tcp/127.0.0.1:{free_port()}"
+    cfg.insert_json5("listen/endpoints", json.dumps([endpoint]))
+    cfg.insert_json5("transport/auth/usrpwd/dictionary_file", json.dumps(str(users)))
+    acl_router = zenoh.open(cfg)
+
+    def client(user, password):
+        c = _config("client", connect=[endpoint])
+        c.insert_json5("transport/auth/usrpwd", json.dumps({"user": user, "password": password}))
+        return zenoh.open(c)
+
+    node_cfg = tmp_path / "node.json5"
+    node_cfg.write_text(
+        '{ transport: { auth: { usrpwd: { user: "mavkin-ingest", password: "ingest-pw" } } } }'
+    )
+    with pytest.raises(zenoh.ZError):
+        client("mavkin-ingest", "wrong")  # authentication fails: no session at all
+    insider, outsider = client("mavkin-listen", "listen-pw"), client("outsider", "outsider-pw")
+    inside, outside = Collector(insider), Collector(outsider)
+    outside_alive = []
+    outsider.liveliness().declare_subscriber("mavkin/**", lambda s: outside_alive.append(s))
+    try:
+        with Mavkin("run", "sim", "--zenoh-mode", "client", "--zenoh-connect", endpoint,
+                    "--zenoh-config", str(node_cfg)).wait_up():  # fmt: skip
+            wait_for(
+                lambda: any(e.get("kind") == "filter_ready" for e in inside.by_key("event")),
+                20, what="our filter ready",
+            )  # fmt: skip
+            # the outsider asks for a realign and for the state: no reply reaches it
+            replies = list(outsider.get("mavkin/vehicle/1/action/realign", timeout=2.0))
+            assert not [r for r in replies if r.ok is not None]
+            assert not list(outsider.get("mavkin/vehicle/*/state", timeout=2.0))
+            # and a put of its own under mavkin/ never reaches the insider
+            outsider.put("mavkin/vehicle/1/estimate/attitude", json.dumps({"forged": True}))
+            n = len(inside.by_key("status"))
+            wait_for(lambda: len(inside.by_key("status")) > n + 2, 10, what="more status")
+            assert not [v for v in inside.by_key("estimate/attitude") if v.get("forged")]
+            # no realign happened: the filter never went back to initialising
+            assert not [v for v in inside.by_key("status")[n:] if v["filter"]["initialising"]]
+            assert list(insider.get("mavkin/vehicle/*/state", timeout=5.0))  # insiders may
+        with outside.lock:
+            from_mavkin = [k for k, v, _ in outside.samples if not v.get("forged")]
+        assert from_mavkin == [] and outside_alive == []
+    finally:
+        for s in (insider, outsider, acl_router):
+            s.close()
