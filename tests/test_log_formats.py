@@ -1,11 +1,12 @@
 """DataFlash (.bin) and ULog (.ulg) replay onto the same events and analysis."""
 
 import math
+import random
 
 import pytest
 from mavkin.commands.analyze import analyze
 from mavkin.events import AttitudeReport, GpsFix, ImuSample
-from mavkin.sources import SourceError, open_source
+from mavkin.sources import open_source
 
 from .logwriters import write_dataflash, write_ulog
 
@@ -40,11 +41,50 @@ def test_analyze_scores_a_non_mavlink_log(tmp_path, writer, suffix):
     assert v["dead_reckoning"]["vs_gps"]["distance_m"] > 50
 
 
-def test_garbage_bin_is_a_clear_error(tmp_path):
+def test_a_bin_of_zeros_reads_as_nothing_and_says_it_is_damaged(tmp_path):
     p = tmp_path / "x.bin"
     p.write_bytes(b"\x00" * 100)
-    try:
-        src = open_source(str(p))
-        assert list(src.events())[1:] == []
-    except SourceError as exc:
-        assert "x.bin" in str(exc)
+    src = open_source(str(p))  # DFReader opens it: no record can start anywhere
+    assert list(src.events())[1:] == []  # (the first event is mavkin's own heartbeat)
+    d = src.damage()
+    assert d["bad_headers"] > 90 and d["size"] == 100
+
+
+def _damaged(tmp_path, writer, suffix, how):
+    p = tmp_path / f"whole{suffix}"
+    writer(str(p), seconds=20)
+    data = bytearray(p.read_bytes())
+    if how == "truncated":
+        cut = len(data) * 2 // 3 + 5
+        data = data[:cut]
+    else:  # 300 bytes of noise in the middle
+        rng = random.Random(2)
+        for i in range(len(data) // 2, len(data) // 2 + 300):
+            data[i] = rng.randrange(256)
+    bad = tmp_path / f"{how}{suffix}"
+    bad.write_bytes(bytes(data))
+    return str(p), str(bad), len(data)
+
+
+@pytest.mark.parametrize("how", ["truncated", "corrupt"])
+@pytest.mark.parametrize(("writer", "suffix"), [(write_dataflash, ".bin"), (write_ulog, ".ulg")])
+def test_a_damaged_log_reports_where_reading_stopped(tmp_path, capfd, writer, suffix, how):
+    whole, bad, size = _damaged(tmp_path, writer, suffix, how)
+    assert analyze(whole, progress=False)["damage"] is None
+    r = analyze(bad, progress=False)
+    d = r["damage"]
+    assert d["size"] == size
+    if how == "truncated":
+        # the end of the last whole record: before the cut, within one record of it
+        assert size - 300 < d["stopped_at"] < size
+    elif suffix == ".bin":  # DFReader skips the noise and reads on
+        assert d["skips"] >= 1 and size // 2 - 300 < d["first_skip_at"] <= size // 2 + 300
+        assert r["vehicles"][0]["attitude"]["vs_truth"]["samples"] > 500  # the rest was read
+    else:  # pyulog stops at the first message it cannot place
+        assert size // 2 - 300 < d["stopped_at"] <= size // 2 + 300
+    out, err = capfd.readouterr()
+    assert "bad header" not in out + err  # counted, not printed byte by byte
+    # and the same in words, in the table
+    from mavkin.commands.analyze import format_table
+
+    assert "damaged log: " in format_table(r)

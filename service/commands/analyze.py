@@ -50,7 +50,8 @@ def analyze(
         if bar is not None:
             bar.close()
     wall = time.perf_counter() - t0
-    messages = dict(ingestor.stats.messages.most_common())
+    # MAVLink frames by type; for DataFlash and ULog, the records read by type
+    messages = source.records() or dict(ingestor.stats.messages.most_common())
     n_msgs = sum(messages.values())
     vehicles = []
     for sysid in sorted(ingestor.vehicles):
@@ -65,6 +66,7 @@ def analyze(
         "duration_s": round(duration, 3),
         "messages": messages,
         "vehicles": vehicles,
+        "damage": source.damage(),  # None for a log read whole
         "framing": ingestor.framer.stats.as_dict(),
         "ingest": {
             "rejected": dict(ingestor.stats.rejected),
@@ -82,16 +84,37 @@ def analyze(
     return out
 
 
+def describe_damage(d: dict) -> str:
+    """One line on what :meth:`Source.damage` found."""
+    parts = []
+    if "stopped_at" in d:
+        parts.append(f"reading stopped at byte {d['stopped_at']:,} of {d['size']:,}")
+    if d.get("skips"):
+        parts.append(
+            f"{d['skipped_bytes']:,} damaged bytes skipped in {d['skips']} place(s), "
+            f"the first at byte {d['first_skip_at']:,}"
+        )
+    if d.get("reason"):
+        parts.append(d["reason"])
+    return "; ".join(parts)
+
+
 def format_table(report: dict) -> str:
     """A readable summary of :func:`analyze`'s result."""
-    lines = [
-        f"{report['source']}: {report['duration_s']:.1f} s, {sum(report['messages'].values())} messages"
-    ]
     fr = report["framing"]
-    lines.append(
-        f"  framing: {fr['frames']} frames (MAVLink1 {fr['mavlink1_frames']}, MAVLink2 {fr['mavlink2_frames']}), "
-        f"bad CRC {fr['bad_crc']}, unknown id {fr['unknown_msgid']}, junk {fr['junk_bytes']} B, truncated {fr['truncated_bytes']} B"
-    )
+    mavlink = fr["bytes_in"] > 0  # else DataFlash or ULog: records, not frames
+    n = sum(report["messages"].values())
+    lines = [
+        f"{report['source']}: {report['duration_s']:.1f} s, {n} {'messages' if mavlink else 'records'}"
+    ]
+    if mavlink:
+        lines.append(
+            f"  framing: {fr['frames']} frames (MAVLink1 {fr['mavlink1_frames']}, MAVLink2 {fr['mavlink2_frames']}), "
+            f"bad CRC {fr['bad_crc']}, unknown id {fr['unknown_msgid']}, junk {fr['junk_bytes']} B, truncated {fr['truncated_bytes']} B"
+        )
+    dmg = report.get("damage")
+    if dmg:
+        lines.append(f"  damaged log: {describe_damage(dmg)}")
     for v in report["vehicles"]:
         a = v["attitude"]
         lines.append(

@@ -11,7 +11,7 @@ import os
 import sys
 from concurrent.futures import ProcessPoolExecutor, as_completed
 
-from mavkin.commands.analyze import analyze
+from mavkin.commands.analyze import analyze, describe_damage
 from mavkin.commands.progress import ProgressBar
 from mavkin.sources import LOG_SUFFIXES, SourceError
 from mavkin.vehicle.pipeline import PipelineSettings
@@ -187,7 +187,8 @@ def format_fleet_table(result: dict) -> str:
         for v in r["vehicles"]:
             a, d = v["attitude"], v["dead_reckoning"]
             dr = d["vs_gps"]["rms_error_m"] if d.get("vs_gps") else math.nan
-            problems = "; ".join(x for x in (a.get("reason"), d.get("reason")) if x)
+            damage = describe_damage(r["damage"]) if r.get("damage") else None
+            problems = "; ".join(x for x in (damage, a.get("reason"), d.get("reason")) if x)
             rows.append(
                 f"{name:<34} {v['sysid']:>4} {r['duration_s']:7.1f} {_rms(a.get('vs_autopilot'))} "
                 f"{_rms(a.get('vs_truth'))} {dr:6.2f} {len(v['alerts']):>6}  {problems}"

@@ -38,6 +38,17 @@ class Source:
         """``(done, total)`` (e.g. bytes of a file) for a progress bar, or None."""
         return None
 
+    def records(self) -> dict[str, int] | None:
+        """Records read by type, for a log that is not MAVLink (DataFlash types, ULog topics);
+        None for MAVLink sources, whose frames ingestion counts."""
+        return None
+
+    def damage(self) -> dict | None:
+        """What reading a log found damaged, once it has been read: ``stopped_at`` (the byte
+        where reading ended before the file's end, and ``size``), ``skipped_bytes`` and
+        ``skips`` (damaged stretches passed over), ``reason``; None when nothing was."""
+        return None
+
     def on_event(self, event: Event) -> None:
         """Control feedback from ingestion of this source's own stream (thread-safe)."""
 

@@ -4,9 +4,13 @@ AttitudeReport, GPS -> GpsFix, SIM -> Truth. Times from ``TimeUS``."""
 
 from __future__ import annotations
 
+import contextlib
+import io
 import logging
 import math
 import os
+import re
+import sys
 import threading
 from collections.abc import Iterator
 
@@ -26,6 +30,61 @@ def _t(m) -> float | None:
     return ms * 1e-3 if ms is not None else None
 
 
+_SKIPPED = re.compile(r"Skipped (\d+) bad bytes in log at offset (\d+)")
+
+
+class _ReaderNoise(io.TextIOBase):
+    """DFReader prints what it skips (a line per bad byte, then a summary) to stderr, and a
+    few warnings to stdout: caught here, so that neither floods the terminal nor reaches
+    ``analyze --json``'s output, and counted."""
+
+    def __init__(self) -> None:
+        self.skipped_bytes = 0
+        self.skips = 0
+        self.first_at: int | None = None
+        self.bad_headers = 0  # from the indexer, which reads the whole file first
+
+    def write(self, text: str) -> int:
+        self.bad_headers += text.count("bad header")
+        for m in _SKIPPED.finditer(text):
+            self.skipped_bytes += int(m.group(1))
+            self.skips += 1
+            if self.first_at is None:
+                self.first_at = int(m.group(2))
+        return len(text)
+
+
+def _end_of_whole_records(r, size: int) -> int:
+    """Where the last whole record ends, from DFReader's index of record starts (its
+    ``offset`` at the end of a read is not that: with an index it jumps to the end)."""
+    try:
+        start, mtype = max((r.offsets[t][r.counts[t] - 1], t) for t in range(256) if r.counts[t])
+        length = r.formats[mtype].len
+    except (AttributeError, KeyError, IndexError, ValueError, TypeError):
+        return size  # no index to judge by: say nothing
+    return start + length if start + length <= size else start
+
+
+@contextlib.contextmanager
+def _fd2_to(sink: _ReaderNoise):
+    """pymavlink's C indexer writes "bad header" lines to file descriptor 2 itself: while
+    it runs (once, when the log is opened), fd 2 goes to a file whose lines are counted."""
+    import tempfile
+
+    sys_err = sys.stderr
+    with tempfile.TemporaryFile("w+b") as tmp:
+        sys_err.flush()
+        saved = os.dup(2)
+        try:
+            os.dup2(tmp.fileno(), 2)
+            yield
+        finally:
+            os.dup2(saved, 2)
+            os.close(saved)
+        tmp.seek(0)
+        sink.write(tmp.read(1 << 20).decode(errors="replace"))
+
+
 class DataFlashSource(Source):
     name = "dataflash"
     kind = "events"
@@ -36,30 +95,69 @@ class DataFlashSource(Source):
 
         self.path = path
         self.size = os.path.getsize(path)
+        self._noise = _ReaderNoise()
         try:
-            self._reader = DFReader.DFReader_binary(path, zero_time_base=True)
+            with (
+                _fd2_to(self._noise),
+                contextlib.redirect_stdout(self._noise),
+                contextlib.redirect_stderr(self._noise),
+            ):
+                self._reader = DFReader.DFReader_binary(path, zero_time_base=True)
         except Exception as exc:  # DFReader raises many kinds on garbage
             raise SourceError(f"cannot read DataFlash log {path!r}: {exc}") from None
         self._closed = threading.Event()
         self.pos = 0
+        self._records: dict[str, int] = {}  # DataFlash has at most 256 record types
+        self._stopped: tuple[int, str] | None = None
+
+    def records(self) -> dict[str, int]:
+        return dict(sorted(self._records.items(), key=lambda kv: -kv[1]))
+
+    def damage(self) -> dict | None:
+        n = self._noise
+        if self._stopped is None and not n.skips and not n.bad_headers:
+            return None
+        out: dict = {"size": self.size}
+        if self._stopped is not None:
+            out["stopped_at"], out["reason"] = self._stopped
+        if n.skips:
+            out["skipped_bytes"], out["skips"], out["first_skip_at"] = (
+                n.skipped_bytes, n.skips, n.first_at,
+            )  # fmt: skip
+        if n.bad_headers:
+            out["bad_headers"] = n.bad_headers  # bytes where no record could start
+        return out
+
+    def _stop(self, at: int, reason: str, level: int = logging.WARNING) -> None:
+        self._stopped = (at, reason)
+        log.log(level, "DataFlash %s: reading stopped at byte %s of %s: %s",
+                self.path, at, self.size, reason)  # fmt: skip
 
     def events(self) -> Iterator[Event]:
         r = self._reader
+        noise = self._noise
         mag = None
         yield Heartbeat(SYSID, COMPID, 0.0, 0.0, 0, 3, 0, 0, 0, 3)
         while not self._closed.is_set():
             try:
-                m = r.recv_msg()
+                with contextlib.redirect_stdout(noise), contextlib.redirect_stderr(noise):
+                    m = r.recv_msg()
             except Exception as exc:  # a damaged record: DFReader cannot go on past it
-                log.warning(
-                    "DataFlash %s: reading stopped at byte %s of %s: %s",
-                    self.path, getattr(r, "offset", "?"), self.size, exc,
-                )  # fmt: skip
+                self._stop(int(getattr(r, "offset", self.pos)), f"{type(exc).__name__}: {exc}")
                 break
             if m is None:
+                end = _end_of_whole_records(r, self.size)
+                if end < self.size:  # the last record is cut short: a truncated file
+                    # as logs stopped by a power-off are: said, not warned about
+                    self._stop(
+                        end,
+                        f"the log ends inside a record (the last {self.size - end} bytes)",
+                        logging.INFO,
+                    )
                 break
             self.pos = getattr(r, "offset", self.pos)
             kind = m.get_type()
+            self._records[kind] = self._records.get(kind, 0) + 1
             t = _t(m)
             if t is None:
                 continue

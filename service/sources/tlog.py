@@ -88,6 +88,13 @@ class TlogSource(Source):
                     return j
         return n
 
+    def damage(self) -> dict | None:
+        # the bytes themselves are judged by the framer (junk, truncated): counted there
+        if not self.resyncs:
+            return None
+        return {"size": self.size, "resyncs": self.resyncs,
+                "reason": f"{self.resyncs} records did not start where the previous one ended"}  # fmt: skip
+
     def progress(self) -> tuple[float, float]:
         return float(self.pos), float(self.size)
 

@@ -4,8 +4,11 @@ AttitudeReport, vehicle_gps_position -> GpsFix. Times from ``timestamp`` (us).""
 
 from __future__ import annotations
 
+import contextlib
 import heapq
+import io
 import math
+import mmap
 import os
 import threading
 from collections.abc import Iterator
@@ -22,6 +25,29 @@ TOPICS = [
     "sensor_gps",
     "vehicle_magnetometer",
 ]
+
+
+_HEADER_LEN = 16  # "ULog" magic, version, start timestamp
+_TYPES = frozenset(b"ABCDFILMOPQRS")  # the message types of the ULog format
+
+
+def ulog_extent(path: str) -> tuple[int, int | None]:
+    """Walk a ULog's message headers (uint16 size, uint8 type): ``(end, bad)``, the end of
+    the last whole message and the offset of the first message of no known type (None)."""
+    with open(path, "rb") as f:
+        size = os.fstat(f.fileno()).st_size
+        if size <= _HEADER_LEN:
+            return min(size, _HEADER_LEN), None
+        with mmap.mmap(f.fileno(), 0, access=mmap.ACCESS_READ) as buf:
+            i = _HEADER_LEN
+            while i + 3 <= size:
+                if buf[i + 2] not in _TYPES:
+                    return i, i
+                end = i + 3 + (buf[i] | (buf[i + 1] << 8))
+                if end > size:
+                    break
+                i = end
+            return i, None
 
 
 def _col(d, *names):
@@ -45,13 +71,43 @@ class ULogSource(Source):
             ) from None
         self.path = path
         self.size = os.path.getsize(path)
+        said = io.StringIO()  # pyulog prints its warnings: they must not reach stdout
         try:
-            self._ulog = ULog(path, TOPICS)
+            with contextlib.redirect_stdout(said):
+                self._ulog = ULog(path, TOPICS)
         except Exception as exc:
             raise SourceError(f"cannot read ULog {path!r}: {exc}") from None
+        self._warnings = [w for w in said.getvalue().splitlines() if w.strip()][:10]
+        self._extent = ulog_extent(path)
         self._closed = threading.Event()
         self._done = 0
         self._total = 1
+
+    def records(self) -> dict[str, int]:
+        """Rows read by topic (pyulog reads the topics mavkin uses: TOPICS)."""
+        rows = {}
+        for d in self._ulog.data_list:
+            name = d.name if d.multi_id == 0 else f"{d.name}[{d.multi_id}]"
+            rows[name] = len(d.data["timestamp"])
+        return dict(sorted(rows.items(), key=lambda kv: -kv[1]))
+
+    def damage(self) -> dict | None:
+        end, bad = self._extent
+        corrupt = self._ulog.file_corruption or bad is not None
+        if end >= self.size and not corrupt:
+            return None
+        out: dict = {"size": self.size}
+        if bad is not None:
+            out["stopped_at"] = bad
+            out["reason"] = f"corrupt data at byte {bad}: pyulog skips what follows"
+        elif end < self.size:
+            out["stopped_at"] = end
+            out["reason"] = f"the last {self.size - end} bytes are not a whole message"
+        else:
+            out["reason"] = "pyulog found corrupt data"
+        if self._warnings:
+            out["warnings"] = self._warnings
+        return out
 
     def _streams(self):
         data = {d.name: d.data for d in self._ulog.data_list if d.multi_id == 0}
