@@ -14,6 +14,7 @@ from fastapi.staticfiles import StaticFiles
 from fastapi_offline import FastAPIOffline
 from mavkin import __version__
 from mavkin.outlets.web.context import WebContext
+from mavkin.outlets.web.models import problems
 from mavkin.outlets.web.routes import actions, health, vehicles, ws
 from mavkin.outlets.web.security import require_token
 
@@ -32,9 +33,9 @@ def create_app(ctx: WebContext, cors: list[str] | None = None):
     )
     app.state.ctx = ctx
     guarded = [Depends(require_token)]
-    app.include_router(health.router, dependencies=guarded)
-    app.include_router(vehicles.router, dependencies=guarded)
-    app.include_router(actions.router, dependencies=guarded)
+    denied = problems(c401="a token is required (mavkin run --token) and was missing or wrong")
+    for r in (health.router, vehicles.router, actions.router):
+        app.include_router(r, dependencies=guarded, responses=denied)
     app.include_router(ws.router)  # checks its own token (query parameter)
     if cors:
         app.add_middleware(

@@ -7,6 +7,9 @@ Angles are radians unless the field name ends in ``_deg``; positions metres
 
 from __future__ import annotations
 
+from typing import Annotated, Any
+
+from fastapi import Path
 from pydantic import BaseModel, ConfigDict, Field
 
 
@@ -148,6 +151,10 @@ class Status(_Open):
     segment: int = 0
     reboots: int = 0
     link: str = Field("up", description="up or lost")
+    stale_samples: dict[str, int] = Field(
+        default_factory=dict,
+        description="samples no newer than the last of their stream (duplicated or reordered), dropped, by type",
+    )
     imu_source: str | None = None
     imu_rate_hz: float = 0.0
     attitude_valid: bool = False
@@ -227,3 +234,19 @@ class ActionResult(BaseModel):
     sysid: int
     action: str
     detail: str
+
+
+class Problem(BaseModel):
+    """An error, in words: what went wrong and what to do (a list of the bad parameters
+    when a request does not validate)."""
+
+    detail: str | list[dict[str, Any]]
+
+
+def problems(**codes: str) -> dict:
+    """OpenAPI ``responses`` for error codes: ``problems(c404="no such vehicle")``."""
+    return {int(k[1:]): {"model": Problem, "description": v} for k, v in codes.items()}
+
+
+# a MAVLink system id, as a path parameter
+SysId = Annotated[int, Path(ge=0, le=255, description="MAVLink system id of the vehicle")]

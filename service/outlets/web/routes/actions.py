@@ -4,10 +4,17 @@ from __future__ import annotations
 
 from fastapi import APIRouter, HTTPException, Query, Request
 from mavkin.outlets.web.context import ActionError, WebContext
-from mavkin.outlets.web.models import ActionResult
+from mavkin.outlets.web.models import ActionResult, SysId, problems
 from mavkin.outlets.web.routes.vehicles import view_of
 
 router = APIRouter()
+FAILURES = problems(
+    c404="no vehicle with this sysid",
+    c409="this service only views vehicles (mavkin run zenoh without an ingest node's actions)",
+    c422="a bad parameter",
+    c502="the ingest node refused or failed (mavkin run zenoh)",
+    c504="no ingest node answered in time (mavkin run zenoh)",
+)
 
 
 def _actions(request: Request):
@@ -17,8 +24,8 @@ def _actions(request: Request):
     return ctx.actions
 
 
-@router.post("/api/vehicles/{sysid}/realign", response_model=ActionResult)
-async def realign(request: Request, sysid: int) -> ActionResult:
+@router.post("/api/vehicles/{sysid}/realign", response_model=ActionResult, responses=FAILURES)
+async def realign(request: Request, sysid: SysId) -> ActionResult:
     """Restart our attitude estimate from the sensors (as at start-up)."""
     view_of(request, sysid)
     try:
@@ -28,10 +35,10 @@ async def realign(request: Request, sysid: int) -> ActionResult:
     return ActionResult(sysid=sysid, action="realign", detail=detail)
 
 
-@router.post("/api/vehicles/{sysid}/gps-outage", response_model=ActionResult)
+@router.post("/api/vehicles/{sysid}/gps-outage", response_model=ActionResult, responses=FAILURES)
 async def gps_outage(
     request: Request,
-    sysid: int,
+    sysid: SysId,
     seconds: float = Query(30.0, gt=0, le=600, description="how long GPS is hidden, s"),
 ) -> ActionResult:
     """Hide GPS from our estimators for ``seconds``; dead reckoning runs free and is

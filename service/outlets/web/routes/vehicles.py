@@ -11,10 +11,18 @@ from collections.abc import Iterator
 from fastapi import APIRouter, HTTPException, Query, Request
 from fastapi.responses import StreamingResponse
 from mavkin.outlets.web.context import WebContext
-from mavkin.outlets.web.models import History, Metrics, VehicleState, VehicleSummary
+from mavkin.outlets.web.models import (
+    History,
+    Metrics,
+    SysId,
+    VehicleState,
+    VehicleSummary,
+    problems,
+)
 from mavkin.view.store import COLUMNS, HISTORY_S, VehicleView
 
 router = APIRouter()
+NO_VEHICLE = problems(c404="no vehicle with this sysid (yet): see /api/vehicles")
 
 
 def view_of(request: Request, sysid: int) -> VehicleView:
@@ -66,15 +74,15 @@ def state_of(v: VehicleView) -> dict:
     }
 
 
-@router.get("/api/vehicles/{sysid}/state", response_model=VehicleState)
-async def state(request: Request, sysid: int) -> dict:
+@router.get("/api/vehicles/{sysid}/state", response_model=VehicleState, responses=NO_VEHICLE)
+async def state(request: Request, sysid: SysId) -> dict:
     return state_of(view_of(request, sysid))
 
 
-@router.get("/api/vehicles/{sysid}/history", response_model=History)
+@router.get("/api/vehicles/{sysid}/history", response_model=History, responses=NO_VEHICLE)
 async def history(
     request: Request,
-    sysid: int,
+    sysid: SysId,
     seconds: float = Query(60.0, gt=0, le=HISTORY_S, description="window, s (at most 600)"),
     hz: float | None = Query(None, gt=0, le=100, description="at most this many rows a second"),
 ) -> dict:
@@ -95,8 +103,12 @@ async def history(
     }
 
 
-@router.get("/api/vehicles/{sysid}/metrics", response_model=Metrics)
-async def metrics(request: Request, sysid: int) -> dict:
+@router.get(
+    "/api/vehicles/{sysid}/metrics",
+    response_model=Metrics,
+    responses={**NO_VEHICLE, **problems(c409="the vehicle has sent no status yet")},
+)
+async def metrics(request: Request, sysid: SysId) -> dict:
     v = view_of(request, sysid)
     st = v.latest.get("status") or {}
     m = st.get("metrics")
@@ -107,11 +119,15 @@ async def metrics(request: Request, sysid: int) -> dict:
 
 @router.get(
     "/api/vehicles/{sysid}/export",
-    responses={200: {"content": {"text/csv": {}, "application/x-ndjson": {}}}},
+    responses={
+        200: {"content": {"text/csv": {}, "application/x-ndjson": {}}},
+        **NO_VEHICLE,
+        **problems(c422="a bad parameter, or end before start"),
+    },
 )
 async def export(
     request: Request,
-    sysid: int,
+    sysid: SysId,
     start: float = Query(0.0, ge=0, description="vehicle time, s"),
     end: float = Query(1e9, ge=0, description="vehicle time, s"),
     format: str = Query("csv", pattern="^(csv|jsonl)$"),

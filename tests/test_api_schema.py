@@ -1,0 +1,48 @@
+"""The HTTP API from outside: schemathesis generates requests from our own OpenAPI schema
+(valid and invalid parameters, extreme values) against a real service, and checks every
+answer: never a 500, only documented status codes, bodies in their documented shape."""
+
+from __future__ import annotations
+
+import pytest
+
+from .conftest import require
+from .live import Mavkin
+
+schemathesis = require("schemathesis")
+from hypothesis import HealthCheck, given, settings  # noqa: E402
+
+EXAMPLES = 25  # per operation
+
+
+@pytest.fixture(scope="module")
+def service():
+    with Mavkin("run", "sim", "--no-zenoh") as m:
+        m.wait_up()
+        yield m
+
+
+def test_every_operation_answers_as_its_schema_says(service):
+    schema = schemathesis.openapi.from_url(service.url + "/openapi.json")
+    operations = [r.ok() for r in schema.get_all_operations()]
+    assert len(operations) == 8  # health, vehicles, state, history, metrics, export, 2 actions
+    failures, cases = [], 0
+    for op in operations:
+
+        @given(case=op.as_strategy())
+        @settings(max_examples=EXAMPLES, deadline=None, database=None,
+                  suppress_health_check=list(HealthCheck))  # fmt: skip
+        def check(case):
+            nonlocal cases
+            cases += 1
+            case.call_and_validate(base_url=service.url)
+
+        try:
+            check()
+        except BaseException as exc:  # schemathesis raises an exception group of failures
+            if isinstance(exc, KeyboardInterrupt):
+                raise
+            failures.append(f"{op.label}: {exc}")
+    assert not failures, "\n\n".join(failures)
+    assert cases > 5 * len(operations)
+    assert service.proc.poll() is None  # and the service is still up
