@@ -213,14 +213,15 @@ def test_router_gone_does_not_slow_ingestion_and_publishing_resumes():
         rate_during = (frames() - f1) / (time.monotonic() - t1)
         assert node.api("/api/vehicles/1/state")["estimate"] is not None
         assert rate_during > 0.8 * rate_before, (rate_before, rate_during)
-        # the router comes back on the same endpoint: samples flow again
+        # visible while it lasts: the ingest node's health counts no router
+        assert node.api("/api/health")["zenoh"]["session"]["routers"] == 0
+        # the router comes back on the same endpoint: samples flow again within 2 s
         r.session = zenoh.open(_config("router", listen=[r.endpoint]))
-        s = r.client()
-        try:
-            col = Collector(s)
-            wait_for(lambda: len(col.by_key("estimate/attitude")) > 10, 20, what="publishing again")
-        finally:
-            s.close()
+        t_back = time.monotonic()
+        col = Collector(r.session)
+        wait_for(lambda: col.by_key("estimate/attitude"), 20, what="publishing again")
+        assert time.monotonic() - t_back < 2.0
+        assert node.api("/api/health")["zenoh"]["session"]["routers"] == 1
     finally:
         node.stop()
         r.session.close()

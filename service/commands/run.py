@@ -20,7 +20,7 @@ from mavkin.mavlink.signing import load_key, strip_setup_signing
 from mavkin.outlets.web.app import create_app
 from mavkin.outlets.web.context import ActionError, WebContext
 from mavkin.outlets.web.security import is_loopback
-from mavkin.outlets.zenoh.options import ZenohOptions, open_session
+from mavkin.outlets.zenoh.options import ZenohOptions, connectivity, open_session
 from mavkin.session import Session
 from mavkin.sim import SimConfig
 from mavkin.sources import SourceError, open_source
@@ -185,6 +185,8 @@ async def run_service(opts: RunOptions) -> int:
             out["zenoh"] = {"publisher": publisher.stats()}
         elif consumer is not None:
             out["zenoh"] = {"consumer": consumer.stats()}
+        if zsession is not None:
+            out["zenoh"]["session"] = connectivity(zsession)  # routers 0: the router is gone
         return out
 
     name = "zenoh" if viewer else source.name

@@ -29,6 +29,15 @@ class ZenohOptions:
         return self.mode == "peer" and not self.connect
 
 
+RETRY = {"period_init_ms": 250, "period_max_ms": 1000, "period_increase_factor": 2}
+
+
+def connectivity(session) -> dict[str, int]:
+    """How many zenoh routers and peers the session is connected to now."""
+    info = session.info
+    return {"routers": len(list(info.routers_zid())), "peers": len(list(info.peers_zid()))}
+
+
 def make_config(opts: ZenohOptions):
     """A ``zenoh.Config``: the file as given (if any), then the command-line options."""
     import zenoh
@@ -46,6 +55,10 @@ def make_config(opts: ZenohOptions):
             cfg.insert_json5("listen/endpoints", json.dumps(opts.listen))
         if not opts.config_file or opts.scouting is not None:
             cfg.insert_json5("scouting/multicast/enabled", json.dumps(opts.multicast()))
+        if not opts.config_file:
+            # a lost router is tried again every second at most (zenoh's default backs off
+            # to 4 s): publishing resumes within about a second of its return
+            cfg.insert_json5("connect/retry", json.dumps(RETRY))
     except Exception as exc:
         raise ZenohConfigError(f"bad zenoh option: {exc}") from None
     return cfg
