@@ -193,9 +193,12 @@ def _rss_kb(pid: int) -> int:
         return int(re.search(r"VmRSS:\s+(\d+)", f.read()).group(1))
 
 
+FLOOD_S = 30.0
+
+
 def test_a_udp_flood_neither_swells_nor_stalls_the_service_and_the_vehicle_goes_on():
     """A real vehicle (the simulator, real time) and, from another port, a flood of junk and
-    crafted frames as fast as one process sends for 10 s: the health endpoint answers
+    crafted frames as fast as one process sends for 30 s: the health endpoint answers
     within 1 s throughout, memory stays bounded, and the estimate goes on afterwards."""
     import random
     import threading
@@ -235,7 +238,7 @@ def test_a_udp_flood_neither_swells_nor_stalls_the_service_and_the_vehicle_goes_
         worst, rss_max = 0.0, rss0
         t0 = time.monotonic()
         try:
-            while time.monotonic() - t0 < 10.0:
+            while time.monotonic() - t0 < FLOOD_S:
                 h0 = time.monotonic()
                 get_json(node.url + "/api/health", timeout=2.0)
                 worst = max(worst, time.monotonic() - h0)
@@ -246,7 +249,7 @@ def test_a_udp_flood_neither_swells_nor_stalls_the_service_and_the_vehicle_goes_
             t.join(5)
         health = get_json(node.url + "/api/health")
         q = health["ingest"]["queue"]
-        print(f"\nflood: {sent[0]} datagrams sent in 10 s, {health['ingest']['framing']['bytes_in'] / 1e6:.0f} MB "
+        print(f"\nflood: {sent[0]} datagrams sent in {FLOOD_S:g} s, {health['ingest']['framing']['bytes_in'] / 1e6:.0f} MB "
               f"read by mavkin (the kernel drops the rest), {q['dropped']} dropped at the hand-over, "
               f"health worst {worst * 1e3:.0f} ms, RSS +{(rss_max - rss0) / 1e3:.1f} MB")  # fmt: skip
         assert worst < 1.0, worst
