@@ -11,6 +11,7 @@ from .live import Mavkin
 
 schemathesis = require("schemathesis")
 from hypothesis import HealthCheck, given, settings  # noqa: E402
+from schemathesis.specs.openapi.checks import positive_data_acceptance  # noqa: E402
 
 EXAMPLES = 25  # per operation
 
@@ -28,14 +29,17 @@ def test_every_operation_answers_as_its_schema_says(service):
     assert len(operations) == 8  # health, vehicles, state, history, metrics, export, 2 actions
     failures, cases = [], 0
     for op in operations:
+        # export's end >= start is a rule between two parameters, which OpenAPI cannot say:
+        # a 422 for end before start is right, not a schema-valid request refused
+        excluded = [positive_data_acceptance] if op.path.endswith("/export") else []
 
         @given(case=op.as_strategy())
-        @settings(max_examples=EXAMPLES, deadline=None, database=None,
+        @settings(max_examples=EXAMPLES, deadline=None, database=None, derandomize=True,
                   suppress_health_check=list(HealthCheck))  # fmt: skip
         def check(case):
             nonlocal cases
             cases += 1
-            case.call_and_validate(base_url=service.url)
+            case.call_and_validate(base_url=service.url, excluded_checks=excluded)
 
         try:
             check()
