@@ -56,13 +56,24 @@ class ComplementarySettings:
     # from the data, as the candidate whose shifted IMU integral matches best
     gps_delay: float | None = None
     gps_delay_candidates: tuple[float, ...] = (0.0, 0.05, 0.1, 0.15, 0.2, 0.25, 0.3)
+    gps_delay_min_dv: float = 0.2  # m/s of horizontal velocity change between fixes to score
     kp_gps: float = (
-        1.0  # 1/s, gain on the tilt error from GPS velocity matching (used instead of kp)
+        0.5  # 1/s, gain on the tilt error from GPS velocity matching (used instead of kp)
     )
+    init_kp_gps: float = 1.0  # 1/s, the same while initialising (a faster start, in flight too)
     gps_valid_s: float = 1.0  # the velocity-matching error is used this long after a fix
     # Heading from velocity matching: observable while accelerating horizontally.
     gps_heading_min_accel: float = 1.0  # m/s^2 of horizontal acceleration needed
     align_samples: int = 10  # accelerometer samples averaged for the initial tilt
+    # The accelerometer as a reference, judged as it goes (vibration, clipping, a bad scale):
+    quality_tau: float = 1.0  # s, time constant of the running noise measures
+    accel_lp_tau: float = 0.02  # s, low-pass of the specific force used as the up reference
+    accel_norm_sigma: float = 0.05  # fraction of g: weight exp(-d^2/2s^2) of the |f| deviation
+    accel_norm_tau: float = 3.0  # s, of the mean |f|: longer than a manoeuvre's acceleration
+    gps_norm_sigma: float = (
+        0.08  # fraction: |integral of f| against |dv - g dt| (velocity matching)
+    )
+    bias_hold_weight: float = 0.5  # below this reference weight the gyro bias is held
 
 
 @dataclass
@@ -84,6 +95,11 @@ class ComplementaryDiagnostics:
     gps_heading_updates: int = 0
     gps_delay: float | None = None  # s, the GPS delay in use (estimated unless given)
     gps_heading_error: float = 0.0  # rad, last heading error seen by velocity matching
+    accel_weight: float = 1.0  # 0..1, the weight of the tilt reference in use
+    accel_norm: float = 0.0  # m/s^2, running mean of |f| (after any acceleration removed)
+    accel_noise: float = 0.0  # m/s^2, running sample-to-sample noise of the accelerometer (1 sigma)
+    gyro_noise: float = 0.0  # rad/s, the same for the gyro
+    bias_held: bool = False  # the gyro bias is not learnt: the reference is poor
     extra: dict = field(default_factory=dict)
 
 
@@ -125,6 +141,13 @@ class ComplementaryFilter:
         )
         self._delay_updates = 0
         self._last_dv = None
+        self._e_gps_w = 1.0
+        self._f_lp: list[float] | None = None
+        self._fn_mean = G
+        self._fn_fast = G
+        self._a_var = 0.0
+        self._g_var = 0.0
+        self._a_prev: tuple[float, float, float] | None = None
         self.diag = ComplementaryDiagnostics()
 
     # ------------------------------------------------------------ alignment
@@ -206,6 +229,10 @@ class ComplementaryFilter:
         cy = (fz * ex_n - fx * ez_n) / (nf * ne)
         self._e_gps = (cx, cy, cz)
         self._e_gps_t = t
+        # an accelerometer whose integral is too long or short for the GPS velocity change
+        # (a scale error, rectified vibration, clipping) tilts us wrongly: weigh it down
+        dev = (nf / ne - 1.0) / self.settings.gps_norm_sigma
+        self._e_gps_w = math.exp(-0.5 * dev * dev)
 
     def _window_sums(self, t0: float, t: float) -> tuple[float, float, float] | None:
         """``[NB] f dt`` summed over ``(t0 - delay, t - delay]``, for the delay in use; with
@@ -235,7 +262,9 @@ class ComplementaryFilter:
             return None
         if s.gps_delay is None:
             vd = self._last_dv
-            if vd is not None:
+            # the delay shows only while the velocity changes: at a steady velocity every
+            # candidate fits alike and the scores would learn the accelerometer's noise
+            if vd is not None and math.hypot(vd[0], vd[1]) >= s.gps_delay_min_dv:
                 for k, acc in enumerate(sums):
                     if acc[3] is not None and acc[3] - (t0 - cands[k]) <= 0.2 * span:
                         r = (acc[0] - vd[0]) ** 2 + (acc[1] - vd[1]) ** 2
@@ -373,13 +402,44 @@ class ComplementaryFilter:
                     * dt,
                 )
             )
+        # --- the accelerometer as a reference: its noise, a low-passed up, its |f|
+        alpha = min(1.0, dt / s.quality_tau)
+        ap = self._a_prev
+        if ap is not None:
+            # white noise: E[(a_k - a_k-1)^2] = 2 sigma^2 per axis, 6 sigma^2 over three
+            da = (accel[0] - ap[0]) ** 2 + (accel[1] - ap[1]) ** 2 + (accel[2] - ap[2]) ** 2
+            gp = self._gyro_prev or (gx, gy, gz)
+            dg = (gx - gp[0]) ** 2 + (gy - gp[1]) ** 2 + (gz - gp[2]) ** 2
+            self._a_var += alpha * (da / 6.0 - self._a_var)
+            self._g_var += alpha * (dg / 6.0 - self._g_var)
+        self._a_prev = (accel[0], accel[1], accel[2])
+        d.accel_noise = math.sqrt(self._a_var)
+        d.gyro_noise = math.sqrt(self._g_var)
+        fl = self._f_lp
+        if fl is None:
+            fl = self._f_lp = [ax, ay, az]
+        else:
+            beta = min(1.0, dt / s.accel_lp_tau)
+            fl[0] += beta * (ax - fl[0])
+            fl[1] += beta * (ay - fl[1])
+            fl[2] += beta * (az - fl[2])
+        ax, ay, az = fl
         fn = math.sqrt(ax * ax + ay * ay + az * az)
+        self._fn_mean += min(1.0, dt / s.accel_norm_tau) * (fn - self._fn_mean)
+        self._fn_fast += alpha * (fn - self._fn_fast)
+        d.accel_norm = self._fn_mean
+        dev = (self._fn_mean / G - 1.0) / s.accel_norm_sigma
+        w_acc = math.exp(-0.5 * dev * dev)
+        # the bias is held sooner (a 1 s mean): holding it through a manoeuvre costs little
+        dev = (self._fn_fast / G - 1.0) / s.accel_norm_sigma
+        w_hold = min(w_acc, math.exp(-0.5 * dev * dev))
         rate = math.sqrt(gx * gx + gy * gy + gz * gz)
         if e_gps is not None:
             # nav-frame error to body: [BN] e_N
             en, ee, ed = e_gps
             # the GPS reference lags: a start-up gain would make the loop ring
-            kp = s.kp_gps
+            kp = (s.init_kp_gps if initialising else s.kp_gps) * self._e_gps_w
+            d.accel_weight = ref_weight = self._e_gps_w
             ex = (
                 (w * w + x * x - y * y - z * z) * en
                 + 2.0 * (x * y + w * z) * ee
@@ -405,6 +465,9 @@ class ComplementaryFilter:
             ez = mx_ * uy - my_ * ux
             d.accel_ignored = False
             d.tilt_source = "accelerometer"
+            kp *= w_acc
+            d.accel_weight = w_acc
+            ref_weight = w_hold
             d.error_angle = math.atan2(
                 math.sqrt(ex * ex + ey * ey + ez * ez), mx_ * ux + my_ * uy + mz_ * uz
             )
@@ -412,6 +475,7 @@ class ComplementaryFilter:
             d.accel_ignored = True
             d.tilt_source = "none"
             d.accel_ignored_count += 1
+            d.accel_weight = ref_weight = 0.0
 
         # --- heading: rotation about the navigation down axis (in body: -u)
         he = None
@@ -443,7 +507,10 @@ class ComplementaryFilter:
 
         # --- bias (integral) and corrected rate
         if not initialising:
-            ki, kih = s.ki, s.ki_heading
+            # a poor tilt reference would teach the bias its errors: hold it meanwhile
+            held = ref_weight < s.bias_hold_weight
+            d.bias_held = held
+            ki, kih = (0.0 if held else s.ki), s.ki_heading
             bx -= (ki * ex + kih * ex_h) * dt
             by -= (ki * ey + kih * ey_h) * dt
             bz -= (ki * ez + kih * ez_h) * dt

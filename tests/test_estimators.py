@@ -57,9 +57,45 @@ def test_accelerometer_ignored_when_not_one_g():
     f = ComplementaryFilter()
     t = static_run(f, 1.0)
     f.update(t + 0.01, (0, 0, 0), (0.0, 0.0, -2 * G))
-    assert f.diag.accel_ignored
-    f.update(t + 0.02, (0, 0, 0), (0.0, 0.0, -G))
-    assert not f.diag.accel_ignored and f.diag.accel_ignored_count == 1
+    assert f.diag.accel_ignored and f.diag.accel_weight == 0.0
+    # the up reference is low-passed (accel_lp_tau, 20 ms): the jolt fades in a few samples
+    for i in range(2, 12):
+        f.update(t + 0.01 * i, (0, 0, 0), (0.0, 0.0, -G))
+    assert not f.diag.accel_ignored and 1 <= f.diag.accel_ignored_count <= 3
+
+
+def test_an_accelerometer_that_reads_the_wrong_g_is_weighed_down_and_the_bias_held():
+    """On the ground under heavy vibration an accelerometer can read 0.87 g steadily (seen
+    in ArduPilot SITL): its tilt would be wrong, so its weight falls and the bias is held."""
+    f = ComplementaryFilter(ComplementarySettings(init_seconds=0.0))
+    t = static_run(f, 1.0)
+    assert f.diag.accel_weight > 0.99 and not f.diag.bias_held
+    tilted = (0.0, 0.87 * G * math.sin(0.2), -0.87 * G * math.cos(0.2))  # 11 deg of false roll
+    bias0 = list(f.bias)
+    for i in range(1, 1001):  # 10 s
+        f.update(t + 0.01 * i, (0, 0, 0), tilted)
+    assert f.diag.accel_weight < 0.05 and f.diag.bias_held
+    assert f.diag.accel_norm == pytest.approx(0.87 * G, rel=0.01)  # a 3 s running mean
+    roll = math.degrees(f.euler()[0])
+    # without the weight, 10 s at kp 0.1 roll 7.3 deg towards the false tilt; the running
+    # mean of |f| takes a few seconds (accel_norm_tau, 3 s, so that a manoeuvre's own
+    # acceleration is not taken for a fault) to see it: 4.2 deg
+    assert abs(roll) < 5.0
+    moved = max(abs(a - b) for a, b in zip(f.bias, bias0, strict=True))
+    assert math.degrees(moved) < 0.1  # deg/s (0.065): learnt for half a second, then held
+
+
+def test_noise_is_measured_from_the_samples():
+    rng = np.random.default_rng(3)
+    f = ComplementaryFilter()
+    t = 0.0
+    for _ in range(2000):  # 10 s at 200 Hz
+        t += 0.005
+        g = rng.normal(0.0, 0.05, 3)  # rad/s
+        a = (0.0, 0.0, -G) + rng.normal(0.0, 2.0, 3)  # m/s^2
+        f.update(t, tuple(g), tuple(a))
+    assert f.diag.accel_noise == pytest.approx(2.0, rel=0.1)
+    assert f.diag.gyro_noise == pytest.approx(0.05, rel=0.1)
 
 
 def test_centripetal_correction_keeps_tilt_in_a_coordinated_turn():

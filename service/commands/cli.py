@@ -228,8 +228,11 @@ def _pipeline_settings(args):
 
 def _sim_config(args):
     from mavkin.sim import SimConfig
+    from mavkin.sim.sensors import ImuErrors
 
+    heavy = getattr(args, "vibration", "none") == "heavy"
     return SimConfig(
+        imu_errors=ImuErrors.heavy_vibration() if heavy else ImuErrors(),
         scenario=args.scenario,
         seed=args.seed,
         imu_rate=args.imu_rate,

@@ -166,6 +166,13 @@ def add_sim_options(p: argparse.ArgumentParser) -> None:
     )
     g.add_argument("--imu-message", choices=("RAW_IMU", "HIGHRES_IMU"), default="RAW_IMU")
     g.add_argument(
+        "--vibration",
+        choices=("none", "heavy"),
+        default="none",
+        help="heavy: a badly mounted flight controller (about 2 m/s^2 and 5 deg/s RMS of "
+        "noise, half from the motors at 80 Hz, aliased into the samples; clipping at 16 g)",
+    )
+    g.add_argument(
         "--sysid",
         type=sysid,
         default=1,

@@ -6,6 +6,7 @@ import math
 from dataclasses import dataclass
 
 import numpy as np
+from mavkin.kinematics import STANDARD_GRAVITY
 
 
 def earth_field_ned(lat_deg: float, lon_deg: float) -> np.ndarray:
@@ -37,10 +38,28 @@ class ImuErrors:
     accel_bias: float = 0.05  # m/s^2, 1 sigma per axis
     vibration: float = 0.0  # m/s^2 extra white noise (motors)
     mag_noise: float = 0.002  # gauss
+    gyro_vibration: float = 0.0  # rad/s extra white noise (motors)
+    # motor vibration: a sinusoid per axis at the motors' frequency, sampled at the IMU
+    # rate, so that it aliases into the samples as on a real airframe
+    motor_hz: float = 80.0
+    motor_accel: float = 0.0  # m/s^2 amplitude
+    motor_gyro: float = 0.0  # rad/s amplitude
+    accel_range: float = 16.0 * STANDARD_GRAVITY  # m/s^2: MEMS accelerometers clip here
 
     @classmethod
     def ideal(cls) -> ImuErrors:
         return cls(0.0, 0.0, 0.0, 0.0, 0.0, 0.0, 0.0)
+
+    @classmethod
+    def heavy_vibration(cls) -> ImuErrors:
+        """A badly mounted flight controller: about 2 m/s^2 RMS of accelerometer noise and
+        5 deg/s RMS of gyro noise at the IMU rate, about half of each from the motors."""
+        return cls(
+            vibration=1.2,
+            motor_accel=2.3,
+            gyro_vibration=math.radians(3.0),
+            motor_gyro=math.radians(5.6),
+        )
 
 
 class ImuModel:
@@ -53,6 +72,8 @@ class ImuModel:
         # one generator per noise stream: the output does not depend on block sizes
         seeds = rng.integers(1 << 62, size=4)
         self._walk, self._gn, self._an, self._mn = (np.random.default_rng(int(x)) for x in seeds)
+        self._phase = rng.uniform(0.0, 2 * math.pi, (2, 3))  # motor vibration, per axis
+        self._t = 0.0  # time of the next sample (s), for the motor sinusoid
 
     def measure(self, gyro: np.ndarray, accel: np.ndarray, mag: np.ndarray, dt: float):
         n = gyro.shape[0]
@@ -60,9 +81,19 @@ class ImuModel:
         walk = self._walk.normal(0.0, 1.0, (n, 3)) * (e.gyro_drift * math.sqrt(dt))
         bias = self.gyro_bias + np.cumsum(walk, axis=0)
         self.gyro_bias = bias[-1].copy() if n else self.gyro_bias
-        g = gyro + bias + self._gn.normal(0.0, 1.0, (n, 3)) * e.gyro_noise
+        sigma_g = math.hypot(e.gyro_noise, e.gyro_vibration)
+        g = gyro + bias + self._gn.normal(0.0, 1.0, (n, 3)) * sigma_g
         sigma_a = math.hypot(e.accel_noise, e.vibration)
         a = accel + self.accel_bias + self._an.normal(0.0, 1.0, (n, 3)) * sigma_a
+        if e.motor_accel or e.motor_gyro:
+            t = self._t + dt * np.arange(n)
+            # the motors wander a little about their frequency, as their speed does
+            hz = e.motor_hz * (1.0 + 0.02 * np.sin(2 * math.pi * 0.3 * t))
+            arg = 2 * math.pi * hz[:, None] * t[:, None]
+            a = a + e.motor_accel * np.sin(arg + self._phase[0])
+            g = g + e.motor_gyro * np.sin(arg + self._phase[1])
+        self._t += dt * n
+        a = np.clip(a, -e.accel_range, e.accel_range)
         m = mag + self._mn.normal(0.0, 1.0, (n, 3)) * e.mag_noise
         return g, a, m, bias
 
