@@ -40,12 +40,17 @@ class ImuSample(Event):
     source: str
 
 
+ONBOARD_DCM = frozenset({"AHRS2", "AHRS3", "AHR2"})  # the autopilot's second estimator
+
+
 @dataclass(slots=True)
 class AttitudeReport(Event):
     """The autopilot's attitude: MAVLink 3-2-1 ``roll, pitch, yaw`` (rad), body rates (rad/s).
 
     ``q`` is the scalar-first quaternion when the message carried one
-    (ATTITUDE_QUATERNION), else None.
+    (ATTITUDE_QUATERNION), else None. ``source`` names the estimator: ATTITUDE,
+    ATTITUDE_QUATERNION (or DataFlash ATT, ULog vehicle_attitude) are the main one (the
+    EKF); AHRS2, AHRS3 and DataFlash AHR2 the onboard DCM (:data:`ONBOARD_DCM`).
     """
 
     roll: float

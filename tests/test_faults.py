@@ -219,13 +219,15 @@ def test_nan_infinite_and_out_of_range_values_are_rejected_and_counted():
     assert rejected["HIGHRES_IMU: out of range"] == len({i for i in picked if i % 17 == 0 and i % 10 and i % 13})  # fmt: skip
     assert rejected["ATTITUDE: out of range"] == n_roll
     assert rejected["GLOBAL_POSITION_INT: out of range"] == n_lat
-    clean_updates, clean = replay(frames)
+    # a rejected message is as if it never came: the same stream without those frames
+    # gives exactly the same estimate
+    changed = {i for i, (a, b) in enumerate(zip(frames, bad, strict=True)) if a[1] != b[1]}
+    assert len(changed) == len(picked) + n_roll + n_lat
+    _, without_them = replay([f for i, f in enumerate(frames) if i not in changed])
     ours = session.hub.vehicles[1].metrics()["vs_truth"]
-    ref = clean.hub.vehicles[1].metrics()["vs_truth"]
-    assert ours["roll_rms_deg"] < ref["roll_rms_deg"] + 0.1
-    assert ours["pitch_rms_deg"] < ref["pitch_rms_deg"] + 0.1
+    assert ours == without_them.hub.vehicles[1].metrics()["vs_truth"]
     est = of(updates, EstimateUpdate)
-    assert all(math.isfinite(u.roll) and math.isfinite(u.pitch) for u in est)
+    assert est and all(math.isfinite(u.roll) and math.isfinite(u.pitch) for u in est)
 
 
 def test_a_second_autopilot_on_another_component_is_counted_never_mixed(square):

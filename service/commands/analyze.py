@@ -84,6 +84,10 @@ def analyze(
     return out
 
 
+def _deg(v) -> str:
+    return f"{v:>8.2f}" if v is not None else f"{'-':>8}"
+
+
 def describe_damage(d: dict) -> str:
     """One line on what :meth:`Source.damage` found."""
     parts = []
@@ -130,12 +134,21 @@ def format_table(report: dict) -> str:
         for label, key in COMPARISONS:
             s = a.get(key)
             if s:
+                st = s.get("settled") or {}
                 rows.append(
-                    f"  {label:<28}{s['roll_rms_deg']:>8.2f}{s['pitch_rms_deg']:>8.2f}{s['yaw_rms_deg']:>8.2f}{s['samples']:>9}"
+                    f"  {label:<24}{_deg(s['roll_rms_deg'])}{_deg(s['pitch_rms_deg'])}"
+                    f"{_deg(s['yaw_rms_deg'])}{s['samples']:>8}  |"
+                    f"{_deg(st.get('roll_rms_deg'))}{_deg(st.get('pitch_rms_deg'))}"
+                    f"{_deg(st.get('yaw_rms_deg'))}{st.get('samples', 0):>8}"
                 )
         if rows:
+            sw = a.get("settled") or {}
+            start = sw.get("start_s")
+            since = f"settled from {start:.1f} s" if start is not None else "never settled"
+            lines.append(f"  {'attitude RMS (deg)':<24}{'whole log':^32}  |  {since}")
             lines.append(
-                f"  {'attitude RMS (deg)':<28}{'roll':>8}{'pitch':>8}{'yaw':>8}{'samples':>9}"
+                f"  {'':<24}{'roll':>8}{'pitch':>8}{'yaw':>8}{'samples':>8}  |"
+                f"{'roll':>8}{'pitch':>8}{'yaw':>8}{'samples':>8}"
             )
             lines.extend(rows)
         dr = v["dead_reckoning"]

@@ -152,6 +152,29 @@ def attitude(
 
 HANDLERS[msgid] = attitude
 
+
+def onboard_dcm(msgname: str):
+    """AHRS2 / AHRS3: the autopilot's secondary estimator (ArduPilot's onboard DCM). No time
+    field: it takes the time of the message before it, as ArduPilot sends it right after
+    the attitude of its cycle."""
+    msgid, dec = decoder(msgname, "roll", "pitch", "yaw")
+
+    def handle(
+        ing: Ingestor, payload: bytes, sysid: int, compid: int, t_host: float, veh, out: list
+    ) -> None:
+        r, p, y = dec(payload)
+        if attitude_problem(r, p, y, ()) is not None:
+            return ing.reject(msgname, "out of range")
+        t = ing.clock(veh, None, t_host, sysid, compid, out)
+        ev = AttitudeReport(sysid, compid, t, t_host, r, p, y, (0.0, 0.0, 0.0), None, msgname)
+        ing.emit(veh, msgname, ev, out)
+
+    HANDLERS[msgid] = handle
+
+
+onboard_dcm("AHRS2")
+onboard_dcm("AHRS3")
+
 msgid, dec_aq = decoder(
     "ATTITUDE_QUATERNION",
     "time_boot_ms",

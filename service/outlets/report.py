@@ -162,15 +162,28 @@ def html_report(report: dict, pipelines: dict) -> str:
         if a["reason"]:
             parts.append(f"<p><strong>Attitude not scored:</strong> {html.escape(a['reason'])}</p>")
         rows = []
+
+        def cells(s: dict) -> str:
+            return (
+                "".join(
+                    f"<td>{s[k]:.3f}</td>" if s.get(k) is not None else "<td>-</td>"
+                    for k in ("roll_rms_deg", "pitch_rms_deg", "yaw_rms_deg")
+                )
+                + f"<td>{s.get('samples', 0)}</td>"
+            )
+
         for label, key in COMPARISONS:
             s = a.get(key)
             if s:
-                rows.append(
-                    f"<tr><th>{label}</th><td>{s['roll_rms_deg']:.3f}</td><td>{s['pitch_rms_deg']:.3f}</td><td>{s['yaw_rms_deg']:.3f}</td><td>{s['samples']}</td></tr>"
-                )
+                rows.append(f"<tr><th>{label}</th>{cells(s)}{cells(s.get('settled') or {})}</tr>")
         if rows:
+            start = (a.get("settled") or {}).get("start_s")
+            since = f"settled, from {start:.1f} s" if start is not None else "settled: never"
             parts.append(
-                "<table><tr><th>RMS (deg)</th><th>roll</th><th>pitch</th><th>yaw</th><th>samples</th></tr>"
+                "<table><tr><th></th><th colspan=4>whole log</th>"
+                f"<th colspan=4>{since}</th></tr><tr><th>RMS (deg)</th>"
+                + "<th>roll</th><th>pitch</th><th>yaw</th><th>samples</th>" * 2
+                + "</tr>"
                 + "".join(rows)
                 + "</table>"
             )

@@ -189,6 +189,11 @@ class DataFlashSource(Source):
                     None,
                     "ATTITUDE",
                 )
+            elif kind == "AHR2":  # the onboard DCM
+                yield AttitudeReport(
+                    SYSID, COMPID, t, t_host, m.Roll * DEG, m.Pitch * DEG, m.Yaw * DEG,
+                    (0.0, 0.0, 0.0), None, "AHR2",
+                )  # fmt: skip
             elif kind == "GPS" and getattr(m, "I", 0) == 0:
                 spd, crs = m.Spd, m.GCrs * DEG
                 vz = getattr(m, "VZ", None)

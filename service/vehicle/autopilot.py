@@ -9,16 +9,16 @@ from __future__ import annotations
 
 from mavkin.events import AttitudeReport
 from mavkin.kinematics.scalar import attitude_to_quat, quat_to_attitude
-from mavkin.vehicle.compare import ErrorStats, euler_error_deg, nlerp
+from mavkin.vehicle.compare import ErrorStats, SettledWindow, euler_error_deg, nlerp
 from mavkin.vehicle.truth import PROPAGATORS
 
 MAX_REPORT_GAP_S = 1.0  # no interpolation across a longer silence
 
 
 class AutopilotComparator:
-    def __init__(self) -> None:
-        self.own = ErrorStats()
-        self.gyro = {n: ErrorStats() for n in PROPAGATORS}
+    def __init__(self, settled: SettledWindow | None = None) -> None:
+        self.own = ErrorStats(settled=settled)
+        self.gyro = {n: ErrorStats(settled=settled) for n in PROPAGATORS}
         self.reset()
 
     def reset(self) -> None:
@@ -39,6 +39,11 @@ class AutopilotComparator:
     @staticmethod
     def quat_of(ev: AttitudeReport) -> list[float]:
         return list(ev.q) if ev.q is not None else attitude_to_quat(ev.roll, ev.pitch, ev.yaw)
+
+    @property
+    def compared_t(self) -> float | None:
+        """The IMU time of the last comparison."""
+        return self._compared_t
 
     def bracket(self, ev: AttitudeReport, q_ap) -> tuple[float, list[float]] | None:
         """The previous report, if it and this one bracket an interval we can interpolate in."""

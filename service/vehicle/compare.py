@@ -28,10 +28,72 @@ def euler_error_deg(
     )
 
 
-class ErrorStats:
-    """RMS, max and a recent-window RMS of three error series (degrees)."""
+SETTLE_S = 30.0  # s of autopilot reports (and of GPS, if any) before the settled window
 
-    def __init__(self, window_s: float = 10.0) -> None:
+
+class SettledWindow:
+    """The settled part of a flight, shared by every statistic of a vehicle so that all are
+    over the same time span (session time, s).
+
+    It starts once three things hold: our filter has finished initialising and has a
+    heading reference; the autopilot has reported its attitude for ``settle_s``; and, if
+    the vehicle has sent a 3-D GPS fix, ``settle_s`` have passed since its first (the
+    autopilot's EKF converges over that time). A reboot ends it until they hold again.
+    """
+
+    def __init__(self, settle_s: float = SETTLE_S) -> None:
+        self.settle_s = settle_s
+        self.first_start: float | None = None  # when it first began
+        self.total_s = 0.0  # settled time before the current stretch
+        self.reset()
+
+    def reset(self) -> None:
+        """A reboot: the estimators start again, and so does the wait."""
+        if getattr(self, "start", None) is not None and self._last is not None:
+            self.total_s += max(0.0, self._last - self.start)
+        self.start: float | None = None
+        self._last: float | None = None
+        self._attitude: float | None = None
+        self._fix: float | None = None
+
+    def attitude(self, ts: float) -> None:
+        if self._attitude is None:
+            self._attitude = ts
+
+    def fix(self, ts: float) -> None:
+        if self._fix is None:
+            self._fix = ts
+
+    def check(self, ts: float, ours_ready: bool) -> None:
+        """Per IMU sample: begin the window when the conditions hold."""
+        self._last = ts
+        if self.start is not None or not ours_ready or self._attitude is None:
+            return
+        if ts - self._attitude < self.settle_s:
+            return
+        if self._fix is not None and ts - self._fix < self.settle_s:
+            return
+        self.start = ts
+        if self.first_start is None:
+            self.first_start = ts
+
+    def summary(self) -> dict:
+        cur = 0.0 if self.start is None or self._last is None else self._last - self.start
+        return {
+            "start_s": None if self.first_start is None else round(self.first_start, 3),
+            "duration_s": round(self.total_s + cur, 3),
+            "rule": f"ours initialised with a heading, {self.settle_s:g} s of autopilot attitude "
+            f"and {self.settle_s:g} s after the first 3-D fix (if any); a reboot restarts it",
+        }
+
+
+class ErrorStats:
+    """RMS, max and a recent-window RMS of three error series (degrees); the same over the
+    settled window when one is given. ``yaw=False`` for a reference that has no yaw."""
+
+    def __init__(
+        self, window_s: float = 10.0, settled: SettledWindow | None = None, yaw: bool = True
+    ) -> None:
         self.n = 0
         self.sq = [0.0, 0.0, 0.0]
         self.max = [0.0, 0.0, 0.0]
@@ -39,11 +101,20 @@ class ErrorStats:
         self._recent: deque = deque()
         self._recent_sq = [0.0, 0.0, 0.0]
         self.last: tuple[float, float, float] | None = None
+        self.settled = settled
+        self.yaw = yaw
+        self.s_n = 0
+        self.s_sq = [0.0, 0.0, 0.0]
+        self.s_max = [0.0, 0.0, 0.0]
 
     def add(self, t: float, err: tuple[float, float, float]) -> None:
         self.n += 1
         self.last = err
         rq = self._recent_sq
+        sw = self.settled
+        settled = sw is not None and sw.start is not None and t >= sw.start
+        if settled:
+            self.s_n += 1
         for i in range(3):
             e2 = err[i] * err[i]
             self.sq[i] += e2
@@ -51,6 +122,10 @@ class ErrorStats:
             a = abs(err[i])
             if a > self.max[i]:
                 self.max[i] = a
+            if settled:
+                self.s_sq[i] += e2
+                if a > self.s_max[i]:
+                    self.s_max[i] = a
         rec = self._recent
         rec.append((t, err))
         while rec and (rec[0][0] < t - self.window_s or rec[0][0] > t):
@@ -79,6 +154,23 @@ class ErrorStats:
                 for i, ax in enumerate(AXES)
             }
         )
+        if self.settled is not None:
+            out["settled"] = self.settled_summary()
+        if not self.yaw:
+            for k in ("yaw_rms_deg", "yaw_max_deg", "yaw_recent_rms_deg"):
+                out[k] = None
+        return out
+
+    def settled_summary(self) -> dict | None:
+        """RMS and max over the settled window, or None before it began."""
+        n = self.s_n
+        if not n:
+            return None
+        out = {f"{ax}_rms_deg": round(math.sqrt(self.s_sq[i] / n), 4) for i, ax in enumerate(AXES)}
+        out["samples"] = n
+        out.update({f"{ax}_max_deg": round(self.s_max[i], 4) for i, ax in enumerate(AXES)})
+        if not self.yaw:
+            out["yaw_rms_deg"] = out["yaw_max_deg"] = None
         return out
 
 
@@ -113,7 +205,10 @@ class DivergenceMonitor:
         self.closed: deque[dict] = deque(maxlen=max_closed)
         self.closed_total = 0
 
-    def update(self, t: float, err: tuple[float, float, float]) -> list[tuple[str, dict]]:
+    def update(
+        self, t: float, err: tuple[float, float, float], context=None
+    ) -> list[tuple[str, dict]]:
+        """``context(i, err)``, if given, adds fields to an alert as it starts (axis ``i``)."""
         out = []
         s = self.s
         for i, ax in enumerate(AXES):
@@ -133,6 +228,8 @@ class DivergenceMonitor:
                             "peak_deg": round(a, 3),
                             "threshold_deg": thr,
                         }
+                        if context is not None:
+                            cur.update(context(i, err))
                         self.active[ax] = cur
                         self._below[ax] = None
                         out.append(("start", dict(cur)))
@@ -227,19 +324,29 @@ class AngleStats:
 
 
 class DistanceStats:
-    """RMS, max and last of a position error against GPS (m)."""
+    """RMS, max and last of a position error against GPS (m); the same over the settled
+    window when one is given."""
 
-    def __init__(self) -> None:
+    def __init__(self, settled: SettledWindow | None = None) -> None:
         self.sq = 0.0
         self.n = 0
         self.max = 0.0
         self.final = None
+        self.settled = settled
+        self.s_sq = 0.0
+        self.s_n = 0
+        self.s_max = 0.0
 
-    def add(self, e: float) -> None:
+    def add(self, e: float, ts: float | None = None) -> None:
         self.sq += e * e
         self.n += 1
         self.max = max(self.max, e)
         self.final = e
+        sw = self.settled
+        if ts is not None and sw is not None and sw.start is not None and ts >= sw.start:
+            self.s_sq += e * e
+            self.s_n += 1
+            self.s_max = max(self.s_max, e)
 
     def summary(self, distance: float) -> dict | None:
         if not self.n:
@@ -250,4 +357,11 @@ class DistanceStats:
             "final_error_m": round(self.final, 3),
             "distance_m": round(distance, 2),
             "fixes": self.n,
+            "settled": None
+            if not self.s_n
+            else {
+                "rms_error_m": round(math.sqrt(self.s_sq / self.s_n), 3),
+                "max_error_m": round(self.s_max, 3),
+                "fixes": self.s_n,
+            },
         }

@@ -16,7 +16,7 @@ from mavkin.kinematics.navigation import (
     StrapdownSettings,
 )
 from mavkin.kinematics.scalar import wrap_pi
-from mavkin.vehicle.compare import DistanceStats
+from mavkin.vehicle.compare import DistanceStats, SettledWindow
 from mavkin.vehicle.series import SeriesRecorder
 from mavkin.vehicle.updates import PositionUpdate
 
@@ -27,12 +27,13 @@ class DeadReckoningMonitor:
         strapdown: StrapdownSettings,
         outage: tuple[float, float] | None,
         series: SeriesRecorder | None,
+        settled: SettledWindow | None = None,
     ) -> None:
         self._strapdown_settings = strapdown
         self.outage = outage  # (start, seconds) in session time
         self.series = series
-        self.planar_stats = DistanceStats()
-        self.strapdown_stats = DistanceStats()
+        self.planar_stats = DistanceStats(settled)
+        self.strapdown_stats = DistanceStats(settled)
         self.outage_result: dict | None = None
         self.reset()
 
@@ -72,9 +73,9 @@ class DeadReckoningMonitor:
             self._score_drill(o, ned)
         planar, strap = self.planar, self.strap
         if planar.started:
-            self.planar_stats.add(math.hypot(planar.x - ned[0], planar.y - ned[1]))
+            self.planar_stats.add(math.hypot(planar.x - ned[0], planar.y - ned[1]), ts)
         if strap.started:
-            self.strapdown_stats.add(math.hypot(strap.p[0] - ned[0], strap.p[1] - ned[1]))
+            self.strapdown_stats.add(math.hypot(strap.p[0] - ned[0], strap.p[1] - ned[1]), ts)
         if self.series is not None:
             self.series.fix(
                 ts,

@@ -30,6 +30,7 @@ import math
 from collections.abc import Callable
 
 from mavkin.events import (
+    ONBOARD_DCM,
     AttitudeReport,
     Event,
     GlobalPosition,
@@ -51,7 +52,7 @@ from mavkin.mavlink.messages import (
 )
 from mavkin.vehicle.autopilot import AutopilotComparator
 from mavkin.vehicle.clock import SegmentClock
-from mavkin.vehicle.compare import DivergenceMonitor
+from mavkin.vehicle.compare import DivergenceMonitor, SettledWindow
 from mavkin.vehicle.deadreckoning import DeadReckoningMonitor
 from mavkin.vehicle.gps import GpsTrack
 from mavkin.vehicle.heading import ALIGNED, HeadingReference
@@ -108,9 +109,11 @@ class VehiclePipeline:
         self.imu = ImuSelector()
         self.heading = HeadingReference(s.declination_deg, s.declination_learn_s)
         self.gps = GpsTrack()
-        self.dr = DeadReckoningMonitor(s.strapdown, s.gps_outage, self.series)
-        self.vs_autopilot = AutopilotComparator()
-        self.vs_truth = TruthScorer(self.series)
+        self.settled = SettledWindow()
+        self.dr = DeadReckoningMonitor(s.strapdown, s.gps_outage, self.series, self.settled)
+        self.vs_autopilot = AutopilotComparator(self.settled)
+        self.vs_onboard = AutopilotComparator(self.settled)  # AHRS2: the onboard DCM
+        self.vs_truth = TruthScorer(self.series, self.settled)
         self.alerts = DivergenceMonitor(s.alerts)
         self.silence = SilenceWatch(self.alerts, s.alerts.silence_s, s.alerts.gps_silence_s)
         self.global_position: GlobalPosition | None = None
@@ -126,7 +129,10 @@ class VehiclePipeline:
         self.filter = ComplementaryFilter(fs)
         self.props: GyroPropagators | None = None
         self.own_euler: tuple[float, float, float] | None = None
-        for part in (self.imu, self.gps, self.dr, self.vs_autopilot, self.vs_truth, self.silence):
+        for part in (
+            self.imu, self.gps, self.dr, self.vs_autopilot, self.vs_onboard, self.vs_truth,
+            self.silence,
+        ):  # fmt: skip
             part.reset()
         self._estimates = Decimator(s.publish_rate_hz)
         self._comparisons = Decimator(s.publish_rate_hz)
@@ -214,7 +220,7 @@ class VehiclePipeline:
         if isinstance(ev, ImuSample):
             return self._imu(ev)
         if isinstance(ev, AttitudeReport):
-            return self._attitude(ev)
+            return self._onboard(ev) if ev.source in ONBOARD_DCM else self._attitude(ev)
         if isinstance(ev, Truth):
             return self._truth(ev)
         if isinstance(ev, GpsFix):
@@ -227,6 +233,7 @@ class VehiclePipeline:
             return []
         if isinstance(ev, Reboot):
             self._stream_t.clear()  # a new boot clock starts again from zero
+            self.settled.reset()
             self.clock.reboot(ev)
             if self.series is not None:
                 self.series.segment = self.clock.segment
@@ -280,6 +287,7 @@ class VehiclePipeline:
             self.vs_truth.imu(ev.t, f.q, self._props_quats(), self.imu.accel)
         if was_init and not f.diag.initialising:
             out.append(FilterReadyUpdate(ev.t, ev.t_host))
+        self.settled.check(ts, not f.diag.initialising and not self.heading.learning)
         u = self.gps.forward_speed(ev.t, self.s.speed_fresh_s)
         self.dr.imu(ev.t, q, ev.accel, self.own_euler[2], prev_yaw, dt, u, self.gps.ned_last)
         for a in self.silence.imu(ev.t, ts):
@@ -299,12 +307,30 @@ class VehiclePipeline:
 
     # ------------------------------------------------------------- attitude
 
+    def _onboard(self, ev: AttitudeReport) -> list[Update]:
+        """The autopilot's second estimator: scored against truth and against ours, never
+        used by our filter."""
+        cmp = self.vs_onboard
+        cmp.latest = ev
+        q = cmp.quat_of(ev)
+        prev = cmp.bracket(ev, q)
+        if prev is None:
+            return []
+        self.vs_truth.onboard_report(prev[0], prev[1], ev.t, q)
+        if not self.filter.diag.aligned or self.heading.learning or self.own_euler is None:
+            return []
+        qa = cmp.at_imu(prev, ev, q, self.imu.t)
+        if qa is not None:
+            cmp.score(self.clock.at(self.imu.t), self.own_euler, quat_to_attitude(*qa), None)
+        return []
+
     def _attitude(self, ev: AttitudeReport) -> list[Update]:
         cmp = self.vs_autopilot
         if not cmp.accept(ev):
             return []
         ts = self.clock.of(ev)
         self.clock.last_t_host = ev.t_host
+        self.settled.attitude(ts)
         q_ap = cmp.quat_of(ev)
         out: list[Update] = [
             self._alert_update(a) for a in self.silence.attitude(ev.t, ts, self.imu.t)
@@ -339,7 +365,7 @@ class VehiclePipeline:
         props_q = self.props.quats() if self.props is not None else None
         err, gyro_errs = cmp.score(ts_i, own, ap_e, props_q)
         if self.attitude_validity() is None:  # an alert on a meaningless estimate is noise
-            for a in self.alerts.update(ts_i, err):
+            for a in self.alerts.update(ts_i, err, self._second_opinion):
                 out.append(self._alert_update(a))
         if self.series is not None:
             self.series.comparison(ts_i, own, ap_e, gyro_errs, PROPAGATORS, ti)
@@ -374,7 +400,9 @@ class VehiclePipeline:
         g = self.gps
         out: list[Update] = []
         if ev.fix_type >= 3:  # the receiver has a 3-D fix (repeated, as GPS_RAW_INT is)
-            out += [self._alert_update(a) for a in self.silence.gps(ev.t, self.clock.of(ev))]
+            ts = self.clock.of(ev)
+            self.settled.fix(ts)
+            out += [self._alert_update(a) for a in self.silence.gps(ev.t, ts)]
         if not g.is_new(ev):
             return out
         ts = self.clock.of(ev)
@@ -401,6 +429,20 @@ class VehiclePipeline:
         return out
 
     # -------------------------------------------------------------- outputs
+
+    def _second_opinion(self, i: int, err) -> dict:
+        """What the autopilot's onboard DCM says on axis ``i`` as an alert starts (ours minus
+        the EKF is ``err``): which of the two it agrees with, when it spoke in the last 1 s."""
+        cmp = self.vs_onboard
+        e = cmp.own.last
+        if e is None or cmp.compared_t is None or self.imu.t - cmp.compared_t > 1.0:
+            return {}
+        # ours - DCM is e[i]; the EKF - DCM is e[i] - err[i]
+        ours, ekf = abs(e[i]), abs(e[i] - err[i])
+        return {
+            "vs_onboard_dcm_deg": round(e[i], 3),
+            "onboard_dcm_agrees_with": "ours" if ours < ekf else "autopilot",
+        }
 
     def _alert_update(self, a) -> AlertUpdate:
         state, alert = a

@@ -13,6 +13,8 @@ COMPARISONS = (
     ("ours vs autopilot", "vs_autopilot"),
     ("ours vs truth", "vs_truth"),
     ("autopilot vs truth", "autopilot_vs_truth"),
+    ("ours vs onboard DCM", "vs_onboard_dcm"),
+    ("onboard DCM vs truth", "onboard_dcm_vs_truth"),
     ("gyro-only vs autopilot", "gyro_only_vs_autopilot"),
     ("accel tilt vs truth", "accel_tilt_vs_truth"),
 )
@@ -42,6 +44,9 @@ def vehicle_report(sysid: int, clock, pipe: VehiclePipeline) -> dict:
         "vs_autopilot": summ(pipe.vs_autopilot.own),
         "vs_truth": summ(pipe.vs_truth.own),
         "autopilot_vs_truth": pipe.vs_truth.autopilot.summary(),
+        # the autopilot's second estimator (AHRS2, AHRS3, DataFlash AHR2): ArduPilot's DCM
+        "vs_onboard_dcm": summ(pipe.vs_onboard.own),
+        "onboard_dcm_vs_truth": pipe.vs_truth.onboard.summary(),
         "gyro_only_vs_autopilot": gyro["quat"]["vs_autopilot"],
         "gyro_only": gyro,
         "accel_tilt_vs_truth": summ(pipe.vs_truth.accel_tilt),
@@ -54,6 +59,7 @@ def vehicle_report(sysid: int, clock, pipe: VehiclePipeline) -> dict:
         "declination_source": pipe.declination_source,
         "euler321_singular_events": pipe.euler_singular_events,
         "gps_delay_s": pipe.filter.diag.gps_delay,
+        "settled": pipe.settled.summary(),
     }
     dr_reason = None if pipe.gps.home is not None else "no 3-D GPS fix from the autopilot"
     if dr_reason is None and reason is not None:

@@ -19,6 +19,8 @@ def vehicle_metrics(p: VehiclePipeline) -> dict:
         "vs_autopilot": p.vs_autopilot.own.summary(),
         "vs_truth": p.vs_truth.own.summary(),
         "autopilot_vs_truth": p.vs_truth.autopilot.summary(),
+        "vs_onboard_dcm": p.vs_onboard.own.summary(),
+        "onboard_dcm_vs_truth": p.vs_truth.onboard.summary(),
         "gyro_only_vs_autopilot": {n: s.summary() for n, s in p.vs_autopilot.gyro.items()},
         "dead_reckoning": {
             "vs_gps": p.dr.planar_stats.summary(dist),

@@ -12,7 +12,14 @@ from collections import deque
 
 from mavkin.events import Truth
 from mavkin.kinematics.scalar import attitude_to_quat, quat_to_attitude
-from mavkin.vehicle.compare import AngleStats, ErrorStats, angle_between_deg, euler_error_deg, nlerp
+from mavkin.vehicle.compare import (
+    AngleStats,
+    ErrorStats,
+    SettledWindow,
+    angle_between_deg,
+    euler_error_deg,
+    nlerp,
+)
 from mavkin.vehicle.series import SeriesRecorder
 
 PROPAGATORS = ("quat", "dcm", "mrp", "euler321")
@@ -21,13 +28,14 @@ PROPAGATORS = ("quat", "dcm", "mrp", "euler321")
 class TruthScorer:
     """Own, autopilot, gyro-only and accelerometer-tilt errors against truth (deg)."""
 
-    def __init__(self, series: SeriesRecorder | None) -> None:
+    def __init__(self, series: SeriesRecorder | None, settled: SettledWindow | None = None) -> None:
         self.series = series
-        self.own = ErrorStats()
-        self.autopilot = ErrorStats()
-        self.gyro = {n: ErrorStats() for n in PROPAGATORS}
-        # a plain accelerometer-tilt "filter", for reference
-        self.accel_tilt = ErrorStats()
+        self.own = ErrorStats(settled=settled)
+        self.autopilot = ErrorStats(settled=settled)
+        self.onboard = ErrorStats(settled=settled)  # the autopilot's onboard DCM (AHRS2)
+        self.gyro = {n: ErrorStats(settled=settled) for n in PROPAGATORS}
+        # a plain accelerometer-tilt "filter", for reference: it has no yaw of its own
+        self.accel_tilt = ErrorStats(settled=settled, yaw=False)
         self.angle = AngleStats()
         self.gyro_angle = {n: AngleStats() for n in PROPAGATORS}
         self.latest: Truth | None = None
@@ -36,6 +44,7 @@ class TruthScorer:
     def reset(self) -> None:
         # truth waiting for the autopilot report after it; and for the IMU sample after it
         self._for_autopilot: deque = deque(maxlen=64)
+        self._for_onboard: deque = deque(maxlen=64)
         self._for_imu: deque = deque(maxlen=64)
 
     def take(self, ev: Truth, ts: float) -> tuple[tuple[float, float, float], list[float]]:
@@ -44,6 +53,7 @@ class TruthScorer:
         self.latest = ev
         truth_e = (ev.roll, ev.pitch, ev.yaw)
         self._for_autopilot.append((ev.t, ts, truth_e))
+        self._for_onboard.append((ev.t, ts, truth_e))
         q_true = list(ev.q) if ev.q is not None else attitude_to_quat(*truth_e)
         return truth_e, q_true
 
@@ -74,15 +84,22 @@ class TruthScorer:
 
     def autopilot_report(self, t0: float, q0, t1: float, q1) -> None:
         """Autopilot reports at ``t0`` and ``t1``: score the truth between them."""
-        pend = self._for_autopilot
+        self._report(self._for_autopilot, self.autopilot, t0, q0, t1, q1, self.series)
+
+    def onboard_report(self, t0: float, q0, t1: float, q1) -> None:
+        """The same for the autopilot's onboard DCM (AHRS2)."""
+        self._report(self._for_onboard, self.onboard, t0, q0, t1, q1, None)
+
+    @staticmethod
+    def _report(pend: deque, stats: ErrorStats, t0, q0, t1, q1, series) -> None:
         while pend and pend[0][0] <= t1:
             tt, ts_t, truth_e = pend.popleft()
             if tt >= t0:
                 qa = nlerp(q0, q1, (tt - t0) / (t1 - t0))
                 ap_e = quat_to_attitude(*qa)
-                self.autopilot.add(ts_t, euler_error_deg(ap_e, truth_e))
-                if self.series is not None:
-                    self.series.autopilot_at_truth(ts_t, ap_e)
+                stats.add(ts_t, euler_error_deg(ap_e, truth_e))
+                if series is not None:
+                    series.autopilot_at_truth(ts_t, ap_e)
 
     def _score(self, ts: float, truth_e, q_true, own_q, props_q, accel, t=None) -> None:
         own_e = quat_to_attitude(*own_q)

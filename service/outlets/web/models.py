@@ -69,13 +69,21 @@ class Position(_Open):
 
 
 class Alert(_Open):
-    axis: str = Field(description="roll, pitch, yaw, autopilot_attitude_missing, imu_missing")
+    axis: str = Field(
+        description="roll, pitch, yaw, autopilot_attitude_missing, imu_missing, gps_missing"
+    )
     start_s: float = Field(description="session time the alert started, s")
     end_s: float | None = Field(None, description="session time it ended, s; null while active")
     peak_deg: float | None = Field(None, description="largest error while active, deg")
     threshold_deg: float | None = None
     silent_s: float | None = Field(None, description="for silence alerts: how long, s")
     state: str | None = Field(None, description="start or end (in streams)")
+    vs_onboard_dcm_deg: float | None = Field(
+        None, description="as it started: ours minus the autopilot's onboard DCM on this axis"
+    )
+    onboard_dcm_agrees_with: str | None = Field(
+        None, description="ours or autopilot: which the onboard DCM was closer to as it started"
+    )
 
 
 class ErrorSummary(_Open):
@@ -111,6 +119,10 @@ class Metrics(_Open):
     vs_autopilot: ErrorSummary | None = None
     vs_truth: ErrorSummary | None = None
     autopilot_vs_truth: ErrorSummary | None = None
+    vs_onboard_dcm: ErrorSummary | None = Field(
+        None, description="ours minus the autopilot's onboard DCM (AHRS2), its second estimator"
+    )
+    onboard_dcm_vs_truth: ErrorSummary | None = None
     gyro_only_vs_autopilot: dict[str, ErrorSummary | None] = Field(
         default_factory=dict, description="quat, dcm, mrp, euler321: gyro integration alone"
     )
