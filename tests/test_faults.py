@@ -276,3 +276,34 @@ def test_a_vehicle_changing_autopilot_and_type_is_followed(square):
     assert T0 <= first < T0 + 1.1  # news at once, at the first changed heartbeat
     est = of(updates, EstimateUpdate)
     assert max(u.t_host for u in est) > DURATION - 1  # our estimate goes on
+
+
+def test_no_divergence_alert_before_our_heading_has_a_reference():
+    """Without a compass or GPS our heading is learnt from the autopilot's; until then (and
+    while the filter initialises) divergence alerts are held, and status says why."""
+    s = Simulator(SimConfig(scenario="hover", seed=2))
+    mav = mavlink.MAVLink(None, srcSystem=1, srcComponent=1)
+    items = []
+    for t, raw in s.frames(40.0):
+        mid = msgid(raw)
+        if mid in (MSG_ID["GPS_RAW_INT"], MSG_ID["GLOBAL_POSITION_INT"]):
+            continue  # no GPS: no model declination, no course
+        if mid == MSG_ID["ATTITUDE_QUATERNION"]:
+            continue
+        if mid in (MSG_ID["RAW_IMU"], MSG_ID["ATTITUDE"]):
+            m = mav.decode(bytearray(raw))
+            if mid == MSG_ID["RAW_IMU"]:
+                m.xmag = m.ymag = m.zmag = 0  # no magnetometer
+            else:  # the vehicle points 40 deg away from where our unreferenced yaw starts
+                m.yaw += math.radians(40.0)
+            mav.seq = raw[4]
+            raw = bytes(m.pack(mav))
+        items.append((t, raw))
+    updates, session = replay(items)
+    p = session.hub.vehicles[1]
+    assert p.heading.source is not None  # learnt in the end
+    assert not [u for u in of(updates, AlertUpdate) if u.alert["axis"] in ("roll", "pitch", "yaw")]
+    held = [u.status["alerts_held"] for u in of(updates, StatusUpdate)]
+    assert any("initialising" in (h or "") for h in held)
+    assert any("being learnt" in (h or "") for h in held)
+    assert held[-1] is None  # armed once the reference is there

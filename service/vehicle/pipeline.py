@@ -364,7 +364,7 @@ class VehiclePipeline:
         ts_i = self.clock.at(ti)
         props_q = self.props.quats() if self.props is not None else None
         err, gyro_errs = cmp.score(ts_i, own, ap_e, props_q)
-        if self.attitude_validity() is None:  # an alert on a meaningless estimate is noise
+        if self.alerts_held() is None:  # an alert on an estimate without a reference is noise
             for a in self.alerts.update(ts_i, err, self._second_opinion):
                 out.append(self._alert_update(a))
         if self.series is not None:
@@ -455,6 +455,20 @@ class VehiclePipeline:
             ev.t, ev.t_host, tuple(f.q), r, p, y, ev.gyro, tuple(f.bias),
             f.diag.accel_ignored, f.diag.heading_source,
         )  # fmt: skip
+
+    def alerts_held(self) -> str | None:
+        """Why divergence alerts are held now, in words, or None when they are armed."""
+        reason = self.attitude_validity()
+        if reason is not None:
+            return reason
+        f = self.filter
+        if not f.diag.aligned:
+            return "our filter is not aligned yet"
+        if f.diag.initialising:
+            return "our filter is initialising (the first seconds after alignment)"
+        if self.heading.learning:
+            return "our heading reference is being learnt from the autopilot"
+        return None
 
     def attitude_validity(self) -> str | None:
         """None when the attitude comparison means something, else the reason."""

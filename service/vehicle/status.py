@@ -57,5 +57,6 @@ def vehicle_status(p: VehiclePipeline) -> dict:
         },
         "propagators": props,
         "alerts_active": list(p.alerts.active.values()),
+        "alerts_held": p.alerts_held(),
         "alert_thresholds_deg": {"roll": a.roll_deg, "pitch": a.pitch_deg, "yaw": a.yaw_deg},
     }  # fmt: skip

@@ -174,6 +174,9 @@ class Status(_Open):
     filter: FilterStatus | None = None
     propagators: dict | None = Field(None, description="euler321_singular, mrp_switches, ...")
     alerts_active: list[Alert] = Field(default_factory=list)
+    alerts_held: str | None = Field(
+        None, description="why divergence alerts are held now (no reference yet), or null"
+    )
     alert_thresholds_deg: dict[str, float] | None = Field(None, description="roll, pitch, yaw")
     metrics: Metrics | None = None
     link_stats: LinkStats | None = None
