@@ -68,6 +68,9 @@ def test_aerobatic_filter_recovers_within_5_s():
         assert m.any() and a[m].max() < 3.0, (
             f"not recovered 5 s after the manoeuvre ending at {end} s"
         )
+    # the README's "within 6 deg of truth through loops at 3 g and full rolls"
+    flying = t > 10.0  # after alignment and initialisation
+    assert a[flying].max() < 6.0, a[flying].max()
 
 
 def test_gyro_only_quaternion_integration_error_alone():

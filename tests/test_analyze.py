@@ -31,7 +31,9 @@ STATS_KEYS = {"roll_rms_deg", "pitch_rms_deg", "yaw_rms_deg", "samples"}
 
 
 def test_json_contract_on_a_simulator_log(square_log):
-    res = mavkin("analyze", square_log, "--json", "--gps-outage", "60:20")
+    # a low alert threshold, so that the alerts' shape is checked on real alerts
+    res = mavkin("analyze", square_log, "--json", "--gps-outage", "60:20",
+                 "--alert-roll-pitch", "0.3")  # fmt: skip
     assert res.returncode == 0, res.stderr
     r = json.loads(res.stdout)  # one JSON object, nothing else on stdout
     assert set(r) >= {"source", "duration_s", "messages", "vehicles", "timing"}
@@ -49,7 +51,7 @@ def test_json_contract_on_a_simulator_log(square_log):
     assert set(dr["vs_gps"]) >= {"rms_error_m", "max_error_m", "final_error_m", "distance_m"}
     assert set(dr["outage"]) >= {"start_s", "seconds", "error_m", "distance_m"}
     assert dr["outage"]["start_s"] == 60.0 and dr["outage"]["seconds"] == 20.0
-    assert isinstance(v["alerts"], list)
+    assert v["alerts"], "the 0.3 deg threshold gives alerts"
     for al in v["alerts"]:
         assert set(al) >= {"start_s", "end_s", "axis", "peak_deg"}
     assert set(r["timing"]) == {"wall_s", "messages_per_s"}

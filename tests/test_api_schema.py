@@ -23,26 +23,33 @@ def service():
         yield m
 
 
+def _check(op, base_url: str) -> int:
+    """Run schemathesis' cases of one operation; returns how many ran, raises on a failure."""
+    # export's end >= start is a rule between two parameters, which OpenAPI cannot say:
+    # a 422 for end before start is right, not a schema-valid request refused
+    excluded = [positive_data_acceptance] if op.path.endswith("/export") else []
+    ran = 0
+
+    @given(case=op.as_strategy())
+    @settings(max_examples=EXAMPLES, deadline=None, database=None, derandomize=True,
+              suppress_health_check=list(HealthCheck))  # fmt: skip
+    def check(case):
+        nonlocal ran
+        ran += 1
+        case.call_and_validate(base_url=base_url, excluded_checks=excluded)
+
+    check()
+    return ran
+
+
 def test_every_operation_answers_as_its_schema_says(service):
     schema = schemathesis.openapi.from_url(service.url + "/openapi.json")
     operations = [r.ok() for r in schema.get_all_operations()]
     assert len(operations) == 8  # health, vehicles, state, history, metrics, export, 2 actions
     failures, cases = [], 0
     for op in operations:
-        # export's end >= start is a rule between two parameters, which OpenAPI cannot say:
-        # a 422 for end before start is right, not a schema-valid request refused
-        excluded = [positive_data_acceptance] if op.path.endswith("/export") else []
-
-        @given(case=op.as_strategy())
-        @settings(max_examples=EXAMPLES, deadline=None, database=None, derandomize=True,
-                  suppress_health_check=list(HealthCheck))  # fmt: skip
-        def check(case):
-            nonlocal cases
-            cases += 1
-            case.call_and_validate(base_url=service.url, excluded_checks=excluded)
-
         try:
-            check()
+            cases += _check(op, service.url)
         except BaseException as exc:  # schemathesis raises an exception group of failures
             if isinstance(exc, KeyboardInterrupt):
                 raise

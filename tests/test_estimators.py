@@ -135,7 +135,8 @@ def test_gyro_propagators_agree_with_kinematics_propagate():
         q = gp.quats()[name]
         assert np.degrees(k.quat_angle_between(q, ref[-1])) < 1e-6, name
     q = gp.quats()["euler321"]
-    assert q is None or np.degrees(k.quat_angle_between(q, ref[-1])) < 1e-4
+    assert q is not None  # it passed near the singularity once and re-initialised there
+    assert np.degrees(k.quat_angle_between(q, ref[-1])) < 1e-4
 
 
 def test_euler_propagator_flags_pitch_90_and_reinitialises():

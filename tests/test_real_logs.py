@@ -75,3 +75,12 @@ def test_sitl_log_scores_ours_and_the_autopilot_against_truth(sitl_report):
     )
     assert ours["samples"] > 5000
     assert v["dead_reckoning"]["vs_gps"]["distance_m"] > 100
+    # the README's claim, over the settled window (the same samples for both): roll and pitch
+    # within 1.2x of ArduPilot's EKF against truth, yaw bounded
+    so, sa = ours["settled"], ap["settled"]
+    assert a["settled"]["start_s"] is not None and so["samples"] > 5000
+    assert so["roll_rms_deg"] <= 1.2 * sa["roll_rms_deg"], (so, sa)
+    assert so["pitch_rms_deg"] <= 1.2 * sa["pitch_rms_deg"], (so, sa)
+    assert so["yaw_rms_deg"] < 1.5
+    # and the autopilot's onboard DCM (AHRS2) is scored too
+    assert a["onboard_dcm_vs_truth"]["samples"] > 1000 and a["vs_onboard_dcm"]["samples"] > 500

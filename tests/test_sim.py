@@ -6,6 +6,7 @@ from mavkin import kinematics as k
 from mavkin.mavlink.framing import Framer
 from mavkin.mavlink.messages import MSG_NAME
 from mavkin.sim import SCENARIOS, Simulator
+from scipy.spatial.transform import Rotation
 
 
 def test_same_seed_same_bytes_other_seed_other_bytes():
@@ -34,8 +35,16 @@ def test_truth_is_kinematically_consistent(name):
     # velocity integrates to position
     dp = np.cumsum(0.5 * (tr["vel"][1:] + tr["vel"][:-1]) * 0.01, axis=0)
     assert np.abs(tr["pos"][1:] - tr["pos"][0] - dp).max() < 0.01
-    # specific force = [BN](a - g), and |f| = g when not accelerating is checked by the scenarios' physics
-    assert np.all(np.isfinite(tr["accel"]))
+    # independently of mavkin's quaternion code (scipy, scalar last): body rates from the
+    # attitude's finite differences, R(t)^T R(t + h) = exp([w h]), and the specific force
+    # f = R^T (a - g) with R body to NED
+    R = Rotation.from_quat(tr["q"][:, [1, 2, 3, 0]])
+    h = 0.01
+    w = (R[:-2].inv() * R[2:]).as_rotvec() / (2 * h)  # central difference, at t[1:-1]
+    assert np.abs(w - tr["gyro"][1:-1]).max() < 1e-3  # rad/s
+    a = np.gradient(tr["vel"], h, axis=0)
+    f = R.inv().apply(a - np.array([0.0, 0.0, 9.80665]))
+    assert np.abs(f[2:-2] - tr["accel"][2:-2]).max() < 0.02  # m/s^2
 
 
 def test_aerobatic_goes_through_pitch_90():
