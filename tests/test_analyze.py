@@ -1,6 +1,7 @@
 """``mavkin analyze`` and the command line, run as a user would."""
 
 import json
+import math
 import os
 import re
 import signal
@@ -88,6 +89,25 @@ def test_html_report_is_self_contained(square_log, tmp_path):
         "http://" not in html.replace("http://www.w3.org/2000/svg", "") and "https://" not in html
     )
     assert "<script" not in html
+
+
+def test_report_plots_keep_each_buckets_min_and_max():
+    from mavkin.outlets.report import decimate_minmax, svg_lines
+
+    n = 100_000
+    xs = [i * 0.01 for i in range(n)]
+    ys = [0.1 * math.sin(i / 500) for i in range(n)]
+    ys[31_337] = 7.5  # a one-sample error peak
+    ys[77_777] = -4.0
+    ys[50_000] = None  # a gap
+    dx, dy = decimate_minmax(xs, ys, 1500)
+    assert len(dx) <= 3 * 1500 + 3
+    finite = [y for y in dy if y is not None]
+    assert max(finite) == 7.5 and min(finite) == -4.0  # a stride would have lost both
+    assert None in dy and dx == sorted(dx)
+    # and the plot's y axis reaches the peak
+    svg = svg_lines([("err", xs, ys)], "error", "deg")
+    assert ">7.5<" in svg
 
 
 def test_unreadable_and_empty_inputs(tmp_path):

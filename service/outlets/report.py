@@ -12,8 +12,38 @@ COLORS = ("#1f77b4", "#d62728", "#2ca02c", "#9467bd", "#ff7f0e")
 
 
 def _decimate(xs, ys, n=1500):
+    """Every k-th point, for a track (positions, not a series whose peaks matter)."""
     step = max(1, len(xs) // n)
     return xs[::step], ys[::step]
+
+
+def decimate_minmax(xs, ys, n=1500) -> tuple[list, list]:
+    """At most about ``2 n`` points: each bucket of samples keeps its minimum and its
+    maximum, in time order, so that error peaks stay visible however long the log. A
+    missing value (None, NaN) in a bucket keeps its place, so that the line breaks there."""
+    m = len(xs)
+    step = max(1, -(-m // n))
+    if step == 1:
+        return list(xs), list(ys)
+    ox, oy = [], []
+    for i in range(0, m, step):
+        lo = hi = gap = None
+        for j in range(i, min(i + step, m)):
+            y = ys[j]
+            if y is None or not math.isfinite(y):
+                gap = j if gap is None else gap
+                continue
+            if lo is None or y < ys[lo]:
+                lo = j
+            if hi is None or y > ys[hi]:
+                hi = j
+        keep = sorted({j for j in (lo, hi) if j is not None})
+        if gap is not None:
+            keep = sorted([*keep, gap])
+        for j in keep:
+            ox.append(xs[j])
+            oy.append(None if j == gap else ys[j])
+    return ox, oy
 
 
 def svg_lines(
@@ -64,7 +94,7 @@ def svg_lines(
         f'<text x="12" y="{mt + h / 2:.0f}" font-size="10" transform="rotate(-90 12 {mt + h / 2:.0f})" text-anchor="middle">{html.escape(ylabel)}</text>'
     )
     for i, (label, xs, ys) in enumerate(series):
-        xs, ys = _decimate(xs, ys)
+        xs, ys = decimate_minmax(xs, ys)
         color = COLORS[i % len(COLORS)]
         path, pen, prev = [], False, None
         for x, y in zip(xs, ys, strict=False):
