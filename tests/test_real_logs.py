@@ -84,3 +84,32 @@ def test_sitl_log_scores_ours_and_the_autopilot_against_truth(sitl_report):
     assert so["yaw_rms_deg"] < 1.5
     # and the autopilot's onboard DCM (AHRS2) is scored too
     assert a["onboard_dcm_vs_truth"]["samples"] > 1000 and a["vs_onboard_dcm"]["samples"] > 500
+
+
+def test_the_autopilots_own_dataflash_log_of_the_square_reads_to_the_end_and_agrees_with_its_tlog(
+    sitl_report,
+):
+    """copter_guided_square.BIN is the same SITL flight as the tlog, as the autopilot logged
+    it (IMU at 25 Hz, ATT and AHR2 at 10 Hz, SIM truth): read to its end, it scores the same
+    estimators against the same truth, over the part of the flight it holds."""
+    r = analyze(shared_log("copter_guided_square.BIN"), progress=False)
+    d = r["damage"]
+    assert d["stopped_at"] > d["size"] - 100  # only the last record is cut short
+    assert r["messages"]["IMU"] > 6000 and r["messages"]["SIM"] > 1000  # records, not 0
+    (v,) = r["vehicles"]
+    a = v["attitude"]
+    assert 24 < a["imu_rate_hz"] < 26 and a["reason"] is None
+    assert 130 < r["duration_s"] < 136  # IMU from 41.8 s to 176.1 s of boot time
+    (t,) = sitl_report["vehicles"]
+    ta = t["attitude"]
+    # the same EKF against the same truth: the two logs agree, settled
+    for axis in ("roll_rms_deg", "pitch_rms_deg"):
+        bin_ap, tlog_ap = a["autopilot_vs_truth"]["settled"][axis], ta["autopilot_vs_truth"]["settled"][axis]  # fmt: skip
+        assert 0.6 < bin_ap / tlog_ap < 1.6, (axis, bin_ap, tlog_ap)
+        # ours from 25 Hz samples stays within twice ours from the 200 Hz stream, and
+        # within twice the EKF of the same log
+        bin_ours, tlog_ours = a["vs_truth"]["settled"][axis], ta["vs_truth"]["settled"][axis]
+        assert bin_ours < 2.0 * tlog_ours and bin_ours < 2.0 * bin_ap, (axis, bin_ours)
+    assert a["onboard_dcm_vs_truth"]["samples"] > 1000  # AHR2
+    dr = v["dead_reckoning"]["vs_gps"]
+    assert dr["distance_m"] > 300 and dr["rms_error_m"] < 1.0
