@@ -1,10 +1,14 @@
-"""Accuracy of mavkin's own attitude estimate and of imufusion on the same samples.
+"""Accuracy of mavkin's own attitude estimate, the autopilot's two and imufusion's.
 
-For the simulator's square and fixed-wing flights (5 minutes, RAW_IMU at 50 Hz)
-and ArduPilot SITL's copter_guided_square.tlog (200 Hz RAW_IMU, SIMSTATE truth),
-prints the RMS error against truth of: mavkin's complementary filter (the
-service's pipeline), imufusion (x-io's C AHRS, magnetic heading turned by the
-same declination), the autopilot's own ATTITUDE, and a plain accelerometer tilt.
+For the simulator's square and fixed-wing flights (5 minutes, RAW_IMU at 50 Hz; and the
+same at 200 Hz under heavy vibration) and the three ArduPilot SITL tlogs of
+../shared/data (SIMSTATE truth), prints the RMS error against truth, over the whole log
+and over the settled window (the same for every row: see README, "Accuracy"), of:
+mavkin's complementary filter (the service's pipeline), the autopilot's ATTITUDE (its
+EKF), its onboard DCM (AHRS2), imufusion (x-io's C AHRS on the same samples, magnetic
+heading turned by the same declination) and a plain accelerometer tilt.
+
+    .venv/bin/python bench/accuracy.py
 """
 
 from __future__ import annotations
@@ -22,14 +26,20 @@ import numpy as np  # noqa: E402
 from mavkin.commands.analyze import analyze  # noqa: E402
 from mavkin.events import ImuSample, Truth  # noqa: E402
 from mavkin.ingest import Ingestor  # noqa: E402
-from mavkin.sim import Simulator  # noqa: E402
+from mavkin.sim import SimConfig, Simulator  # noqa: E402
+from mavkin.sim.sensors import ImuErrors  # noqa: E402
 from mavkin.sim.simulator import EPOCH0  # noqa: E402
 from mavkin.sources.tlog import TlogSource, TlogWriter  # noqa: E402
 
-SITL = os.path.join(os.path.dirname(_HERE), "..", "shared", "data", "copter_guided_square.tlog")
+DATA = os.path.join(os.path.dirname(_HERE), "..", "shared", "data")
+SITL_LOGS = (
+    "copter_guided_square.tlog", "plane_sitl_figure8.tlog", "copter_vibe_motor_guided_loops.tlog",
+)  # fmt: skip
 
 
-def imufusion_errors(path: str, declination: float) -> tuple | None:
+def imufusion_errors(path: str, declination: float, settled_after: float | None):
+    """``(whole, settled)`` RMS (roll, pitch, yaw) of imufusion against truth; settled from
+    ``settled_after`` s after the first IMU sample (the pipeline's session time)."""
     try:
         import imufusion
     except ImportError:
@@ -40,8 +50,10 @@ def imufusion_errors(path: str, declination: float) -> tuple | None:
     ahrs.set_settings(st)
     ing = Ingestor()
     t_prev = None
+    t_first = None
     source = None
     errs = []
+    late = []
     c, s = math.cos(declination / 2), math.sin(declination / 2)
     for t_host, data in TlogSource(path).chunks():
         for ev in ing.feed(data, t_host):
@@ -51,6 +63,7 @@ def imufusion_errors(path: str, declination: float) -> tuple | None:
                     continue
                 dt = ev.t - t_prev if t_prev is not None else 0.0
                 t_prev = ev.t
+                t_first = ev.t if t_first is None else t_first
                 if not 0 < dt < 0.5:
                     continue
                 ahrs.set_sample_period(dt)
@@ -69,41 +82,66 @@ def imufusion_errors(path: str, declination: float) -> tuple | None:
                 yaw = math.atan2(2 * (w * z + x * y), 1 - 2 * (y * y + z * z))
                 e = np.degrees([roll - ev.roll, pitch - ev.pitch, yaw - ev.yaw])
                 errs.append((e + 180) % 360 - 180)
+                late.append(settled_after is not None and ev.t - t_first >= settled_after)
     e = np.array(errs)
-    return tuple(np.sqrt((e**2).mean(axis=0)))
+    k = np.array(late)
+    whole = tuple(np.sqrt((e**2).mean(axis=0)))
+    settled = tuple(np.sqrt((e[k] ** 2).mean(axis=0))) if k.any() else None
+    return whole, settled
 
 
-def row(label, s):
+def _cells(s) -> str:
     if s is None:
-        print(f"  {label:<34}{'n/a':>8}")
-    elif isinstance(s, dict):
-        print(
-            f"  {label:<34}{s['roll_rms_deg']:>8.2f}{s['pitch_rms_deg']:>8.2f}{s['yaw_rms_deg']:>8.2f}"
-        )
-    else:
-        print(f"  {label:<34}{s[0]:>8.2f}{s[1]:>8.2f}{s[2]:>8.2f}")
+        return f"{'-':>7}{'-':>7}{'-':>7}"
+    if isinstance(s, dict):
+        s = (s["roll_rms_deg"], s["pitch_rms_deg"], s["yaw_rms_deg"])
+    return "".join(f"{v:>7.2f}" if v is not None else f"{'-':>7}" for v in s)
+
+
+def row(label, whole, settled) -> None:
+    print(f"  {label:<30}{_cells(whole)}   |{_cells(settled)}")
+
+
+def write_sim(path: str, scenario: str, rate: float, heavy: bool) -> str:
+    errors = ImuErrors.heavy_vibration() if heavy else ImuErrors()
+    w = TlogWriter(path)
+    cfg = SimConfig(scenario=scenario, seed=11, imu_rate=rate, imu_errors=errors)
+    for t, raw in Simulator(cfg).frames(300.0):
+        w.write(EPOCH0 + t, raw)
+    w.close()
+    return path
 
 
 def main() -> None:
+    print(f"{os.cpu_count()} cores; RMS against truth, deg: roll, pitch, yaw")
     tmp = tempfile.mkdtemp()
     cases = []
     for scenario in ("square", "fixed-wing"):
-        path = os.path.join(tmp, f"{scenario}.tlog")
-        w = TlogWriter(path)
-        for t, raw in Simulator(scenario=scenario, seed=11, imu_rate=50.0).frames(300.0):
-            w.write(EPOCH0 + t, raw)
-        w.close()
-        cases.append((f"simulator {scenario}, 5 min, RAW_IMU 50 Hz", path))
-    if os.path.exists(SITL):
-        cases.append(("ArduPilot SITL copter_guided_square.tlog", SITL))
+        p = write_sim(os.path.join(tmp, f"{scenario}.tlog"), scenario, 50.0, False)
+        cases.append((f"simulator {scenario}, 5 min, RAW_IMU 50 Hz", p))
+    for scenario in ("square", "fixed-wing"):
+        p = write_sim(os.path.join(tmp, f"{scenario}-vibe.tlog"), scenario, 200.0, True)
+        cases.append((f"simulator {scenario}, 5 min, 200 Hz, heavy vibration", p))
+    for name in SITL_LOGS:
+        p = os.path.join(DATA, name)
+        if os.path.exists(p):
+            cases.append((f"ArduPilot SITL {name}", p))
     for label, path in cases:
         r = analyze(path, progress=False)
         a = r["vehicles"][0]["attitude"]
-        print(f"{label}: RMS vs truth (deg)          roll   pitch     yaw")
-        row("mavkin complementary filter", a["vs_truth"])
-        row("imufusion (same samples)", imufusion_errors(path, math.radians(a["declination_deg"])))
-        row("autopilot ATTITUDE", a["autopilot_vs_truth"])
-        row("accelerometer tilt only", a["accel_tilt_vs_truth"])
+        start = a["settled"]["start_s"]
+
+        def both(s):
+            return s, (s or {}).get("settled")
+
+        print(f"{label} (settled from {start} s)")
+        print(f"  {'':<30}{'whole log':^21}   |{'settled':^21}")
+        row("mavkin complementary filter", *both(a["vs_truth"]))
+        row("autopilot EKF (ATTITUDE)", *both(a["autopilot_vs_truth"]))
+        row("autopilot onboard DCM (AHRS2)", *both(a["onboard_dcm_vs_truth"]))
+        imf = imufusion_errors(path, math.radians(a["declination_deg"]), start)
+        row("imufusion (same samples)", *(imf or (None, None)))
+        row("accelerometer tilt only", *both(a["accel_tilt_vs_truth"]))
 
 
 if __name__ == "__main__":

@@ -185,7 +185,7 @@ class AlertSettings:
     clear_fraction: float = 0.6
     clear_hold_s: float = 1.0
     silence_s: float = 2.0  # one stream silent this long while the other flows
-    gps_silence_s: float = 3.0  # no new 3-D fix this long while the IMU flows (GPS at 1-10 Hz)
+    gps_silence_s: float = 3.0  # no 3-D fix reported this long while the IMU flows (GPS 1-10 Hz)
 
 
 class DivergenceMonitor:

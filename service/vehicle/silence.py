@@ -1,5 +1,5 @@
 """Silence alerts: the autopilot's attitude stops while the IMU flows, or the reverse;
-no new 3-D GPS fix for a while once there has been one."""
+no GPS report with a 3-D fix for a while once there has been one."""
 
 from __future__ import annotations
 
@@ -42,7 +42,7 @@ class SilenceWatch:
         return out
 
     def gps(self, t: float, ts: float) -> list:
-        """A new 3-D GPS fix at vehicle time ``t``."""
+        """A GPS report with a 3-D fix at vehicle time ``t``."""
         self.last_gps_t = t
         a = (
             self.alerts.clear_silence(GPS_MISSING, ts)

@@ -1,0 +1,82 @@
+"""Whole-log analysis against bare pymavlink parsing of the same bytes, in the same run,
+and a one-hour log's wall time and peak memory.
+
+1. A 10-minute simulator tlog (square, RAW_IMU and attitude at 50 Hz, truth, GPS):
+   ``mavkin analyze`` (ingestion, our filter, every comparison, the report object) and,
+   as the baseline, pymavlink's ``parse_buffer`` of the same frames. Medians of 3.
+2. A one-hour 50 Hz simulator tlog through ``mavkin analyze --json`` in a child process:
+   wall time and peak RSS (ru_maxrss). Goal (issue 11): <= 10 s and <= 300 MB.
+
+    .venv/bin/python bench/analyze.py
+"""
+
+from __future__ import annotations
+
+import os
+import subprocess
+import sys
+import tempfile
+import time
+
+_HERE = os.path.dirname(os.path.abspath(__file__))
+sys.path[:] = [p for p in sys.path if os.path.abspath(p or ".") != _HERE]
+sys.path.insert(0, os.path.dirname(_HERE))
+
+from mavkin.commands.analyze import analyze  # noqa: E402
+from mavkin.sim import Simulator  # noqa: E402
+from mavkin.sim.simulator import EPOCH0  # noqa: E402
+from mavkin.sources.tlog import TlogSource, TlogWriter  # noqa: E402
+from pymavlink.dialects.v20 import ardupilotmega as mavlink  # noqa: E402
+
+from bench._timing import median_time  # noqa: E402
+
+MINUTES = float(os.environ.get("MAVKIN_BENCH_MINUTES", 10))
+HOUR_S = float(os.environ.get("MAVKIN_BENCH_LONG_S", 3600))
+
+
+def write(path: str, seconds: float) -> str:
+    w = TlogWriter(path)
+    for t, raw in Simulator(scenario="square", seed=1).frames(seconds):
+        w.write(EPOCH0 + t, raw)
+    w.close()
+    return path
+
+
+def main() -> None:
+    tmp = tempfile.mkdtemp()
+    path = write(os.path.join(tmp, "ten.tlog"), MINUTES * 60)
+    blob = b"".join(b for _, b in TlogSource(path).chunks())
+
+    def bare():
+        p = mavlink.MAVLink(None)
+        p.robust_parsing = True
+        return p.parse_buffer(blob)
+
+    n = len(bare())
+    a = median_time(lambda: analyze(path, progress=False), repeat=3)
+    b = median_time(bare, repeat=3)
+    print(f"{os.cpu_count()} cores; a {MINUTES:g}-minute simulator tlog, {n:,} frames, median of 3")
+    print(f"  mavkin analyze (everything)  : {a:6.2f} s  {n / a:9,.0f} msg/s")
+    print(f"  pymavlink parse_buffer (bare): {b:6.2f} s  {n / b:9,.0f} msg/s")
+    print(f"  ratio analyze / bare parse: {b / a:.2f}x  (goal >= 1.0x)")
+
+    long = write(os.path.join(tmp, "hour.tlog"), HOUR_S)
+    size = os.path.getsize(long)
+    t0 = time.perf_counter()
+    r = subprocess.run(
+        [sys.executable, "-c",
+         "import resource, sys; from mavkin.commands.cli import main; rc = main();"
+         "print(resource.getrusage(resource.RUSAGE_SELF).ru_maxrss, file=sys.stderr); sys.exit(rc)",
+         "analyze", "--json", "--no-progress", long],
+        capture_output=True, text=True,
+    )  # fmt: skip
+    wall = time.perf_counter() - t0
+    rss_kb = int(r.stderr.strip().splitlines()[-1]) if r.returncode == 0 else -1
+    print(
+        f"  one hour at 50 Hz ({size / 1e6:.0f} MB): wall {wall:.1f} s, peak RSS {rss_kb / 1e3:.0f} MB"
+        f"  (goal <= 10 s, <= 300 MB); exit {r.returncode}"
+    )
+
+
+if __name__ == "__main__":
+    main()
