@@ -131,10 +131,10 @@ def test_autopilot_reboot_mid_stream():
     assert after and all(u.status["segment"] == 1 and u.status["reboots"] == 1 for u in after)
     est = of(updates, EstimateUpdate)
     assert min(u.t_host for u in est if u.t_host > resumed) < resumed + 0.5
-    # Slower than the 2 s goal: the filter re-aligns in flight from the accelerometer, which
-    # on an accelerating copter reads thrust, not gravity (17 deg off here); GPS velocity
-    # matching then takes the tilt error under 3 deg in about 2.6 s (README, Reliability).
-    assert worst_tilt_error_deg(s, est, resumed + 3.0, DURATION) < 3.0
+    # the filter re-aligns in flight from the accelerometer, which on an accelerating copter
+    # reads thrust, not gravity (17 deg off here); GPS velocity matching at its start-up
+    # gain (init_kp_gps) then takes the tilt error under 3 deg within 2 s
+    assert worst_tilt_error_deg(s, est, resumed + RECOVERY_S, DURATION) < 3.0
     assert worst_tilt_error_deg(s, est, resumed + 4.0, DURATION) < 2.0
 
 
