@@ -90,6 +90,10 @@ def test_the_dashboard_shows_live_numbers_that_match_the_api(browser, service):
             d = (shown[ax] - api[ax + "_deg"] + 180) % 360 - 180
             assert abs(d) < tol, (ax, shown[ax], api[ax + "_deg"])
         assert float(p.text("#ap-roll")) == pytest.approx(api["roll_deg"], abs=3.0)
+        # the autopilot's onboard DCM (the simulator sends AHRS2 at 10 Hz) has its row
+        assert p.js("!document.getElementById('dcm-row').hidden")
+        dcm = httpx.get(service.url + "/api/vehicles/1/state").json()["onboard_dcm"]
+        assert float(p.text("#dcm-roll")) == pytest.approx(dcm["roll_deg"], abs=3.0)
         assert p.text("#conn") == "live" and p.text("#link-pill") == "link up"
         assert "RAW_IMU" in p.text("#link")
         times = p.js("window.mavkin.frameTimes")

@@ -220,6 +220,9 @@
     };
     set("own", f.estimate, DEG);
     set("ap", f.autopilot, DEG);
+    // the autopilot's second estimator, when it sends one (AHRS2)
+    $("dcm-row").hidden = !f.onboard_dcm;
+    if (f.onboard_dcm) set("dcm", f.onboard_dcm, DEG);
     if (f.error) for (const ax of ["roll", "pitch", "yaw"]) $(`err-${ax}`).textContent = fmt(f.error[ax + "_deg"]);
     $("truth-row").hidden = !f.truth;
     if (f.truth) set("truth", f.truth, DEG);

@@ -56,6 +56,9 @@ class SimConfig:
     gps_noise: float = 0.5  # m, horizontal, correlated over 30 s
     autopilot_tilt_deg: float = 0.15
     autopilot_heading_deg: float = 1.0
+    ahrs2_rate: float = 10.0  # the autopilot's onboard DCM (AHRS2), a second, rougher estimate
+    dcm_tilt_deg: float = 0.4
+    dcm_heading_deg: float = 2.0
     truth: bool = True
     sysid: int = 1
     compid: int = 1
@@ -100,6 +103,10 @@ class Simulator:
         self._mav = mavlink.MAVLink(_Sink(), srcSystem=cfg.sysid, srcComponent=cfg.compid)
         self._t = 0.0
         self.interval_overrides: dict[str, float] = {}
+        # drawn last, so that every other stream stays what it was without it
+        self._dcm = AutopilotError(
+            np.random.default_rng(rng.integers(1 << 62)), cfg.dcm_tilt_deg, cfg.dcm_heading_deg
+        )
 
     # ------------------------------------------------------------------ clocks
 
@@ -258,6 +265,27 @@ class Simulator:
                         mav.attitude_quaternion_encode(int(boot_ms[n]), *q, *w, [0.0] * 4),
                     )
                 )
+        # --- the autopilot's onboard DCM (AHRS2): no time field, sent after the attitude
+        dcm_rate = self.rate_of("AHRS2", cfg.ahrs2_rate)
+        td = (
+            self._stream_times(dcm_rate, t0, t1, 0.6 / max(imu_rate, 1.0))
+            if dcm_rate > 0
+            else np.empty(0)
+        )
+        if td.size:
+            tr = self.truth(td)
+            q_dcm = k.quat_multiply(k.quat_exp(self._dcm.rotation_vectors(td)), tr["q"])
+            e = k.quat_to_euler(q_dcm, "321")
+            lat, lon, alt = k.ned_to_geodetic(tr["pos"], *HOME)
+            silent = self._silent(td)
+            for n in range(td.size):
+                if silent[n]:
+                    continue
+                msg = mav.ahrs2_encode(
+                    e[n, 2], e[n, 1], e[n, 0], float(alt[n]),
+                    int(round(math.degrees(lat[n]) * 1e7)), int(round(math.degrees(lon[n]) * 1e7)),
+                )  # fmt: skip
+                out.append((td[n], 4, msg))
         # --- GPS (delayed, noisy), fused position, speeds
         gps_rate = self.rate_of("GPS_RAW_INT", cfg.gps_rate)
         tg = self._stream_times(gps_rate, t0, t1, 0.013) if gps_rate > 0 else np.empty(0)

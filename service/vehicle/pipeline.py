@@ -72,6 +72,7 @@ from mavkin.vehicle.updates import (
     FilterReadyUpdate,
     GpsUpdate,
     LinkUpdate,
+    OnboardDcmUpdate,
     RebootUpdate,
     StatusUpdate,
     TruthUpdate,
@@ -313,16 +314,17 @@ class VehiclePipeline:
         cmp = self.vs_onboard
         cmp.latest = ev
         q = cmp.quat_of(ev)
+        out: list[Update] = [OnboardDcmUpdate(ev.t, ev.t_host, tuple(q), ev.roll, ev.pitch, ev.yaw)]
         prev = cmp.bracket(ev, q)
         if prev is None:
-            return []
+            return out
         self.vs_truth.onboard_report(prev[0], prev[1], ev.t, q)
         if not self.filter.diag.aligned or self.heading.learning or self.own_euler is None:
-            return []
+            return out
         qa = cmp.at_imu(prev, ev, q, self.imu.t)
         if qa is not None:
             cmp.score(self.clock.at(self.imu.t), self.own_euler, quat_to_attitude(*qa), None)
-        return []
+        return out
 
     def _attitude(self, ev: AttitudeReport) -> list[Update]:
         cmp = self.vs_autopilot

@@ -96,6 +96,14 @@ class AutopilotUpdate(AttitudeUpdate):
 
 
 @dataclass(slots=True)
+class OnboardDcmUpdate(AttitudeUpdate):
+    """The autopilot's onboard DCM (AHRS2, AHRS3, DataFlash AHR2), its second estimator, as
+    reported (about 10 Hz); ``t`` is the time it arrived at (it carries none)."""
+
+    kind: ClassVar[str] = "onboard_dcm"
+
+
+@dataclass(slots=True)
 class TruthUpdate(AttitudeUpdate):
     """Simulator truth (SIM_STATE, SIMSTATE or mavkin's own simulator)."""
 
@@ -238,7 +246,9 @@ class Decimator:
         return True
 
 
-STATE_KINDS = ("estimate", "autopilot", "error", "truth", "gps", "position", "status")
+STATE_KINDS = (
+    "estimate", "autopilot", "onboard_dcm", "error", "truth", "gps", "position", "status",
+)  # fmt: skip
 EVENT_KINDS = ("alert", "reboot", "link", "filter_ready", "declination", "euler_singular")
 
 

@@ -189,6 +189,9 @@ class VehicleState(BaseModel):
     t_host: float | None = None
     estimate: Estimate | None = None
     autopilot: Attitude | None = None
+    onboard_dcm: Attitude | None = Field(
+        None, description="the autopilot's onboard DCM (AHRS2), its second estimator"
+    )
     error: AttitudeError | None = None
     truth: Attitude | None = None
     position: Position | None = None

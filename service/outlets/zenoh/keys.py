@@ -2,6 +2,7 @@
 
 {prefix}/vehicle/{sysid}/estimate/attitude    own estimate
 {prefix}/vehicle/{sysid}/autopilot/attitude   what the autopilot reported
+{prefix}/vehicle/{sysid}/onboard_dcm/attitude the autopilot's onboard DCM (AHRS2), about 10 Hz
 {prefix}/vehicle/{sysid}/error/attitude       own minus autopilot
 {prefix}/vehicle/{sysid}/truth/attitude       simulator truth, when the source has it
 {prefix}/vehicle/{sysid}/estimate/position    dead reckoning
@@ -20,6 +21,7 @@ from mavkin.vehicle.updates import EVENT_KINDS
 SUFFIX = {
     "estimate": "estimate/attitude",
     "autopilot": "autopilot/attitude",
+    "onboard_dcm": "onboard_dcm/attitude",
     "error": "error/attitude",
     "truth": "truth/attitude",
     "position": "estimate/position",

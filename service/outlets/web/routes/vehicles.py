@@ -65,6 +65,7 @@ def state_of(v: VehicleView) -> dict:
         "t_host": est.get("t_host") if est else None,
         "estimate": est,
         "autopilot": latest.get("autopilot"),
+        "onboard_dcm": latest.get("onboard_dcm"),
         "error": latest.get("error"),
         "truth": latest.get("truth"),
         "position": latest.get("position"),
