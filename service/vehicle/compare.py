@@ -108,30 +108,48 @@ class ErrorStats:
         self.s_max = [0.0, 0.0, 0.0]
 
     def add(self, t: float, err: tuple[float, float, float]) -> None:
+        # unrolled: this runs about a dozen times per truth sample in analyze
         self.n += 1
         self.last = err
+        e0, e1, e2 = err
+        q0, q1, q2 = e0 * e0, e1 * e1, e2 * e2
+        sq = self.sq
+        sq[0] += q0
+        sq[1] += q1
+        sq[2] += q2
         rq = self._recent_sq
+        rq[0] += q0
+        rq[1] += q1
+        rq[2] += q2
+        a0, a1, a2 = abs(e0), abs(e1), abs(e2)
+        mx = self.max
+        if a0 > mx[0]:
+            mx[0] = a0
+        if a1 > mx[1]:
+            mx[1] = a1
+        if a2 > mx[2]:
+            mx[2] = a2
         sw = self.settled
-        settled = sw is not None and sw.start is not None and t >= sw.start
-        if settled:
+        if sw is not None and sw.start is not None and t >= sw.start:
             self.s_n += 1
-        for i in range(3):
-            e2 = err[i] * err[i]
-            self.sq[i] += e2
-            rq[i] += e2
-            a = abs(err[i])
-            if a > self.max[i]:
-                self.max[i] = a
-            if settled:
-                self.s_sq[i] += e2
-                if a > self.s_max[i]:
-                    self.s_max[i] = a
+            ss, sm = self.s_sq, self.s_max
+            ss[0] += q0
+            ss[1] += q1
+            ss[2] += q2
+            if a0 > sm[0]:
+                sm[0] = a0
+            if a1 > sm[1]:
+                sm[1] = a1
+            if a2 > sm[2]:
+                sm[2] = a2
         rec = self._recent
         rec.append((t, err))
-        while rec and (rec[0][0] < t - self.window_s or rec[0][0] > t):
+        lo = t - self.window_s
+        while rec and (rec[0][0] < lo or rec[0][0] > t):
             _, old = rec.popleft()
-            for i in range(3):
-                rq[i] -= old[i] * old[i]
+            rq[0] -= old[0] * old[0]
+            rq[1] -= old[1] * old[1]
+            rq[2] -= old[2] * old[2]
 
     def rms(self) -> tuple[float, float, float] | None:
         if not self.n:
