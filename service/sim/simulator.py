@@ -183,6 +183,17 @@ class Simulator:
         self._mav.send(msg, force_mavlink1=self.cfg.mavlink1)
         return self._mav.file.buf
 
+    def _estimate(self, name: str, rate: float, error, t0: float, t1: float, offset: float):
+        """An autopilot estimator's stream: ``(times, truth, q, 3-2-1 euler)``, truth turned
+        by the estimator's own slowly varying error (``error``: an AutopilotError)."""
+        rate = self.rate_of(name, rate)
+        t = self._stream_times(rate, t0, t1, offset) if rate > 0 else np.empty(0)
+        if not t.size:
+            return t, None, None, None
+        tr = self.truth(t)
+        q = k.quat_multiply(k.quat_exp(error.rotation_vectors(t)), tr["q"])
+        return t, tr, q, k.quat_to_euler(q, "321")
+
     def _block(self, t0: float, t1: float) -> list[tuple[float, bytes]]:
         cfg = self.cfg
         out: list[tuple[float, int, bytes]] = []
@@ -233,17 +244,10 @@ class Simulator:
                     )  # fmt: skip
                     out.append((ti[n], 1, msg))
         # --- the autopilot's attitude estimate
-        att_rate = self.rate_of("ATTITUDE", cfg.attitude_rate)
-        ta = (
-            self._stream_times(att_rate, t0, t1, 0.5 / max(imu_rate, 1.0))
-            if att_rate > 0
-            else np.empty(0)
+        ta, tr, q_ap, e = self._estimate(
+            "ATTITUDE", cfg.attitude_rate, self._ap, t0, t1, 0.5 / max(imu_rate, 1.0)
         )
         if ta.size:
-            tr = self.truth(ta)
-            delta = k.quat_exp(self._ap.rotation_vectors(ta))
-            q_ap = k.quat_multiply(delta, tr["q"])
-            e = k.quat_to_euler(q_ap, "321")
             boot_ms = np.rint(self.boot_time(ta) * 1000).astype(np.int64)
             silent = self._silent(ta)
             for n in range(ta.size):
@@ -266,16 +270,10 @@ class Simulator:
                     )
                 )
         # --- the autopilot's onboard DCM (AHRS2): no time field, sent after the attitude
-        dcm_rate = self.rate_of("AHRS2", cfg.ahrs2_rate)
-        td = (
-            self._stream_times(dcm_rate, t0, t1, 0.6 / max(imu_rate, 1.0))
-            if dcm_rate > 0
-            else np.empty(0)
+        td, tr, _, e = self._estimate(
+            "AHRS2", cfg.ahrs2_rate, self._dcm, t0, t1, 0.6 / max(imu_rate, 1.0)
         )
         if td.size:
-            tr = self.truth(td)
-            q_dcm = k.quat_multiply(k.quat_exp(self._dcm.rotation_vectors(td)), tr["q"])
-            e = k.quat_to_euler(q_dcm, "321")
             lat, lon, alt = k.ned_to_geodetic(tr["pos"], *HOME)
             silent = self._silent(td)
             for n in range(td.size):
