@@ -154,10 +154,10 @@ def test_duplicated_and_reordered_datagrams_are_dropped_and_counted(square):
     dirty_updates, session = replay(dirty)
     p = session.hub.vehicles[1]
     n_imu_dup = sum(1 for i, (_, raw) in enumerate(frames) if i % 7 == 0 and msgid(raw) == 27)
-    assert p.stale["ImuSample"] >= n_imu_dup
-    assert p.stale["AttitudeReport"] > 0
+    assert p.order.stale["ImuSample"] >= n_imu_dup
+    assert p.order.stale["AttitudeReport"] > 0
     shown = of(dirty_updates, StatusUpdate)[-1].status["stale_samples"]  # a second earlier
-    assert 0 < shown["ImuSample"] <= p.stale["ImuSample"]
+    assert 0 < shown["ImuSample"] <= p.order.stale["ImuSample"]
     ours = p.metrics()["vs_truth"]
     theirs = clean.hub.vehicles[1].metrics()["vs_truth"]
     for axis in ("roll", "pitch"):
@@ -178,7 +178,7 @@ def test_a_small_step_back_in_time_is_stale_and_a_large_one_is_a_reboot(square):
             stepped["at"] = t
         out.append((t, raw))
     updates, session = replay(out)
-    assert session.hub.vehicles[1].stale == {"ImuSample": 1}
+    assert session.hub.vehicles[1].order.stale == {"ImuSample": 1}
     assert not of(updates, RebootUpdate)
     assert session.ingestor.vehicles[1].segment == 0
 

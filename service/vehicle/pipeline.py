@@ -13,8 +13,11 @@ coordinates small parts, each with one job:
 - :class:`~mavkin.vehicle.gps.GpsTrack` and
   :class:`~mavkin.vehicle.deadreckoning.DeadReckoningMonitor`: GPS about home,
   planar and strapdown dead reckoning scored against it, the outage drill;
-- :class:`~mavkin.vehicle.autopilot.AutopilotComparator` and
-  :class:`~mavkin.vehicle.truth.TruthScorer`: the comparisons;
+- :class:`~mavkin.vehicle.order.StreamOrder`: stale (duplicated, reordered) samples out;
+- :class:`~mavkin.vehicle.autopilot.AutopilotComparator`,
+  :class:`~mavkin.vehicle.onboard.OnboardDcm` (the autopilot's second estimator) and
+  :class:`~mavkin.vehicle.truth.TruthScorer`: the comparisons, whole and over the
+  :class:`~mavkin.vehicle.compare.SettledWindow`;
 - the divergence monitor and :class:`~mavkin.vehicle.silence.SilenceWatch`;
 - a :class:`~mavkin.vehicle.series.SeriesRecorder` when ``record`` is set.
 
@@ -57,6 +60,8 @@ from mavkin.vehicle.deadreckoning import DeadReckoningMonitor
 from mavkin.vehicle.gps import GpsTrack
 from mavkin.vehicle.heading import ALIGNED, HeadingReference
 from mavkin.vehicle.imu import IMU_PRIORITY, ImuSelector
+from mavkin.vehicle.onboard import OnboardDcm
+from mavkin.vehicle.order import StreamOrder
 from mavkin.vehicle.series import SeriesRecorder
 from mavkin.vehicle.settings import PipelineSettings
 from mavkin.vehicle.silence import IMU_MISSING, SilenceWatch
@@ -72,7 +77,6 @@ from mavkin.vehicle.updates import (
     FilterReadyUpdate,
     GpsUpdate,
     LinkUpdate,
-    OnboardDcmUpdate,
     RebootUpdate,
     StatusUpdate,
     TruthUpdate,
@@ -100,10 +104,7 @@ class VehiclePipeline:
         self.vehicle_type: int | None = None
         self.link_state = "up"
         self.counts: dict[str, int] = {}
-        # Samples no newer than the last of their stream (a duplicated or reordered
-        # datagram): dropped, counted by type. Streams are (type, message, instance).
-        self.stale: dict[str, int] = {}
-        self._stream_t: dict[tuple, float] = {}
+        self.order = StreamOrder()
         self.euler_singular_events = 0
         self.series = SeriesRecorder() if s.record else None
         self.clock = SegmentClock()
@@ -113,7 +114,7 @@ class VehiclePipeline:
         self.settled = SettledWindow()
         self.dr = DeadReckoningMonitor(s.strapdown, s.gps_outage, self.series, self.settled)
         self.vs_autopilot = AutopilotComparator(self.settled)
-        self.vs_onboard = AutopilotComparator(self.settled)  # AHRS2: the onboard DCM
+        self.onboard = OnboardDcm(self.settled)  # AHRS2: the autopilot's second estimator
         self.vs_truth = TruthScorer(self.series, self.settled)
         self.alerts = DivergenceMonitor(s.alerts)
         self.silence = SilenceWatch(self.alerts, s.alerts.silence_s, s.alerts.gps_silence_s)
@@ -131,7 +132,7 @@ class VehiclePipeline:
         self.props: GyroPropagators | None = None
         self.own_euler: tuple[float, float, float] | None = None
         for part in (
-            self.imu, self.gps, self.dr, self.vs_autopilot, self.vs_onboard, self.vs_truth,
+            self.imu, self.gps, self.dr, self.vs_autopilot, self.onboard, self.vs_truth,
             self.silence,
         ):  # fmt: skip
             part.reset()
@@ -211,13 +212,8 @@ class VehiclePipeline:
     def handle(self, ev: Event) -> list[Update]:
         name = type(ev).__name__
         self.counts[name] = self.counts.get(name, 0) + 1
-        if isinstance(ev, ImuSample | AttitudeReport | Truth):
-            key = (name, ev.source, getattr(ev, "instance", 0))
-            last = self._stream_t.get(key)
-            if last is not None and ev.t <= last:
-                self.stale[name] = self.stale.get(name, 0) + 1
-                return []
-            self._stream_t[key] = ev.t
+        if isinstance(ev, ImuSample | AttitudeReport | Truth) and not self.order.fresh(name, ev):
+            return []
         if isinstance(ev, ImuSample):
             return self._imu(ev)
         if isinstance(ev, AttitudeReport):
@@ -233,7 +229,7 @@ class VehiclePipeline:
             self.global_position = ev
             return []
         if isinstance(ev, Reboot):
-            self._stream_t.clear()  # a new boot clock starts again from zero
+            self.order.reset()
             self.settled.reset()
             self.clock.reboot(ev)
             if self.series is not None:
@@ -309,22 +305,9 @@ class VehiclePipeline:
     # ------------------------------------------------------------- attitude
 
     def _onboard(self, ev: AttitudeReport) -> list[Update]:
-        """The autopilot's second estimator: scored against truth and against ours, never
-        used by our filter."""
-        cmp = self.vs_onboard
-        cmp.latest = ev
-        q = cmp.quat_of(ev)
-        out: list[Update] = [OnboardDcmUpdate(ev.t, ev.t_host, tuple(q), ev.roll, ev.pitch, ev.yaw)]
-        prev = cmp.bracket(ev, q)
-        if prev is None:
-            return out
-        self.vs_truth.onboard_report(prev[0], prev[1], ev.t, q)
-        if not self.filter.diag.aligned or self.heading.learning or self.own_euler is None:
-            return out
-        qa = cmp.at_imu(prev, ev, q, self.imu.t)
-        if qa is not None:
-            cmp.score(self.clock.at(self.imu.t), self.own_euler, quat_to_attitude(*qa), None)
-        return out
+        ready = self.filter.diag.aligned and not self.heading.learning
+        own = self.own_euler if ready else None
+        return [self.onboard.report(ev, self.vs_truth, own, self.imu.t, self.clock.at)]
 
     def _attitude(self, ev: AttitudeReport) -> list[Update]:
         cmp = self.vs_autopilot
@@ -433,18 +416,7 @@ class VehiclePipeline:
     # -------------------------------------------------------------- outputs
 
     def _second_opinion(self, i: int, err) -> dict:
-        """What the autopilot's onboard DCM says on axis ``i`` as an alert starts (ours minus
-        the EKF is ``err``): which of the two it agrees with, when it spoke in the last 1 s."""
-        cmp = self.vs_onboard
-        e = cmp.own.last
-        if e is None or cmp.compared_t is None or self.imu.t - cmp.compared_t > 1.0:
-            return {}
-        # ours - DCM is e[i]; the EKF - DCM is e[i] - err[i]
-        ours, ekf = abs(e[i]), abs(e[i] - err[i])
-        return {
-            "vs_onboard_dcm_deg": round(e[i], 3),
-            "onboard_dcm_agrees_with": "ours" if ours < ekf else "autopilot",
-        }
+        return self.onboard.second_opinion(i, err, self.imu.t)
 
     def _alert_update(self, a) -> AlertUpdate:
         state, alert = a

@@ -45,7 +45,7 @@ def vehicle_report(sysid: int, clock, pipe: VehiclePipeline) -> dict:
         "vs_truth": summ(pipe.vs_truth.own),
         "autopilot_vs_truth": pipe.vs_truth.autopilot.summary(),
         # the autopilot's second estimator (AHRS2, AHRS3, DataFlash AHR2): ArduPilot's DCM
-        "vs_onboard_dcm": summ(pipe.vs_onboard.own),
+        "vs_onboard_dcm": summ(pipe.onboard.vs_ours.own),
         "onboard_dcm_vs_truth": pipe.vs_truth.onboard.summary(),
         "gyro_only_vs_autopilot": gyro["quat"]["vs_autopilot"],
         "gyro_only": gyro,

@@ -19,7 +19,7 @@ def vehicle_metrics(p: VehiclePipeline) -> dict:
         "vs_autopilot": p.vs_autopilot.own.summary(),
         "vs_truth": p.vs_truth.own.summary(),
         "autopilot_vs_truth": p.vs_truth.autopilot.summary(),
-        "vs_onboard_dcm": p.vs_onboard.own.summary(),
+        "vs_onboard_dcm": p.onboard.vs_ours.own.summary(),
         "onboard_dcm_vs_truth": p.vs_truth.onboard.summary(),
         "gyro_only_vs_autopilot": {n: s.summary() for n, s in p.vs_autopilot.gyro.items()},
         "dead_reckoning": {
@@ -45,7 +45,7 @@ def vehicle_status(p: VehiclePipeline) -> dict:
         }
     return {
         "t": p.imu.t, "vehicle_type": p.vehicle_type, "segment": p.clock.segment, "reboots": p.clock.reboots,
-        "link": p.link_state, "stale_samples": dict(p.stale), "imu_source": p.imu.source, "imu_rate_hz": round(p.imu.rate_hz, 2),
+        "link": p.link_state, "stale_samples": dict(p.order.stale), "imu_source": p.imu.source, "imu_rate_hz": round(p.imu.rate_hz, 2),
         "attitude_valid": p.attitude_validity() is None, "reason": p.attitude_validity(),
         "filter": {
             "aligned": f.diag.aligned, "initialising": f.diag.initialising,
