@@ -105,3 +105,21 @@ def test_two_vehicles_in_one_stream_get_their_own_pipelines(tmp_path):
     for v in by_id.values():
         assert v["attitude"]["vs_truth"]["roll_rms_deg"] < 2.0
         assert v["dead_reckoning"]["vs_gps"]["fixes"] > 200
+
+
+def test_the_websocket_state_is_encoded_once_per_update_for_every_client():
+    import json
+
+    from mavkin.outlets.web.routes.ws import _state_body
+
+    store = VehicleStore()
+    on_update = store.subscriber()
+    on_update(1, EstimateUpdate(1.0, 0.0))
+    v = store.vehicles[1]
+    a = _state_body(v)
+    assert _state_body(v) is a  # the same vehicle state: one encoding, shared
+    on_update(1, EstimateUpdate(1.02, 0.0))
+    b = _state_body(v)
+    assert b is not a and json.loads("{" + b)["t"] == 1.02
+    store.set_online(1, False)  # not a pipeline update, but it changes the frame
+    assert json.loads("{" + _state_body(v))["online"] is False

@@ -50,10 +50,13 @@ class VehicleView:
         self.events: deque[dict[str, Any]] = deque(maxlen=EVENTS_KEPT)
         self.last_host = 0.0
         self._last_row_t: float | None = None
+        self.version = 0  # bumped by every update: lets an outlet cache what it made of it
+        self.cache: dict[str, tuple[int, Any]] = {}
 
     def apply(self, p: dict[str, Any]) -> None:
         kind = p.get("kind")
         self.last_host = time.time()
+        self.version += 1
         if kind in STATE_KINDS:
             self.latest[kind] = p
             if kind == "estimate":

@@ -151,10 +151,22 @@ async def _send_state(ws: WebSocket, client: Client, store) -> None:
     for sysid in sorted(dirty):
         v = store.vehicles.get(sysid)
         if v is not None:
-            frame = state_of(v)
-            frame.pop("status", None)
-            frame["sent_host"] = time.time()  # with estimate.t_host: our own delay
-            await ws.send_text(to_json({"type": "state", "dropped": client.dropped, **frame}))
+            # sent_host with estimate.t_host gives our own delay
+            head = f'{{"type":"state","dropped":{client.dropped},"sent_host":{time.time()!r},'
+            await ws.send_text(head + _state_body(v))
+
+
+def _state_body(v) -> str:
+    """The state frame's JSON without its opening brace, made once per vehicle update and
+    shared by every client (a hundred dashboards cost one encoding, not a hundred)."""
+    cached = v.cache.get("ws_state")
+    if cached is not None and cached[0] == v.version:
+        return cached[1]
+    frame = state_of(v)
+    frame.pop("status", None)
+    body = to_json(frame)[1:]
+    v.cache["ws_state"] = (v.version, body)
+    return body
 
 
 async def _receive(ws: WebSocket) -> None:

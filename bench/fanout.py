@@ -1,0 +1,132 @@
+"""Websocket fan-out: N dashboard clients at 20 Hz on one ``mavkin run``.
+
+The simulator streams over UDP loopback (``mavkin sim --serve``, RAW_IMU and attitude at
+50 Hz) into ``mavkin run udpin:``. First ingestion alone is measured for a window, then with
+N websocket clients (threads in this process, each asking for 20 Hz of one vehicle's state)
+for the same window. Printed: each client's received state rate (median and worst), and
+ingestion's frame rate with the clients as a ratio to without. Goal (issue 11): every
+client keeps its rate, ingestion within 5 %.
+
+    .venv/bin/python bench/fanout.py            # 100 clients
+    MAVKIN_BENCH_CLIENTS=20 MAVKIN_BENCH_VEHICLES=30 .venv/bin/python bench/fanout.py
+"""
+
+from __future__ import annotations
+
+import json
+import os
+import socket
+import statistics
+import subprocess
+import sys
+import threading
+import time
+import urllib.request
+
+_HERE = os.path.dirname(os.path.abspath(__file__))
+sys.path[:] = [p for p in sys.path if os.path.abspath(p or ".") != _HERE]
+sys.path.insert(0, os.path.dirname(_HERE))
+
+from bench._live import free_port  # noqa: E402
+
+CLIENTS = int(os.environ.get("MAVKIN_BENCH_CLIENTS", 100))
+VEHICLES = int(os.environ.get("MAVKIN_BENCH_VEHICLES", 1))  # simulated, from one process
+WINDOW_S = float(os.environ.get("MAVKIN_BENCH_WINDOW_S", 10))
+
+
+def _health(port: int) -> dict:
+    with urllib.request.urlopen(f"http://127.0.0.1:{port}/api/health", timeout=5) as r:
+        return json.loads(r.read())
+
+
+def _frames(port: int) -> int:
+    return _health(port)["ingest"]["framing"]["frames"]
+
+
+def _rate(port: int, seconds: float) -> float:
+    f0, t0 = _frames(port), time.monotonic()
+    time.sleep(seconds)  # a measurement window
+    return (_frames(port) - f0) / (time.monotonic() - t0)
+
+
+def main() -> int:
+    from websockets.sync.client import connect
+
+    udp, http = free_port(socket.SOCK_DGRAM), free_port()
+    node = subprocess.Popen(
+        [sys.executable, "-m", "mavkin", "run", f"udpin:127.0.0.1:{udp}", "--http",
+         f"127.0.0.1:{http}", "--status-every", "0", "--no-zenoh"],
+        stdout=subprocess.DEVNULL, stderr=subprocess.DEVNULL,
+    )  # fmt: skip
+    sim = subprocess.Popen(
+        [sys.executable, "-m", "mavkin", "sim", "--serve", f"udpout:127.0.0.1:{udp}",
+         "--vehicles", str(VEHICLES)],
+        stdout=subprocess.DEVNULL, stderr=subprocess.DEVNULL,
+    )  # fmt: skip
+    try:
+        deadline = time.monotonic() + 30
+        while True:
+            try:
+                if 1 in _health(http)["vehicles"]:
+                    break
+            except OSError:
+                pass
+            if time.monotonic() > deadline:
+                print("the service did not see the simulated vehicle")
+                return 1
+            time.sleep(0.2)
+        time.sleep(2.0)  # the filter initialises
+        alone = _rate(http, WINDOW_S)
+
+        stop = threading.Event()
+        counts = [0] * CLIENTS
+        ready = threading.Barrier(CLIENTS + 1, timeout=60)
+        window = {}
+
+        def client(i: int) -> None:
+            url = f"ws://127.0.0.1:{http}/ws?vehicle=1&rate=20"
+            with connect(url, proxy=None, open_timeout=30, max_size=None) as ws:
+                ws.recv(timeout=30)  # hello
+                ready.wait()
+                while not stop.is_set():
+                    try:
+                        frame = json.loads(ws.recv(timeout=1.0))
+                    except TimeoutError:
+                        continue
+                    t = time.monotonic()
+                    if frame.get("type") == "state" and window.get("t0", 1e18) <= t <= window.get("t1", 1e18):  # fmt: skip
+                        counts[i] += 1
+
+        threads = [threading.Thread(target=client, args=(i,), daemon=True) for i in range(CLIENTS)]
+        for th in threads:
+            th.start()
+        ready.wait()
+        time.sleep(1.0)  # let every client settle into its rate
+        f0, t0 = _frames(http), time.monotonic()
+        window["t0"] = t0
+        window["t1"] = t0 + WINDOW_S
+        time.sleep(WINDOW_S)
+        loaded = (_frames(http) - f0) / (time.monotonic() - t0)
+        stop.set()
+        for th in threads:
+            th.join(5)
+        rates = sorted(c / WINDOW_S for c in counts)
+        ok = rates[0] >= 18.0 and loaded >= 0.95 * alone
+        print(f"{os.cpu_count()} cores; {CLIENTS} websocket clients at 20 Hz on one mavkin run "
+              f"ingesting {VEHICLES} simulated vehicle(s)")  # fmt: skip
+        print(
+            f"  client state rate: median {statistics.median(rates):.1f} Hz, worst {rates[0]:.1f} Hz"
+        )
+        print(f"  ingestion: alone {alone:,.0f} frames/s, with the clients {loaded:,.0f} frames/s "
+              f"({loaded / alone:.2f}x; goal >= 0.95x)")  # fmt: skip
+        print(f"  {'goal met' if ok else 'goal NOT met'}")
+        return 0
+    finally:
+        sim.terminate()
+        node.terminate()
+        sim.wait(10)
+        node.wait(10)
+
+
+if __name__ == "__main__":
+    sys.exit(main())
