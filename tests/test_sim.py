@@ -109,3 +109,25 @@ def test_sim_vehicles_gives_distinct_sysids_on_one_stream(tmp_path):
         capture_output=True, text=True, timeout=60,
     )  # fmt: skip
     assert bad.returncode == 2 and "--vehicles" in bad.stderr
+
+
+def test_heavy_vibration_has_its_levels_and_the_motor_tone_stays_at_its_frequency():
+    """The noise levels the issue names (about 2 m/s^2 and 5 deg/s RMS at the IMU rate), the
+    motor tone at 80 Hz +- 2 % and nothing slow: vibration must not fake a real motion."""
+    from mavkin.sim.sensors import ImuErrors, ImuModel
+
+    rate, n = 1000.0, 20_000
+    e = ImuErrors.heavy_vibration()
+    quiet = ImuErrors(**{**vars(e), "gyro_bias": 0.0, "gyro_drift": 0.0, "accel_bias": 0.0})
+    m = ImuModel(quiet, np.random.default_rng(1))
+    zeros = np.zeros((n, 3))
+    g, a, _, _ = m.measure(zeros, zeros + [0.0, 0.0, -9.80665], zeros, 1.0 / rate)
+    assert 1.7 < np.sqrt(((a - [0.0, 0.0, -9.80665]) ** 2).mean(axis=0)).mean() < 2.3  # m/s^2
+    assert 4.0 < np.degrees(np.sqrt((g**2).mean(axis=0))).mean() < 6.0  # deg/s
+    tone = ImuModel(ImuErrors(**{**vars(ImuErrors.ideal()), "motor_gyro": 0.1}), np.random.default_rng(2))  # fmt: skip
+    g, _, _, _ = tone.measure(zeros, zeros, zeros, 1.0 / rate)
+    spec = np.abs(np.fft.rfft(g[:, 0]))
+    f = np.fft.rfftfreq(n, 1.0 / rate)
+    assert 78.0 < f[spec.argmax()] < 82.0
+    assert spec[f < 60.0].max() < 0.01 * spec.max()  # no slow motion from the vibration
+    assert np.abs(g).max() <= 0.1 + 1e-12

@@ -87,9 +87,11 @@ class ImuModel:
         a = accel + self.accel_bias + self._an.normal(0.0, 1.0, (n, 3)) * sigma_a
         if e.motor_accel or e.motor_gyro:
             t = self._t + dt * np.arange(n)
-            # the motors wander a little about their frequency, as their speed does
-            hz = e.motor_hz * (1.0 + 0.02 * np.sin(2 * math.pi * 0.3 * t))
-            arg = 2 * math.pi * hz[:, None] * t[:, None]
+            # the motors wander a little about their frequency (2 % at 0.3 Hz), as their speed
+            # does: the phase is the integral of the frequency, so the tone never leaves it
+            wander = 0.02 * e.motor_hz / (2 * math.pi * 0.3)
+            phase = 2 * math.pi * (e.motor_hz * t - wander * np.cos(2 * math.pi * 0.3 * t))
+            arg = phase[:, None]
             a = a + e.motor_accel * np.sin(arg + self._phase[0])
             g = g + e.motor_gyro * np.sin(arg + self._phase[1])
         self._t += dt * n
