@@ -28,7 +28,15 @@ from collections import deque
 from dataclasses import dataclass, field
 
 from .deadreckoning import STANDARD_GRAVITY as G
-from .scalar import attitude_to_quat, quat_step, quat_to_attitude, wrap_pi
+from .reference import AccelReference
+from .scalar import (
+    attitude_to_quat,
+    body_to_nav,
+    nav_to_body,
+    quat_step,
+    quat_to_attitude,
+    wrap_pi,
+)
 
 
 @dataclass
@@ -143,12 +151,10 @@ class ComplementaryFilter:
         self._delay_updates = 0
         self._last_dv = None
         self._e_gps_w = 1.0
-        self._f_lp: list[float] | None = None
-        self._fn_mean = G
-        self._fn_fast = G
-        self._a_var = 0.0
-        self._g_var = 0.0
-        self._a_prev: tuple[float, float, float] | None = None
+        st = self.settings
+        self._ref = AccelReference(
+            st.quality_tau, st.accel_lp_tau, st.accel_norm_tau, st.accel_norm_sigma
+        )
         self.diag = ComplementaryDiagnostics()
 
     # ------------------------------------------------------------ alignment
@@ -339,38 +345,14 @@ class ComplementaryFilter:
         e_gps = self._e_gps if t - self._e_gps_t <= s.gps_valid_s else None
         if e_gps is None and acc_ned is not None and s.use_centripetal:
             # the whole kinematic acceleration (e.g. from GPS velocity): f_B - [BN] a_N = -g_B
-            an, ae, ad = acc_ned
-            ax -= (
-                (w * w + x * x - y * y - z * z) * an
-                + 2.0 * (x * y + w * z) * ae
-                + 2.0 * (x * z - w * y) * ad
-            )
-            ay -= (
-                2.0 * (x * y - w * z) * an
-                + (w * w - x * x + y * y - z * z) * ae
-                + 2.0 * (y * z + w * x) * ad
-            )
-            az -= (
-                2.0 * (x * z + w * y) * an
-                + 2.0 * (y * z - w * x) * ae
-                + (w * w - x * x - y * y + z * z) * ad
-            )
+            cx, cy, cz = nav_to_body(self.q, acc_ned)
+            ax -= cx
+            ay -= cy
+            az -= cz
             d.centripetal_corrected = True
         elif e_gps is None and vel_ned is not None and s.use_centripetal:
             # v_B = [BN] v_N; the centripetal specific force w x v_B is not gravity
-            vn, ve, vd = vel_ned
-            c00 = w * w + x * x - y * y - z * z
-            c01 = 2.0 * (x * y + w * z)
-            c02 = 2.0 * (x * z - w * y)
-            c10 = 2.0 * (x * y - w * z)
-            c11 = w * w - x * x + y * y - z * z
-            c12 = 2.0 * (y * z + w * x)
-            c20 = 2.0 * (x * z + w * y)
-            c21 = 2.0 * (y * z - w * x)
-            c22 = w * w - x * x - y * y + z * z
-            vbx = c00 * vn + c01 * ve + c02 * vd
-            vby = c10 * vn + c11 * ve + c12 * vd
-            vbz = c20 * vn + c21 * ve + c22 * vd
+            vbx, vby, vbz = nav_to_body(self.q, vel_ned)
             wx_, wy_, wz_ = gx - bx, gy - by, gz - bz
             ax -= wy_ * vbz - wz_ * vby
             ay -= wz_ * vbx - wx_ * vbz
@@ -378,87 +360,25 @@ class ComplementaryFilter:
             d.centripetal_corrected = True
         # keep [NB] f dt for velocity matching (raw accelerometer, not compensated),
         # from the first GPS velocity on
-        rx, ry, rz = accel
         if self._gps_prev is not None:
-            self._f_hist.append(
-                (
-                    t,
-                    (
-                        (w * w + x * x - y * y - z * z) * rx
-                        + 2.0 * (x * y - w * z) * ry
-                        + 2.0 * (x * z + w * y) * rz
-                    )
-                    * dt,
-                    (
-                        2.0 * (x * y + w * z) * rx
-                        + (w * w - x * x + y * y - z * z) * ry
-                        + 2.0 * (y * z - w * x) * rz
-                    )
-                    * dt,
-                    (
-                        2.0 * (x * z - w * y) * rx
-                        + 2.0 * (y * z + w * x) * ry
-                        + (w * w - x * x - y * y + z * z) * rz
-                    )
-                    * dt,
-                )
-            )
-        # --- the accelerometer as a reference: its noise, a low-passed up, its |f|
-        alpha = min(1.0, dt / s.quality_tau)
-        ap = self._a_prev
-        if ap is not None:
-            # white noise: E[(a_k - a_k-1)^2] = 2 sigma^2 per axis, 6 sigma^2 over three
-            da = (accel[0] - ap[0]) ** 2 + (accel[1] - ap[1]) ** 2 + (accel[2] - ap[2]) ** 2
-            gp = self._gyro_prev or (gx, gy, gz)
-            dg = (gx - gp[0]) ** 2 + (gy - gp[1]) ** 2 + (gz - gp[2]) ** 2
-            self._a_var += alpha * (da / 6.0 - self._a_var)
-            self._g_var += alpha * (dg / 6.0 - self._g_var)
-        self._a_prev = (accel[0], accel[1], accel[2])
-        d.accel_noise = math.sqrt(self._a_var)
-        d.gyro_noise = math.sqrt(self._g_var)
-        fl = self._f_lp
-        if fl is None:
-            fl = self._f_lp = [ax, ay, az]
-        else:
-            beta = min(1.0, dt / s.accel_lp_tau)
-            fl[0] += beta * (ax - fl[0])
-            fl[1] += beta * (ay - fl[1])
-            fl[2] += beta * (az - fl[2])
-        ax, ay, az = fl
-        fn = math.sqrt(ax * ax + ay * ay + az * az)
-        self._fn_mean += min(1.0, dt / s.accel_norm_tau) * (fn - self._fn_mean)
-        self._fn_fast += alpha * (fn - self._fn_fast)
-        d.accel_norm = self._fn_mean
-        dev = (self._fn_mean / G - 1.0) / s.accel_norm_sigma
-        w_acc = math.exp(-0.5 * dev * dev)
-        # the bias is held sooner (a 1 s mean): holding it through a manoeuvre costs little
-        dev = (self._fn_fast / G - 1.0) / s.accel_norm_sigma
-        w_hold = min(w_acc, math.exp(-0.5 * dev * dev))
+            fn_, fe_, fd_ = body_to_nav(self.q, accel)
+            self._f_hist.append((t, fn_ * dt, fe_ * dt, fd_ * dt))
+        # --- the accelerometer as a reference: its noise, a low-passed up, its weight
+        ref = self._ref
+        ax, ay, az, fn, w_acc, w_hold = ref.update(
+            dt, accel, (gx, gy, gz), self._gyro_prev, (ax, ay, az)
+        )
+        d.accel_noise, d.gyro_noise, d.accel_norm = ref.noise, ref.gyro_noise, ref.norm
         rate = math.sqrt(gx * gx + gy * gy + gz * gz)
         if e_gps is not None:
             # nav-frame error to body: [BN] e_N
-            en, ee, ed = e_gps
             # the GPS reference lags: a start-up gain would make the loop ring
             kp = (s.init_kp_gps if initialising else s.kp_gps) * self._e_gps_w
             d.accel_weight = ref_weight = self._e_gps_w
-            ex = (
-                (w * w + x * x - y * y - z * z) * en
-                + 2.0 * (x * y + w * z) * ee
-                + 2.0 * (x * z - w * y) * ed
-            )
-            ey = (
-                2.0 * (x * y - w * z) * en
-                + (w * w - x * x + y * y - z * z) * ee
-                + 2.0 * (y * z + w * x) * ed
-            )
-            ez = (
-                2.0 * (x * z + w * y) * en
-                + 2.0 * (y * z - w * x) * ee
-                + (w * w - x * x - y * y + z * z) * ed
-            )
+            ex, ey, ez = nav_to_body(self.q, e_gps)
             d.accel_ignored = False
             d.tilt_source = "gps velocity"
-            d.error_angle = math.asin(min(1.0, math.hypot(en, ee)))
+            d.error_angle = math.asin(min(1.0, math.hypot(e_gps[0], e_gps[1])))
         elif fn > 0.0 and abs(fn - G) <= s.accel_rejection * G and rate <= s.turn_rate_rejection:
             mx_, my_, mz_ = ax / fn, ay / fn, az / fn  # measured up
             ex = my_ * uz - mz_ * uy

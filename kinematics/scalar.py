@@ -62,3 +62,25 @@ def quat_step(q, wx: float, wy: float, wz: float, dt: float) -> list[float]:
     nz = w * pz + x * py - y * px + z * c
     inv = 1.0 / math.sqrt(nw * nw + nx * nx + ny * ny + nz * nz)
     return [nw * inv, nx * inv, ny * inv, nz * inv]
+
+
+def nav_to_body(q, v) -> tuple[float, float, float]:
+    """``[BN] v``: a NED vector in body axes (``q`` scalar-first, [NB] = R(q))."""
+    w, x, y, z = q
+    n, e, d = v
+    return (
+        (w * w + x * x - y * y - z * z) * n + 2.0 * (x * y + w * z) * e + 2.0 * (x * z - w * y) * d,
+        2.0 * (x * y - w * z) * n + (w * w - x * x + y * y - z * z) * e + 2.0 * (y * z + w * x) * d,
+        2.0 * (x * z + w * y) * n + 2.0 * (y * z - w * x) * e + (w * w - x * x - y * y + z * z) * d,
+    )
+
+
+def body_to_nav(q, v) -> tuple[float, float, float]:
+    """``[NB] v``: a body vector in NED axes (``q`` scalar-first, [NB] = R(q))."""
+    w, x, y, z = q
+    a, b, c = v
+    return (
+        (w * w + x * x - y * y - z * z) * a + 2.0 * (x * y - w * z) * b + 2.0 * (x * z + w * y) * c,
+        2.0 * (x * y + w * z) * a + (w * w - x * x + y * y - z * z) * b + 2.0 * (y * z - w * x) * c,
+        2.0 * (x * z - w * y) * a + 2.0 * (y * z + w * x) * b + (w * w - x * x - y * y + z * z) * c,
+    )

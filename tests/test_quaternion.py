@@ -99,3 +99,17 @@ def test_add_sub_prv(q1, q2):
     assert np.abs(k.prv_to_dcm(k.sub_prv(p, p1)) - k.quat_to_dcm(q2)).max() < 1e-12
     # the PRV angle is in [0, pi]
     assert np.linalg.norm(p) <= np.pi + 1e-12
+
+
+def test_scalar_frame_rotations_match_scipy():
+    from mavkin.kinematics.scalar import body_to_nav, nav_to_body
+    from scipy.spatial.transform import Rotation
+
+    rng = np.random.default_rng(8)
+    for _ in range(200):
+        q = rng.normal(size=4)
+        q /= np.linalg.norm(q)
+        v = rng.normal(size=3)
+        R = Rotation.from_quat(q[[1, 2, 3, 0]])  # body to NED
+        assert np.allclose(body_to_nav(q, v), R.apply(v), atol=1e-12)
+        assert np.allclose(nav_to_body(q, v), R.inv().apply(v), atol=1e-12)
