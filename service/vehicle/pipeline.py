@@ -383,14 +383,14 @@ class VehiclePipeline:
 
     def _gps(self, ev: GpsFix) -> list[Update]:
         g = self.gps
-        out: list[Update] = []
-        if ev.fix_type >= 3:  # the receiver has a 3-D fix (repeated, as GPS_RAW_INT is)
-            ts = self.clock.of(ev)
-            self.settled.fix(ts)
-            out += [self._alert_update(a) for a in self.silence.gps(ev.t, ts)]
+        if ev.fix_type < 3:
+            return []  # no 3-D fix: nothing to use, and the GPS silence goes on
+        ts = self.clock.of(ev)
+        self.settled.fix(ts)
+        # a 3-D fix reported (repeated, as GPS_RAW_INT is): the receiver is there
+        out: list[Update] = [self._alert_update(a) for a in self.silence.gps(ev.t, ts)]
         if not g.is_new(ev):
             return out
-        ts = self.clock.of(ev)
         if g.home is None and self.heading.at_home(ev.lat, ev.lon, self.filter):
             self.own_euler = quat_to_attitude(*self.filter.q)
             self.props = None  # their seed had the old heading reference
