@@ -177,4 +177,48 @@ class LinkStatus(Event):
     detail: str
 
 
+@dataclass(slots=True)
+class StatusText(Event):
+    """STATUSTEXT (DataFlash MSG): the autopilot's own words. ``severity`` as MAV_SEVERITY
+    (0 emergency .. 7 debug); ``text`` whole, chunks joined as MAVLink 2 specifies;
+    ``complete`` False when a chunk never came (the text then has a gap)."""
+
+    severity: int
+    text: str
+    complete: bool = True
+
+
+@dataclass(slots=True)
+class VibrationReport(Event):
+    """VIBRATION: ``levels`` (m/s^2, RMS of the high-passed accelerometer per body axis) and
+    ``clipping`` (accelerometers 0-2: samples clipped since boot, cumulative)."""
+
+    levels: tuple[float, float, float]
+    clipping: tuple[int, int, int]
+
+
+@dataclass(slots=True)
+class EkfStatus(Event):
+    """EKF_STATUS_REPORT: EKF_STATUS_FLAGS and the innovation test ratios (1.0: at the
+    EKF's rejection limit) of velocity, horizontal and vertical position, compass, terrain."""
+
+    flags: int
+    velocity: float
+    pos_horiz: float
+    pos_vert: float
+    compass: float
+    terrain: float
+
+
+@dataclass(slots=True)
+class SensorHealth(Event):
+    """SYS_STATUS: MAV_SYS_STATUS_SENSOR bitmasks of the sensors present, enabled, healthy."""
+
+    present: int
+    enabled: int
+    health: int
+
+
+AUTOPILOT_REPORTS = (StatusText, VibrationReport, EkfStatus, SensorHealth)
+
 ESTIMATOR_EVENTS = (ImuSample, AttitudeReport, GpsFix, GlobalPosition, Speed, Truth)

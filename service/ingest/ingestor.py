@@ -26,6 +26,7 @@ from mavkin.events import (
 from mavkin.ingest.checks import EPOCH_THRESHOLD_S, REBOOT_BACKSTEP_S, event_problem
 from mavkin.ingest.handlers import HANDLERS
 from mavkin.ingest.rates import RateMeter
+from mavkin.ingest.reports import REPORT_MSGS, TextAssembler
 from mavkin.mavlink.framing import Frame, Framer
 from mavkin.mavlink.messages import (
     MAV_AUTOPILOT_INVALID,
@@ -61,6 +62,7 @@ class VehicleClock:
     rates: dict[str, RateMeter] = field(default_factory=dict)
     last_heartbeat_host: float | None = None
     last_host: float | None = None
+    texts: TextAssembler = field(default_factory=TextAssembler)  # STATUSTEXT chunks
 
 
 @dataclass
@@ -131,6 +133,9 @@ class Ingestor:
         out: list[Event] = []
         for frame in self.framer.flush():
             self.ingest_frame(frame, t_host, out)
+        for veh in self.vehicles.values():
+            for ev in veh.texts.flush(veh.sysid):  # a long text cut by the end of the stream
+                self.emit(veh, "STATUSTEXT", ev, out)
         return out
 
     def ingest_frame(self, frame: Frame, t_host: float, out: list[Event]) -> None:
@@ -173,7 +178,7 @@ class Ingestor:
         """The vehicle a message from ``sysid/compid`` belongs to; ``False`` when it comes
         from a sender that is not the vehicle's autopilot (counted, not used)."""
         veh = self.vehicles.get(sysid)
-        if name in ESTIMATOR_MSGS or name == "COMMAND_ACK":
+        if name in ESTIMATOR_MSGS or name in REPORT_MSGS or name == "COMMAND_ACK":
             if veh is None:
                 if compid != MAV_COMP_ID_AUTOPILOT1 or name == "COMMAND_ACK":
                     self.stats.other_senders.add(f"{sysid}/{compid}")
