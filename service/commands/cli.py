@@ -239,6 +239,7 @@ def _sim_config(args):
         imu_message=args.imu_message,
         sysid=args.sysid,
         reboot_at=getattr(args, "reboot_at", None),
+        faults=tuple(getattr(args, "fault", None) or ()),
     )
 
 

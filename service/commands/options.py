@@ -148,6 +148,15 @@ def add_estimator_options(p: argparse.ArgumentParser) -> None:
     )
 
 
+def fault(text: str):
+    from mavkin.sim.faults import parse_fault
+
+    try:
+        return parse_fault(text)
+    except ValueError as exc:
+        raise argparse.ArgumentTypeError(str(exc)) from None
+
+
 def add_sim_options(p: argparse.ArgumentParser) -> None:
     from mavkin.sim import SCENARIOS
 
@@ -171,6 +180,16 @@ def add_sim_options(p: argparse.ArgumentParser) -> None:
         default="none",
         help="heavy: a badly mounted flight controller (about 2 m/s^2 and 5 deg/s RMS of "
         "noise, half from the motors at 80 Hz, aliased into the samples; clipping at 16 g)",
+    )
+    g.add_argument(
+        "--fault",
+        type=fault,
+        action="append",
+        default=[],
+        metavar="KIND@START:SECONDS",
+        help="inject a fault from START for SECONDS (s of simulation; repeatable). KIND: "
+        "vibration (the EKF is pulled off and switches lanes), gps-glitch (the position "
+        "jumps 40 m), compass (a magnetic disturbance), imu-stuck (the IMU repeats itself)",
     )
     g.add_argument(
         "--sysid",

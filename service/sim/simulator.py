@@ -17,6 +17,7 @@ from dataclasses import dataclass, field
 
 import numpy as np
 from mavkin import kinematics as k
+from mavkin.sim.faults import VIBRATION_TONE, Fault, FaultSet
 from mavkin.sim.scenarios import Scenario, make_scenario
 from mavkin.sim.sensors import EARTH_FIELD_NED, AutopilotError, GaussMarkov, ImuErrors, ImuModel
 from pymavlink.dialects.v20 import ardupilotmega as mavlink
@@ -25,6 +26,12 @@ HOME = (math.radians(-35.3632621), math.radians(149.1652374), 584.0)  # CMAC, la
 G = k.STANDARD_GRAVITY
 EPOCH0 = 1_750_000_000.0  # host/GPS clock of the simulated boot, fixed for reproducible logs
 _H = 1e-4  # central-difference step (s) for rates and accelerations
+
+
+BOOT_TEXTS = [(0.5, 6, "ArduPilot Ready"), (1.5, 6, "EKF3 IMU0 initialised")]
+EKF_FLAGS_OK = 831  # attitude, velocities, positions, predicted positions: as ArduPilot SITL flies
+EKF_GPS_GLITCHING = 32768
+SENSORS = 1 | 2 | 4 | 32 | 2097152  # gyro, accelerometer, magnetometer, GPS, AHRS
 
 
 def _i16(x: np.ndarray) -> np.ndarray:
@@ -66,6 +73,8 @@ class SimConfig:
     reboot_at: float | None = None  # simulation time of a reboot (boot clock restarts)
     reboot_gap: float = 5.0  # s without any message around the reboot
     mavlink1: bool = False
+    faults: tuple[Fault, ...] = ()  # see mavkin.sim.faults
+    health_rate: float = 2.0  # VIBRATION and EKF_STATUS_REPORT; SYS_STATUS at half of it
 
 
 class Simulator:
@@ -107,6 +116,10 @@ class Simulator:
         self._dcm = AutopilotError(
             np.random.default_rng(rng.integers(1 << 62)), cfg.dcm_tilt_deg, cfg.dcm_heading_deg
         )
+        self._faults = FaultSet(cfg.faults, np.random.default_rng(rng.integers(1 << 62)))
+        self._clips = 0  # accelerometer samples clipped since boot (VIBRATION.clipping_0)
+        self._clip_times = np.empty(0)  # the last block's IMU times and running clip counts
+        self._clip_counts = np.empty(0, dtype=np.int64)
 
     # ------------------------------------------------------------------ clocks
 
@@ -122,6 +135,7 @@ class Simulator:
 
     def _silent(self, t: np.ndarray) -> np.ndarray:
         cfg = self.cfg
+        t = np.asarray(t)
         if cfg.reboot_at is None:
             return np.zeros(t.shape, dtype=bool)
         return (t >= cfg.reboot_at - cfg.reboot_gap / 2) & (t < cfg.reboot_at + cfg.reboot_gap / 2)
@@ -185,13 +199,17 @@ class Simulator:
 
     def _estimate(self, name: str, rate: float, error, t0: float, t1: float, offset: float):
         """An autopilot estimator's stream: ``(times, truth, q, 3-2-1 euler)``, truth turned
-        by the estimator's own slowly varying error (``error``: an AutopilotError)."""
+        by the estimator's own slowly varying error (``error``: an AutopilotError) and, for
+        the EKF (ATTITUDE), by what the faults pull it off."""
         rate = self.rate_of(name, rate)
         t = self._stream_times(rate, t0, t1, offset) if rate > 0 else np.empty(0)
         if not t.size:
             return t, None, None, None
         tr = self.truth(t)
-        q = k.quat_multiply(k.quat_exp(error.rotation_vectors(t)), tr["q"])
+        rv = error.rotation_vectors(t)
+        if name == "ATTITUDE" and self._faults.faults:
+            rv = rv + self._faults.ekf_pull(t)
+        q = k.quat_multiply(k.quat_exp(rv), tr["q"])
         return t, tr, q, k.quat_to_euler(q, "321")
 
     def _block(self, t0: float, t1: float) -> list[tuple[float, bytes]]:
@@ -205,6 +223,11 @@ class Simulator:
             tr = self.truth(ti)
             mag_true = np.einsum("nij,j->ni", tr["dcm"], EARTH_FIELD_NED)
             g, a, m, _ = self._imu.measure(tr["gyro"], tr["accel"], mag_true, 1.0 / imu_rate)
+            rng_a = cfg.imu_errors.accel_range
+            g, a, m, _ = self._faults.imu(ti, g, a, m, rng_a)
+            counts = self._clips + np.cumsum((np.abs(a) >= rng_a).sum(axis=1))
+            self._clip_times, self._clip_counts = ti, counts
+            self._clips = int(counts[-1])
             boot = self.boot_time(ti)
             silent = self._silent(ti)
             euler = k.quat_to_euler(tr["q"], "321")
@@ -291,7 +314,8 @@ class Simulator:
             tr = self.truth(tg - cfg.gps_delay)
             err = self._gps_err.sample(tg.size, 1.0 / gps_rate)
             white = self._gps_white.normal(0.0, 1.0, (tg.size, 3)) * np.array([0.1, 0.1, 0.2])
-            pos = tr["pos"] + err + white
+            pos = tr["pos"] + err + white + self._faults.gps_offset(tg)
+            glitch = self._faults.window("gps-glitch", tg)
             vel = tr["vel"] + self._gps_vel_noise.normal(0.0, 0.05, (tg.size, 3))
             lat, lon, alt = k.ned_to_geodetic(pos, *HOME)
             silent = self._silent(tg)
@@ -302,9 +326,10 @@ class Simulator:
                 cog = math.degrees(math.atan2(vel[n, 1], vel[n, 0])) % 360.0 if gs > 0.2 else 0.0
                 msg = mav.gps_raw_int_encode(
                     int(round((EPOCH0 + tg[n]) * 1e6)), 3, int(round(math.degrees(lat[n]) * 1e7)),
-                    int(round(math.degrees(lon[n]) * 1e7)), int(round(alt[n] * 1000)), 80, 120,
-                    int(round(gs * 100)), int(round(cog * 100)) % 36000, 14,
-                    int(round((alt[n] + 20.0) * 1000)), 800, 1200, 100, 0, 0,
+                    int(round(math.degrees(lon[n]) * 1e7)), int(round(alt[n] * 1000)),
+                    900 if glitch[n] else 80, 120, int(round(gs * 100)),
+                    int(round(cog * 100)) % 36000, 5 if glitch[n] else 14,
+                    int(round((alt[n] + 20.0) * 1000)), 9000 if glitch[n] else 800, 1200, 100, 0, 0,
                 )  # fmt: skip
                 out.append((tg[n], 4, msg))
         pos_rate = self.rate_of("GLOBAL_POSITION_INT", cfg.position_rate)
@@ -341,6 +366,7 @@ class Simulator:
                 hdg = int(round(math.degrees(yaw[n]))) % 360
                 msg = mav.vfr_hud_encode(air, gs, hdg, 50, float(alt[n]), float(-v[2]))
                 out.append((tv[n], 6, msg))
+        out += self._health(t0, t1)
         # --- heartbeat
         th = self._stream_times(1.0, t0, t1, 0.003)
         silent = self._silent(th)
@@ -356,3 +382,48 @@ class Simulator:
         out.sort(key=lambda x: (x[0], x[1]))
         # packed in time order, so that sequence numbers run as on a real link
         return [(t, self._pack(m)) for t, _, m in out]
+
+    def _health(self, t0: float, t1: float) -> list[tuple[float, int, object]]:
+        """What the autopilot says of its health: VIBRATION and EKF_STATUS_REPORT at
+        ``health_rate``, SYS_STATUS at half of it, STATUSTEXT at boot and about faults."""
+        cfg = self.cfg
+        mav = self._mav
+        f = self._faults
+        out: list[tuple[float, int, object]] = []
+        rate = self.rate_of("VIBRATION", cfg.health_rate)
+        tv = self._stream_times(rate, t0, t1, 0.071) if rate > 0 else np.empty(0)
+        e = cfg.imu_errors
+        base = math.sqrt(e.accel_noise**2 + e.vibration**2 + e.motor_accel**2 / 2)
+        for t, vib, silent in zip(tv, f.window("vibration", tv), self._silent(tv), strict=True):
+            if silent:
+                continue
+            level = base + (VIBRATION_TONE / math.sqrt(2) if vib else 0.0)
+            i = np.searchsorted(self._clip_times, t, side="right") - 1
+            clips = int(self._clip_counts[i]) if i >= 0 else 0
+            us = int(round(self.boot_time(t) * 1e6))
+            msg = mav.vibration_encode(us, level, level * 0.9, level * 1.1, clips, 0, 0)
+            out.append((t, 8, msg))
+        rate = self.rate_of("EKF_STATUS_REPORT", cfg.health_rate)
+        te = self._stream_times(rate, t0, t1, 0.083) if rate > 0 else np.empty(0)
+        vib, gps, mag = (f.window(kind, te) for kind in ("vibration", "gps-glitch", "compass"))
+        for n, t in enumerate(te):
+            if self._silent(t):
+                continue
+            flags = EKF_FLAGS_OK | (EKF_GPS_GLITCHING if gps[n] else 0)
+            msg = mav.ekf_status_report_encode(
+                flags, 0.7 if vib[n] else 0.02, 1.2 if gps[n] else 0.01, 0.01,
+                0.9 if mag[n] else 0.02, 0.0, 0.0,
+            )  # fmt: skip
+            out.append((t, 9, msg))
+        rate = self.rate_of("SYS_STATUS", cfg.health_rate / 2)
+        ts = self._stream_times(rate, t0, t1, 0.097) if rate > 0 else np.empty(0)
+        for t in ts:
+            if not self._silent(t):
+                msg = mav.sys_status_encode(
+                    SENSORS, SENSORS, SENSORS, 200, 12000, 500, 80, 0, 0, 0, 0, 0, 0
+                )
+                out.append((t, 10, msg))
+        for t, severity, text in BOOT_TEXTS + f.texts():
+            if t0 <= t < t1 and not self._silent(t):
+                out.append((t, 11, mav.statustext_encode(severity, text.encode())))
+        return out
