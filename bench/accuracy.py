@@ -112,6 +112,41 @@ def write_sim(path: str, scenario: str, rate: float, heavy: bool) -> str:
     return path
 
 
+def white_noise_floor(errors: ImuErrors, rate: float) -> float:
+    """deg: the RMS tilt error per axis that the IMU's white noise alone leaves to the best
+    linear estimator (steady-state Kalman filter), whatever its gains.
+
+    Per axis the tilt error integrates the gyro's white noise (PSD ``q = sigma_g^2 dt``,
+    rad^2/s) and every tilt reference (the accelerometer, or its integral matched against
+    the GPS velocity: the same white noise, integrated) measures it with PSD
+    ``r = (sigma_a / g)^2 dt`` (rad^2 s). The continuous Riccati equation ``0 = q - P^2/r``
+    gives ``P = sqrt(q r)``. The motor tone is left out: a sinusoid can be filtered out."""
+    dt = 1.0 / rate
+    q = (math.hypot(errors.gyro_noise, errors.gyro_vibration) ** 2) * dt
+    r = (math.hypot(errors.accel_noise, errors.vibration) / 9.80665) ** 2 * dt
+    return math.degrees(math.sqrt(math.sqrt(q * r)))
+
+
+def vibration_goal(tmp: str) -> None:
+    """Heavy against calm at 200 Hz (same scenario and seed), settled, with the ratio no
+    estimator can beat: calm and the white-noise floor added as independent errors."""
+    heavy, calm = ImuErrors.heavy_vibration(), ImuErrors()
+    added = math.sqrt(white_noise_floor(heavy, 200.0) ** 2 - white_noise_floor(calm, 200.0) ** 2)
+    print(f"heavy vibration against calm, 200 Hz, settled (white-noise floor {added:.2f} deg)")
+    for scenario in ("square", "fixed-wing"):
+        out = []
+        for h in (False, True):
+            p = write_sim(os.path.join(tmp, f"{scenario}-200-{h}.tlog"), scenario, 200.0, h)
+            s = analyze(p, progress=False)["vehicles"][0]["attitude"]["vs_truth"]["settled"]
+            out.append((s["roll_rms_deg"], s["pitch_rms_deg"]))
+        (cr, cp), (hr, hp) = out
+        br, bp = (math.hypot(c, added) / c for c in (cr, cp))
+        print(
+            f"  {scenario:<11} calm {cr:.2f}/{cp:.2f}  heavy {hr:.2f}/{hp:.2f}"
+            f"  ratio {hr / cr:.2f}/{hp / cp:.2f}  best possible {br:.2f}/{bp:.2f}"
+        )
+
+
 def main() -> None:
     print(f"{os.cpu_count()} cores; RMS against truth, deg: roll, pitch, yaw")
     tmp = tempfile.mkdtemp()
@@ -142,6 +177,7 @@ def main() -> None:
         imf = imufusion_errors(path, math.radians(a["declination_deg"]), start)
         row("imufusion (same samples)", *(imf or (None, None)))
         row("accelerometer tilt only", *both(a["accel_tilt_vs_truth"]))
+    vibration_goal(tmp)
 
 
 if __name__ == "__main__":

@@ -86,6 +86,16 @@ def test_every_endpoint_answers_in_its_documented_shape(http):
     assert "rad" in est["roll"]["description"] and "rad/s" in est["rates"]["description"]
 
 
+def test_the_autopilots_messages_are_served_oldest_first_and_filter_by_severity(http):
+    msgs = wait_for(lambda: http.get("/api/vehicles/1/messages").json(), 10, what="messages")
+    # the simulated autopilot's boot messages (severity 6: info), in the order it sent them
+    assert [m["text"] for m in msgs[:2]] == ["ArduPilot Ready", "EKF3 IMU0 initialised"]
+    assert msgs[0]["source"] == "STATUSTEXT" and msgs[0]["t_s"] <= msgs[1]["t_s"]
+    assert http.get("/api/vehicles/1/messages", params={"min_severity": 4}).json() == []
+    assert http.get("/api/vehicles/1/messages", params={"min_severity": 9}).status_code == 422
+    assert http.get("/api/vehicles/9/messages").status_code == 404
+
+
 def test_bad_parameters_get_422_and_unknown_vehicles_404(http):
     for path, params in (
         ("/api/vehicles/1/history", {"seconds": 1e9}),

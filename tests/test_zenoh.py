@@ -341,3 +341,26 @@ def test_an_access_controlled_router_serves_mavkin_nodes_and_refuses_outsiders(t
     finally:
         for s in (insider, outsider, acl_router):
             s.close()
+
+
+def test_alerts_carry_their_cause_and_the_autopilots_messages_have_their_own_key(router):
+    s = router.client()
+    try:
+        col = Collector(s, "mavkin/vehicle/7/**")
+        with _ingest(router, "--sysid", "7", "--fault", "vibration@3:60"):
+            wait_for(
+                lambda: [a for a in col.by_key("alert") if a.get("cause")]
+                and col.by_key("autopilot/message"),
+                40, what="an alert with its cause, and an autopilot message",
+            )  # fmt: skip
+        alert = next(a for a in col.by_key("alert") if a.get("cause"))
+        assert alert["cause"].startswith("the autopilot's EKF is degraded by vibration"), alert
+        assert any("Vibration compensation ON" in e["text"] for e in alert["evidence"])
+        texts = [m["text"] for m in col.by_key("autopilot/message")]
+        assert "Vibration compensation ON" in texts and "ArduPilot Ready" in texts
+        m = next(m for m in col.by_key("autopilot/message") if m["text"] == "ArduPilot Ready")
+        assert (
+            m["source"] == "STATUSTEXT" and m["severity"] == 6 and m["kind"] == "autopilot_message"
+        )
+    finally:
+        s.close()

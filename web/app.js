@@ -284,9 +284,10 @@
     const act = Object.values(S.active);
     const b = $("alert-banner");
     b.hidden = act.length === 0;
-    b.textContent = act.map((a) => a.peak_deg === null || a.peak_deg === undefined
+    b.textContent = act.map((a) => (a.peak_deg === null || a.peak_deg === undefined
       ? `${a.axis.replace(/_/g, " ")}`
-      : `${a.axis} differs: ${fmt(a.peak_deg)} deg (threshold ${fmt(a.threshold_deg)})`).join(" · ");
+      : `${a.axis} differs: ${fmt(a.peak_deg)} deg (threshold ${fmt(a.threshold_deg)})`) +
+      (a.cause ? `: ${a.cause}` : "")).join(" · ");
     const ul = $("alert-list");
     ul.innerHTML = "";
     const list = S.alerts.slice(-50).reverse();
@@ -303,6 +304,14 @@
       li.className = open ? "active" : "";
       li.textContent = `${a.axis.replace(/_/g, " ")}: ${fmt(a.start_s)} s` + (open ? " .. now" : ` .. ${fmt(a.end_s)} s`) +
         (a.peak_deg !== null && a.peak_deg !== undefined ? `, peak ${fmt(a.peak_deg)} deg` : "");
+      if (a.cause) {
+        // why, in words, with the evidence behind it on hover
+        const c = document.createElement("div");
+        c.className = "cause";
+        c.textContent = a.cause;
+        c.title = (a.evidence || []).map((e) => e.text).join("\n");
+        li.appendChild(c);
+      }
       ul.appendChild(li);
     }
   }

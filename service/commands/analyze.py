@@ -174,6 +174,17 @@ def format_table(report: dict) -> str:
             lines.append(
                 f"    {al['axis']:<28} {al['start_s']:8.1f} .. {al['end_s'] if al['end_s'] is not None else 'open'}  peak {al.get('peak_deg')}"
             )
+            if al.get("cause"):
+                lines.append(f"      cause: {al['cause']}")
+        msgs = v.get("autopilot_messages") or []
+        warn = [m for m in msgs if m["severity"] <= 4]
+        if msgs:
+            lines.append(
+                f"  autopilot messages: {v.get('autopilot_messages_total', len(msgs))}"
+                f" ({len(warn)} warnings or worse)"
+            )
+            for m in warn[:10]:
+                lines.append(f"    {m['t_s']:8.1f}  {m['text']}")
     t = report["timing"]
     lines.append(f"wall {t['wall_s']:.2f} s, {t['messages_per_s']} messages/s")
     return "\n".join(lines)

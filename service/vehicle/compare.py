@@ -4,6 +4,7 @@ from __future__ import annotations
 
 import math
 from collections import deque
+from collections.abc import Callable
 from dataclasses import dataclass
 
 AXES = ("roll", "pitch", "yaw")
@@ -222,6 +223,8 @@ class DivergenceMonitor:
         # the latest closed alerts (a live service runs for weeks), and how many in all
         self.closed: deque[dict] = deque(maxlen=max_closed)
         self.closed_total = 0
+        # explain(alert, t) -> fields to add as a divergence alert starts and as it ends
+        self.explain: Callable[[dict, float], dict] | None = None
 
     def update(
         self, t: float, err: tuple[float, float, float], context=None
@@ -248,6 +251,8 @@ class DivergenceMonitor:
                         }
                         if context is not None:
                             cur.update(context(i, err))
+                        if self.explain is not None:
+                            cur.update(self.explain(cur, t))
                         self.active[ax] = cur
                         self._below[ax] = None
                         out.append(("start", dict(cur)))
@@ -262,6 +267,8 @@ class DivergenceMonitor:
                         since = self._below[ax] = t
                     if t - since >= s.clear_hold_s:
                         cur["end_s"] = t
+                        if self.explain is not None:
+                            cur.update(self.explain(cur, t))
                         self._close(cur)
                         del self.active[ax]
                         self._above[ax] = None
@@ -280,6 +287,8 @@ class DivergenceMonitor:
             "peak_deg": None,
             "silent_s": round(t - since, 3),
         }
+        if self.explain is not None:
+            cur.update(self.explain(cur, t))
         self.active[axis] = cur
         return ("start", dict(cur))
 
@@ -289,6 +298,8 @@ class DivergenceMonitor:
             return None
         cur["end_s"] = t
         cur["silent_s"] = round(t - cur["start_s"], 3)
+        if self.explain is not None:
+            cur.update(self.explain(cur, t))
         self._close(cur)
         return ("end", dict(cur))
 

@@ -33,6 +33,7 @@ import math
 from collections.abc import Callable
 
 from mavkin.events import (
+    AUTOPILOT_REPORTS,
     ONBOARD_DCM,
     AttitudeReport,
     Event,
@@ -57,6 +58,8 @@ from mavkin.vehicle.autopilot import AutopilotComparator
 from mavkin.vehicle.clock import SegmentClock
 from mavkin.vehicle.compare import DivergenceMonitor, SettledWindow
 from mavkin.vehicle.deadreckoning import DeadReckoningMonitor
+from mavkin.vehicle.diagnosis import diagnose
+from mavkin.vehicle.evidence import TURNING_RAD_S, Evidence
 from mavkin.vehicle.gps import GpsTrack
 from mavkin.vehicle.heading import ALIGNED, HeadingReference
 from mavkin.vehicle.imu import IMU_PRIORITY, ImuSelector
@@ -69,6 +72,7 @@ from mavkin.vehicle.status import vehicle_metrics, vehicle_status
 from mavkin.vehicle.truth import PROPAGATORS, TruthScorer
 from mavkin.vehicle.updates import (
     AlertUpdate,
+    AutopilotMessageUpdate,
     AutopilotUpdate,
     Decimator,
     ErrorUpdate,
@@ -118,6 +122,8 @@ class VehiclePipeline:
         self.vs_truth = TruthScorer(self.series, self.settled)
         self.alerts = DivergenceMonitor(s.alerts)
         self.silence = SilenceWatch(self.alerts, s.alerts.silence_s, s.alerts.gps_silence_s)
+        self.evidence = Evidence()  # the autopilot's messages and health, for the diagnosis
+        self.alerts.explain = self._explain
         self.global_position: GlobalPosition | None = None
         self._reset_estimators()
 
@@ -222,6 +228,10 @@ class VehiclePipeline:
             return self._truth(ev)
         if isinstance(ev, GpsFix):
             return self._gps(ev)
+        if isinstance(ev, AUTOPILOT_REPORTS):
+            # reports carry no time of their own: they must not open the session clock
+            m = self.evidence.take(ev, max(0.0, self.clock.at(ev.t)))
+            return [] if m is None else [AutopilotMessageUpdate(ev.t, ev.t_host, **m.as_dict())]
         if isinstance(ev, Speed):
             self.gps.take_speed(ev)
             return []
@@ -232,6 +242,7 @@ class VehiclePipeline:
             self.order.reset()
             self.settled.reset()
             self.clock.reboot(ev)
+            self.evidence.reset()
             if self.series is not None:
                 self.series.segment = self.clock.segment
             self._reset_estimators()
@@ -262,6 +273,9 @@ class VehiclePipeline:
         f = self.filter
         was_init = f.diag.initialising or not f.diag.aligned
         f.update(ev.t, ev.gyro, ev.accel, ev.mag, vel, acc)
+        ap = self.vs_autopilot.latest
+        turning = ap is not None and max(map(abs, ap.rates)) >= TURNING_RAD_S
+        self.evidence.imu(ts, ev.source, ev.gyro, ev.accel, ev.mag, f.diag, turning)
         out: list[Update] = []
         if not f.diag.aligned:
             return self._status_due(ts, out)  # status goes on while nothing is aligned
@@ -406,6 +420,7 @@ class VehiclePipeline:
             out.append(self.dr.update(ev, outage=True))
             return out
         g.use(ev)
+        self.evidence.fix(ts, ev, ned)
         v = g.velocity_for_filter(ev, self.s.speed_fresh_s, self.filter.diag.gps_delay or 0.0)
         if v is not None:
             self.filter.gps_velocity(ev.t, v)
@@ -417,6 +432,9 @@ class VehiclePipeline:
 
     def _second_opinion(self, i: int, err) -> dict:
         return self.onboard.second_opinion(i, err, self.imu.t)
+
+    def _explain(self, alert: dict, t: float) -> dict:
+        return diagnose(alert, self.evidence, t, self.s.diagnosis)
 
     def _alert_update(self, a) -> AlertUpdate:
         state, alert = a

@@ -91,6 +91,9 @@ def vehicle_report(sysid: int, clock, pipe: VehiclePipeline) -> dict:
             {k: (round(v, 3) if isinstance(v, float) else v) for k, v in a.items()}
             for a in pipe.alerts.all_alerts()
         ],
+        # the autopilot's timeline: STATUSTEXT, EKF flag and sensor health changes
+        "autopilot_messages": [m.as_dict() for m in pipe.evidence.messages],
+        "autopilot_messages_total": pipe.evidence.messages_total,
         "segments": segments,
         "reboots": pipe.reboots,
         "rates": {name: m.as_dict() for name, m in clock.rates.items()},

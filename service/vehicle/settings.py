@@ -7,6 +7,7 @@ from dataclasses import dataclass, field
 from mavkin.kinematics.complementary import ComplementarySettings
 from mavkin.kinematics.navigation import StrapdownSettings
 from mavkin.vehicle.compare import AlertSettings
+from mavkin.vehicle.diagnosis import DiagnosisSettings
 
 
 @dataclass
@@ -16,6 +17,7 @@ class PipelineSettings:
     filter: ComplementarySettings = field(default_factory=ComplementarySettings)
     strapdown: StrapdownSettings = field(default_factory=StrapdownSettings)
     alerts: AlertSettings = field(default_factory=AlertSettings)
+    diagnosis: DiagnosisSettings = field(default_factory=DiagnosisSettings)
     align: str = "sensors"  # "sensors" (accelerometer + magnetometer) or "autopilot"
     declination_deg: float | None = None  # None: magnetic model at home, else learnt
     declination_learn_s: float = 10.0

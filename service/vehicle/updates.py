@@ -11,7 +11,7 @@ Two families:
   ``position``, ``status``): a newer one supersedes an older one, so an outlet
   that is behind may keep only the latest of each kind;
 - *events* (``alert``, ``reboot``, ``link``, ``filter_ready``,
-  ``declination``, ``euler_singular``): each one matters, so outlets queue them
+  ``declination``, ``euler_singular``, ``autopilot_message``): each one matters, so outlets queue them
   and never let a state overwrite them.
 
 ``STATE_KINDS`` and ``EVENT_KINDS`` at the end name the two families.
@@ -226,6 +226,18 @@ class EulerSingularUpdate(Update):
     pitch_deg: float = 0.0
 
 
+@dataclass(slots=True)
+class AutopilotMessageUpdate(Update):
+    """A line of the autopilot's timeline: a STATUSTEXT, or a change of its EKF flags or
+    sensor health (``source``), at session time ``t_s``; ``severity`` as MAV_SEVERITY."""
+
+    kind: ClassVar[str] = "autopilot_message"
+    t_s: float = 0.0
+    source: str = ""
+    severity: int = 6
+    text: str = ""
+
+
 class Decimator:
     """Lets one update through per ``1/rate`` s of session time, on a grid (0: all)."""
 
@@ -249,7 +261,10 @@ class Decimator:
 STATE_KINDS = (
     "estimate", "autopilot", "onboard_dcm", "error", "truth", "gps", "position", "status",
 )  # fmt: skip
-EVENT_KINDS = ("alert", "reboot", "link", "filter_ready", "declination", "euler_singular")
+EVENT_KINDS = (
+    "alert", "reboot", "link", "filter_ready", "declination", "euler_singular",
+    "autopilot_message",
+)  # fmt: skip
 
 
 def to_json(payload: dict[str, Any]) -> str:

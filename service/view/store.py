@@ -26,6 +26,7 @@ HISTORY_HZ = 60.0  # at most this many rows a second are kept
 TRACK_POINTS = 6000  # GPS fixes with dead reckoning (20 min at 5 Hz)
 ALERTS_KEPT = 200
 EVENTS_KEPT = 100
+MESSAGES_KEPT = 500  # the autopilot's timeline (STATUSTEXT, EKF flags, sensor health)
 
 COLUMNS = (
     "t", "own_roll", "own_pitch", "own_yaw", "ap_roll", "ap_pitch", "ap_yaw",
@@ -48,6 +49,7 @@ class VehicleView:
         self.alerts: deque[dict[str, Any]] = deque(maxlen=ALERTS_KEPT)
         self.active_alerts: dict[str, dict[str, Any]] = {}
         self.events: deque[dict[str, Any]] = deque(maxlen=EVENTS_KEPT)
+        self.messages: deque[dict[str, Any]] = deque(maxlen=MESSAGES_KEPT)
         self.last_host = 0.0
         self._last_row_t: float | None = None
         self.version = 0  # bumped by every update: lets an outlet cache what it made of it
@@ -70,6 +72,8 @@ class VehicleView:
                 self.active_alerts[key] = p
             else:
                 self.active_alerts.pop(key, None)
+        elif kind == "autopilot_message":
+            self.messages.append(p)
         else:
             self.events.append(p)
             if kind == "reboot":

@@ -68,6 +68,13 @@ class Position(_Open):
     outage: bool = Field(False, description="GPS hidden from the estimators (a drill)")
 
 
+class Evidence(_Open):
+    rule: str = Field(description="vibration, gps_glitch, compass, imu, or ekf (a symptom)")
+    strength: int = Field(description="1 a hint .. 3 conclusive")
+    t_s: float | None = Field(None, description="session time of the evidence, s")
+    text: str
+
+
 class Alert(_Open):
     axis: str = Field(
         description="roll, pitch, yaw, autopilot_attitude_missing, imu_missing, gps_missing"
@@ -84,6 +91,20 @@ class Alert(_Open):
     onboard_dcm_agrees_with: str | None = Field(
         None, description="ours or autopilot: which the onboard DCM was closer to as it started"
     )
+    cause: str | None = Field(
+        None,
+        description="why, in words (README, Diagnosis), e.g. \"the autopilot's EKF is degraded by "
+        'vibration"; null when the stream holds no evidence. Refined when the alert ends',
+    )
+    evidence: list[Evidence] = Field(default_factory=list, description="ranked, strongest first")
+
+
+class AutopilotMessage(_Open):
+    t_s: float = Field(description="session time, s")
+    t: float | None = Field(None, description="vehicle time, s")
+    source: str = Field(description="STATUSTEXT, EKF_STATUS_REPORT or SYS_STATUS")
+    severity: int = Field(description="MAV_SEVERITY: 0 emergency .. 4 warning .. 7 debug")
+    text: str
 
 
 class ErrorSummary(_Open):

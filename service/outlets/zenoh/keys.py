@@ -9,6 +9,7 @@
 {prefix}/vehicle/{sysid}/gps                  GPS fix as received
 {prefix}/vehicle/{sysid}/alert                divergence alerts as they start and end
 {prefix}/vehicle/{sysid}/status               link, rates, estimator health (1 Hz)
+{prefix}/vehicle/{sysid}/autopilot/message    the autopilot's STATUSTEXT, EKF flag and sensor changes
 {prefix}/vehicle/{sysid}/event                reboots, link changes, filter ready, ...
 {prefix}/vehicle/{sysid}/state                queryable: latest of all above
 {prefix}/vehicle/{sysid}/alive                liveliness token
@@ -28,7 +29,8 @@ SUFFIX = {
     "gps": "gps",
     "alert": "alert",
     "status": "status",
-    **{k: "event" for k in EVENT_KINDS if k != "alert"},
+    "autopilot_message": "autopilot/message",
+    **{k: "event" for k in EVENT_KINDS if k not in ("alert", "autopilot_message")},
 }
 KIND_OF = {v: k for k, v in SUFFIX.items() if v != "event"}
 HIGH_RATE = frozenset({"estimate", "autopilot", "error", "truth"})

@@ -12,6 +12,7 @@ from fastapi import APIRouter, HTTPException, Query, Request
 from fastapi.responses import StreamingResponse
 from mavkin.outlets.web.context import WebContext
 from mavkin.outlets.web.models import (
+    AutopilotMessage,
     History,
     Metrics,
     SysId,
@@ -116,6 +117,22 @@ async def metrics(request: Request, sysid: SysId) -> dict:
     if m is None:
         raise HTTPException(409, f"vehicle {sysid} has sent no status yet: try again in a second")
     return m
+
+
+@router.get(
+    "/api/vehicles/{sysid}/messages",
+    response_model=list[AutopilotMessage],
+    responses=NO_VEHICLE,
+)
+async def messages(
+    request: Request,
+    sysid: SysId,
+    min_severity: int = Query(7, ge=0, le=7, description="only MAV_SEVERITY <= this (4: warnings)"),
+) -> list[dict]:
+    """The autopilot's timeline, oldest first (the latest 500): its STATUSTEXT (chunks
+    joined), and changes of its EKF status flags and sensor health."""
+    v = view_of(request, sysid)
+    return [m for m in v.messages if m.get("severity", 7) <= min_severity]
 
 
 @router.get(
