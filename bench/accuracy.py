@@ -128,11 +128,11 @@ def white_noise_floor(errors: ImuErrors, rate: float) -> float:
 
 
 def vibration_goal(tmp: str) -> None:
-    """Heavy against calm at 200 Hz (same scenario and seed), settled, with the ratio no
-    estimator can beat: calm and the white-noise floor added as independent errors."""
-    heavy, calm = ImuErrors.heavy_vibration(), ImuErrors()
-    added = math.sqrt(white_noise_floor(heavy, 200.0) ** 2 - white_noise_floor(calm, 200.0) ** 2)
-    print(f"heavy vibration against calm, 200 Hz, settled (white-noise floor {added:.2f} deg)")
+    """Heavy against calm at 200 Hz (same scenario and seed), settled roll/pitch, against
+    the goal (<= 1.5x calm) and the white-noise floor (no linear estimator's heavy RMS is
+    below it, whatever its gains)."""
+    floor = white_noise_floor(ImuErrors.heavy_vibration(), 200.0)
+    print(f"heavy vibration against calm, 200 Hz, settled; white-noise floor {floor:.2f} deg")
     for scenario in ("square", "fixed-wing"):
         out = []
         for h in (False, True):
@@ -140,10 +140,9 @@ def vibration_goal(tmp: str) -> None:
             s = analyze(p, progress=False)["vehicles"][0]["attitude"]["vs_truth"]["settled"]
             out.append((s["roll_rms_deg"], s["pitch_rms_deg"]))
         (cr, cp), (hr, hp) = out
-        br, bp = (math.hypot(c, added) / c for c in (cr, cp))
         print(
             f"  {scenario:<11} calm {cr:.2f}/{cp:.2f}  heavy {hr:.2f}/{hp:.2f}"
-            f"  ratio {hr / cr:.2f}/{hp / cp:.2f}  best possible {br:.2f}/{bp:.2f}"
+            f"  ratio {hr / cr:.2f}/{hp / cp:.2f}  goal 1.5x: {1.5 * cr:.2f}/{1.5 * cp:.2f}"
         )
 
 
