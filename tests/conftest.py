@@ -128,3 +128,19 @@ def square_log(tmp_path_factory):
     return write_sim_tlog(
         tmp_path_factory.mktemp("sim") / "square.tlog", 120.0, scenario="square", seed=3
     )
+
+
+@pytest.fixture(scope="module")
+def browser():
+    from .browser import ARTIFACTS, CHROMIUM, FLAGS
+
+    sync_api = require("playwright.sync_api")
+    if not os.path.exists(CHROMIUM):
+        if IN_CI:
+            pytest.fail("chromium is not installed (.ci/run installs Debian's package)")
+        pytest.skip("chromium not installed")
+    os.makedirs(ARTIFACTS, exist_ok=True)
+    with sync_api.sync_playwright() as p:
+        b = p.chromium.launch(executable_path=CHROMIUM, args=FLAGS)
+        yield b
+        b.close()

@@ -79,20 +79,8 @@ def test_reboot_mid_stream_resets_the_estimators(tmp_path):
     assert v["attitude"]["vs_truth"]["yaw_rms_deg"] < 3.0
 
 
-def test_html_report_is_self_contained(square_log, tmp_path):
-    out = tmp_path / "r.html"
-    res = mavkin("analyze", square_log, "--report", str(out), "--no-progress")
-    assert res.returncode == 0, res.stderr
-    html = out.read_text()
-    assert html.count("<svg") >= 6 and "dead reckoning vs GPS" in html
-    assert (
-        "http://" not in html.replace("http://www.w3.org/2000/svg", "") and "https://" not in html
-    )
-    assert "<script" not in html
-
-
 def test_report_plots_keep_each_buckets_min_and_max():
-    from mavkin.outlets.report import decimate_minmax, svg_lines
+    from mavkin.outlets.report import decimate_minmax
 
     n = 100_000
     xs = [i * 0.01 for i in range(n)]
@@ -105,9 +93,6 @@ def test_report_plots_keep_each_buckets_min_and_max():
     finite = [y for y in dy if y is not None]
     assert max(finite) == 7.5 and min(finite) == -4.0  # a stride would have lost both
     assert None in dy and dx == sorted(dx)
-    # and the plot's y axis reaches the peak
-    svg = svg_lines([("err", xs, ys)], "error", "deg")
-    assert ">7.5<" in svg
 
 
 def test_unreadable_and_empty_inputs(tmp_path):

@@ -1,63 +1,13 @@
 """The dashboard in a real headless Chromium (Debian's, driven by Playwright) against a real
 service. Screenshots go to .artifacts/ (not committed)."""
 
-import os
-import shutil
 import statistics
 
 import httpx
 import pytest
 
-from .conftest import IN_CI, require
-from .live import ROOT, Mavkin, wait_for
-
-CHROMIUM = shutil.which("chromium") or "/usr/bin/chromium"
-ARTIFACTS = os.path.join(ROOT, ".artifacts")
-FLAGS = [
-    "--no-sandbox", "--disable-gpu", "--disable-quic", "--no-first-run",
-    "--disable-background-networking", "--disable-component-update", "--disable-sync",
-]  # fmt: skip
-
-
-@pytest.fixture(scope="module")
-def browser():
-    sync_api = require("playwright.sync_api")
-    if not os.path.exists(CHROMIUM):
-        if IN_CI:
-            pytest.fail("chromium is not installed (.ci/run installs Debian's package)")
-        pytest.skip("chromium not installed")
-    os.makedirs(ARTIFACTS, exist_ok=True)
-    with sync_api.sync_playwright() as p:
-        b = p.chromium.launch(executable_path=CHROMIUM, args=FLAGS)
-        yield b
-        b.close()
-
-
-class Page:
-    """A page with its console errors collected."""
-
-    def __init__(self, browser, url, width=1280, height=900):
-        self.errors = []
-        self.ctx = browser.new_context(viewport={"width": width, "height": height})
-        self.page = self.ctx.new_page()
-        self.page.on("console", lambda m: self.errors.append(m.text) if m.type == "error" else None)
-        self.page.on("pageerror", lambda e: self.errors.append(str(e)))
-        self.page.goto(url)
-
-    def js(self, expr):
-        return self.page.evaluate(expr)
-
-    def text(self, sel):
-        return self.page.locator(sel).inner_text()
-
-    def wait(self, expr, timeout=20.0, what=None):
-        return wait_for(lambda: self.js(expr), timeout, every=0.1, what=what or expr)
-
-    def shot(self, name):
-        self.page.screenshot(path=os.path.join(ARTIFACTS, name), full_page=True)
-
-    def close(self):
-        self.ctx.close()
+from .browser import Page
+from .live import Mavkin
 
 
 @pytest.fixture(scope="module")

@@ -288,8 +288,9 @@ def cmd_analyze(args) -> int:
     if args.report:
         from mavkin.outlets.report import html_report
 
+        page = html_report(report, pipes)  # made first: a failure leaves no empty file
         with open(args.report, "w", encoding="utf-8") as f:
-            f.write(html_report(report, pipes))
+            f.write(page)
         print(f"report written to {args.report}", file=sys.stderr)
     if args.json:
         _dump(report)

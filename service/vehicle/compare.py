@@ -46,12 +46,14 @@ class SettledWindow:
         self.settle_s = settle_s
         self.first_start: float | None = None  # when it first began
         self.total_s = 0.0  # settled time before the current stretch
+        self.closed: deque[tuple[float, float]] = deque(maxlen=256)  # stretches ended by reboots
         self.reset()
 
     def reset(self) -> None:
         """A reboot: the estimators start again, and so does the wait."""
         if getattr(self, "start", None) is not None and self._last is not None:
             self.total_s += max(0.0, self._last - self.start)
+            self.closed.append((self.start, self._last))
         self.start: float | None = None
         self._last: float | None = None
         self._attitude: float | None = None
@@ -77,6 +79,13 @@ class SettledWindow:
         self.start = ts
         if self.first_start is None:
             self.first_start = ts
+
+    def spans(self) -> list[tuple[float, float]]:
+        """The settled stretches so far, ``(start, end)`` in session time (s)."""
+        out = list(self.closed)
+        if self.start is not None and self._last is not None:
+            out.append((self.start, self._last))
+        return out
 
     def summary(self) -> dict:
         cur = 0.0 if self.start is None or self._last is None else self._last - self.start

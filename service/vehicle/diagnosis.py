@@ -24,7 +24,8 @@ Causes rank by their strongest finding, then by the sum of their strengths. Whic
 estimate is wrong comes from the autopilot's onboard DCM (the second opinion at the
 alert's start: the one it agrees with is right); without one, from the symptoms (EKF
 lane switches and innovations point at the autopilot, a stuck IMU feeding us at us).
-The cause reads "<who> is degraded by <cause>", with the EKF's lane switches after it.
+The cause reads "<who> is degraded by <cause>", with the EKF's lane switches after it
+("; it switched lanes at ..." when the EKF is the one degraded).
 """
 
 from __future__ import annotations
@@ -296,5 +297,6 @@ def diagnose(alert: dict, ev: Evidence, now: float, s: DiagnosisSettings) -> dic
         cause = "the autopilot's EKF is degraded"
     lanes = [f for f in symptoms if f.text.startswith("the autopilot's EKF switched lanes")]
     if cause is not None and lanes:
-        cause += "; " + lanes[0].text
+        said = lanes[0].text.removeprefix("the autopilot's EKF ")
+        cause += "; it " + said if who == "autopilot" else "; " + lanes[0].text
     return {"cause": cause, "evidence": [f.as_dict() for f in evidence[:MAX_EVIDENCE]]}

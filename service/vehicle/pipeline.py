@@ -321,6 +321,8 @@ class VehiclePipeline:
     def _onboard(self, ev: AttitudeReport) -> list[Update]:
         ready = self.filter.diag.aligned and not self.heading.learning
         own = self.own_euler if ready else None
+        if self.series is not None and self.clock.segments:
+            self.series.onboard(self.clock.at(ev.t), (ev.roll, ev.pitch, ev.yaw))
         return [self.onboard.report(ev, self.vs_truth, own, self.imu.t, self.clock.at)]
 
     def _attitude(self, ev: AttitudeReport) -> list[Update]:

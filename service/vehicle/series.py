@@ -8,6 +8,7 @@ KEYS = (
     "gyro_angle",  # at each truth sample scored
     "ap_at_truth",
     "dr_t", "dr_planar", "dr_strapdown", "gps_ned",  # at each GPS fix
+    "dcm_t", "dcm",  # at each onboard DCM report (AHRS2)
 )  # fmt: skip
 
 
@@ -49,6 +50,11 @@ class SeriesRecorder:
 
     def autopilot_at_truth(self, ts: float, ap_e) -> None:
         self._data["ap_at_truth"].append((ts, *ap_e))
+
+    def onboard(self, ts: float, euler) -> None:
+        """The autopilot's onboard DCM (3-2-1 roll, pitch, yaw, rad) at session time ``ts``."""
+        self._data["dcm_t"].append(ts)
+        self._data["dcm"].append(euler)
 
     def fix(self, ts: float, ned, planar, strapdown) -> None:
         d = self._data

@@ -1,0 +1,74 @@
+"""The few sentences at the top of a report: how far ours is from the autopilot, from
+truth, what the alerts were and why, what the autopilot said."""
+
+from __future__ import annotations
+
+WARNING = 4  # MAV_SEVERITY_WARNING: this and worse are the autopilot's warnings
+
+
+def _triple(s: dict | None, settled: bool = True) -> tuple | None:
+    if not s:
+        return None
+    if settled and s.get("settled"):
+        s = s["settled"]
+    vals = (s.get("roll_rms_deg"), s.get("pitch_rms_deg"), s.get("yaw_rms_deg"))
+    return None if vals[0] is None else vals
+
+
+def _deg(vals) -> str:
+    return "/".join("-" if v is None else f"{v:.2f}" for v in vals)
+
+
+def alert_line(i: int, a: dict) -> str:
+    peak = f", {a['peak_deg']:.1f} deg" if a.get("peak_deg") is not None else ""
+    cause = a.get("cause") or "no evidence in the stream"
+    return f"A{i} at {a['start_s']:.1f} s ({a['axis'].replace('_', ' ')}{peak}): {cause}"
+
+
+def sentences(v: dict) -> list[str]:
+    a = v["attitude"]
+    out = []
+    if a.get("reason"):
+        out.append(f"Attitude not scored: {a['reason']}.")
+    settled = (a.get("settled") or {}).get("start_s")
+    which = "settled RMS" if settled is not None else "RMS over the whole log"
+    vs_ap = _triple(a.get("vs_autopilot"))
+    if vs_ap:
+        tilt = max(vs_ap[0], vs_ap[1])
+        yaw = f" and {vs_ap[2]:.1f} deg in yaw" if vs_ap[2] is not None else ""
+        out.append(
+            f"Ours agrees with the autopilot within {tilt:.1f} deg in roll and pitch{yaw} "
+            f"({which})."
+        )
+    ours = _triple(a.get("vs_truth"))
+    if ours:
+        parts = [f"ours {_deg(ours)}"]
+        ekf = _triple(a.get("autopilot_vs_truth"))
+        if ekf:
+            parts.append(f"the autopilot's EKF {_deg(ekf)}")
+        dcm = _triple(a.get("onboard_dcm_vs_truth"))
+        if dcm:
+            parts.append(f"its onboard DCM {_deg(dcm)}")
+        out.append(f"Against truth ({which}, roll/pitch/yaw deg): " + ", ".join(parts) + ".")
+    alerts = v.get("alerts") or []
+    if not alerts:
+        out.append("No alert.")
+    else:
+        shown = "; ".join(alert_line(i, al) for i, al in enumerate(alerts[:3], 1))
+        more = f"; and {len(alerts) - 3} more" if len(alerts) > 3 else ""
+        n = len(alerts)
+        out.append(f"{n} alert{'s' if n > 1 else ''}: {shown}{more}.")
+    dr = (v.get("dead_reckoning") or {}).get("vs_gps")
+    if dr and dr.get("rms_error_m") is not None:
+        out.append(
+            f"Dead reckoning: {dr['rms_error_m']:.1f} m RMS from GPS over {dr['distance_m']:.0f} m."
+        )
+    msgs = v.get("autopilot_messages") or []
+    warn = [m for m in msgs if m["severity"] <= WARNING]
+    if warn:
+        first = warn[0]
+        out.append(
+            f"The autopilot sent {len(warn)} warning{'s' if len(warn) > 1 else ''} or worse "
+            f"(the first at {first['t_s']:.1f} s: {first['text']!r})."
+        )
+    return out
