@@ -234,3 +234,14 @@ def test_the_vibration_logs_alerts_after_touchdown_name_vibration_and_lane_switc
         assert "switched lanes at" in a["cause"], a["cause"]
     assert "EKF3 lane switch 1" in texts and "Vibration compensation ON" in texts
     assert texts["PreArm: AHRS: EKF3 Yaw inconsistent 24 deg. Wait or reboot"] > touchdown
+
+
+def test_a_dataflash_log_gives_its_messages_and_health_records_too():
+    path = shared_log("copter_guided_square.BIN")
+    r = analyze(path, progress=False)
+    v = r["vehicles"][0]
+    texts = [m["text"] for m in v["autopilot_messages"]]
+    # as pymavlink's DFReader prints the log's MSG records
+    assert texts[0] == "Arming motors" and "SIM Hit ground at 0.500579 m/s" in texts
+    assert texts[-1] == "Disarming motors" and len(texts) == 14
+    assert r["messages"]["VIBE"] > 0 and r["messages"]["XKF4"] > 0 and v["alerts"] == []

@@ -14,12 +14,45 @@ import sys
 import threading
 from collections.abc import Iterator
 
-from mavkin.events import AttitudeReport, Event, GpsFix, Heartbeat, ImuSample, Truth
+from mavkin.events import (
+    AttitudeReport,
+    EkfStatus,
+    Event,
+    GpsFix,
+    Heartbeat,
+    ImuSample,
+    StatusText,
+    Truth,
+    VibrationReport,
+)
 from mavkin.sources.base import Source, SourceError
 
 DEG = math.pi / 180.0
 log = logging.getLogger("mavkin.dataflash")
 SYSID, COMPID = 1, 1
+
+
+REPORTS = frozenset({"MSG", "VIBE", "XKF4"})
+# XKF4.SS (the EKF's nav_filter_status bits) -> EKF_STATUS_FLAGS: bits 0-9 are the same
+_SS_GLITCHING, _SS_INITIALISED = 1 << 14, 1 << 16
+
+
+def _report(kind: str, m, t: float):
+    """The autopilot's health records as the events MAVLink gives: MSG -> StatusText,
+    VIBE (IMU 0) -> VibrationReport, XKF4 (core 0) -> EkfStatus."""
+    if kind == "MSG":
+        return StatusText(SYSID, COMPID, t, t, int(getattr(m, "Sev", 6)), str(m.Message))
+    if kind == "VIBE" and getattr(m, "IMU", 0) == 0:
+        clips = (int(getattr(m, "Clip", 0)), 0, 0)
+        if hasattr(m, "Clip0"):  # older logs: one count per accelerometer
+            clips = (int(m.Clip0), int(m.Clip1), int(m.Clip2))
+        return VibrationReport(SYSID, COMPID, t, t, (m.VibeX, m.VibeY, m.VibeZ), clips)
+    if kind == "XKF4" and getattr(m, "C", 0) == 0:
+        ss = int(getattr(m, "SS", 0))
+        flags = (ss & 0x3FF) | (32768 if ss & _SS_GLITCHING else 0)
+        flags |= 0 if ss & _SS_INITIALISED else 1024
+        return EkfStatus(SYSID, COMPID, t, t, flags, m.SV, m.SP, m.SH, m.SM, getattr(m, "SVT", 0.0))
+    return None
 
 
 def _t(m) -> float | None:
@@ -202,6 +235,10 @@ class DataFlashSource(Source):
                     (spd * math.cos(crs), spd * math.sin(crs), vz), spd, crs, int(m.Status),
                     None, None, getattr(m, "NSats", None), "GPS",
                 )  # fmt: skip
+            elif kind in REPORTS:
+                ev = _report(kind, m, t)
+                if ev is not None:
+                    yield ev
             elif kind == "SIM":
                 lat = getattr(m, "Lat", 0.0) * DEG
                 lng = getattr(m, "Lng", 0.0) * DEG
