@@ -29,7 +29,11 @@ from pymavlink.dialects.v20 import ardupilotmega as mavlink
 N_CASES = 20_000
 SEED = 20261216
 
-CASES = list(fuzz_cases(SEED, N_CASES))
+# a fixed signing timestamp: the same bytes in every run (with the time now, the signed
+# cases' bytes, and so the whole stream, changed from run to run: one run in a few made a
+# CRC-valid frame across two cases that swallowed the next, and the stream test failed)
+FIXED_STAMP = 36_000_000_000_000  # 2026-05 in signing units (10 us since 2015)
+CASES = list(fuzz_cases(SEED, N_CASES, FIXED_STAMP))
 
 
 def reference(data: bytes, key: bytes | None = None):

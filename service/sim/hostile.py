@@ -120,8 +120,9 @@ def _header_ids(rng: random.Random) -> dict:
     }
 
 
-def fuzz_case(rng: random.Random) -> Case:
-    """One random case (see KINDS)."""
+def fuzz_case(rng: random.Random, timestamp: int | None = None) -> Case:
+    """One random case (see KINDS); signed ones carry ``timestamp`` (signing units, 10 us
+    since 2015), or the time now when None (for a checker that refuses old ones)."""
     kind = rng.choice(KINDS)
     if kind == "junk":
         n = rng.randint(1, 64)
@@ -164,7 +165,11 @@ def fuzz_case(rng: random.Random) -> Case:
     elif kind == "bad_flags":
         frame = bytearray(v2_frame(msgid, payload, incompat=rng.choice((2, 4, 0x80, 0xFE)), **ids))
     elif kind in ("signed", "bad_signature"):
-        frame = bytearray(v2_frame(msgid, payload, key=FUZZ_KEY, link_id=rng.randrange(256), **ids))
+        frame = bytearray(
+            v2_frame(
+                msgid, payload, key=FUZZ_KEY, link_id=rng.randrange(256), timestamp=timestamp, **ids
+            )
+        )
     else:
         frame = bytearray(v2_frame(msgid, payload, **ids))
     if kind == "bit_flip":
@@ -180,11 +185,11 @@ def fuzz_case(rng: random.Random) -> Case:
     return Case(kind, bytes(frame), msgid, version)
 
 
-def fuzz_cases(seed: int, n: int) -> Iterator[Case]:
-    """``n`` cases from ``seed``."""
+def fuzz_cases(seed: int, n: int, timestamp: int | None = None) -> Iterator[Case]:
+    """``n`` cases from ``seed``: the same bytes every time when ``timestamp`` is given."""
     rng = random.Random(seed)
     for _ in range(n):
-        yield fuzz_case(rng)
+        yield fuzz_case(rng, timestamp)
 
 
 __all__ = ["FUZZ_KEY", "KINDS", "Case", "fuzz_case", "fuzz_cases", "v1_frame", "v2_frame"]
