@@ -38,8 +38,7 @@ $(VENV)/.installed-bench: pyproject.toml | $(BIN)/python
 	touch $@
 
 bench: $(VENV)/.installed-bench
-	for b in bench/kinematics.py bench/ingest.py bench/estimator.py bench/accuracy.py bench/zenoh.py bench/load.py bench/fuzz.py bench/analyze.py bench/fanout.py; do \
-		echo "== $$b"; $(BIN)/python $$b || exit 1; done
+	$(BIN)/python bench/suite.py
 
 clean:
 	rm -rf $(VENV) .pytest_cache .ruff_cache .hypothesis

@@ -17,3 +17,27 @@ def median_time(fn: Callable[[], object], repeat: int = 7, warmup: int = 1) -> f
         fn()
         times.append(time.perf_counter() - t0)
     return statistics.median(times)
+
+
+def record(
+    figure: str,
+    value: float,
+    unit: str,
+    *,
+    ratio: float | None = None,
+    baseline: str | None = None,
+    goal: str | None = None,
+) -> None:
+    """A headline figure for ``bench/suite.py``'s table (``make bench``): appended as one
+    JSON line to the file ``MAVKIN_BENCH_RECORD`` names; nothing when it is not set.
+    ``ratio`` is against ``baseline``, measured in the same run (above 1: mavkin faster)."""
+    import json
+    import os
+
+    path = os.environ.get("MAVKIN_BENCH_RECORD")
+    if not path:
+        return
+    row = {"figure": figure, "value": value, "unit": unit, "ratio": ratio,
+           "baseline": baseline, "goal": goal}  # fmt: skip
+    with open(path, "a", encoding="utf-8") as f:
+        f.write(json.dumps(row) + "\n")

@@ -31,6 +31,8 @@ from mavkin.sim.sensors import ImuErrors  # noqa: E402
 from mavkin.sim.simulator import EPOCH0  # noqa: E402
 from mavkin.sources.tlog import TlogSource, TlogWriter  # noqa: E402
 
+from bench._timing import record  # noqa: E402
+
 DATA = os.path.join(os.path.dirname(_HERE), "..", "shared", "data")
 SITL_LOGS = (
     "copter_guided_square.tlog", "plane_sitl_figure8.tlog", "copter_vibe_motor_guided_loops.tlog",
@@ -144,6 +146,9 @@ def vibration_goal(tmp: str) -> None:
             f"  {scenario:<11} calm {cr:.2f}/{cp:.2f}  heavy {hr:.2f}/{hp:.2f}"
             f"  ratio {hr / cr:.2f}/{hp / cp:.2f}  goal 1.5x: {1.5 * cr:.2f}/{1.5 * cp:.2f}"
         )
+        for axis, h, c in (("roll", hr, cr), ("pitch", hp, cp)):
+            record(f"heavy vibration / calm, {scenario} {axis} (accuracy)", h / c, "x",
+                   goal="<= 1.5x")  # fmt: skip
 
 
 def main() -> None:

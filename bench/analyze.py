@@ -28,7 +28,7 @@ from mavkin.sim.simulator import EPOCH0  # noqa: E402
 from mavkin.sources.tlog import TlogSource, TlogWriter  # noqa: E402
 from pymavlink.dialects.v20 import ardupilotmega as mavlink  # noqa: E402
 
-from bench._timing import median_time  # noqa: E402
+from bench._timing import median_time, record  # noqa: E402
 
 MINUTES = float(os.environ.get("MAVKIN_BENCH_MINUTES", 10))
 HOUR_S = float(os.environ.get("MAVKIN_BENCH_LONG_S", 3600))
@@ -59,6 +59,8 @@ def main() -> None:
     print(f"  mavkin analyze (everything)  : {a:6.2f} s  {n / a:9,.0f} msg/s")
     print(f"  pymavlink parse_buffer (bare): {b:6.2f} s  {n / b:9,.0f} msg/s")
     print(f"  ratio analyze / bare parse: {b / a:.2f}x  (goal >= 1.0x)")
+    record("analyze, msg/s", n / a, "msg/s", ratio=b / a, baseline="pymavlink parse_buffer",
+           goal=">= 1.0x")  # fmt: skip
 
     long = write(os.path.join(tmp, "hour.tlog"), HOUR_S)
     size = os.path.getsize(long)
@@ -76,6 +78,8 @@ def main() -> None:
         f"  one hour at 50 Hz ({size / 1e6:.0f} MB): wall {wall:.1f} s, peak RSS {rss_kb / 1e3:.0f} MB"
         f"  (goal <= 10 s, <= 300 MB); exit {r.returncode}"
     )
+    record("analyze one hour at 50 Hz, wall", wall, "s", goal="<= 10 s")
+    record("analyze one hour at 50 Hz, peak RSS", rss_kb / 1e3, "MB", goal="<= 300 MB")
 
 
 if __name__ == "__main__":

@@ -19,7 +19,7 @@ from mavkin.kinematics.complementary import ComplementaryFilter  # noqa: E402
 from mavkin.kinematics.propagators import GyroPropagators  # noqa: E402
 from mavkin.sim import Simulator  # noqa: E402
 
-from bench._timing import median_time  # noqa: E402
+from bench._timing import median_time, record  # noqa: E402
 
 
 def samples(seconds=60.0, rate=200.0):
@@ -103,6 +103,9 @@ def main() -> None:
         print(
             f"  imufusion Ahrs.update (C)   : {t_f / n * 1e6:6.2f} us/sample  (ratio ours/imufusion {t_ours / t_f:.2f})"
         )
+    record("our filter per sample", t_ours / n * 1e6, "us",
+           ratio=None if imufusion is None else t_f / t_ours,
+           baseline="imufusion Ahrs.update (C), same loop", goal="<= 6 us")  # fmt: skip
     t_p = median_time(propagators, repeat=7)
     print(f"  four gyro-only propagators  : {t_p / n * 1e6:6.2f} us/sample")
 

@@ -28,6 +28,7 @@ sys.path[:] = [p for p in sys.path if os.path.abspath(p or ".") != _HERE]
 sys.path.insert(0, os.path.dirname(_HERE))
 
 from bench._live import free_port  # noqa: E402
+from bench._timing import record  # noqa: E402
 
 CLIENTS = int(os.environ.get("MAVKIN_BENCH_CLIENTS", 100))
 VEHICLES = int(os.environ.get("MAVKIN_BENCH_VEHICLES", 1))  # simulated, from one process
@@ -120,6 +121,9 @@ def main() -> int:
         print(f"  ingestion: alone {alone:,.0f} frames/s, with the clients {loaded:,.0f} frames/s "
               f"({loaded / alone:.2f}x; goal >= 0.95x)")  # fmt: skip
         print(f"  {'goal met' if ok else 'goal NOT met'}")
+        record(f"{CLIENTS} websocket clients, worst client rate", rates[0], "Hz", goal=">= 18 Hz")
+        record(f"{CLIENTS} websocket clients, ingestion", loaded, "frames/s", ratio=loaded / alone,
+               baseline="ingestion alone", goal=">= 0.95x")  # fmt: skip
         return 0
     finally:
         sim.terminate()

@@ -35,6 +35,7 @@ from mavkin.sim.hostile import fuzz_cases, v2_frame  # noqa: E402
 from pymavlink.dialects.v20 import ardupilotmega as mavlink  # noqa: E402
 
 from bench._live import free_port  # noqa: E402
+from bench._timing import record  # noqa: E402
 
 N = int(os.environ.get("MAVKIN_FUZZ_CASES", 1_000_000))
 SEED = 1
@@ -199,6 +200,8 @@ def main() -> int:
         )
         if not same:
             print(f"  expected {expected}\n  got      {result['framing']}")
+        record(f"fuzz through a live run over {name}", N / result["wall_s"], "cases/s",
+               ratio=base_s / result["wall_s"], baseline="pymavlink parse_buffer")  # fmt: skip
     rep = run_replay(cases, valid_alone)
     ok = rep["exit"] == 0 and rep.get("ok", False)
     failures += not ok
@@ -209,6 +212,8 @@ def main() -> int:
     )
     if "stderr" in rep:
         print(rep["stderr"])
+    record("fuzz replayed through analyze", N / rep["wall_s"], "cases/s",
+           ratio=base_s / rep["wall_s"], baseline="pymavlink parse_buffer")  # fmt: skip
     print(f"expected: {expected}")
     return 1 if failures else 0
 

@@ -23,7 +23,7 @@ from mavkin.sim.simulator import EPOCH0  # noqa: E402
 from mavkin.sources.tlog import TlogSource, TlogWriter  # noqa: E402
 from pymavlink.dialects.v20 import ardupilotmega as mavlink  # noqa: E402
 
-from bench._timing import median_time  # noqa: E402
+from bench._timing import median_time, record  # noqa: E402
 
 MINUTES = float(os.environ.get("MAVKIN_BENCH_MINUTES", 10))
 
@@ -78,6 +78,8 @@ def main() -> None:
     print(
         f"  ratio ingestion / bare parse: {b / a:.2f}x (per record: {c / a:.2f}x)  (goal >= 0.8x)"
     )
+    record("ingest, msg/s", n / a, "msg/s", ratio=b / a, baseline="pymavlink parse_buffer",
+           goal=">= 0.8x")  # fmt: skip
 
 
 if __name__ == "__main__":

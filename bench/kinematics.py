@@ -20,7 +20,7 @@ sys.path[:] = [p for p in sys.path if os.path.abspath(p or ".") != _HERE]
 sys.path.insert(0, os.path.dirname(_HERE))
 
 import kinematics as k  # noqa: E402
-from bench._timing import median_time  # noqa: E402
+from bench._timing import median_time, record  # noqa: E402
 
 try:
     from scipy.spatial.transform import Rotation as R
@@ -81,6 +81,8 @@ def main() -> None:
         f"{'chain':<20}{total_ours * 1e3:>11.1f}{total_theirs * 1e3:>11.1f}"
         f"{total_theirs / total_ours:>7.2f}x"
     )
+    record("kinematics chain, 1M rotations", total_ours * 1e3, "ms",
+           ratio=total_theirs / total_ours, baseline="scipy Rotation")  # fmt: skip
     rt = np.abs(np.angle(np.exp(1j * (e_back - euler)))).max()
     print(f"round trip euler -> ... -> euler: max error {rt:.1e} rad")
 
@@ -93,6 +95,8 @@ def main() -> None:
     for rep, init in (("quat", q0), ("mrp", np.zeros(3)), ("dcm", np.eye(3))):
         tp = median_time(lambda rep=rep, init=init: k.propagate(gyro, t, init, rep), repeat=7)
         print(f"propagate {n:,} samples ({rep:<4}): {tp * 1e3:7.1f} ms")
+        if rep == "quat":
+            tq = tp
     # A Python loop of per-sample quaternion steps, the baseline the scan replaces.
     m = 10_000
 
@@ -104,6 +108,8 @@ def main() -> None:
 
     tl = median_time(loop, repeat=3) * n / m
     print(f"python loop of numpy quat steps, scaled to {n:,}: {tl * 1e3:7.1f} ms")
+    record("propagate 100k samples (quat)", tq * 1e3, "ms", ratio=tl / tq,
+           baseline="a Python loop of numpy quaternion steps")  # fmt: skip
 
     # per-call cost of one single-rotation conversion
     one_e = euler[0]

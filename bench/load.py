@@ -25,6 +25,7 @@ from mavkin.sim import Simulator  # noqa: E402
 from mavkin.sim.serve import merged_frames  # noqa: E402
 
 from bench._live import LatencyProbe, LiveNode, raw_imu_time_usec  # noqa: E402
+from bench._timing import record  # noqa: E402
 
 SECONDS = float(os.environ.get("MAVKIN_BENCH_LOAD_S", 15))
 COUNTS = [int(n) for n in os.environ.get("MAVKIN_BENCH_VEHICLES", "10,50,100").split(",")]
@@ -81,6 +82,10 @@ def run(n: int) -> str:
     dropped = h["ingest"]["queue"]["dropped"]
     lat = probe.close()
     node.close()
+    share = cpu / wall
+    record(f"{n} live vehicles: mavkin CPU", 100 * share, "% of a core",
+           goal="100 vehicles <= 100 %, no drops")  # fmt: skip
+    record(f"{n} live vehicles: datagrams framed", 100 * framed / max(1, sent - sent0), "%")
     p = (
         (lambda q: lat[min(len(lat) - 1, int(q * len(lat)))] * 1e3)
         if lat

@@ -29,7 +29,7 @@ from mavkin.sim import Simulator  # noqa: E402
 from mavkin.vehicle.pipeline import PipelineSettings  # noqa: E402
 
 from bench._live import LatencyProbe, LiveNode, free_port, raw_imu_time_usec  # noqa: E402
-from bench._timing import median_time  # noqa: E402
+from bench._timing import median_time, record  # noqa: E402
 
 SECONDS = float(os.environ.get("MAVKIN_BENCH_ZENOH_S", 15))
 RAW_IMU = 27
@@ -91,6 +91,7 @@ def main() -> None:
             f"datagram -> zenoh subscriber, 200 Hz IMU, {len(lat)} samples: p50 {p(0.5):.2f} ms, "
             f"p99 {p(0.99):.2f} ms, max {lat[-1] * 1e3:.2f} ms (goal p99 <= 2 ms)"
         )
+        record("zenoh latency, datagram to subscriber, p99", p(0.99), "ms", goal="<= 2 ms")
     else:
         print("no latency samples (the service did not publish)")
     off, on, gone, n = cost()
@@ -99,6 +100,8 @@ def main() -> None:
         f"{on / n * 1e6:.1f} us ({on / off:.2f}x), peers unreachable {gone / n * 1e6:.1f} us "
         f"({gone / off:.2f}x); medians of 3 over {n} samples"
     )
+    record("zenoh publishing every sample, per IMU sample", on / n * 1e6, "us", ratio=off / on,
+           baseline="the same pipeline, zenoh off")  # fmt: skip
 
 
 if __name__ == "__main__":
