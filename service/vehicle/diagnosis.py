@@ -83,6 +83,15 @@ def _texts(ev: Evidence, t0: float, t1: float, pattern: re.Pattern):
     ]
 
 
+def _peak(rule: str, strength: int, rows: list, col: int, limit: float, words) -> list[Finding]:
+    """A finding when the worst (largest) value of column ``col`` of per-second ``rows``
+    reaches ``limit``; ``words(value)`` says it."""
+    if not rows:
+        return []
+    worst = max(rows, key=lambda r: r[col])
+    return [Finding(rule, strength, worst[0], words(worst[col]))] if worst[col] >= limit else []
+
+
 def _vibration_compensation(ev: Evidence, t0: float, t1: float) -> list[Finding]:
     """ArduPilot's "Vibration compensation ON" holds until its "OFF": on in the span if it
     was turned on in it, or was on when the span began."""
@@ -100,35 +109,17 @@ def _vibration_compensation(ev: Evidence, t0: float, t1: float) -> list[Finding]
 def vibration(ev: Evidence, t0: float, t1: float, s: DiagnosisSettings) -> list[Finding]:
     out = _vibration_compensation(ev, t0, t1)
     rows = ev.vibration.between(t0, t1)
-    if rows:
-        worst = max(rows, key=lambda r: r[1])
-        if worst[1] >= s.vibration_level:
-            out.append(
-                Finding(
-                    "vibration", 3, worst[0],
-                    f"vibration {worst[1]:.1f} m/s^2 (VIBRATION; {s.vibration_level:g} is "
-                    "ArduPilot's limit)",
-                )
-            )  # fmt: skip
-        clips = rows[-1][2] - rows[0][2]
-        if clips > 0:
-            span = rows[-1][0] - rows[0][0] + 1
-            out.append(
-                Finding(
-                    "vibration", 3, rows[0][0], f"{clips:.0f} accelerometer clips in {span:.0f} s"
-                )
-            )
-    own = ev.own.between(t0, t1)
-    if own:
-        worst = max(own, key=lambda r: r[1])
-        if worst[1] >= s.own_accel_noise:
-            out.append(
-                Finding(
-                    "vibration", 2, worst[0],
-                    f"{ev.imu_source or 'the IMU'} accelerometer noise {worst[1]:.1f} m/s^2 "
-                    "sample to sample",
-                )
-            )  # fmt: skip
+    out += _peak("vibration", 3, rows, 1, s.vibration_level,
+                 lambda v: f"vibration {v:.1f} m/s^2 (VIBRATION; {s.vibration_level:g} is "
+                 "ArduPilot's limit)")  # fmt: skip
+    if rows and rows[-1][2] > rows[0][2]:
+        clips, span = rows[-1][2] - rows[0][2], rows[-1][0] - rows[0][0] + 1
+        out.append(
+            Finding("vibration", 3, rows[0][0], f"{clips:.0f} accelerometer clips in {span:.0f} s")
+        )
+    source = ev.imu_source or "the IMU"
+    out += _peak("vibration", 2, ev.own.between(t0, t1), 1, s.own_accel_noise,
+                 lambda v: f"{source} accelerometer noise {v:.1f} m/s^2 sample to sample")  # fmt: skip
     return out
 
 
@@ -159,16 +150,8 @@ def gps_glitch(ev: Evidence, t0: float, t1: float, s: DiagnosisSettings) -> list
         sats = max(rows, key=lambda r: r[3])
         if -sats[3] < s.gps_min_satellites:
             out.append(Finding("gps_glitch", 1, sats[0], f"{-sats[3]:.0f} GPS satellites"))
-    ekf = ev.ekf.between(t0, t1)
-    if ekf:
-        worst = max(ekf, key=lambda r: r[2])
-        if worst[2] >= s.ekf_ratio:
-            out.append(
-                Finding(
-                    "gps_glitch", 2, worst[0],
-                    f"the EKF's position innovations at {worst[2]:.2f} of its limit",
-                )
-            )  # fmt: skip
+    out += _peak("gps_glitch", 2, ev.ekf.between(t0, t1), 2, s.ekf_ratio,
+                 lambda v: f"the EKF's position innovations at {v:.2f} of its limit")  # fmt: skip
     return out
 
 
@@ -178,28 +161,13 @@ def compass(ev: Evidence, t0: float, t1: float, s: DiagnosisSettings) -> list[Fi
         if m.severity <= 4:  # not "MAG0 yaw alignment complete" and the like
             both = GPS_TEXT.search(m.text) is not None  # "GPS Glitch or Compass error"
             out.append(Finding("compass", 1 if both else 3, m.t_s, f"the autopilot: {m.text!r}"))
-    ekf = ev.ekf.between(t0, t1)
-    if ekf:
-        worst = max(ekf, key=lambda r: r[4])
-        if worst[4] >= s.ekf_ratio:
-            out.append(
-                Finding(
-                    "compass", 2, worst[0],
-                    f"the EKF's compass innovations at {worst[4]:.2f} of its limit",
-                )
-            )  # fmt: skip
-    own = ev.own.between(t0, t1)
+    out += _peak("compass", 2, ev.ekf.between(t0, t1), 4, s.ekf_ratio,
+                 lambda v: f"the EKF's compass innovations at {v:.2f} of its limit")  # fmt: skip
     ref = ev.mag_reference()
-    if own and ref:
-        worst = max(own, key=lambda r: r[3])
-        if worst[3] >= s.mag_deviation:
-            out.append(
-                Finding(
-                    "compass", 3, worst[0],
-                    f"the magnetometer's field strength {100 * worst[3]:.0f} % off its usual "
-                    f"{ref:.2f} gauss",
-                )
-            )  # fmt: skip
+    if ref:
+        out += _peak("compass", 3, ev.own.between(t0, t1), 3, s.mag_deviation,
+                     lambda v: f"the magnetometer's field strength {100 * v:.0f} % off its "
+                     f"usual {ref:.2f} gauss")  # fmt: skip
     out += [
         Finding("compass", 3, t, f"the autopilot: {text}")
         for t, text in ev.unhealthy_between(t0, t1)
@@ -240,16 +208,8 @@ def ekf_symptoms(ev: Evidence, t0: float, t1: float, s: DiagnosisSettings) -> li
         out.append(
             Finding("ekf", 3, switches[0], f"the autopilot's EKF switched lanes at {times} s")
         )
-    ekf = ev.ekf.between(t0, t1)
-    if ekf:
-        worst = max(ekf, key=lambda r: r[1])
-        if worst[1] >= s.ekf_ratio:
-            out.append(
-                Finding(
-                    "ekf", 2, worst[0],
-                    f"the EKF's velocity innovations at {worst[1]:.2f} of its limit",
-                )
-            )  # fmt: skip
+    out += _peak("ekf", 2, ev.ekf.between(t0, t1), 1, s.ekf_ratio,
+                 lambda v: f"the EKF's velocity innovations at {v:.2f} of its limit")  # fmt: skip
     return out
 
 
