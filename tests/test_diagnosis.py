@@ -232,6 +232,9 @@ def test_the_vibration_logs_alerts_after_touchdown_name_vibration_and_lane_switc
     for a in after:
         assert "degraded by vibration" in a["cause"], a["cause"]
         assert "switched lanes at" in a["cause"], a["cause"]
+        # the onboard DCM decides which estimate is the degraded one
+        who = "the autopilot's EKF" if a["onboard_dcm_agrees_with"] == "ours" else "mavkin's"
+        assert a["cause"].startswith(who), a
     assert "EKF3 lane switch 1" in texts and "Vibration compensation ON" in texts
     assert texts["PreArm: AHRS: EKF3 Yaw inconsistent 24 deg. Wait or reboot"] > touchdown
 
