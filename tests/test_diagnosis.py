@@ -76,6 +76,18 @@ def test_statustext_chunks_are_joined_as_mavlink_2_specifies():
     ]
 
 
+def test_a_text_of_chunks_past_the_limit_alone_gives_nothing_and_ends_cleanly():
+    # found by bench/fuzz.py: a lone chunk_seq 200 left an empty text pending, and the end
+    # of the stream raised (analyze of the fuzz corpus exited with a traceback)
+    mav = _encoder()
+    frames = _frames(mav, [mav.statustext_encode(4, b"X" * 50, 3, 200)])
+    assert _feed(frames) == []
+    frames = _frames(
+        mav, [mav.statustext_encode(4, b"X" * 50, 3, 200), mav.statustext_encode(6, b"ok", 0, 0)]
+    )
+    assert [e.text for e in _feed(frames)] == ["ok"]
+
+
 def test_a_mavlink_1_statustext_has_no_chunks_and_goes_out_at_once():
     mav = _encoder()
     frames = _frames(mav, [mav.statustext_encode(4, b"GPS Glitch or Compass error")], True)

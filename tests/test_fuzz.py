@@ -211,6 +211,18 @@ def test_on_the_whole_stream_mavkin_finds_every_frame_pymavlink_finds():
     assert stats.bytes_in == len(data)
 
 
+def test_the_whole_stream_through_ingestion_ends_cleanly():
+    # ingestion with every handler and the end-of-stream flush (pending STATUSTEXT chunks):
+    # the fuzz corpus replayed through analyze once raised at the end
+    from mavkin.ingest import Ingestor
+
+    ing = Ingestor()
+    for i in range(0, len(STREAM), 4096):
+        ing.feed(STREAM[i : i + 4096], 1000.0)
+    ing.flush(1001.0)
+    assert ing.stats.messages and sum(ing.stats.decode_errors.values()) == 0
+
+
 @pytest.mark.parametrize("chunk_seed", [1, 2])
 def test_chunk_boundaries_change_nothing(chunk_seed):
     data = STREAM

@@ -63,6 +63,8 @@ class TextAssembler:
             return []
         self.pending = None
         text_id, severity, chunks, t, t_host, compid = p
+        if not chunks:  # only chunks past MAX_CHUNKS came: nothing to give out
+            return []
         n = max(chunks) + 1
         complete = ended and len(chunks) == n
         text = "".join(chunks.get(i, "[...]") for i in range(n))
