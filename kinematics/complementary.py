@@ -59,6 +59,18 @@ class ComplementarySettings:
     use_gps_course: bool = True  # only for vehicles that move nose-first
     use_centripetal: bool = True
     mag_max_pitch: float = math.radians(60.0)  # tilt compensation of the compass fails near 90 deg
+    # a field this far (fraction) from its usual strength is disturbed (motor currents, steel
+    # nearby): the heading then coasts on the gyro instead of following it
+    mag_reject: float = 0.25
+    mag_dip_reject: float = math.radians(10.0)  # or its inclination this far from the usual
+    mag_norm_rate: float = 0.001  # per sample: how fast the usual strength and dip are learnt
+    # innovation gate: once initialised, a compass heading this far from ours is not
+    # followed, unless GPS velocity matching says ours is the wrong one (its mean heading
+    # error of the same sign, at least half the gate, updated within mag_gate_gps_s), or the gate has
+    # held for mag_gate_timeout with no such word from the GPS
+    mag_gate: float = math.radians(25.0)
+    mag_gate_gps_s: float = 5.0
+    mag_gate_timeout: float = 60.0  # s: the gyro alone holds the heading that long
     max_dt: float = 0.5  # s: a longer gap re-seeds the integration step (no huge jump)
     # s the GPS velocity lags the IMU (receiver and link latency); None: estimated
     # from the data, as the candidate whose shifted IMU integral matches best
@@ -109,6 +121,10 @@ class ComplementaryDiagnostics:
     accel_noise: float = 0.0  # m/s^2, running sample-to-sample noise of the accelerometer (1 sigma)
     gyro_noise: float = 0.0  # rad/s, the same for the gyro
     bias_held: bool = False  # the gyro bias is not learnt: the reference is poor
+    mag_rejected: bool = False  # the magnetometer's field strength is off its usual value
+    mag_rejected_count: int = 0
+    mag_gated: bool = False  # the compass heading is outside the innovation gate
+    mag_gated_count: int = 0
     extra: dict = field(default_factory=dict)
 
 
@@ -138,6 +154,11 @@ class ComplementaryFilter:
         self._mag_sum = [0.0, 0.0, 0.0]
         self._n_align = 0
         self._have_mag = False
+        self._mag_norm: float | None = None
+        self._mag_dip = 0.0
+        self._mag_gated_s = 0.0
+        self._gps_he_t = -1e9
+        self._gps_he_mean = 0.0
         self._f_hist: deque = deque(maxlen=2048)  # (t, [NB] f dt) increments
         self._gps_prev: tuple[float, tuple] | None = None
         self._e_gps: tuple[float, float, float] | None = None  # nav-frame tilt error
@@ -228,6 +249,9 @@ class ComplementaryFilter:
             he = math.atan2(fx * ey_n - fy * ex_n, fx * ex_n + fy * ey_n)
             self.diag.gps_heading_error = he
             self.diag.gps_heading_updates += 1
+            self._gps_he_t = t
+            # one fix's heading error is noisy (+-20 deg at 1 m/s^2): the gate reads a mean
+            self._gps_he_mean += 0.1 * (he - self._gps_he_mean)
             if not self._have_mag:
                 c, sn = math.cos(he), math.sin(he)
                 fx, fy = c * fx - sn * fy, sn * fx + c * fy
@@ -292,6 +316,7 @@ class ComplementaryFilter:
         d.samples += 1
         if mag is not None:
             self._have_mag = True
+            mag = self._mag_check(mag)
         if not d.aligned:
             self._acc_sum[0] += accel[0]
             self._acc_sum[1] += accel[1]
@@ -409,6 +434,7 @@ class ComplementaryFilter:
                     - math.atan2(2 * (w * z + x * y), 1 - 2 * (y * y + z * z))
                 )
                 d.heading_source = "mag"
+                he = self._mag_gate(he, dt, initialising)
         elif (
             vel_ned is not None
             and s.use_gps_course
@@ -451,6 +477,58 @@ class ComplementaryFilter:
         self.q = q if q[0] >= 0 else [-v for v in q]
         d.bias = (bx, by, bz)
         return d
+
+    def _mag_gate(self, he: float, dt: float, initialising: bool) -> float | None:
+        """The compass heading error, or None while it is outside the innovation gate (a
+        jump no rotation explains: a disturbance). The gate opens when the GPS says our
+        heading is the wrong one (after a stuck gyro, say), or after ``mag_gate_timeout``."""
+        s = self.settings
+        gated = not initialising and abs(he) > s.mag_gate
+        if not gated:
+            self._mag_gated_s = 0.0
+        else:
+            self._mag_gated_s += dt
+            g = self._gps_he_mean
+            ours_wrong = (
+                self.t is not None
+                and self.t - self._gps_he_t <= s.mag_gate_gps_s
+                and g * he > 0.0
+                and abs(g) >= 0.5 * s.mag_gate
+            )
+            gated = not ours_wrong and self._mag_gated_s < s.mag_gate_timeout
+        self.diag.mag_gated = gated
+        if gated:
+            self.diag.mag_gated_count += 1
+            return None
+        return he
+
+    def _mag_check(self, mag):
+        """``mag``, or None while it is disturbed: its strength off the usual one by
+        ``mag_reject``, or its inclination (the angle below the horizontal, from our tilt)
+        off the usual one by ``mag_dip_reject``. The usual values are learnt slowly from
+        undisturbed fields only."""
+        st = self.settings
+        m = math.sqrt(mag[0] * mag[0] + mag[1] * mag[1] + mag[2] * mag[2])
+        if m <= 0.0:
+            return mag
+        w, x, y, z = self.q
+        down = (mag[0] * 2.0 * (x * z - w * y) + mag[1] * 2.0 * (y * z + w * x)
+                + mag[2] * (w * w - x * x - y * y + z * z))  # fmt: skip
+        dip = math.asin(max(-1.0, min(1.0, down / m)))
+        if self._mag_norm is None or not self.diag.aligned:
+            self._mag_norm, self._mag_dip = m, dip
+            return mag
+        dev = abs(m / self._mag_norm - 1.0)
+        ddip = abs(dip - self._mag_dip)
+        if dev < 0.5 * st.mag_reject and ddip < 0.5 * st.mag_dip_reject:
+            self._mag_norm += st.mag_norm_rate * (m - self._mag_norm)
+            self._mag_dip += st.mag_norm_rate * (dip - self._mag_dip)
+        rejected = dev > st.mag_reject or ddip > st.mag_dip_reject
+        self.diag.mag_rejected = rejected
+        if rejected:
+            self.diag.mag_rejected_count += 1
+            return None
+        return mag
 
     # ------------------------------------------------------------ outputs
 

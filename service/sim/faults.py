@@ -9,7 +9,8 @@ and what the simulated autopilot then says of its health.
   drops to 9 m with 5 satellites; the EKF flags a GPS glitch, says "GPS Glitch or Compass
   error", and is pulled off by 7 deg in pitch.
 - ``compass``: a magnetic disturbance on the vehicle (0.35 gauss along body x and -0.2
-  along y); the EKF's compass innovations rise, its estimate is not harmed.
+  along y) building up over 20 s (``COMPASS_RAMP_S``; 0 makes it a step); the EKF's
+  compass innovations rise, its estimate is not harmed.
 - ``imu-stuck``: the IMU message (RAW_IMU or HIGHRES_IMU) repeats its last sample while
   time goes on; the autopilot (using its other IMUs) is not harmed.
 
@@ -31,6 +32,7 @@ EKF_PULL_DEG = {"vibration": (8.0, 0.0), "gps-glitch": (0.0, 7.0)}  # (roll, pit
 PULL_RAMP_S = 4.0
 GPS_JUMP_N = 40.0  # m
 MAG_DISTURBANCE = (0.35, -0.2, 0.0)  # gauss, body
+COMPASS_RAMP_S = 20.0
 
 
 @dataclass(frozen=True)
@@ -100,10 +102,17 @@ class FaultSet:
             clipped[vib] = (np.abs(a[vib]) >= accel_range).sum(axis=1)
             g = g.copy()
             g[vib] += self._rng.normal(0.0, VIBRATION_GYRO, (n, 3))
-        mag = self.window("compass", t)
-        if mag.any():
-            m = m.copy()
-            m[mag] += MAG_DISTURBANCE
+        for f in self.of("compass"):
+            on = f.active(t)
+            if on.any():
+                # it builds up over COMPASS_RAMP_S (a motor current rising, a payload
+                # powering up): too slowly for an innovation gate to see it as a jump
+                ramp = (
+                    np.clip((t[on] - f.start) / COMPASS_RAMP_S, 0.0, 1.0)[:, None]
+                    if COMPASS_RAMP_S > 0 else 1.0
+                )  # fmt: skip
+                m = m.copy()
+                m[on] += ramp * np.asarray(MAG_DISTURBANCE)
         stuck = self.window("imu-stuck", t)
         if stuck.any():
             g, a, m = g.copy(), a.copy(), m.copy()

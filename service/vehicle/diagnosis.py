@@ -1,7 +1,8 @@
 """Why mavkin and the autopilot disagree: the evidence of an alert, ranked, and its cause.
 
 An alert's span (from ``lookback_s`` before it started to its end, or to now while it is
-open) is searched by one rule per cause. Each rule turns what the stream holds
+open; an alert that starts while others are active belongs to their episode, and its span
+starts with the episode's first) is searched by one rule per cause. Each rule turns what the stream holds
 (:class:`~mavkin.vehicle.evidence.Evidence`) into findings of strength 1 (hints) to 3
 (the autopilot says so, or a measure far past its limit):
 
@@ -219,7 +220,7 @@ RULES = (vibration, gps_glitch, compass, imu)
 def diagnose(alert: dict, ev: Evidence, now: float, s: DiagnosisSettings) -> dict:
     """``{"cause": str | None, "evidence": [finding dicts, ranked]}`` of a divergence alert
     (session times ``start_s``, ``end_s``; ``now`` ends the span of an open one)."""
-    t0 = alert["start_s"] - s.lookback_s
+    t0 = min(alert["start_s"], alert.get("episode_start_s", alert["start_s"])) - s.lookback_s
     t1 = alert["end_s"] if alert.get("end_s") is not None else now
     by_cause: dict[str, list[Finding]] = {}
     for rule in RULES:
