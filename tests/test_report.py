@@ -129,6 +129,13 @@ def _look(browser, path, name):
             )
             assert sizes and min(sizes) >= min(400, w - 40), sizes
             assert p.js("document.querySelector('.summary').innerText.length") > 50
+            # a number in a table is never broken over lines (the table scrolls instead)
+            broken = p.js(
+                "[...document.querySelectorAll('td:not(.text)')].filter(td => {"
+                " const r = document.createRange(); r.selectNodeContents(td);"
+                " return r.getClientRects().length > 1; }).map(td => td.innerText)"
+            )
+            assert broken == [], f"{name} at {w} px breaks numbers: {broken[:5]}"
             assert p.errors == [] and fetched == []
             p.shot(f"report-{name}-{width_name}.png")
         finally:

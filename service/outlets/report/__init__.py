@@ -33,14 +33,17 @@ MAX_MARKED = 30  # autopilot warnings marked on the time axis (all are listed)
 
 CSS = """
 body{font-family:system-ui,sans-serif;margin:0 auto;padding:12px;max-width:1000px;
-color:#222;line-height:1.4;overflow-wrap:anywhere}
+color:#222;line-height:1.4}
+h1,p,li{overflow-wrap:anywhere}
 h1{font-size:1.4em;margin:.3em 0}h2{font-size:1.2em;margin-top:1.6em;border-bottom:1px solid #ccc}
 h3{font-size:1em;margin-top:1.2em}
 .summary{background:#f3f6fb;border-left:4px solid #1f5fbf;padding:8px 12px}
 .summary p{margin:.3em 0}
 .scroll{overflow-x:auto;max-width:100%}
 table{border-collapse:collapse;font-size:.9em;margin:.4em 0}
-td,th{border:1px solid #ccc;padding:2px 7px;text-align:right;vertical-align:top}
+td,th{border:1px solid #ccc;padding:2px 7px;text-align:right;vertical-align:top;
+white-space:nowrap}
+td.text,th.text{white-space:normal;min-width:8em}
 td.text,th.text{text-align:left}
 figure{overflow-x:auto}
 svg.plot{width:100%;min-width:600px;height:auto;display:block;margin:.6em 0}
