@@ -27,6 +27,7 @@ import math
 from collections import deque
 from dataclasses import dataclass, field
 
+from .compass import CompassGuard
 from .deadreckoning import STANDARD_GRAVITY as G
 from .reference import AccelReference
 from .scalar import (
@@ -125,6 +126,8 @@ class ComplementaryDiagnostics:
     mag_rejected_count: int = 0
     mag_gated: bool = False  # the compass heading is outside the innovation gate
     mag_gated_count: int = 0
+    mag_deviation: float = 0.0  # fraction: the field strength off its usual value
+    mag_norm: float | None = None  # the usual field strength (the magnetometer's unit)
     extra: dict = field(default_factory=dict)
 
 
@@ -154,9 +157,6 @@ class ComplementaryFilter:
         self._mag_sum = [0.0, 0.0, 0.0]
         self._n_align = 0
         self._have_mag = False
-        self._mag_norm: float | None = None
-        self._mag_dip = 0.0
-        self._mag_gated_s = 0.0
         self._gps_he_t = -1e9
         self._gps_he_mean = 0.0
         self._f_hist: deque = deque(maxlen=2048)  # (t, [NB] f dt) increments
@@ -176,6 +176,10 @@ class ComplementaryFilter:
         self._ref = AccelReference(
             st.quality_tau, st.accel_lp_tau, st.accel_norm_tau, st.accel_norm_sigma
         )
+        self._compass = CompassGuard(
+            st.mag_reject, st.mag_dip_reject, st.mag_norm_rate, st.mag_gate,
+            st.mag_gate_gps_s, st.mag_gate_timeout,
+        )  # fmt: skip
         self.diag = ComplementaryDiagnostics()
 
     # ------------------------------------------------------------ alignment
@@ -478,57 +482,27 @@ class ComplementaryFilter:
         d.bias = (bx, by, bz)
         return d
 
+    def _mag_check(self, mag):
+        """``mag``, or None while the compass guard finds it disturbed."""
+        d = self.diag
+        rejected = self._compass.check(mag, self.q, d.aligned)
+        d.mag_deviation, d.mag_norm = self._compass.deviation, self._compass.norm
+        d.mag_rejected = rejected
+        if rejected:
+            d.mag_rejected_count += 1
+            return None
+        return mag
+
     def _mag_gate(self, he: float, dt: float, initialising: bool) -> float | None:
-        """The compass heading error, or None while it is outside the innovation gate (a
-        jump no rotation explains: a disturbance). The gate opens when the GPS says our
-        heading is the wrong one (after a stuck gyro, say), or after ``mag_gate_timeout``."""
+        """The compass heading error, or None while the guard's innovation gate holds it."""
         s = self.settings
-        gated = not initialising and abs(he) > s.mag_gate
-        if not gated:
-            self._mag_gated_s = 0.0
-        else:
-            self._mag_gated_s += dt
-            g = self._gps_he_mean
-            ours_wrong = (
-                self.t is not None
-                and self.t - self._gps_he_t <= s.mag_gate_gps_s
-                and g * he > 0.0
-                and abs(g) >= 0.5 * s.mag_gate
-            )
-            gated = not ours_wrong and self._mag_gated_s < s.mag_gate_timeout
+        fresh = self.t is not None and self.t - self._gps_he_t <= s.mag_gate_gps_s
+        gated = self._compass.gate(he, dt, initialising, self._gps_he_mean if fresh else None)
         self.diag.mag_gated = gated
         if gated:
             self.diag.mag_gated_count += 1
             return None
         return he
-
-    def _mag_check(self, mag):
-        """``mag``, or None while it is disturbed: its strength off the usual one by
-        ``mag_reject``, or its inclination (the angle below the horizontal, from our tilt)
-        off the usual one by ``mag_dip_reject``. The usual values are learnt slowly from
-        undisturbed fields only."""
-        st = self.settings
-        m = math.sqrt(mag[0] * mag[0] + mag[1] * mag[1] + mag[2] * mag[2])
-        if m <= 0.0:
-            return mag
-        w, x, y, z = self.q
-        down = (mag[0] * 2.0 * (x * z - w * y) + mag[1] * 2.0 * (y * z + w * x)
-                + mag[2] * (w * w - x * x - y * y + z * z))  # fmt: skip
-        dip = math.asin(max(-1.0, min(1.0, down / m)))
-        if self._mag_norm is None or not self.diag.aligned:
-            self._mag_norm, self._mag_dip = m, dip
-            return mag
-        dev = abs(m / self._mag_norm - 1.0)
-        ddip = abs(dip - self._mag_dip)
-        if dev < 0.5 * st.mag_reject and ddip < 0.5 * st.mag_dip_reject:
-            self._mag_norm += st.mag_norm_rate * (m - self._mag_norm)
-            self._mag_dip += st.mag_norm_rate * (dip - self._mag_dip)
-        rejected = dev > st.mag_reject or ddip > st.mag_dip_reject
-        self.diag.mag_rejected = rejected
-        if rejected:
-            self.diag.mag_rejected_count += 1
-            return None
-        return mag
 
     # ------------------------------------------------------------ outputs
 

@@ -217,10 +217,20 @@ def ekf_symptoms(ev: Evidence, t0: float, t1: float, s: DiagnosisSettings) -> li
 RULES = (vibration, gps_glitch, compass, imu)
 
 
-def diagnose(alert: dict, ev: Evidence, now: float, s: DiagnosisSettings) -> dict:
-    """``{"cause": str | None, "evidence": [finding dicts, ranked]}`` of a divergence alert
-    (session times ``start_s``, ``end_s``; ``now`` ends the span of an open one)."""
-    t0 = min(alert["start_s"], alert.get("episode_start_s", alert["start_s"])) - s.lookback_s
+def diagnose(alert: dict, ev: Evidence, now: float, s: DiagnosisSettings, active=()) -> dict:
+    """``{"cause": str | None, "evidence": [finding dicts, ranked]}`` of an alert (session
+    times ``start_s``, ``end_s``; ``now`` ends the span of an open one). As it starts,
+    ``active`` (the alerts open then) gives it its episode: ``episode_start_s`` is set."""
+    if alert.get("end_s") is None and "episode_start_s" not in alert:
+        # one that starts while others are open suffers from what they suffer from (a
+        # stuck IMU's heading error outlives the IMU): its evidence starts with theirs
+        alert["episode_start_s"] = min(
+            [
+                alert["start_s"],
+                *(a.get("episode_start_s", a["start_s"]) for a in active if a is not alert),
+            ]
+        )
+    t0 = alert.get("episode_start_s", alert["start_s"]) - s.lookback_s
     t1 = alert["end_s"] if alert.get("end_s") is not None else now
     by_cause: dict[str, list[Finding]] = {}
     for rule in RULES:

@@ -186,19 +186,13 @@ class Evidence:
             self._run_turning = turning
             self._run_logged = False
             self._last_imu = sample
-        dev = 0.0
-        if mag is not None:
-            m = math.sqrt(mag[0] * mag[0] + mag[1] * mag[1] + mag[2] * mag[2])
-            ref = self._mag_ref
-            if ref is None:
-                self._mag_ref = m
-            else:
-                dev = abs(m / ref - 1.0) if ref > 0 else 0.0
-                if dev < 0.15:  # the usual field strength, learnt slowly, not from a disturbed one
-                    self._mag_ref = ref + 0.001 * (m - ref)
+        # the filter's compass guard measures the field strength against its usual value
+        dev = diag.mag_deviation if mag is not None else 0.0
+        self._mag_ref = diag.mag_norm
         self.own.add(ts, diag.accel_noise, 1.0 - diag.accel_weight, dev)
 
     def mag_reference(self) -> float | None:
+        """The usual field strength (gauss), as the filter's compass guard learnt it."""
         return self._mag_ref
 
     def fix(self, ts: float, ev: GpsFix, ned) -> None:

@@ -436,16 +436,7 @@ class VehiclePipeline:
         return self.onboard.second_opinion(i, err, self.imu.t)
 
     def _explain(self, alert: dict, t: float) -> dict:
-        if alert.get("end_s") is None and "episode_start_s" not in alert:
-            # an alert that starts while others are active belongs to their episode: the
-            # cause of the first (a stuck IMU, say) may be what this one still suffers from
-            starts = [
-                a.get("episode_start_s", a["start_s"])
-                for a in self.alerts.active.values()
-                if a is not alert
-            ]
-            alert["episode_start_s"] = min([alert["start_s"], *starts])
-        return diagnose(alert, self.evidence, t, self.s.diagnosis)
+        return diagnose(alert, self.evidence, t, self.s.diagnosis, self.alerts.active.values())
 
     def _alert_update(self, a) -> AlertUpdate:
         state, alert = a

@@ -1,0 +1,73 @@
+"""The magnetometer as a heading reference, judged as it goes (per sample, plain floats).
+
+A magnetic disturbance (motor currents, steel nearby) turns the compass heading without
+making a sample look wrong. :class:`CompassGuard` keeps the usual field strength and
+inclination (learnt slowly from undisturbed samples) and refuses a field off either, and
+holds an innovation gate: once the filter is initialised, a compass heading far from ours
+is not followed, unless GPS velocity matching says ours is the wrong one, or for longer
+than a timeout. Frames: body FRD, navigation NED; rad, s; any field unit.
+"""
+
+from __future__ import annotations
+
+import math
+
+
+class CompassGuard:
+    """``check`` each magnetometer sample, ``gate`` each compass heading error."""
+
+    def __init__(
+        self,
+        reject: float,
+        dip_reject: float,
+        rate: float,
+        gate: float,
+        gate_gps_s: float,
+        gate_timeout: float,
+    ) -> None:
+        self.reject = reject  # fraction: strength this far off the usual is disturbed
+        self.dip_reject = dip_reject  # rad: inclination this far off the usual is disturbed
+        self.rate = rate  # per sample: how fast the usual strength and dip are learnt
+        self.gate_width = gate  # rad
+        self.gate_gps_s = gate_gps_s  # s: how fresh the GPS's word must be
+        self.gate_timeout = gate_timeout  # s
+        self.norm: float | None = None  # the usual field strength
+        self.dip = 0.0  # rad, the usual inclination (positive: the field points down)
+        self.deviation = 0.0  # fraction, of the last sample's strength from the usual
+        self._gated_s = 0.0
+
+    def check(self, mag, q, aligned: bool) -> bool:
+        """True when ``mag`` (body) is disturbed: its strength off the usual one by
+        ``reject``, or its inclination (from the attitude ``q``, scalar first) off the
+        usual one by ``dip_reject``. Before alignment it only sets the usual values."""
+        m = math.sqrt(mag[0] * mag[0] + mag[1] * mag[1] + mag[2] * mag[2])
+        if m <= 0.0:
+            return False
+        w, x, y, z = q
+        # the field's component along the navigation down axis, in body: [BN] e_down
+        down = (mag[0] * 2.0 * (x * z - w * y) + mag[1] * 2.0 * (y * z + w * x)
+                + mag[2] * (w * w - x * x - y * y + z * z))  # fmt: skip
+        dip = math.asin(max(-1.0, min(1.0, down / m)))
+        if self.norm is None or not aligned:
+            self.norm, self.dip, self.deviation = m, dip, 0.0
+            return False
+        dev = abs(m / self.norm - 1.0)
+        ddip = abs(dip - self.dip)
+        self.deviation = dev
+        if dev < 0.5 * self.reject and ddip < 0.5 * self.dip_reject:
+            self.norm += self.rate * (m - self.norm)
+            self.dip += self.rate * (dip - self.dip)
+        return dev > self.reject or ddip > self.dip_reject
+
+    def gate(self, he: float, dt: float, initialising: bool, ours_wrong: float | None) -> bool:
+        """True while the compass heading error ``he`` (rad) is not to be followed: outside
+        the gate once initialised, unless ``ours_wrong`` (the GPS's fresh mean heading
+        error, or None) has its sign and at least half the gate, or for ``gate_timeout``."""
+        if initialising or abs(he) <= self.gate_width:
+            self._gated_s = 0.0
+            return False
+        self._gated_s += dt
+        if ours_wrong is not None and ours_wrong * he > 0.0:
+            if abs(ours_wrong) >= 0.5 * self.gate_width:
+                return False
+        return self._gated_s < self.gate_timeout
