@@ -98,13 +98,12 @@ def test_the_autopilots_messages_are_served_oldest_first_and_filter_by_severity(
 
 def test_alerts_in_the_api_carry_a_cause_and_evidence(http):
     # the calm simulator gives no evidence: the fields are there, null and empty
-    alerts = wait_for(
-        lambda: http.get("/api/vehicles/1/history", params={"seconds": 600}).json()["alerts"],
-        20, what="an alert",
-    )  # fmt: skip
-    for a in alerts:
-        if a["axis"] in ("roll", "pitch", "yaw"):
-            assert "cause" in a and a["cause"] is None and a["evidence"] == [], a
+    def divergence():
+        alerts = http.get("/api/vehicles/1/history", params={"seconds": 600}).json()["alerts"]
+        return [a for a in alerts if a["axis"] in ("roll", "pitch", "yaw")]
+
+    for a in wait_for(divergence, 20, what="a divergence alert"):
+        assert "cause" in a and a["cause"] is None and a["evidence"] == [], a
 
 
 def test_bad_parameters_get_422_and_unknown_vehicles_404(http):
