@@ -22,8 +22,12 @@ def analyze(
     settings: PipelineSettings | None = None,
     progress: bool = True,
     keep_pipelines: bool = False,
+    batch: bool = True,
 ) -> dict:
-    """Analyse the log at ``path``; raises SourceError for an unreadable input."""
+    """Analyse the log at ``path``; raises SourceError for an unreadable input.
+
+    ``batch`` False runs the live service's streaming statistics instead of the deferred
+    ones (the same numbers, slower: tests/test_batch.py compares them)."""
     if not os.path.isfile(path):
         raise SourceError(f"no such log file: {path!r}")
     source = open_source(path)
@@ -31,6 +35,7 @@ def analyze(
         raise SourceError(f"{path!r} is not a log file (.tlog, .bin, .ulg)")
     base = settings or PipelineSettings()
     base.record = True
+    base.batch = batch
     session = Session(base)
     ingestor, hub = session.ingestor, session.hub
     bar = ProgressBar(1.0, f"analyze {os.path.basename(path)}") if progress else None

@@ -8,17 +8,20 @@ two reports is compared with the normalised linear interpolation of the two.
 from __future__ import annotations
 
 from mavkin.events import AttitudeReport
-from mavkin.kinematics.scalar import attitude_to_quat, quat_to_attitude
+from mavkin.kinematics.scalar import attitude_to_quat
 from mavkin.vehicle.compare import ErrorStats, SettledWindow, euler_error_deg, nlerp
+from mavkin.vehicle.deferred import DeferredErrorStats
 from mavkin.vehicle.truth import PROPAGATORS
 
 MAX_REPORT_GAP_S = 1.0  # no interpolation across a longer silence
 
 
 class AutopilotComparator:
-    def __init__(self, settled: SettledWindow | None = None) -> None:
-        self.own = ErrorStats(settled=settled)
-        self.gyro = {n: ErrorStats(settled=settled) for n in PROPAGATORS}
+    def __init__(self, settled: SettledWindow | None = None, deferred: bool = False) -> None:
+        """``deferred``: keep the samples and compute the statistics at the end (analyze)."""
+        stats = DeferredErrorStats if deferred else ErrorStats
+        self.own = stats(settled=settled)
+        self.gyro = {n: stats(settled=settled) for n in PROPAGATORS}
         self.reset()
 
     def reset(self) -> None:
@@ -60,15 +63,13 @@ class AutopilotComparator:
         self._compared_t = t_imu
         return nlerp(prev[1], q_ap, (t_imu - prev[0]) / (ev.t - prev[0]))
 
-    def score(self, ts: float, own, ap_e, props_q: dict | None):
-        """Own and gyro-only errors (deg) at session time ``ts``: ``(err, gyro_errs)``."""
+    def score(self, ts: float, own, ap_e, props_q: dict | None) -> tuple[float, float, float]:
+        """Own and gyro-only errors (deg) at session time ``ts`` into the statistics;
+        returns ours minus the autopilot (deg), which the alerts watch."""
         err = euler_error_deg(own, ap_e)
         self.own.add(ts, err)
-        if props_q is None:
-            return err, None
-        gyro_errs = {}
-        for name, qg in props_q.items():
-            if qg is not None:
-                gyro_errs[name] = euler_error_deg(quat_to_attitude(*qg), ap_e)
-                self.gyro[name].add(ts, gyro_errs[name])
-        return err, gyro_errs
+        if props_q is not None:
+            for name, qg in props_q.items():
+                if qg is not None:
+                    self.gyro[name].add_quat(ts, qg, ap_e)
+        return err

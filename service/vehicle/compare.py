@@ -7,6 +7,8 @@ from collections import deque
 from collections.abc import Callable
 from dataclasses import dataclass
 
+from mavkin.kinematics.scalar import quat_to_attitude
+
 AXES = ("roll", "pitch", "yaw")
 
 
@@ -99,7 +101,11 @@ class SettledWindow:
 
 class ErrorStats:
     """RMS, max and a recent-window RMS of three error series (degrees); the same over the
-    settled window when one is given. ``yaw=False`` for a reference that has no yaw."""
+    settled window when one is given. ``yaw=False`` for a reference that has no yaw.
+    Running sums, for the live service; ``analyze`` uses the deferred twin
+    (:class:`mavkin.vehicle.deferred.DeferredErrorStats`)."""
+
+    deferred = False
 
     def __init__(
         self, window_s: float = 10.0, settled: SettledWindow | None = None, yaw: bool = True
@@ -161,6 +167,16 @@ class ErrorStats:
             rq[1] -= old[1] * old[1]
             rq[2] -= old[2] * old[2]
 
+    def add_attitudes(self, t: float, est, ref) -> tuple[float, float, float]:
+        """The error of 3-2-1 angles ``est`` against ``ref`` (rad); returns it (deg)."""
+        err = euler_error_deg(est, ref)
+        self.add(t, err)
+        return err
+
+    def add_quat(self, t: float, q, ref) -> tuple[float, float, float]:
+        """The error of quaternion ``q`` against 3-2-1 angles ``ref`` (rad); returns it (deg)."""
+        return self.add_attitudes(t, quat_to_attitude(*q), ref)
+
     def rms(self) -> tuple[float, float, float] | None:
         if not self.n:
             return None
@@ -170,36 +186,51 @@ class ErrorStats:
         """The contract's ``{"roll_rms_deg", "pitch_rms_deg", "yaw_rms_deg", "samples"}`` plus extras."""
         if not self.n:
             return None
-        rms = self.rms()
         m = len(self._recent)
-        recent = [math.sqrt(max(0.0, s) / m) if m else None for s in self._recent_sq]
-        out = {f"{ax}_rms_deg": round(rms[i], 4) for i, ax in enumerate(AXES)}
-        out["samples"] = self.n
-        out.update({f"{ax}_max_deg": round(self.max[i], 4) for i, ax in enumerate(AXES)})
-        out.update(
-            {
-                f"{ax}_recent_rms_deg": (round(recent[i], 4) if recent[i] is not None else None)
-                for i, ax in enumerate(AXES)
-            }
-        )
+        settled = None
         if self.settled is not None:
-            out["settled"] = self.settled_summary()
-        if not self.yaw:
-            for k in ("yaw_rms_deg", "yaw_max_deg", "yaw_recent_rms_deg"):
-                out[k] = None
-        return out
+            settled = (self.s_n, self.s_sq, self.s_max)
+        return error_summary(self.n, self.sq, self.max, m, self._recent_sq, settled, self.yaw)
 
     def settled_summary(self) -> dict | None:
         """RMS and max over the settled window, or None before it began."""
-        n = self.s_n
-        if not n:
-            return None
-        out = {f"{ax}_rms_deg": round(math.sqrt(self.s_sq[i] / n), 4) for i, ax in enumerate(AXES)}
-        out["samples"] = n
-        out.update({f"{ax}_max_deg": round(self.s_max[i], 4) for i, ax in enumerate(AXES)})
-        if not self.yaw:
-            out["yaw_rms_deg"] = out["yaw_max_deg"] = None
-        return out
+        return settled_summary(self.s_n, self.s_sq, self.s_max, self.yaw)
+
+
+def error_summary(n: int, sq, mx, m: int, recent_sq, settled, yaw: bool) -> dict:
+    """The summary of ``n`` errors (deg) with sums of squares ``sq`` and maxima ``mx`` per
+    axis; ``m`` of them in the recent window with sums of squares ``recent_sq``;
+    ``settled`` the ``(n, sq, max)`` of the settled window, or None without one.
+    One definition for :class:`ErrorStats` and its deferred twin."""
+    rms = [math.sqrt(s / n) for s in sq]
+    recent = [math.sqrt(max(0.0, s) / m) if m else None for s in recent_sq]
+    out = {f"{ax}_rms_deg": round(rms[i], 4) for i, ax in enumerate(AXES)}
+    out["samples"] = n
+    out.update({f"{ax}_max_deg": round(mx[i], 4) for i, ax in enumerate(AXES)})
+    out.update(
+        {
+            f"{ax}_recent_rms_deg": (round(recent[i], 4) if recent[i] is not None else None)
+            for i, ax in enumerate(AXES)
+        }
+    )
+    if settled is not None:
+        out["settled"] = settled_summary(*settled, yaw)
+    if not yaw:
+        for k in ("yaw_rms_deg", "yaw_max_deg", "yaw_recent_rms_deg"):
+            out[k] = None
+    return out
+
+
+def settled_summary(n: int, sq, mx, yaw: bool) -> dict | None:
+    """RMS and max over the settled window, or None before it began."""
+    if not n:
+        return None
+    out = {f"{ax}_rms_deg": round(math.sqrt(sq[i] / n), 4) for i, ax in enumerate(AXES)}
+    out["samples"] = n
+    out.update({f"{ax}_max_deg": round(mx[i], 4) for i, ax in enumerate(AXES)})
+    if not yaw:
+        out["yaw_rms_deg"] = out["yaw_max_deg"] = None
+    return out
 
 
 @dataclass
@@ -341,6 +372,8 @@ def nlerp(q0, q1, a: float) -> list[float]:
 class AngleStats:
     """RMS and max of an angle error (deg)."""
 
+    deferred = False
+
     def __init__(self) -> None:
         self.n = 0
         self.sq = 0.0
@@ -351,14 +384,24 @@ class AngleStats:
         self.sq += a * a
         self.max = max(self.max, a)
 
+    def add_quats(self, q1, q2) -> float:
+        """The rotation angle between two unit quaternions; returns it (deg)."""
+        a = angle_between_deg(q1, q2)
+        self.add(a)
+        return a
+
     def summary(self) -> dict | None:
-        if not self.n:
-            return None
-        return {
-            "angle_rms_deg": round(math.sqrt(self.sq / self.n), 4),
-            "angle_max_deg": round(self.max, 4),
-            "samples": self.n,
-        }
+        return angle_summary(self.n, self.sq, self.max)
+
+
+def angle_summary(n: int, sq: float, mx: float) -> dict | None:
+    if not n:
+        return None
+    return {
+        "angle_rms_deg": round(math.sqrt(sq / n), 4),
+        "angle_max_deg": round(mx, 4),
+        "samples": n,
+    }
 
 
 class DistanceStats:

@@ -15,8 +15,9 @@ OPINION_FRESH_S = 1.0  # an opinion older than this (vehicle time) is not given
 
 
 class OnboardDcm:
-    def __init__(self, settled: SettledWindow | None = None) -> None:
-        self.vs_ours = AutopilotComparator(settled)  # ours minus the DCM, at our IMU times
+    def __init__(self, settled: SettledWindow | None = None, deferred: bool = False) -> None:
+        # ours minus the DCM, at our IMU times
+        self.vs_ours = AutopilotComparator(settled, deferred)
 
     def reset(self) -> None:
         self.vs_ours.reset()

@@ -117,9 +117,9 @@ class VehiclePipeline:
         self.gps = GpsTrack()
         self.settled = SettledWindow()
         self.dr = DeadReckoningMonitor(s.strapdown, s.gps_outage, self.series, self.settled)
-        self.vs_autopilot = AutopilotComparator(self.settled)
-        self.onboard = OnboardDcm(self.settled)  # AHRS2: the autopilot's second estimator
-        self.vs_truth = TruthScorer(self.series, self.settled)
+        self.vs_autopilot = AutopilotComparator(self.settled, s.batch)
+        self.onboard = OnboardDcm(self.settled, s.batch)  # AHRS2: the autopilot's second estimator
+        self.vs_truth = TruthScorer(self.series, self.settled, s.batch)
         self.alerts = DivergenceMonitor(s.alerts)
         self.silence = SilenceWatch(self.alerts, s.alerts.silence_s, s.alerts.gps_silence_s)
         self.evidence = Evidence()  # the autopilot's messages and health, for the diagnosis
@@ -308,7 +308,7 @@ class VehiclePipeline:
         return self._status_due(ts, out)
 
     def _status_due(self, ts: float, out: list[Update]) -> list[Update]:
-        if ts - self._last_status >= 1.0:
+        if ts - self._last_status >= 1.0 and not self.s.batch:  # a batch has no one to tell
             self._last_status = ts
             out.append(self.status_update())
         return out
@@ -364,12 +364,12 @@ class VehiclePipeline:
         own = self.own_euler
         ts_i = self.clock.at(ti)
         props_q = self.props.quats() if self.props is not None else None
-        err, gyro_errs = cmp.score(ts_i, own, ap_e, props_q)
+        err = cmp.score(ts_i, own, ap_e, props_q)
         if self.alerts_held() is None:  # an alert on an estimate without a reference is noise
             for a in self.alerts.update(ts_i, err, self._second_opinion):
                 out.append(self._alert_update(a))
         if self.series is not None:
-            self.series.comparison(ts_i, own, ap_e, gyro_errs, PROPAGATORS, ti)
+            self.series.comparison(ts_i, own, ap_e, ti)
         if self._comparisons.due(ts_i):
             out.append(ErrorUpdate(ti, ev.t_host, ts_i, err[0], err[1], err[2]))
             out.append(AutopilotUpdate(ti, ev.t_host, tuple(qa), *ap_e))

@@ -2,29 +2,103 @@
 
 from __future__ import annotations
 
-KEYS = (
-    "t", "vt", "segment", "own", "ap", "gyro_err",  # at each autopilot comparison
-    "truth_t", "truth_vt", "truth_segment", "truth", "own_at_truth", "angle_t", "angle",
-    "gyro_angle",  # at each truth sample scored
-    "ap_at_truth",
-    "dr_t", "dr_planar", "dr_strapdown", "gps_ned",  # at each GPS fix
-    "dcm_t", "dcm",  # at each onboard DCM report (AHRS2)
-)  # fmt: skip
+import heapq
+import math
+from array import array
+from collections.abc import Sequence
+
+from mavkin.vehicle.truth import PROPAGATORS
+
+# name: (values per row, what a row reads as); rows by event
+#   at each autopilot comparison: t, vt, segment, own, ap
+#   at each truth sample scored: truth_t, truth_vt, truth_segment, truth, own_at_truth, and
+#     (streaming statistics only: deferred ones hold them) angle_t, angle, gyro_angle
+#   at each autopilot report bracketing truth: ap_at_truth (t, roll, pitch, yaw)
+#   at each GPS fix: dr_t, gps_ned, dr_planar, dr_strapdown; at each onboard DCM report:
+#     dcm_t, dcm
+COLUMNS = {
+    "t": 1, "vt": 1, "segment": 1, "own": 3, "ap": 3,
+    "truth_t": 1, "truth_vt": 1, "truth_segment": 1, "truth": 3, "own_at_truth": 3,
+    "angle_t": 1, "angle": 1, "gyro_angle": len(PROPAGATORS),
+    "ap_at_truth": 4,
+    "dr_t": 1, "dr_planar": 2, "dr_strapdown": 3, "gps_ned": 3,
+    "dcm_t": 1, "dcm": 3,
+}  # fmt: skip
+KEYS = tuple(COLUMNS)
+_NAN = math.nan
+
+
+class Column(Sequence):
+    """One recorded series, stored flat (8 bytes a value, NaN for None) and read as a
+    sequence of floats or tuples (None where nothing was recorded); ``names`` reads each
+    row as a dict instead. ``values()`` gives the numpy array without copying rows."""
+
+    def __init__(self, width: int, names: tuple[str, ...] | None = None) -> None:
+        self.width = width
+        self.names = names
+        self.data = array("d")
+
+    def append(self, value) -> None:
+        if self.width == 1:
+            self.data.append(_NAN if value is None else value)
+        elif value is None:
+            self.data.extend((_NAN,) * self.width)
+        else:
+            self.data.extend(value)
+
+    def __len__(self) -> int:
+        return len(self.data) // self.width
+
+    def _row(self, i: int):
+        w = self.width
+        if w == 1:
+            v = self.data[i]
+            return None if v != v else v
+        row = self.data[i * w : (i + 1) * w]
+        if self.names is not None:
+            return {n: (None if v != v else v) for n, v in zip(self.names, row, strict=True)}
+        return None if row[0] != row[0] else tuple(row)
+
+    def __getitem__(self, i):
+        if isinstance(i, slice):
+            return [self._row(j) for j in range(*i.indices(len(self)))]
+        n = len(self)
+        if i < 0:
+            i += n
+        if not 0 <= i < n:
+            raise IndexError(i)
+        return self._row(i)
+
+    def __iter__(self):
+        for i in range(len(self)):
+            yield self._row(i)
+
+    def __eq__(self, other) -> bool:
+        return list(self) == list(other)
+
+    def values(self):
+        """The column as a numpy array, ``(N,)`` or ``(N, width)``, NaN where absent."""
+        import numpy as np
+
+        a = np.frombuffer(self.data, dtype=float)
+        return a if self.width == 1 else a.reshape(-1, self.width)
 
 
 class SeriesRecorder:
-    """Lists by name (``recorder["own"]``); session time in s, angles in rad, NED in m."""
+    """Columns by name (``recorder["own"]``); session time in s, angles in rad, NED in m.
+
+    Flat arrays, not Python objects: a one-hour 50 Hz log's series take about 60 MB."""
 
     def __init__(self) -> None:
-        self._data: dict[str, list] = {k: [] for k in KEYS}
+        self._data: dict[str, Column] = {
+            k: Column(w, PROPAGATORS if k == "gyro_angle" else None) for k, w in COLUMNS.items()
+        }
         self.segment = 0  # the pipeline's, kept up to date across reboots
 
-    def __getitem__(self, key: str) -> list:
+    def __getitem__(self, key: str) -> Column:
         return self._data[key]
 
-    def comparison(
-        self, ts: float, own, ap, gyro_errs: dict | None, propagators, t: float | None = None
-    ) -> None:
+    def comparison(self, ts: float, own, ap, t: float | None = None) -> None:
         """``ts`` session time, ``t`` vehicle time (s) of the IMU sample compared."""
         d = self._data
         d["t"].append(ts)
@@ -32,18 +106,18 @@ class SeriesRecorder:
         d["segment"].append(self.segment)
         d["own"].append(own)
         d["ap"].append(ap)
-        if gyro_errs is not None:
-            d["gyro_err"].append((ts, *(gyro_errs.get(n) for n in propagators)))
 
     def truth(
-        self, ts: float, truth_e, own_e, angle: float, gyro_angles: dict, t: float | None = None
-    ) -> None:
+        self, ts: float, truth_e, own_e, angle: float | None, gyro_angles: dict,
+        t: float | None = None,
+    ) -> None:  # fmt: skip
         d = self._data
         d["truth_vt"].append(t)
         d["truth_segment"].append(self.segment)
-        d["angle_t"].append(ts)
-        d["angle"].append(angle)
-        d["gyro_angle"].append(gyro_angles)
+        if angle is not None:  # None from deferred statistics: they hold the angles
+            d["angle_t"].append(ts)
+            d["angle"].append(angle)
+            d["gyro_angle"].append(tuple(gyro_angles.get(n, _NAN) for n in PROPAGATORS))
         d["truth_t"].append(ts)
         d["truth"].append(truth_e)
         d["own_at_truth"].append(own_e)
@@ -76,17 +150,29 @@ def series_rows(rec: SeriesRecorder):
     autopilot's interpolated to it). Vehicle time in s, angles in rad, None where absent."""
     d = rec._data
     ap_at = {row[0]: row[1:] for row in d["ap_at_truth"]}  # by session time
-    rows = [
-        (ts, (vt, seg, *own, *ap, None, None, None))
+    none3 = (None, None, None)
+
+    def at_imu():
         for ts, vt, seg, own, ap in zip(
             d["t"], d["vt"], d["segment"], d["own"], d["ap"], strict=True
-        )
-    ]
-    for ts, vt, seg, tr, own in zip(
-        d["truth_t"], d["truth_vt"], d["truth_segment"], d["truth"], d["own_at_truth"], strict=True
-    ):
-        ap = ap_at.get(ts, (None, None, None))
-        rows.append((ts, (vt, seg, *own, *ap, *tr)))
-    rows.sort(key=lambda r: r[0])
+        ):
+            yield ts, (vt, int(seg), *own, *ap, *none3)
+
+    def at_truth():
+        for ts, vt, seg, tr, own in zip(
+            d["truth_t"], d["truth_vt"], d["truth_segment"], d["truth"], d["own_at_truth"],
+            strict=True,
+        ):  # fmt: skip
+            yield ts, (vt, int(seg), *own, *ap_at.get(ts, none3), *tr)
+
+    if _ordered(d["t"].values()) and _ordered(d["truth_t"].values()):
+        # each stream is in time order: merge them (stable: comparisons first on a tie)
+        rows = heapq.merge(at_imu(), at_truth(), key=lambda r: r[0])
+    else:
+        rows = sorted([*at_imu(), *at_truth()], key=lambda r: r[0])
     for _, row in rows:
         yield row
+
+
+def _ordered(t) -> bool:
+    return len(t) < 2 or bool((t[1:] >= t[:-1]).all())

@@ -24,6 +24,8 @@ class PipelineSettings:
     min_imu_rate_hz: float = 10.0  # below this gyro integration means nothing
     gps_outage: tuple[float, float] | None = None  # (start s, seconds) in session time
     record: bool = False  # keep time series (for analyze reports)
+    # analyze: statistics kept as samples and computed at the end, no 1 Hz status snapshots
+    batch: bool = False
     publish_rate_hz: float = 50.0  # estimate, autopilot, error, truth updates (0: every sample)
     gps_fresh_s: float = 1.0
     speed_fresh_s: float = 2.0

@@ -9,6 +9,7 @@ from __future__ import annotations
 
 import math
 from collections import deque
+from typing import TYPE_CHECKING
 
 from mavkin.events import Truth
 from mavkin.kinematics.scalar import attitude_to_quat, quat_to_attitude
@@ -16,11 +17,12 @@ from mavkin.vehicle.compare import (
     AngleStats,
     ErrorStats,
     SettledWindow,
-    angle_between_deg,
-    euler_error_deg,
     nlerp,
 )
-from mavkin.vehicle.series import SeriesRecorder
+from mavkin.vehicle.deferred import DeferredAngleStats, DeferredErrorStats
+
+if TYPE_CHECKING:
+    from mavkin.vehicle.series import SeriesRecorder
 
 PROPAGATORS = ("quat", "dcm", "mrp", "euler321")
 
@@ -28,16 +30,24 @@ PROPAGATORS = ("quat", "dcm", "mrp", "euler321")
 class TruthScorer:
     """Own, autopilot, gyro-only and accelerometer-tilt errors against truth (deg)."""
 
-    def __init__(self, series: SeriesRecorder | None, settled: SettledWindow | None = None) -> None:
+    def __init__(
+        self,
+        series: SeriesRecorder | None,
+        settled: SettledWindow | None = None,
+        deferred: bool = False,
+    ) -> None:
+        """``deferred``: keep the samples and compute the statistics at the end (analyze)."""
         self.series = series
-        self.own = ErrorStats(settled=settled)
-        self.autopilot = ErrorStats(settled=settled)
-        self.onboard = ErrorStats(settled=settled)  # the autopilot's onboard DCM (AHRS2)
-        self.gyro = {n: ErrorStats(settled=settled) for n in PROPAGATORS}
+        stats = DeferredErrorStats if deferred else ErrorStats
+        angles = DeferredAngleStats if deferred else AngleStats
+        self.own = stats(settled=settled)
+        self.autopilot = stats(settled=settled)
+        self.onboard = stats(settled=settled)  # the autopilot's onboard DCM (AHRS2)
+        self.gyro = {n: stats(settled=settled) for n in PROPAGATORS}
         # a plain accelerometer-tilt "filter", for reference: it has no yaw of its own
-        self.accel_tilt = ErrorStats(settled=settled, yaw=False)
-        self.angle = AngleStats()
-        self.gyro_angle = {n: AngleStats() for n in PROPAGATORS}
+        self.accel_tilt = stats(settled=settled, yaw=False)
+        self.angle = angles()
+        self.gyro_angle = {n: angles() for n in PROPAGATORS}
         self.latest: Truth | None = None
         self.reset()
 
@@ -96,25 +106,26 @@ class TruthScorer:
             tt, ts_t, truth_e = pend.popleft()
             if tt >= t0:
                 qa = nlerp(q0, q1, (tt - t0) / (t1 - t0))
-                ap_e = quat_to_attitude(*qa)
-                stats.add(ts_t, euler_error_deg(ap_e, truth_e))
-                if series is not None:
+                if series is None:
+                    stats.add_quat(ts_t, qa, truth_e)
+                else:
+                    ap_e = quat_to_attitude(*qa)
+                    stats.add_attitudes(ts_t, ap_e, truth_e)
                     series.autopilot_at_truth(ts_t, ap_e)
 
     def _score(self, ts: float, truth_e, q_true, own_q, props_q, accel, t=None) -> None:
         own_e = quat_to_attitude(*own_q)
-        self.own.add(ts, euler_error_deg(own_e, truth_e))
+        self.own.add_attitudes(ts, own_e, truth_e)
         ax, ay, az = accel
         tilt = (math.atan2(-ay, -az), math.atan2(ax, math.hypot(ay, az)), truth_e[2])
-        self.accel_tilt.add(ts, euler_error_deg(tilt, truth_e))
-        # Euler errors mean little near pitch +-90 deg: the rotation angle always does
-        angle = angle_between_deg(own_q, q_true)
-        self.angle.add(angle)
+        self.accel_tilt.add_attitudes(ts, tilt, truth_e)
+        # Euler errors mean little near pitch +-90 deg: the rotation angle always does;
+        # deferred statistics give no angle now (None), and the series then has none
+        angle = self.angle.add_quats(own_q, q_true)
         angles = {}
         for name, qg in props_q.items():
             if qg is not None:
-                self.gyro[name].add(ts, euler_error_deg(quat_to_attitude(*qg), truth_e))
-                angles[name] = angle_between_deg(qg, q_true)
-                self.gyro_angle[name].add(angles[name])
+                self.gyro[name].add_quat(ts, qg, truth_e)
+                angles[name] = self.gyro_angle[name].add_quats(qg, q_true)
         if self.series is not None:
             self.series.truth(ts, truth_e, own_e, angle, angles, t)

@@ -15,6 +15,7 @@ import html
 import json
 import math
 
+import numpy as np
 from mavkin.outlets.report.plots import (
     attitude_figure,
     decimate_minmax,
@@ -26,6 +27,7 @@ from mavkin.outlets.report.plots import (
 from mavkin.outlets.report.summary import WARNING, alert_line, sentences
 from mavkin.vehicle.compare import euler_error_deg
 from mavkin.vehicle.scores import COMPARISONS
+from mavkin.vehicle.truth import PROPAGATORS
 
 __all__ = ["decimate_minmax", "html_report"]
 
@@ -154,6 +156,18 @@ def _tilt(err) -> float:
     return math.hypot(err[0], err[1])
 
 
+def _drifts(p) -> dict:
+    """Each gyro-only propagator's drift from the autopilot, ``{label: (t, deg)}``, from the
+    samples deferred statistics keep (analyze's); empty for running sums."""
+    out = {}
+    for name, label in zip(PROPAGATORS, ("quaternion", "DCM", "MRP", "3-2-1 Euler"), strict=True):
+        stats = p.vs_autopilot.gyro[name]
+        if stats.deferred and stats.n:
+            t, err = stats.errors()
+            out[label] = (t, np.sqrt((err * err).sum(axis=1)))
+    return out
+
+
 def _plots(v: dict, p, marked: list[dict]) -> list[str]:
     s = p.series
     end = p.session_time()
@@ -201,15 +215,11 @@ def _plots(v: dict, p, marked: list[dict]) -> list[str]:
                 + ("; below, each estimator's tilt error against truth." if truth_lines else "."),
             )
         )
-    if s["gyro_err"]:
-        gt = [g[0] for g in s["gyro_err"]]
-        drifts = {
-            name: [None if g[j + 1] is None else math.sqrt(sum(c * c for c in g[j + 1])) for g in s["gyro_err"]]
-            for j, name in enumerate(("quaternion", "DCM", "MRP", "3-2-1 Euler"))
-        }  # fmt: skip
+    drifts = _drifts(p)
+    if drifts:
         out.append(
             _figure(
-                drift_figure(gt, drifts),
+                drift_figure(drifts),
                 "drift",
                 "Gyro-only propagation from the same start: drift from the autopilot (norm of the roll, pitch and yaw differences).",
             )

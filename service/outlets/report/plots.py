@@ -229,11 +229,12 @@ def error_figure(t, errors, thresholds, spans, alerts, messages, truth_lines=Non
     return fig
 
 
-def drift_figure(t, drifts: dict):
-    """Gyro-only propagators' drift from the autopilot (deg) against time."""
+def drift_figure(drifts: dict):
+    """Gyro-only propagators' drift from the autopilot (deg) against time:
+    ``drifts[name] = (t, deg)``."""
     plt = _pyplot()
     fig, ax = plt.subplots(figsize=(9, 2.8), layout="constrained")
-    for name, vals in drifts.items():
+    for name, (t, vals) in drifts.items():
         x, y = decimate_minmax(t, vals)
         ax.plot(x, _nan(y), lw=1.0, label=name)
     ax.set_ylabel("drift (deg)")

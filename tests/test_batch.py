@@ -1,0 +1,171 @@
+"""``analyze``'s batch path (deferred statistics) against the live service's streaming one.
+
+The live service keeps running sums (ErrorStats) because it shows them every second;
+``analyze`` keeps the samples and computes the statistics once, with numpy
+(DeferredErrorStats). Both must give the same numbers: per statistic to 1e-9 relative
+before rounding, and the same ``analyze --json`` after it.
+"""
+
+from __future__ import annotations
+
+import math
+
+import numpy as np
+import pytest
+from hypothesis import given
+from hypothesis import strategies as st
+from mavkin.commands.analyze import analyze
+from mavkin.sim.faults import Fault
+from mavkin.vehicle.compare import AngleStats, ErrorStats, SettledWindow
+from mavkin.vehicle.deferred import (
+    DeferredAngleStats,
+    DeferredErrorStats,
+    quats_to_attitudes,
+    recent_start,
+)
+from mavkin.vehicle.truth import PROPAGATORS
+from scipy.spatial.transform import Rotation
+
+from .conftest import shared_log, write_sim_tlog
+
+angles = st.floats(-400.0, 400.0, allow_nan=False)
+steps = st.floats(-3.0, 5.0, allow_nan=False)  # some samples go back in time
+
+
+def _close(a, b, rel=1e-9) -> bool:
+    return all(math.isclose(x, y, rel_tol=rel, abs_tol=1e-12) for x, y in zip(a, b, strict=True))
+
+
+@given(
+    st.lists(st.tuples(steps, angles, angles, angles), min_size=1, max_size=60),
+    st.integers(0, 60),
+)
+def test_deferred_error_statistics_equal_the_running_sums(rows, settle_at):
+    """Whole, settled (a window opening mid-stream) and recent-window figures, with times
+    that repeat and go backwards (the recent window's rule sees them)."""
+    sw = SettledWindow()
+    live, batch = ErrorStats(settled=sw), DeferredErrorStats(settled=sw)
+    t = 0.0
+    for k, (dt, *err) in enumerate(rows):
+        if k == settle_at:
+            sw.start = t
+        t += dt
+        live.add(t, tuple(err))
+        batch.add(t, tuple(err))
+    assert batch.summary() == live.summary()
+    assert _close(batch.rms(), live.rms())
+    _, e = batch.errors()
+    assert _close((e * e).sum(axis=0), live.sq)
+    assert batch.last == live.last
+
+
+def test_deferred_statistics_by_hand():
+    """Figures worked out by hand, so that a mistake both paths share shows."""
+    sw = SettledWindow()
+    s = DeferredErrorStats(settled=sw, window_s=10.0)
+    s.add(0.0, (3.0, -4.0, 0.0))
+    sw.start = 5.0
+    s.add(5.0, (0.0, 0.0, 12.0))
+    s.add(20.0, (-1.0, 2.0, -2.0))
+    out = s.summary()
+    assert out["roll_rms_deg"] == round(math.sqrt(10 / 3), 4)
+    assert out["yaw_max_deg"] == 12.0 and out["pitch_max_deg"] == 4.0
+    assert out["samples"] == 3
+    # only the last sample is within 10 s of the last
+    assert out["pitch_recent_rms_deg"] == 2.0
+    assert out["settled"]["samples"] == 2
+    assert out["settled"]["yaw_rms_deg"] == round(math.sqrt(148 / 2), 4)
+
+
+def test_recent_window_replays_the_streaming_rule_out_of_order():
+    # times 0, 20, 5: the sample at 5 s is added after 20 s; ErrorStats pops 0 (older than
+    # 20 - 10) and then 20 (later than 5): only 5 stays
+    assert recent_start(np.array([0.0, 20.0, 5.0]), 10.0) == 2
+    assert recent_start(np.array([0.0, 5.0, 12.0, 20.0]), 10.0) == 2
+
+
+@given(st.lists(st.tuples(angles, angles, angles), min_size=1, max_size=20))
+def test_attitude_and_quaternion_pairs_give_the_streaming_errors(eulers):
+    e = np.radians(np.array(eulers))
+    e[:, 1] = np.clip(e[:, 1], -1.5, 1.5)  # pitch within +-86 deg: angles read back unique
+    # scipy: MAVLink's 3-2-1 (yaw, pitch, roll) as intrinsic ZYX; quaternion scalar first
+    xyzw = Rotation.from_euler("ZYX", e[:, ::-1]).as_quat()
+    q = np.concatenate([xyzw[:, 3:], xyzw[:, :3]], axis=1)
+    ref = np.roll(e, 1, axis=0)
+    pairs = [(ErrorStats(), DeferredErrorStats()) for _ in range(2)]
+    for k in range(len(e)):
+        for (live, batch), add in zip(pairs, ("add_attitudes", "add_quat"), strict=True):
+            est = e[k] if add == "add_attitudes" else q[k]
+            getattr(live, add)(float(k), tuple(est), tuple(ref[k]))
+            getattr(batch, add)(float(k), tuple(est), tuple(ref[k]))
+    for live, batch in pairs:
+        assert _close(batch.rms(), live.rms())
+        assert batch.summary() == live.summary()
+    # the batch conversion itself, against scipy's angles
+    d = quats_to_attitudes(q) - e
+    assert np.abs(np.sin(d / 2)).max() < 1e-9  # equal modulo 2 pi
+
+
+@given(st.lists(st.tuples(*[st.floats(-1, 1)] * 8), min_size=1, max_size=20))
+def test_deferred_angles_equal_the_running_ones(rows):
+    live, batch = AngleStats(), DeferredAngleStats()
+    for r in rows:
+        a, b = np.array(r[:4]), np.array(r[4:])
+        if np.linalg.norm(a) < 1e-3 or np.linalg.norm(b) < 1e-3:
+            continue
+        a, b = tuple(a / np.linalg.norm(a)), tuple(b / np.linalg.norm(b))
+        live.add_quats(a, b)
+        batch.add_quats(a, b)
+    assert batch.summary() == live.summary()
+
+
+def _stats(pipe):
+    """Every statistic of a pipeline by name."""
+    vt, va, vo = pipe.vs_truth, pipe.vs_autopilot, pipe.onboard.vs_ours
+    out = {
+        "vs_autopilot": va.own, "vs_truth": vt.own, "autopilot_vs_truth": vt.autopilot,
+        "onboard_vs_truth": vt.onboard, "accel_tilt": vt.accel_tilt, "vs_onboard": vo.own,
+    }  # fmt: skip
+    for n in PROPAGATORS:
+        out[f"gyro_{n}_vs_autopilot"] = va.gyro[n]
+        out[f"gyro_{n}_vs_truth"] = vt.gyro[n]
+    return out
+
+
+def _without_timing(report: dict) -> dict:
+    return {k: v for k, v in report.items() if k not in ("timing", "_pipelines")}
+
+
+@pytest.fixture(scope="module")
+def sim_with_reboot_and_faults(tmp_path_factory):
+    """A reboot (the settled window ends and starts again) and two faults (alerts)."""
+    return write_sim_tlog(
+        tmp_path_factory.mktemp("batch") / "faults.tlog", 150.0, scenario="square", seed=5,
+        reboot_at=100.0, faults=(Fault("vibration", 40.0, 15.0), Fault("compass", 60.0, 20.0)),
+    )  # fmt: skip
+
+
+@pytest.mark.parametrize(
+    "log",
+    ["copter_vibe_motor_guided_loops.tlog", "plane_sitl_figure8.tlog",
+     "copter_guided_square.BIN", "sim"],
+)  # fmt: skip
+def test_analyze_batch_and_streaming_give_the_same_numbers(log, sim_with_reboot_and_faults):
+    path = sim_with_reboot_and_faults if log == "sim" else shared_log(log)
+    batch = analyze(path, progress=False, keep_pipelines=True)
+    stream = analyze(path, progress=False, keep_pipelines=True, batch=False)
+    assert _without_timing(batch) == _without_timing(stream)
+    for sysid, pb in batch["_pipelines"].items():
+        ps = stream["_pipelines"][sysid]
+        compared = 0
+        for name, sb in _stats(pb).items():
+            ss = _stats(ps)[name]
+            assert sb.deferred and not ss.deferred
+            assert sb.n == ss.n, name
+            if ss.n:
+                assert _close(sb.rms(), ss.rms()), name
+                compared += 1
+        assert compared >= 8  # ours, the autopilot's, gyro-only: this log scores them
+    if log == "sim":
+        v = batch["vehicles"][0]
+        assert v["reboots"] == 1 and v["alerts"], "the reboot and the faults are in the log"
