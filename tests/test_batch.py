@@ -39,12 +39,15 @@ def _close(a, b, rel=1e-9) -> bool:
 @given(
     st.lists(st.tuples(steps, angles, angles, angles), min_size=1, max_size=60),
     st.integers(0, 60),
+    st.integers(1, 9),
 )
-def test_deferred_error_statistics_equal_the_running_sums(rows, settle_at):
+def test_deferred_error_statistics_equal_the_running_sums(rows, settle_at, block):
     """Whole, settled (a window opening mid-stream) and recent-window figures, with times
-    that repeat and go backwards (the recent window's rule sees them)."""
+    that repeat and go backwards (the recent window's rule sees them), summed in blocks
+    of ``block`` samples."""
     sw = SettledWindow()
-    live, batch = ErrorStats(settled=sw), DeferredErrorStats(settled=sw)
+    live = ErrorStats(settled=sw)
+    batch = DeferredErrorStats(settled=sw, keep=True, block=block)
     t = 0.0
     for k, (dt, *err) in enumerate(rows):
         if k == settle_at:

@@ -34,7 +34,7 @@ def analyze(
     if source.live:
         raise SourceError(f"{path!r} is not a log file (.tlog, .bin, .ulg)")
     base = settings or PipelineSettings()
-    base.record = True
+    base.record = keep_pipelines  # the series are read only through the pipelines
     base.batch = batch
     session = Session(base)
     ingestor, hub = session.ingestor, session.hub

@@ -17,11 +17,18 @@ MAX_REPORT_GAP_S = 1.0  # no interpolation across a longer silence
 
 
 class AutopilotComparator:
-    def __init__(self, settled: SettledWindow | None = None, deferred: bool = False) -> None:
-        """``deferred``: keep the samples and compute the statistics at the end (analyze)."""
-        stats = DeferredErrorStats if deferred else ErrorStats
-        self.own = stats(settled=settled)
-        self.gyro = {n: stats(settled=settled) for n in PROPAGATORS}
+    def __init__(
+        self, settled: SettledWindow | None = None, deferred: bool = False, keep: bool = False
+    ) -> None:
+        """``deferred``: statistics computed a block at a time (analyze); ``keep``: and the
+        gyro-only errors kept for a report's drift plot."""
+        self.own = DeferredErrorStats(settled=settled) if deferred else ErrorStats(settled=settled)
+        self.gyro = {
+            n: DeferredErrorStats(settled=settled, keep=keep)
+            if deferred
+            else ErrorStats(settled=settled)
+            for n in PROPAGATORS
+        }
         self.reset()
 
     def reset(self) -> None:

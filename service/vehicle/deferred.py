@@ -8,7 +8,7 @@ two attitudes into an error (3-2-1 angles of a quaternion, wrapping) runs as one
 Same definitions, same summaries (:func:`~mavkin.vehicle.compare.error_summary`): the
 streaming and batch analyses agree to rounding (tests/test_batch.py).
 
-Memory: 8 bytes a value, at most 8 values a sample (a one-hour 50 Hz log: 12 MB a series).
+Memory: a block of samples and the recent window, whatever the log's length.
 """
 
 from __future__ import annotations
@@ -52,8 +52,9 @@ def quats_to_attitudes(q: np.ndarray) -> np.ndarray:
     return out
 
 
-def recent_start(t: np.ndarray, window_s: float) -> int:
-    """Index of the first sample still in ErrorStats' recent window after the last add.
+def recent_start(t: np.ndarray, window_s: float, present: int = 1) -> int:
+    """Index of the first sample still in ErrorStats' recent window after the last add,
+    the first ``present`` samples being its window before the rest were added.
 
     ErrorStats drops samples from the front of its window while the front is older than
     ``window_s`` before, or later than, the sample just added: replayed here on the times."""
@@ -61,11 +62,13 @@ def recent_start(t: np.ndarray, window_s: float) -> int:
     if n == 0:
         return 0
     if n == 1 or bool(np.all(t[1:] >= t[:-1])):
-        # in time order no front sample is ever later than a new one
-        return int(np.searchsorted(t, t[-1] - window_s, side="left"))
+        # in time order no front sample is ever later than a new one, and the last add
+        # pops everything the earlier ones did
+        k = int(np.searchsorted(t, t[-1] - window_s, side="left"))
+        return min(k, n - 1)
     front = 0
     tl = t.tolist()
-    for k in range(n):
+    for k in range(max(present, 1), n):
         tk = tl[k]
         lo = tk - window_s
         while front < k and (tl[front] < lo or tl[front] > tk):
@@ -73,27 +76,50 @@ def recent_start(t: np.ndarray, window_s: float) -> int:
     return front
 
 
+BLOCK = 4096  # samples gathered before they are turned into errors and summed
+
+
 class DeferredErrorStats:
-    """:class:`~mavkin.vehicle.compare.ErrorStats`' twin: stores, computes at the end.
+    """:class:`~mavkin.vehicle.compare.ErrorStats`' twin for batches: samples are gathered
+    and, every :data:`BLOCK` of them, turned into errors and summed with numpy.
 
     ``add(t, err)`` takes an error (deg); ``add_attitudes(t, est, ref)`` two sets of 3-2-1
     angles (rad); ``add_quat(t, q, ref)`` a quaternion and the angles it is compared with.
     One object takes one kind. Whether a sample is in the settled window is decided as it
-    is added, as in ErrorStats."""
+    is added, as in ErrorStats. Memory is a block and the recent window, unless ``keep``
+    keeps every error for :meth:`errors` (a report's plots)."""
 
     deferred = True
 
     def __init__(
-        self, window_s: float = 10.0, settled: SettledWindow | None = None, yaw: bool = True
+        self,
+        window_s: float = 10.0,
+        settled: SettledWindow | None = None,
+        yaw: bool = True,
+        keep: bool = False,
+        block: int = BLOCK,
     ) -> None:
         self.window_s = window_s
+        self.block = block
         self.settled = settled
         self.yaw = yaw
-        self._t = array("d")
+        self.keep = keep
+        self._kind: str | None = None
+        self._t = array("d")  # the block being gathered
         self._in = array("b")  # 1: in the settled window when added
         self._v = array("d")
-        self._kind: str | None = None
-        self._cache: tuple[int, np.ndarray, np.ndarray] | None = None
+        self.n = 0
+        self._folded = 0
+        self._sq = np.zeros(3)
+        self._max = np.zeros(3)
+        self._s_n = 0
+        self._s_sq = np.zeros(3)
+        self._s_max = np.zeros(3)
+        self._recent_t = np.empty(0)  # ErrorStats' recent window after the folded samples
+        self._recent_e = np.empty((0, 3))
+        self._kept_t: list[np.ndarray] = []
+        self._kept_e: list[np.ndarray] = []
+        self._last: tuple[float, float, float] | None = None
 
     def _take(self, kind: str, t: float) -> None:
         if self._kind != kind:
@@ -103,31 +129,30 @@ class DeferredErrorStats:
         self._t.append(t)
         sw = self.settled
         self._in.append(1 if sw is not None and sw.start is not None and t >= sw.start else 0)
+        self.n += 1
+        if len(self._t) >= self.block:
+            self._fold()
 
     def add(self, t: float, err: tuple[float, float, float]) -> tuple[float, float, float]:
-        self._take("error", t)
         self._v.extend(err)
+        self._take("error", t)
         return err
 
     def add_attitudes(self, t: float, est, ref) -> None:
-        self._take("attitudes", t)
         self._v.extend(est)
         self._v.extend(ref)
+        self._take("attitudes", t)
 
     def add_quat(self, t: float, q, ref) -> None:
-        self._take("quat", t)
         self._v.extend(q)
         self._v.extend(ref)
-
-    @property
-    def n(self) -> int:
-        return len(self._t)
+        self._take("quat", t)
 
     @property
     def last(self) -> tuple[float, float, float] | None:
         """The latest error (deg), or None."""
         if not self._t:
-            return None
+            return self._last
         k = _STRIDE[self._kind]
         row = self._v[-k:]
         if self._kind == "error":
@@ -136,82 +161,106 @@ class DeferredErrorStats:
             return euler_error_deg(row[:3], row[3:])
         return euler_error_deg(quat_to_attitude(*row[:4]), row[4:])
 
-    def errors(self) -> tuple[np.ndarray, np.ndarray]:
-        """``(t, err)``: the session times (s) and the ``(N, 3)`` errors (deg) added."""
-        n = self.n
-        if self._cache is not None and self._cache[0] == n:
-            return self._cache[1], self._cache[2]
-        t = np.frombuffer(self._t, dtype=float).copy()
-        if not n:
-            err = np.empty((0, 3))
+    def _fold(self) -> None:
+        """The gathered block into the sums, the recent window and (``keep``) the errors."""
+        m = len(self._t)
+        if not m:
+            return
+        self._last = self.last
+        t = np.array(self._t, dtype=float)
+        v = np.array(self._v, dtype=float).reshape(m, _STRIDE[self._kind])
+        inside = np.array(self._in, dtype=bool)
+        self._t, self._in, self._v = array("d"), array("b"), array("d")
+        if self._kind == "error":
+            err = v
+        elif self._kind == "attitudes":
+            err = euler_errors_deg(v[:, :3], v[:, 3:])
         else:
-            v = np.frombuffer(self._v, dtype=float).reshape(n, _STRIDE[self._kind])
-            if self._kind == "error":
-                err = v.copy()
-            elif self._kind == "attitudes":
-                err = euler_errors_deg(v[:, :3], v[:, 3:])
-            else:
-                err = euler_errors_deg(quats_to_attitudes(v[:, :4]), v[:, 4:])
-        self._cache = (n, t, err)
-        return t, err
+            err = euler_errors_deg(quats_to_attitudes(v[:, :4]), v[:, 4:])
+        self._folded += m
+        self._sq += (err * err).sum(axis=0)
+        np.maximum(self._max, np.abs(err).max(axis=0), out=self._max)
+        sel = err[inside]
+        if len(sel):
+            self._s_n += len(sel)
+            self._s_sq += (sel * sel).sum(axis=0)
+            np.maximum(self._s_max, np.abs(sel).max(axis=0), out=self._s_max)
+        rt = np.concatenate([self._recent_t, t])
+        re = np.concatenate([self._recent_e, err])
+        k = recent_start(rt, self.window_s, present=len(self._recent_t))
+        self._recent_t, self._recent_e = rt[k:], re[k:]
+        if self.keep:
+            self._kept_t.append(t)
+            self._kept_e.append(err)
+
+    def errors(self) -> tuple[np.ndarray, np.ndarray]:
+        """``(t, err)``: the session times (s) and the ``(N, 3)`` errors (deg) added;
+        needs ``keep``."""
+        if not self.keep:
+            raise ValueError("errors are kept only with keep=True")
+        self._fold()
+        if not self._kept_t:
+            return np.empty(0), np.empty((0, 3))
+        if len(self._kept_t) > 1:
+            self._kept_t = [np.concatenate(self._kept_t)]
+            self._kept_e = [np.concatenate(self._kept_e)]
+        return self._kept_t[0], self._kept_e[0]
 
     def rms(self) -> tuple[float, float, float] | None:
         if not self.n:
             return None
-        _, err = self.errors()
-        return tuple(math.sqrt(s / self.n) for s in _sum_sq(err))
+        self._fold()
+        return tuple(math.sqrt(s / self.n) for s in self._sq.tolist())
 
     def summary(self) -> dict | None:
-        n = self.n
-        if not n:
+        if not self.n:
             return None
-        t, err = self.errors()
-        k = recent_start(t, self.window_s)
-        settled = self._settled(err) if self.settled is not None else None
+        self._fold()
+        re = self._recent_e
+        settled = None
+        if self.settled is not None:
+            settled = (self._s_n, self._s_sq.tolist(), self._s_max.tolist())
         return error_summary(
-            n, _sum_sq(err), np.abs(err).max(axis=0).tolist(), n - k, _sum_sq(err[k:]),
-            settled, self.yaw,
+            self.n, self._sq.tolist(), self._max.tolist(), len(re),
+            (re * re).sum(axis=0).tolist(), settled, self.yaw,
         )  # fmt: skip
 
     def settled_summary(self) -> dict | None:
-        return settled_summary(*self._settled(self.errors()[1]), self.yaw)
-
-    def _settled(self, err: np.ndarray) -> tuple[int, list[float], list[float]]:
-        sel = err[np.frombuffer(self._in, dtype=np.int8).astype(bool)]
-        if not len(sel):
-            return 0, [0.0, 0.0, 0.0], [0.0, 0.0, 0.0]
-        return len(sel), _sum_sq(sel), np.abs(sel).max(axis=0).tolist()
-
-
-def _sum_sq(err: np.ndarray) -> list[float]:
-    return (err * err).sum(axis=0).tolist() if len(err) else [0.0, 0.0, 0.0]
+        self._fold()
+        return settled_summary(self._s_n, self._s_sq.tolist(), self._s_max.tolist(), self.yaw)
 
 
 class DeferredAngleStats:
     """:class:`~mavkin.vehicle.compare.AngleStats`' twin: the rotation angle (deg) between
-    pairs of unit quaternions, kept as the pairs and computed at the end."""
+    pairs of unit quaternions, gathered as the pairs and summed a block at a time."""
 
     deferred = True
 
     def __init__(self) -> None:
         self._v = array("d")
-
-    @property
-    def n(self) -> int:
-        return len(self._v) // 8
+        self.n = 0
+        self._sq = 0.0
+        self._max = 0.0
 
     def add_quats(self, q1, q2) -> None:
         self._v.extend(q1)
         self._v.extend(q2)
+        self.n += 1
+        if len(self._v) >= 8 * BLOCK:
+            self._fold()
 
-    def angles(self) -> np.ndarray:
-        """The angles (deg), in the order added."""
-        v = np.frombuffer(self._v, dtype=float).reshape(-1, 8)
+    def _fold(self) -> None:
+        if not self._v:
+            return
+        v = np.array(self._v, dtype=float).reshape(-1, 8)
+        self._v = array("d")
         d = np.abs((v[:, :4] * v[:, 4:]).sum(axis=1))
-        return np.degrees(2.0 * np.arccos(np.minimum(1.0, d)))
+        a = np.degrees(2.0 * np.arccos(np.minimum(1.0, d)))
+        self._sq += float((a * a).sum())
+        self._max = max(self._max, float(a.max()))
 
     def summary(self) -> dict | None:
         if not self.n:
             return None
-        a = self.angles()
-        return angle_summary(self.n, float((a * a).sum()), float(a.max()))
+        self._fold()
+        return angle_summary(self.n, self._sq, self._max)

@@ -117,7 +117,7 @@ class VehiclePipeline:
         self.gps = GpsTrack()
         self.settled = SettledWindow()
         self.dr = DeadReckoningMonitor(s.strapdown, s.gps_outage, self.series, self.settled)
-        self.vs_autopilot = AutopilotComparator(self.settled, s.batch)
+        self.vs_autopilot = AutopilotComparator(self.settled, s.batch, keep=s.record)
         self.onboard = OnboardDcm(self.settled, s.batch)  # AHRS2: the autopilot's second estimator
         self.vs_truth = TruthScorer(self.series, self.settled, s.batch)
         self.alerts = DivergenceMonitor(s.alerts)

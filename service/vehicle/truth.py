@@ -36,7 +36,7 @@ class TruthScorer:
         settled: SettledWindow | None = None,
         deferred: bool = False,
     ) -> None:
-        """``deferred``: keep the samples and compute the statistics at the end (analyze)."""
+        """``deferred``: statistics computed a block at a time (analyze)."""
         self.series = series
         stats = DeferredErrorStats if deferred else ErrorStats
         angles = DeferredAngleStats if deferred else AngleStats
