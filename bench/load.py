@@ -1,12 +1,16 @@
 """Vehicles per core: N simulated vehicles over UDP loopback into one ``mavkin run``.
 
-For each N: the frames of N simulated vehicles (RAW_IMU, ATTITUDE, ATTITUDE_QUATERNION,
-SIM_STATE at 50 Hz, GPS at 5 Hz, ...) are made beforehand and sent in real time from
-this process to ``mavkin run udpin:...`` (zenoh client of a router here, estimates at
+For each N: the frames of N simulated vehicles are made beforehand and sent in real time
+from this process to ``mavkin run udpin:...`` (zenoh client of a router here, estimates at
 10 Hz). Printed: datagrams sent vs framed by mavkin, frames dropped at mavkin's hand-over,
 mavkin's CPU share (of one core), and the latency of vehicle 1's published estimates from
 the datagram that carried their IMU sample (p50 / p99). Goal: 100 vehicles on one core
 with no drops.
+
+Each vehicle sends what a real one's link carries (``mavkin sim --telemetry vehicle``):
+RAW_IMU and ATTITUDE at 50 Hz, AHRS2, GLOBAL_POSITION_INT and VFR_HUD at 10 Hz, GPS_RAW_INT
+at 5 Hz, health at 1-2 Hz. ``MAVKIN_BENCH_TELEMETRY=sitl`` adds SIM_STATE truth and
+ATTITUDE_QUATERNION at 50 Hz (as SITL sends them), which more than double the messages.
 """
 
 from __future__ import annotations
@@ -28,6 +32,7 @@ from bench._live import LatencyProbe, LiveNode, raw_imu_time_usec  # noqa: E402
 from bench._timing import record  # noqa: E402
 
 SECONDS = float(os.environ.get("MAVKIN_BENCH_LOAD_S", 15))
+TELEMETRY = os.environ.get("MAVKIN_BENCH_TELEMETRY", "vehicle")
 COUNTS = [int(n) for n in os.environ.get("MAVKIN_BENCH_VEHICLES", "10,50,100").split(",")]
 
 
@@ -45,7 +50,11 @@ def _health(port: int) -> dict:
 
 
 def run(n: int) -> str:
-    sims = [Simulator(scenario="square", seed=i, sysid=i + 1) for i in range(n)]
+    sitl = TELEMETRY == "sitl"
+    sims = [
+        Simulator(scenario="square", seed=i, sysid=i + 1, truth=sitl, attitude_quaternion=sitl)
+        for i in range(n)
+    ]
     frames = list(merged_frames(sims, SECONDS + 8.0, block=10.0))
     node = LiveNode(zenoh_rate=10)
     proc, udp, http, sub_s = node.proc, node.udp, node.http, node.session
@@ -100,7 +109,7 @@ def run(n: int) -> str:
 
 
 def main() -> None:
-    print(f"{os.cpu_count()} cores, {SECONDS:g} s measured per run")
+    print(f"{os.cpu_count()} cores, {SECONDS:g} s measured per run, {TELEMETRY} telemetry")
     for n in COUNTS:
         print(run(n), flush=True)
 

@@ -235,8 +235,11 @@ async def pump(
             for item in items:
                 batch.append(item)
                 now = time.monotonic()
-                # live: hand over at once; replay: in batches, for throughput
-                if source.live or len(batch) >= 256 or now - last > 0.05:
+                # live: hand over once nothing more is already here (under load, a burst
+                # at a time, one wake-up of the loop for it); replay: in batches
+                if len(batch) >= 256 or (
+                    not source.pending() if source.live else now - last > 0.05
+                ):
                     if not hand.put(batch, stopped):
                         return
                     batch = []

@@ -456,3 +456,37 @@ def test_the_udpin_lock_moves_only_after_the_peer_is_silent():
         a.close()
         b.close()
         t.close()
+
+
+def test_a_udp_burst_is_read_in_one_go_and_each_datagram_keeps_its_sender():
+    """Under load the transport takes what the socket holds at one wake-up (``pending``
+    says more is here, so the reader hands a burst to the loop at once), and still
+    returns datagram by datagram with its own sender: foreign ones are counted one each."""
+    from mavkin.transport.udp import DRAIN, UdpTransport
+
+    port = free_port()
+    t = UdpTransport("127.0.0.1", port, listen=True)
+    a, b = (socket.socket(socket.AF_INET, socket.SOCK_DGRAM) for _ in range(2))
+    try:
+        a.sendto(b"hello", ("127.0.0.1", port))
+        assert t.recv(1.0) == b"hello" and not t.pending
+        t.lock(t.last_addr)
+        sent = []
+        for i in range(DRAIN + 44):  # more than one wake-up takes
+            s = b if i % 3 == 0 else a
+            data = f"{i}".encode()
+            s.sendto(data, ("127.0.0.1", port))
+            sent.append((data, s.getsockname()[1]))
+        got = [(t.recv(1.0), t.last_addr[1])]  # waits for the first, then drains
+        assert t.pending
+        while len(got) < len(sent):
+            data = t.recv(1.0)
+            assert data, f"datagram {len(got)} of {len(sent)} never came"
+            got.append((data, t.last_addr[1]))
+        assert got == sent
+        assert t.foreign == sum(1 for _, p in sent if p == b.getsockname()[1])
+        assert not t.pending and t.recv(0.05) == b""
+    finally:
+        a.close()
+        b.close()
+        t.close()

@@ -240,6 +240,8 @@ def _sim_config(args):
         sysid=args.sysid,
         reboot_at=getattr(args, "reboot_at", None),
         faults=tuple(getattr(args, "fault", None) or ()),
+        truth=getattr(args, "telemetry", "sitl") == "sitl",
+        attitude_quaternion=getattr(args, "telemetry", "sitl") == "sitl",
     )
 
 

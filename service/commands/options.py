@@ -192,6 +192,14 @@ def add_sim_options(p: argparse.ArgumentParser) -> None:
         "jumps 40 m), compass (a magnetic disturbance), imu-stuck (the IMU repeats itself)",
     )
     g.add_argument(
+        "--telemetry",
+        choices=("sitl", "vehicle"),
+        default="sitl",
+        help="sitl: what ArduPilot SITL sends, SIM_STATE truth and ATTITUDE_QUATERNION "
+        "included (default); vehicle: what a real vehicle's link carries (no truth, "
+        "ATTITUDE without ATTITUDE_QUATERNION)",
+    )
+    g.add_argument(
         "--sysid",
         type=sysid,
         default=1,

@@ -66,7 +66,8 @@ class SimConfig:
     ahrs2_rate: float = 10.0  # the autopilot's onboard DCM (AHRS2), a second, rougher estimate
     dcm_tilt_deg: float = 0.4
     dcm_heading_deg: float = 2.0
-    truth: bool = True
+    truth: bool = True  # SIM_STATE, as ArduPilot SITL sends it
+    attitude_quaternion: bool = True  # ATTITUDE_QUATERNION beside ATTITUDE
     sysid: int = 1
     compid: int = 1
     boot_offset: float = 1.0  # boot clock at the simulation's t = 0
@@ -284,6 +285,8 @@ class Simulator:
                         mav.attitude_encode(int(boot_ms[n]), e[n, 2], e[n, 1], e[n, 0], *w),
                     )
                 )
+                if not cfg.attitude_quaternion:
+                    continue
                 q = q_ap[n].tolist()
                 out.append(
                     (

@@ -34,6 +34,11 @@ class Source:
     def events(self) -> Iterator[Event]:
         raise NotImplementedError
 
+    def pending(self) -> bool:
+        """More input is already here (a live link under load): the reader may gather it
+        before handing over, instead of waking the loop once per datagram."""
+        return False
+
     def progress(self) -> tuple[float, float] | None:
         """``(done, total)`` (e.g. bytes of a file) for a progress bar, or None."""
         return None

@@ -255,6 +255,9 @@ class LinkSource(Source):
                     self.transport.lock(self.transport.last_addr)
                 yield time.time(), data
 
+    def pending(self) -> bool:
+        return getattr(self.transport, "pending", False)
+
     def close(self) -> None:
         self._closed.set()
 

@@ -13,8 +13,11 @@ from __future__ import annotations
 import select
 import socket
 import time
+from collections import deque
 
 RCVBUF_BYTES = 4 << 20  # asked for; Linux caps it at net.core.rmem_max (x2)
+# datagrams taken from the socket per wake-up: one select for a burst instead of one each
+DRAIN = 256
 
 
 class UdpTransport:
@@ -39,15 +42,30 @@ class UdpTransport:
         self.last_addr: tuple[str, int] | None = None
         self.foreign = 0  # datagrams from peers other than the locked one
         self._peer_seen = 0.0
+        self._ready: deque[tuple[bytes, tuple[str, int]]] = deque()
+
+    @property
+    def pending(self) -> bool:
+        """Datagrams already read from the socket and not yet returned by :meth:`recv`."""
+        return bool(self._ready)
+
+    def _drain(self) -> None:
+        for _ in range(DRAIN):
+            try:
+                self._ready.append(self.sock.recvfrom(65535, socket.MSG_DONTWAIT))
+            except OSError:  # empty (EAGAIN), or ICMP port unreachable on udpout
+                return
 
     def recv(self, timeout: float) -> bytes:
-        r, _, _ = select.select([self.sock], [], [], timeout)
-        if not r:
-            return b""
-        try:
-            data, addr = self.sock.recvfrom(65535)
-        except OSError:  # e.g. ICMP port unreachable on udpout before the peer starts
-            return b""
+        """One datagram (b"" when none came within ``timeout`` s)."""
+        if not self._ready:
+            r, _, _ = select.select([self.sock], [], [], timeout)
+            if not r:
+                return b""
+            self._drain()
+            if not self._ready:
+                return b""
+        data, addr = self._ready.popleft()
         self.last_addr = addr
         if self.listen and self.peers:
             if addr == self.peers[0]:

@@ -23,7 +23,7 @@ from __future__ import annotations
 
 import json
 import math
-from dataclasses import asdict, dataclass, field
+from dataclasses import dataclass, field, fields
 from typing import Any, ClassVar
 
 
@@ -35,9 +35,21 @@ class Update:
     t_host: float | None
 
     def payload(self) -> dict[str, Any]:
-        d = asdict(self)
+        # the fields as they are (dataclasses.asdict copies deeply, at 5x the cost): every
+        # update is built from fresh values, and no one changes a payload
+        d = {n: getattr(self, n) for n in _field_names(type(self))}
         d["kind"] = self.kind
         return d
+
+
+_FIELD_NAMES: dict[type, tuple[str, ...]] = {}
+
+
+def _field_names(cls: type) -> tuple[str, ...]:
+    names = _FIELD_NAMES.get(cls)
+    if names is None:
+        names = _FIELD_NAMES[cls] = tuple(f.name for f in fields(cls))
+    return names
 
 
 def _attitude(q, roll: float, pitch: float, yaw: float) -> dict[str, Any]:
@@ -121,8 +133,7 @@ class ErrorUpdate(Update):
     yaw_deg: float = 0.0
 
     def payload(self) -> dict[str, Any]:
-        d = asdict(self)
-        d["kind"] = self.kind
+        d = Update.payload(self)
         d.update(
             roll=math.radians(self.roll_deg),
             pitch=math.radians(self.pitch_deg),
