@@ -131,3 +131,32 @@ def test_heavy_vibration_has_its_levels_and_the_motor_tone_stays_at_its_frequenc
     assert 78.0 < f[spec.argmax()] < 82.0
     assert spec[f < 60.0].max() < 0.01 * spec.max()  # no slow motion from the vibration
     assert np.abs(g).max() <= 0.1 + 1e-12
+
+
+def test_sim_telemetry_vehicle_sends_what_a_real_link_carries(tmp_path):
+    """``--telemetry vehicle``: no SIM_STATE truth and no ATTITUDE_QUATERNION; the rest at
+    the rates of the default (SITL) telemetry."""
+    import subprocess
+    import sys
+
+    from mavkin.sources.tlog import TlogSource
+
+    from .conftest import ingest_all
+
+    counts = {}
+    for telemetry in ("sitl", "vehicle"):
+        out = tmp_path / f"{telemetry}.tlog"
+        res = subprocess.run(
+            [sys.executable, "-m", "mavkin", "sim", "--out", str(out), "--duration", "10",
+             "--telemetry", telemetry],
+            capture_output=True, text=True, timeout=60,
+        )  # fmt: skip
+        assert res.returncode == 0, res.stderr
+        ing, _ = ingest_all(TlogSource(str(out)).chunks())
+        counts[telemetry] = dict(ing.stats.messages)
+    sitl, vehicle = counts["sitl"], counts["vehicle"]
+    assert sitl["SIM_STATE"] >= 490 and sitl["ATTITUDE_QUATERNION"] >= 490  # 50 Hz
+    assert "SIM_STATE" not in vehicle and "ATTITUDE_QUATERNION" not in vehicle
+    for name in ("RAW_IMU", "ATTITUDE", "GPS_RAW_INT", "AHRS2", "GLOBAL_POSITION_INT"):
+        assert vehicle[name] == sitl[name], name
+    assert vehicle["RAW_IMU"] >= 490 and vehicle["GPS_RAW_INT"] >= 45
