@@ -219,6 +219,7 @@ class GyroPropagators:
         self.mrp = MrpPropagator(q)
         self.euler = Euler321Propagator(q)
         self._prev: tuple[float, float, float] | None = None
+        self._quats: dict[str, list[float] | None] | None = None
 
     def step(self, gx: float, gy: float, gz: float, dt: float) -> None:
         if self._prev is None or dt <= 0:
@@ -228,15 +229,21 @@ class GyroPropagators:
         px, py, pz = self._prev
         wx, wy, wz = 0.5 * (gx + px), 0.5 * (gy + py), 0.5 * (gz + pz)
         self._prev = (gx, gy, gz)
+        self._quats = None
         self.quaternion.step(wx, wy, wz, dt)
         self.dcm.step(wx, wy, wz, dt)
         self.mrp.step(wx, wy, wz, dt)
         self.euler.step(wx, wy, wz, dt, self.quaternion.q)
 
     def quats(self) -> dict[str, list[float] | None]:
-        return {
-            "quat": self.quaternion.quat(),
-            "dcm": self.dcm.quat(),
-            "mrp": self.mrp.quat(),
-            "euler321": self.euler.quat(),
-        }
+        """Each propagator's attitude as a quaternion (scalar first, ``q[0] >= 0``; None
+        for Euler angles stopped at their singularity). The same object until the next
+        step: the caller must not change it."""
+        if self._quats is None:
+            self._quats = {
+                "quat": self.quaternion.quat(),
+                "dcm": self.dcm.quat(),
+                "mrp": self.mrp.quat(),
+                "euler321": self.euler.quat(),
+            }
+        return self._quats

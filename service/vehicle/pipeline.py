@@ -81,6 +81,7 @@ from mavkin.vehicle.updates import (
     FilterReadyUpdate,
     GpsUpdate,
     LinkUpdate,
+    Muted,
     RebootUpdate,
     StatusUpdate,
     TruthUpdate,
@@ -142,9 +143,11 @@ class VehiclePipeline:
             self.silence,
         ):  # fmt: skip
             part.reset()
-        self._estimates = Decimator(s.publish_rate_hz)
-        self._comparisons = Decimator(s.publish_rate_hz)
-        self._truths = Decimator(s.publish_rate_hz)
+        # a batch sends no states: estimates, comparisons and truth updates are not made
+        states = Muted if s.batch else (lambda: Decimator(s.publish_rate_hz))
+        self._estimates = states()
+        self._comparisons = states()
+        self._truths = states()
         self._last_status = -1e9
 
     # ------------------------------------------------------- read-only views

@@ -269,6 +269,16 @@ class Decimator:
         return True
 
 
+class Muted(Decimator):
+    """Lets nothing through: a batch (analyze) has no one to send states to."""
+
+    def __init__(self) -> None:
+        super().__init__(0.0)
+
+    def due(self, ts: float) -> bool:
+        return False
+
+
 STATE_KINDS = (
     "estimate", "autopilot", "onboard_dcm", "error", "truth", "gps", "position", "status",
 )  # fmt: skip
