@@ -121,3 +121,27 @@ def test_no_vehicles_yet_is_said_in_words(browser):
             assert p.errors == []
         finally:
             p.close()
+
+
+def test_an_alert_shows_its_cause_and_evidence_as_the_api_gives_them(browser):
+    """A vibration fault in the simulator (at 4x real time): the EKF is pulled off, the
+    alert appears in the list with its cause in words and the evidence behind it on hover,
+    the same words as ``/api/vehicles/1/history``'s alerts."""
+    with Mavkin("run", "sim", "--no-zenoh", "--speed", "4", "--fault", "vibration@30:40") as m:
+        m.wait_up()
+        p = Page(browser, m.url + "/")
+        try:
+            p.wait("document.querySelector('#alert-list .cause')", timeout=60.0,
+                   what="an alert with a cause on the page")  # fmt: skip
+            shown = p.js("document.querySelector('#alert-list .cause').textContent")
+            hover = p.js("document.querySelector('#alert-list .cause').title")
+            alerts = [a for a in m.api("/api/vehicles/1/history")["alerts"] if a.get("cause")]
+            assert shown in [a["cause"] for a in alerts], (shown, alerts)
+            assert "vibration" in shown
+            evidence = {"\n".join(e["text"] for e in a["evidence"]) for a in alerts
+                        if a["cause"] == shown}  # fmt: skip
+            assert hover and hover in evidence
+            p.shot("dashboard-alert-cause.png")
+            assert p.errors == []
+        finally:
+            p.close()
