@@ -210,7 +210,7 @@ def build_parser() -> argparse.ArgumentParser:
 
 
 def _pipeline_settings(args):
-    from mavkin.vehicle.compare import AlertSettings
+    from mavkin.vehicle.divergence import AlertSettings
     from mavkin.vehicle.pipeline import PipelineSettings
 
     return PipelineSettings(

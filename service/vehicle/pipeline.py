@@ -56,9 +56,10 @@ from mavkin.mavlink.messages import (
 )
 from mavkin.vehicle.autopilot import AutopilotComparator
 from mavkin.vehicle.clock import SegmentClock
-from mavkin.vehicle.compare import DivergenceMonitor, SettledWindow
+from mavkin.vehicle.compare import SettledWindow
 from mavkin.vehicle.deadreckoning import DeadReckoningMonitor
 from mavkin.vehicle.diagnosis import diagnose
+from mavkin.vehicle.divergence import DivergenceMonitor
 from mavkin.vehicle.evidence import TURNING_RAD_S, Evidence
 from mavkin.vehicle.gps import GpsTrack
 from mavkin.vehicle.heading import ALIGNED, HeadingReference

@@ -6,8 +6,8 @@ from dataclasses import dataclass, field
 
 from mavkin.kinematics.complementary import ComplementarySettings
 from mavkin.kinematics.navigation import StrapdownSettings
-from mavkin.vehicle.compare import AlertSettings
 from mavkin.vehicle.diagnosis import DiagnosisSettings
+from mavkin.vehicle.divergence import AlertSettings
 
 
 @dataclass

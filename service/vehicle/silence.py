@@ -3,7 +3,7 @@ no GPS report with a 3-D fix for a while once there has been one."""
 
 from __future__ import annotations
 
-from mavkin.vehicle.compare import DivergenceMonitor
+from mavkin.vehicle.divergence import DivergenceMonitor
 
 AP_MISSING = "autopilot_attitude_missing"
 IMU_MISSING = "imu_missing"
