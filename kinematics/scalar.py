@@ -9,6 +9,8 @@ from __future__ import annotations
 
 import math
 
+from .geodesy import WGS84_A, WGS84_E2
+
 
 def wrap_pi(a: float) -> float:
     """An angle (rad) wrapped to [-pi, pi] (IEEE remainder: exact, no rounding)."""
@@ -83,4 +85,31 @@ def body_to_nav(q, v) -> tuple[float, float, float]:
         (w * w + x * x - y * y - z * z) * a + 2.0 * (x * y - w * z) * b + 2.0 * (x * z + w * y) * c,
         2.0 * (x * y + w * z) * a + (w * w - x * x + y * y - z * z) * b + 2.0 * (y * z - w * x) * c,
         2.0 * (x * z - w * y) * a + 2.0 * (y * z + w * x) * b + (w * w - x * x - y * y + z * z) * c,
+    )
+
+
+def geodetic_to_ned(
+    lat: float, lon: float, alt: float, lat0: float, lon0: float, alt0: float
+) -> tuple[float, float, float]:
+    """Local NED (m) of a WGS-84 point (rad, rad, m) about home (cf.
+    :func:`kinematics.geodetic_to_ned`): the ECEF difference turned to NED at home."""
+
+    def ecef(la: float, lo: float, h: float) -> tuple[float, float, float]:
+        sl, cl = math.sin(la), math.cos(la)
+        n = WGS84_A / math.sqrt(1.0 - WGS84_E2 * sl * sl)
+        return (
+            (n + h) * cl * math.cos(lo),
+            (n + h) * cl * math.sin(lo),
+            (n * (1.0 - WGS84_E2) + h) * sl,
+        )
+
+    x, y, z = ecef(lat, lon, alt)
+    x0, y0, z0 = ecef(lat0, lon0, alt0)
+    dx, dy, dz = x - x0, y - y0, z - z0
+    sl, cl = math.sin(lat0), math.cos(lat0)
+    so, co = math.sin(lon0), math.cos(lon0)
+    return (
+        -sl * co * dx - sl * so * dy + cl * dz,
+        -so * dx + co * dy,
+        -cl * co * dx - cl * so * dy - sl * dz,
     )

@@ -1,5 +1,7 @@
 import numpy as np
 import pytest
+from hypothesis import given
+from hypothesis import strategies as st
 from mavkin import kinematics as k
 
 
@@ -33,3 +35,27 @@ def test_ned_about_home():
     back = k.ned_to_geodetic(np.array([100.0, -50.0, -20.0]), lat0, lon0, alt0)
     again = k.geodetic_to_ned(*back, lat0, lon0, alt0)
     assert np.allclose(again, [100.0, -50.0, -20.0], atol=1e-6)
+
+
+@given(
+    st.floats(-1.5, 1.5), st.floats(-3.1, 3.1), st.floats(-500, 10000),
+    st.floats(-2e-3, 2e-3), st.floats(-2e-3, 2e-3), st.floats(-300, 300),
+)  # fmt: skip
+def test_the_per_fix_scalar_ned_is_the_batch_one(lat0, lon0, alt0, dlat, dlon, dalt):
+    """The pipeline's plain-float version (one GPS fix at a time) against the numpy one,
+    for points up to about 10 km from home."""
+    from mavkin.kinematics.scalar import geodetic_to_ned
+
+    args = (lat0 + dlat, lon0 + dlon, alt0 + dalt, lat0, lon0, alt0)
+    got = geodetic_to_ned(*args)
+    assert np.allclose(got, k.geodetic_to_ned(*args), atol=1e-6)
+    assert all(isinstance(v, float) for v in got)
+
+
+def test_the_scalar_ned_at_a_known_point():
+    from mavkin.kinematics.scalar import geodetic_to_ned
+
+    lat0, lon0, alt0 = np.radians(-35.3623), np.radians(149.1657), 584.0
+    n, e, d = geodetic_to_ned(lat0 + np.radians(1e-4), lon0, alt0 - 5.0, lat0, lon0, alt0)
+    assert n == pytest.approx(11.09, abs=0.01) and abs(e) < 1e-6
+    assert d == pytest.approx(5.0, abs=1e-3)

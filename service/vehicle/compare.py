@@ -240,11 +240,13 @@ def angle_between_deg(q1, q2) -> float:
 
 def nlerp(q0, q1, a: float) -> list[float]:
     """Normalised linear interpolation of unit quaternions (shortest way), ``a`` in [0, 1]."""
-    d = q0[0] * q1[0] + q0[1] * q1[1] + q0[2] * q1[2] + q0[3] * q1[3]
-    s = -1.0 if d < 0 else 1.0
-    q = [(1 - a) * q0[i] + a * s * q1[i] for i in range(4)]
-    n = math.sqrt(sum(v * v for v in q))
-    return [v / n for v in q]
+    w0, x0, y0, z0 = q0
+    w1, x1, y1, z1 = q1
+    b = a if w0 * w1 + x0 * x1 + y0 * y1 + z0 * z1 >= 0 else -a
+    c = 1 - a
+    w, x, y, z = c * w0 + b * w1, c * x0 + b * x1, c * y0 + b * y1, c * z0 + b * z1
+    n = math.sqrt(w * w + x * x + y * y + z * z)
+    return [w / n, x / n, y / n, z / n]
 
 
 class AngleStats:

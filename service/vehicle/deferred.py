@@ -121,32 +121,49 @@ class DeferredErrorStats:
         self._kept_e: list[np.ndarray] = []
         self._last: tuple[float, float, float] | None = None
 
-    def _take(self, kind: str, t: float) -> None:
-        if self._kind != kind:
-            if self._kind is not None:
-                raise ValueError(f"this statistic holds {self._kind!r}, not {kind!r}")
-            self._kind = kind
+    def _kind_is(self, kind: str) -> None:
+        if self._kind is not None:
+            raise ValueError(f"this statistic holds {self._kind!r}, not {kind!r}")
+        self._kind = kind
+
+    # the three adds are written out: together they run about a dozen times per IMU sample
+    def add(self, t: float, err: tuple[float, float, float]) -> tuple[float, float, float]:
+        if self._kind != "error":
+            self._kind_is("error")
+        self._v.extend(err)
         self._t.append(t)
         sw = self.settled
-        self._in.append(1 if sw is not None and sw.start is not None and t >= sw.start else 0)
+        self._in.append(sw is not None and sw.start is not None and t >= sw.start)
+        self.n += 1
+        if len(self._t) >= self.block:
+            self._fold()
+        return err
+
+    def add_attitudes(self, t: float, est, ref) -> None:
+        if self._kind != "attitudes":
+            self._kind_is("attitudes")
+        v = self._v
+        v.extend(est)
+        v.extend(ref)
+        self._t.append(t)
+        sw = self.settled
+        self._in.append(sw is not None and sw.start is not None and t >= sw.start)
         self.n += 1
         if len(self._t) >= self.block:
             self._fold()
 
-    def add(self, t: float, err: tuple[float, float, float]) -> tuple[float, float, float]:
-        self._v.extend(err)
-        self._take("error", t)
-        return err
-
-    def add_attitudes(self, t: float, est, ref) -> None:
-        self._v.extend(est)
-        self._v.extend(ref)
-        self._take("attitudes", t)
-
     def add_quat(self, t: float, q, ref) -> None:
-        self._v.extend(q)
-        self._v.extend(ref)
-        self._take("quat", t)
+        if self._kind != "quat":
+            self._kind_is("quat")
+        v = self._v
+        v.extend(q)
+        v.extend(ref)
+        self._t.append(t)
+        sw = self.settled
+        self._in.append(sw is not None and sw.start is not None and t >= sw.start)
+        self.n += 1
+        if len(self._t) >= self.block:
+            self._fold()
 
     @property
     def last(self) -> tuple[float, float, float] | None:

@@ -6,8 +6,8 @@ from __future__ import annotations
 import math
 from collections import deque
 
-from mavkin import kinematics as k
 from mavkin.events import GpsFix, Speed
+from mavkin.kinematics.scalar import geodetic_to_ned
 
 
 class GpsTrack:
@@ -39,7 +39,7 @@ class GpsTrack:
         """NED (m) of a new fix about home (the first fix is home); adds to the distance."""
         if self.home is None:
             self.home = (ev.lat, ev.lon, ev.alt)
-        ned = tuple(float(v) for v in k.geodetic_to_ned(ev.lat, ev.lon, ev.alt, *self.home))
+        ned = geodetic_to_ned(ev.lat, ev.lon, ev.alt, *self.home)
         prev = self.ned_last
         if prev is not None:
             self.distance += math.hypot(ned[0] - prev[0], ned[1] - prev[1])

@@ -114,8 +114,11 @@ class TruthScorer:
                     series.autopilot_at_truth(ts_t, ap_e)
 
     def _score(self, ts: float, truth_e, q_true, own_q, props_q, accel, t=None) -> None:
-        own_e = quat_to_attitude(*own_q)
-        self.own.add_attitudes(ts, own_e, truth_e)
+        if self.series is None:
+            self.own.add_quat(ts, own_q, truth_e)
+        else:
+            own_e = quat_to_attitude(*own_q)
+            self.own.add_attitudes(ts, own_e, truth_e)
         ax, ay, az = accel
         tilt = (math.atan2(-ay, -az), math.atan2(ax, math.hypot(ay, az)), truth_e[2])
         self.accel_tilt.add_attitudes(ts, tilt, truth_e)
