@@ -9,6 +9,7 @@ are identical to pymavlink's (tests/test_decode.py proves it field by field).
 from __future__ import annotations
 
 from collections.abc import Callable
+from operator import itemgetter
 
 from pymavlink.dialects.v20 import ardupilotmega as dialect
 
@@ -38,9 +39,16 @@ def decoder(msgname: str, *fields: str) -> tuple[int, Callable[[bytes], tuple]]:
     if missing:
         raise KeyError(f"{msgname} has no field(s) {missing}")
     idx = tuple(pos[f] for f in fields)
+    if len(idx) == 1:
+        (only,) = idx
+
+        def decode(payload: bytes) -> tuple:
+            return (unpack(payload)[only],)
+
+        return msgid, decode
+    pick = itemgetter(*idx)  # a tuple of the named fields, in C
 
     def decode(payload: bytes) -> tuple:
-        t = unpack(payload)
-        return tuple(t[i] for i in idx)
+        return pick(unpack(payload))
 
     return msgid, decode

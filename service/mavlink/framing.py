@@ -131,10 +131,69 @@ class Framer:
         else:
             self.stats.bad_header += 1
 
+    def _good(self, buf, i: int, total: int) -> Frame:
+        """The good frame of ``total`` bytes at ``buf[i]`` (its CRC checked), counted."""
+        stats = self.stats
+        magic = buf[i]
+        plen = buf[i + 1]
+        if magic == MAGIC_V1:
+            hlen, msgid = 6, buf[i + 5]
+        else:
+            hlen, msgid = 10, buf[i + 7] | (buf[i + 8] << 8) | (buf[i + 9] << 16)
+        end_payload = i + hlen + plen
+        size = PAYLOAD_LEN[msgid]
+        payload = bytes(buf[i + hlen : end_payload])
+        if plen < size:
+            payload += bytes(size - plen)
+        elif plen > size:
+            # A newer dialect's extension fields (or a lie): keep what we know, as
+            # pymavlink does, so the decoder always unpacks exactly ``size`` bytes.
+            payload = payload[:size]
+            stats.long_payload += 1
+        if magic == MAGIC_V1:
+            stats.v1_frames += 1
+            sysid, compid, seq, version = buf[i + 3], buf[i + 4], buf[i + 2], 1
+        else:
+            stats.v2_frames += 1
+            stats.signed_frames += total - 12 - plen == SIGNATURE_LEN
+            sysid, compid, seq, version = buf[i + 5], buf[i + 6], buf[i + 4], 2
+        stats.frames += 1
+        return Frame(msgid, sysid, compid, seq, version, payload, bytes(buf[i : i + total]))
+
+    def _whole(self, data: bytes) -> Frame | None:
+        """``data`` as one good frame and nothing else (a tlog record, a datagram), or None
+        for the general path: what that path would make of it, without the scan."""
+        n = len(data)
+        if n < 8:
+            return None
+        magic = data[0]
+        plen = data[1]
+        if magic == MAGIC_V1:
+            if n != 8 + plen:
+                return None
+            hlen, msgid = 6, data[5]
+        elif magic == MAGIC_V2:
+            flags = data[2]
+            if flags & ~_SIGNED or n != 12 + plen + (SIGNATURE_LEN if flags & _SIGNED else 0):
+                return None
+            hlen, msgid = 10, data[7] | (data[8] << 8) | (data[9] << 16)
+        else:
+            return None
+        extra = CRC_EXTRA.get(msgid)
+        end = hlen + plen
+        if extra is None or (data[end] | (data[end + 1] << 8)) != crc_x25(data[1:end], extra):
+            return None
+        return self._good(data, 0, n)
+
     def feed(self, data: bytes, final: bool = False) -> list[Frame]:
         """Frames completed by ``data``. With ``final`` (end of stream) a candidate that
         claims more bytes than remain is skipped instead of waited for."""
         stats = self.stats
+        if not self._buf and self._pending is None and not final:
+            frame = self._whole(data)
+            if frame is not None:
+                stats.bytes_in += len(data)
+                return [frame]
         stats.bytes_in += len(data)
         buf = self._buf
         buf += data
@@ -202,26 +261,7 @@ class Framer:
             # (a failed candidate still pending overlaps this good frame: it was junk)
             stats.junk_bytes += i - acc
             pending = None
-            size = PAYLOAD_LEN[msgid]
-            payload = bytes(buf[i + hlen : end_payload])
-            if plen < size:
-                payload += bytes(size - plen)
-            elif plen > size:
-                # A newer dialect's extension fields (or a lie): keep what we know, as
-                # pymavlink does, so the decoder always unpacks exactly ``size`` bytes.
-                payload = payload[:size]
-                stats.long_payload += 1
-            if magic == MAGIC_V1:
-                stats.v1_frames += 1
-                sysid, compid, seq, version = buf[i + 3], buf[i + 4], buf[i + 2], 1
-            else:
-                stats.v2_frames += 1
-                stats.signed_frames += signed
-                sysid, compid, seq, version = buf[i + 5], buf[i + 6], buf[i + 4], 2
-            out.append(
-                Frame(msgid, sysid, compid, seq, version, payload, bytes(buf[i : i + total]))
-            )
-            stats.frames += 1
+            out.append(self._good(buf, i, total))
             i += total
             acc = i
         keep = pending[0] if pending is not None else i
