@@ -204,6 +204,7 @@ class Handoff:
             return out
 
 
+TURN_S = 0.02  # s of ingestion before the loop lets its other tasks run
 LIVE_CAPACITY = 50_000  # datagrams or reads (at most ~15 MB of MAVLink)
 REPLAY_CAPACITY = 16_384
 
@@ -268,6 +269,7 @@ async def pump(
             batch = getter.result()
             if not batch:  # ended
                 break
+            turn_end = time.monotonic() + TURN_S
             for item in batch:
                 out: list[Event] = []
                 process(item, ingestor, out)
@@ -278,6 +280,12 @@ async def pump(
                     d = pacer.delay(out[-1].t)
                     if d > 0.001:
                         await asyncio.sleep(d)
+                        turn_end = time.monotonic() + TURN_S
+                if time.monotonic() > turn_end:
+                    # a burst can hold thousands of reads: the API and websockets get
+                    # their turn meanwhile, so /api/health answers under any load
+                    await asyncio.sleep(0)
+                    turn_end = time.monotonic() + TURN_S
             if on_progress is not None:
                 on_progress()
     finally:

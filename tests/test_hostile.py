@@ -274,3 +274,52 @@ def _try(fn):
         return fn()
     except OSError:
         return None
+
+
+def test_a_burst_of_reads_never_holds_the_loop_from_its_other_tasks():
+    """Thousands of reads queued at once (a TCP flood, a busy radio) are ingested in turns:
+    between turns the loop runs its other tasks (the API, the websockets), where before it
+    ran them only once the whole burst was in."""
+    import asyncio
+
+    from mavkin.runner import TURN_S, Handoff, pump
+    from mavkin.session import Session
+    from mavkin.sim import Simulator
+    from mavkin.sources.base import Source
+
+    class Ended(Source):
+        live = True
+
+        def chunks(self):
+            return iter(())
+
+    session = Session()
+    frames = list(Simulator(scenario="square", seed=1).frames(120.0))  # ~29,000 frames
+
+    async def main():
+        hand = Handoff(asyncio.get_running_loop(), 50_000, drop_oldest=True)
+        hand.put(frames)  # one burst, taken by the loop as one batch
+        ticks = 0
+        done = False
+
+        async def other_task():
+            nonlocal ticks
+            while not done:
+                ticks += 1
+                await asyncio.sleep(0)
+
+        task = asyncio.ensure_future(other_task())
+        await asyncio.sleep(0)
+        start = ticks
+        t0 = time.perf_counter()
+        await pump(Ended(), session.ingestor, session.hub, handoff=hand)
+        wall = time.perf_counter() - t0
+        done = True
+        await task
+        return ticks - start, wall
+
+    turns, wall = asyncio.run(main())
+    assert session.ingestor.framer.stats.frames == len(frames)  # nothing lost
+    # without turns the other task runs only at the awaits around the batch (a few times);
+    # with them, once per TURN_S of ingestion (half of that: slack for the tick itself)
+    assert turns >= max(10, 0.5 * wall / TURN_S - 3), (turns, wall)
