@@ -5,7 +5,7 @@ and a one-hour log's wall time and peak memory.
    ``mavkin analyze`` (ingestion, our filter, every comparison, the report object) and,
    as the baseline, pymavlink's ``parse_buffer`` of the same frames. Medians of 3.
 2. A one-hour 50 Hz simulator tlog through ``mavkin analyze --json`` in a child process:
-   wall time and peak RSS (ru_maxrss). Goal (issue 11): <= 10 s and <= 300 MB.
+   wall time and peak RSS (the child's VmHWM). Goal (issue 11): <= 10 s and <= 300 MB.
 
     .venv/bin/python bench/analyze.py
 """
@@ -65,10 +65,12 @@ def main() -> None:
     long = write(os.path.join(tmp, "hour.tlog"), HOUR_S)
     size = os.path.getsize(long)
     t0 = time.perf_counter()
+    # the child's own peak (VmHWM): ru_maxrss would carry this process's peak over the fork
     r = subprocess.run(
         [sys.executable, "-c",
-         "import resource, sys; from mavkin.commands.cli import main; rc = main();"
-         "print(resource.getrusage(resource.RUSAGE_SELF).ru_maxrss, file=sys.stderr); sys.exit(rc)",
+         "import sys; from mavkin.commands.cli import main; rc = main();"
+         "hwm = [l for l in open('/proc/self/status') if l.startswith('VmHWM')][0];"
+         "print(hwm.split()[1], file=sys.stderr); sys.exit(rc)",
          "analyze", "--json", "--no-progress", long],
         capture_output=True, text=True,
     )  # fmt: skip
