@@ -126,38 +126,28 @@ class DeferredErrorStats:
             raise ValueError(f"this statistic holds {self._kind!r}, not {kind!r}")
         self._kind = kind
 
-    # the three adds are written out: together they run about a dozen times per IMU sample
     def add(self, t: float, err: tuple[float, float, float]) -> tuple[float, float, float]:
         if self._kind != "error":
             self._kind_is("error")
         self._v.extend(err)
-        self._t.append(t)
-        sw = self.settled
-        self._in.append(sw is not None and sw.start is not None and t >= sw.start)
-        self.n += 1
-        if len(self._t) >= self.block:
-            self._fold()
+        self._take(t)
         return err
 
     def add_attitudes(self, t: float, est, ref) -> None:
-        if self._kind != "attitudes":
-            self._kind_is("attitudes")
+        self._pair("attitudes", t, est, ref)
+
+    def add_quat(self, t: float, q, ref) -> None:
+        self._pair("quat", t, q, ref)
+
+    def _pair(self, kind: str, t: float, est, ref) -> None:
+        if self._kind != kind:
+            self._kind_is(kind)
         v = self._v
         v.extend(est)
         v.extend(ref)
-        self._t.append(t)
-        sw = self.settled
-        self._in.append(sw is not None and sw.start is not None and t >= sw.start)
-        self.n += 1
-        if len(self._t) >= self.block:
-            self._fold()
+        self._take(t)
 
-    def add_quat(self, t: float, q, ref) -> None:
-        if self._kind != "quat":
-            self._kind_is("quat")
-        v = self._v
-        v.extend(q)
-        v.extend(ref)
+    def _take(self, t: float) -> None:
         self._t.append(t)
         sw = self.settled
         self._in.append(sw is not None and sw.start is not None and t >= sw.start)
