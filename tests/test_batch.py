@@ -172,3 +172,16 @@ def test_analyze_batch_and_streaming_give_the_same_numbers(log, sim_with_reboot_
     if log == "sim":
         v = batch["vehicles"][0]
         assert v["reboots"] == 1 and v["alerts"], "the reboot and the faults are in the log"
+
+
+def test_times_may_be_numpy_floats():
+    """ULog times arrive as numpy floats; the settled test then gives a numpy bool."""
+    sw = SettledWindow()
+    sw.start = np.float64(1.0)
+    s = DeferredErrorStats(settled=sw)
+    s.add(np.float64(0.5), (1.0, 2.0, 3.0))
+    s.add(np.float64(2.0), (3.0, 0.0, 0.0))
+    assert s.summary()["settled"] == {
+        "roll_rms_deg": 3.0, "pitch_rms_deg": 0.0, "yaw_rms_deg": 0.0, "samples": 1,
+        "roll_max_deg": 3.0, "pitch_max_deg": 0.0, "yaw_max_deg": 0.0,
+    }  # fmt: skip

@@ -150,7 +150,9 @@ class DeferredErrorStats:
     def _take(self, t: float) -> None:
         self._t.append(t)
         sw = self.settled
-        self._in.append(sw is not None and sw.start is not None and t >= sw.start)
+        # 1/0, not the comparison: a log's times may be numpy floats (ULog), and array('b')
+        # takes no numpy bool
+        self._in.append(1 if sw is not None and sw.start is not None and t >= sw.start else 0)
         self.n += 1
         if len(self._t) >= self.block:
             self._fold()
