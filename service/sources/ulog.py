@@ -129,7 +129,7 @@ class ULogSource(Source):
                             j += 1
                         if j >= 0:
                             m = (float(mg[0][j]), float(mg[1][j]), float(mg[2][j]))
-                    t = ts * 1e-6
+                    t = int(ts) * 1e-6  # a float: numpy scalars are slow per sample
                     yield (
                         t,
                         ImuSample(
@@ -154,7 +154,7 @@ class ULogSource(Source):
                 for i, ts in enumerate(va["timestamp"]):
                     w, x, y, z = (float(q[k][i]) for k in range(4))
                     roll, pitch, yaw = quat_to_attitude(w, x, y, z)
-                    t = ts * 1e-6
+                    t = int(ts) * 1e-6  # a float: numpy scalars are slow per sample
                     yield (
                         t,
                         AttitudeReport(
@@ -190,7 +190,7 @@ class ULogSource(Source):
                     alt = float(alt_m[i]) if alt_m is not None else float(alt_mm[i]) * 1e-3
                     v = (float(vn[i]), float(ve[i]), float(vd[i])) if vn is not None else None
                     gs = math.hypot(v[0], v[1]) if v else None
-                    t = ts * 1e-6
+                    t = int(ts) * 1e-6  # a float: numpy scalars are slow per sample
                     yield (
                         t,
                         GpsFix(
