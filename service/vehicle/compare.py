@@ -105,6 +105,7 @@ class ErrorStats:
     (:class:`mavkin.vehicle.deferred.DeferredErrorStats`)."""
 
     deferred = False
+    keep = False  # running sums keep no samples: no errors() for a plot
 
     def __init__(
         self, window_s: float = 10.0, settled: SettledWindow | None = None, yaw: bool = True
@@ -251,8 +252,6 @@ def nlerp(q0, q1, a: float) -> list[float]:
 
 class AngleStats:
     """RMS and max of an angle error (deg)."""
-
-    deferred = False
 
     def __init__(self) -> None:
         self.n = 0

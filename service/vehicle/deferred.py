@@ -1,10 +1,10 @@
-"""Deferred statistics, for ``analyze``: each sample kept in flat arrays, the statistics
-computed once, with numpy, when they are asked for.
+"""Deferred statistics, for ``analyze``: samples gathered in flat arrays and, a block at a
+time, turned into errors and summed with numpy.
 
 :class:`~mavkin.vehicle.compare.ErrorStats` keeps running sums, because the live service
 shows them every second. A whole-log analysis needs them only at the end: appending a few
 floats per sample costs a fraction of updating a dozen sums, and the arithmetic that turns
-two attitudes into an error (3-2-1 angles of a quaternion, wrapping) runs as one batch.
+two attitudes into an error (3-2-1 angles of a quaternion, wrapping) runs in batches.
 Same definitions, same summaries (:func:`~mavkin.vehicle.compare.error_summary`): the
 streaming and batch analyses agree to rounding (tests/test_batch.py).
 
@@ -43,7 +43,9 @@ def euler_errors_deg(est: np.ndarray, ref: np.ndarray) -> np.ndarray:
 
 def quats_to_attitudes(q: np.ndarray) -> np.ndarray:
     """MAVLink ``(roll, pitch, yaw)`` of ``(N, 4)`` unit quaternions (scalar first), the
-    formula of :func:`mavkin.kinematics.scalar.quat_to_attitude` on arrays."""
+    formula of :func:`mavkin.kinematics.scalar.quat_to_attitude` on arrays. Not
+    :func:`mavkin.kinematics.quat_to_attitude`: its better-conditioned method differs from
+    the per-sample formula near pitch +-90 deg, and the two paths must give one answer."""
     w, x, y, z = q[:, 0], q[:, 1], q[:, 2], q[:, 3]
     out = np.empty((len(q), 3))
     out[:, 0] = np.arctan2(2 * (w * x + y * z), 1 - 2 * (x * x + y * y))
@@ -64,8 +66,7 @@ def recent_start(t: np.ndarray, window_s: float, present: int = 1) -> int:
     if n == 1 or bool(np.all(t[1:] >= t[:-1])):
         # in time order no front sample is ever later than a new one, and the last add
         # pops everything the earlier ones did
-        k = int(np.searchsorted(t, t[-1] - window_s, side="left"))
-        return min(k, n - 1)
+        return int(np.searchsorted(t, t[-1] - window_s, side="left"))
     front = 0
     tl = t.tolist()
     for k in range(max(present, 1), n):
@@ -109,7 +110,6 @@ class DeferredErrorStats:
         self._in = array("b")  # 1: in the settled window when added
         self._v = array("d")
         self.n = 0
-        self._folded = 0
         self._sq = np.zeros(3)
         self._max = np.zeros(3)
         self._s_n = 0
@@ -186,7 +186,6 @@ class DeferredErrorStats:
             err = euler_errors_deg(v[:, :3], v[:, 3:])
         else:
             err = euler_errors_deg(quats_to_attitudes(v[:, :4]), v[:, 4:])
-        self._folded += m
         self._sq += (err * err).sum(axis=0)
         np.maximum(self._max, np.abs(err).max(axis=0), out=self._max)
         sel = err[inside]
@@ -242,8 +241,6 @@ class DeferredErrorStats:
 class DeferredAngleStats:
     """:class:`~mavkin.vehicle.compare.AngleStats`' twin: the rotation angle (deg) between
     pairs of unit quaternions, gathered as the pairs and summed a block at a time."""
-
-    deferred = True
 
     def __init__(self) -> None:
         self._v = array("d")

@@ -158,11 +158,11 @@ def _tilt(err) -> float:
 
 def _drifts(p) -> dict:
     """Each gyro-only propagator's drift from the autopilot, ``{label: (t, deg)}``, from the
-    samples deferred statistics keep (analyze's); empty for running sums."""
+    errors deferred statistics keep for a report (analyze's ``keep``); empty otherwise."""
     out = {}
     for name, label in zip(PROPAGATORS, ("quaternion", "DCM", "MRP", "3-2-1 Euler"), strict=True):
         stats = p.vs_autopilot.gyro[name]
-        if stats.deferred and stats.n:
+        if stats.keep and stats.n:
             t, err = stats.errors()
             out[label] = (t, np.sqrt((err * err).sum(axis=1)))
     return out
