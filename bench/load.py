@@ -2,7 +2,8 @@
 
 For each N: the frames of N simulated vehicles are made beforehand and sent in real time
 from this process to ``mavkin run udpin:...`` (zenoh client of a router here, estimates at
-10 Hz). Printed: datagrams sent vs framed by mavkin, frames dropped at mavkin's hand-over,
+10 Hz). Printed: datagrams sent vs framed by mavkin, datagrams dropped before ingestion
+(at mavkin's hand-over, or in the kernel's full UDP buffer: both are counted),
 mavkin's CPU share (of one core), and the latency of vehicle 1's published estimates from
 the datagram that carried their IMU sample (p50 / p99). Goal: 100 vehicles on one core
 with no drops.
@@ -102,7 +103,7 @@ def run(n: int) -> str:
     )
     return (
         f"{n:4d} vehicles: {sent - sent0:7d} datagrams sent, {framed:7d} framed "
-        f"({100 * framed / max(1, sent - sent0):5.1f} %), {dropped} dropped at the hand-over, "
+        f"({100 * framed / max(1, sent - sent0):5.1f} %), {dropped} dropped (hand-over or kernel), "
         f"mavkin CPU {100 * cpu / wall:5.1f} % of one core, vehicle 1 latency "
         f"p50 {p(0.5):.1f} ms p99 {p(0.99):.1f} ms ({len(lat)} samples)"
     )

@@ -130,7 +130,10 @@ class Handoff:
         self.drop_oldest = drop_oldest
         self._items: deque = deque()
         self._room = threading.Condition()
-        self._ready = asyncio.Event()
+        # the loop's waiter in take(): one future, resolved by one callback from the thread
+        # (an asyncio.Event plus asyncio.wait cost a task and several loop turns a wake-up)
+        self._waiter: asyncio.Future | None = None
+        self._interrupted = False
         self._woken = False
         self.ended = False
         self.dropped = 0
@@ -168,6 +171,14 @@ class Handoff:
             self._wake()
         return True
 
+    def count_dropped(self, n: int) -> None:
+        """``n`` items lost before they reached this hand-over (a full UDP receive buffer):
+        counted with ours."""
+        if n > 0:
+            with self._room:
+                self.dropped += n
+                self._last_drop = time.monotonic()
+
     def end(self) -> None:
         """From the reader thread: nothing more will come."""
         with self._room:
@@ -177,13 +188,26 @@ class Handoff:
 
     def _wake(self) -> None:
         try:
-            self._loop.call_soon_threadsafe(self._ready.set)
+            self._loop.call_soon_threadsafe(self._resolve)
         except RuntimeError:
             pass  # the loop is already closed
 
-    async def take(self) -> list:
-        """On the loop: everything queued (waits while nothing is); [] once ended and empty."""
+    def _resolve(self) -> None:
+        w = self._waiter
+        if w is not None and not w.done():
+            w.set_result(None)
+
+    def interrupt(self) -> None:
+        """On the loop: a waiting (or the next) :meth:`take` returns None."""
+        self._interrupted = True
+        self._resolve()
+
+    async def take(self) -> list | None:
+        """On the loop: everything queued (waits while nothing is); [] once ended and empty;
+        None once interrupted (:meth:`interrupt`)."""
         while True:
+            if self._interrupted:
+                return None
             with self._room:
                 if self._items:
                     out = list(self._items)
@@ -193,8 +217,12 @@ class Handoff:
                 if self.ended:
                     return []
                 self._woken = False
-                self._ready.clear()
-            await self._ready.wait()
+            # a put() from now on wakes us: its callback runs after this future exists
+            self._waiter = self._loop.create_future()
+            try:
+                await self._waiter
+            finally:
+                self._waiter = None
 
     def take_nowait(self) -> list:
         with self._room:
@@ -202,6 +230,19 @@ class Handoff:
             self._items.clear()
             self._room.notify_all()
             return out
+
+
+async def _count_os_drops(source: Source, hand: Handoff, every_s: float = 1.0) -> None:
+    """What a live source loses before its reader thread gets to it (a UDP socket's full
+    receive buffer, since it opened) is counted as the hand-over's drops: no datagram is
+    lost unseen."""
+    base = 0
+    while True:
+        await asyncio.sleep(every_s)
+        n = source.dropped_before_reading()
+        if n is not None and n > base:
+            hand.count_dropped(n - base)
+            base = n
 
 
 TURN_S = 0.02  # s of ingestion before the loop lets its other tasks run
@@ -252,22 +293,19 @@ async def pump(
                 hand.put(batch, stopped)
             hand.end()
 
+    # what the OS drops before our reader gets to it is counted too
+    drops_task = asyncio.ensure_future(_count_os_drops(source, hand)) if source.live else None
     thread = threading.Thread(target=reader, name=f"mavkin-{source.name}", daemon=True)
     thread.start()
     pacer = None if source.live else Pacer(speed)
     waiter = asyncio.ensure_future(stop.wait()) if stop is not None else None
+    if waiter is not None:
+        waiter.add_done_callback(lambda _: hand.interrupt())
     t_last = 0.0
     try:
         while True:
-            getter = asyncio.ensure_future(hand.take())
-            done, _ = await asyncio.wait(
-                [getter] + ([waiter] if waiter else []), return_when=asyncio.FIRST_COMPLETED
-            )
-            if getter not in done:
-                getter.cancel()
-                break
-            batch = getter.result()
-            if not batch:  # ended
+            batch = await hand.take()
+            if not batch:  # ended (or stopped: None)
                 break
             turn_end = time.monotonic() + TURN_S
             for item in batch:
@@ -289,6 +327,8 @@ async def pump(
             if on_progress is not None:
                 on_progress()
     finally:
+        if drops_task is not None:
+            drops_task.cancel()
         stopped.set()
         source.close()
         if waiter is not None:

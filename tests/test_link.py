@@ -490,3 +490,43 @@ def test_a_udp_burst_is_read_in_one_go_and_each_datagram_keeps_its_sender():
         a.close()
         b.close()
         t.close()
+
+
+def test_datagrams_the_kernel_drops_are_counted_as_dropped():
+    """A burst that overflows the UDP socket's receive buffer before the reader gets to it
+    is lost in the kernel, where no one sees it: the hand-over counts those too, so every
+    datagram sent is either framed or counted in ``dropped`` (and ``overloaded`` says so)."""
+    from mavkin.runner import Handoff, pump
+
+    port = free_port()
+    source = LinkSource(f"udpin:127.0.0.1:{port}")
+    # room for a few dozen datagrams only
+    source.transport.sock.setsockopt(socket.SOL_SOCKET, socket.SO_RCVBUF, 16384)
+    frames = [raw for _, raw in Simulator(scenario="square", seed=1).frames(10.0)]
+    sender = socket.socket(socket.AF_INET, socket.SOCK_DGRAM)
+    for raw in frames:  # all of it before anyone reads
+        sender.sendto(raw, ("127.0.0.1", port))
+    sender.close()
+    session = Session()
+
+    async def main():
+        stop = asyncio.Event()
+        hand = Handoff(asyncio.get_running_loop(), 50_000, drop_oldest=True)
+        task = asyncio.ensure_future(
+            pump(source, session.ingestor, session.hub, stop=stop, handoff=hand)
+        )
+        stats = session.ingestor.framer.stats
+        deadline = time.monotonic() + 10.0
+        while stats.frames + hand.dropped < len(frames) and time.monotonic() < deadline:
+            await asyncio.sleep(0.05)
+        framed, dropped, overloaded = stats.frames, hand.dropped, hand.overloaded
+        stop.set()
+        await task
+        return framed, dropped, overloaded
+
+    try:
+        framed, dropped, overloaded = asyncio.run(main())
+    finally:
+        source.shutdown()
+    assert framed + dropped == len(frames), (framed, dropped, len(frames))
+    assert dropped > 0 and framed > 0 and overloaded

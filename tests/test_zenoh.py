@@ -227,6 +227,85 @@ def test_router_gone_does_not_slow_ingestion_and_publishing_resumes():
         r.session.close()
 
 
+ROUTER_PROCESS = """
+import json, sys, zenoh
+c = zenoh.Config()
+c.insert_json5("mode", '"router"')
+c.insert_json5("scouting/multicast/enabled", "false")
+c.insert_json5("listen/endpoints", json.dumps([sys.argv[1]]))
+c.insert_json5("transport/link/tcp/so_rcvbuf", "65536")  # small: congested at once
+s = zenoh.open(c)
+sub = s.declare_subscriber("mavkin/**", lambda sample: None)  # so that mavkin sends to it
+print("up", flush=True)
+sys.stdin.read()  # until killed
+"""
+
+
+def _unread_bytes(port: int) -> int:
+    """Bytes waiting, unread, in the receive queues of the TCP sockets on local ``port``
+    (Linux: /proc/net/tcp): how full the frozen router's side of the link is."""
+    total = 0
+    with open("/proc/net/tcp") as f:
+        for line in f.readlines()[1:]:
+            cols = line.split()
+            if int(cols[1].split(":")[1], 16) == port:
+                total += int(cols[4].split(":")[1], 16)
+    return total
+
+
+def test_a_router_that_stops_reading_does_not_slow_ingestion(tmp_path):
+    """The router's process is frozen (SIGSTOP): mavkin's connection to it fills up (its
+    receive queue, read from the kernel, is the proof). The best-effort keys are put from
+    the ingestion loop itself and must drop, never wait; the reliable ones wait in their
+    own thread. Ingestion keeps its rate and the API answers."""
+    import signal
+    import subprocess
+    import sys
+
+    port = free_port()
+    endpoint = f"tcp/127.0.0.1:{port}"
+    router = subprocess.Popen(
+        [sys.executable, "-c", ROUTER_PROCESS, endpoint], stdin=subprocess.PIPE,
+        stdout=subprocess.PIPE, text=True,
+    )  # fmt: skip
+    node = None
+    try:
+        assert router.stdout.readline().strip() == "up"
+        # small socket buffers on both sides, so that the link fills within the router's
+        # lease (10 s), before zenoh gives the frozen router up
+        config = tmp_path / "zenoh.json5"
+        config.write_text("{transport: {link: {tcp: {so_sndbuf: 65536}}}}")
+        node = Mavkin(
+            "run", "sim", "--speed", "4", "--imu-rate", "200", "--zenoh-rate", "0",
+            "--zenoh-config", str(config), "--zenoh-mode", "client", "--zenoh-connect", endpoint,
+        ).wait_up()  # fmt: skip
+
+        def frames():
+            return node.api("/api/health")["ingest"]["framing"]["frames"]
+
+        def zenoh_health():
+            return node.api("/api/health")["zenoh"]
+
+        wait_for(lambda: zenoh_health()["publisher"]["published"].get("estimate", 0) > 500, 30,
+                 what="publishing")  # fmt: skip
+        t0, f0 = time.monotonic(), frames()
+        time.sleep(2.0)  # a measurement window, not a wait for something to happen
+        rate_before = (frames() - f0) / (time.monotonic() - t0)
+        router.send_signal(signal.SIGSTOP)
+        wait_for(lambda: _unread_bytes(port) > 32768, 8, what="a congested link")
+        t1, f1 = time.monotonic(), frames()
+        time.sleep(2.0)
+        rate_during = (frames() - f1) / (time.monotonic() - t1)
+        assert rate_during > 0.8 * rate_before, (rate_before, rate_during)
+        assert zenoh_health()["publisher"]["errors"] == {}
+    finally:
+        router.send_signal(signal.SIGCONT)
+        if node is not None:
+            node.stop()
+        router.kill()  # a zenoh router may take long to close; nothing of it is kept
+        router.wait(10)
+
+
 def test_the_readme_subscriber_example_runs_against_a_live_service(router, ingest, capsys):
     import os
     import re

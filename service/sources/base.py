@@ -39,6 +39,11 @@ class Source:
         before handing over, instead of waking the loop once per datagram."""
         return False
 
+    def dropped_before_reading(self) -> int | None:
+        """Input the operating system dropped before we read it (a full UDP receive
+        buffer), counted since the source opened; None where that is not known."""
+        return None
+
     def progress(self) -> tuple[float, float] | None:
         """``(done, total)`` (e.g. bytes of a file) for a progress bar, or None."""
         return None

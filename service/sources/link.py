@@ -258,6 +258,10 @@ class LinkSource(Source):
     def pending(self) -> bool:
         return getattr(self.transport, "pending", False)
 
+    def dropped_before_reading(self) -> int | None:
+        drops = getattr(self.transport, "kernel_drops", None)
+        return drops() if drops is not None else None
+
     def close(self) -> None:
         self._closed.set()
 

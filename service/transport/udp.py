@@ -10,6 +10,7 @@ after the peer has been silent for ``silence_s``.
 
 from __future__ import annotations
 
+import os
 import select
 import socket
 import time
@@ -73,6 +74,20 @@ class UdpTransport:
             else:
                 self.foreign += 1
         return data
+
+    def kernel_drops(self) -> int | None:
+        """Datagrams the kernel dropped because the receive buffer was full (Linux: the
+        socket's ``drops`` in /proc/net/udp); None where that cannot be read."""
+        try:
+            inode = str(os.fstat(self.sock.fileno()).st_ino)
+            with open("/proc/net/udp") as f:
+                for line in f:
+                    cols = line.split()
+                    if len(cols) > 12 and cols[9] == inode:
+                        return int(cols[12])
+        except (OSError, ValueError):
+            pass
+        return None
 
     @property
     def wants_peer(self) -> bool:

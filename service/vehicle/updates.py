@@ -33,8 +33,17 @@ class Update:
 
     t: float | None
     t_host: float | None
+    # built once however many outlets ask (the web store and zenoh both do)
+    _payload: dict[str, Any] | None = field(default=None, init=False, repr=False, compare=False)
 
     def payload(self) -> dict[str, Any]:
+        """The JSON object; the same dict on every call, which no one may change."""
+        p = self._payload
+        if p is None:
+            p = self._payload = self._build()
+        return p
+
+    def _build(self) -> dict[str, Any]:
         # the fields as they are (dataclasses.asdict copies deeply, at 5x the cost): every
         # update is built from fresh values, and no one changes a payload
         d = {n: getattr(self, n) for n in _field_names(type(self))}
@@ -48,7 +57,7 @@ _FIELD_NAMES: dict[type, tuple[str, ...]] = {}
 def _field_names(cls: type) -> tuple[str, ...]:
     names = _FIELD_NAMES.get(cls)
     if names is None:
-        names = _FIELD_NAMES[cls] = tuple(f.name for f in fields(cls))
+        names = _FIELD_NAMES[cls] = tuple(f.name for f in fields(cls) if f.name[0] != "_")
     return names
 
 
@@ -73,7 +82,7 @@ class AttitudeUpdate(Update):
     pitch: float = 0.0
     yaw: float = 0.0
 
-    def payload(self) -> dict[str, Any]:
+    def _build(self) -> dict[str, Any]:
         return {"kind": self.kind, "t": self.t, "t_host": self.t_host, **_attitude(
             self.q, self.roll, self.pitch, self.yaw
         )}  # fmt: skip
@@ -89,8 +98,8 @@ class EstimateUpdate(AttitudeUpdate):
     accel_ignored: bool = False
     heading_source: str | None = None
 
-    def payload(self) -> dict[str, Any]:
-        d = AttitudeUpdate.payload(self)
+    def _build(self) -> dict[str, Any]:
+        d = AttitudeUpdate._build(self)
         d.update(
             rates=list(self.rates),
             bias=list(self.bias),
@@ -132,8 +141,8 @@ class ErrorUpdate(Update):
     pitch_deg: float = 0.0
     yaw_deg: float = 0.0
 
-    def payload(self) -> dict[str, Any]:
-        d = Update.payload(self)
+    def _build(self) -> dict[str, Any]:
+        d = Update._build(self)
         d.update(
             roll=math.radians(self.roll_deg),
             pitch=math.radians(self.pitch_deg),
@@ -173,7 +182,7 @@ class StatusUpdate(Update):
     kind: ClassVar[str] = "status"
     status: dict[str, Any] = field(default_factory=dict)
 
-    def payload(self) -> dict[str, Any]:
+    def _build(self) -> dict[str, Any]:
         return {"kind": self.kind, "t": self.t, "t_host": self.t_host, **self.status}
 
 
@@ -185,7 +194,7 @@ class AlertUpdate(Update):
     state: str = "start"
     alert: dict[str, Any] = field(default_factory=dict)
 
-    def payload(self) -> dict[str, Any]:
+    def _build(self) -> dict[str, Any]:
         return {
             "kind": self.kind,
             "t": self.t,

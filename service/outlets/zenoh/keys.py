@@ -33,7 +33,7 @@ SUFFIX = {
     **{k: "event" for k in EVENT_KINDS if k not in ("alert", "autopilot_message")},
 }
 KIND_OF = {v: k for k, v in SUFFIX.items() if v != "event"}
-HIGH_RATE = frozenset({"estimate", "autopilot", "error", "truth"})
+HIGH_RATE = frozenset({"estimate", "autopilot", "onboard_dcm", "error", "truth"})
 
 
 def vehicle_key(prefix: str, sysid: int, suffix: str) -> str:

@@ -3,8 +3,8 @@
 The hub callback only appends to a bounded queue (the oldest entry is dropped,
 and counted, when zenoh cannot keep up); a thread of the outlet's own encodes
 and puts. So a zenoh network that is slow or gone never slows ingestion. The
-high-rate keys (estimate, autopilot, error, truth) are best effort with
-congestion control DROP; the rest (alerts, events, status, GPS, position) are
+high-rate keys (estimate, autopilot, onboard DCM, error, truth) are best effort
+with congestion control DROP; the rest (alerts, events, status, GPS, position) are
 reliable and BLOCK, which only ever blocks this thread.
 
 Also: a queryable ``{prefix}/vehicle/{sysid}/state`` that answers with the
@@ -112,7 +112,7 @@ class ZenohPublisher:
 
     def _publish(self, sysid: int, update: Update) -> None:
         kind = update.kind
-        payload = update.payload()
+        payload = update.payload()  # the web store's dict too: built once
         if sysid not in self._tokens and (kind != "link" or payload.get("state") == "up"):
             self._set_alive(sysid, True)
         if kind == "link":
