@@ -18,8 +18,10 @@ from mavkin.commands.analyze import analyze
 from mavkin.sim.faults import Fault
 from mavkin.vehicle.compare import AngleStats, ErrorStats, SettledWindow
 from mavkin.vehicle.deferred import (
+    DeferredAngleGroup,
     DeferredAngleStats,
     DeferredErrorStats,
+    DeferredQuatGroup,
     quats_to_attitudes,
     recent_start,
 )
@@ -120,6 +122,60 @@ def test_deferred_angles_equal_the_running_ones(rows):
         live.add_quats(a, b)
         batch.add_quats(a, b)
     assert batch.summary() == live.summary()
+
+
+def _unit(r) -> tuple | None:
+    a = np.array(r)
+    n = np.linalg.norm(a)
+    return None if n < 1e-3 else tuple(a / n)
+
+
+quat4 = st.tuples(*[st.floats(-1, 1)] * 4)
+
+
+@given(
+    st.lists(
+        st.tuples(steps, st.lists(st.one_of(st.none(), quat4), min_size=4, max_size=4),
+                  angles, angles, angles, quat4),
+        min_size=1, max_size=40,
+    ),
+    st.integers(0, 40),
+    st.integers(1, 9),
+)  # fmt: skip
+def test_grouped_propagator_statistics_equal_one_running_statistic_each(rows, settle_at, block):
+    """The group gathers four quaternions a sample (some None: a propagator at its
+    singularity skips the sample) in blocks; each member must equal its own running
+    statistic, errors and rotation angles alike."""
+    names = PROPAGATORS
+    sw = SettledWindow()
+    group = DeferredQuatGroup(names, settled=sw, keep=True, block=block)
+    angles_group = DeferredAngleGroup(names)
+    live = {n: ErrorStats(settled=sw) for n in names}
+    live_angles = {n: AngleStats() for n in names}
+    t = 0.0
+    for k, (dt, qs, r, p, y, qref) in enumerate(rows):
+        if k == settle_at:
+            sw.start = t
+        t += dt
+        quats = {n: (None if q is None else _unit(q)) for n, q in zip(names, qs, strict=True)}
+        q_ref = _unit(qref) or (1.0, 0.0, 0.0, 0.0)
+        ref = tuple(math.radians(a) for a in (r, p, y))
+        group.add_quats(t, quats, ref)
+        angles_group.add_quats(quats, q_ref)
+        for n, q in quats.items():
+            if q is not None:
+                live[n].add_quat(t, q, ref)
+                live_angles[n].add_quats(q, q_ref)
+    for n in names:
+        member = group.members[n]
+        assert member.summary() == live[n].summary(), n
+        if live[n].n:
+            assert _close(member.rms(), live[n].rms())
+            _, e = member.errors()
+            assert _close((e * e).sum(axis=0), live[n].sq)
+        else:
+            assert member.rms() is None and len(member.errors()[0]) == 0
+        assert angles_group.members[n].summary() == live_angles[n].summary(), n
 
 
 def _stats(pipe):

@@ -10,7 +10,7 @@ from __future__ import annotations
 from mavkin.events import AttitudeReport
 from mavkin.kinematics.scalar import attitude_to_quat
 from mavkin.vehicle.compare import ErrorStats, SettledWindow, euler_error_deg, nlerp
-from mavkin.vehicle.deferred import DeferredErrorStats
+from mavkin.vehicle.deferred import DeferredErrorStats, DeferredQuatGroup
 from mavkin.vehicle.truth import PROPAGATORS
 
 MAX_REPORT_GAP_S = 1.0  # no interpolation across a longer silence
@@ -23,12 +23,15 @@ class AutopilotComparator:
         """``deferred``: statistics computed a block at a time (analyze); ``keep``: and the
         gyro-only errors kept for a report's drift plot."""
         self.own = DeferredErrorStats(settled=settled) if deferred else ErrorStats(settled=settled)
-        self.gyro = {
-            n: DeferredErrorStats(settled=settled, keep=keep)
+        # deferred: the four gyro-only propagators gathered with one call a sample
+        self._gyro_group = (
+            DeferredQuatGroup(PROPAGATORS, settled=settled, keep=keep) if deferred else None
+        )
+        self.gyro = (
+            self._gyro_group.members
             if deferred
-            else ErrorStats(settled=settled)
-            for n in PROPAGATORS
-        }
+            else {n: ErrorStats(settled=settled) for n in PROPAGATORS}
+        )
         self.reset()
 
     def reset(self) -> None:
@@ -76,7 +79,10 @@ class AutopilotComparator:
         err = euler_error_deg(own, ap_e)
         self.own.add(ts, err)
         if props_q is not None:
-            for name, qg in props_q.items():
-                if qg is not None:
-                    self.gyro[name].add_quat(ts, qg, ap_e)
+            if self._gyro_group is not None:
+                self._gyro_group.add_quats(ts, props_q, ap_e)
+            else:
+                for name, qg in props_q.items():
+                    if qg is not None:
+                        self.gyro[name].add_quat(ts, qg, ap_e)
         return err

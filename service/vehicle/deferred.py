@@ -120,6 +120,7 @@ class DeferredErrorStats:
         self._kept_t: list[np.ndarray] = []
         self._kept_e: list[np.ndarray] = []
         self._last: tuple[float, float, float] | None = None
+        self._group: DeferredQuatGroup | None = None  # gathers for this one, if set
 
     def _kind_is(self, kind: str) -> None:
         if self._kind is not None:
@@ -160,6 +161,8 @@ class DeferredErrorStats:
     @property
     def last(self) -> tuple[float, float, float] | None:
         """The latest error (deg), or None."""
+        if self._group is not None:
+            self._group.fold()
         if not self._t:
             return self._last
         k = _STRIDE[self._kind]
@@ -172,6 +175,9 @@ class DeferredErrorStats:
 
     def _fold(self) -> None:
         """The gathered block into the sums, the recent window and (``keep``) the errors."""
+        if self._group is not None:
+            self._group.fold()
+            return
         m = len(self._t)
         if not m:
             return
@@ -186,6 +192,10 @@ class DeferredErrorStats:
             err = euler_errors_deg(v[:, :3], v[:, 3:])
         else:
             err = euler_errors_deg(quats_to_attitudes(v[:, :4]), v[:, 4:])
+        self._accumulate(t, inside, err)
+
+    def _accumulate(self, t: np.ndarray, inside: np.ndarray, err: np.ndarray) -> None:
+        """Errors (deg, ``(N, 3)``) at session times ``t``, ``inside`` the settled window."""
         self._sq += (err * err).sum(axis=0)
         np.maximum(self._max, np.abs(err).max(axis=0), out=self._max)
         sel = err[inside]
@@ -215,15 +225,15 @@ class DeferredErrorStats:
         return self._kept_t[0], self._kept_e[0]
 
     def rms(self) -> tuple[float, float, float] | None:
+        self._fold()
         if not self.n:
             return None
-        self._fold()
         return tuple(math.sqrt(s / self.n) for s in self._sq.tolist())
 
     def summary(self) -> dict | None:
+        self._fold()
         if not self.n:
             return None
-        self._fold()
         re = self._recent_e
         settled = None
         if self.settled is not None:
@@ -238,6 +248,74 @@ class DeferredErrorStats:
         return settled_summary(self._s_n, self._s_sq.tolist(), self._s_max.tolist(), self.yaw)
 
 
+class DeferredQuatGroup:
+    """Estimators scored against the same reference at the same samples (the four gyro-only
+    propagators), gathered with one call a sample instead of one each: ``members[name]``
+    are ordinary :class:`DeferredErrorStats` (summary, rms, errors) that this group fills
+    a block at a time. A quaternion may be None (Euler angles at their singularity): that
+    member skips the sample, as it would alone."""
+
+    def __init__(
+        self,
+        names: tuple[str, ...],
+        window_s: float = 10.0,
+        settled: SettledWindow | None = None,
+        keep: bool = False,
+        block: int = BLOCK,
+    ) -> None:
+        self.names = names
+        self.settled = settled
+        self.block = block
+        self.members = {n: DeferredErrorStats(window_s, settled, keep=keep) for n in names}
+        for m in self.members.values():
+            m._kind = "quat"
+            m._group = self
+        self._t = array("d")
+        self._in = array("b")
+        self._v = array("d")  # per sample: each member's quaternion (NaN: none), the reference
+
+    def add_quats(self, t: float, quats: dict, ref) -> None:
+        """``quats[name]`` (scalar first, or None) against the 3-2-1 angles ``ref`` (rad)."""
+        v = self._v
+        for n in self.names:
+            q = quats.get(n)
+            v.extend(_NAN4 if q is None else q)
+        v.extend(ref)
+        self._t.append(t)
+        sw = self.settled
+        self._in.append(1 if sw is not None and sw.start is not None and t >= sw.start else 0)
+        if len(self._t) >= self.block:
+            self.fold()
+
+    def fold(self) -> None:
+        m = len(self._t)
+        if not m:
+            return
+        k = len(self.names)
+        t = np.array(self._t, dtype=float)
+        v = np.array(self._v, dtype=float).reshape(m, 4 * k + 3)
+        inside = np.array(self._in, dtype=bool)
+        self._t, self._in, self._v = array("d"), array("b"), array("d")
+        ref = v[:, 4 * k :]
+        for i, n in enumerate(self.names):
+            q = v[:, 4 * i : 4 * i + 4]
+            have = ~np.isnan(q[:, 0])
+            if not have.any():
+                continue
+            if not have.all():
+                q, r, ti, ins = q[have], ref[have], t[have], inside[have]
+            else:
+                r, ti, ins = ref, t, inside
+            err = euler_errors_deg(quats_to_attitudes(q), r)
+            member = self.members[n]
+            member.n += len(ti)
+            member._last = tuple(err[-1].tolist())
+            member._accumulate(ti, ins, err)
+
+
+_NAN4 = (math.nan,) * 4
+
+
 class DeferredAngleStats:
     """:class:`~mavkin.vehicle.compare.AngleStats`' twin: the rotation angle (deg) between
     pairs of unit quaternions, gathered as the pairs and summed a block at a time."""
@@ -247,6 +325,7 @@ class DeferredAngleStats:
         self.n = 0
         self._sq = 0.0
         self._max = 0.0
+        self._group: DeferredAngleGroup | None = None  # gathers for this one, if set
 
     def add_quats(self, q1, q2) -> None:
         self._v.extend(q1)
@@ -256,17 +335,66 @@ class DeferredAngleStats:
             self._fold()
 
     def _fold(self) -> None:
+        if self._group is not None:
+            self._group.fold()
+            return
         if not self._v:
             return
         v = np.array(self._v, dtype=float).reshape(-1, 8)
         self._v = array("d")
-        d = np.abs((v[:, :4] * v[:, 4:]).sum(axis=1))
+        self._accumulate(v[:, :4], v[:, 4:])
+
+    def _accumulate(self, q1: np.ndarray, q2: np.ndarray) -> None:
+        d = np.abs((q1 * q2).sum(axis=1))
         a = np.degrees(2.0 * np.arccos(np.minimum(1.0, d)))
         self._sq += float((a * a).sum())
         self._max = max(self._max, float(a.max()))
 
     def summary(self) -> dict | None:
+        self._fold()
         if not self.n:
             return None
-        self._fold()
         return angle_summary(self.n, self._sq, self._max)
+
+
+class DeferredAngleGroup:
+    """:class:`DeferredAngleStats` for several estimators against the same quaternion at
+    the same samples, gathered with one call a sample (``members[name]``; a None
+    quaternion is skipped by its member)."""
+
+    def __init__(self, names: tuple[str, ...]) -> None:
+        self.names = names
+        self.members = {n: DeferredAngleStats() for n in names}
+        for m in self.members.values():
+            m._group = self
+        self._v = array("d")  # per sample: each member's quaternion (NaN: none), the reference
+        self._m = 0
+
+    def add_quats(self, quats: dict, q_ref) -> None:
+        v = self._v
+        for n in self.names:
+            q = quats.get(n)
+            v.extend(_NAN4 if q is None else q)
+        v.extend(q_ref)
+        self._m += 1
+        if self._m >= BLOCK:
+            self.fold()
+
+    def fold(self) -> None:
+        if not self._m:
+            return
+        k = len(self.names)
+        v = np.array(self._v, dtype=float).reshape(self._m, 4 * k + 4)
+        self._v, self._m = array("d"), 0
+        ref = v[:, 4 * k :]
+        for i, n in enumerate(self.names):
+            q = v[:, 4 * i : 4 * i + 4]
+            have = ~np.isnan(q[:, 0])
+            if not have.any():
+                continue
+            member = self.members[n]
+            if have.all():
+                member._accumulate(q, ref)
+            else:
+                member._accumulate(q[have], ref[have])
+            member.n += int(have.sum())

@@ -19,7 +19,12 @@ from mavkin.vehicle.compare import (
     SettledWindow,
     nlerp,
 )
-from mavkin.vehicle.deferred import DeferredAngleStats, DeferredErrorStats
+from mavkin.vehicle.deferred import (
+    DeferredAngleGroup,
+    DeferredAngleStats,
+    DeferredErrorStats,
+    DeferredQuatGroup,
+)
 
 if TYPE_CHECKING:
     from mavkin.vehicle.series import SeriesRecorder
@@ -43,11 +48,20 @@ class TruthScorer:
         self.own = stats(settled=settled)
         self.autopilot = stats(settled=settled)
         self.onboard = stats(settled=settled)  # the autopilot's onboard DCM (AHRS2)
-        self.gyro = {n: stats(settled=settled) for n in PROPAGATORS}
+        # deferred: the four gyro-only propagators gathered with one call a sample
+        self._gyro_group = DeferredQuatGroup(PROPAGATORS, settled=settled) if deferred else None
+        self.gyro = (
+            self._gyro_group.members
+            if deferred
+            else {n: ErrorStats(settled=settled) for n in PROPAGATORS}
+        )
         # a plain accelerometer-tilt "filter", for reference: it has no yaw of its own
         self.accel_tilt = stats(settled=settled, yaw=False)
         self.angle = angles()
-        self.gyro_angle = {n: angles() for n in PROPAGATORS}
+        self._angle_group = DeferredAngleGroup(PROPAGATORS) if deferred else None
+        self.gyro_angle = (
+            self._angle_group.members if deferred else {n: angles() for n in PROPAGATORS}
+        )
         self.latest: Truth | None = None
         self.reset()
 
@@ -126,9 +140,13 @@ class TruthScorer:
         # deferred statistics give no angle now (None), and the series then has none
         angle = self.angle.add_quats(own_q, q_true)
         angles = {}
-        for name, qg in props_q.items():
-            if qg is not None:
-                self.gyro[name].add_quat(ts, qg, truth_e)
-                angles[name] = self.gyro_angle[name].add_quats(qg, q_true)
+        if self._gyro_group is not None:  # deferred: no angles now
+            self._gyro_group.add_quats(ts, props_q, truth_e)
+            self._angle_group.add_quats(props_q, q_true)
+        else:
+            for name, qg in props_q.items():
+                if qg is not None:
+                    self.gyro[name].add_quat(ts, qg, truth_e)
+                    angles[name] = self.gyro_angle[name].add_quats(qg, q_true)
         if self.series is not None:
             self.series.truth(ts, truth_e, own_e, angle, angles, t)

@@ -162,9 +162,10 @@ def _drifts(p) -> dict:
     out = {}
     for name, label in zip(PROPAGATORS, ("quaternion", "DCM", "MRP", "3-2-1 Euler"), strict=True):
         stats = p.vs_autopilot.gyro[name]
-        if stats.keep and stats.n:
+        if stats.keep:
             t, err = stats.errors()
-            out[label] = (t, np.sqrt((err * err).sum(axis=1)))
+            if len(t):
+                out[label] = (t, np.sqrt((err * err).sum(axis=1)))
     return out
 
 
