@@ -49,6 +49,7 @@ WANTED = (
     ("VFR_HUD", "other"),
     ("LOCAL_POSITION_NED", "other"),
 )
+KEEP_S = 0.01  # s: control replies, heartbeat, stream requests and loss checks at most this often
 # REQUEST_DATA_STREAM fallback: (MAV_DATA_STREAM id, rate key)
 FALLBACK_STREAMS = ((1, "imu"), (10, "imu"), (2, "other"), (6, "other"), (11, "other"))
 
@@ -207,52 +208,57 @@ class LinkSource(Source):
     # ------------------------------------------------------------- the loop
 
     def chunks(self) -> Iterator[tuple[float, bytes] | Event]:
-        next_hb = 0.0
-        status = getattr(self.transport, "status", "up")
+        next_hb = next_keep = 0.0
+        t = self.transport
+        status = getattr(t, "status", "up")
+        may_lock = hasattr(t, "wants_peer")
         while not self._closed.is_set():
             now = time.monotonic()
-            out: list = []
-            while True:
-                try:
-                    self._handle_control(self._control.get_nowait(), now, out)
-                except queue.Empty:
-                    break
-            if now >= next_hb:
-                self._heartbeat()
-                next_hb = now + 1.0
-            self._next_request(now)
-            if self.link_up and now - self.last_vehicle_heartbeat > self.link_timeout:
-                self.link_up = False
-                sysid, compid = self.target
-                out.append(
-                    LinkStatus(
-                        sysid,
-                        compid,
-                        0.0,
-                        time.time(),
-                        "lost",
-                        f"no heartbeat for {self.link_timeout:g} s",
-                    )
-                )
-            st = getattr(self.transport, "status", "up")
-            if st != status:
-                status = st
-                if self.target is not None and st == "reconnecting":
+            if now >= next_keep:
+                # the link's own work, at most every KEEP_S: under load it ran per datagram
+                next_keep = now + KEEP_S
+                out: list = []
+                while True:
+                    try:
+                        self._handle_control(self._control.get_nowait(), now, out)
+                    except queue.Empty:
+                        break
+                if now >= next_hb:
+                    self._heartbeat()
+                    next_hb = now + 1.0
+                self._next_request(now)
+                if self.link_up and now - self.last_vehicle_heartbeat > self.link_timeout:
+                    self.link_up = False
+                    sysid, compid = self.target
                     out.append(
                         LinkStatus(
-                            self.target[0],
-                            self.target[1],
+                            sysid,
+                            compid,
                             0.0,
                             time.time(),
-                            "reconnecting",
-                            self.name,
+                            "lost",
+                            f"no heartbeat for {self.link_timeout:g} s",
                         )
                     )
-            yield from out
-            data = self.transport.recv(0.05)
+                st = getattr(t, "status", "up")
+                if st != status:
+                    status = st
+                    if self.target is not None and st == "reconnecting":
+                        out.append(
+                            LinkStatus(
+                                self.target[0],
+                                self.target[1],
+                                0.0,
+                                time.time(),
+                                "reconnecting",
+                                self.name,
+                            )
+                        )
+                yield from out
+            data = t.recv(0.05)
             if data:
-                if getattr(self.transport, "wants_peer", False) and autopilot_heartbeat(data):
-                    self.transport.lock(self.transport.last_addr)
+                if may_lock and t.wants_peer and autopilot_heartbeat(data):
+                    t.lock(t.last_addr)
                 yield time.time(), data
 
     def pending(self) -> bool:
