@@ -150,10 +150,7 @@ class DeferredErrorStats:
 
     def _take(self, t: float) -> None:
         self._t.append(t)
-        sw = self.settled
-        # 1/0, not the comparison: a log's times may be numpy floats (ULog), and array('b')
-        # takes no numpy bool
-        self._in.append(1 if sw is not None and sw.start is not None and t >= sw.start else 0)
+        self._in.append(_in_window(self.settled, t))
         self.n += 1
         if len(self._t) >= self.block:
             self._fold()
@@ -276,14 +273,10 @@ class DeferredQuatGroup:
 
     def add_quats(self, t: float, quats: dict, ref) -> None:
         """``quats[name]`` (scalar first, or None) against the 3-2-1 angles ``ref`` (rad)."""
-        v = self._v
-        for n in self.names:
-            q = quats.get(n)
-            v.extend(_NAN4 if q is None else q)
-        v.extend(ref)
+        _gather_quats(self._v, self.names, quats)
+        self._v.extend(ref)
         self._t.append(t)
-        sw = self.settled
-        self._in.append(1 if sw is not None and sw.start is not None and t >= sw.start else 0)
+        self._in.append(_in_window(self.settled, t))
         if len(self._t) >= self.block:
             self.fold()
 
@@ -297,15 +290,8 @@ class DeferredQuatGroup:
         inside = np.array(self._in, dtype=bool)
         self._t, self._in, self._v = array("d"), array("b"), array("d")
         ref = v[:, 4 * k :]
-        for i, n in enumerate(self.names):
-            q = v[:, 4 * i : 4 * i + 4]
-            have = ~np.isnan(q[:, 0])
-            if not have.any():
-                continue
-            if not have.all():
-                q, r, ti, ins = q[have], ref[have], t[have], inside[have]
-            else:
-                r, ti, ins = ref, t, inside
+        for n, q, have in _member_rows(v, self.names):
+            r, ti, ins = (ref, t, inside) if have is None else (ref[have], t[have], inside[have])
             err = euler_errors_deg(quats_to_attitudes(q), r)
             member = self.members[n]
             member.n += len(ti)
@@ -313,7 +299,33 @@ class DeferredQuatGroup:
             member._accumulate(ti, ins, err)
 
 
-_NAN4 = (math.nan,) * 4
+_NAN4 = (math.nan,) * 4  # a member with no quaternion at this sample
+
+
+def _in_window(sw: SettledWindow | None, t: float) -> int:
+    # 1/0, not the comparison: a log's times may be numpy floats (ULog), and array('b')
+    # takes no numpy bool
+    return 1 if sw is not None and sw.start is not None and t >= sw.start else 0
+
+
+def _gather_quats(v: array, names: tuple[str, ...], quats: dict) -> None:
+    """A group's row: each member's quaternion in ``names`` order, NaN for a None one."""
+    for n in names:
+        q = quats.get(n)
+        v.extend(_NAN4 if q is None else q)
+
+
+def _member_rows(v: np.ndarray, names: tuple[str, ...]):
+    """Per member of a group's block ``v``: ``(name, its quaternions, have)``, only the
+    rows where it had one; ``have`` is None when that is every row, else the row mask.
+    A member with no quaternion in the block is left out."""
+    for i, n in enumerate(names):
+        q = v[:, 4 * i : 4 * i + 4]
+        have = ~np.isnan(q[:, 0])
+        if have.all():
+            yield n, q, None
+        elif have.any():
+            yield n, q[have], have
 
 
 class DeferredAngleStats:
@@ -371,11 +383,8 @@ class DeferredAngleGroup:
         self._m = 0
 
     def add_quats(self, quats: dict, q_ref) -> None:
-        v = self._v
-        for n in self.names:
-            q = quats.get(n)
-            v.extend(_NAN4 if q is None else q)
-        v.extend(q_ref)
+        _gather_quats(self._v, self.names, quats)
+        self._v.extend(q_ref)
         self._m += 1
         if self._m >= BLOCK:
             self.fold()
@@ -387,14 +396,7 @@ class DeferredAngleGroup:
         v = np.array(self._v, dtype=float).reshape(self._m, 4 * k + 4)
         self._v, self._m = array("d"), 0
         ref = v[:, 4 * k :]
-        for i, n in enumerate(self.names):
-            q = v[:, 4 * i : 4 * i + 4]
-            have = ~np.isnan(q[:, 0])
-            if not have.any():
-                continue
+        for n, q, have in _member_rows(v, self.names):
             member = self.members[n]
-            if have.all():
-                member._accumulate(q, ref)
-            else:
-                member._accumulate(q[have], ref[have])
-            member.n += int(have.sum())
+            member._accumulate(q, ref if have is None else ref[have])
+            member.n += len(q)
