@@ -293,8 +293,10 @@ async def pump(
                 hand.put(batch, stopped)
             hand.end()
 
-    # what the OS drops before our reader gets to it is counted too
-    drops_task = asyncio.ensure_future(_count_os_drops(source, hand)) if source.live else None
+    # what the OS drops before our reader gets to it is counted too, where it can be known
+    drops_task = None
+    if source.live and source.dropped_before_reading() is not None:
+        drops_task = asyncio.ensure_future(_count_os_drops(source, hand))
     thread = threading.Thread(target=reader, name=f"mavkin-{source.name}", daemon=True)
     thread.start()
     pacer = None if source.live else Pacer(speed)
