@@ -6,6 +6,8 @@ coordinates small parts, each with one job:
 
 - :class:`~mavkin.vehicle.clock.SegmentClock`: session time across reboots;
 - :class:`~mavkin.vehicle.imu.ImuSelector`: which IMU stream feeds us, its rate;
+- :class:`~mavkin.vehicle.accels.AccelChoice`: a spare IMU's accelerometer as the tilt
+  reference while ours reads far from g and the spare does not;
 - the complementary filter (our estimate) and the four gyro-only propagators
   (quaternion, DCM, MRP, 3-2-1 Euler), seeded from the filter once it has
   finished initialising and the heading reference is known;
@@ -54,6 +56,7 @@ from mavkin.mavlink.messages import (
     MAV_TYPE_GROUND_ROVER,
     MAV_TYPE_SURFACE_BOAT,
 )
+from mavkin.vehicle.accels import AccelChoice
 from mavkin.vehicle.autopilot import AutopilotComparator
 from mavkin.vehicle.clock import SegmentClock
 from mavkin.vehicle.compare import SettledWindow
@@ -115,6 +118,7 @@ class VehiclePipeline:
         self.series = SeriesRecorder() if s.record else None
         self.clock = SegmentClock()
         self.imu = ImuSelector()
+        self.accels = AccelChoice()  # a spare IMU's accelerometer, when ours goes wrong
         self.heading = HeadingReference(s.declination_deg, s.declination_learn_s)
         self.gps = GpsTrack()
         self.settled = SettledWindow()
@@ -140,8 +144,8 @@ class VehiclePipeline:
         self.props: GyroPropagators | None = None
         self.own_euler: tuple[float, float, float] | None = None
         for part in (
-            self.imu, self.gps, self.dr, self.vs_autopilot, self.onboard, self.vs_truth,
-            self.silence,
+            self.imu, self.accels, self.gps, self.dr, self.vs_autopilot, self.onboard,
+            self.vs_truth, self.silence,
         ):  # fmt: skip
             part.reset()
         # a batch sends no states: estimates, comparisons and truth updates are not made
@@ -267,6 +271,7 @@ class VehiclePipeline:
 
     def _imu(self, ev: ImuSample) -> list[Update]:
         if not self.imu.accept(ev):
+            self.accels.spare(ev, self.imu.instance)
             return []  # one IMU feeds the estimators
         ts = self.clock.of(ev)
         self.clock.last_t_host = ev.t_host
@@ -276,7 +281,7 @@ class VehiclePipeline:
             vel, acc = self.gps.fresh_velocity(ev.t, self.s.gps_fresh_s)
         f = self.filter
         was_init = f.diag.initialising or not f.diag.aligned
-        f.update(ev.t, ev.gyro, ev.accel, ev.mag, vel, acc)
+        f.update(ev.t, ev.gyro, self.accels.choose(ev), ev.mag, vel, acc)
         ap = self.vs_autopilot.latest
         turning = ap is not None and max(map(abs, ap.rates)) >= TURNING_RAD_S
         self.evidence.imu(ts, ev.source, ev.gyro, ev.accel, ev.mag, f.diag, turning)

@@ -1,0 +1,110 @@
+"""Which accelerometer is the tilt reference: the feeding IMU's, or a spare IMU's."""
+
+import math
+
+from mavkin.events import ImuSample
+from mavkin.vehicle.accels import AccelChoice
+
+from .conftest import shared_log
+
+G = 9.80665
+
+
+def sample(t, accel, source="RAW_IMU", instance=0):
+    return ImuSample(
+        t=t, t_host=t, sysid=1, compid=1, gyro=(0.0, 0.0, 0.0), accel=accel, mag=None,
+        instance=instance, source=source,
+    )  # fmt: skip
+
+
+def scaled(norm_g, tilt_deg=0.0):
+    """A specific force of ``norm_g`` g, tilted about body x by ``tilt_deg``."""
+    a = math.radians(tilt_deg)
+    return (0.0, -norm_g * G * math.sin(a), -norm_g * G * math.cos(a))
+
+
+def fly(choice, seconds, own, spare, spare_hz=50.0, rate=200.0, t0=0.0, spare_source="SCALED_IMU2"):
+    """Feed ``seconds`` of the feeding IMU at ``rate`` and a spare at ``spare_hz`` (None:
+    silent); returns what ``choose`` gave for the last sample."""
+    n = int(seconds * rate)
+    every = max(1, int(round(rate / spare_hz))) if spare_hz else 0
+    out = None
+    for k in range(n):
+        t = t0 + k / rate
+        if spare is not None and every and k % every == 0:
+            choice.spare(sample(t, spare, spare_source, 1), primary_instance=0)
+        out = choice.choose(sample(t, own))
+    return out
+
+
+def test_without_a_spare_our_own_accelerometer_is_used():
+    c = AccelChoice()
+    own = scaled(0.87, 15.0)
+    assert fly(c, 10.0, own, None) is own and c.source is None and c.name is None
+
+
+def test_a_spare_takes_over_when_ours_reads_far_from_g_and_it_does_not():
+    c = AccelChoice()
+    good = scaled(1.0)
+    assert fly(c, 5.0, good, good) == good and c.source is None  # both fine: ours
+    bad, spare = scaled(0.87, 15.0), scaled(0.99, 1.0)
+    out = fly(c, 10.0, bad, spare, t0=5.0)
+    assert out == spare and c.name == "SCALED_IMU2" and c.switches == 1
+    # ours recovers: back to it once its mean is near g again (after the hold)
+    assert fly(c, 10.0, good, spare, t0=15.0) == good and c.source is None and c.switches == 2
+
+
+def test_both_off_alike_means_a_manoeuvre_not_a_fault_and_nothing_changes():
+    c = AccelChoice()
+    hard = scaled(1.15, 30.0)  # a sustained 30 deg banked turn reads 1.15 g on every IMU
+    assert fly(c, 10.0, hard, scaled(1.14, 30.0)) == hard and c.switches == 0
+
+
+def test_the_same_imu_under_another_message_is_no_spare():
+    c = AccelChoice()
+    bad = scaled(0.87, 15.0)
+    # SCALED_IMU instance 0 is the IMU RAW_IMU already reports
+    n = 0
+    for k in range(2000):
+        t = k / 200.0
+        if k % 4 == 0:
+            c.spare(sample(t, scaled(1.0), "SCALED_IMU", 0), primary_instance=0)
+        n += c.choose(sample(t, bad)) is bad
+    assert n == 2000 and c.source is None
+
+
+def test_a_slow_spare_is_never_used_and_a_silent_one_is_left_at_once():
+    c = AccelChoice()
+    bad, spare = scaled(0.87, 15.0), scaled(1.0)
+    # SCALED_IMU3 at 4 Hz: its sample would be held for 0.25 s
+    assert fly(c, 10.0, bad, spare, spare_hz=4.0, spare_source="SCALED_IMU3") is bad
+    assert c.source is None
+    c = AccelChoice()
+    assert fly(c, 10.0, bad, spare) == spare
+    # the spare stops: the next sample after fresh_s is ours again, hold or not
+    out = fly(c, 0.2, bad, None, t0=10.0)
+    assert out is bad and c.source is None
+
+
+def test_a_choice_is_held_against_noise():
+    c = AccelChoice()
+    bad, spare = scaled(0.87, 15.0), scaled(1.0)
+    fly(c, 10.0, bad, spare)
+    assert c.switches == 1
+    # ours looks good for a moment (0.5 s): not long enough to move its 3 s mean back
+    fly(c, 0.5, scaled(1.0), spare, t0=10.0)
+    assert c.source is not None and c.switches == 1
+
+
+def test_on_the_vibration_sitl_log_the_second_imu_saves_the_attitude_after_touchdown():
+    """After touchdown (210.1 s) with the motors running, RAW_IMU reads 0.87 g and 15 deg
+    of false tilt, SCALED_IMU2 0.96 g and 3 deg; before the spare, our roll error grew to
+    10.7 deg there and whole-log roll RMS was 3.4 deg (ArduPilot's EKF 2.4)."""
+    from mavkin.commands.analyze import analyze
+
+    r = analyze(shared_log("copter_vibe_motor_guided_loops.tlog"), progress=False)
+    a = r["vehicles"][0]["attitude"]
+    ours, ekf = a["vs_truth"], a["autopilot_vs_truth"]
+    assert ours["roll_rms_deg"] < 2.0  # measured 1.47
+    for axis in ("roll_rms_deg", "pitch_rms_deg", "yaw_rms_deg"):
+        assert ours[axis] < ekf[axis], axis  # measured 1.47/1.46/2.92 against 2.38/1.55/3.89
