@@ -24,7 +24,6 @@ The per-sample :meth:`update` is plain floats: no numpy on the hot path.
 from __future__ import annotations
 
 import math
-from collections import deque
 from dataclasses import dataclass, field
 
 from .compass import CompassGuard
@@ -38,6 +37,7 @@ from .scalar import (
     quat_to_attitude,
     wrap_pi,
 )
+from .velocitymatch import VelocityMatch
 
 
 @dataclass
@@ -159,18 +159,9 @@ class ComplementaryFilter:
         self._have_mag = False
         self._gps_he_t = -1e9
         self._gps_he_mean = 0.0
-        self._f_hist: deque = deque(maxlen=2048)  # (t, [NB] f dt) increments
-        self._gps_prev: tuple[float, tuple] | None = None
+        self._vm = VelocityMatch(self.settings)
         self._e_gps: tuple[float, float, float] | None = None  # nav-frame tilt error
         self._e_gps_t = -1e9
-        self._delay_score = [0.0] * len(self.settings.gps_delay_candidates)
-        self._delay_index = (
-            self.settings.gps_delay_candidates.index(0.1)
-            if 0.1 in self.settings.gps_delay_candidates
-            else 0
-        )
-        self._delay_updates = 0
-        self._last_dv = None
         self._e_gps_w = 1.0
         st = self.settings
         self._ref = AccelReference(
@@ -215,100 +206,24 @@ class ComplementaryFilter:
     # ----------------------------------------------------- GPS velocity matching
 
     def gps_velocity(self, t: float, vel_ned) -> None:
-        """A new GPS velocity fix (NED m/s; the down component may be None).
-
-        Velocity matching, as ArduPilot's DCM does it: the change of GPS velocity
-        between two fixes, less gravity, is what the accelerometers should have
-        integrated (rotated to NED with our attitude) over the same interval,
-        shifted by ``gps_delay``. The rotation that takes the measured integral
-        onto the expected one, without its heading part, is the tilt error.
-        """
-        prev = self._gps_prev
-        self._gps_prev = (t, tuple(vel_ned))
-        if prev is None:
+        """A new GPS velocity fix (NED m/s; the down component may be None): its velocity
+        matching (:mod:`.velocitymatch`) gives the tilt error until the next one, and,
+        without a compass, the heading error too."""
+        m = self._vm.fix(t, vel_ned, split_heading=not self._have_mag)
+        d = self.diag
+        d.gps_delay = self._vm.delay
+        if m is None:
             return
-        t0, v0 = prev
-        span = t - t0
-        if span <= 0 or span > 1.0:
-            return
-        vd1, vd0 = vel_ned[2], v0[2]
-        dvd = vd1 - vd0 if vd1 is not None and vd0 is not None else 0.0
-        ex_n, ey_n, ez_n = vel_ned[0] - v0[0], vel_ned[1] - v0[1], dvd - G * span
-        self._last_dv = (ex_n, ey_n)
-        sums = self._window_sums(t0, t)
-        if sums is None:
-            return  # the IMU history does not cover the interval
-        fx, fy, fz = sums
-        # rotation vector from measured (f) onto expected (e): f x e / (|f| |e|)
-        nf = math.sqrt(fx * fx + fy * fy + fz * fz)
-        ne = math.sqrt(ex_n * ex_n + ey_n * ey_n + ez_n * ez_n)
-        if nf < 0.5 * G * span or ne < 0.5 * G * span:
-            return
-        # Without a compass, the turn about the vertical from the measured to the
-        # expected horizontal integral is a heading error (observable while
-        # accelerating horizontally); it is split off so that it is not taken for tilt.
-        cz = 0.0
-        nh = math.hypot(ex_n, ey_n)
-        if nh >= self.settings.gps_heading_min_accel * span and math.hypot(fx, fy) > 0.5 * nh:
-            he = math.atan2(fx * ey_n - fy * ex_n, fx * ex_n + fy * ey_n)
-            self.diag.gps_heading_error = he
-            self.diag.gps_heading_updates += 1
+        he = m.heading_error
+        if he is not None:
+            d.gps_heading_error = he
+            d.gps_heading_updates += 1
             self._gps_he_t = t
             # one fix's heading error is noisy (+-20 deg at 1 m/s^2): the gate reads a mean
             self._gps_he_mean += 0.1 * (he - self._gps_he_mean)
-            if not self._have_mag:
-                c, sn = math.cos(he), math.sin(he)
-                fx, fy = c * fx - sn * fy, sn * fx + c * fy
-                cz = he
-        cx = (fy * ez_n - fz * ey_n) / (nf * ne)
-        cy = (fz * ex_n - fx * ez_n) / (nf * ne)
-        self._e_gps = (cx, cy, cz)
+        self._e_gps = m.error
         self._e_gps_t = t
-        # an accelerometer whose integral is too long or short for the GPS velocity change
-        # (a scale error, rectified vibration, clipping) tilts us wrongly: weigh it down
-        dev = (nf / ne - 1.0) / self.settings.gps_norm_sigma
-        self._e_gps_w = math.exp(-0.5 * dev * dev)
-
-    def _window_sums(self, t0: float, t: float) -> tuple[float, float, float] | None:
-        """``[NB] f dt`` summed over ``(t0 - delay, t - delay]``, for the delay in use; with
-        ``gps_delay`` None (automatic) also scores every candidate delay and keeps
-        the one whose integral has matched the GPS velocity changes best."""
-        s = self.settings
-        cands = s.gps_delay_candidates if s.gps_delay is None else (s.gps_delay,)
-        span = t - t0
-        sums = [[0.0, 0.0, 0.0, None] for _ in cands]
-        oldest = t0 - max(cands)
-        hist = self._f_hist
-        while hist and hist[0][0] <= oldest - 1.0:
-            hist.popleft()  # older than any window can reach
-        for ts, ix, iy, iz in reversed(hist):
-            if ts <= oldest:
-                break
-            for k, d in enumerate(cands):
-                if t0 - d < ts <= t - d:
-                    acc = sums[k]
-                    acc[3] = ts  # going backwards: ends as the first sample in the window
-                    acc[0] += ix
-                    acc[1] += iy
-                    acc[2] += iz
-        use = self._delay_index if s.gps_delay is None else 0
-        pick = sums[use]
-        if pick[3] is None or pick[3] - (t0 - cands[use]) > 0.2 * span:
-            return None
-        if s.gps_delay is None:
-            vd = self._last_dv
-            # the delay shows only while the velocity changes: at a steady velocity every
-            # candidate fits alike and the scores would learn the accelerometer's noise
-            if vd is not None and math.hypot(vd[0], vd[1]) >= s.gps_delay_min_dv:
-                for k, acc in enumerate(sums):
-                    if acc[3] is not None and acc[3] - (t0 - cands[k]) <= 0.2 * span:
-                        r = (acc[0] - vd[0]) ** 2 + (acc[1] - vd[1]) ** 2
-                        self._delay_score[k] += 0.02 * (r - self._delay_score[k])
-                self._delay_updates += 1
-                if self._delay_updates >= 25:
-                    self._delay_index = min(range(len(cands)), key=self._delay_score.__getitem__)
-            self.diag.gps_delay = cands[self._delay_index]
-        return pick[0], pick[1], pick[2]
+        self._e_gps_w = m.weight
 
     # ---------------------------------------------------------------- update
 
@@ -389,9 +304,10 @@ class ComplementaryFilter:
             d.centripetal_corrected = True
         # keep [NB] f dt for velocity matching (raw accelerometer, not compensated),
         # from the first GPS velocity on
-        if self._gps_prev is not None:
+        vm = self._vm
+        if vm.started:
             fn_, fe_, fd_ = body_to_nav(self.q, accel)
-            self._f_hist.append((t, fn_ * dt, fe_ * dt, fd_ * dt))
+            vm.hist.append((t, fn_ * dt, fe_ * dt, fd_ * dt))
         # --- the accelerometer as a reference: its noise, a low-passed up, its weight
         ref = self._ref
         ax, ay, az, fn, w_acc, w_hold = ref.update(
