@@ -100,10 +100,17 @@ def test_on_the_vibration_sitl_log_the_second_imu_saves_the_attitude_after_touch
     """After touchdown (210.1 s) with the motors running, RAW_IMU reads 0.87 g and 15 deg
     of false tilt, SCALED_IMU2 0.96 g and 3 deg; before the spare, our roll error grew to
     10.7 deg there and whole-log roll RMS was 3.4 deg (ArduPilot's EKF 2.4)."""
-    from mavkin.commands.analyze import analyze
+    from mavkin.commands.analyze import analyze, format_table
 
     r = analyze(shared_log("copter_vibe_motor_guided_loops.tlog"), progress=False)
     a = r["vehicles"][0]["attitude"]
+    # touchdown at 207.6 s of session time; RAW_IMU's reading falls 7 s later
+    (change,) = a["accel_spare"]
+    assert change["to"] == "SCALED_IMU2" and 214.0 <= change["t_s"] <= 219.0, change
+    assert change["own_mean_g"] < 0.97
+    assert f"tilt reference from {change['t_s']:.1f} s: SCALED_IMU2's accelerometer" in (
+        format_table(r)
+    )
     ours, ekf = a["vs_truth"], a["autopilot_vs_truth"]
     assert ours["roll_rms_deg"] < 2.0  # measured 1.47
     for axis in ("roll_rms_deg", "pitch_rms_deg", "yaw_rms_deg"):

@@ -133,6 +133,12 @@ def format_table(report: dict) -> str:
         lines.append(
             f"  IMU: {a['imu_source']} at {a['imu_rate_hz']:.1f} Hz; heading reference {a['declination_source']}"
         )
+        for c in a.get("accel_spare", ()):
+            lines.append(
+                f"  tilt reference from {c['t_s']:.1f} s: "
+                + (f"{c['to']}'s accelerometer" if c["to"] else f"{a['imu_source']}'s own again")
+                + f" ({a['imu_source']} reads {c['own_mean_g']:.3f} g on average)"
+            )
         if a["reason"]:
             lines.append(f"  attitude: not scored: {a['reason']}")
         rows = []

@@ -76,6 +76,11 @@ class AccelChoice:
         src, inst = self.source
         return f"{src}[{inst}]" if src == "HIGHRES_IMU" else src
 
+    @property
+    def own_norm_g(self) -> float | None:
+        """The feeding IMU's running mean |f|, in g (None before its first sample)."""
+        return None if self._own is None else self._own.mean / G
+
     def spare(self, ev: ImuSample, primary_instance: int | None) -> None:
         if ev.instance == primary_instance:
             return  # the same IMU under another message (RAW_IMU and SCALED_IMU)

@@ -32,6 +32,7 @@ segments. :meth:`VehiclePipeline.handle` returns typed updates
 from __future__ import annotations
 
 import math
+from collections import deque
 from collections.abc import Callable
 
 from mavkin.events import (
@@ -119,6 +120,8 @@ class VehiclePipeline:
         self.clock = SegmentClock()
         self.imu = ImuSelector()
         self.accels = AccelChoice()  # a spare IMU's accelerometer, when ours goes wrong
+        # (session time s, spare in use or None, our IMU's mean |f| in g) at each change
+        self.accel_changes: deque = deque(maxlen=64)
         self.heading = HeadingReference(s.declination_deg, s.declination_learn_s)
         self.gps = GpsTrack()
         self.settled = SettledWindow()
@@ -281,7 +284,12 @@ class VehiclePipeline:
             vel, acc = self.gps.fresh_velocity(ev.t, self.s.gps_fresh_s)
         f = self.filter
         was_init = f.diag.initialising or not f.diag.aligned
-        f.update(ev.t, ev.gyro, self.accels.choose(ev), ev.mag, vel, acc)
+        choice = self.accels
+        before = choice.source
+        accel = choice.choose(ev)
+        if choice.source != before:
+            self.accel_changes.append((ts, choice.name, choice.own_norm_g))
+        f.update(ev.t, ev.gyro, accel, ev.mag, vel, acc)
         ap = self.vs_autopilot.latest
         turning = ap is not None and max(map(abs, ap.rates)) >= TURNING_RAD_S
         self.evidence.imu(ts, ev.source, ev.gyro, ev.accel, ev.mag, f.diag, turning)

@@ -59,7 +59,10 @@ def vehicle_report(sysid: int, clock, pipe: VehiclePipeline) -> dict:
         "declination_source": pipe.declination_source,
         "euler321_singular_events": pipe.euler_singular_events,
         "gps_delay_s": pipe.filter.diag.gps_delay,
-        "accel_spare_switches": pipe.accels.switches,
+        "accel_spare": [
+            {"t_s": round(t, 3), "to": name, "own_mean_g": round(g, 3)}
+            for t, name, g in pipe.accel_changes
+        ],
         "settled": pipe.settled.summary(),
     }
     dr_reason = None if pipe.gps.home is not None else "no 3-D GPS fix from the autopilot"
