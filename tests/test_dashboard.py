@@ -46,6 +46,11 @@ def test_the_dashboard_shows_live_numbers_that_match_the_api(browser, service):
         assert float(p.text("#dcm-roll")) == pytest.approx(dcm["roll_deg"], abs=3.0)
         assert p.text("#conn") == "live" and p.text("#link-pill") == "link up"
         assert "RAW_IMU" in p.text("#link")
+        tilt = p.js(
+            "[...document.querySelectorAll('#link dt')]"
+            ".find((d) => d.textContent === 'tilt reference').nextElementSibling.textContent"
+        )
+        assert tilt == "RAW_IMU's accelerometer"  # one IMU in the simulator: no spare
         times = p.js("window.mavkin.frameTimes")
         med, p95 = statistics.median(times), sorted(times)[int(0.95 * len(times))]
         print(f"\ndashboard draw time per frame at 20 Hz: median {med:.2f} ms, p95 {p95:.2f} ms "

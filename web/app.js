@@ -262,6 +262,9 @@
       ["frames", `${ls.received || 0} received, ${ls.lost || 0} lost`],
       ["bad input", bad || "none"],
       ["last heartbeat", ls.last_heartbeat_host ? `${fmt(now - ls.last_heartbeat_host)} s ago` : "-"],
+      ["tilt reference", st.filter && st.filter.accel_spare
+        ? `${st.filter.accel_spare}'s accelerometer (${st.imu_source}'s reads far from g)`
+        : `${st.imu_source || "-"}'s accelerometer`],
       ["heading", `${(st.filter && st.filter.heading_source) || "-"}, declination ${fmt(st.filter && st.filter.declination_deg)} deg (${(st.filter && st.filter.declination_source) || "not yet"})`],
       ["segment", `${st.segment} (${st.reboots} reboots)`],
     ];
