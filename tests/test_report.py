@@ -155,3 +155,25 @@ def test_the_reports_of_the_shared_sitl_logs_read_in_a_browser(browser, tmp_path
     text = page.read_text()
     assert "onboard DCM" in text and "truth" in text and "Dead reckoning" in text
     _look(browser, page, name.removesuffix(".tlog"))
+
+
+def test_the_summary_says_when_the_tilt_reference_moved_to_a_spare_imu():
+    from mavkin.outlets.report.summary import sentences
+
+    v = {
+        "attitude": {
+            "imu_source": "RAW_IMU",
+            "accel_spare": [
+                {"t_s": 218.1, "to": "SCALED_IMU2", "own_mean_g": 0.936},
+                {"t_s": 240.0, "to": None, "own_mean_g": 0.99},
+            ],
+        },
+        "alerts": [],
+        "dead_reckoning": {},
+    }
+    text = " ".join(sentences(v))
+    assert (
+        "From 218.1 s our tilt reference was SCALED_IMU2's accelerometer: "
+        "RAW_IMU's read 0.936 g on average." in text
+    )
+    assert "From 240.0 s it was RAW_IMU's own again." in text

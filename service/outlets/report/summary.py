@@ -50,6 +50,15 @@ def sentences(v: dict) -> list[str]:
         if dcm:
             parts.append(f"its onboard DCM {_deg(dcm)}")
         out.append(f"Against truth ({which}, roll/pitch/yaw deg): " + ", ".join(parts) + ".")
+    for c in a.get("accel_spare") or ():
+        own = a.get("imu_source") or "the feeding IMU"
+        if c["to"]:
+            out.append(
+                f"From {c['t_s']:.1f} s our tilt reference was {c['to']}'s accelerometer: "
+                f"{own}'s read {c['own_mean_g']:.3f} g on average."
+            )
+        else:
+            out.append(f"From {c['t_s']:.1f} s it was {own}'s own again.")
     alerts = v.get("alerts") or []
     if not alerts:
         out.append("No alert.")
