@@ -124,6 +124,15 @@ def run_pipeline(chunks, settings=None):
 
 
 @pytest.fixture(scope="session")
+def vibe_report():
+    """``analyze`` of the shared vibration SITL log, once for every test that reads it
+    (read only: a test must not change it)."""
+    from mavkin.commands.analyze import analyze
+
+    return analyze(shared_log("copter_vibe_motor_guided_loops.tlog"), progress=False)
+
+
+@pytest.fixture(scope="session")
 def square_log(tmp_path_factory):
     return write_sim_tlog(
         tmp_path_factory.mktemp("sim") / "square.tlog", 120.0, scenario="square", seed=3

@@ -5,8 +5,6 @@ import math
 from mavkin.events import ImuSample
 from mavkin.vehicle.accels import AccelChoice
 
-from .conftest import shared_log
-
 G = 9.80665
 
 
@@ -96,13 +94,15 @@ def test_a_choice_is_held_against_noise():
     assert c.source is not None and c.switches == 1
 
 
-def test_on_the_vibration_sitl_log_the_second_imu_saves_the_attitude_after_touchdown():
+def test_on_the_vibration_sitl_log_the_second_imu_saves_the_attitude_after_touchdown(
+    vibe_report,
+):
     """After touchdown (210.1 s) with the motors running, RAW_IMU reads 0.87 g and 15 deg
     of false tilt, SCALED_IMU2 0.96 g and 3 deg; before the spare, our roll error grew to
     10.7 deg there and whole-log roll RMS was 3.4 deg (ArduPilot's EKF 2.4)."""
-    from mavkin.commands.analyze import analyze, format_table
+    from mavkin.commands.analyze import format_table
 
-    r = analyze(shared_log("copter_vibe_motor_guided_loops.tlog"), progress=False)
+    r = vibe_report
     a = r["vehicles"][0]["attitude"]
     # touchdown at 207.6 s of session time; RAW_IMU's reading falls 7 s later
     (change,) = a["accel_spare"]

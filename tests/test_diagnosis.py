@@ -233,9 +233,10 @@ def test_the_table_prints_each_cause_and_the_autopilots_warnings(tmp_path):
 # ------------------------------------------------------------- the shared SITL log
 
 
-def test_the_vibration_logs_alerts_after_touchdown_name_vibration_and_lane_switches():
-    path = shared_log("copter_vibe_motor_guided_loops.tlog")
-    v = analyze(path, progress=False)["vehicles"][0]
+def test_the_vibration_logs_alerts_after_touchdown_name_vibration_and_lane_switches(
+    vibe_report,
+):
+    v = vibe_report["vehicles"][0]
     # touchdown at 210.1 s of boot time; the session clock starts at the first message
     texts = {m["text"]: m["t_s"] for m in v["autopilot_messages"]}
     touchdown = texts["SIM Hit ground at 0.495527 m/s"]
