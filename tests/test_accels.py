@@ -5,6 +5,8 @@ import math
 from mavkin.events import ImuSample
 from mavkin.vehicle.accels import AccelChoice
 
+from .conftest import write_sim_tlog
+
 G = 9.80665
 
 
@@ -115,3 +117,28 @@ def test_on_the_vibration_sitl_log_the_second_imu_saves_the_attitude_after_touch
     assert ours["roll_rms_deg"] < 2.0  # measured 1.47
     for axis in ("roll_rms_deg", "pitch_rms_deg", "yaw_rms_deg"):
         assert ours[axis] < ekf[axis], axis  # measured 1.47/1.46/2.92 against 2.38/1.55/3.89
+
+
+def test_in_the_simulator_the_second_imu_takes_over_from_a_faulty_accelerometer(tmp_path):
+    """``--fault accel`` adds 1.6 m/s^2 on every axis of the first IMU's accelerometer (as
+    ArduPilot SITL's after touchdown) from 60 s for 40 s; with ``--imus 2`` the simulator
+    also sends SCALED_IMU2 from a second IMU that the fault leaves alone."""
+    from mavkin.commands.analyze import analyze
+    from mavkin.sim.faults import parse_fault
+
+    fault = (parse_fault("accel@60:40"),)
+    reports = {}
+    for imus in (1, 2):
+        log = write_sim_tlog(tmp_path / f"{imus}.tlog", 130.0, scenario="square", seed=4,
+                             faults=fault, imus=imus)  # fmt: skip
+        reports[imus] = analyze(log, progress=False)["vehicles"][0]["attitude"]
+    one, two = reports[1], reports[2]
+    assert one["accel_spare"] == []  # nothing to take over with
+    # to the spare soon after the fault starts, back to ours soon after it ends; no change
+    # in the calm minute before it
+    (to, back) = two["accel_spare"]
+    assert to["to"] == "SCALED_IMU2" and 60.0 < to["t_s"] < 65.0, to
+    assert back["to"] is None and 100.0 < back["t_s"] < 110.0, back
+    # measured: 3.4/5.4 deg of roll/pitch RMS with one IMU, 0.75/0.48 with two
+    assert one["vs_truth"]["roll_rms_deg"] > 2.0 and one["vs_truth"]["pitch_rms_deg"] > 2.0
+    assert two["vs_truth"]["roll_rms_deg"] < 1.0 and two["vs_truth"]["pitch_rms_deg"] < 1.0

@@ -242,6 +242,7 @@ def _sim_config(args):
         faults=tuple(getattr(args, "fault", None) or ()),
         truth=getattr(args, "telemetry", "sitl") == "sitl",
         attitude_quaternion=getattr(args, "telemetry", "sitl") == "sitl",
+        imus=getattr(args, "imus", 1),
     )
 
 

@@ -189,7 +189,16 @@ def add_sim_options(p: argparse.ArgumentParser) -> None:
         metavar="KIND@START:SECONDS",
         help="inject a fault from START for SECONDS (s of simulation; repeatable). KIND: "
         "vibration (the EKF is pulled off and switches lanes), gps-glitch (the position "
-        "jumps 40 m), compass (a magnetic disturbance), imu-stuck (the IMU repeats itself)",
+        "jumps 40 m), compass (a magnetic disturbance), imu-stuck (the IMU repeats itself), "
+        "accel (the first IMU's accelerometer reads 1.6 m/s^2 too much on every axis)",
+    )
+    g.add_argument(
+        "--imus",
+        type=int,
+        choices=(1, 2),
+        default=1,
+        help="2: a second IMU, sent as SCALED_IMU2 at 50 Hz with errors of its own; the "
+        "accel and imu-stuck faults leave it alone (default 1)",
     )
     g.add_argument(
         "--telemetry",

@@ -13,6 +13,9 @@ and what the simulated autopilot then says of its health.
   compass innovations rise, its estimate is not harmed.
 - ``imu-stuck``: the IMU message (RAW_IMU or HIGHRES_IMU) repeats its last sample while
   time goes on; the autopilot (using its other IMUs) is not harmed.
+- ``accel``: the first IMU's accelerometer reads 1.6 m/s^2 too much on every axis, as
+  ArduPilot SITL's does after touchdown under vibration (0.87 g level, 11 deg of false
+  roll and as much pitch); a second IMU (``imus=2``) is not harmed.
 
 On the command line: ``--fault KIND@START:SECONDS`` (repeatable).
 """
@@ -24,7 +27,7 @@ from dataclasses import dataclass
 
 import numpy as np
 
-KINDS = ("vibration", "gps-glitch", "compass", "imu-stuck")
+KINDS = ("vibration", "gps-glitch", "compass", "imu-stuck", "accel")
 
 VIBRATION_TONE = 150.0  # m/s^2 amplitude, 80 Hz
 VIBRATION_GYRO = math.radians(3.0)  # rad/s white
@@ -33,6 +36,7 @@ PULL_RAMP_S = 4.0
 GPS_JUMP_N = 40.0  # m
 MAG_DISTURBANCE = (0.35, -0.2, 0.0)  # gauss, body
 COMPASS_RAMP_S = 20.0
+ACCEL_OFFSET = (1.6, 1.6, 1.6)  # m/s^2, body, on the first IMU's accelerometer
 
 
 @dataclass(frozen=True)
@@ -87,9 +91,10 @@ class FaultSet:
 
     # ----------------------------------------------------------------- IMU
 
-    def imu(self, t, g, a, m, accel_range: float):
-        """Vibration and compass disturbance on the true-plus-noise samples, then the stuck
-        sensor; returns ``(g, a, m, clipped samples per row)``."""
+    def imu(self, t, g, a, m, accel_range: float, first: bool = True):
+        """Vibration and compass disturbance on the true-plus-noise samples (every IMU on
+        the board feels them), then, on the ``first`` IMU only, the faulty accelerometer
+        and the stuck sensor; returns ``(g, a, m, clipped samples per row)``."""
         clipped = np.zeros(t.shape, dtype=np.int64)
         if not self.faults:
             return g, a, m, clipped
@@ -113,6 +118,12 @@ class FaultSet:
                 )  # fmt: skip
                 m = m.copy()
                 m[on] += ramp * np.asarray(MAG_DISTURBANCE)
+        if not first:
+            return g, a, m, clipped
+        bad = self.window("accel", t)
+        if bad.any():
+            a = a.copy()
+            a[bad] = np.clip(a[bad] + np.asarray(ACCEL_OFFSET), -accel_range, accel_range)
         stuck = self.window("imu-stuck", t)
         if stuck.any():
             g, a, m = g.copy(), a.copy(), m.copy()

@@ -76,6 +76,7 @@ class SimConfig:
     mavlink1: bool = False
     faults: tuple[Fault, ...] = ()  # see mavkin.sim.faults
     health_rate: float = 2.0  # VIBRATION and EKF_STATUS_REPORT; SYS_STATUS at half of it
+    imus: int = 1  # 2: a second IMU, sent as SCALED_IMU2 at attitude_rate
 
 
 class Simulator:
@@ -95,6 +96,8 @@ class Simulator:
             raise ValueError(f"imu_rate must be in (0, 1000] Hz; got {cfg.imu_rate}")
         if cfg.imu_message not in ("RAW_IMU", "HIGHRES_IMU"):
             raise ValueError("imu_message must be RAW_IMU or HIGHRES_IMU")
+        if cfg.imus not in (1, 2):
+            raise ValueError(f"imus must be 1 or 2; got {cfg.imus}")
         self.cfg = cfg
         self.scenario: Scenario = make_scenario(cfg.scenario)
         rng = np.random.default_rng(cfg.seed)
@@ -118,6 +121,11 @@ class Simulator:
             np.random.default_rng(rng.integers(1 << 62)), cfg.dcm_tilt_deg, cfg.dcm_heading_deg
         )
         self._faults = FaultSet(cfg.faults, np.random.default_rng(rng.integers(1 << 62)))
+        # a second IMU on the board (SCALED_IMU2), with errors of its own
+        self._imu2 = (
+            ImuModel(cfg.imu_errors, np.random.default_rng(rng.integers(1 << 62)))
+            if cfg.imus == 2 else None
+        )  # fmt: skip
         self._clips = 0  # accelerometer samples clipped since boot (VIBRATION.clipping_0)
         self._clip_times = np.empty(0)  # the last block's IMU times and running clip counts
         self._clip_counts = np.empty(0, dtype=np.int64)
@@ -267,6 +275,8 @@ class Simulator:
                         int(round(math.degrees(lon[n]) * 1e7)),
                     )  # fmt: skip
                     out.append((ti[n], 1, msg))
+        if self._imu2 is not None:
+            out += self._second_imu(t0, t1)
         # --- the autopilot's attitude estimate
         ta, tr, q_ap, e = self._estimate(
             "ATTITUDE", cfg.attitude_rate, self._ap, t0, t1, 0.5 / max(imu_rate, 1.0)
@@ -385,6 +395,29 @@ class Simulator:
         out.sort(key=lambda x: (x[0], x[1]))
         # packed in time order, so that sequence numbers run as on a real link
         return [(t, self._pack(m)) for t, _, m in out]
+
+    def _second_imu(self, t0: float, t1: float) -> list[tuple[float, int, object]]:
+        """SCALED_IMU2 (mG, mrad/s, mgauss) from the second IMU: its own noise and bias, the
+        board's vibration and magnetic disturbance, none of the first IMU's own faults."""
+        cfg = self.cfg
+        rate = self.rate_of("SCALED_IMU2", cfg.attitude_rate)
+        t = self._stream_times(rate, t0, t1, 0.007) if rate > 0 else np.empty(0)
+        if not t.size:
+            return []
+        tr = self.truth(t)
+        mag_true = np.einsum("nij,j->ni", tr["dcm"], EARTH_FIELD_NED)
+        g, a, m, _ = self._imu2.measure(tr["gyro"], tr["accel"], mag_true, 1.0 / rate)
+        g, a, m, _ = self._faults.imu(t, g, a, m, cfg.imu_errors.accel_range, first=False)
+        ai, gi, mi = _i16(a / G * 1000.0), _i16(g * 1000.0), _i16(m * 1000.0)
+        boot_ms = np.rint(self.boot_time(t) * 1000).astype(np.int64)
+        silent = self._silent(t)
+        mav = self._mav
+        return [
+            (t[n], 5, mav.scaled_imu2_encode(
+                int(boot_ms[n]), *ai[n].tolist(), *gi[n].tolist(), *mi[n].tolist(), 2500
+            ))
+            for n in range(t.size) if not silent[n]
+        ]  # fmt: skip
 
     def _health(self, t0: float, t1: float) -> list[tuple[float, int, object]]:
         """What the autopilot says of its health: VIBRATION and EKF_STATUS_REPORT at
