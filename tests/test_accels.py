@@ -142,3 +142,20 @@ def test_in_the_simulator_the_second_imu_takes_over_from_a_faulty_accelerometer(
     # measured: 3.4/5.4 deg of roll/pitch RMS with one IMU, 0.75/0.48 with two
     assert one["vs_truth"]["roll_rms_deg"] > 2.0 and one["vs_truth"]["pitch_rms_deg"] > 2.0
     assert two["vs_truth"]["roll_rms_deg"] < 1.0 and two["vs_truth"]["pitch_rms_deg"] < 1.0
+
+
+def test_a_restart_of_our_estimators_goes_back_to_our_own_accelerometer_and_says_so():
+    from mavkin.vehicle.pipeline import VehiclePipeline
+
+    pipe = VehiclePipeline(1)
+    bad, spare = scaled(0.87, 15.0), scaled(1.0)
+    for k in range(2000):  # 10 s at 200 Hz, the spare at 50 Hz
+        t = 1.0 + k / 200.0
+        if k % 4 == 0:
+            pipe.handle(sample(t, spare, "SCALED_IMU2", 1))
+        pipe.handle(sample(t, bad))
+    assert pipe.accels.name == "SCALED_IMU2"
+    pipe.realign()  # as a reboot does: every estimator restarts
+    assert pipe.accels.source is None
+    (to, back) = pipe.accel_changes
+    assert to[1] == "SCALED_IMU2" and back[1] is None and back[0] >= to[0]

@@ -146,6 +146,8 @@ class VehiclePipeline:
         self.filter = ComplementaryFilter(fs)
         self.props: GyroPropagators | None = None
         self.own_euler: tuple[float, float, float] | None = None
+        if self.accels.source is not None:  # a restart goes back to our own accelerometer
+            self.accel_changes.append((self.clock.now, None, self.accels.own_norm_g))
         for part in (
             self.imu, self.accels, self.gps, self.dr, self.vs_autopilot, self.onboard,
             self.vs_truth, self.silence,
