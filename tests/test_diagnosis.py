@@ -167,6 +167,9 @@ SCENARIOS = {
     "gps-glitch": ("the autopilot's EKF", "a GPS glitch"),
     "compass": ("mavkin's estimate", "compass interference"),
     "imu-stuck": ("mavkin's estimate", "a stuck or failing IMU"),
+    # the first (and only) IMU's accelerometer 1.6 m/s^2 off on every axis: only the hint
+    # of a tilt reference that weighs almost nothing tells what it is
+    "accel": ("mavkin's estimate", "a stuck or failing IMU"),
 }
 ALL_CAUSES = ("vibration", "a GPS glitch", "compass interference", "a stuck or failing IMU")
 
@@ -203,7 +206,8 @@ def test_each_fault_is_named_as_the_cause_of_its_alerts_and_nothing_else_is(faul
         others = [c for c in ALL_CAUSES if c != words and c in a["cause"]]
         assert others == [], a["cause"]
         ranked = [e["rule"] for e in a["evidence"]]
-        assert ranked[0] == {"gps-glitch": "gps_glitch", "imu-stuck": "imu"}.get(kind, kind)
+        rule = {"gps-glitch": "gps_glitch", "imu-stuck": "imu", "accel": "imu"}.get(kind, kind)
+        assert ranked[0] == rule
 
 
 def test_the_evidence_says_what_was_measured(fault_reports):
@@ -216,6 +220,8 @@ def test_the_evidence_says_what_was_measured(fault_reports):
     assert "field strength" in mag and "compass innovations at 0.90" in mag
     stuck = fault_reports["imu-stuck"]["alerts"][0]["evidence"][0]["text"]
     assert stuck.startswith("RAW_IMU repeated one sample 500 times (10.0 s)"), stuck
+    poor = fault_reports["accel"]["alerts"][0]["evidence"][0]["text"]
+    assert poor.startswith("RAW_IMU's accelerometer disagreed with the GPS velocity"), poor
 
 
 def test_the_table_prints_each_cause_and_the_autopilots_warnings(tmp_path):

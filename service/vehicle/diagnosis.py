@@ -19,7 +19,9 @@ starts with the episode's first) is searched by one rule per cause. Each rule tu
   the magnetometer's field strength ``mag_deviation`` off its usual value; SYS_STATUS
   reporting the magnetometer unhealthy;
 - ``imu``: the IMU that feeds us repeating one sample for ``STUCK_MIN_S`` or more (a stuck
-  sensor: real noise changes the last bit of a sample at every read); SYS_STATUS reporting a gyro or accelerometer unhealthy.
+  sensor: real noise changes the last bit of a sample at every read); SYS_STATUS reporting a gyro or accelerometer unhealthy;
+  as a hint, our tilt reference weighing almost nothing for ``poor_reference_s`` seconds
+  (the accelerometer does not fit the GPS velocity changes).
 
 Causes rank by their strongest finding, then by the sum of their strengths. Which
 estimate is wrong comes from the autopilot's onboard DCM (the second opinion at the
@@ -62,6 +64,8 @@ class DiagnosisSettings:
     mag_deviation: float = 0.25  # fraction: the field strength this far off its usual value
     gps_h_acc_m: float = 5.0
     gps_min_satellites: int = 6
+    poor_reference: float = 0.5  # 1 - our tilt reference's weight: this high, the gyro bias is held
+    poor_reference_s: int = 3  # seconds of it in an alert's span
 
 
 @dataclass(slots=True)
@@ -194,6 +198,19 @@ def imu(ev: Evidence, t0: float, t1: float, s: DiagnosisSettings) -> list[Findin
         if "gyro" in bad or "accelerometer" in bad:
             out.append(Finding("imu", 3, t, f"the autopilot: {text}"))
             break
+    # our tilt reference weighed almost nothing for seconds: the accelerometer's integral
+    # does not fit the GPS velocity changes (or |f| is far from g without GPS). Vibration
+    # does that too, so it is a hint: it names the cause only when nothing else is found
+    poor = [r for r in ev.own.between(t0, t1) if r[2] >= s.poor_reference]
+    if len(poor) >= s.poor_reference_s:
+        out.append(
+            Finding(
+                "imu", 1, poor[0][0],
+                f"{ev.imu_source or 'the IMU'}'s accelerometer disagreed with the GPS velocity "
+                f"(or with g) for {len(poor)} s: our tilt reference weighed less than "
+                f"{1.0 - s.poor_reference:.1f}",
+            )
+        )  # fmt: skip
     return out
 
 
