@@ -3,7 +3,7 @@
 import math
 
 from mavkin.events import ImuSample
-from mavkin.vehicle.accels import AccelChoice
+from mavkin.vehicle.accels import AccelChoice, AccelChoiceSettings
 
 from .conftest import write_sim_tlog
 
@@ -83,17 +83,21 @@ def test_a_slow_spare_is_never_used_and_a_silent_one_is_left_at_once():
     assert fly(c, 10.0, bad, spare) == spare
     # the spare stops: the next sample after fresh_s is ours again, hold or not
     out = fly(c, 0.2, bad, None, t0=10.0)
-    assert out is bad and c.source is None
+    assert out is bad and c.source is None and c.switches == 2
 
 
 def test_a_choice_is_held_against_noise():
-    c = AccelChoice()
-    bad, spare = scaled(0.87, 15.0), scaled(1.0)
-    fly(c, 10.0, bad, spare)
-    assert c.switches == 1
-    # ours looks good for a moment (0.5 s): not long enough to move its 3 s mean back
-    fly(c, 0.5, scaled(1.0), spare, t0=10.0)
+    # a fast mean (50 ms), so that only the hold keeps a choice through a short good spell
+    c = AccelChoice(AccelChoiceSettings(norm_tau=0.05))
+    bad, spare, good = scaled(0.87, 15.0), scaled(1.0), scaled(1.0)
+    fly(c, 1.0, bad, spare)
     assert c.source is not None and c.switches == 1
+    # ours looks good again at once: within hold_s (2 s) of the swap, the spare stays
+    fly(c, 0.5, good, spare, t0=1.0)
+    assert c.source is not None and c.switches == 1
+    # after the hold, back to ours
+    fly(c, 2.0, good, spare, t0=1.5)
+    assert c.source is None and c.switches == 2
 
 
 def test_on_the_vibration_sitl_log_the_second_imu_saves_the_attitude_after_touchdown(
@@ -159,3 +163,5 @@ def test_a_restart_of_our_estimators_goes_back_to_our_own_accelerometer_and_says
     assert pipe.accels.source is None
     (to, back) = pipe.accel_changes
     assert to[1] == "SCALED_IMU2" and back[1] is None and back[0] >= to[0]
+    # status counts what analyze lists
+    assert pipe.accels.switches == len(pipe.accel_changes) == 2

@@ -59,14 +59,18 @@ class AccelChoice:
 
     def __init__(self, settings: AccelChoiceSettings | None = None) -> None:
         self.settings = settings or AccelChoiceSettings()
+        self.switches = 0  # changes of source since the start, a restart's drop included
+        self.source: tuple[str, int] | None = None
         self.reset()
 
     def reset(self) -> None:
+        """A restart of the estimators: back to our own accelerometer, nothing learnt."""
+        if self.source is not None:
+            self.switches += 1
         self._spares: dict[tuple[str, int], _Track] = {}
         self._own: _Track | None = None
-        self.source: tuple[str, int] | None = None  # None: the feeding IMU's own
+        self.source = None  # None: the feeding IMU's own
         self._since = -math.inf
-        self.switches = 0
 
     @property
     def name(self) -> str | None:
@@ -92,14 +96,14 @@ class AccelChoice:
             tr.take(ev.accel, ev.t, self.settings.norm_tau)
 
     def choose(self, ev: ImuSample):
+        if not self._spares:
+            return ev.accel  # one IMU (most links): nothing to choose, nothing to track
         s = self.settings
         own = self._own
         if own is None:
             own = self._own = _Track(ev.accel, ev.t)
         else:
             own.take(ev.accel, ev.t, s.norm_tau)
-        if not self._spares:
-            return ev.accel
         best = None
         for key, tr in self._spares.items():
             usable = ev.t - tr.t <= s.fresh_s and 0.0 < tr.rate_dt <= 1.0 / s.min_rate_hz
@@ -123,4 +127,5 @@ class AccelChoice:
             return tr.accel
         self.source = None  # the spare fell silent: back to our own at once
         self._since = ev.t
+        self.switches += 1
         return ev.accel

@@ -20,7 +20,7 @@ starts with the episode's first) is searched by one rule per cause. Each rule tu
   reporting the magnetometer unhealthy;
 - ``imu``: the IMU that feeds us repeating one sample for ``STUCK_MIN_S`` or more (a stuck
   sensor: real noise changes the last bit of a sample at every read); SYS_STATUS reporting a gyro or accelerometer unhealthy;
-  as a hint, our tilt reference weighing almost nothing for ``poor_reference_s`` seconds
+  as a hint, our tilt reference weighing under half for ``poor_reference_s`` seconds
   (the accelerometer does not fit the GPS velocity changes).
 
 Causes rank by their strongest finding, then by the sum of their strengths. Which
@@ -198,7 +198,7 @@ def imu(ev: Evidence, t0: float, t1: float, s: DiagnosisSettings) -> list[Findin
         if "gyro" in bad or "accelerometer" in bad:
             out.append(Finding("imu", 3, t, f"the autopilot: {text}"))
             break
-    # our tilt reference weighed almost nothing for seconds: the accelerometer's integral
+    # our tilt reference weighed under half for seconds: the accelerometer's integral
     # does not fit the GPS velocity changes (or |f| is far from g without GPS). Vibration
     # does that too, so it is a hint: it names the cause only when nothing else is found
     poor = [r for r in ev.own.between(t0, t1) if r[2] >= s.poor_reference]
