@@ -217,9 +217,15 @@ def test_analyze_batch_and_streaming_give_the_same_numbers(log, sim_with_reboot_
     for sysid, pb in batch["_pipelines"].items():
         ps = stream["_pipelines"][sysid]
         compared = 0
+        # the live service's gyro-only scores against the autopilot are gathered, not summed
+        assert all(_stats(ps)[f"gyro_{n}_vs_autopilot"].deferred for n in PROPAGATORS)
         for name, sb in _stats(pb).items():
             ss = _stats(ps)[name]
-            assert sb.deferred and not ss.deferred
+            assert sb.deferred
+            if name.startswith("gyro_") and ss.deferred:  # gathered live too, in a small block
+                assert ss._group.block < sb._group.block
+            else:
+                assert not ss.deferred
             assert sb.n == ss.n, name
             if ss.n:
                 assert _close(sb.rms(), ss.rms()), name

@@ -10,7 +10,7 @@ from __future__ import annotations
 from mavkin.events import AttitudeReport
 from mavkin.kinematics.scalar import attitude_to_quat
 from mavkin.vehicle.compare import ErrorStats, SettledWindow, euler_error_deg, nlerp
-from mavkin.vehicle.deferred import DeferredErrorStats, DeferredQuatGroup
+from mavkin.vehicle.deferred import BLOCK, LIVE_BLOCK, DeferredErrorStats, DeferredQuatGroup
 from mavkin.vehicle.truth import PROPAGATORS
 
 MAX_REPORT_GAP_S = 1.0  # no interpolation across a longer silence
@@ -23,15 +23,12 @@ class AutopilotComparator:
         """``deferred``: statistics computed a block at a time (analyze); ``keep``: and the
         gyro-only errors kept for a report's drift plot."""
         self.own = DeferredErrorStats(settled=settled) if deferred else ErrorStats(settled=settled)
-        # deferred: the four gyro-only propagators gathered with one call a sample
-        self._gyro_group = (
-            DeferredQuatGroup(PROPAGATORS, settled=settled, keep=keep) if deferred else None
+        # the four gyro-only propagators, gathered with one call a sample and scored a block
+        # at a time, live too: nothing reads them per sample (the status, once a second)
+        self._gyro_group = DeferredQuatGroup(
+            PROPAGATORS, settled=settled, keep=keep, block=BLOCK if deferred else LIVE_BLOCK
         )
-        self.gyro = (
-            self._gyro_group.members
-            if deferred
-            else {n: ErrorStats(settled=settled) for n in PROPAGATORS}
-        )
+        self.gyro = self._gyro_group.members
         self.reset()
 
     def reset(self) -> None:
@@ -79,10 +76,5 @@ class AutopilotComparator:
         err = euler_error_deg(own, ap_e)
         self.own.add(ts, err)
         if props_q is not None:
-            if self._gyro_group is not None:
-                self._gyro_group.add_quats(ts, props_q, ap_e)
-            else:
-                for name, qg in props_q.items():
-                    if qg is not None:
-                        self.gyro[name].add_quat(ts, qg, ap_e)
+            self._gyro_group.add_quats(ts, props_q, ap_e)
         return err

@@ -78,6 +78,9 @@ def recent_start(t: np.ndarray, window_s: float, present: int = 1) -> int:
 
 
 BLOCK = 4096  # samples gathered before they are turned into errors and summed
+# the live service's block: its gyro-only scores are deferred too (four comparisons a
+# sample, read once a second by the status), in a block that 255 vehicles can hold
+LIVE_BLOCK = 256
 
 
 class DeferredErrorStats:
@@ -374,8 +377,9 @@ class DeferredAngleGroup:
     the same samples, gathered with one call a sample (``members[name]``; a None
     quaternion is skipped by its member)."""
 
-    def __init__(self, names: tuple[str, ...]) -> None:
+    def __init__(self, names: tuple[str, ...], block: int = BLOCK) -> None:
         self.names = names
+        self.block = block
         self.members = {n: DeferredAngleStats() for n in names}
         for m in self.members.values():
             m._group = self
@@ -386,7 +390,7 @@ class DeferredAngleGroup:
         _gather_quats(self._v, self.names, quats)
         self._v.extend(q_ref)
         self._m += 1
-        if self._m >= BLOCK:
+        if self._m >= self.block:
             self.fold()
 
     def fold(self) -> None:

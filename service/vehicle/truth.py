@@ -20,6 +20,8 @@ from mavkin.vehicle.compare import (
     nlerp,
 )
 from mavkin.vehicle.deferred import (
+    BLOCK,
+    LIVE_BLOCK,
     DeferredAngleGroup,
     DeferredAngleStats,
     DeferredErrorStats,
@@ -48,19 +50,24 @@ class TruthScorer:
         self.own = stats(settled=settled)
         self.autopilot = stats(settled=settled)
         self.onboard = stats(settled=settled)  # the autopilot's onboard DCM (AHRS2)
-        # deferred: the four gyro-only propagators gathered with one call a sample
-        self._gyro_group = DeferredQuatGroup(PROPAGATORS, settled=settled) if deferred else None
+        # the four gyro-only propagators gathered with one call a sample, live too (as
+        # AutopilotComparator's), unless a streaming series wants their angles per sample
+        block = BLOCK if deferred else LIVE_BLOCK
+        group = deferred or series is None
+        self._gyro_group = (
+            DeferredQuatGroup(PROPAGATORS, settled=settled, block=block) if group else None
+        )
         self.gyro = (
             self._gyro_group.members
-            if deferred
+            if group
             else {n: ErrorStats(settled=settled) for n in PROPAGATORS}
         )
         # a plain accelerometer-tilt "filter", for reference: it has no yaw of its own
         self.accel_tilt = stats(settled=settled, yaw=False)
         self.angle = angles()
-        self._angle_group = DeferredAngleGroup(PROPAGATORS) if deferred else None
+        self._angle_group = DeferredAngleGroup(PROPAGATORS, block) if group else None
         self.gyro_angle = (
-            self._angle_group.members if deferred else {n: angles() for n in PROPAGATORS}
+            self._angle_group.members if group else {n: AngleStats() for n in PROPAGATORS}
         )
         self.latest: Truth | None = None
         self.reset()
@@ -140,7 +147,7 @@ class TruthScorer:
         # deferred statistics give no angle now (None), and the series then has none
         angle = self.angle.add_quats(own_q, q_true)
         angles = {}
-        if self._gyro_group is not None:  # deferred: no angles now
+        if self._gyro_group is not None:  # gathered: no angles now
             self._gyro_group.add_quats(ts, props_q, truth_e)
             self._angle_group.add_quats(props_q, q_true)
         else:

@@ -26,6 +26,8 @@ import math
 from dataclasses import dataclass, field, fields
 from typing import Any, ClassVar
 
+import orjson
+
 
 @dataclass(slots=True)
 class Update:
@@ -297,11 +299,20 @@ EVENT_KINDS = (
 )  # fmt: skip
 
 
+# numpy scalars (a log's values) as numbers, int keys as strings, as json.dumps does
+_ORJSON = orjson.OPT_SERIALIZE_NUMPY | orjson.OPT_NON_STR_KEYS
+
+
 def to_json(payload: dict[str, Any]) -> str:
-    """Compact JSON of a payload; a NaN or infinity (not JSON) goes out as null."""
+    """Compact JSON of a payload; a NaN or infinity (not JSON) goes out as null.
+
+    orjson, at a seventh of json.dumps' cost: every zenoh put and websocket frame is
+    encoded here, tens of them per vehicle a second. It writes NaN as null itself; what
+    it cannot encode (an integer over 64 bits) takes json.dumps' way, which raises
+    TypeError for what neither can."""
     try:
-        return json.dumps(payload, allow_nan=False, separators=(",", ":"))
-    except ValueError:
+        return orjson.dumps(payload, option=_ORJSON).decode()
+    except TypeError:
         return json.dumps(_finite_or_none(payload), separators=(",", ":"))
 
 

@@ -78,7 +78,10 @@ class ZenohPublisher:
             q.popleft()
             self.dropped += 1
         q.append((sysid, update))
-        self._wake.set()
+        # the thread drains the queue until it is empty, so only the first entry of a
+        # batch needs to wake it (appended first, then counted: no entry waits unseen)
+        if len(q) == 1:
+            self._wake.set()
 
     # ----------------------------------------------------- the thread's side
 
