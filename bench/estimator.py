@@ -2,7 +2,8 @@
 
 Both run on 60 s of the simulator's square flight at 200 Hz (gyro, accelerometer,
 magnetometer); the same Python loop drives both, so the loop overhead is in both
-figures. Also prints the four gyro-only propagators' cost.
+figures. Also the four gyro-only propagators' cost (step and quaternions, as the
+pipeline calls them), compiled against the Python reference on the same samples.
 """
 
 from __future__ import annotations
@@ -16,7 +17,11 @@ sys.path.insert(0, os.path.dirname(_HERE))
 
 import numpy as np  # noqa: E402
 from mavkin.kinematics.complementary import ComplementaryFilter  # noqa: E402
-from mavkin.kinematics.propagators import GyroPropagators  # noqa: E402
+from mavkin.kinematics.propagators import (  # noqa: E402
+    COMPILED,
+    CompiledGyroPropagators,
+    GyroPropagators,
+)
 from mavkin.sim import Simulator  # noqa: E402
 
 from bench._timing import median_time, record  # noqa: E402
@@ -62,10 +67,12 @@ def main() -> None:
             if i % 40 == 0:
                 f.gps_velocity(ti, vel[i])
 
-    def propagators():
-        p = GyroPropagators([1.0, 0.0, 0.0, 0.0])
+    def propagators(cls=GyroPropagators):
+        p = cls([1.0, 0.0, 0.0, 0.0])
+        step, quats = p.step, p.quats
         for _, gi, _, _ in rows:
-            p.step(gi[0], gi[1], gi[2], 0.005)
+            step(gi[0], gi[1], gi[2], 0.005)
+            quats()
 
     def empty_loop():
         for _row in rows:
@@ -107,7 +114,12 @@ def main() -> None:
            ratio=None if imufusion is None else t_f / t_ours,
            baseline="imufusion Ahrs.update (C), same loop", goal="<= 6 us")  # fmt: skip
     t_p = median_time(propagators, repeat=7)
-    print(f"  four gyro-only propagators  : {t_p / n * 1e6:6.2f} us/sample")
+    print(f"  four gyro-only propagators  : {t_p / n * 1e6:6.2f} us/sample (Python reference)")
+    if COMPILED:
+        t_c = median_time(lambda: propagators(CompiledGyroPropagators), repeat=7)
+        print(f"    compiled (_propagators.c) : {t_c / n * 1e6:6.2f} us/sample")
+        record("gyro-only propagators per sample, compiled", t_c / n * 1e6, "us",
+               ratio=t_p / t_c, baseline="the Python reference, same loop")  # fmt: skip
 
 
 if __name__ == "__main__":

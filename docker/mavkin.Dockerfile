@@ -1,11 +1,16 @@
 # mavkin, installed the way the README does (pip from the source tree).
 FROM python:3.11-slim
 WORKDIR /src
-COPY pyproject.toml README.md ./
+COPY pyproject.toml setup.py README.md ./
 COPY service ./service
 COPY kinematics ./kinematics
 COPY web ./web
-RUN pip install --no-cache-dir . && useradd --create-home mavkin
+# gcc only to build the one C extension (the gyro-only propagators), then removed
+RUN apt-get update && apt-get install -y --no-install-recommends gcc libc6-dev \
+    && pip install --no-cache-dir . \
+    && python -c "from mavkin.kinematics.propagators import COMPILED; assert COMPILED" \
+    && apt-get purge -y gcc libc6-dev && apt-get autoremove -y && rm -rf /var/lib/apt/lists/* \
+    && useradd --create-home mavkin
 USER mavkin
 WORKDIR /home/mavkin
 ENTRYPOINT ["mavkin"]

@@ -11,13 +11,26 @@ pitch is back below ``euler_resume_deg``.
 
 Body rates in rad/s (FRD), time in s. Each step uses the trapezoid of two
 successive samples as the constant rate over the interval.
+
+:class:`GyroPropagators` is the reference; :func:`gyro_propagators` gives the same four
+compiled (``_propagators.c``, 20 us a sample down to under 1 us) where the extension was
+built, the reference elsewhere. ``COMPILED`` says which; ``MAVKIN_PURE_PYTHON=1`` in the
+environment picks the reference anyway.
 """
 
 from __future__ import annotations
 
 import math
+import os
 
 from .scalar import attitude_to_quat, quat_step, quat_to_attitude
+
+try:
+    from ._propagators import Propagators as _Kernel
+except ImportError:  # built without a C compiler: the reference runs
+    _Kernel = None
+
+COMPILED = _Kernel is not None and os.environ.get("MAVKIN_PURE_PYTHON") != "1"
 
 
 class QuaternionPropagator:
@@ -247,3 +260,36 @@ class GyroPropagators:
                 "euler321": self.euler.quat(),
             }
         return self._quats
+
+
+class _KernelView:
+    """One propagator's attributes, read from the compiled kernel (status and tests)."""
+
+    __slots__ = ("_k",)
+
+    def __init__(self, kernel) -> None:
+        self._k = kernel
+
+    def __getattr__(self, name: str):
+        return getattr(self._k, name)
+
+
+class CompiledGyroPropagators:
+    """:class:`GyroPropagators` in C, with the same interface: ``step``, ``quats``,
+    ``reset`` and the ``quaternion.q``, ``dcm.c``, ``mrp.s``/``switches`` and
+    ``euler.singular``/``singular_events``/``reinits``/``roll``... of the four."""
+
+    def __init__(self, q) -> None:
+        k = self._k = _Kernel(list(q))
+        # bound methods of the kernel: a call is one C call, no Python frame
+        self.step = k.step
+        self.quats = k.quats
+        self.quaternion = self.dcm = self.mrp = self.euler = _KernelView(k)
+
+    def reset(self, q) -> None:
+        self._k.reset(list(q))
+
+
+def gyro_propagators(q) -> GyroPropagators | CompiledGyroPropagators:
+    """The four propagators seeded from ``q``: compiled where built (``COMPILED``)."""
+    return CompiledGyroPropagators(q) if COMPILED else GyroPropagators(q)

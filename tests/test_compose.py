@@ -60,10 +60,11 @@ def test_every_mavkin_command_is_a_valid_invocation(compose):
     ]
     assert sorted(mavkin) == ["dashboard", "ingest"]
     assert _entrypoint("docker/mavkin.Dockerfile") == ["mavkin"]
-    assert (
-        "pip install --no-cache-dir ."
-        in open(os.path.join(ROOT, "docker/mavkin.Dockerfile")).read()
-    )
+    docker = open(os.path.join(ROOT, "docker/mavkin.Dockerfile")).read()
+    assert "pip install --no-cache-dir ." in docker
+    # what pip builds from reaches the image: the C extension's setup.py and its source
+    assert "COPY pyproject.toml setup.py README.md ./" in docker and "COPY kinematics " in docker
+    assert "gcc" in docker and "assert COMPILED" in docker
     for name in mavkin:
         args = parser.parse_args(compose[name]["command"])  # SystemExit on a bad one
         assert args.command == "run"

@@ -50,7 +50,11 @@ from mavkin.events import (
     Truth,
 )
 from mavkin.kinematics.complementary import ComplementaryFilter, ComplementarySettings
-from mavkin.kinematics.propagators import GyroPropagators
+from mavkin.kinematics.propagators import (
+    CompiledGyroPropagators,
+    GyroPropagators,
+    gyro_propagators,
+)
 from mavkin.kinematics.scalar import quat_to_attitude
 from mavkin.mavlink.messages import (
     MAV_TYPE_FIXED_WING,
@@ -144,7 +148,7 @@ class VehiclePipeline:
         if self.vehicle_type not in NOSE_FIRST:
             fs.use_gps_course = False  # multirotors and subs need not move nose-first
         self.filter = ComplementaryFilter(fs)
-        self.props: GyroPropagators | None = None
+        self.props: GyroPropagators | CompiledGyroPropagators | None = None
         self.own_euler: tuple[float, float, float] | None = None
         if self.accels.source is not None:  # a restart goes back to our own accelerometer
             self.accel_changes.append((self.clock.now, None, self.accels.own_norm_g))
@@ -302,7 +306,7 @@ class VehiclePipeline:
         # seed the gyro-only propagators once the filter has settled and the heading is known
         if self.props is None:
             if not f.diag.initialising and (not self.heading.learning or ev.mag is None):
-                self.props = GyroPropagators(q)
+                self.props = gyro_propagators(q)
         else:
             # the actual interval of this sample (the propagators skip dt <= 0)
             self.props.step(ev.gyro[0], ev.gyro[1], ev.gyro[2], dt)

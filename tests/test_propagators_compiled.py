@@ -1,0 +1,122 @@
+"""The compiled gyro-only propagators against the Python reference, step for step."""
+
+import math
+import os
+import random
+
+import pytest
+from mavkin.commands.analyze import analyze
+from mavkin.kinematics import propagators
+from mavkin.kinematics.propagators import (
+    COMPILED,
+    CompiledGyroPropagators,
+    GyroPropagators,
+    gyro_propagators,
+)
+from mavkin.vehicle.pipeline import VehiclePipeline
+
+from tests.conftest import write_sim_tlog
+
+needs_kernel = pytest.mark.skipif(
+    not COMPILED and os.environ.get("CI") != "true",
+    reason="mavkin was installed without a C compiler (the reference runs)",
+)
+
+
+def test_ci_runs_the_compiled_kernel():
+    """On CI a failed build (the extension is optional for pip) must not pass unseen."""
+    if os.environ.get("CI") == "true":
+        assert COMPILED, "kinematics/_propagators.c was not built: is gcc installed?"
+
+
+def _state(p):
+    e = p.euler
+    return (
+        list(p.quaternion.q), list(p.dcm.c), list(p.mrp.s), p.mrp.switches,
+        e.singular, e.singular_events, e.reinits, e.roll, e.pitch, e.yaw,
+    )  # fmt: skip
+
+
+def _flat(x):
+    for v in x:
+        if isinstance(v, list):
+            yield from v
+        else:
+            yield v
+
+
+def _assert_same(a, b, where):
+    fa, fb = list(_flat(a)), list(_flat(b))
+    assert len(fa) == len(fb)
+    for u, v in zip(fa, fb, strict=True):
+        if isinstance(u, float):
+            assert abs(u - v) <= 1e-13 * max(1.0, abs(u)), where
+        else:
+            assert u == v, where
+
+
+@needs_kernel
+@pytest.mark.parametrize("seed", range(6))
+def test_the_kernel_follows_the_reference_through_flips_singularities_and_bad_intervals(seed):
+    rng = random.Random(seed)
+    q0 = [rng.gauss(0, 1) for _ in range(4)]
+    n = math.sqrt(sum(v * v for v in q0))
+    q0 = [v / n for v in q0]  # any sign: the MRP seed takes the short way
+    ref, ker = GyroPropagators(q0), CompiledGyroPropagators(q0)
+    _assert_same(_state(ref), _state(ker), "seed")
+    for i in range(6000):
+        if i % 1500 < 300:  # pitch up hard: the Euler set stops and restarts, the MRP flips
+            g = (rng.gauss(0, 0.1), 3.0 + rng.gauss(0, 0.1), rng.gauss(0, 0.1))
+        else:
+            g = (rng.gauss(0, 1.0), rng.gauss(0, 1.0), rng.gauss(0, 1.0))
+        dt = rng.choice((0.005, 0.02, 0.0, -0.01, 0.3))  # repeats, steps back, a gap
+        ref.step(*g, dt)
+        ker.step(*g, dt)
+        if i % 7 == 0:
+            qa, qb = ref.quats(), ker.quats()
+            assert qa.keys() == qb.keys()
+            for name in qa:
+                assert (qa[name] is None) == (qb[name] is None), (i, name)
+                if qa[name] is not None:
+                    _assert_same(qa[name], qb[name], (i, name))
+        _assert_same(_state(ref), _state(ker), i)
+    assert ref.mrp.switches > 0 and ref.euler.singular_events > 0 and ref.euler.reinits > 0
+
+
+@needs_kernel
+def test_quats_is_the_same_object_until_the_next_step_and_reset_reseeds():
+    ker = CompiledGyroPropagators([1.0, 0.0, 0.0, 0.0])
+    ker.step(0.1, 0.0, 0.0, 0.0)
+    ker.step(0.1, 0.0, 0.0, 0.02)
+    a = ker.quats()
+    assert ker.quats() is a
+    ker.step(0.1, 0.0, 0.0, 0.0)  # no interval: nothing moved
+    assert ker.quats() is a
+    ker.step(0.1, 0.0, 0.0, 0.02)
+    assert ker.quats() is not a and ker.quats()["quat"] != a["quat"]
+    ker.reset([0.0, 1.0, 0.0, 0.0])
+    assert ker.quats()["quat"] == [0.0, 1.0, 0.0, 0.0] and ker.mrp.switches == 0
+    with pytest.raises(ValueError):
+        CompiledGyroPropagators([1.0, 0.0, 0.0])
+    with pytest.raises(TypeError):
+        ker.step(1.0, 2.0, 3.0)
+
+
+@needs_kernel
+def test_the_pipeline_runs_the_kernel_and_analyze_says_the_same_with_the_reference(
+    tmp_path, monkeypatch
+):
+    path = write_sim_tlog(tmp_path / "a.tlog", 90.0, scenario="aerobatic", seed=2)
+    compiled = analyze(path, progress=False, keep_pipelines=True)
+    pipe: VehiclePipeline = compiled["_pipelines"][1]
+    assert isinstance(pipe.props, CompiledGyroPropagators)
+    monkeypatch.setattr(propagators, "COMPILED", False)
+    assert isinstance(gyro_propagators([1.0, 0.0, 0.0, 0.0]), GyroPropagators)
+    reference = analyze(path, progress=False)
+    for r in (compiled, reference):
+        r.pop("timing", None)
+        r.pop("_pipelines", None)
+    # loops and rolls through pitch 90 deg: the Euler propagator stops and restarts
+    att = compiled["vehicles"][0]["attitude"]
+    assert att["euler321_singular_events"] >= 2 and att["gyro_only"]["euler321"]["vs_truth"]
+    assert compiled == reference
