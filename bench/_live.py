@@ -21,14 +21,16 @@ def free_port(kind=socket.SOCK_STREAM) -> int:
 
 
 class LiveNode:
-    """A router here, ``mavkin run udpin:...`` as its client, and a subscriber session."""
+    """A router here, ``mavkin run udpin:...`` (or ``source``, e.g. a log replayed with
+    ``--speed 0``) as its client, and a subscriber session."""
 
-    def __init__(self, zenoh_rate: float) -> None:
+    def __init__(self, zenoh_rate: float, source: str | None = None) -> None:
         endpoint = f"tcp/127.0.0.1:{free_port()}"
         self.router = open_session(ZenohOptions(mode="router", listen=[endpoint], scouting=False))
         self.udp, self.http = free_port(socket.SOCK_DGRAM), free_port()
+        src = [f"udpin:127.0.0.1:{self.udp}"] if source is None else [source, "--speed", "0"]
         self.proc = subprocess.Popen(
-            [sys.executable, "-m", "mavkin", "run", f"udpin:127.0.0.1:{self.udp}", "--http",
+            [sys.executable, "-m", "mavkin", "run", *src, "--http",
              f"127.0.0.1:{self.http}", "--status-every", "0", "--zenoh-mode", "client",
              "--zenoh-connect", endpoint, "--zenoh-rate", f"{zenoh_rate:g}"],
             stderr=subprocess.DEVNULL,

@@ -8,6 +8,13 @@ mavkin's CPU share (of one core), and the latency of vehicle 1's published estim
 the datagram that carried their IMU sample (p50 / p99). Goal: 100 vehicles on one core
 with no drops.
 
+Then the same frames of the largest N replayed as fast as possible through ``mavkin run
+FILE.tlog --speed 0`` (same zenoh settings): its CPU per vehicle-second gives the
+vehicles one core holds with no real-time sender beside it and no drop dynamics, as a
+ratio to pymavlink's bare ``parse_buffer`` of the same bytes in this run (so a slow spell
+of the machine moves both). It is an upper bound of the live figure: a tlog is read in
+large chunks, not a datagram a system call.
+
 Each vehicle sends what a real one's link carries (``mavkin sim --telemetry vehicle``):
 RAW_IMU and ATTITUDE at 50 Hz, AHRS2, GLOBAL_POSITION_INT and VFR_HUD at 10 Hz, GPS_RAW_INT
 at 5 Hz, health at 1-2 Hz. ``MAVKIN_BENCH_TELEMETRY=sitl`` adds SIM_STATE truth and
@@ -20,6 +27,7 @@ import json
 import os
 import socket
 import sys
+import tempfile
 import time
 
 _HERE = os.path.dirname(os.path.abspath(__file__))
@@ -28,6 +36,9 @@ sys.path.insert(0, os.path.dirname(_HERE))
 
 from mavkin.sim import Simulator  # noqa: E402
 from mavkin.sim.serve import merged_frames  # noqa: E402
+from mavkin.sim.simulator import EPOCH0  # noqa: E402
+from mavkin.sources.tlog import TlogWriter  # noqa: E402
+from pymavlink.dialects.v20 import ardupilotmega as mavlink  # noqa: E402
 
 from bench._live import LatencyProbe, LiveNode, raw_imu_time_usec  # noqa: E402
 from bench._timing import record  # noqa: E402
@@ -50,13 +61,60 @@ def _health(port: int) -> dict:
         return json.loads(r.read())
 
 
-def run(n: int) -> str:
+def fleet_frames(n: int, seconds: float) -> list[tuple[float, bytes]]:
     sitl = TELEMETRY == "sitl"
     sims = [
         Simulator(scenario="square", seed=i, sysid=i + 1, truth=sitl, attitude_quaternion=sitl)
         for i in range(n)
     ]
-    frames = list(merged_frames(sims, SECONDS + 8.0, block=10.0))
+    return list(merged_frames(sims, seconds, block=10.0))
+
+
+def replayed(n: int, frames: list[tuple[float, bytes]]) -> str:
+    """Vehicles a core holds, from the CPU of a replay of ``frames`` as fast as possible."""
+    seconds = frames[-1][0] - frames[0][0]
+    path = os.path.join(tempfile.mkdtemp(), "fleet.tlog")
+    w = TlogWriter(path)
+    for t, raw in frames:
+        w.write(EPOCH0 + t, raw)
+    w.close()
+    blob = b"".join(raw for _, raw in frames)
+    t0 = time.process_time()
+    p = mavlink.MAVLink(None)
+    p.robust_parsing = True
+    p.parse_buffer(blob)
+    bare = time.process_time() - t0
+    node = LiveNode(zenoh_rate=10, source=path)
+    cpu0 = f0 = None
+    last = -1
+    for _ in range(1200):  # at most 10 minutes; ends when the frame count stops
+        time.sleep(0.5)
+        try:
+            f = _health(node.http)["ingest"]["framing"]["frames"]
+        except OSError:
+            continue
+        if cpu0 is None:
+            if f > 0:
+                cpu0, f0 = _cpu_s(node.proc.pid), f
+            continue
+        if f == last:
+            break
+        last, cpu1 = f, _cpu_s(node.proc.pid)
+    node.close()
+    cpu = cpu1 - cpu0
+    per_vehicle_s = cpu / ((last - f0) / len(frames) * seconds * n)  # CPU s per vehicle-s
+    ratio = (bare / len(frames)) / (cpu / (last - f0))
+    record(f"{n} vehicles replayed: vehicles a core holds", 1.0 / per_vehicle_s, "vehicles",
+           ratio=ratio, baseline="pymavlink parse_buffer per frame", goal=">= 100")  # fmt: skip
+    return (
+        f"{n:4d} vehicles replayed (--speed 0): {last - f0} frames in {cpu:.2f} s of CPU, "
+        f"{1e6 * cpu / (last - f0):.1f} us a frame ({ratio:.2f}x a bare parse's "
+        f"{1e6 * bare / len(frames):.1f} us): one core holds {1.0 / per_vehicle_s:.0f} vehicles"
+    )
+
+
+def run(n: int) -> str:
+    frames = fleet_frames(n, SECONDS + 8.0)
     node = LiveNode(zenoh_rate=10)
     proc, udp, http, sub_s = node.proc, node.udp, node.http, node.session
     probe = LatencyProbe(sub_s)
@@ -113,6 +171,8 @@ def main() -> None:
     print(f"{os.cpu_count()} cores, {SECONDS:g} s measured per run, {TELEMETRY} telemetry")
     for n in COUNTS:
         print(run(n), flush=True)
+    n = max(COUNTS)
+    print(replayed(n, fleet_frames(n, SECONDS + 8.0)), flush=True)
 
 
 if __name__ == "__main__":
