@@ -4,6 +4,7 @@ from __future__ import annotations
 
 import argparse
 import asyncio
+import gc
 import json
 import logging
 import os
@@ -271,9 +272,22 @@ def _dump(obj) -> None:
     sys.stdout.write("\n")
 
 
+def tune_gc() -> None:
+    """Fewer garbage collections for a stream of short-lived objects: a young collection
+    every 10,000 net allocations instead of 700 (per-sample objects die by reference
+    count; the few cycles wait a little longer), and what start-up made (modules, the
+    app) moved out of the collector's sight for good. Measured with gc.callbacks: 5 % of
+    the live loop (100 vehicles replayed) and 2 % of analyze went to collections, 1.6 %
+    and 0 % after."""
+    gc.freeze()
+    gc.set_threshold(10_000, 10, 10)
+
+
 def cmd_analyze(args) -> int:
     from mavkin.commands.analyze import analyze, format_table
     from mavkin.commands.fleet import expand, main_many
+
+    tune_gc()
 
     settings = _pipeline_settings(args)
     paths = expand(args.file)
@@ -358,6 +372,7 @@ def cmd_run(args) -> int:
         signing_key=args.signing_key, signed_only=args.signed_only,
         zenoh=zenoh_options(args), settings=_pipeline_settings(args), sim=_sim_config(args),
     )  # fmt: skip
+    tune_gc()
     return asyncio.run(run_service(opts))
 
 
