@@ -13,9 +13,9 @@ Body rates in rad/s (FRD), time in s. Each step uses the trapezoid of two
 successive samples as the constant rate over the interval.
 
 :class:`GyroPropagators` is the reference; :func:`gyro_propagators` gives the same four
-compiled (``_propagators.c``, 20 us a sample down to under 1 us) where the extension was
-built, the reference elsewhere. ``COMPILED`` says which; ``MAVKIN_PURE_PYTHON=1`` in the
-environment picks the reference anyway.
+compiled (``_propagators.c``: 1.5 us a sample instead of 15-17, ``bench/estimator.py``)
+where the extension was built, the reference elsewhere. ``COMPILED`` says which;
+``MAVKIN_PURE_PYTHON=1`` in the environment picks the reference anyway.
 """
 
 from __future__ import annotations
