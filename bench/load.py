@@ -85,7 +85,7 @@ def replayed(n: int, frames: list[tuple[float, bytes]]) -> str:
     p.parse_buffer(blob)
     bare = time.process_time() - t0
     node = LiveNode(zenoh_rate=10, source=path)
-    cpu0 = f0 = None
+    cpu0 = f0 = cpu1 = None
     last = -1
     for _ in range(1200):  # at most 10 minutes; ends when the frame count stops
         time.sleep(0.5)
@@ -101,6 +101,8 @@ def replayed(n: int, frames: list[tuple[float, bytes]]) -> str:
             break
         last, cpu1 = f, _cpu_s(node.proc.pid)
     node.close()
+    if cpu1 is None:
+        raise SystemExit("bench/load.py: the replay never started (see mavkin run's stderr)")
     cpu = cpu1 - cpu0
     per_vehicle_s = cpu / ((last - f0) / len(frames) * seconds * n)  # CPU s per vehicle-s
     ratio = (bare / len(frames)) / (cpu / (last - f0))

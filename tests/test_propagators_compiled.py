@@ -23,10 +23,10 @@ needs_kernel = pytest.mark.skipif(
 )
 
 
+@pytest.mark.skipif(os.environ.get("CI") != "true", reason="CI only: a machine may lack gcc")
 def test_ci_runs_the_compiled_kernel():
     """On CI a failed build (the extension is optional for pip) must not pass unseen."""
-    if os.environ.get("CI") == "true":
-        assert COMPILED, "kinematics/_propagators.c was not built: is gcc installed?"
+    assert COMPILED, "kinematics/_propagators.c was not built: is gcc installed?"
 
 
 def _state(p):

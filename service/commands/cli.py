@@ -4,7 +4,6 @@ from __future__ import annotations
 
 import argparse
 import asyncio
-import gc
 import json
 import logging
 import os
@@ -20,6 +19,7 @@ from mavkin.commands.options import (
     positive,
     zenoh_options,
 )
+from mavkin.commands.tuning import tune_gc
 
 EPILOG_RUN = """SOURCE is 'sim' (default; 'sim:SCENARIO' picks a scenario), a pymavlink
 connection string (udpin:0.0.0.0:14550, udpout:HOST:PORT, tcp:127.0.0.1:5760,
@@ -270,17 +270,6 @@ def write_series(path: str, pipes: dict) -> None:
 def _dump(obj) -> None:
     json.dump(obj, sys.stdout, allow_nan=False, default=_json_default)
     sys.stdout.write("\n")
-
-
-def tune_gc() -> None:
-    """Fewer garbage collections for a stream of short-lived objects: a young collection
-    every 10,000 net allocations instead of 700 (per-sample objects die by reference
-    count; the few cycles wait a little longer), and what start-up made (modules, the
-    app) moved out of the collector's sight for good. Measured with gc.callbacks: 5 % of
-    the live loop (100 vehicles replayed) and 2 % of analyze went to collections, 1.6 %
-    and 0 % after."""
-    gc.freeze()
-    gc.set_threshold(10_000, 10, 10)
 
 
 def cmd_analyze(args) -> int:
