@@ -131,6 +131,10 @@ def test_cli_help_and_user_errors():
     assert (
         res.returncode == 2 and "connection string" in res.stderr and "Traceback" not in res.stderr
     )
+    # --duration bounds the simulator; on a log or a link it was ignored without a word
+    res = mavkin("run", "x.tlog", "--duration", "30", "--status-every", "0", "--no-zenoh")
+    assert res.returncode == 2 and "--duration is for the simulator" in res.stderr
+    assert "'x.tlog'" in res.stderr and "Traceback" not in res.stderr
     res = mavkin("analyze", "x.tlog", "--gps-outage", "soon")
     assert res.returncode == 2 and "START:SECONDS" in res.stderr
     res = mavkin("sim", "--out", "x.tlog", "--scenario", "loop-the-loop")

@@ -91,7 +91,10 @@ def build_parser() -> argparse.ArgumentParser:
     )
     run.add_argument("--record", metavar="FILE.tlog", help="write every frame received to a tlog")
     run.add_argument(
-        "--duration", type=positive, metavar="S", help="stop after this many seconds of the source"
+        "--duration",
+        type=positive,
+        metavar="S",
+        help="the simulator only: stop after S simulated seconds, and exit",
     )
     run.add_argument(
         "--gcs-sysid", type=int, default=255, help="our MAVLink system id on links (default 255)"

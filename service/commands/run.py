@@ -126,6 +126,8 @@ async def run_service(opts: RunOptions) -> int:
     viewer = opts.source == "zenoh"
     if viewer and not opts.zenoh.enabled:
         raise SourceError("'mavkin run zenoh' takes its vehicles from zenoh: drop --no-zenoh")
+    if viewer and opts.duration is not None:
+        raise SourceError("--duration is for the simulator, not 'zenoh': stop it with Ctrl-C")
     key = None
     if opts.signing_key:
         key = load_key(opts.signing_key)

@@ -28,6 +28,12 @@ def open_source(
             return SimSource(cfg, speed=speed if speed > 0 else 0.0, duration=duration)
         except ValueError as exc:
             raise SourceError(str(exc)) from None
+    if duration is not None:
+        # silently ignored before: a log ends by itself, a link runs until it is stopped
+        raise SourceError(
+            f"--duration is for the simulator (sim, sim:SCENARIO), not {spec!r}: a log "
+            "replays to its end, a link runs until Ctrl-C or SIGTERM"
+        )
     lower = s.lower()
     if lower.endswith(LOG_SUFFIXES) or os.path.isfile(s):
         if not os.path.exists(s):
