@@ -298,7 +298,6 @@ static PyObject *euler_quat(double roll, double pitch, double yaw) {
 }
 
 static int put(PyObject *d, const char *key, PyObject *v) {
-    if (!v) return -1;
     int rc = PyDict_SetItemString(d, key, v);
     Py_DECREF(v);
     return rc;
@@ -318,8 +317,18 @@ static PyObject *Propagators_quats(Propagators *self, PyObject *Py_UNUSED(ignore
     double dd = 1.0 / (1.0 + n2);
     PyObject *mq = list4((1.0 - n2) * dd, 2 * s[0] * dd, 2 * s[1] * dd, 2 * s[2] * dd);
     PyObject *eq = self->singular ? Py_NewRef(Py_None) : euler_quat(self->roll, self->pitch, self->yaw);
-    if (put(d, "quat", qq) < 0 || put(d, "dcm", dcm_quat(self->c)) < 0 || put(d, "mrp", mq) < 0 ||
-        put(d, "euler321", eq) < 0) {
+    PyObject *dq = dcm_quat(self->c);
+    if (!qq || !mq || !eq || !dq) { /* out of memory: nothing half-built is kept */
+        Py_XDECREF(qq); Py_XDECREF(mq); Py_XDECREF(eq); Py_XDECREF(dq);
+        Py_DECREF(d);
+        return NULL;
+    }
+    /* put() takes each reference, whatever it returns: no short cut may skip one */
+    int rc = put(d, "quat", qq);
+    rc |= put(d, "dcm", dq);
+    rc |= put(d, "mrp", mq);
+    rc |= put(d, "euler321", eq);
+    if (rc < 0) {
         Py_DECREF(d);
         return NULL;
     }
