@@ -262,18 +262,6 @@ class GyroPropagators:
         return self._quats
 
 
-class _KernelView:
-    """One propagator's attributes, read from the compiled kernel (status and tests)."""
-
-    __slots__ = ("_k",)
-
-    def __init__(self, kernel) -> None:
-        self._k = kernel
-
-    def __getattr__(self, name: str):
-        return getattr(self._k, name)
-
-
 class CompiledGyroPropagators:
     """:class:`GyroPropagators` in C, with the same interface: ``step``, ``quats``,
     ``reset`` and the ``quaternion.q``, ``dcm.c``, ``mrp.s``/``switches`` and
@@ -284,7 +272,9 @@ class CompiledGyroPropagators:
         # bound methods of the kernel: a call is one C call, no Python frame
         self.step = k.step
         self.quats = k.quats
-        self.quaternion = self.dcm = self.mrp = self.euler = _KernelView(k)
+        # the kernel holds all four's attributes (q, c, s, switches, singular, ...): each
+        # propagator's name is the kernel itself, read per sample with no Python in between
+        self.quaternion = self.dcm = self.mrp = self.euler = k
 
     def reset(self, q) -> None:
         self._k.reset(list(q))

@@ -49,10 +49,9 @@ def _assert_same(a, b, where):
     fa, fb = list(_flat(a)), list(_flat(b))
     assert len(fa) == len(fb)
     for u, v in zip(fa, fb, strict=True):
-        if isinstance(u, float):
-            assert abs(u - v) <= 1e-13 * max(1.0, abs(u)), where
-        else:
-            assert u == v, where
+        # the same operations in the same order, no fused multiply-adds, the same libm:
+        # the same bits (a difference of one rounding fails this)
+        assert u == v, where
 
 
 @needs_kernel
