@@ -68,7 +68,9 @@ class GpsFix(Event):
     ``lat``, ``lon`` in rad, ``alt`` m above MSL; ``vel_ned`` (m/s) when the
     receiver gives it (else None), ``ground_speed`` m/s, ``course`` rad (or
     None when unknown), ``fix_type`` as MAVLink GPS_FIX_TYPE, ``h_acc``/``v_acc`` m
-    (None when not reported), ``satellites`` (None when unknown).
+    (None when not reported), ``satellites`` (None when unknown). ``fix_time`` (s, the
+    receiver's or the log's own clock; None when not sent) tells a new fix from a repeat:
+    a vehicle standing still repeats its position and speed, not its fix time.
     """
 
     lat: float
@@ -82,6 +84,7 @@ class GpsFix(Event):
     v_acc: float | None
     satellites: int | None
     source: str
+    fix_time: float | None = None
 
 
 @dataclass(slots=True)

@@ -105,7 +105,9 @@ def test_on_the_vibration_sitl_log_the_second_imu_saves_the_attitude_after_touch
 ):
     """After touchdown (210.1 s) with the motors running, RAW_IMU reads 0.87 g and 15 deg
     of false tilt, SCALED_IMU2 0.96 g and 3 deg; before the spare, our roll error grew to
-    10.7 deg there and whole-log roll RMS was 3.4 deg (ArduPilot's EKF 2.4)."""
+    10.7 deg there and whole-log roll RMS was 3.4 deg (ArduPilot's EKF 2.4). Landed, the
+    GPS fixes repeat every field but their time: taken for one fix, velocity matching
+    stopped and whole-log roll, pitch and yaw were 1.47, 1.46 and 2.92 deg."""
     from mavkin.commands.analyze import format_table
 
     r = vibe_report
@@ -117,10 +119,14 @@ def test_on_the_vibration_sitl_log_the_second_imu_saves_the_attitude_after_touch
     assert f"tilt reference from {change['t_s']:.1f} s: SCALED_IMU2's accelerometer" in (
         format_table(r)
     )
-    ours, ekf = a["vs_truth"], a["autopilot_vs_truth"]
-    assert ours["roll_rms_deg"] < 2.0  # measured 1.47
+    ours, ekf, dcm = a["vs_truth"], a["autopilot_vs_truth"], a["onboard_dcm_vs_truth"]
+    assert ours["roll_rms_deg"] < 1.2 and ours["pitch_rms_deg"] < 1.2  # measured 0.97, 0.94
     for axis in ("roll_rms_deg", "pitch_rms_deg", "yaw_rms_deg"):
-        assert ours[axis] < ekf[axis], axis  # measured 1.47/1.46/2.92 against 2.38/1.55/3.89
+        assert ours[axis] < ekf[axis], axis  # measured 0.97/0.94/1.80 against 2.38/1.55/3.89
+    # against the onboard DCM (1.04/0.92/2.32): below it on roll and yaw, level on pitch
+    assert ours["roll_rms_deg"] < dcm["roll_rms_deg"]
+    assert ours["yaw_rms_deg"] < dcm["yaw_rms_deg"]
+    assert ours["pitch_rms_deg"] < dcm["pitch_rms_deg"] + 0.05
 
 
 def test_in_the_simulator_the_second_imu_takes_over_from_a_faulty_accelerometer(tmp_path):

@@ -95,6 +95,10 @@ def test_gps_and_speed_units():
     assert gps.ground_speed == pytest.approx(5.0) and gps.course == pytest.approx(math.radians(90))
     assert gps.vel_ned[0] == pytest.approx(0, abs=1e-9) and gps.vel_ned[1] == pytest.approx(5.0)
     assert gps.vel_ned[2] is None and gps.h_acc == pytest.approx(0.8)
+    assert gps.fix_time is None  # time_usec 0: not sent
+    d = pack(enc().gps_raw_int_encode(1_700_000_000_250_000, 3, 1, 1, 0, 80, 120, 0, 0, 12))
+    (gps2,) = ing.feed(d, 0.1)
+    assert gps2.fix_time == pytest.approx(1_700_000_000.25)  # the receiver's clock, s
     assert spd.heading == pytest.approx(math.pi / 2) and spd.climb == 1.5
 
 

@@ -25,6 +25,8 @@ def test_replay_maps_onto_the_same_events(tmp_path, writer, suffix):
     assert imu[0].accel[2] == pytest.approx(-9.81, abs=0.3) and imu[0].mag[2] < -0.3
     assert abs(att[0].roll) < 0.01 and gps[0].fix_type == 3
     assert math.degrees(gps[0].lat) == pytest.approx(-35.3632621, abs=1e-6)
+    # each record is a fix of its own: its log time tells it from the next
+    assert [g.fix_time for g in gps] == [g.t for g in gps] and gps[1].fix_time > gps[0].fix_time
     times = [e.t for e in events[1:]]
     assert times == sorted(times)
 

@@ -28,10 +28,13 @@ def imu(t, source="RAW_IMU", instance=0, t_host=None):
     return ImuSample(1, 1, t, t_host or 1000.0 + t, (0.0, 0.0, 0.0), G, None, instance, source)
 
 
-def fix(t, lat=-0.6172, lon=2.6034, alt=584.0, vel=(1.0, 0.0, None), gs=1.0, fix_type=3):
+def fix(
+    t, lat=-0.6172, lon=2.6034, alt=584.0, vel=(1.0, 0.0, None), gs=1.0, fix_type=3, fix_time=None
+):
     return GpsFix(
-        1, 1, t, 1000.0 + t, lat, lon, alt, vel, gs, 0.0, fix_type, 1.0, 1.0, 10, "GPS_RAW_INT"
-    )
+        1, 1, t, 1000.0 + t, lat, lon, alt, vel, gs, 0.0, fix_type, 1.0, 1.0, 10, "GPS_RAW_INT",
+        fix_time,
+    )  # fmt: skip
 
 
 def attitude(t, roll=0.0, pitch=0.0, yaw=0.0, source="ATTITUDE", q=None):
@@ -134,6 +137,24 @@ def test_gps_track_takes_new_3d_fixes_only_and_measures_the_distance():
     n, e, d = g.place(north)
     assert n == pytest.approx(10.0, rel=0.01) and abs(e) < 1e-6
     assert g.distance == pytest.approx(10.0, rel=0.01)
+
+
+def test_a_vehicle_standing_still_gives_new_fixes_by_their_fix_time():
+    """On the ground every field of GPS_RAW_INT repeats: only its time_usec tells the
+    fixes apart (before, the landed vibration SITL log lost its velocity matching)."""
+    g = GpsTrack()
+    still = {"vel": (0.0, 0.0, None), "gs": 0.0}
+    assert g.is_new(fix(1.0, fix_time=100.0, **still))
+    assert not g.is_new(fix(1.02, fix_time=100.0, **still))  # the same fix, re-sent
+    assert g.is_new(fix(1.2, fix_time=100.2, **still))  # the next fix, nothing moved
+    assert not g.is_new(fix(1.22, fix_time=100.2, **still))
+    # without a fix time the same fields can only be taken for a repeat
+    g = GpsTrack()
+    assert g.is_new(fix(1.0, **still)) and not g.is_new(fix(1.2, **still))
+    # in motion the same position twice is a repeat, whatever time a sender stamps on it
+    g = GpsTrack()
+    assert g.is_new(fix(1.0, fix_time=100.0)) and not g.is_new(fix(1.1, fix_time=100.1))
+    assert g.is_new(fix(1.2, lat=-0.6172 + 1e-7, fix_time=100.2))
 
 
 def test_gps_track_velocity_difference_and_climb_interpolation():

@@ -273,7 +273,7 @@ def gps_raw(
     ev = GpsFix(
         sysid, compid, t, t_host, lat * DEGE7, lon * DEGE7, alt * 1e-3, vel_ned, gs, course, fix,
         hacc * 1e-3 if hacc else None, vacc * 1e-3 if vacc else None, None if sats == 255 else sats,
-        "GPS_RAW_INT",
+        "GPS_RAW_INT", us * 1e-6 if us else None,
     )  # fmt: skip
     ing.emit(veh, "GPS_RAW_INT", ev, out)
 
@@ -296,7 +296,7 @@ def gps_input(
     ev = GpsFix(
         sysid, compid, t, t_host, lat * DEGE7, lon * DEGE7, alt, (vn, ve, vd), math.hypot(vn, ve),
         math.atan2(ve, vn) if math.hypot(vn, ve) > 0.5 else None, fix, hacc or None, vacc or None,
-        sats, "GPS_INPUT",
+        sats, "GPS_INPUT", us * 1e-6 if us else None,
     )  # fmt: skip
     ing.emit(veh, "GPS_INPUT", ev, out)
 

@@ -233,7 +233,7 @@ class DataFlashSource(Source):
                 yield GpsFix(
                     SYSID, COMPID, t, t_host, m.Lat * DEG, m.Lng * DEG, m.Alt,
                     (spd * math.cos(crs), spd * math.sin(crs), vz), spd, crs, int(m.Status),
-                    None, None, getattr(m, "NSats", None), "GPS",
+                    None, None, getattr(m, "NSats", None), "GPS", t,
                 )  # fmt: skip
             elif kind in REPORTS:
                 ev = _report(kind, m, t)

@@ -209,6 +209,7 @@ class ULogSource(Source):
                             None,
                             int(sats[i]) if sats is not None else None,
                             "vehicle_gps_position",
+                            t,
                         ),
                     )
 

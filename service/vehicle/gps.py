@@ -9,6 +9,8 @@ from collections import deque
 from mavkin.events import GpsFix, Speed
 from mavkin.kinematics.scalar import geodetic_to_ned
 
+STILL_SPEED = 0.5  # m/s: below this, a fix may repeat its position
+
 
 class GpsTrack:
     def __init__(self) -> None:
@@ -24,16 +26,26 @@ class GpsTrack:
         self.speed: Speed | None = None
         self._climb: deque = deque(maxlen=64)
         self._key = None
+        self._fix_time: float | None = None
 
     def is_new(self, ev: GpsFix) -> bool:
-        """A 3-D fix we have not seen (GPS_RAW_INT is sent faster than fixes come)."""
+        """A 3-D fix we have not seen (GPS_RAW_INT is sent faster than fixes come).
+
+        A fix that says something else is new. One that says the same is new too when its
+        fix time moved and the vehicle stands still (under 0.5 m/s): standing on the
+        ground, every field repeats, and without the time those fixes were taken for one,
+        stopping velocity matching just where a vibrating, landed vehicle needs it. A
+        vehicle in motion cannot give the same position twice, so there the same fields
+        are a repeat, whatever the time says (some senders stamp the time of sending)."""
         if ev.fix_type < 3:
             return False
         key = (ev.lat, ev.lon, ev.alt, ev.ground_speed)
-        if key == self._key:
-            return False
-        self._key = key
-        return True
+        moved_on = ev.fix_time is not None and ev.fix_time != self._fix_time
+        self._fix_time = ev.fix_time
+        if key != self._key:
+            self._key = key
+            return True
+        return moved_on and (ev.ground_speed or 0.0) < STILL_SPEED
 
     def place(self, ev: GpsFix) -> tuple[float, float, float]:
         """NED (m) of a new fix about home (the first fix is home); adds to the distance."""
