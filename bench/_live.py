@@ -3,6 +3,8 @@
 from __future__ import annotations
 
 import json
+import os
+import signal
 import socket
 import subprocess
 import sys
@@ -18,6 +20,29 @@ def free_port(kind=socket.SOCK_STREAM) -> int:
     p = s.getsockname()[1]
     s.close()
     return p
+
+
+class RelayNode:
+    """A router here, ``bench/_relay.py`` as its client (the latency baseline: datagram
+    straight to zenoh), and a subscriber session; the same face as :class:`LiveNode`."""
+
+    def __init__(self) -> None:
+        endpoint = f"tcp/127.0.0.1:{free_port()}"
+        self.router = open_session(ZenohOptions(mode="router", listen=[endpoint], scouting=False))
+        self.udp = free_port(socket.SOCK_DGRAM)
+        relay = os.path.join(os.path.dirname(os.path.abspath(__file__)), "_relay.py")
+        self.proc = subprocess.Popen(
+            [sys.executable, relay, str(self.udp), endpoint], stdout=subprocess.PIPE, text=True
+        )
+        if self.proc.stdout.readline().strip() != "ready":
+            raise RuntimeError("bench/_relay.py did not start")
+        self.session = open_session(ZenohOptions(mode="client", connect=[endpoint]))
+
+    def close(self) -> None:
+        self.proc.send_signal(signal.SIGINT)
+        self.proc.wait(10)
+        self.session.close()
+        self.router.close()
 
 
 class LiveNode:

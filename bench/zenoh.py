@@ -28,33 +28,42 @@ from mavkin.session import Session  # noqa: E402
 from mavkin.sim import Simulator  # noqa: E402
 from mavkin.vehicle.pipeline import PipelineSettings  # noqa: E402
 
-from bench._live import LatencyProbe, LiveNode, free_port, raw_imu_time_usec  # noqa: E402
+from bench._live import (  # noqa: E402
+    LatencyProbe,
+    LiveNode,
+    RelayNode,
+    free_port,
+    raw_imu_time_usec,
+)
 from bench._timing import median_time, record  # noqa: E402
 
 SECONDS = float(os.environ.get("MAVKIN_BENCH_ZENOH_S", 15))
 RAW_IMU = 27
 
 
-def latency() -> list[float]:
-    node = LiveNode(zenoh_rate=0)
-    udp, sub_session = node.udp, node.session
-    probe = LatencyProbe(sub_session)
+def latency(node) -> list[float]:
+    """Seconds from each RAW_IMU datagram's sending to its estimate on zenoh, through
+    ``node`` (a :class:`LiveNode` running ``mavkin run``, or the bare :class:`RelayNode`)."""
+    # made before the clock starts: the simulator makes a second of frames at a time, and
+    # making them while sending held back each second's first frames, then sent them in
+    # a burst that waited in the service's queue (this bench's p99 was 8-12 ms so)
+    frames = list(Simulator(scenario="square", seed=1, imu_rate=200.0).frames(SECONDS + 5.0))
+    probe = LatencyProbe(node.session)
     time.sleep(2.0)  # the service starts (imports, zenoh session)
-    sim = Simulator(scenario="square", seed=1, imu_rate=200.0)
     sock = socket.socket(socket.AF_INET, socket.SOCK_DGRAM)
     start = time.perf_counter()
-    for t, raw in sim.frames(SECONDS + 5.0):
+    for t, raw in frames:
         delay = start + t - time.perf_counter()
         if delay > 0:
             time.sleep(delay)
         t_usec = raw_imu_time_usec(raw)
         if t_usec is not None and t > 5.0:  # after the filter has aligned
             probe.sent(t_usec)
-        sock.sendto(raw, ("127.0.0.1", udp))
+        sock.sendto(raw, ("127.0.0.1", node.udp))
     time.sleep(0.5)
     lat = probe.close()
     node.close()
-    return lat
+    return sorted(lat)
 
 
 def cost() -> tuple[float, float, float, int]:
@@ -84,16 +93,24 @@ def cost() -> tuple[float, float, float, int]:
 
 def main() -> None:
     print(f"eclipse-zenoh {version('eclipse-zenoh')}, {os.cpu_count()} cores")
-    lat = sorted(latency())
-    if lat:
-        p = lambda q: lat[min(len(lat) - 1, int(q * len(lat)))] * 1e3  # noqa: E731
+    lat = latency(LiveNode(zenoh_rate=0))
+    base = latency(RelayNode())
+    if lat and base:
+        p = lambda x, q: x[min(len(x) - 1, int(q * len(x)))] * 1e3  # noqa: E731
         print(
-            f"datagram -> zenoh subscriber, 200 Hz IMU, {len(lat)} samples: p50 {p(0.5):.2f} ms, "
-            f"p99 {p(0.99):.2f} ms, max {lat[-1] * 1e3:.2f} ms (goal p99 <= 2 ms)"
+            f"datagram -> zenoh subscriber, 200 Hz IMU, {len(lat)} samples: p50 {p(lat, 0.5):.2f} "
+            f"ms, p99 {p(lat, 0.99):.2f} ms, max {lat[-1] * 1e3:.2f} ms (goal p99 <= 2 ms)"
         )
-        record("zenoh latency, datagram to subscriber, p99", p(0.99), "ms", goal="<= 2 ms")
+        print(
+            f"  baseline, a bare relay (datagram straight to zenoh, bench/_relay.py): p50 "
+            f"{p(base, 0.5):.2f} ms, p99 {p(base, 0.99):.2f} ms; mavkin's p99 "
+            f"{p(lat, 0.99) / p(base, 0.99):.2f}x the relay's"
+        )
+        record("zenoh latency, datagram to subscriber, p99", p(lat, 0.99), "ms",
+               ratio=p(base, 0.99) / p(lat, 0.99), baseline="a bare datagram-to-zenoh relay",
+               goal="<= 2 ms")  # fmt: skip
     else:
-        print("no latency samples (the service did not publish)")
+        print("no latency samples (the service or the relay did not publish)")
     off, on, gone, n = cost()
     print(
         f"pipeline per IMU sample: zenoh off {off / n * 1e6:.1f} us, on (every sample) "
