@@ -31,13 +31,14 @@ _STRIDE = {"error": 3, "attitudes": 6, "quat": 7}
 
 
 def euler_errors_deg(est: np.ndarray, ref: np.ndarray) -> np.ndarray:
-    """``est - ref`` per axis in degrees, ``(N, 3)`` 3-2-1 angles (rad) in, roll and yaw
-    wrapped to (-180, 180]: :func:`~mavkin.vehicle.compare.euler_error_deg` on arrays."""
+    """``est - ref`` per axis in degrees, 3-2-1 angles (rad) in, the last axis roll, pitch,
+    yaw (``(N, 3)``, or any shapes that broadcast), roll and yaw wrapped to (-180, 180]:
+    :func:`~mavkin.vehicle.compare.euler_error_deg` on arrays."""
     d = np.degrees(est - ref)
     for i in (0, 2):
-        a = np.fmod(d[:, i] + 180.0, 360.0)
+        a = np.fmod(d[..., i] + 180.0, 360.0)
         a[a <= 0.0] += 360.0
-        d[:, i] = a - 180.0
+        d[..., i] = a - 180.0
     return d
 
 
@@ -284,6 +285,11 @@ class DeferredQuatGroup:
             self.fold()
 
     def fold(self) -> None:
+        """The gathered block into every member. The members' attitudes and errors are
+        computed in one pass over the block, and the sums of those that had a quaternion
+        at every sample in one more: a live block is a second of samples, too few for
+        numpy's cost per call to vanish, and per member the fold took four times as long
+        (0.9 ms a second at 50 Hz, as much as scoring each sample as it comes)."""
         m = len(self._t)
         if not m:
             return
@@ -293,13 +299,67 @@ class DeferredQuatGroup:
         inside = np.array(self._in, dtype=bool)
         self._t, self._in, self._v = array("d"), array("b"), array("d")
         ref = v[:, 4 * k :]
-        for n, q, have in _member_rows(v, self.names):
-            r, ti, ins = (ref, t, inside) if have is None else (ref[have], t[have], inside[have])
-            err = euler_errors_deg(quats_to_attitudes(q), r)
+        # a member's missing quaternion is NaN: its angles and errors are NaN and left out
+        att = quats_to_attitudes(v[:, : 4 * k].reshape(m * k, 4)).reshape(m, k, 3)
+        err = euler_errors_deg(att, ref[:, None, :])
+        have = ~np.isnan(v[:, 0 : 4 * k : 4])
+        every = have.all(axis=0)
+        full = [self.members[n] for n, e in zip(self.names, every.tolist(), strict=True) if e]
+        if full:
+            _accumulate_together(full, t, inside, err if len(full) == k else err[:, every])
+        for i, n in enumerate(self.names):
+            if every[i] or not have[:, i].any():
+                continue
+            h = have[:, i]
             member = self.members[n]
-            member.n += len(ti)
-            member._last = tuple(err[-1].tolist())
-            member._accumulate(ti, ins, err)
+            e = err[h, i]
+            member.n += len(e)
+            member._last = tuple(e[-1].tolist())
+            member._accumulate(t[h], inside[h], e)
+
+
+def _accumulate_together(
+    members: list[DeferredErrorStats], t: np.ndarray, inside: np.ndarray, err: np.ndarray
+) -> None:
+    """``DeferredErrorStats._accumulate`` for members scored at the same samples: ``err``
+    is ``(N, len(members), 3)`` (deg). Their sums and maxima are taken in one pass; so is
+    the recent window's start when their windows hold the same times (the same array,
+    as this leaves them), else each member finds its own. Every member's window must span
+    the same ``window_s``."""
+    sq = (err * err).sum(axis=0)
+    mx = np.abs(err).max(axis=0)
+    sel = err[inside]
+    s_sq = (sel * sel).sum(axis=0) if len(sel) else None
+    s_mx = np.abs(sel).max(axis=0) if len(sel) else None
+    rt0 = members[0]._recent_t
+    shared = all(
+        mb._recent_t is rt0 or (len(mb._recent_t) == len(rt0) and np.array_equal(mb._recent_t, rt0))
+        for mb in members[1:]
+    )
+    if shared:
+        rt = np.concatenate([rt0, t])
+        start = recent_start(rt, members[0].window_s, present=len(rt0))
+        rt = rt[start:]
+    for j, mb in enumerate(members):
+        e = err[:, j]
+        mb.n += len(e)
+        mb._last = tuple(e[-1].tolist())
+        mb._sq += sq[j]
+        np.maximum(mb._max, mx[j], out=mb._max)
+        if s_sq is not None:
+            mb._s_n += len(sel)
+            mb._s_sq += s_sq[j]
+            np.maximum(mb._s_max, s_mx[j], out=mb._s_max)
+        if shared:
+            mb._recent_t, mb._recent_e = rt, np.concatenate([mb._recent_e, e])[start:]
+        else:
+            rtm = np.concatenate([mb._recent_t, t])
+            re = np.concatenate([mb._recent_e, e])
+            k = recent_start(rtm, mb.window_s, present=len(mb._recent_t))
+            mb._recent_t, mb._recent_e = rtm[k:], re[k:]
+        if mb.keep:
+            mb._kept_t.append(t)
+            mb._kept_e.append(np.ascontiguousarray(e))
 
 
 _NAN4 = (math.nan,) * 4  # a member with no quaternion at this sample
