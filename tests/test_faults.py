@@ -150,9 +150,14 @@ def test_duplicated_and_reordered_datagrams_are_dropped_and_counted(square):
         if dirty[i][1] != dirty[i + 1][1]:
             dirty[i], dirty[i + 1] = dirty[i + 1], dirty[i]  # and out of order
             n_swaps += 1
+    # a GPS fix overtaken by the next one (GPS_RAW_INT is sent once a fix here)
+    gps = [i for i, (_, raw) in enumerate(dirty) if msgid(raw) == 24]
+    a, b = gps[len(gps) // 2], gps[len(gps) // 2 + 1]
+    dirty.insert(b, dirty.pop(a))
     clean_updates, clean = replay(frames)
     dirty_updates, session = replay(dirty)
     p = session.hub.vehicles[1]
+    assert p.stale_samples()["GpsFix"] == 1 and p.gps.late == 1
     n_imu_dup = sum(1 for i, (_, raw) in enumerate(frames) if i % 7 == 0 and msgid(raw) == 27)
     assert p.order.stale["ImuSample"] >= n_imu_dup
     assert p.order.stale["AttitudeReport"] > 0

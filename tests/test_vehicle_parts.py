@@ -157,6 +157,19 @@ def test_a_vehicle_standing_still_gives_new_fixes_by_their_fix_time():
     assert g.is_new(fix(1.2, lat=-0.6172 + 1e-7, fix_time=100.2))
 
 
+def test_a_fix_that_comes_late_is_dropped_and_a_reset_clock_is_not():
+    g = GpsTrack()
+    moving = {"lat": -0.6172}
+    assert g.is_new(fix(1.0, fix_time=100.0, **moving))
+    assert g.is_new(fix(1.2, lat=-0.6172 + 1e-7, fix_time=100.2))
+    # the fix of 100.1 s, from a datagram that was overtaken: it says something new, but late
+    assert not g.is_new(fix(1.25, lat=-0.6172 + 5e-8, fix_time=100.1)) and g.late == 1
+    assert g.is_new(fix(1.4, lat=-0.6172 + 2e-7, fix_time=100.4))
+    # the receiver restarted: its clock went far back, and its fixes are taken again
+    assert g.is_new(fix(1.6, lat=-0.6172 + 3e-7, fix_time=5.0)) and g.late == 1
+    assert g.is_new(fix(1.8, lat=-0.6172 + 4e-7, fix_time=5.2))
+
+
 def test_gps_track_velocity_difference_and_climb_interpolation():
     g = GpsTrack()
     g.use(fix(1.0, vel=(1.0, 0.0, -0.5)))

@@ -10,12 +10,16 @@ from mavkin.events import GpsFix, Speed
 from mavkin.kinematics.scalar import geodetic_to_ned
 
 STILL_SPEED = 0.5  # m/s: below this, a fix may repeat its position
+# s: a fix this much older than the last is a reordered datagram, dropped; further back,
+# the receiver's clock was reset (a GPS reboot), and its fixes are taken again
+LATE_S = 2.0
 
 
 class GpsTrack:
     def __init__(self) -> None:
         self.home: tuple[float, float, float] | None = None  # lat, lon (rad), alt (m)
         self.distance = 0.0  # horizontal track length (m), across segments
+        self.late = 0  # fixes older than the last by their fix time (reordered), dropped
         self.reset()
 
     def reset(self) -> None:
@@ -36,9 +40,16 @@ class GpsTrack:
         ground, every field repeats, and without the time those fixes were taken for one,
         stopping velocity matching just where a vibrating, landed vehicle needs it. A
         vehicle in motion cannot give the same position twice, so there the same fields
-        are a repeat, whatever the time says (some senders stamp the time of sending)."""
+        are a repeat, whatever the time says (some senders stamp the time of sending).
+        A fix older than the last by its fix time (up to :data:`LATE_S`) came late, from a
+        reordered datagram: taken, it would match the old velocity against the new
+        interval; it is dropped and counted in :attr:`late`."""
         if ev.fix_type < 3:
             return False
+        if ev.fix_time is not None and self._fix_time is not None:
+            if 0.0 < self._fix_time - ev.fix_time <= LATE_S:
+                self.late += 1
+                return False
         key = (ev.lat, ev.lon, ev.alt, ev.ground_speed)
         moved_on = ev.fix_time is not None and ev.fix_time != self._fix_time
         self._fix_time = ev.fix_time

@@ -491,6 +491,13 @@ class VehiclePipeline:
         """None when the attitude comparison means something, else the reason."""
         return self.imu.unusable_reason(self.s.min_imu_rate_hz)
 
+    def stale_samples(self) -> dict[str, int]:
+        """Samples dropped as stale (duplicated, reordered), by event type."""
+        out = dict(self.order.stale)
+        if self.gps.late:
+            out["GpsFix"] = out.get("GpsFix", 0) + self.gps.late
+        return out
+
     def status_update(self) -> StatusUpdate:
         """The 1 Hz snapshot: status and the running scores (so that a remote view has both)."""
         extra = {"metrics": self.metrics()}
