@@ -204,13 +204,19 @@ class DeferredErrorStats:
             self._s_n += len(sel)
             self._s_sq += (sel * sel).sum(axis=0)
             np.maximum(self._s_max, np.abs(sel).max(axis=0), out=self._s_max)
-        rt = np.concatenate([self._recent_t, t])
+        self._extend(t, err)
+
+    def _extend(self, t: np.ndarray, err: np.ndarray, recent_t: np.ndarray | None = None) -> None:
+        """The recent window and (``keep``) the kept errors, after the sums; ``recent_t``,
+        when given, is the window's times already found (the same for a group's members)."""
         re = np.concatenate([self._recent_e, err])
-        k = recent_start(rt, self.window_s, present=len(self._recent_t))
-        self._recent_t, self._recent_e = rt[k:], re[k:]
+        if recent_t is None:
+            rt = np.concatenate([self._recent_t, t])
+            recent_t = rt[recent_start(rt, self.window_s, present=len(self._recent_t)) :]
+        self._recent_t, self._recent_e = recent_t, re[len(re) - len(recent_t) :]
         if self.keep:
             self._kept_t.append(t)
-            self._kept_e.append(err)
+            self._kept_e.append(np.ascontiguousarray(err))
 
     def errors(self) -> tuple[np.ndarray, np.ndarray]:
         """``(t, err)``: the session times (s) and the ``(N, 3)`` errors (deg) added;
@@ -336,10 +342,10 @@ def _accumulate_together(
         mb._recent_t is rt0 or (len(mb._recent_t) == len(rt0) and np.array_equal(mb._recent_t, rt0))
         for mb in members[1:]
     )
+    recent_t = None
     if shared:
         rt = np.concatenate([rt0, t])
-        start = recent_start(rt, members[0].window_s, present=len(rt0))
-        rt = rt[start:]
+        recent_t = rt[recent_start(rt, members[0].window_s, present=len(rt0)) :]
     for j, mb in enumerate(members):
         e = err[:, j]
         mb.n += len(e)
@@ -350,16 +356,7 @@ def _accumulate_together(
             mb._s_n += len(sel)
             mb._s_sq += s_sq[j]
             np.maximum(mb._s_max, s_mx[j], out=mb._s_max)
-        if shared:
-            mb._recent_t, mb._recent_e = rt, np.concatenate([mb._recent_e, e])[start:]
-        else:
-            rtm = np.concatenate([mb._recent_t, t])
-            re = np.concatenate([mb._recent_e, e])
-            k = recent_start(rtm, mb.window_s, present=len(mb._recent_t))
-            mb._recent_t, mb._recent_e = rtm[k:], re[k:]
-        if mb.keep:
-            mb._kept_t.append(t)
-            mb._kept_e.append(np.ascontiguousarray(e))
+        mb._extend(t, e, recent_t)
 
 
 _NAN4 = (math.nan,) * 4  # a member with no quaternion at this sample
