@@ -24,6 +24,26 @@ def test_block_size_does_not_change_the_output():
     assert [x[1] for x in a] == [x[1] for x in b]
 
 
+def test_served_vehicles_are_staggered_in_blocks_and_lose_or_repeat_no_frame():
+    """``sim --serve --vehicles N`` makes each vehicle's frames a second at a time, vehicle i
+    starting with (i + 1) / N of a block: every frame of each vehicle, once, in order."""
+    from mavkin.sim.serve import merged_frames
+
+    def sims():
+        return [Simulator(scenario="square", seed=i, sysid=i + 1) for i in range(3)]
+
+    merged = list(merged_frames(sims(), 4.5))
+    times = [t for t, _ in merged]
+    assert times == sorted(times)
+    for i, alone in enumerate(sims()):
+        own = [raw for _, raw in alone.frames(4.5)]
+        assert [raw for _, raw in merged if raw[5] == i + 1] == own, i
+    # for ever (no duration) as --serve runs: the stagger holds past the first block
+    endless = merged_frames(sims(), None)
+    head = [next(endless) for _ in range(len(merged))]
+    assert [raw for _, raw in head] == [raw for _, raw in merged]
+
+
 @pytest.mark.parametrize("name", sorted(SCENARIOS))
 def test_truth_is_kinematically_consistent(name):
     sim = Simulator(scenario=name)

@@ -61,9 +61,32 @@ def handle_incoming(sim: Simulator, frames, send) -> None:
                 sim.interval_overrides[name] = (1.0 / rate) if start and rate > 0 else 0.0
 
 
-def merged_frames(sims: list[Simulator], duration: float | None, block: float = 0.1):
-    """The frames of several simulated vehicles, in time order."""
-    return heapq.merge(*(s.frames(duration, block=block) for s in sims), key=lambda f: f[0])
+# s of frames a simulated vehicle makes at a time. The making has a cost per block (the
+# truth of every stream is computed a block at a time): in 0.1 s blocks a vehicle took
+# 147 ms of CPU a second of flight, and one process could not serve 7 in real time; in
+# 1 s blocks it takes 16 ms. A stream-rate request is honoured from the next block.
+SERVE_BLOCK_S = 1.0
+
+
+def merged_frames(sims: list[Simulator], duration: float | None, block: float = SERVE_BLOCK_S):
+    """The frames of several simulated vehicles, in time order. Vehicle ``i`` of ``n``
+    starts with a block of ``(i + 1) / n`` of ``block``, so that their blocks are made
+    one after another through the second rather than all at its start (a burst that
+    would hold back every vehicle's first frames). The frames are the same whatever the
+    blocks."""
+    n = len(sims)
+    return heapq.merge(
+        *(_staggered(s, block * (i + 1) / n, duration, block) for i, s in enumerate(sims)),
+        key=lambda f: f[0],
+    )
+
+
+def _staggered(sim: Simulator, first: float, duration: float | None, block: float):
+    if duration is not None and duration <= first:
+        yield from sim.frames(duration, block=block)
+        return
+    yield from sim.frames(first, block=first)
+    yield from sim.frames(None if duration is None else duration - first, block=block)
 
 
 def serve(
