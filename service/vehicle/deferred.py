@@ -8,7 +8,8 @@ two attitudes into an error (3-2-1 angles of a quaternion, wrapping) runs in bat
 Same definitions, same summaries (:func:`~mavkin.vehicle.compare.error_summary`): the
 streaming and batch analyses agree to rounding (tests/test_batch.py).
 
-Memory: a block of samples and the recent window, whatever the log's length.
+Memory: a block of samples and the recent window, whatever the log's length. The
+rotation-angle statistics are in :mod:`mavkin.vehicle.deferred_angles`.
 """
 
 from __future__ import annotations
@@ -20,7 +21,6 @@ import numpy as np
 from mavkin.kinematics.scalar import quat_to_attitude
 from mavkin.vehicle.compare import (
     SettledWindow,
-    angle_summary,
     error_summary,
     euler_error_deg,
     settled_summary,
@@ -283,7 +283,7 @@ class DeferredQuatGroup:
 
     def add_quats(self, t: float, quats: dict, ref) -> None:
         """``quats[name]`` (scalar first, or None) against the 3-2-1 angles ``ref`` (rad)."""
-        _gather_quats(self._v, self.names, quats)
+        gather_quats(self._v, self.names, quats)
         self._v.extend(ref)
         self._t.append(t)
         self._in.append(_in_window(self.settled, t))
@@ -368,96 +368,8 @@ def _in_window(sw: SettledWindow | None, t: float) -> int:
     return 1 if sw is not None and sw.start is not None and t >= sw.start else 0
 
 
-def _gather_quats(v: array, names: tuple[str, ...], quats: dict) -> None:
+def gather_quats(v: array, names: tuple[str, ...], quats: dict) -> None:
     """A group's row: each member's quaternion in ``names`` order, NaN for a None one."""
     for n in names:
         q = quats.get(n)
         v.extend(_NAN4 if q is None else q)
-
-
-def _member_rows(v: np.ndarray, names: tuple[str, ...]):
-    """Per member of a group's block ``v``: ``(name, its quaternions, have)``, only the
-    rows where it had one; ``have`` is None when that is every row, else the row mask.
-    A member with no quaternion in the block is left out."""
-    for i, n in enumerate(names):
-        q = v[:, 4 * i : 4 * i + 4]
-        have = ~np.isnan(q[:, 0])
-        if have.all():
-            yield n, q, None
-        elif have.any():
-            yield n, q[have], have
-
-
-class DeferredAngleStats:
-    """:class:`~mavkin.vehicle.compare.AngleStats`' twin: the rotation angle (deg) between
-    pairs of unit quaternions, gathered as the pairs and summed a block at a time."""
-
-    def __init__(self) -> None:
-        self._v = array("d")
-        self.n = 0
-        self._sq = 0.0
-        self._max = 0.0
-        self._group: DeferredAngleGroup | None = None  # gathers for this one, if set
-
-    def add_quats(self, q1, q2) -> None:
-        self._v.extend(q1)
-        self._v.extend(q2)
-        self.n += 1
-        if len(self._v) >= 8 * BLOCK:
-            self._fold()
-
-    def _fold(self) -> None:
-        if self._group is not None:
-            self._group.fold()
-            return
-        if not self._v:
-            return
-        v = np.array(self._v, dtype=float).reshape(-1, 8)
-        self._v = array("d")
-        self._accumulate(v[:, :4], v[:, 4:])
-
-    def _accumulate(self, q1: np.ndarray, q2: np.ndarray) -> None:
-        d = np.abs((q1 * q2).sum(axis=1))
-        a = np.degrees(2.0 * np.arccos(np.minimum(1.0, d)))
-        self._sq += float((a * a).sum())
-        self._max = max(self._max, float(a.max()))
-
-    def summary(self) -> dict | None:
-        self._fold()
-        if not self.n:
-            return None
-        return angle_summary(self.n, self._sq, self._max)
-
-
-class DeferredAngleGroup:
-    """:class:`DeferredAngleStats` for several estimators against the same quaternion at
-    the same samples, gathered with one call a sample (``members[name]``; a None
-    quaternion is skipped by its member)."""
-
-    def __init__(self, names: tuple[str, ...], block: int = BLOCK) -> None:
-        self.names = names
-        self.block = block
-        self.members = {n: DeferredAngleStats() for n in names}
-        for m in self.members.values():
-            m._group = self
-        self._v = array("d")  # per sample: each member's quaternion (NaN: none), the reference
-        self._m = 0
-
-    def add_quats(self, quats: dict, q_ref) -> None:
-        _gather_quats(self._v, self.names, quats)
-        self._v.extend(q_ref)
-        self._m += 1
-        if self._m >= self.block:
-            self.fold()
-
-    def fold(self) -> None:
-        if not self._m:
-            return
-        k = len(self.names)
-        v = np.array(self._v, dtype=float).reshape(self._m, 4 * k + 4)
-        self._v, self._m = array("d"), 0
-        ref = v[:, 4 * k :]
-        for n, q, have in _member_rows(v, self.names):
-            member = self.members[n]
-            member._accumulate(q, ref if have is None else ref[have])
-            member.n += len(q)

@@ -22,11 +22,10 @@ from mavkin.vehicle.compare import (
 from mavkin.vehicle.deferred import (
     BLOCK,
     LIVE_BLOCK,
-    DeferredAngleGroup,
-    DeferredAngleStats,
     DeferredErrorStats,
     DeferredQuatGroup,
 )
+from mavkin.vehicle.deferred_angles import DeferredAngleGroup, DeferredAngleStats
 
 if TYPE_CHECKING:
     from mavkin.vehicle.series import SeriesRecorder

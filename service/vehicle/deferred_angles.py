@@ -1,0 +1,104 @@
+"""Deferred rotation-angle statistics, for ``analyze``: the angle between two attitudes
+(our filter or a gyro-only propagator against truth), gathered as quaternion pairs and
+summed a block at a time with numpy.
+
+The twin of :class:`~mavkin.vehicle.compare.AngleStats` (same summary,
+:func:`~mavkin.vehicle.compare.angle_summary`), as :mod:`mavkin.vehicle.deferred` is
+of the 3-2-1 error statistics (tests/test_batch.py holds them equal).
+"""
+
+from __future__ import annotations
+
+from array import array
+
+import numpy as np
+from mavkin.vehicle.compare import angle_summary
+from mavkin.vehicle.deferred import BLOCK, gather_quats
+
+
+def _member_rows(v: np.ndarray, names: tuple[str, ...]):
+    """Per member of a group's block ``v``: ``(name, its quaternions, have)``, only the
+    rows where it had one; ``have`` is None when that is every row, else the row mask.
+    A member with no quaternion in the block is left out."""
+    for i, n in enumerate(names):
+        q = v[:, 4 * i : 4 * i + 4]
+        have = ~np.isnan(q[:, 0])
+        if have.all():
+            yield n, q, None
+        elif have.any():
+            yield n, q[have], have
+
+
+class DeferredAngleStats:
+    """:class:`~mavkin.vehicle.compare.AngleStats`' twin: the rotation angle (deg) between
+    pairs of unit quaternions, gathered as the pairs and summed a block at a time."""
+
+    def __init__(self) -> None:
+        self._v = array("d")
+        self.n = 0
+        self._sq = 0.0
+        self._max = 0.0
+        self._group: DeferredAngleGroup | None = None  # gathers for this one, if set
+
+    def add_quats(self, q1, q2) -> None:
+        self._v.extend(q1)
+        self._v.extend(q2)
+        self.n += 1
+        if len(self._v) >= 8 * BLOCK:
+            self._fold()
+
+    def _fold(self) -> None:
+        if self._group is not None:
+            self._group.fold()
+            return
+        if not self._v:
+            return
+        v = np.array(self._v, dtype=float).reshape(-1, 8)
+        self._v = array("d")
+        self._accumulate(v[:, :4], v[:, 4:])
+
+    def _accumulate(self, q1: np.ndarray, q2: np.ndarray) -> None:
+        d = np.abs((q1 * q2).sum(axis=1))
+        a = np.degrees(2.0 * np.arccos(np.minimum(1.0, d)))
+        self._sq += float((a * a).sum())
+        self._max = max(self._max, float(a.max()))
+
+    def summary(self) -> dict | None:
+        self._fold()
+        if not self.n:
+            return None
+        return angle_summary(self.n, self._sq, self._max)
+
+
+class DeferredAngleGroup:
+    """:class:`DeferredAngleStats` for several estimators against the same quaternion at
+    the same samples, gathered with one call a sample (``members[name]``; a None
+    quaternion is skipped by its member)."""
+
+    def __init__(self, names: tuple[str, ...], block: int = BLOCK) -> None:
+        self.names = names
+        self.block = block
+        self.members = {n: DeferredAngleStats() for n in names}
+        for m in self.members.values():
+            m._group = self
+        self._v = array("d")  # per sample: each member's quaternion (NaN: none), the reference
+        self._m = 0
+
+    def add_quats(self, quats: dict, q_ref) -> None:
+        gather_quats(self._v, self.names, quats)
+        self._v.extend(q_ref)
+        self._m += 1
+        if self._m >= self.block:
+            self.fold()
+
+    def fold(self) -> None:
+        if not self._m:
+            return
+        k = len(self.names)
+        v = np.array(self._v, dtype=float).reshape(self._m, 4 * k + 4)
+        self._v, self._m = array("d"), 0
+        ref = v[:, 4 * k :]
+        for n, q, have in _member_rows(v, self.names):
+            member = self.members[n]
+            member._accumulate(q, ref if have is None else ref[have])
+            member.n += len(q)
