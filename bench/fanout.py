@@ -7,8 +7,12 @@ for the same window. Printed: each client's received state rate (median and wors
 ingestion's frame rate with the clients as a ratio to without. Goal (issue 11): every
 client keeps its rate, ingestion within 5 %.
 
-    .venv/bin/python bench/fanout.py            # 100 clients
-    MAVKIN_BENCH_CLIENTS=20 MAVKIN_BENCH_VEHICLES=30 .venv/bin/python bench/fanout.py
+    .venv/bin/python bench/fanout.py            # 100 clients, 30 vehicles
+    MAVKIN_BENCH_CLIENTS=20 MAVKIN_BENCH_VEHICLES=1 .venv/bin/python bench/fanout.py
+
+30 vehicles are about the most these 2 cores carry with the simulator and the clients
+beside mavkin (at 50, ingestion alone takes most of a core and the simulator most of the
+other). Printed too: mavkin's CPU share alone and with the clients.
 """
 
 from __future__ import annotations
@@ -31,7 +35,7 @@ from bench._live import free_port  # noqa: E402
 from bench._timing import record  # noqa: E402
 
 CLIENTS = int(os.environ.get("MAVKIN_BENCH_CLIENTS", 100))
-VEHICLES = int(os.environ.get("MAVKIN_BENCH_VEHICLES", 1))  # simulated, from one process
+VEHICLES = int(os.environ.get("MAVKIN_BENCH_VEHICLES", 30))  # simulated, from one process
 WINDOW_S = float(os.environ.get("MAVKIN_BENCH_WINDOW_S", 10))
 
 
@@ -44,10 +48,18 @@ def _frames(port: int) -> int:
     return _health(port)["ingest"]["framing"]["frames"]
 
 
-def _rate(port: int, seconds: float) -> float:
-    f0, t0 = _frames(port), time.monotonic()
+def _cpu_s(pid: int) -> float:
+    with open(f"/proc/{pid}/stat") as f:
+        fields = f.read().rsplit(")", 1)[1].split()
+    return (int(fields[11]) + int(fields[12])) / os.sysconf("SC_CLK_TCK")
+
+
+def _rate(port: int, pid: int, seconds: float) -> tuple[float, float]:
+    """Frames a second and mavkin's CPU share (of one core) over a window."""
+    f0, c0, t0 = _frames(port), _cpu_s(pid), time.monotonic()
     time.sleep(seconds)  # a measurement window
-    return (_frames(port) - f0) / (time.monotonic() - t0)
+    dt = time.monotonic() - t0
+    return (_frames(port) - f0) / dt, (_cpu_s(pid) - c0) / dt
 
 
 def main() -> int:
@@ -77,7 +89,7 @@ def main() -> int:
                 return 1
             time.sleep(0.2)
         time.sleep(2.0)  # the filter initialises
-        alone = _rate(http, WINDOW_S)
+        alone, cpu_alone = _rate(http, node.pid, WINDOW_S)
 
         stop = threading.Event()
         counts = [0] * CLIENTS
@@ -103,11 +115,9 @@ def main() -> int:
             th.start()
         ready.wait()
         time.sleep(1.0)  # let every client settle into its rate
-        f0, t0 = _frames(http), time.monotonic()
-        window["t0"] = t0
-        window["t1"] = t0 + WINDOW_S
-        time.sleep(WINDOW_S)
-        loaded = (_frames(http) - f0) / (time.monotonic() - t0)
+        window["t0"] = time.monotonic()
+        window["t1"] = window["t0"] + WINDOW_S
+        loaded, cpu_loaded = _rate(http, node.pid, WINDOW_S)
         stop.set()
         for th in threads:
             th.join(5)
@@ -120,9 +130,12 @@ def main() -> int:
         )
         print(f"  ingestion: alone {alone:,.0f} frames/s, with the clients {loaded:,.0f} frames/s "
               f"({loaded / alone:.2f}x; goal >= 0.95x)")  # fmt: skip
+        print(f"  mavkin's CPU (of one core): alone {100 * cpu_alone:.0f} %, with the clients "
+              f"{100 * cpu_loaded:.0f} %")  # fmt: skip
         print(f"  {'goal met' if ok else 'goal NOT met'}")
-        record(f"{CLIENTS} websocket clients, worst client rate", rates[0], "Hz", goal=">= 18 Hz")
-        record(f"{CLIENTS} websocket clients, ingestion", loaded, "frames/s", ratio=loaded / alone,
+        what = f"{CLIENTS} websocket clients, {VEHICLES} vehicles"
+        record(f"{what}, worst client rate", rates[0], "Hz", goal=">= 18 Hz")
+        record(f"{what}, ingestion", loaded, "frames/s", ratio=loaded / alone,
                baseline="ingestion alone", goal=">= 0.95x")  # fmt: skip
         return 0
     finally:

@@ -3,6 +3,7 @@ port), with httpx and a real websocket client."""
 
 import csv
 import io
+import itertools
 import json
 import re
 import subprocess
@@ -256,6 +257,27 @@ def test_an_oversized_websocket_message_closes_only_that_client(service):
 def _rss_kb(pid: int) -> int:
     with open(f"/proc/{pid}/status") as f:
         return int(re.search(r"VmRSS:\s+(\d+)", f.read()).group(1))
+
+
+def test_state_ticks_keep_their_phase_on_a_busy_loop():
+    """A loop that now and then sends a frame late (by up to 1.4 periods here) still gives
+    20 Hz: a late tick is made up at once, ticks more than a period late are skipped."""
+    from mavkin.outlets.web.routes.ws import next_tick
+
+    p = 0.05
+    assert next_tick(1.0, 1.0, p) == pytest.approx(1.05)  # on time
+    assert next_tick(1.0, 1.04, p) == pytest.approx(1.05)  # late, within a period
+    assert next_tick(1.0, 1.13, p) == pytest.approx(1.10)  # 1.05 skipped, 1.10 due at once
+    lateness = itertools.cycle([0.0, 0.07, 0.0, 0.02])  # s, of the loop's turn at each tick
+    tick = now = 0.0
+    sent = []
+    while now <= 10.0:
+        now = max(tick, now) + next(lateness)  # the loop's turn: never before the tick
+        sent.append(now)
+        tick = next_tick(tick, now, p)
+    assert len(sent) == pytest.approx(200, abs=2)  # 20 Hz over 10 s (re-phasing gave 15)
+    gaps = [b - a for a, b in itertools.pairwise(sent)]
+    assert min(gaps) >= 0.0 and max(gaps) <= 2.5 * p  # no burst, no long gap
 
 
 def test_a_slow_websocket_client_skips_frames_and_slows_nobody(service):

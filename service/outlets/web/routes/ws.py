@@ -118,15 +118,23 @@ async def websocket(ws: WebSocket) -> None:
             now = loop.time()
             if now >= next_state:
                 await _send_state(ws, client, store)
-                next_state += period
-                if next_state < now:  # fell behind (a slow client): skip, never burst
-                    next_state = now + period
+                next_state = next_tick(next_state, now, period)
     except (WebSocketDisconnect, RuntimeError, OSError):
         pass
     finally:
         receiver.cancel()
         store.listeners.remove(client.on_payload)
         ctx.ws_clients -= 1
+
+
+def next_tick(tick: float, now: float, period: float) -> float:
+    """The state tick after ``tick`` (s, loop time), sent at ``now``: on the same phase, so
+    that a frame sent late by less than a period costs none (the next one comes sooner);
+    the ticks more than a period late are skipped, never sent in a burst."""
+    tick += period
+    if tick < now:
+        tick += period * math.floor((now - tick) / period)
+    return tick
 
 
 async def _send_queued(ws: WebSocket, client: Client) -> None:
