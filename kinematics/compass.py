@@ -71,3 +71,43 @@ class CompassGuard:
             if abs(ours_wrong) >= 0.5 * self.gate_width:
                 return False
         return self._gated_s < self.gate_timeout
+
+
+class CompassDelay:
+    """How long the compass lags the gyro (s), learnt from the heading errors in turns.
+
+    A compass sample that describes the heading ``delay`` ago reads, in a turn at ``r``
+    rad/s about the vertical, ``r * delay`` behind (ArduPilot SITL's: 80-95 ms behind
+    RAW_IMU; at 90 deg/s that is 8 deg, which pulled our heading 2 deg off at every turn).
+    The delay is the least-squares slope of the heading error on the yaw rate,
+    ``he = a - r delay``, with an offset ``a`` for a heading error of ours that has nothing
+    to do with turning (a vehicle that always turns one way would otherwise take that for
+    lag), over the last ``tau`` seconds (older samples fade, so a start learnt from a late
+    compass is forgotten). It is used once the yaw rate's variance over that window, times
+    its length, weighs ``min_turn`` (rad^2/s: 1 is about a 1 s turn at 1 rad/s), between 0
+    and ``max_delay``; until then 0, and between turns the last value holds."""
+
+    def __init__(self, min_turn: float, max_delay: float, tau: float = 60.0) -> None:
+        self.min_turn = min_turn  # rad^2/s
+        self.max_delay = max_delay  # s
+        self.tau = tau  # s
+        self.delay = 0.0  # s, in use
+        # dt-weighted sums, fading over tau: 1, r, he, he r, r^2
+        self._s = [0.0, 0.0, 0.0, 0.0, 0.0]
+
+    def observe(self, he: float, rate: float, dt: float) -> None:
+        """``he`` the compass heading error before any compensation (rad), ``rate`` the
+        yaw rate (rad/s, about the navigation down axis), ``dt`` the IMU interval (s)."""
+        if dt <= 0.0:
+            return
+        k = 1.0 - min(1.0, dt / self.tau)
+        s = self._s
+        s[0] = k * s[0] + dt
+        s[1] = k * s[1] + rate * dt
+        s[2] = k * s[2] + he * dt
+        s[3] = k * s[3] + he * rate * dt
+        s[4] = k * s[4] + rate * rate * dt
+        var = s[4] - s[1] * s[1] / s[0]  # rad^2/s: the yaw rate's spread, weighed by time
+        if var >= self.min_turn:
+            cov = s[3] - s[1] * s[2] / s[0]
+            self.delay = min(self.max_delay, max(0.0, -cov / var))

@@ -26,7 +26,7 @@ from __future__ import annotations
 import math
 from dataclasses import dataclass, field
 
-from .compass import CompassGuard
+from .compass import CompassDelay, CompassGuard
 from .deadreckoning import STANDARD_GRAVITY as G
 from .reference import AccelReference
 from .scalar import (
@@ -59,6 +59,12 @@ class ComplementarySettings:
     gps_heading_min_speed: float = 5.0  # m/s: GPS course as heading above this
     use_gps_course: bool = True  # only for vehicles that move nose-first
     use_centripetal: bool = True
+    # s the compass lags the gyro; None: learnt from the heading errors in turns (once they
+    # weigh mag_delay_min_turn rad^2/s, over the last mag_delay_tau s), at most mag_delay_max
+    mag_delay: float | None = None
+    mag_delay_min_turn: float = 1.0
+    mag_delay_tau: float = 60.0
+    mag_delay_max: float = 0.25
     mag_max_pitch: float = math.radians(60.0)  # tilt compensation of the compass fails near 90 deg
     # a field this far (fraction) from its usual strength is disturbed (motor currents, steel
     # nearby): the heading then coasts on the gyro instead of following it
@@ -128,6 +134,7 @@ class ComplementaryDiagnostics:
     mag_gated_count: int = 0
     mag_deviation: float = 0.0  # fraction: the field strength off its usual value
     mag_norm: float | None = None  # the usual field strength (the magnetometer's unit)
+    mag_delay: float = 0.0  # s, how long the compass lags the gyro (compensated)
     extra: dict = field(default_factory=dict)
 
 
@@ -171,6 +178,7 @@ class ComplementaryFilter:
             st.mag_reject, st.mag_dip_reject, st.mag_norm_rate, st.mag_gate,
             st.mag_gate_gps_s, st.mag_gate_timeout,
         )  # fmt: skip
+        self._mag_delay = CompassDelay(st.mag_delay_min_turn, st.mag_delay_max, st.mag_delay_tau)
         self.diag = ComplementaryDiagnostics()
 
     # ------------------------------------------------------------ alignment
@@ -346,15 +354,9 @@ class ComplementaryFilter:
         # --- heading: rotation about the navigation down axis (in body: -u)
         he = None
         if mag is not None:
-            roll = math.atan2(2 * (w * x + y * z), 1 - 2 * (x * x + y * y))
-            pitch = math.asin(max(-1.0, min(1.0, 2 * (w * y - z * x))))
-            if abs(pitch) < s.mag_max_pitch:
-                he = wrap_pi(
-                    self._mag_yaw(mag, roll, pitch)
-                    - math.atan2(2 * (w * z + x * y), 1 - 2 * (y * y + z * z))
-                )
-                d.heading_source = "mag"
-                he = self._mag_gate(he, dt, initialising)
+            he = self._mag_heading_error(
+                mag, dt, initialising, ux, uy, uz, gx - bx, gy - by, gz - bz
+            )
         elif (
             vel_ned is not None
             and s.use_gps_course
@@ -408,6 +410,34 @@ class ComplementaryFilter:
             d.mag_rejected_count += 1
             return None
         return mag
+
+    def _mag_heading_error(
+        self, mag, dt: float, initialising: bool, ux, uy, uz, wx, wy, wz
+    ) -> float | None:
+        """The compass heading less ours (rad), the compass's lag compensated; None where it
+        is not to be followed: tilted past ``mag_max_pitch`` or outside the innovation gate. ``u`` is up in body, ``w``
+        the bias-corrected body rate (rad/s)."""
+        s, d = self.settings, self.diag
+        w, x, y, z = self.q
+        roll = math.atan2(2 * (w * x + y * z), 1 - 2 * (x * x + y * y))
+        pitch = math.asin(max(-1.0, min(1.0, 2 * (w * y - z * x))))
+        if abs(pitch) >= s.mag_max_pitch:
+            return None
+        yaw = math.atan2(2 * (w * z + x * y), 1 - 2 * (y * y + z * z))
+        rate = -(ux * wx + uy * wy + uz * wz)  # rad/s about the navigation down axis
+        # ours is the attitude of the sample before (this one's step comes last): carried
+        # on to this sample's time, so that what is left is the compass's own lag
+        he = wrap_pi(self._mag_yaw(mag, roll, pitch) - yaw - rate * dt)
+        d.heading_source = "mag"
+        if s.mag_delay is None:
+            if not initialising:
+                self._mag_delay.observe(he, rate, dt)
+            delay = self._mag_delay.delay
+        else:
+            delay = s.mag_delay
+        d.mag_delay = delay
+        # a sample from ``delay`` ago reads ``rate * delay`` behind in a turn
+        return self._mag_gate(he + rate * delay, dt, initialising)
 
     def _mag_gate(self, he: float, dt: float, initialising: bool) -> float | None:
         """The compass heading error, or None while the guard's innovation gate holds it."""

@@ -112,3 +112,12 @@ def test_planar_dead_reckoning_through_a_30_s_gps_outage(tmp_path):
     assert o["start_s"] == 100.0 and o["seconds"] == 30.0
     assert o["distance_m"] > 5.0 * 30 * 0.8  # flown at about 5 m/s and more
     assert o["error_m"] <= 0.05 * o["distance_m"]
+
+
+def test_a_compass_behind_the_imu_is_learnt_from_the_turns():
+    """The simulator's compass 80 ms behind its IMU (SITL's is 80-95 ms): the filter learns
+    the delay from the square's turns; from a compass on time it learns none."""
+    for lag, lo, hi in ((0.08, 0.07, 0.09), (0.0, 0.0, 0.005)):
+        cfg = SimConfig(scenario="square", seed=3, mag_delay=lag)
+        p = run_pipeline(Simulator(cfg).frames(200.0), PipelineSettings()).vehicles[1]
+        assert lo <= p.filter.diag.mag_delay <= hi, (lag, p.filter.diag.mag_delay)

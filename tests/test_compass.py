@@ -58,3 +58,84 @@ def test_the_gate_holds_a_jump_until_the_gps_or_the_timeout_opens_it():
     assert g.gate(big, dt, False, math.radians(20.0)) is False  # the GPS says ours is wrong
     held = [g.gate(big, dt, False, None) for _ in range(int(60.0 / dt) + 5)]
     assert held[0] is True and held[-1] is False  # after 60 s, followed anyway
+
+
+def _observed(lag, rate, he, dt=0.01):
+    for r, e in zip(rate, he, strict=True):
+        lag.observe(float(e), float(r), dt)
+    return lag.delay
+
+
+def test_the_compass_delay_is_the_slope_of_the_heading_error_on_the_yaw_rate():
+    """Heading errors as a compass 80 ms behind makes them, with noise and a constant
+    offset of ours, in turns one way only: the learnt delay is 80 ms (the offset is not
+    taken for lag); nothing before the turns weigh enough; clamped; the past fades."""
+    from mavkin.kinematics.compass import CompassDelay
+
+    rng = np.random.default_rng(5)
+    t = np.arange(0.0, 30.0, 0.01)
+    rate = 0.6 * (1.0 + np.sin(2 * math.pi * 0.25 * t))  # rad/s, 0..69 deg/s, never back
+    noise = rng.normal(0.0, math.radians(0.5), t.size)
+    offset = math.radians(2.0)  # ours off by as much, turning or not
+    lag = CompassDelay(min_turn=1.0, max_delay=0.25)
+    assert _observed(lag, np.zeros(500), offset + noise[:500]) == 0.0  # straight: nothing learnt
+    assert abs(_observed(lag, rate, offset - 0.08 * rate + noise) - 0.08) < 0.005
+    # a regression through the origin would take the offset for 40 ms less lag:
+    slope0 = -np.sum((offset - 0.08 * rate) * rate) / np.sum(rate * rate)
+    assert abs(slope0 - 0.08) > 0.03
+    for slope, expect in ((+0.08, 0.0), (-0.8, 0.25)):  # a compass ahead of the gyro; far behind
+        c = CompassDelay(min_turn=1.0, max_delay=0.25)
+        assert _observed(c, rate, slope * rate + noise) == expect
+    # a minute at 150 ms, then three at 50: the old delay has faded (tau 60 s)
+    c = CompassDelay(min_turn=1.0, max_delay=0.25, tau=60.0)
+    t4 = np.arange(0.0, 240.0, 0.01)
+    r4 = 0.6 * (1.0 + np.sin(2 * math.pi * 0.25 * t4))
+    d4 = np.where(t4 < 60.0, 0.15, 0.05)
+    assert abs(_observed(c, r4, -d4 * r4) - 0.05) < 0.01
+
+
+def _yawing_flight(lag_s: float, seconds: float = 60.0, rate_hz: float = 100.0):
+    """Level flight yawing +-60 deg at 0.2 Hz (up to 75 deg/s): perfect gyro and
+    accelerometer, a magnetometer that reads the attitude of ``lag_s`` before (scipy)."""
+    t = np.arange(0.0, seconds, 1.0 / rate_hz)
+
+    def yaw(tt):
+        return math.radians(60.0) * np.sin(2 * math.pi * 0.2 * tt)
+
+    yaw_rate = math.radians(60.0) * 2 * math.pi * 0.2 * np.cos(2 * math.pi * 0.2 * t)
+    field = Rotation.from_euler("z", yaw(t - lag_s)[:, None]).inv().apply(FIELD_NED)
+    return t, yaw(t), yaw_rate, field
+
+
+def _heading_errors(settings, t, yaw, yaw_rate, field) -> np.ndarray:
+    from mavkin.kinematics.complementary import ComplementaryFilter
+
+    f = ComplementaryFilter(settings)
+    err = []
+    for i in range(t.size):
+        d = f.update(float(t[i]), (0.0, 0.0, float(yaw_rate[i])), (0.0, 0.0, -9.80665),
+                     tuple(map(float, field[i])))  # fmt: skip
+        if t[i] > 20.0:  # initialised, delay learnt
+            e = f.euler()[2] - yaw[i]
+            err.append(math.degrees(math.atan2(math.sin(e), math.cos(e))))
+    return np.array(err), d
+
+
+def test_a_compass_80_ms_behind_is_learnt_and_costs_the_heading_nothing():
+    """Without compensation a compass 80 ms late pulls the heading behind in every turn;
+    with the delay learnt, the heading error is under half as large (what is left: the gyro
+    bias about the vertical, learnt wrong from the late compass before the delay was)."""
+    from mavkin.kinematics.complementary import ComplementarySettings
+
+    east = math.atan2(FIELD_NED[1], FIELD_NED[0])  # the field's declination
+    flight = _yawing_flight(0.08)
+    naive = ComplementarySettings(declination=east, mag_delay=0.0)
+    err_naive, _ = _heading_errors(naive, *flight)
+    err, d = _heading_errors(ComplementarySettings(declination=east), *flight)
+    assert abs(d.mag_delay - 0.08) < 0.01
+    rms_naive, rms = np.sqrt(np.mean(err_naive**2)), np.sqrt(np.mean(err**2))
+    assert rms_naive > 0.5, rms_naive  # deg: the lag costs something
+    assert rms < 0.5 * rms_naive, (rms, rms_naive)
+    # a compass on time: nothing learnt, nothing lost
+    err0, d0 = _heading_errors(ComplementarySettings(declination=east), *_yawing_flight(0.0))
+    assert d0.mag_delay < 0.005 and np.sqrt(np.mean(err0**2)) < 0.01

@@ -82,6 +82,11 @@ def test_sitl_log_scores_ours_and_the_autopilot_against_truth(sitl_report):
     assert so["roll_rms_deg"] <= 1.2 * sa["roll_rms_deg"], (so, sa)
     assert so["pitch_rms_deg"] <= 1.2 * sa["pitch_rms_deg"], (so, sa)
     assert so["yaw_rms_deg"] < 1.5
+    # SITL's compass lags RAW_IMU by 60-70 ms (the slope of the raw heading error on the
+    # yaw rate, measured outside the filter); learnt and compensated, the settled yaw error
+    # is 0.5 deg (0.8 before: every 90 deg/s turn pulled it 1-2 deg off)
+    assert 0.06 < a["mag_delay_s"] < 0.12, a["mag_delay_s"]
+    assert so["yaw_rms_deg"] < 0.6, so
     # and the autopilot's onboard DCM (AHRS2) is scored too
     assert a["onboard_dcm_vs_truth"]["samples"] > 1000 and a["vs_onboard_dcm"]["samples"] > 500
 
@@ -111,5 +116,7 @@ def test_the_autopilots_own_dataflash_log_of_the_square_reads_to_the_end_and_agr
         bin_ours, tlog_ours = a["vs_truth"]["settled"][axis], ta["vs_truth"]["settled"][axis]
         assert bin_ours < 2.0 * tlog_ours and bin_ours < 2.0 * bin_ap, (axis, bin_ours)
     assert a["onboard_dcm_vs_truth"]["samples"] > 1000  # AHR2
+    # the same compass lag learnt from 25 Hz samples as from 200 Hz
+    assert abs(a["mag_delay_s"] - ta["mag_delay_s"]) < 0.025, (a["mag_delay_s"], ta["mag_delay_s"])
     dr = v["dead_reckoning"]["vs_gps"]
     assert dr["distance_m"] > 300 and dr["rms_error_m"] < 1.0

@@ -5,7 +5,7 @@ import pytest
 from mavkin import kinematics as k
 from mavkin.mavlink.framing import Framer
 from mavkin.mavlink.messages import MSG_NAME
-from mavkin.sim import SCENARIOS, Simulator
+from mavkin.sim import SCENARIOS, SimConfig, Simulator
 from scipy.spatial.transform import Rotation
 
 
@@ -180,3 +180,32 @@ def test_sim_telemetry_vehicle_sends_what_a_real_link_carries(tmp_path):
     for name in ("RAW_IMU", "ATTITUDE", "GPS_RAW_INT", "AHRS2", "GLOBAL_POSITION_INT"):
         assert vehicle[name] == sitl[name], name
     assert vehicle["RAW_IMU"] >= 490 and vehicle["GPS_RAW_INT"] >= 45
+
+
+def test_a_compass_behind_the_imu_reads_the_attitude_of_that_long_before():
+    """``mag_delay``: RAW_IMU's field at t is the one an on-time compass read at t - 80 ms
+    (ideal sensors, the square's turns), and not the one at t."""
+    from mavkin.mavlink.decode import decoder
+    from mavkin.sim.sensors import ImuErrors
+
+    msgid, dec = decoder("RAW_IMU", "time_usec", "xmag", "ymag", "zmag")
+
+    def mags(lag):
+        cfg = SimConfig(scenario="square", seed=2, imu_rate=50.0, imu_errors=ImuErrors.ideal(),
+                        mag_delay=lag)  # fmt: skip
+        fr = Framer()
+        out = {}
+        for _, b in Simulator(cfg).frames(60.0):
+            for f in fr.feed(b):
+                if f.msgid == msgid:
+                    v = dec(f.payload)
+                    out[round(v[0] / 20_000)] = np.array(v[1:], dtype=float)  # 20 ms steps
+        return out
+
+    late, on_time = mags(0.08), mags(0.0)
+    keys = sorted(k for k in late if k - 4 in on_time)
+    assert len(keys) > 2500
+    behind = max(np.abs(late[k] - on_time[k - 4]).max() for k in keys)  # 4 samples: 80 ms
+    same_time = max(np.abs(late[k] - on_time[k]).max() for k in keys)
+    assert behind <= 1.0  # mgauss: the integer rounding
+    assert same_time >= 10.0  # the turns move the field by more in 80 ms

@@ -60,6 +60,7 @@ class SimConfig:
     imu_message: str = "RAW_IMU"  # or "HIGHRES_IMU"
     imu_errors: ImuErrors = field(default_factory=ImuErrors)
     gps_delay: float = 0.2
+    mag_delay: float = 0.0  # s the magnetometer lags the IMU (ArduPilot SITL's: 60-90 ms)
     gps_noise: float = 0.5  # m, horizontal, correlated over 30 s
     autopilot_tilt_deg: float = 0.15
     autopilot_heading_deg: float = 1.0
@@ -221,6 +222,13 @@ class Simulator:
         q = k.quat_multiply(k.quat_exp(rv), tr["q"])
         return t, tr, q, k.quat_to_euler(q, "321")
 
+    def _mag_true(self, t: np.ndarray, tr: dict[str, np.ndarray]) -> np.ndarray:
+        """The earth's field in body (gauss) as the compass reads it at ``t``: the attitude
+        of ``mag_delay`` before (a compass read at its own rate, behind the IMU)."""
+        lag = self.cfg.mag_delay
+        dcm = tr["dcm"] if not lag else k.quat_to_dcm(self.scenario.attitude(t - lag))
+        return np.einsum("nij,j->ni", dcm, EARTH_FIELD_NED)
+
     def _block(self, t0: float, t1: float) -> list[tuple[float, bytes]]:
         cfg = self.cfg
         out: list[tuple[float, int, bytes]] = []
@@ -230,7 +238,7 @@ class Simulator:
         ti = self._stream_times(imu_rate, t0, t1) if imu_rate > 0 else np.empty(0)
         if ti.size:
             tr = self.truth(ti)
-            mag_true = np.einsum("nij,j->ni", tr["dcm"], EARTH_FIELD_NED)
+            mag_true = self._mag_true(ti, tr)
             g, a, m, _ = self._imu.measure(tr["gyro"], tr["accel"], mag_true, 1.0 / imu_rate)
             rng_a = cfg.imu_errors.accel_range
             g, a, m, _ = self._faults.imu(ti, g, a, m, rng_a)
@@ -405,7 +413,7 @@ class Simulator:
         if not t.size:
             return []
         tr = self.truth(t)
-        mag_true = np.einsum("nij,j->ni", tr["dcm"], EARTH_FIELD_NED)
+        mag_true = self._mag_true(t, tr)
         g, a, m, _ = self._imu2.measure(tr["gyro"], tr["accel"], mag_true, 1.0 / rate)
         g, a, m, _ = self._faults.imu(t, g, a, m, cfg.imu_errors.accel_range, first=False)
         ai, gi, mi = _i16(a / G * 1000.0), _i16(g * 1000.0), _i16(m * 1000.0)

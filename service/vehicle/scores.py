@@ -59,6 +59,7 @@ def vehicle_report(sysid: int, clock, pipe: VehiclePipeline) -> dict:
         "declination_source": pipe.declination_source,
         "euler321_singular_events": pipe.euler_singular_events,
         "gps_delay_s": pipe.filter.diag.gps_delay,
+        "mag_delay_s": round(pipe.filter.diag.mag_delay, 4),
         "accel_spare": [
             {"t_s": round(t, 3), "to": name, "own_mean_g": round(g, 3)}
             for t, name, g in pipe.accel_changes

@@ -53,7 +53,7 @@ def vehicle_status(p: VehiclePipeline) -> dict:
             "heading_source": f.diag.heading_source, "error_angle_deg": round(math.degrees(f.diag.error_angle), 4),
             "bias_dps": [round(math.degrees(b), 4) for b in f.bias], "long_gaps": f.diag.long_gaps,
             "declination_deg": round(math.degrees(f.settings.declination), 3), "declination_source": p.heading.source,
-            "gps_delay_s": f.diag.gps_delay,
+            "gps_delay_s": f.diag.gps_delay, "mag_delay_s": round(f.diag.mag_delay, 4),
             "accel_spare": p.accels.name, "accel_spare_switches": p.accels.switches,
             "mag_gated": f.diag.mag_gated, "mag_gated_count": f.diag.mag_gated_count,
             "mag_rejected": f.diag.mag_rejected, "mag_rejected_count": f.diag.mag_rejected_count,

@@ -164,6 +164,7 @@ class FilterStatus(_Open):
     declination_deg: float
     declination_source: str | None
     gps_delay_s: float | None
+    mag_delay_s: float = Field(0.0, description="s, the compass's lag behind the gyro")
 
 
 class LinkStats(_Open):
