@@ -87,27 +87,28 @@ class CompassDelay:
     its length, weighs ``min_turn`` (rad^2/s: 1 is about a 1 s turn at 1 rad/s), between 0
     and ``max_delay``; until then 0, and between turns the last value holds."""
 
+    __slots__ = ("min_turn", "max_delay", "tau", "delay", "_n", "_r", "_h", "_hr", "_rr")
+
     def __init__(self, min_turn: float, max_delay: float, tau: float = 60.0) -> None:
         self.min_turn = min_turn  # rad^2/s
         self.max_delay = max_delay  # s
         self.tau = tau  # s
         self.delay = 0.0  # s, in use
-        # dt-weighted sums, fading over tau: 1, r, he, he r, r^2
-        self._s = [0.0, 0.0, 0.0, 0.0, 0.0]
+        # dt-weighted sums, fading over tau: of 1, r, he, he r, r^2
+        self._n = self._r = self._h = self._hr = self._rr = 0.0
 
     def observe(self, he: float, rate: float, dt: float) -> None:
         """``he`` the compass heading error before any compensation (rad), ``rate`` the
         yaw rate (rad/s, about the navigation down axis), ``dt`` the IMU interval (s)."""
         if dt <= 0.0:
             return
-        k = 1.0 - min(1.0, dt / self.tau)
-        s = self._s
-        s[0] = k * s[0] + dt
-        s[1] = k * s[1] + rate * dt
-        s[2] = k * s[2] + he * dt
-        s[3] = k * s[3] + he * rate * dt
-        s[4] = k * s[4] + rate * rate * dt
-        var = s[4] - s[1] * s[1] / s[0]  # rad^2/s: the yaw rate's spread, weighed by time
+        k = 1.0 - dt / self.tau if dt < self.tau else 0.0
+        n = self._n = k * self._n + dt
+        r = self._r = k * self._r + rate * dt
+        h = self._h = k * self._h + he * dt
+        hr = self._hr = k * self._hr + he * rate * dt
+        rr = self._rr = k * self._rr + rate * rate * dt
+        var = rr - r * r / n  # rad^2/s: the yaw rate's spread, weighed by time
         if var >= self.min_turn:
-            cov = s[3] - s[1] * s[2] / s[0]
-            self.delay = min(self.max_delay, max(0.0, -cov / var))
+            d = (r * h / n - hr) / var
+            self.delay = 0.0 if d < 0.0 else (self.max_delay if d > self.max_delay else d)
