@@ -430,7 +430,8 @@ class ComplementaryFilter:
         he = wrap_pi(self._mag_yaw(mag, roll, pitch) - yaw - rate * dt)
         d.heading_source = "mag"
         if s.mag_delay is None:
-            if not initialising:
+            # a compass outside the innovation gate says nothing of its lag
+            if not initialising and abs(he) <= s.mag_gate:
                 self._mag_delay.observe(he, rate, dt)
             delay = self._mag_delay.delay
         else:

@@ -122,7 +122,7 @@ def test_on_the_vibration_sitl_log_the_second_imu_saves_the_attitude_after_touch
     ours, ekf, dcm = a["vs_truth"], a["autopilot_vs_truth"], a["onboard_dcm_vs_truth"]
     assert ours["roll_rms_deg"] < 1.2 and ours["pitch_rms_deg"] < 1.2  # measured 0.97, 0.94
     for axis in ("roll_rms_deg", "pitch_rms_deg", "yaw_rms_deg"):
-        assert ours[axis] < ekf[axis], axis  # measured 0.97/0.94/1.80 against 2.38/1.55/3.89
+        assert ours[axis] < ekf[axis], axis  # measured 0.97/0.94/1.66 against 2.38/1.55/3.89
     # against the onboard DCM (1.04/0.92/2.32): below it on roll and yaw, level on pitch
     assert ours["roll_rms_deg"] < dcm["roll_rms_deg"]
     assert ours["yaw_rms_deg"] < dcm["yaw_rms_deg"]

@@ -87,6 +87,9 @@ def test_sitl_log_scores_ours_and_the_autopilot_against_truth(sitl_report):
     # is 0.5 deg (0.8 before: every 90 deg/s turn pulled it 1-2 deg off)
     assert 0.06 < a["mag_delay_s"] < 0.12, a["mag_delay_s"]
     assert so["yaw_rms_deg"] < 0.6, so
+    from mavkin.commands.analyze import format_table
+
+    assert f"compass {1000 * a['mag_delay_s']:.0f} ms behind the gyro" in format_table(sitl_report)
     # and the autopilot's onboard DCM (AHRS2) is scored too
     assert a["onboard_dcm_vs_truth"]["samples"] > 1000 and a["vs_onboard_dcm"]["samples"] > 500
 

@@ -130,8 +130,10 @@ def format_table(report: dict) -> str:
             f"vehicle {v['sysid']} (autopilot compid {v['autopilot_compid']}, type {v['vehicle_type']}): "
             f"{len(v['segments'])} segment(s), {v['reboots']} reboot(s)"
         )
+        lag = a.get("mag_delay_s")
         lines.append(
             f"  IMU: {a['imu_source']} at {a['imu_rate_hz']:.1f} Hz; heading reference {a['declination_source']}"
+            + (f"; compass {1000 * lag:.0f} ms behind the gyro" if lag else "")
         )
         for c in a.get("accel_spare", ()):
             lines.append(
