@@ -415,8 +415,8 @@ class ComplementaryFilter:
         self, mag, dt: float, initialising: bool, ux, uy, uz, wx, wy, wz
     ) -> float | None:
         """The compass heading less ours (rad), the compass's lag compensated; None where it
-        is not to be followed: tilted past ``mag_max_pitch`` or outside the innovation gate. ``u`` is up in body, ``w``
-        the bias-corrected body rate (rad/s)."""
+        is not to be followed (tilted past ``mag_max_pitch``, outside the innovation gate).
+        ``u`` is up in body, ``w`` the bias-corrected body rate (rad/s)."""
         s, d = self.settings, self.diag
         w, x, y, z = self.q
         roll = math.atan2(2 * (w * x + y * z), 1 - 2 * (x * x + y * y))

@@ -1,5 +1,6 @@
 """The logs in ../shared/data through ingestion and analysis, with every oddity counted."""
 
+import numpy as np
 import pytest
 from mavkin.commands.analyze import analyze
 from mavkin.sources.tlog import TlogSource
@@ -82,9 +83,8 @@ def test_sitl_log_scores_ours_and_the_autopilot_against_truth(sitl_report):
     assert so["roll_rms_deg"] <= 1.2 * sa["roll_rms_deg"], (so, sa)
     assert so["pitch_rms_deg"] <= 1.2 * sa["pitch_rms_deg"], (so, sa)
     assert so["yaw_rms_deg"] < 1.5
-    # SITL's compass lags RAW_IMU by 60-70 ms (the slope of the raw heading error on the
-    # yaw rate, measured outside the filter); learnt and compensated, the settled yaw error
-    # is 0.5 deg (0.8 before: every 90 deg/s turn pulled it 1-2 deg off)
+    # SITL's compass lags RAW_IMU by about 95 ms (test below); learnt and compensated, the
+    # settled yaw error is 0.5 deg (0.8 before: every 90 deg/s turn pulled it 1-2 deg off)
     assert 0.06 < a["mag_delay_s"] < 0.12, a["mag_delay_s"]
     assert so["yaw_rms_deg"] < 0.6, so
     from mavkin.commands.analyze import format_table
@@ -123,3 +123,41 @@ def test_the_autopilots_own_dataflash_log_of_the_square_reads_to_the_end_and_agr
     assert abs(a["mag_delay_s"] - ta["mag_delay_s"]) < 0.025, (a["mag_delay_s"], ta["mag_delay_s"])
     dr = v["dead_reckoning"]["vs_gps"]
     assert dr["distance_m"] > 300 and dr["rms_error_m"] < 1.0
+
+
+def test_the_compass_lag_learnt_on_the_sitl_square_is_the_one_truth_shows(sitl_report):
+    """Outside mavkin: RAW_IMU's field, tilt-compensated with SIMSTATE's roll and pitch,
+    against SIMSTATE's yaw shifted by each lag from 0 to 200 ms (pymavlink and numpy): the
+    best fit is the compass's lag (95 ms). The filter learns it within 15 ms."""
+    from pymavlink import mavutil
+
+    m = mavutil.mavlink_connection(shared_log("copter_guided_square.tlog"))
+    imu, truth, t_boot = [], [], None
+    while (msg := m.recv_match(type=["RAW_IMU", "SIMSTATE", "ATTITUDE"])) is not None:
+        if msg.get_srcSystem() != 1:
+            continue
+        kind = msg.get_type()
+        if kind == "ATTITUDE":
+            t_boot = msg.time_boot_ms / 1e3  # SIMSTATE has no time: the message before's
+        elif kind == "SIMSTATE" and t_boot is not None:
+            truth.append((t_boot, msg.roll, msg.pitch, msg.yaw))
+        elif kind == "RAW_IMU":
+            imu.append((msg.time_usec / 1e6, msg.xmag, msg.ymag, msg.zmag))
+    imu, truth = np.array(imu), np.array(truth)
+    imu = imu[(imu[:, 0] > 45.0) & (imu[:, 0] < 170.0)]  # flying
+    t, mx, my, mz = imu.T
+    yaw = np.unwrap(truth[:, 3])
+
+    def misfit(lag):
+        r, p, y = (np.interp(t - lag, truth[:, 0], c) for c in (truth[:, 1], truth[:, 2], yaw))
+        hx = mx * np.cos(p) + my * np.sin(r) * np.sin(p) + mz * np.cos(r) * np.sin(p)
+        hy = my * np.cos(r) - mz * np.sin(r)
+        e = np.angle(np.exp(1j * (np.arctan2(-hy, hx) - y)))
+        e = np.angle(np.exp(1j * (e - np.angle(np.mean(np.exp(1j * e))))))  # less declination
+        return np.sqrt(np.mean(e**2))
+
+    lags = np.arange(0.0, 0.2001, 0.005)
+    best = lags[np.argmin([misfit(lag) for lag in lags])]
+    assert 0.05 <= best <= 0.15  # a lag there is, far from 0
+    learnt = sitl_report["vehicles"][0]["attitude"]["mag_delay_s"]
+    assert abs(learnt - best) < 0.015, (learnt, best)

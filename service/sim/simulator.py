@@ -60,7 +60,7 @@ class SimConfig:
     imu_message: str = "RAW_IMU"  # or "HIGHRES_IMU"
     imu_errors: ImuErrors = field(default_factory=ImuErrors)
     gps_delay: float = 0.2
-    mag_delay: float = 0.0  # s the magnetometer lags the IMU (ArduPilot SITL's: 60-90 ms)
+    mag_delay: float = 0.0  # s the magnetometer lags the IMU (ArduPilot SITL's: 80-95 ms)
     gps_noise: float = 0.5  # m, horizontal, correlated over 30 s
     autopilot_tilt_deg: float = 0.15
     autopilot_heading_deg: float = 1.0
