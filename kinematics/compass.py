@@ -5,12 +5,21 @@ making a sample look wrong. :class:`CompassGuard` keeps the usual field strength
 inclination (learnt slowly from undisturbed samples) and refuses a field off either, and
 holds an innovation gate: once the filter is initialised, a compass heading far from ours
 is not followed, unless GPS velocity matching says ours is the wrong one, or for longer
-than a timeout. Frames: body FRD, navigation NED; rad, s; any field unit.
+than a timeout. The compass also lags the gyro (it is read at its own rate):
+:class:`CompassDelay` learns by how much from the heading errors in turns.
+:class:`CompassHeading` puts the three together for the filter. Frames: body FRD,
+navigation NED; rad, s; any field unit.
 """
 
 from __future__ import annotations
 
 import math
+from typing import TYPE_CHECKING
+
+from .scalar import wrap_pi
+
+if TYPE_CHECKING:
+    from .complementary import ComplementaryDiagnostics, ComplementarySettings
 
 
 class CompassGuard:
@@ -112,3 +121,78 @@ class CompassDelay:
         if var >= self.min_turn:
             d = (r * h / n - hr) / var
             self.delay = 0.0 if d < 0.0 else (self.max_delay if d > self.max_delay else d)
+
+
+class CompassHeading:
+    """The magnetometer as the filter's heading reference, per sample: :meth:`check` each
+    sample (the guard's strength and dip), :meth:`yaw` its tilt-compensated heading,
+    :meth:`error` the heading error against ours with the compass's lag learnt and
+    compensated and the innovation gate applied. Thresholds (and the declination, which
+    the pipeline may change) come from the filter's settings; the named diagnostics go to
+    the filter's ``diag``."""
+
+    def __init__(self, settings: ComplementarySettings) -> None:
+        self.settings = st = settings
+        self.guard = CompassGuard(
+            st.mag_reject, st.mag_dip_reject, st.mag_norm_rate, st.mag_gate,
+            st.mag_gate_gps_s, st.mag_gate_timeout,
+        )  # fmt: skip
+        self.lag = CompassDelay(st.mag_delay_min_turn, st.mag_delay_max, st.mag_delay_tau)
+
+    def check(self, mag, q, d: ComplementaryDiagnostics):
+        """``mag``, or None while the guard finds it disturbed (``q`` our attitude)."""
+        g = self.guard
+        rejected = g.check(mag, q, d.aligned)
+        d.mag_deviation, d.mag_norm = g.deviation, g.norm
+        d.mag_rejected = rejected
+        if rejected:
+            d.mag_rejected_count += 1
+            return None
+        return mag
+
+    def yaw(self, mag, roll: float, pitch: float) -> float:
+        """rad: the heading of the field ``mag`` (body) at ``roll`` and ``pitch`` (rad), the
+        declination added."""
+        mx, my, mz = mag
+        cr, sr = math.cos(roll), math.sin(roll)
+        cp, sp = math.cos(pitch), math.sin(pitch)
+        # de-rotate roll then pitch: horizontal components of the field
+        hx = mx * cp + my * sr * sp + mz * cr * sp
+        hy = my * cr - mz * sr
+        return wrap_pi(math.atan2(-hy, hx) + self.settings.declination)
+
+    def error(
+        self, mag, q, rate: float, dt: float, initialising: bool, gps_word: float | None,
+        d: ComplementaryDiagnostics,
+    ) -> float | None:  # fmt: skip
+        """The compass heading less ours (rad), the lag compensated; None where it is not
+        to be followed (tilted past ``mag_max_pitch``, outside the innovation gate). ``q``
+        our attitude of the sample before, ``rate`` the yaw rate (rad/s about the
+        navigation down axis), ``gps_word`` the GPS's fresh mean heading error or None."""
+        s = self.settings
+        w, x, y, z = q
+        roll = math.atan2(2 * (w * x + y * z), 1 - 2 * (x * x + y * y))
+        pitch = math.asin(max(-1.0, min(1.0, 2 * (w * y - z * x))))
+        if abs(pitch) >= s.mag_max_pitch:
+            return None
+        ours = math.atan2(2 * (w * z + x * y), 1 - 2 * (y * y + z * z))
+        # ours is the attitude of the sample before (this one's step comes last): carried
+        # on to this sample's time, so that what is left is the compass's own lag
+        he = wrap_pi(self.yaw(mag, roll, pitch) - ours - rate * dt)
+        d.heading_source = "mag"
+        if s.mag_delay is None:
+            # a compass outside the innovation gate says nothing of its lag
+            if not initialising and abs(he) <= s.mag_gate:
+                self.lag.observe(he, rate, dt)
+            delay = self.lag.delay
+        else:
+            delay = s.mag_delay
+        d.mag_delay = delay
+        # a sample from ``delay`` ago reads ``rate * delay`` behind in a turn
+        he += rate * delay
+        gated = self.guard.gate(he, dt, initialising, gps_word)
+        d.mag_gated = gated
+        if gated:
+            d.mag_gated_count += 1
+            return None
+        return he

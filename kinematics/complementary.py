@@ -26,7 +26,7 @@ from __future__ import annotations
 import math
 from dataclasses import dataclass, field
 
-from .compass import CompassDelay, CompassGuard
+from .compass import CompassHeading
 from .deadreckoning import STANDARD_GRAVITY as G
 from .reference import AccelReference
 from .scalar import (
@@ -174,11 +174,7 @@ class ComplementaryFilter:
         self._ref = AccelReference(
             st.quality_tau, st.accel_lp_tau, st.accel_norm_tau, st.accel_norm_sigma
         )
-        self._compass = CompassGuard(
-            st.mag_reject, st.mag_dip_reject, st.mag_norm_rate, st.mag_gate,
-            st.mag_gate_gps_s, st.mag_gate_timeout,
-        )  # fmt: skip
-        self._mag_delay = CompassDelay(st.mag_delay_min_turn, st.mag_delay_max, st.mag_delay_tau)
+        self._compass = CompassHeading(st)
         self.diag = ComplementaryDiagnostics()
 
     # ------------------------------------------------------------ alignment
@@ -198,18 +194,9 @@ class ComplementaryFilter:
         pitch = math.atan2(ax, math.hypot(ay, az))
         yaw = 0.0
         if mag is not None:
-            yaw = self._mag_yaw(mag, roll, pitch)
+            yaw = self._compass.yaw(mag, roll, pitch)
         self.q = attitude_to_quat(roll, pitch, yaw)
         self.diag.aligned = True
-
-    def _mag_yaw(self, mag, roll: float, pitch: float) -> float:
-        mx, my, mz = mag
-        cr, sr = math.cos(roll), math.sin(roll)
-        cp, sp = math.cos(pitch), math.sin(pitch)
-        # de-rotate roll then pitch: horizontal components of the field
-        hx = mx * cp + my * sr * sp + mz * cr * sp
-        hy = my * cr - mz * sr
-        return wrap_pi(math.atan2(-hy, hx) + self.settings.declination)
 
     # ----------------------------------------------------- GPS velocity matching
 
@@ -243,7 +230,7 @@ class ComplementaryFilter:
         d.samples += 1
         if mag is not None:
             self._have_mag = True
-            mag = self._mag_check(mag)
+            mag = self._compass.check(mag, self.q, d)
         if not d.aligned:
             self._acc_sum[0] += accel[0]
             self._acc_sum[1] += accel[1]
@@ -354,9 +341,10 @@ class ComplementaryFilter:
         # --- heading: rotation about the navigation down axis (in body: -u)
         he = None
         if mag is not None:
-            he = self._mag_heading_error(
-                mag, dt, initialising, ux, uy, uz, gx - bx, gy - by, gz - bz
-            )
+            rate = -(ux * (gx - bx) + uy * (gy - by) + uz * (gz - bz))  # about down
+            fresh = t - self._gps_he_t <= s.mag_gate_gps_s
+            gps_word = self._gps_he_mean if fresh else None
+            he = self._compass.error(mag, self.q, rate, dt, initialising, gps_word, d)
         elif (
             vel_ned is not None
             and s.use_gps_course
@@ -399,57 +387,6 @@ class ComplementaryFilter:
         self.q = q if q[0] >= 0 else [-v for v in q]
         d.bias = (bx, by, bz)
         return d
-
-    def _mag_check(self, mag):
-        """``mag``, or None while the compass guard finds it disturbed."""
-        d = self.diag
-        rejected = self._compass.check(mag, self.q, d.aligned)
-        d.mag_deviation, d.mag_norm = self._compass.deviation, self._compass.norm
-        d.mag_rejected = rejected
-        if rejected:
-            d.mag_rejected_count += 1
-            return None
-        return mag
-
-    def _mag_heading_error(
-        self, mag, dt: float, initialising: bool, ux, uy, uz, wx, wy, wz
-    ) -> float | None:
-        """The compass heading less ours (rad), the compass's lag compensated; None where it
-        is not to be followed (tilted past ``mag_max_pitch``, outside the innovation gate).
-        ``u`` is up in body, ``w`` the bias-corrected body rate (rad/s)."""
-        s, d = self.settings, self.diag
-        w, x, y, z = self.q
-        roll = math.atan2(2 * (w * x + y * z), 1 - 2 * (x * x + y * y))
-        pitch = math.asin(max(-1.0, min(1.0, 2 * (w * y - z * x))))
-        if abs(pitch) >= s.mag_max_pitch:
-            return None
-        yaw = math.atan2(2 * (w * z + x * y), 1 - 2 * (y * y + z * z))
-        rate = -(ux * wx + uy * wy + uz * wz)  # rad/s about the navigation down axis
-        # ours is the attitude of the sample before (this one's step comes last): carried
-        # on to this sample's time, so that what is left is the compass's own lag
-        he = wrap_pi(self._mag_yaw(mag, roll, pitch) - yaw - rate * dt)
-        d.heading_source = "mag"
-        if s.mag_delay is None:
-            # a compass outside the innovation gate says nothing of its lag
-            if not initialising and abs(he) <= s.mag_gate:
-                self._mag_delay.observe(he, rate, dt)
-            delay = self._mag_delay.delay
-        else:
-            delay = s.mag_delay
-        d.mag_delay = delay
-        # a sample from ``delay`` ago reads ``rate * delay`` behind in a turn
-        return self._mag_gate(he + rate * delay, dt, initialising)
-
-    def _mag_gate(self, he: float, dt: float, initialising: bool) -> float | None:
-        """The compass heading error, or None while the guard's innovation gate holds it."""
-        s = self.settings
-        fresh = self.t is not None and self.t - self._gps_he_t <= s.mag_gate_gps_s
-        gated = self._compass.gate(he, dt, initialising, self._gps_he_mean if fresh else None)
-        self.diag.mag_gated = gated
-        if gated:
-            self.diag.mag_gated_count += 1
-            return None
-        return he
 
     # ------------------------------------------------------------ outputs
 

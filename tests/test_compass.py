@@ -121,7 +121,7 @@ def _heading_errors(settings, t, yaw, yaw_rate, field) -> np.ndarray:
     return np.array(err), d
 
 
-def test_a_compass_80_ms_behind_is_learnt_and_costs_the_heading_nothing():
+def test_a_compass_80_ms_behind_is_learnt_and_its_cost_to_the_heading_halves():
     """Without compensation a compass 80 ms late pulls the heading behind in every turn;
     with the delay learnt, the heading error is under half as large (what is left: the gyro
     bias about the vertical, learnt wrong from the late compass before the delay was)."""
