@@ -1,4 +1,5 @@
-"""A ``mavkin run`` process publishing to a zenoh router in this process, for benchmarks."""
+"""A ``mavkin run`` process publishing to a zenoh router in this process, for benchmarks,
+and what the benchmarks read of a running service (its health, a process's CPU)."""
 
 from __future__ import annotations
 
@@ -12,6 +13,21 @@ import threading
 import time
 
 from mavkin.outlets.zenoh.options import ZenohOptions, open_session
+
+
+def cpu_seconds(pid: int) -> float:
+    """User and system CPU (s) of process ``pid`` so far, threads included."""
+    with open(f"/proc/{pid}/stat") as f:
+        fields = f.read().rsplit(")", 1)[1].split()
+    return (int(fields[11]) + int(fields[12])) / os.sysconf("SC_CLK_TCK")
+
+
+def health(port: int) -> dict:
+    """``/api/health`` of the service on loopback ``port``."""
+    import urllib.request
+
+    with urllib.request.urlopen(f"http://127.0.0.1:{port}/api/health", timeout=5) as r:
+        return json.loads(r.read())
 
 
 def free_port(kind=socket.SOCK_STREAM) -> int:

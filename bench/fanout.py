@@ -25,13 +25,12 @@ import subprocess
 import sys
 import threading
 import time
-import urllib.request
 
 _HERE = os.path.dirname(os.path.abspath(__file__))
 sys.path[:] = [p for p in sys.path if os.path.abspath(p or ".") != _HERE]
 sys.path.insert(0, os.path.dirname(_HERE))
 
-from bench._live import free_port  # noqa: E402
+from bench._live import cpu_seconds, free_port, health  # noqa: E402
 from bench._timing import record  # noqa: E402
 
 CLIENTS = int(os.environ.get("MAVKIN_BENCH_CLIENTS", 100))
@@ -39,27 +38,16 @@ VEHICLES = int(os.environ.get("MAVKIN_BENCH_VEHICLES", 30))  # simulated, from o
 WINDOW_S = float(os.environ.get("MAVKIN_BENCH_WINDOW_S", 10))
 
 
-def _health(port: int) -> dict:
-    with urllib.request.urlopen(f"http://127.0.0.1:{port}/api/health", timeout=5) as r:
-        return json.loads(r.read())
-
-
 def _frames(port: int) -> int:
-    return _health(port)["ingest"]["framing"]["frames"]
-
-
-def _cpu_s(pid: int) -> float:
-    with open(f"/proc/{pid}/stat") as f:
-        fields = f.read().rsplit(")", 1)[1].split()
-    return (int(fields[11]) + int(fields[12])) / os.sysconf("SC_CLK_TCK")
+    return health(port)["ingest"]["framing"]["frames"]
 
 
 def _rate(port: int, pid: int, seconds: float) -> tuple[float, float]:
     """Frames a second and mavkin's CPU share (of one core) over a window."""
-    f0, c0, t0 = _frames(port), _cpu_s(pid), time.monotonic()
+    f0, c0, t0 = _frames(port), cpu_seconds(pid), time.monotonic()
     time.sleep(seconds)  # a measurement window
     dt = time.monotonic() - t0
-    return (_frames(port) - f0) / dt, (_cpu_s(pid) - c0) / dt
+    return (_frames(port) - f0) / dt, (cpu_seconds(pid) - c0) / dt
 
 
 def main() -> int:
@@ -80,7 +68,7 @@ def main() -> int:
         deadline = time.monotonic() + 30
         while True:
             try:
-                if 1 in _health(http)["vehicles"]:
+                if 1 in health(http)["vehicles"]:
                     break
             except OSError:
                 pass

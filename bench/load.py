@@ -23,7 +23,6 @@ ATTITUDE_QUATERNION at 50 Hz (as SITL sends them), which more than double the me
 
 from __future__ import annotations
 
-import json
 import os
 import socket
 import sys
@@ -40,25 +39,12 @@ from mavkin.sim.simulator import EPOCH0  # noqa: E402
 from mavkin.sources.tlog import TlogWriter  # noqa: E402
 from pymavlink.dialects.v20 import ardupilotmega as mavlink  # noqa: E402
 
-from bench._live import LatencyProbe, LiveNode, raw_imu_time_usec  # noqa: E402
+from bench._live import LatencyProbe, LiveNode, cpu_seconds, health, raw_imu_time_usec  # noqa: E402
 from bench._timing import record  # noqa: E402
 
 SECONDS = float(os.environ.get("MAVKIN_BENCH_LOAD_S", 15))
 TELEMETRY = os.environ.get("MAVKIN_BENCH_TELEMETRY", "vehicle")
 COUNTS = [int(n) for n in os.environ.get("MAVKIN_BENCH_VEHICLES", "10,50,100").split(",")]
-
-
-def _cpu_s(pid: int) -> float:
-    with open(f"/proc/{pid}/stat") as f:
-        fields = f.read().rsplit(")", 1)[1].split()
-    return (int(fields[11]) + int(fields[12])) / os.sysconf("SC_CLK_TCK")
-
-
-def _health(port: int) -> dict:
-    import urllib.request
-
-    with urllib.request.urlopen(f"http://127.0.0.1:{port}/api/health", timeout=5) as r:
-        return json.loads(r.read())
 
 
 def fleet_frames(n: int, seconds: float) -> list[tuple[float, bytes]]:
@@ -90,16 +76,16 @@ def replayed(n: int, frames: list[tuple[float, bytes]]) -> str:
     for _ in range(1200):  # at most 10 minutes; ends when the frame count stops
         time.sleep(0.5)
         try:
-            f = _health(node.http)["ingest"]["framing"]["frames"]
+            f = health(node.http)["ingest"]["framing"]["frames"]
         except OSError:
             continue
         if cpu0 is None:
             if f > 0:
-                cpu0, f0 = _cpu_s(node.proc.pid), f
+                cpu0, f0 = cpu_seconds(node.proc.pid), f
             continue
         if f == last:
             break
-        last, cpu1 = f, _cpu_s(node.proc.pid)
+        last, cpu1 = f, cpu_seconds(node.proc.pid)
     node.close()
     if cpu1 is None:
         raise SystemExit("bench/load.py: the replay never started (see mavkin run's stderr)")
@@ -122,7 +108,7 @@ def run(n: int) -> str:
     probe = LatencyProbe(sub_s)
     for _ in range(100):
         try:
-            _health(http)
+            health(http)
             break
         except OSError:
             time.sleep(0.1)
@@ -133,8 +119,8 @@ def run(n: int) -> str:
     cpu0 = w0 = None
     for t, raw in frames:
         if cpu0 is None and t > 8.0:  # measure after the filters have settled
-            cpu0, w0 = _cpu_s(proc.pid), time.perf_counter()
-            frames0 = _health(http)["ingest"]["framing"]["frames"]
+            cpu0, w0 = cpu_seconds(proc.pid), time.perf_counter()
+            frames0 = health(http)["ingest"]["framing"]["frames"]
             sent0 = sent
         delay = start + t - time.perf_counter()
         if delay > 0:
@@ -146,8 +132,8 @@ def run(n: int) -> str:
         sent += 1
     time.sleep(1.0)
     wall = time.perf_counter() - w0
-    cpu = _cpu_s(proc.pid) - cpu0
-    h = _health(http)
+    cpu = cpu_seconds(proc.pid) - cpu0
+    h = health(http)
     framed = h["ingest"]["framing"]["frames"] - frames0
     dropped = h["ingest"]["queue"]["dropped"]
     lat = probe.close()
