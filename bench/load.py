@@ -90,6 +90,11 @@ def replayed(n: int, frames: list[tuple[float, bytes]]) -> str:
     if cpu1 is None:
         raise SystemExit("bench/load.py: the replay never started (see mavkin run's stderr)")
     cpu = cpu1 - cpu0
+    if cpu <= 0.0 or last <= f0:
+        raise SystemExit(
+            "bench/load.py: the replay was over before it could be measured (it polls every "
+            "0.5 s); give it more vehicles or seconds (MAVKIN_BENCH_VEHICLES, MAVKIN_BENCH_LOAD_S)"
+        )
     per_vehicle_s = cpu / ((last - f0) / len(frames) * seconds * n)  # CPU s per vehicle-s
     ratio = (bare / len(frames)) / (cpu / (last - f0))
     record(f"{n} vehicles replayed: vehicles a core holds", 1.0 / per_vehicle_s, "vehicles",
