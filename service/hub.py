@@ -7,6 +7,12 @@ at once (hand the update to its own bounded queue, or keep the latest, as
 ingestion path. A subscriber that
 raises is counted and dropped from that call, never allowed to stop
 ingestion. Subscribers never reach back into the sources.
+
+The 1 Hz status is the heaviest update (every running score, a fraction of a
+millisecond): a pipeline only marks it due, and :meth:`Hub.publish_status` makes
+it, at the end of each :meth:`Hub.publish` or, live, once the loop has let the
+outlets send the samples' own updates (``publish(..., status_now=False)``), so no
+sample's estimate waits for the status that fell due with it.
 """
 
 from __future__ import annotations
@@ -39,6 +45,7 @@ class Hub:
         self.vehicles: dict[int, VehiclePipeline] = {}
         self._subs: list[Subscriber] = []
         self.subscriber_errors: Counter = Counter()
+        self._status_due: dict[int, VehiclePipeline] = {}
 
     def subscribe(self, callback: Subscriber) -> None:
         """``callback(sysid, update)`` for every pipeline update."""
@@ -54,16 +61,42 @@ class Hub:
             p = self.vehicles[sysid] = self._factory(sysid)
         return p
 
-    def publish(self, events: list[Event]) -> None:
+    def publish(self, events: list[Event], *, status_now: bool = True) -> None:
+        """Each event through its vehicle's pipeline, the updates to every subscriber;
+        then the statuses that fell due, unless ``status_now`` is False (the caller
+        calls :meth:`publish_status` soon)."""
         subs = self._subs
         for ev in events:
-            updates = self.pipeline(ev.sysid).handle(ev)
-            if not updates or not subs:
-                continue
-            for update in updates:
-                for cb in subs:
-                    try:
-                        cb(ev.sysid, update)
-                    except Exception:
-                        self.subscriber_errors[getattr(cb, "__qualname__", repr(cb))] += 1
-                        log.exception("update subscriber failed")
+            p = self.pipeline(ev.sysid)
+            updates = p.handle(ev)
+            if p.status_due:
+                p.status_due = False
+                if ev.sysid in self._status_due and subs:
+                    # due again before the last was made (a long batch): one status each
+                    self._send(ev.sysid, p.status_update())
+                self._status_due[ev.sysid] = p
+            if updates and subs:
+                for update in updates:
+                    self._send(ev.sysid, update)
+        if status_now and self._status_due:
+            self.publish_status()
+
+    @property
+    def status_pending(self) -> bool:
+        """A vehicle's status fell due and :meth:`publish_status` has not made it yet."""
+        return bool(self._status_due)
+
+    def publish_status(self) -> None:
+        """The status of every vehicle whose status fell due since the last call."""
+        due, self._status_due = self._status_due, {}
+        for sysid, p in due.items():
+            if self._subs and self.vehicles.get(sysid) is p:
+                self._send(sysid, p.status_update())
+
+    def _send(self, sysid: int, update: Update) -> None:
+        for cb in self._subs:
+            try:
+                cb(sysid, update)
+            except Exception:
+                self.subscriber_errors[getattr(cb, "__qualname__", repr(cb))] += 1
+                log.exception("update subscriber failed")

@@ -25,8 +25,11 @@ log = logging.getLogger("mavkin.runner")
 _CONTROL = (Heartbeat, CommandAck, Reboot)
 
 
-def route(events: list[Event], ingestor: Ingestor, source: Source, hub: Hub) -> None:
-    """Hand control events back to the source and vehicle events to the hub."""
+def route(
+    events: list[Event], ingestor: Ingestor, source: Source, hub: Hub, status_now: bool = True
+) -> None:
+    """Hand control events back to the source and vehicle events to the hub (which makes
+    the statuses that fell due at once unless ``status_now`` is False)."""
     if not events:
         return
     vehicles = ingestor.vehicles
@@ -43,7 +46,7 @@ def route(events: list[Event], ingestor: Ingestor, source: Source, hub: Hub) -> 
             continue
         keep.append(ev)
     if keep:
-        hub.publish(keep)
+        hub.publish(keep, status_now=status_now)
 
 
 def process(item, ingestor: Ingestor, out: list[Event]) -> None:
@@ -246,6 +249,9 @@ async def _count_os_drops(source: Source, hand: Handoff, every_s: float = 1.0) -
 
 
 TURN_S = 0.02  # s of ingestion before the loop lets its other tasks run
+# the statuses that fell due in a batch are made this long after it: time enough for the
+# outlets' threads to take the interpreter and send the batch's estimates first
+STATUS_AFTER_S = 0.001
 LIVE_CAPACITY = 50_000  # datagrams or reads (at most ~15 MB of MAVLink)
 REPLAY_CAPACITY = 16_384
 
@@ -304,6 +310,12 @@ async def pump(
     if waiter is not None:
         waiter.add_done_callback(lambda _: hand.interrupt())
     t_last = 0.0
+    status_timer: list[asyncio.TimerHandle] = []
+
+    def publish_status() -> None:
+        status_timer.clear()
+        hub.publish_status()
+
     try:
         while True:
             batch = await hand.take()
@@ -315,7 +327,7 @@ async def pump(
                 process(item, ingestor, out)
                 if isinstance(item, tuple):
                     t_last = item[0]
-                route(out, ingestor, source, hub)
+                route(out, ingestor, source, hub, status_now=False)
                 if pacer is not None and out:
                     d = pacer.delay(out[-1].t)
                     if d > 0.001:
@@ -326,9 +338,13 @@ async def pump(
                     # their turn meanwhile, so /api/health answers under any load
                     await asyncio.sleep(0)
                     turn_end = time.monotonic() + TURN_S
+            if hub.status_pending and not status_timer:
+                status_timer.append(loop.call_later(STATUS_AFTER_S, publish_status))
             if on_progress is not None:
                 on_progress()
     finally:
+        for timer in status_timer:
+            timer.cancel()
         if drops_task is not None:
             drops_task.cancel()
         stopped.set()
@@ -341,6 +357,7 @@ async def pump(
             process(item, ingestor, out)
             route(out, ingestor, source, hub)
         route(ingestor.flush(t_last), ingestor, source, hub)
+        hub.publish_status()
         if hasattr(source, "shutdown"):
             await asyncio.to_thread(thread.join, 2.0)
             source.shutdown()

@@ -123,3 +123,49 @@ def test_the_websocket_state_is_encoded_once_per_update_for_every_client():
     assert b is not a and json.loads("{" + b)["t"] == 1.02
     store.set_online(1, False)  # not a pipeline update, but it changes the frame
     assert json.loads("{" + _state_body(v))["online"] is False
+
+
+def test_a_samples_estimate_goes_out_before_the_status_that_fell_due_with_it_is_made():
+    # the status (every running score) is the heaviest update: an outlet must have the
+    # sample's estimate before the hub spends its time making it
+    log: list[tuple[str, float]] = []
+    session = Session(PipelineSettings(publish_rate_hz=0.0))
+    session.hub.subscribe(lambda s, u: log.append((u.kind, u.t)))
+    frames = list(Simulator(scenario="hover", seed=1, imu_rate=50.0).frames(12))
+    session.feed(frames[:200])  # the vehicle's pipeline exists from here
+    p = session.hub.vehicles[1]
+    make = p.status_update
+
+    def status_update():
+        log.append(("made", p.imu.t))
+        return make()
+
+    p.status_update = status_update
+    session.feed(frames[200:])
+    made = [i for i, (kind, _) in enumerate(log) if kind == "made"]
+    assert len(made) >= 8  # 1 Hz over the remaining ~11 s
+    for i in made:
+        t = log[i][1]
+        assert ("estimate", t) in log[:i], f"the status at {t} s was made before its estimate"
+        assert log[i + 1] == ("status", t)
+
+
+def test_one_status_a_second_even_when_many_seconds_are_published_at_once():
+    from mavkin.runner import process
+
+    frames = list(Simulator(scenario="hover", seed=1, imu_rate=50.0).frames(20))
+    one_by_one = Session()
+    counted = []
+    one_by_one.hub.subscribe(lambda s, u: counted.append(u.t) if u.kind == "status" else None)
+    one_by_one.feed(frames)
+    at_once = Session()
+    events: list = []
+    for item in frames:
+        process(item, at_once.ingestor, events)
+    statuses = []
+    at_once.hub.subscribe(lambda s, u: statuses.append(u.t) if u.kind == "status" else None)
+    at_once.hub.publish(events, status_now=False)  # 20 s of events, statuses held back
+    assert at_once.hub.status_pending and len(statuses) == len(counted) - 1
+    at_once.hub.publish_status()
+    assert not at_once.hub.status_pending
+    assert len(counted) >= 19 and len(statuses) == len(counted)

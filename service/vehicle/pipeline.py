@@ -163,6 +163,7 @@ class VehiclePipeline:
         self._comparisons = states()
         self._truths = states()
         self._last_status = -1e9
+        self.status_due = False  # the 1 Hz status fell due (the hub makes it)
 
     # ------------------------------------------------------- read-only views
 
@@ -331,9 +332,10 @@ class VehiclePipeline:
         return self._status_due(ts, out)
 
     def _status_due(self, ts: float, out: list[Update]) -> list[Update]:
+        # marked, not made: the hub makes it once this sample's own updates are out
         if ts - self._last_status >= 1.0 and not self.s.batch:  # a batch has no one to tell
             self._last_status = ts
-            out.append(self.status_update())
+            self.status_due = True
         return out
 
     def _props_quats(self) -> dict:
