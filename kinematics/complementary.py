@@ -26,6 +26,7 @@ from __future__ import annotations
 import math
 from dataclasses import dataclass, field
 
+from .accelbias import AccelBias
 from .compass import CompassHeading
 from .deadreckoning import STANDARD_GRAVITY as G
 from .reference import AccelReference
@@ -102,6 +103,15 @@ class ComplementarySettings:
         0.08  # fraction: |integral of f| against |dv - g dt| (velocity matching)
     )
     bias_hold_weight: float = 0.5  # below this reference weight the gyro bias is held
+    # The accelerometer's bias (:mod:`.accelbias`), learnt from velocity matching once the
+    # filter has settled and the GPS delay is chosen, and subtracted once known
+    accel_bias: bool = True  # learn it (and report it)
+    accel_bias_feedback: bool = True  # subtract it from the accelerometer
+    accel_bias_shrink: float = 1.5  # sigmas: applied b (1 - (k sigma / b)^2), 0 within k sigma
+    accel_bias_prior: float = 0.2  # m/s^2, 1 sigma per axis before anything is learnt
+    accel_bias_walk: float = 2e-4  # m/s^2/sqrt(s): how fast it may drift
+    accel_bias_limit: float = 0.3  # m/s^2 an axis, at most subtracted (a calibrated MEMS IMU)
+    gyro_bias_walk: float = 2e-4  # rad/s/sqrt(s): the gyro's, in the same estimate
 
 
 @dataclass
@@ -135,6 +145,9 @@ class ComplementaryDiagnostics:
     mag_deviation: float = 0.0  # fraction: the field strength off its usual value
     mag_norm: float | None = None  # the usual field strength (the magnetometer's unit)
     mag_delay: float = 0.0  # s, how long the compass lags the gyro (compensated)
+    accel_bias: tuple[float, float, float] | None = None  # m/s^2, body; None: not learnt yet
+    accel_bias_sigma: tuple[float, float, float] | None = None  # m/s^2, its 1 sigma
+    accel_bias_applied: tuple[float, float, float] = (0.0, 0.0, 0.0)  # m/s^2, subtracted
     extra: dict = field(default_factory=dict)
 
 
@@ -175,6 +188,8 @@ class ComplementaryFilter:
             st.quality_tau, st.accel_lp_tau, st.accel_norm_tau, st.accel_norm_sigma
         )
         self._compass = CompassHeading(st)
+        self._ab = AccelBias(st)
+        self._dt = 0.0  # s, the last IMU interval
         self.diag = ComplementaryDiagnostics()
 
     # ------------------------------------------------------------ alignment
@@ -186,6 +201,8 @@ class ComplementaryFilter:
         self.diag.aligned = True
         self.t = t
         self.t0 = t
+        if self._ab.started:
+            self._ab.lose_track(self.bias)
 
     def _align_from_sensors(self, accel, mag) -> None:
         ax, ay, az = accel
@@ -219,6 +236,7 @@ class ComplementaryFilter:
         self._e_gps = m.error
         self._e_gps_t = t
         self._e_gps_w = m.weight
+        self._ab.match(t, m, d, self.bias, self._vm.delay_chosen, self._dt)
 
     # ---------------------------------------------------------------- update
 
@@ -264,10 +282,16 @@ class ComplementaryFilter:
         if dt <= 0.0 or dt > s.max_dt:
             if dt > s.max_dt:
                 d.long_gaps += 1
+                if self._ab.started:  # turns in the gap were never booked
+                    self._ab.lose_track(self.bias)
             self._gyro_prev = (gx, gy, gz)
             return d
         w, x, y, z = self.q
         bx, by, bz = self.bias
+        self._dt = dt
+        ab = self._ab
+        if ab.started:
+            accel = ab.compensate(gyro, accel)
         initialising = t - self.t0 < s.init_seconds
         d.initialising = initialising
         kp = s.init_kp if initialising else s.kp
@@ -302,14 +326,14 @@ class ComplementaryFilter:
         vm = self._vm
         if vm.started:
             fn_, fe_, fd_ = body_to_nav(self.q, accel)
-            vm.hist.append((t, fn_ * dt, fe_ * dt, fd_ * dt))
+            vm.hist.append((t, fn_ * dt, fe_ * dt, fd_ * dt, self.q))
         # --- the accelerometer as a reference: its noise, a low-passed up, its weight
         ref = self._ref
         ax, ay, az, fn, w_acc, w_hold = ref.update(
             dt, accel, (gx, gy, gz), self._gyro_prev, (ax, ay, az)
         )
         d.accel_noise, d.gyro_noise, d.accel_norm = ref.noise, ref.gyro_noise, ref.norm
-        rate = math.sqrt(gx * gx + gy * gy + gz * gz)
+        rate = spin = math.sqrt(gx * gx + gy * gy + gz * gz)
         if e_gps is not None:
             # nav-frame error to body: [BN] e_N
             # the GPS reference lags: a start-up gain would make the loop ring
@@ -382,6 +406,11 @@ class ComplementaryFilter:
         cy = 0.5 * (gy + gpy) - by + kp * ey - k_h * uy
         cz = 0.5 * (gz + gpz) - bz + kp * ez - k_h * uz
 
+        if ab.started:  # what we turn on top of the gyro moves our error: the estimate books it
+            ab.step(
+                (w, x, y, z), cx - 0.5 * (gx + gpx), cy - 0.5 * (gy + gpy),
+                cz - 0.5 * (gz + gpz), dt, d.gyro_noise, spin,
+            )  # fmt: skip
         # exact quaternion step for the constant corrected rate, q (x) exp(w dt / 2)
         q = quat_step(self.q, cx, cy, cz, dt)
         self.q = q if q[0] >= 0 else [-v for v in q]

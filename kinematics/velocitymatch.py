@@ -33,6 +33,14 @@ class Match:
     error: tuple[float, float, float]
     weight: float
     heading_error: float | None
+    # what was compared, for the bias estimate (:mod:`.accelbias`): the accelerometer's
+    # integral and the GPS's ``dv - g dt`` (nav, m/s) over ``span`` s, and our attitude
+    # in the middle of the (delayed) window
+    measured: tuple[float, float, float] = (0.0, 0.0, 0.0)
+    expected: tuple[float, float, float] = (0.0, 0.0, 0.0)
+    span: float = 0.0
+    q_mid: tuple | None = None
+    samples: int = 0  # IMU samples in the window: span / dt unless some were missing
 
 
 class VelocityMatch:
@@ -41,7 +49,7 @@ class VelocityMatch:
 
     def __init__(self, settings: ComplementarySettings) -> None:
         self.settings = s = settings
-        # (t, [NB] f dt) per IMU sample, north, east, down
+        # (t, [NB] f dt north, east, down, q) per IMU sample
         self.hist: deque = deque(maxlen=2048)
         self._prev: tuple[float, tuple] | None = None
         self._last_dv: tuple[float, float] | None = None
@@ -50,6 +58,11 @@ class VelocityMatch:
         self._delay_index = cands.index(0.1) if 0.1 in cands else 0
         self._delay_updates = 0
         self.delay: float | None = None  # s, the delay in use once a fix has been matched
+
+    @property
+    def delay_chosen(self) -> bool:
+        """The delay is given, or has been scored on enough velocity changes to be chosen."""
+        return self.settings.gps_delay is not None or self._delay_updates >= 25
 
     @property
     def started(self) -> bool:
@@ -76,7 +89,8 @@ class VelocityMatch:
         sums = self._window_sums(t0, t)
         if sums is None:
             return None  # the IMU history does not cover the interval
-        fx, fy, fz = sums
+        fx, fy, fz, q_mid, n = sums
+        measured = (fx, fy, fz)
         # rotation vector from measured (f) onto expected (e): f x e / (|f| |e|)
         nf = math.sqrt(fx * fx + fy * fy + fz * fz)
         ne = math.sqrt(ex_n * ex_n + ey_n * ey_n + ez_n * ez_n)
@@ -97,16 +111,20 @@ class VelocityMatch:
         # an accelerometer whose integral is too long or short for the GPS velocity change
         # (a scale error, rectified vibration, clipping) tilts us wrongly: weigh it down
         dev = (nf / ne - 1.0) / self.settings.gps_norm_sigma
-        return Match((cx, cy, cz), math.exp(-0.5 * dev * dev), he)
+        return Match(
+            (cx, cy, cz), math.exp(-0.5 * dev * dev), he, measured, (ex_n, ey_n, ez_n), span,
+            q_mid, n,
+        )  # fmt: skip
 
-    def _window_sums(self, t0: float, t: float) -> tuple[float, float, float] | None:
-        """``[NB] f dt`` summed over ``(t0 - delay, t - delay]``, for the delay in use; with
+    def _window_sums(self, t0: float, t: float) -> tuple[float, float, float, tuple, int] | None:
+        """``[NB] f dt`` summed over ``(t0 - delay, t - delay]``, for the delay in use, and
+        the attitude of the sample in the middle of that window and the samples in it; with
         ``gps_delay`` None (automatic) also scores every candidate delay and keeps
         the one whose integral has matched the GPS velocity changes best."""
         s = self.settings
         cands = s.gps_delay_candidates if s.gps_delay is None else (s.gps_delay,)
         span = t - t0
-        sums = [[0.0, 0.0, 0.0, None] for _ in cands]
+        sums = [[0.0, 0.0, 0.0, None, 0] for _ in cands]
         # Samples often fall on a window's edges (a GPS fix on the IMU's clock, delays a
         # whole number of samples): ``t0 - d`` rounds either way, and a sample at an edge
         # went in or out by chance, one sample too many or too few, for some delays more
@@ -118,17 +136,22 @@ class VelocityMatch:
         hist = self.hist
         while hist and hist[0][0] <= oldest - 1.0:
             hist.popleft()  # older than any window can reach
-        for ts, ix, iy, iz in reversed(hist):
+        use = self._delay_index if s.gps_delay is None else 0
+        mid = 0.5 * (t0 + t) - cands[use]
+        q_mid = None
+        for ts, ix, iy, iz, q in reversed(hist):
             if ts <= oldest:
                 break
+            if q_mid is None and ts <= mid:
+                q_mid = q
             for k, d in enumerate(cands):
                 if t0 - d < ts <= t - d:
                     acc = sums[k]
                     acc[3] = ts  # going backwards: ends as the first sample in the window
+                    acc[4] += 1
                     acc[0] += ix
                     acc[1] += iy
                     acc[2] += iz
-        use = self._delay_index if s.gps_delay is None else 0
         pick = sums[use]
         if pick[3] is None or pick[3] - (t0 - cands[use]) > 0.2 * span:
             return None
@@ -145,4 +168,4 @@ class VelocityMatch:
                 if self._delay_updates >= 25:
                     self._delay_index = min(range(len(cands)), key=self._delay_score.__getitem__)
         self.delay = cands[use if s.gps_delay is not None else self._delay_index]
-        return pick[0], pick[1], pick[2]
+        return pick[0], pick[1], pick[2], q_mid, pick[4]

@@ -20,8 +20,14 @@ def test_complementary_filter_vs_truth(scenario):
     p = five_minutes(scenario)
     s = p.vs_truth.own.summary()
     assert s["samples"] > 12_000
-    assert s["roll_rms_deg"] <= 1.0 and s["pitch_rms_deg"] <= 1.0
+    # the simulator's accelerometer bias at seed 11 is (0.028, 0.078, 0.001) m/s^2: its y
+    # alone tilts a filter that trusts the accelerometer by 0.078 / g = 0.46 deg of roll
+    # (0.45 before the bias was learnt); learnt and subtracted, 0.30 and 0.32
+    assert s["roll_rms_deg"] <= 0.38 and s["pitch_rms_deg"] <= 0.45
     assert s["yaw_rms_deg"] <= 3.0
+    true_bias = np.array(Simulator(scenario=scenario, seed=11, imu_rate=50.0).accel_bias)
+    est, sd = np.array(p.filter.diag.accel_bias), np.array(p.filter.diag.accel_bias_sigma)
+    assert np.all(sd < 0.03) and np.all(np.abs(est - true_bias) < 3 * sd), (est, sd)
     # and the autopilot model we compare with is the small error we simulate
     ap = p.vs_truth.autopilot.summary()
     assert ap["roll_rms_deg"] < 0.4 and ap["yaw_rms_deg"] < 2.0

@@ -161,3 +161,25 @@ def test_the_compass_lag_learnt_on_the_sitl_square_is_the_one_truth_shows(sitl_r
     assert 0.05 <= best <= 0.15  # a lag there is, far from 0
     learnt = sitl_report["vehicles"][0]["attitude"]["mag_delay_s"]
     assert abs(learnt - best) < 0.015, (learnt, best)
+
+
+def test_the_sitl_squares_accelerometer_bias_is_learnt_as_the_zero_its_parameters_say(
+    sitl_report,
+):
+    """ArduPilot SITL simulated this accelerometer without a bias: the DataFlash log of the
+    same flight holds SIM_ACC1_BIAS_X/Y/Z = 0 (read here with pymavlink). The square's yaw
+    turns make x and y observable: the estimate is zero within 3 sigma, known to 0.02
+    m/s^2, and next to nothing of it is subtracted."""
+    from mavkin.commands.analyze import format_table
+    from pymavlink import mavutil
+
+    log = mavutil.mavlink_connection(shared_log("copter_guided_square.BIN"))
+    params = {}
+    while (m := log.recv_match(type="PARM")) is not None:
+        params[m.Name] = m.Value
+    assert [params[f"SIM_ACC1_BIAS_{ax}"] for ax in "XYZ"] == [0.0, 0.0, 0.0]
+    ab = sitl_report["vehicles"][0]["attitude"]["accel_bias"]
+    est, sd = np.array(ab["estimate_mps2"]), np.array(ab["sigma_mps2"])
+    assert np.all(sd < 0.02) and np.all(np.abs(est) < 3 * sd), (est, sd)
+    assert np.all(np.abs(ab["applied_mps2"]) < 0.005), ab
+    assert "accelerometer bias (body, m/s^2): x " in format_table(sitl_report)

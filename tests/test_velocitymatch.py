@@ -36,6 +36,7 @@ def fly(vm, seconds, wrong=None, scale=1.0, delay=0.0, split=True):
     out = []
     n_gps = int(round(RATE / GPS_HZ))
     inv = (wrong or Rotation.identity()).inv()
+    x, y, z, w = inv.as_quat()  # the estimate's attitude, had the body been level and north
     for k in range(int(seconds * RATE)):
         t = k / RATE
         if k % n_gps == 0:
@@ -46,7 +47,7 @@ def fly(vm, seconds, wrong=None, scale=1.0, delay=0.0, split=True):
             # mid-interval specific force (NED), integrated over dt by the midpoint rule
             f_n = acceleration(t + 0.5 / RATE) - np.array([0.0, 0.0, G])
             inc = inv.apply(f_n * scale) / RATE
-            vm.hist.append((t + 1.0 / RATE, *inc))
+            vm.hist.append((t + 1.0 / RATE, *inc, (w, x, y, z)))
     return out
 
 

@@ -108,6 +108,29 @@ def describe_damage(d: dict) -> str:
     return "; ".join(parts)
 
 
+# m/s^2: an axis whose bias uncertainty stayed above half the 0.2 prior was not observed
+UNOBSERVED_SIGMA = 0.1
+
+
+def _accel_bias_line(ab: dict | None) -> str | None:
+    """The accelerometer's bias as learnt, in words; an axis whose uncertainty stayed near the
+    prior was not observed (no yaw turns, no change of |f|)."""
+    if not ab or ab.get("estimate_mps2") is None:
+        return None
+    est, sd, app = ab["estimate_mps2"], ab["sigma_mps2"], ab["applied_mps2"]
+    parts = ", ".join(f"{n} {e:+.3f} +-{s:.3f}" for n, e, s in zip("xyz", est, sd, strict=True))
+    blind = [n for n, s in zip("xyz", sd, strict=True) if s > UNOBSERVED_SIGMA]
+    signed = [f"{b:+.3f}".replace("-0.000", "0.000") for b in app]
+    used = (
+        "subtracted " + " ".join(signed)
+        if any(v != "0.000" for v in signed)
+        else "none subtracted (within its uncertainty)"
+    )
+    return f"  accelerometer bias (body, m/s^2): {parts}; {used}" + (
+        f"; {', '.join(blind)} not observed (no turns)" if blind else ""
+    )
+
+
 def format_table(report: dict) -> str:
     """A readable summary of :func:`analyze`'s result."""
     fr = report["framing"]
@@ -135,6 +158,9 @@ def format_table(report: dict) -> str:
             f"  IMU: {a['imu_source']} at {a['imu_rate_hz']:.1f} Hz; heading reference {a['declination_source']}"
             + (f"; compass {1000 * lag:.0f} ms behind the gyro" if lag else "")
         )
+        bias_line = _accel_bias_line(a.get("accel_bias"))
+        if bias_line:
+            lines.append(bias_line)
         for c in a.get("accel_spare", ()):
             lines.append(
                 f"  tilt reference from {c['t_s']:.1f} s: "

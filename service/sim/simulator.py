@@ -133,6 +133,12 @@ class Simulator:
 
     # ------------------------------------------------------------------ clocks
 
+    @property
+    def accel_bias(self) -> tuple[float, float, float]:
+        """m/s^2, body FRD: the constant bias this seed gave the first IMU's accelerometer."""
+        b = self._imu.accel_bias
+        return (float(b[0]), float(b[1]), float(b[2]))
+
     def boot_time(self, t):
         """Vehicle boot clock (s) at simulation time ``t``; restarts after a reboot."""
         cfg = self.cfg

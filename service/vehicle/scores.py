@@ -6,6 +6,7 @@ from __future__ import annotations
 import math
 
 from mavkin.vehicle.pipeline import PROPAGATORS, VehiclePipeline
+from mavkin.vehicle.status import accel_bias_summary
 
 ESTIMATOR_NAME = "complementary"
 # (label, key under "attitude") of the comparisons shown by the table and the report
@@ -60,6 +61,7 @@ def vehicle_report(sysid: int, clock, pipe: VehiclePipeline) -> dict:
         "euler321_singular_events": pipe.euler_singular_events,
         "gps_delay_s": pipe.filter.diag.gps_delay,
         "mag_delay_s": round(pipe.filter.diag.mag_delay, 4),
+        "accel_bias": accel_bias_summary(pipe.filter.diag),
         "accel_spare": [
             {"t_s": round(t, 3), "to": name, "own_mean_g": round(g, 3)}
             for t, name, g in pipe.accel_changes

@@ -12,6 +12,19 @@ if TYPE_CHECKING:
 RECENT_ALERTS = 100  # alerts in the 1 Hz metrics
 
 
+def accel_bias_summary(diag) -> dict:
+    """The accelerometer's bias as the filter learnt it (:mod:`mavkin.kinematics.accelbias`),
+    body FRD, m/s^2: ``estimate`` and its 1-sigma ``sigma`` (None until learning starts,
+    once the filter has settled and the GPS delay is chosen), and what is ``applied``
+    (subtracted from the accelerometer)."""
+    r4 = lambda v: None if v is None else [round(x, 4) for x in v]  # noqa: E731
+    return {
+        "estimate_mps2": r4(diag.accel_bias),
+        "sigma_mps2": r4(diag.accel_bias_sigma),
+        "applied_mps2": r4(diag.accel_bias_applied),
+    }
+
+
 def vehicle_metrics(p: VehiclePipeline) -> dict:
     """Running error statistics (deg) and dead-reckoning scores (m) so far."""
     dist = p.gps.distance
@@ -54,6 +67,7 @@ def vehicle_status(p: VehiclePipeline) -> dict:
             "bias_dps": [round(math.degrees(b), 4) for b in f.bias], "long_gaps": f.diag.long_gaps,
             "declination_deg": round(math.degrees(f.settings.declination), 3), "declination_source": p.heading.source,
             "gps_delay_s": f.diag.gps_delay, "mag_delay_s": round(f.diag.mag_delay, 4),
+            "accel_bias": accel_bias_summary(f.diag),
             "accel_spare": p.accels.name, "accel_spare_switches": p.accels.switches,
             "mag_gated": f.diag.mag_gated, "mag_gated_count": f.diag.mag_gated_count,
             "mag_rejected": f.diag.mag_rejected, "mag_rejected_count": f.diag.mag_rejected_count,

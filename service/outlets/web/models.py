@@ -152,6 +152,18 @@ class Metrics(_Open):
     alerts_total: int = 0
 
 
+class AccelBias(_Open):
+    estimate_mps2: list[float] | None = Field(
+        None, description="m/s^2, body FRD (x forward, y right, z down); null until learning starts"
+    )
+    sigma_mps2: list[float] | None = Field(
+        None, description="m/s^2, its 1 sigma: near the prior (0.2) on an axis not observed"
+    )
+    applied_mps2: list[float] = Field(
+        default_factory=list, description="m/s^2, subtracted from the accelerometer"
+    )
+
+
 class FilterStatus(_Open):
     aligned: bool
     initialising: bool
@@ -165,6 +177,9 @@ class FilterStatus(_Open):
     declination_source: str | None
     gps_delay_s: float | None
     mag_delay_s: float = Field(0.0, description="s, the compass's lag behind the gyro")
+    accel_bias: AccelBias | None = Field(
+        None, description="the accelerometer's bias as learnt from GPS velocity matching"
+    )
 
 
 class LinkStats(_Open):
