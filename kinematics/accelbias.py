@@ -89,8 +89,11 @@ def _inverse3(m: np.ndarray) -> np.ndarray:
 
 
 class AccelBias:
-    """``step(...)`` per IMU sample once :attr:`started`; ``fix(...)`` per velocity match.
-    Reads its prior, random walks and shrinkage from the filter's settings."""
+    """The filter calls :meth:`compensate` and :meth:`step` per IMU sample once
+    :attr:`started`, :meth:`match` per velocity match (which starts it, and calls
+    :meth:`fix` when the match can be learnt from). Reads its prior, random walks,
+    shrinkage and limit from the filter's settings; ``updates``, ``rejected`` (outliers),
+    ``skipped`` (fast turns) and ``lost`` count what became of the fixes."""
 
     def __init__(self, settings: ComplementarySettings) -> None:
         self.settings = settings
