@@ -24,7 +24,9 @@ def yaw_rate(t: float, turns: bool) -> float:
     return math.radians(45.0) * (1.0 if int(t // 10.0) % 2 else -1.0)
 
 
-def hover(seconds: float, turns: bool, glitch_at: float | None = None, **settings):
+def hover(
+    seconds: float, turns: bool, glitch_at: float | None = None, compass: bool = True, **settings
+):
     """A level hover (GPS velocity zero, 0.03 m/s of noise), yawing by ``turns``, with
     ``BIAS`` on the accelerometer. Returns the filter and the roll/pitch errors (deg) of
     every sample from 60 s on."""
@@ -42,7 +44,7 @@ def hover(seconds: float, turns: bool, glitch_at: float | None = None, **setting
         gyro = (rng.normal(0, 0.002), rng.normal(0, 0.002), r + rng.normal(0, 0.002))
         accel = tuple(down_b + BIAS + rng.normal(0, 0.05, 3))
         mag = tuple(true.inv().apply(MAG_N) + rng.normal(0, 0.002, 3))
-        f.update(t, gyro, accel, mag)
+        f.update(t, gyro, accel, mag if compass else None)
         if k % GPS_EVERY == 0 and k > 0:  # a fix comes after the IMU sample of its time
             v = rng.normal(0, 0.03, 3)
             if glitch_at is not None and abs(t - glitch_at) < 1e-9:
@@ -110,3 +112,12 @@ def test_nothing_is_learnt_or_subtracted_when_switched_off():
     assert f.diag.accel_bias is None and f.diag.accel_bias_applied == (0.0, 0.0, 0.0)
     f, _ = hover(90.0, turns=True, accel_bias_feedback=False)
     assert f.diag.accel_bias is not None and f.diag.accel_bias_applied == (0.0, 0.0, 0.0)
+
+
+def test_without_a_compass_the_bias_is_learnt_all_the_same():
+    # our heading is then the gyro's alone and drifts; the bias is in the body frame, and
+    # our attitude maps the measured integral and the bias alike: the heading error cancels
+    f, _ = hover(240.0, turns=True, compass=False)
+    est, sd = np.array(f.diag.accel_bias), np.array(f.diag.accel_bias_sigma)
+    assert f.diag.heading_source != "mag"
+    assert np.all(sd < 0.02) and np.all(np.abs(est - BIAS) < 3 * sd), (est, sd)
