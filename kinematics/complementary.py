@@ -27,6 +27,7 @@ import math
 from dataclasses import dataclass, field
 
 from .accelbias import AccelBias
+from .alignment import SensorAlignment, tilt_of
 from .compass import CompassHeading
 from .deadreckoning import STANDARD_GRAVITY as G
 from .reference import AccelReference
@@ -173,9 +174,7 @@ class ComplementaryFilter:
         self.t: float | None = None
         self.t0: float | None = None
         self._gyro_prev: tuple[float, float, float] | None = None
-        self._acc_sum = [0.0, 0.0, 0.0]
-        self._mag_sum = [0.0, 0.0, 0.0]
-        self._n_align = 0
+        self._align = SensorAlignment(self.settings.align_samples)
         self._have_mag = False
         self._gps_he_t = -1e9
         self._gps_he_mean = 0.0
@@ -205,13 +204,8 @@ class ComplementaryFilter:
             self._ab.lose_track(self.bias)
 
     def _align_from_sensors(self, accel, mag) -> None:
-        ax, ay, az = accel
-        # up in body = f/|f|; roll and pitch of the 3-2-1 set (Schaub: gravity along body z)
-        roll = math.atan2(-ay, -az)
-        pitch = math.atan2(ax, math.hypot(ay, az))
-        yaw = 0.0
-        if mag is not None:
-            yaw = self._compass.yaw(mag, roll, pitch)
+        roll, pitch = tilt_of(accel)
+        yaw = 0.0 if mag is None else self._compass.yaw(mag, roll, pitch)
         self.q = attitude_to_quat(roll, pitch, yaw)
         self.diag.aligned = True
 
@@ -250,26 +244,10 @@ class ComplementaryFilter:
             self._have_mag = True
             mag = self._compass.check(mag, self.q, d)
         if not d.aligned:
-            self._acc_sum[0] += accel[0]
-            self._acc_sum[1] += accel[1]
-            self._acc_sum[2] += accel[2]
-            if mag is not None:
-                self._have_mag = True
-                self._mag_sum[0] += mag[0]
-                self._mag_sum[1] += mag[1]
-                self._mag_sum[2] += mag[2]
-            self._n_align += 1
-            if self._n_align < s.align_samples:
+            if not self._align.add(accel, mag):
                 self.t = t
                 return d
-            n = self._n_align
-            acc = (self._acc_sum[0] / n, self._acc_sum[1] / n, self._acc_sum[2] / n)
-            m = (
-                (self._mag_sum[0] / n, self._mag_sum[1] / n, self._mag_sum[2] / n)
-                if self._have_mag
-                else None
-            )
-            self._align_from_sensors(acc, m)
+            self._align_from_sensors(*self._align.means(self._have_mag))
             self.t = t
             self.t0 = t
             self._gyro_prev = (gyro[0], gyro[1], gyro[2])
