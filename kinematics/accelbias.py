@@ -194,6 +194,10 @@ class AccelBias:
             return  # only a window the IMU covers whole: one sample short is g dt of velocity
         self.fix(t, m.measured, m.expected, m.span, m.q_mid, d.accel_noise, dt)
         d.accel_bias, d.accel_bias_sigma, d.accel_bias_applied = self.bias, self.sigma, self.applied
+        d.accel_bias_fixes = {
+            "used": self.updates, "outliers": self.rejected, "fast_turns": self.skipped,
+            "lost_track": self.lost,
+        }  # fmt: skip
 
     def step(
         self, q, cx: float, cy: float, cz: float, dt: float, gyro_noise: float, spin: float

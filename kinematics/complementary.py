@@ -149,6 +149,8 @@ class ComplementaryDiagnostics:
     accel_bias: tuple[float, float, float] | None = None  # m/s^2, body; None: not learnt yet
     accel_bias_sigma: tuple[float, float, float] | None = None  # m/s^2, its 1 sigma
     accel_bias_applied: tuple[float, float, float] = (0.0, 0.0, 0.0)  # m/s^2, subtracted
+    # fixes learnt from, outliers, carried through fast turns; times our error was lost
+    accel_bias_fixes: dict = field(default_factory=dict)
     extra: dict = field(default_factory=dict)
 
 

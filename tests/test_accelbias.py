@@ -103,7 +103,8 @@ def test_a_gps_glitch_is_counted_and_left_out():
     f, _ = hover(150.0, turns=True, glitch_at=140.0)
     # the one bad velocity is in two velocity changes, into it and out of it: each is an
     # outlier, or comes when the tilt it implies is too large to learn from
-    assert 1 <= f._ab.rejected <= 2 and f._ab.updates > 500
+    fixes = f.diag.accel_bias_fixes
+    assert 1 <= fixes["outliers"] <= 2 and fixes["used"] > 500, fixes
     assert np.all(np.abs(np.array(f.diag.accel_bias) - BIAS) < 0.02)
 
 

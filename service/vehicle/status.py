@@ -15,13 +15,15 @@ RECENT_ALERTS = 100  # alerts in the 1 Hz metrics
 def accel_bias_summary(diag) -> dict:
     """The accelerometer's bias as the filter learnt it (:mod:`mavkin.kinematics.accelbias`),
     body FRD, m/s^2: ``estimate`` and its 1-sigma ``sigma`` (None until learning starts,
-    once the filter has settled and the GPS delay is chosen), and what is ``applied``
-    (subtracted from the accelerometer)."""
+    once the filter has settled and the GPS delay is chosen), what is ``applied``
+    (subtracted from the accelerometer), and what became of the velocity matches
+    (``fixes``: used, outliers, carried through fast turns; times it lost track)."""
     r4 = lambda v: None if v is None else [round(x, 4) for x in v]  # noqa: E731
     return {
         "estimate_mps2": r4(diag.accel_bias),
         "sigma_mps2": r4(diag.accel_bias_sigma),
         "applied_mps2": r4(diag.accel_bias_applied),
+        "fixes": dict(diag.accel_bias_fixes),
     }
 
 

@@ -162,6 +162,11 @@ class AccelBias(_Open):
     applied_mps2: list[float] = Field(
         default_factory=list, description="m/s^2, subtracted from the accelerometer"
     )
+    fixes: dict[str, int] = Field(
+        default_factory=dict,
+        description="velocity matches used, outliers, carried through fast turns "
+        "(not measured); lost_track: times our attitude error was started again",
+    )
 
 
 class FilterStatus(_Open):
