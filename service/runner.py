@@ -331,6 +331,8 @@ async def pump(
                 if pacer is not None and out:
                     d = pacer.delay(out[-1].t)
                     if d > 0.001:
+                        if hub.status_pending:  # a paced replay has the time before it waits
+                            hub.publish_status()
                         await asyncio.sleep(d)
                         turn_end = time.monotonic() + TURN_S
                 if time.monotonic() > turn_end:
