@@ -32,6 +32,7 @@ from typing import TYPE_CHECKING
 
 import numpy as np
 
+from .quaternion import quat_to_dcm
 from .scalar import body_to_nav
 
 if TYPE_CHECKING:
@@ -64,18 +65,6 @@ _PHI_LOST_TILT = 0.1  # rad
 _PHI_LOST_HEADING = 0.3  # rad
 _GYRO_BIAS_LOST = 0.02  # rad/s: the filter's own may have learnt the fault meanwhile
 _REACQUIRE = 25  # fixes (5 s at 5 Hz) with the biases held while it is found again
-
-
-def _dcm(q) -> np.ndarray:
-    """``[NB]`` of a unit quaternion (w, x, y, z): body to navigation."""
-    w, x, y, z = q
-    return np.array(
-        [
-            [1 - 2 * (y * y + z * z), 2 * (x * y - w * z), 2 * (x * z + w * y)],
-            [2 * (x * y + w * z), 1 - 2 * (x * x + z * z), 2 * (y * z - w * x)],
-            [2 * (x * z - w * y), 2 * (y * z + w * x), 1 - 2 * (x * x + y * y)],
-        ]
-    )
 
 
 def _inverse3(m: np.ndarray) -> np.ndarray:
@@ -233,7 +222,7 @@ class AccelBias:
             self.lose_track()
         self._last_fix = t
         x, P = self.x, self.P
-        M = _dcm(q_mid) * span  # sum [NB] dt over the interval
+        M = quat_to_dcm(q_mid).T * span  # sum [NB] dt over the interval ([BN] transposed)
         # propagate: phi moved by the filter's turning and the gyro's bias
         x[0:3] += self._dphi
         x[0:3] += M @ x[6:9]
