@@ -25,14 +25,15 @@ def yaw_rate(t: float, turns: bool) -> float:
 
 
 def hover(
-    seconds: float, turns: bool, glitch_at: float | None = None, compass: bool = True, **settings
-):
+    seconds: float, turns: bool, glitch_at: float | None = None, compass: bool = True,
+    stuck: tuple[float, float] | None = None, **settings,
+):  # fmt: skip
     """A level hover (GPS velocity zero, 0.03 m/s of noise), yawing by ``turns``, with
     ``BIAS`` on the accelerometer. Returns the filter and the roll/pitch errors (deg) of
     every sample from 60 s on."""
     rng = np.random.default_rng(7)
     f = ComplementaryFilter(ComplementarySettings(gps_delay=0.0, **settings))
-    yaw, errs = 0.3, []
+    yaw, errs, frozen = 0.3, [], None
     n = int(seconds * RATE)
     for k in range(n):
         t = k / RATE
@@ -44,6 +45,9 @@ def hover(
         gyro = (rng.normal(0, 0.002), rng.normal(0, 0.002), r + rng.normal(0, 0.002))
         accel = tuple(down_b + BIAS + rng.normal(0, 0.05, 3))
         mag = tuple(true.inv().apply(MAG_N) + rng.normal(0, 0.002, 3))
+        if stuck is not None and stuck[0] <= t < stuck[1]:
+            frozen = frozen if stuck[0] < t else (gyro, accel, mag)  # one sample, repeated
+            gyro, accel, mag = frozen
         f.update(t, gyro, accel, mag if compass else None)
         if k % GPS_EVERY == 0 and k > 0:  # a fix comes after the IMU sample of its time
             v = rng.normal(0, 0.03, 3)
@@ -121,4 +125,14 @@ def test_without_a_compass_the_bias_is_learnt_all_the_same():
     f, _ = hover(240.0, turns=True, compass=False)
     est, sd = np.array(f.diag.accel_bias), np.array(f.diag.accel_bias_sigma)
     assert f.diag.heading_source != "mag"
+    assert np.all(sd < 0.02) and np.all(np.abs(est - BIAS) < 3 * sd), (est, sd)
+
+
+def test_a_stuck_imu_teaches_the_bias_nothing():
+    # 10 s of one repeated sample while the vehicle goes on turning: nothing is learnt from
+    # it, our error is lost track of and found again, and the bias is still the truth's
+    f, _ = hover(240.0, turns=True, stuck=(100.5, 110.5))
+    d = f.diag
+    est, sd = np.array(d.accel_bias), np.array(d.accel_bias_sigma)
+    assert d.accel_bias_fixes["lost_track"] >= 1, d.accel_bias_fixes
     assert np.all(sd < 0.02) and np.all(np.abs(est - BIAS) < 3 * sd), (est, sd)
