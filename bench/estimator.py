@@ -16,7 +16,10 @@ sys.path[:] = [p for p in sys.path if os.path.abspath(p or ".") != _HERE]
 sys.path.insert(0, os.path.dirname(_HERE))
 
 import numpy as np  # noqa: E402
-from mavkin.kinematics.complementary import ComplementaryFilter  # noqa: E402
+from mavkin.kinematics.complementary import (  # noqa: E402
+    ComplementaryFilter,
+    ComplementarySettings,
+)
 from mavkin.kinematics.propagators import (  # noqa: E402
     COMPILED,
     CompiledGyroPropagators,
@@ -59,8 +62,8 @@ def main() -> None:
 
     vel = [tuple(v) for v in Simulator(scenario="square", seed=1).truth(t)["vel"].tolist()]
 
-    def ours_gps():
-        f = ComplementaryFilter()
+    def ours_gps(settings=None):
+        f = ComplementaryFilter(settings)
         up = f.update
         for i, (ti, gi, ai, mi) in enumerate(rows):
             up(ti, gi, ai, mi, vel[i])
@@ -86,6 +89,12 @@ def main() -> None:
     print(f"  mavkin complementary filter : {t_ours / n * 1e6:6.2f} us/sample  (goal <= 6 us)")
     t_gps = median_time(ours_gps, repeat=7)
     print(f"    with GPS velocity at 5 Hz : {t_gps / n * 1e6:6.2f} us/sample")
+    # the accelerometer-bias estimate (kinematics/accelbias.py) is the difference
+    t_nob = median_time(lambda: ours_gps(ComplementarySettings(accel_bias=False)), repeat=7)
+    print(
+        f"      without the accelerometer-bias estimate: {t_nob / n * 1e6:6.2f} us/sample "
+        f"(the estimate: {(t_gps - t_nob) / n * 1e6:+.2f} us/sample, {t_gps / t_nob:.2f}x)"
+    )
     try:
         import imufusion
     except ImportError:
