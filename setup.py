@@ -1,8 +1,10 @@
-"""The one compiled part of mavkin: the gyro-only propagators (kinematics/_propagators.c).
+"""The compiled parts of mavkin: the gyro-only propagators (kinematics/_propagators.c) and
+the complementary filter's per-sample update (kinematics/_complementary.c).
 
-Everything else is in pyproject.toml. The extension is optional: where no C compiler is
-found, pip installs mavkin without it and the Python reference runs instead
-(``mavkin.kinematics.propagators.COMPILED`` says which).
+Everything else is in pyproject.toml. The extensions are optional: where no C compiler is
+found, pip installs mavkin without them and the Python references run instead
+(``mavkin.kinematics.propagators.COMPILED`` and
+``mavkin.kinematics.complementary_compiled.COMPILED`` say which).
 """
 
 from setuptools import Extension, setup
@@ -15,6 +17,12 @@ setup(
             # no fused multiply-add: the C must round where the Python reference rounds
             extra_compile_args=["-O2", "-ffp-contract=off"],
             optional=True,
-        )
+        ),
+        Extension(
+            "mavkin.kinematics._complementary",
+            ["kinematics/_complementary.c"],
+            extra_compile_args=["-O2", "-ffp-contract=off"],
+            optional=True,
+        ),
     ]
 )

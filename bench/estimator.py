@@ -2,7 +2,9 @@
 
 Both run on 60 s of the simulator's square flight at 200 Hz (gyro, accelerometer,
 magnetometer); the same Python loop drives both, so the loop overhead is in both
-figures. Also the four gyro-only propagators' cost (step and quaternions, as the
+figures. The filter as the pipeline runs it (its per-sample update compiled,
+``kinematics/_complementary.c``, where built) and the Python reference, on the same
+samples. Also the four gyro-only propagators' cost (step and quaternions, as the
 pipeline calls them), compiled against the Python reference on the same samples.
 """
 
@@ -19,6 +21,12 @@ import numpy as np  # noqa: E402
 from mavkin.kinematics.complementary import (  # noqa: E402
     ComplementaryFilter,
     ComplementarySettings,
+)
+from mavkin.kinematics.complementary_compiled import (  # noqa: E402
+    COMPILED as FILTER_COMPILED,
+)
+from mavkin.kinematics.complementary_compiled import (  # noqa: E402
+    CompiledComplementaryFilter,
 )
 from mavkin.kinematics.propagators import (  # noqa: E402
     COMPILED,
@@ -54,16 +62,18 @@ def main() -> None:
         )
     )
 
-    def ours():
-        f = ComplementaryFilter()
+    Filter = CompiledComplementaryFilter if FILTER_COMPILED else ComplementaryFilter
+
+    def ours(cls=Filter):
+        f = cls()
         up = f.update
         for ti, gi, ai, mi in rows:
             up(ti, gi, ai, mi)
 
     vel = [tuple(v) for v in Simulator(scenario="square", seed=1).truth(t)["vel"].tolist()]
 
-    def ours_gps(settings=None):
-        f = ComplementaryFilter(settings)
+    def ours_gps(settings=None, cls=Filter):
+        f = cls(settings)
         up = f.update
         for i, (ti, gi, ai, mi) in enumerate(rows):
             up(ti, gi, ai, mi, vel[i])
@@ -86,9 +96,22 @@ def main() -> None:
     print(
         f"per-sample cost on {n:,} samples at 200 Hz (median of 7; loop overhead {base / n * 1e6:.2f} us included)"
     )
-    print(f"  mavkin complementary filter : {t_ours / n * 1e6:6.2f} us/sample  (goal <= 6 us)")
+    kind = "compiled" if FILTER_COMPILED else "the Python reference: no kernel built"
+    print(
+        f"  mavkin complementary filter : {t_ours / n * 1e6:6.2f} us/sample  (goal <= 6 us; {kind})"
+    )
     t_gps = median_time(ours_gps, repeat=7)
     print(f"    with GPS velocity at 5 Hz : {t_gps / n * 1e6:6.2f} us/sample")
+    if FILTER_COMPILED:
+        t_ref = median_time(lambda: ours(ComplementaryFilter), repeat=7)
+        t_ref_gps = median_time(lambda: ours_gps(cls=ComplementaryFilter), repeat=7)
+        print(
+            f"    the Python reference      : {t_ref / n * 1e6:6.2f} us/sample, with GPS "
+            f"{t_ref_gps / n * 1e6:6.2f} ({t_ref / t_ours:.2f}x and {t_ref_gps / t_gps:.2f}x "
+            "the compiled filter's time)"
+        )
+        record("our filter per sample, compiled, with GPS", t_gps / n * 1e6, "us",
+               ratio=t_ref_gps / t_gps, baseline="the Python reference, same loop")  # fmt: skip
     # the accelerometer-bias estimate (kinematics/accelbias.py) is the difference
     t_nob = median_time(lambda: ours_gps(ComplementarySettings(accel_bias=False)), repeat=7)
     print(

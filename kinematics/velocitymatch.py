@@ -43,6 +43,30 @@ class Match:
     samples: int = 0  # IMU samples in the window: span / dt unless some were missing
 
 
+def scan_window(hist, t0: float, t: float, cands, oldest: float, mid: float):
+    """The history's ``[NB] f dt`` summed over ``(t0 - d, t - d]`` for each candidate delay
+    ``d``, newest first, back to ``oldest``: per candidate ``[north, east, down, the first
+    sample's time or None, samples]``, and the attitude of the newest sample at or before
+    ``mid`` (None if none). The loop of :meth:`VelocityMatch._window_sums`; the compiled
+    filter runs the same in C (``_complementary.scan_window``)."""
+    sums = [[0.0, 0.0, 0.0, None, 0] for _ in cands]
+    q_mid = None
+    for ts, ix, iy, iz, q in reversed(hist):
+        if ts <= oldest:
+            break
+        if q_mid is None and ts <= mid:
+            q_mid = q
+        for k, d in enumerate(cands):
+            if t0 - d < ts <= t - d:
+                acc = sums[k]
+                acc[3] = ts  # going backwards: ends as the first sample in the window
+                acc[4] += 1
+                acc[0] += ix
+                acc[1] += iy
+                acc[2] += iz
+    return sums, q_mid
+
+
 class VelocityMatch:
     """``increment(t, ...)`` per IMU sample once :attr:`started`; ``fix(t, vel_ned)`` per
     GPS velocity. Reads its delays and thresholds from the filter's settings."""
@@ -58,6 +82,7 @@ class VelocityMatch:
         self._delay_index = cands.index(0.1) if 0.1 in cands else 0
         self._delay_updates = 0
         self.delay: float | None = None  # s, the delay in use once a fix has been matched
+        self.scan = scan_window  # the window's sums: replaced by the compiled filter's
 
     @property
     def delay_chosen(self) -> bool:
@@ -124,7 +149,6 @@ class VelocityMatch:
         s = self.settings
         cands = s.gps_delay_candidates if s.gps_delay is None else (s.gps_delay,)
         span = t - t0
-        sums = [[0.0, 0.0, 0.0, None, 0] for _ in cands]
         # Samples often fall on a window's edges (a GPS fix on the IMU's clock, delays a
         # whole number of samples): ``t0 - d`` rounds either way, and a sample at an edge
         # went in or out by chance, one sample too many or too few, for some delays more
@@ -138,20 +162,7 @@ class VelocityMatch:
             hist.popleft()  # older than any window can reach
         use = self._delay_index if s.gps_delay is None else 0
         mid = 0.5 * (t0 + t) - cands[use]
-        q_mid = None
-        for ts, ix, iy, iz, q in reversed(hist):
-            if ts <= oldest:
-                break
-            if q_mid is None and ts <= mid:
-                q_mid = q
-            for k, d in enumerate(cands):
-                if t0 - d < ts <= t - d:
-                    acc = sums[k]
-                    acc[3] = ts  # going backwards: ends as the first sample in the window
-                    acc[4] += 1
-                    acc[0] += ix
-                    acc[1] += iy
-                    acc[2] += iz
+        sums, q_mid = self.scan(hist, t0, t, cands, oldest, mid)
         pick = sums[use]
         if pick[3] is None or pick[3] - (t0 - cands[use]) > 0.2 * span:
             return None

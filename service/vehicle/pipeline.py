@@ -49,7 +49,8 @@ from mavkin.events import (
     Speed,
     Truth,
 )
-from mavkin.kinematics.complementary import ComplementaryFilter, ComplementarySettings
+from mavkin.kinematics.complementary import ComplementarySettings
+from mavkin.kinematics.complementary_compiled import complementary_filter
 from mavkin.kinematics.propagators import (
     CompiledGyroPropagators,
     GyroPropagators,
@@ -147,7 +148,7 @@ class VehiclePipeline:
         self.heading.configure(fs)
         if self.vehicle_type not in NOSE_FIRST:
             fs.use_gps_course = False  # multirotors and subs need not move nose-first
-        self.filter = ComplementaryFilter(fs)
+        self.filter = complementary_filter(fs)
         self.props: GyroPropagators | CompiledGyroPropagators | None = None
         self.own_euler: tuple[float, float, float] | None = None
         if self.accels.source is not None:  # a restart goes back to our own accelerometer
