@@ -32,7 +32,6 @@ from typing import TYPE_CHECKING
 
 import numpy as np
 
-from .quaternion import quat_to_dcm
 from .scalar import body_to_nav
 
 if TYPE_CHECKING:
@@ -65,6 +64,7 @@ _PHI_LOST_TILT = 0.1  # rad
 _PHI_LOST_HEADING = 0.3  # rad
 _GYRO_BIAS_LOST = 0.02  # rad/s: the filter's own may have learnt the fault meanwhile
 _REACQUIRE = 25  # fixes (5 s at 5 Hz) with the biases held while it is found again
+_X, _Y, _Z = (1.0, 0.0, 0.0), (0.0, 1.0, 0.0), (0.0, 0.0, 1.0)
 
 
 def _inverse3(m: np.ndarray) -> np.ndarray:
@@ -222,7 +222,10 @@ class AccelBias:
             self.lose_track()
         self._last_fix = t
         x, P = self.x, self.P
-        M = quat_to_dcm(q_mid).T * span  # sum [NB] dt over the interval ([BN] transposed)
+        # sum [NB] dt over the interval: [NB]'s columns, each body axis in NED (a third of
+        # quat_to_dcm's cost on one quaternion, the same bits)
+        M = np.array((body_to_nav(q_mid, _X), body_to_nav(q_mid, _Y), body_to_nav(q_mid, _Z))).T
+        M *= span
         # propagate: phi moved by the filter's turning and the gyro's bias
         x[0:3] += self._dphi
         x[0:3] += M @ x[6:9]
