@@ -321,3 +321,17 @@ def test_the_window_scan_is_the_references(seed):
     got = compiled_scan(hist, t0, t1, cands, oldest, mid)
     assert got[0] == want[0]
     assert got[1] is want[1]
+
+
+@needs_kernel
+def test_analyze_gives_the_same_json_with_either_filter(tmp_path, monkeypatch):
+    path = _edited(
+        tmp_path / "s.tlog", 90.0, scenario="aerobatic", seed=2,
+        faults=(Fault("gps-glitch", 30, 8), Fault("compass", 50, 20)),
+    )  # fmt: skip
+    out = {}
+    for compiled in (True, False):
+        monkeypatch.setattr(complementary_compiled, "COMPILED", compiled)
+        out[compiled] = analyze(path, progress=False)["vehicles"]
+    assert out[True] == out[False]
+    assert out[True][0]["attitude"]["accel_bias"]["fixes"]["used"] > 0
