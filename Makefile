@@ -12,7 +12,8 @@ $(BIN)/python:
 	$(BIN)/python -m pip install --quiet --upgrade pip
 
 # setup.py and the C source too: an edit of the extension rebuilds it
-BUILD := pyproject.toml setup.py kinematics/_propagators.c kinematics/_complementary.c
+BUILD := pyproject.toml setup.py kinematics/_propagators.c kinematics/_complementary.c \
+	kinematics/_kernel.h
 
 $(VENV)/.installed: $(BUILD) | $(BIN)/python
 	$(BIN)/python -m pip install --quiet -e .

@@ -14,6 +14,7 @@ setup(
         Extension(
             "mavkin.kinematics._propagators",
             ["kinematics/_propagators.c"],
+            depends=["kinematics/_kernel.h"],
             # no fused multiply-add: the C must round where the Python reference rounds
             extra_compile_args=["-O2", "-ffp-contract=off"],
             optional=True,
@@ -21,6 +22,7 @@ setup(
         Extension(
             "mavkin.kinematics._complementary",
             ["kinematics/_complementary.c"],
+            depends=["kinematics/_kernel.h"],
             extra_compile_args=["-O2", "-ffp-contract=off"],
             optional=True,
         ),

@@ -21,6 +21,8 @@
 #include <math.h>
 #include <structmember.h>
 
+#include "_kernel.h"
+
 #define G 9.80665           /* kinematics.deadreckoning.STANDARD_GRAVITY */
 #define SPIN_SHARE 0.003    /* kinematics.accelbias._SPIN_SHARE */
 
@@ -123,88 +125,14 @@ static void body_to_nav(const double *q, const double *v, double *o) {
     o[2] = 2.0 * (x * z - w * y) * a + 2.0 * (y * z + w * x) * b + (w * w - x * x - y * y + z * z) * c;
 }
 
-/* kinematics.scalar.quat_step */
-static void quat_step(const double *q, double wx, double wy, double wz, double dt, double *o) {
-    double w = q[0], x = q[1], y = q[2], z = q[3];
-    double hx = 0.5 * wx * dt, hy = 0.5 * wy * dt, hz = 0.5 * wz * dt;
-    double a2 = hx * hx + hy * hy + hz * hz, c, sc;
-    if (a2 < 1e-8) {
-        c = 1.0 - 0.5 * a2; sc = 1.0 - a2 / 6.0;
-    } else {
-        double a = sqrt(a2);
-        c = cos(a); sc = sin(a) / a;
-    }
-    double px = hx * sc, py = hy * sc, pz = hz * sc;
-    double nw = w * c - x * px - y * py - z * pz;
-    double nx = w * px + x * c + y * pz - z * py;
-    double ny = w * py - x * pz + y * c + z * px;
-    double nz = w * pz + x * py - y * px + z * c;
-    double inv = 1.0 / sqrt(nw * nw + nx * nx + ny * ny + nz * nz);
-    o[0] = nw * inv; o[1] = nx * inv; o[2] = ny * inv; o[3] = nz * inv;
-}
-
 /* ------------------------------------------------------------------ conversions */
 
 static int read3(PyObject *obj, double *v, const char *what) {
-    if (PyTuple_CheckExact(obj) && PyTuple_GET_SIZE(obj) == 3) {
-        for (int i = 0; i < 3; i++) {
-            v[i] = PyFloat_AsDouble(PyTuple_GET_ITEM(obj, i));
-            if (v[i] == -1.0 && PyErr_Occurred()) return -1;
-        }
-        return 0;
-    }
-    PyObject *seq = PySequence_Fast(obj, what);
-    if (!seq) return -1;
-    if (PySequence_Fast_GET_SIZE(seq) != 3) {
-        Py_DECREF(seq);
-        PyErr_Format(PyExc_ValueError, "%s must have 3 elements", what);
-        return -1;
-    }
-    for (int i = 0; i < 3; i++) {
-        v[i] = PyFloat_AsDouble(PySequence_Fast_GET_ITEM(seq, i));
-        if (v[i] == -1.0 && PyErr_Occurred()) { Py_DECREF(seq); return -1; }
-    }
-    Py_DECREF(seq);
-    return 0;
+    return kernel_read_floats(obj, v, 3, what);
 }
-
-static int read4(PyObject *obj, double *v) {
-    PyObject *seq = PySequence_Fast(obj, "q must be a sequence of 4 floats");
-    if (!seq) return -1;
-    if (PySequence_Fast_GET_SIZE(seq) != 4) {
-        Py_DECREF(seq);
-        PyErr_SetString(PyExc_ValueError, "q must have 4 elements (w, x, y, z)");
-        return -1;
-    }
-    for (int i = 0; i < 4; i++) {
-        v[i] = PyFloat_AsDouble(PySequence_Fast_GET_ITEM(seq, i));
-        if (v[i] == -1.0 && PyErr_Occurred()) { Py_DECREF(seq); return -1; }
-    }
-    Py_DECREF(seq);
-    return 0;
-}
-
-static PyObject *list_of(const double *v, int n) {
-    PyObject *l = PyList_New(n);
-    if (!l) return NULL;
-    for (int i = 0; i < n; i++) {
-        PyObject *f = PyFloat_FromDouble(v[i]);
-        if (!f) { Py_DECREF(l); return NULL; }
-        PyList_SET_ITEM(l, i, f);
-    }
-    return l;
-}
-
-static PyObject *tuple_of(const double *v, int n) {
-    PyObject *t = PyTuple_New(n);
-    if (!t) return NULL;
-    for (int i = 0; i < n; i++) {
-        PyObject *f = PyFloat_FromDouble(v[i]);
-        if (!f) { Py_DECREF(t); return NULL; }
-        PyTuple_SET_ITEM(t, i, f);
-    }
-    return t;
-}
+static int read4(PyObject *obj, double *v) { return kernel_read_floats(obj, v, 4, "q"); }
+static PyObject *list_of(const double *v, int n) { return kernel_floats(v, n, 0); }
+static PyObject *tuple_of(const double *v, int n) { return kernel_floats(v, n, 1); }
 
 /* diag.<name> = value (stolen) */
 static int set_obj(PyObject *diag, PyObject *name, PyObject *value) {
@@ -610,7 +538,7 @@ static int update(Kernel *self, double t, const double *gyro, double *accel, dou
         bias_step(self, qs, cx - 0.5 * (gx + gpx), cy - 0.5 * (gy + gpy), cz - 0.5 * (gz + gpz),
                   dt, gyro_noise, spin);
     double nq[4];
-    quat_step(qs, cx, cy, cz, dt, nq);
+    kernel_quat_step(qs, cx, cy, cz, dt, nq);
     if (!(nq[0] >= 0)) { nq[0] = -nq[0]; nq[1] = -nq[1]; nq[2] = -nq[2]; nq[3] = -nq[3]; }
     if (set_q(self, nq) < 0) return -1;
     double b3[3] = {bx, by, bz};
@@ -1010,14 +938,5 @@ PyMODINIT_FUNC PyInit__complementary(void) {
     math_hypot = PyObject_GetAttrString(math, "hypot");
     Py_DECREF(math);
     if (!math_hypot) return NULL;
-    if (PyType_Ready(&KernelType) < 0) return NULL;
-    PyObject *m = PyModule_Create(&module);
-    if (!m) return NULL;
-    Py_INCREF(&KernelType);
-    if (PyModule_AddObject(m, "Kernel", (PyObject *)&KernelType) < 0) {
-        Py_DECREF(&KernelType);
-        Py_DECREF(m);
-        return NULL;
-    }
-    return m;
+    return kernel_module(&module, &KernelType, "Kernel");
 }

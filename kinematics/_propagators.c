@@ -13,6 +13,8 @@
 #include <math.h>
 #include <structmember.h>
 
+#include "_kernel.h"
+
 typedef struct {
     PyObject_HEAD
     double q[4];          /* quaternion propagator (not sign-canonical) */
@@ -66,21 +68,7 @@ static void seed(Propagators *self, const double *q0) {
     Py_CLEAR(self->quats);
 }
 
-static int read_quat(PyObject *obj, double *q) {
-    PyObject *seq = PySequence_Fast(obj, "q must be a sequence of 4 floats");
-    if (!seq) return -1;
-    if (PySequence_Fast_GET_SIZE(seq) != 4) {
-        Py_DECREF(seq);
-        PyErr_SetString(PyExc_ValueError, "q must have 4 elements (w, x, y, z)");
-        return -1;
-    }
-    for (int i = 0; i < 4; i++) {
-        q[i] = PyFloat_AsDouble(PySequence_Fast_GET_ITEM(seq, i));
-        if (q[i] == -1.0 && PyErr_Occurred()) { Py_DECREF(seq); return -1; }
-    }
-    Py_DECREF(seq);
-    return 0;
-}
+static int read_quat(PyObject *obj, double *q) { return kernel_read_floats(obj, q, 4, "q"); }
 
 static int Propagators_init(Propagators *self, PyObject *args, PyObject *kwds) {
     static char *kw[] = {"q", "singular_deg", "resume_deg", NULL};
@@ -101,25 +89,6 @@ static PyObject *Propagators_reset(Propagators *self, PyObject *qo) {
     if (read_quat(qo, q) < 0) return NULL;
     seed(self, q);
     Py_RETURN_NONE;
-}
-
-static void quat_step(double *q, double wx, double wy, double wz, double dt) {
-    double w = q[0], x = q[1], y = q[2], z = q[3];
-    double hx = 0.5 * wx * dt, hy = 0.5 * wy * dt, hz = 0.5 * wz * dt;
-    double a2 = hx * hx + hy * hy + hz * hz, c, sc;
-    if (a2 < 1e-8) {
-        c = 1.0 - 0.5 * a2; sc = 1.0 - a2 / 6.0;
-    } else {
-        double a = sqrt(a2);
-        c = cos(a); sc = sin(a) / a;
-    }
-    double px = hx * sc, py = hy * sc, pz = hz * sc;
-    double nw = w * c - x * px - y * py - z * pz;
-    double nx = w * px + x * c + y * pz - z * py;
-    double ny = w * py - x * pz + y * c + z * px;
-    double nz = w * pz + x * py - y * px + z * c;
-    double inv = 1.0 / sqrt(nw * nw + nx * nx + ny * ny + nz * nz);
-    q[0] = nw * inv; q[1] = nx * inv; q[2] = ny * inv; q[3] = nz * inv;
 }
 
 static void dcm_step(double *c, double wx, double wy, double wz, double dt) {
@@ -244,7 +213,7 @@ static PyObject *Propagators_step(Propagators *self, PyObject *const *args, Py_s
     double wz = 0.5 * (gz + self->prev[2]);
     self->prev[0] = gx; self->prev[1] = gy; self->prev[2] = gz;
     Py_CLEAR(self->quats);
-    quat_step(self->q, wx, wy, wz, dt);
+    kernel_quat_step(self->q, wx, wy, wz, dt, self->q);
     dcm_step(self->c, wx, wy, wz, dt);
     mrp_step(self, wx, wy, wz, dt);
     euler_step(self, wx, wy, wz, dt);
@@ -252,15 +221,8 @@ static PyObject *Propagators_step(Propagators *self, PyObject *const *args, Py_s
 }
 
 static PyObject *list4(double a, double b, double c, double d) {
-    PyObject *l = PyList_New(4);
-    if (!l) return NULL;
     double v[4] = {a, b, c, d};
-    for (int i = 0; i < 4; i++) {
-        PyObject *f = PyFloat_FromDouble(v[i]);
-        if (!f) { Py_DECREF(l); return NULL; }
-        PyList_SET_ITEM(l, i, f);
-    }
-    return l;
+    return kernel_floats(v, 4, 0);
 }
 
 static PyObject *dcm_quat(const double *c) {
@@ -337,16 +299,7 @@ static PyObject *Propagators_quats(Propagators *self, PyObject *Py_UNUSED(ignore
     return d;
 }
 
-static PyObject *floats(const double *v, int n) {
-    PyObject *l = PyList_New(n);
-    if (!l) return NULL;
-    for (int i = 0; i < n; i++) {
-        PyObject *f = PyFloat_FromDouble(v[i]);
-        if (!f) { Py_DECREF(l); return NULL; }
-        PyList_SET_ITEM(l, i, f);
-    }
-    return l;
-}
+static PyObject *floats(const double *v, int n) { return kernel_floats(v, n, 0); }
 
 static PyObject *get_q(Propagators *self, void *c) { return floats(self->q, 4); }
 static PyObject *get_c(Propagators *self, void *c) { return floats(self->c, 9); }
@@ -418,14 +371,5 @@ static struct PyModuleDef module = {
 };
 
 PyMODINIT_FUNC PyInit__propagators(void) {
-    if (PyType_Ready(&PropagatorsType) < 0) return NULL;
-    PyObject *m = PyModule_Create(&module);
-    if (!m) return NULL;
-    Py_INCREF(&PropagatorsType);
-    if (PyModule_AddObject(m, "Propagators", (PyObject *)&PropagatorsType) < 0) {
-        Py_DECREF(&PropagatorsType);
-        Py_DECREF(m);
-        return NULL;
-    }
-    return m;
+    return kernel_module(&module, &PropagatorsType, "Propagators");
 }
