@@ -153,3 +153,19 @@ def browser():
         b = p.chromium.launch(executable_path=CHROMIUM, args=FLAGS)
         yield b
         b.close()
+
+
+def skip_without_kernel(compiled: bool):
+    """Skip a test of a C kernel where mavkin was installed without a C compiler (its
+    Python reference runs instead), except on CI, where a missing build must fail."""
+    return pytest.mark.skipif(
+        not compiled and os.environ.get("CI") != "true",
+        reason="mavkin was installed without a C compiler (the reference runs)",
+    )
+
+
+def assert_built_on_ci(compiled: bool, source: str) -> None:
+    """On CI a failed build (the extensions are optional for pip) must not pass unseen."""
+    if os.environ.get("CI") != "true":
+        pytest.skip("CI only: a machine may lack gcc")
+    assert compiled, f"{source} was not built: is gcc installed?"

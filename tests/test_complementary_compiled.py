@@ -27,17 +27,14 @@ from mavkin.sim.sensors import ImuErrors
 from mavkin.vehicle import pipeline as pipeline_module
 from mavkin.vehicle.settings import PipelineSettings
 
-needs_kernel = pytest.mark.skipif(
-    not COMPILED and os.environ.get("CI") != "true",
-    reason="mavkin was installed without a C compiler (the reference runs)",
-)
+from tests.conftest import assert_built_on_ci, skip_without_kernel
+
+needs_kernel = skip_without_kernel(COMPILED)
 SHARED = os.path.join(os.path.dirname(__file__), "..", "..", "shared", "data")
 
 
-@pytest.mark.skipif(os.environ.get("CI") != "true", reason="CI only: a machine may lack gcc")
 def test_ci_runs_the_compiled_filter():
-    """On CI a failed build (the extension is optional for pip) must not pass unseen."""
-    assert COMPILED, "kinematics/_complementary.c was not built: is gcc installed?"
+    assert_built_on_ci(COMPILED, "kinematics/_complementary.c")
 
 
 class _Recorded(ComplementaryFilter):

@@ -1,7 +1,6 @@
 """The compiled gyro-only propagators against the Python reference, step for step."""
 
 import math
-import os
 import random
 
 import pytest
@@ -15,18 +14,13 @@ from mavkin.kinematics.propagators import (
 )
 from mavkin.vehicle.pipeline import VehiclePipeline
 
-from tests.conftest import write_sim_tlog
+from tests.conftest import assert_built_on_ci, skip_without_kernel, write_sim_tlog
 
-needs_kernel = pytest.mark.skipif(
-    not COMPILED and os.environ.get("CI") != "true",
-    reason="mavkin was installed without a C compiler (the reference runs)",
-)
+needs_kernel = skip_without_kernel(COMPILED)
 
 
-@pytest.mark.skipif(os.environ.get("CI") != "true", reason="CI only: a machine may lack gcc")
 def test_ci_runs_the_compiled_kernel():
-    """On CI a failed build (the extension is optional for pip) must not pass unseen."""
-    assert COMPILED, "kinematics/_propagators.c was not built: is gcc installed?"
+    assert_built_on_ci(COMPILED, "kinematics/_propagators.c")
 
 
 def _state(p):
