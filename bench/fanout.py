@@ -12,7 +12,9 @@ client keeps its rate, ingestion within 5 %.
 
 30 vehicles are about the most these 2 cores carry with the simulator and the clients
 beside mavkin (at 50, ingestion alone takes most of a core and the simulator most of the
-other). Printed too: mavkin's CPU share alone and with the clients.
+other). Printed too: mavkin's CPU share alone and with the clients, and the CPU of the
+clients' own process (100 threads under one interpreter lock) and of the simulator over
+the same window: the three share the two cores.
 """
 
 from __future__ import annotations
@@ -105,7 +107,12 @@ def main() -> int:
         time.sleep(1.0)  # let every client settle into its rate
         window["t0"] = time.monotonic()
         window["t1"] = window["t0"] + WINDOW_S
+        # the clients' own process and the simulator share the cores with mavkin: if the
+        # clients' threads take a whole core between them, they, not mavkin, set the rate
+        own0, sim0 = time.process_time(), cpu_seconds(sim.pid)
         loaded, cpu_loaded = _rate(http, node.pid, WINDOW_S)
+        cpu_clients = (time.process_time() - own0) / WINDOW_S
+        cpu_sim = (cpu_seconds(sim.pid) - sim0) / WINDOW_S
         stop.set()
         for th in threads:
             th.join(5)
@@ -119,7 +126,8 @@ def main() -> int:
         print(f"  ingestion: alone {alone:,.0f} frames/s, with the clients {loaded:,.0f} frames/s "
               f"({loaded / alone:.2f}x; goal >= 0.95x)")  # fmt: skip
         print(f"  mavkin's CPU (of one core): alone {100 * cpu_alone:.0f} %, with the clients "
-              f"{100 * cpu_loaded:.0f} %")  # fmt: skip
+              f"{100 * cpu_loaded:.0f} %; the clients' process {100 * cpu_clients:.0f} %, "
+              f"the simulator {100 * cpu_sim:.0f} %")  # fmt: skip
         print(f"  {'goal met' if ok else 'goal NOT met'}")
         what = f"{CLIENTS} websocket clients, {VEHICLES} vehicles"
         record(f"{what}, worst client rate", rates[0], "Hz", goal=">= 18 Hz")
