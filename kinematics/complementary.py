@@ -18,7 +18,8 @@ of g and the body rate is below ``turn_rate_rejection``; with a GPS velocity,
 the centripetal term ``w x v_B`` is removed from the specific force first
 (as ArduPilot's DCM does), so coordinated turns keep their tilt reference.
 
-The per-sample :meth:`update` is plain floats: no numpy on the hot path.
+The per-sample :meth:`update` is plain floats: no numpy on the hot path. This is the
+reference; :mod:`.complementary_compiled` runs the same update in C, to the same bits.
 """
 
 from __future__ import annotations
