@@ -2,7 +2,8 @@
 
 The simulator streams over UDP loopback (``mavkin sim --serve``, RAW_IMU and attitude at
 50 Hz) into ``mavkin run udpin:``. First ingestion alone is measured for a window, then with
-N websocket clients (threads in this process, each asking for 20 Hz of one vehicle's state)
+N websocket clients (tasks of one event loop in this process, each asking for 20 Hz of one
+vehicle's state)
 for the same window. Printed: each client's received state rate (median and worst), and
 ingestion's frame rate with the clients as a ratio to without. Goal (issue 11): every
 client keeps its rate, ingestion within 5 %.
@@ -13,12 +14,13 @@ client keeps its rate, ingestion within 5 %.
 30 vehicles are about the most these 2 cores carry with the simulator and the clients
 beside mavkin (at 50, ingestion alone takes most of a core and the simulator most of the
 other). Printed too: mavkin's CPU share alone and with the clients, and the CPU of the
-clients' own process (100 threads under one interpreter lock) and of the simulator over
+clients' own process (the clients are tasks of one event loop) and of the simulator over
 the same window: the three share the two cores.
 """
 
 from __future__ import annotations
 
+import asyncio
 import json
 import os
 import socket
@@ -52,8 +54,37 @@ def _rate(port: int, pid: int, seconds: float) -> tuple[float, float]:
     return (_frames(port) - f0) / dt, (cpu_seconds(pid) - c0) / dt
 
 
+async def _clients(http: int, counts: list[int], window: dict, loop) -> None:
+    """The clients, as tasks of one event loop (a thread each would spend the benchmark's
+    own CPU on switching between a hundred threads): each counts the state frames it
+    receives inside the window."""
+    from websockets.asyncio.client import connect
+
+    ready = window.setdefault("ready", threading.Event())
+    stop = window["stop"] = asyncio.Event()
+    connected = 0
+
+    async def client(i: int) -> None:
+        nonlocal connected
+        url = f"ws://127.0.0.1:{http}/ws?vehicle=1&rate=20"
+        async with connect(url, proxy=None, open_timeout=30, max_size=None) as ws:
+            await asyncio.wait_for(ws.recv(), 30)  # hello
+            connected += 1
+            if connected == len(counts):
+                ready.set()
+            while not stop.is_set():
+                try:
+                    frame = json.loads(await asyncio.wait_for(ws.recv(), 1.0))
+                except TimeoutError:
+                    continue
+                t = time.monotonic()
+                if frame.get("type") == "state" and window.get("t0", 1e18) <= t <= window.get("t1", 1e18):  # fmt: skip
+                    counts[i] += 1
+
+    await asyncio.gather(*(client(i) for i in range(len(counts))))
+
+
 def main() -> int:
-    from websockets.sync.client import connect
 
     udp, http = free_port(socket.SOCK_DGRAM), free_port()
     node = subprocess.Popen(
@@ -81,41 +112,28 @@ def main() -> int:
         time.sleep(2.0)  # the filter initialises
         alone, cpu_alone = _rate(http, node.pid, WINDOW_S)
 
-        stop = threading.Event()
         counts = [0] * CLIENTS
-        ready = threading.Barrier(CLIENTS + 1, timeout=60)
-        window = {}
-
-        def client(i: int) -> None:
-            url = f"ws://127.0.0.1:{http}/ws?vehicle=1&rate=20"
-            with connect(url, proxy=None, open_timeout=30, max_size=None) as ws:
-                ws.recv(timeout=30)  # hello
-                ready.wait()
-                while not stop.is_set():
-                    try:
-                        frame = json.loads(ws.recv(timeout=1.0))
-                    except TimeoutError:
-                        continue
-                    t = time.monotonic()
-                    if frame.get("type") == "state" and window.get("t0", 1e18) <= t <= window.get("t1", 1e18):  # fmt: skip
-                        counts[i] += 1
-
-        threads = [threading.Thread(target=client, args=(i,), daemon=True) for i in range(CLIENTS)]
-        for th in threads:
-            th.start()
-        ready.wait()
+        window: dict = {}
+        loop = asyncio.new_event_loop()
+        clients = threading.Thread(
+            target=loop.run_until_complete, args=(_clients(http, counts, window, loop),),
+            daemon=True,
+        )  # fmt: skip
+        clients.start()
+        if not window.setdefault("ready", threading.Event()).wait(60):
+            print("the websocket clients did not connect")
+            return 1
         time.sleep(1.0)  # let every client settle into its rate
         window["t0"] = time.monotonic()
         window["t1"] = window["t0"] + WINDOW_S
         # the clients' own process and the simulator share the cores with mavkin: if the
-        # clients' threads take a whole core between them, they, not mavkin, set the rate
+        # clients take a whole core, they, not mavkin, set the rate
         own0, sim0 = time.process_time(), cpu_seconds(sim.pid)
         loaded, cpu_loaded = _rate(http, node.pid, WINDOW_S)
         cpu_clients = (time.process_time() - own0) / WINDOW_S
         cpu_sim = (cpu_seconds(sim.pid) - sim0) / WINDOW_S
-        stop.set()
-        for th in threads:
-            th.join(5)
+        loop.call_soon_threadsafe(window["stop"].set)
+        clients.join(10)
         rates = sorted(c / WINDOW_S for c in counts)
         ok = rates[0] >= 18.0 and loaded >= 0.95 * alone
         print(f"{os.cpu_count()} cores; {CLIENTS} websocket clients at 20 Hz on one mavkin run "
