@@ -10,6 +10,7 @@ client keeps its rate, ingestion within 5 %.
 
     .venv/bin/python bench/fanout.py            # 100 clients, 30 vehicles
     MAVKIN_BENCH_CLIENTS=20 MAVKIN_BENCH_VEHICLES=1 .venv/bin/python bench/fanout.py
+    MAVKIN_BENCH_WS_COMPRESSION=off .venv/bin/python bench/fanout.py   # --no-ws-compression
 
 30 vehicles are about the most these 2 cores carry with the simulator and the clients
 beside mavkin (at 50, ingestion alone takes most of a core and the simulator most of the
@@ -40,6 +41,8 @@ from bench._timing import record  # noqa: E402
 CLIENTS = int(os.environ.get("MAVKIN_BENCH_CLIENTS", 100))
 VEHICLES = int(os.environ.get("MAVKIN_BENCH_VEHICLES", 30))  # simulated, from one process
 WINDOW_S = float(os.environ.get("MAVKIN_BENCH_WINDOW_S", 10))
+# "off": mavkin run --no-ws-compression (frames sent uncompressed)
+COMPRESSION = os.environ.get("MAVKIN_BENCH_WS_COMPRESSION", "on") != "off"
 
 
 def _frames(port: int) -> int:
@@ -89,7 +92,8 @@ def main() -> int:
     udp, http = free_port(socket.SOCK_DGRAM), free_port()
     node = subprocess.Popen(
         [sys.executable, "-m", "mavkin", "run", f"udpin:127.0.0.1:{udp}", "--http",
-         f"127.0.0.1:{http}", "--status-every", "0", "--no-zenoh"],
+         f"127.0.0.1:{http}", "--status-every", "0", "--no-zenoh",
+         *([] if COMPRESSION else ["--no-ws-compression"])],
         stdout=subprocess.DEVNULL, stderr=subprocess.DEVNULL,
     )  # fmt: skip
     sim = subprocess.Popen(
@@ -137,7 +141,8 @@ def main() -> int:
         rates = sorted(c / WINDOW_S for c in counts)
         ok = rates[0] >= 18.0 and loaded >= 0.95 * alone
         print(f"{os.cpu_count()} cores; {CLIENTS} websocket clients at 20 Hz on one mavkin run "
-              f"ingesting {VEHICLES} simulated vehicle(s)")  # fmt: skip
+              f"ingesting {VEHICLES} simulated vehicle(s); per-message deflate "
+              f"{'on' if COMPRESSION else 'off'}")  # fmt: skip
         print(
             f"  client state rate: median {statistics.median(rates):.1f} Hz, worst {rates[0]:.1f} Hz"
         )

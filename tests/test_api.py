@@ -379,6 +379,20 @@ def test_with_a_token_rest_and_websocket_answer_401_without_it():
             assert json.loads(ws.recv(timeout=5))["type"] == "hello"
 
 
+def _extensions(port: int) -> str:
+    with _ws(f"ws://127.0.0.1:{port}/ws?vehicle=all") as ws:
+        assert json.loads(ws.recv(timeout=5))["type"] == "hello"
+        return ws.response.headers.get("Sec-WebSocket-Extensions", "")
+
+
+def test_websocket_compression_is_on_unless_switched_off(service):
+    # the client offers per-message deflate: the service takes it by default
+    assert "permessage-deflate" in _extensions(service.port)
+    with Mavkin("run", "sim", "--no-zenoh", "--no-ws-compression") as m:
+        m.wait_up()
+        assert _extensions(m.port) == ""
+
+
 def test_a_non_loopback_http_without_a_token_refuses_to_start():
     res = subprocess.run(
         [sys.executable, "-m", "mavkin", "run", "sim", "--no-zenoh", "--http", f"0.0.0.0:{free_port()}"],

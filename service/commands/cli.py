@@ -67,6 +67,13 @@ def build_parser() -> argparse.ArgumentParser:
         help="allow a non-loopback --http without a token",
     )
     run.add_argument(
+        "--no-ws-compression",
+        dest="ws_compression",
+        action="store_false",
+        help="send websocket frames uncompressed: less CPU a dashboard, more bytes on the wire "
+        "(many dashboards on a LAN; default: per-message deflate, for thin links)",
+    )
+    run.add_argument(
         "--cors",
         action="append",
         default=[],
@@ -359,7 +366,7 @@ def cmd_run(args) -> int:
 
     opts = RunOptions(
         source=args.source, http=args.http, token=args.token or None, insecure=args.insecure,
-        cors=list(args.cors), speed=args.speed, record=args.record, duration=args.duration,
+        cors=list(args.cors), ws_compression=args.ws_compression, speed=args.speed, record=args.record, duration=args.duration,
         gcs_sysid=args.gcs_sysid, stream_rate=args.stream_rate, status_every=args.status_every,
         signing_key=args.signing_key, signed_only=args.signed_only,
         zenoh=zenoh_options(args), settings=_pipeline_settings(args), sim=_sim_config(args),

@@ -40,6 +40,7 @@ class RunOptions:
     token: str | None = None
     insecure: bool = False
     cors: list[str] = field(default_factory=list)
+    ws_compression: bool = True  # per-message deflate on the websocket
     speed: float = 1.0
     record: str | None = None
     duration: float | None = None
@@ -198,6 +199,7 @@ async def run_service(opts: RunOptions) -> int:
         uvicorn.Config(
             app, log_level="warning", lifespan="off", ws_max_size=WS_MAX_BYTES,
             ws_ping_interval=10.0, ws_ping_timeout=10.0,
+            ws_per_message_deflate=opts.ws_compression,
         )
     )  # fmt: skip
     server.install_signal_handlers = lambda: None  # we own SIGINT/SIGTERM
