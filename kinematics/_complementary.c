@@ -349,13 +349,14 @@ static int update(Kernel *self, double t, const double *gyro, double *accel, dou
     self->samples += 1;
     SET_L(s_samples, self->samples);
     double *q = self->q;
+    /* the Python side's align() sets it: read where the reference reads it */
+    PyObject *a = PyObject_GetAttr(self->diag, s_aligned);
+    if (!a) return -1;
+    int aligned = PyObject_IsTrue(a);
+    Py_DECREF(a);
+    if (aligned < 0) return -1;
     if (mag) {
         self->have_mag = 1;
-        PyObject *a = PyObject_GetAttr(self->diag, s_aligned);
-        if (!a) return -1;
-        int aligned = PyObject_IsTrue(a);
-        Py_DECREF(a);
-        if (aligned < 0) return -1;
         int rejected = guard_check(self, mag, q, aligned);
         SET_F(s_mag_deviation, self->deviation);
         if (self->have_norm) {
@@ -370,11 +371,6 @@ static int update(Kernel *self, double t, const double *gyro, double *accel, dou
             mag = NULL;
         }
     }
-    PyObject *a = PyObject_GetAttr(self->diag, s_aligned);
-    if (!a) return -1;
-    int aligned = PyObject_IsTrue(a);
-    Py_DECREF(a);
-    if (aligned < 0) return -1;
     if (!aligned) return CODE_UNALIGNED;
     if (!self->have_t0) { self->have_t0 = 1; self->t0 = t; }
     double dt = self->have_t ? t - self->t : 0.0;
