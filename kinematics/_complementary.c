@@ -29,7 +29,7 @@
 /* what update returns to the Python side for the rare paths */
 #define CODE_OK 0
 #define CODE_UNALIGNED 1  /* not aligned yet: the Python side gathers the alignment */
-#define CODE_GAP 2        /* a long gap while the bias estimate runs: it loses track */
+#define CODE_GAP 2        /* a long gap: the Python side tells the bias estimate */
 
 typedef struct {
     PyObject_HEAD
@@ -222,11 +222,9 @@ static void lag_observe(Kernel *self, double he, double rate, double dt) {
 static int compass_error(Kernel *self, const double *mag, const double *q, double rate,
                          double dt, int initialising, int have_word, double word,
                          double *he_out) {
-    double w = q[0], x = q[1], y = q[2], z = q[3];
-    double roll = atan2(2 * (w * x + y * z), 1 - 2 * (x * x + y * y));
-    double pitch = asin(clip1(2 * (w * y - z * x)));
+    double roll, pitch, ours;
+    kernel_to_attitude(q[0], q[1], q[2], q[3], &roll, &pitch, &ours);
     if (fabs(pitch) >= self->mag_max_pitch) return 0;
-    double ours = atan2(2 * (w * z + x * y), 1 - 2 * (y * y + z * z));
     /* CompassHeading.yaw, the declination as the pipeline has it now */
     PyObject *dv = PyObject_GetAttr(self->settings, s_declination);
     if (!dv) return -1;
@@ -325,21 +323,18 @@ static void bias_step(Kernel *self, const double *q, double cx, double cy, doubl
     if (spin > self->spin) self->spin = spin;
 }
 
-static int set_q(Kernel *self, const double *q) {
-    PyObject *l = list_of(q, 4);
-    if (!l) return -1;
-    for (int i = 0; i < 4; i++) self->q[i] = q[i];
-    Py_XSETREF(self->q_list, l);
+/* the state vector dst (n floats) and the list the Python side reads of it: ``obj`` when
+ * the Python side gave one (it keeps the object it set, as the reference does), else a
+ * new list of v */
+static int set_vector(double *dst, PyObject **list, const double *v, int n, PyObject *obj) {
+    PyObject *l = obj;
+    if (l) Py_INCREF(l); else if (!(l = list_of(v, n))) return -1;
+    for (int i = 0; i < n; i++) dst[i] = v[i];
+    Py_XSETREF(*list, l);
     return 0;
 }
-
-static int set_bias(Kernel *self, const double *b) {
-    PyObject *l = list_of(b, 3);
-    if (!l) return -1;
-    for (int i = 0; i < 3; i++) self->bias[i] = b[i];
-    Py_XSETREF(self->bias_list, l);
-    return 0;
-}
+#define set_q(self, v) set_vector((self)->q, &(self)->q_list, v, 4, NULL)
+#define set_bias(self, v) set_vector((self)->bias, &(self)->bias_list, v, 3, NULL)
 
 /* ------------------------------------------------------------------ update */
 
@@ -382,7 +377,7 @@ static int update(Kernel *self, double t, const double *gyro, double *accel, dou
         if (dt > self->max_dt) {
             self->long_gaps += 1;
             SET_L(s_long_gaps, self->long_gaps);
-            if (self->ab_started) code = CODE_GAP;
+            code = CODE_GAP;
         }
         self->have_gprev = 1;
         self->gprev[0] = gx; self->gprev[1] = gy; self->gprev[2] = gz;
@@ -492,7 +487,7 @@ static int update(Kernel *self, double t, const double *gyro, double *accel, dou
         if (have_he < 0) return -1;
     } else if (vel && self->use_gps_course && speed >= self->gps_heading_min_speed) {
         double course = atan2(vel[1], vel[0]);
-        he = wrap_pi(course - atan2(2 * (w * z + x * y), 1 - 2 * (y * y + z * z)));
+        he = wrap_pi(course - kernel_yaw(w, x, y, z));
         have_he = 1;
         SET_O(s_heading_source, v_gps);
     }
@@ -755,20 +750,13 @@ static PyObject *get_q(Kernel *self, void *c) { Py_INCREF(self->q_list); return 
 static int set_q_attr(Kernel *self, PyObject *v, void *c) {
     double q[4];
     if (!v || read4(v, q) < 0) return -1;
-    for (int i = 0; i < 4; i++) self->q[i] = q[i];
-    /* the object given, as the Python filter keeps it */
-    Py_INCREF(v);
-    Py_XSETREF(self->q_list, v);
-    return 0;
+    return set_vector(self->q, &self->q_list, q, 4, v);
 }
 static PyObject *get_bias(Kernel *self, void *c) { Py_INCREF(self->bias_list); return self->bias_list; }
 static int set_bias_attr(Kernel *self, PyObject *v, void *c) {
     double b[3];
     if (!v || read3(v, b, "bias") < 0) return -1;
-    for (int i = 0; i < 3; i++) self->bias[i] = b[i];
-    Py_INCREF(v);
-    Py_XSETREF(self->bias_list, v);
-    return 0;
+    return set_vector(self->bias, &self->bias_list, b, 3, v);
 }
 
 /* an optional float: None when unset */

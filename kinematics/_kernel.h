@@ -33,6 +33,19 @@ static void kernel_quat_step(const double *q, double wx, double wy, double wz, d
     out[0] = nw * inv; out[1] = nx * inv; out[2] = ny * inv; out[3] = nz * inv;
 }
 
+/* kinematics.scalar.quat_to_attitude: MAVLink 3-2-1 angles (rad) of a unit quaternion */
+static inline double kernel_yaw(double w, double x, double y, double z) {
+    return atan2(2 * (w * z + x * y), 1 - 2 * (y * y + z * z));
+}
+
+static void kernel_to_attitude(double w, double x, double y, double z,
+                               double *roll, double *pitch, double *yaw) {
+    double sp = 2 * (w * y - z * x);
+    *roll = atan2(2 * (w * x + y * z), 1 - 2 * (x * x + y * y));
+    *pitch = asin(fmax(-1.0, fmin(1.0, sp)));  /* Python's max(-1, min(1, sp)) */
+    *yaw = kernel_yaw(w, x, y, z);
+}
+
 /* n floats from a Python sequence; -1 with a Python error naming ``what`` */
 static int kernel_read_floats(PyObject *obj, double *v, Py_ssize_t n, const char *what) {
     if (PyTuple_CheckExact(obj) && PyTuple_GET_SIZE(obj) == n) {  /* the usual case */

@@ -41,13 +41,6 @@ static double py_mod(double x, double m) {
     return r;
 }
 
-static void to_attitude(double w, double x, double y, double z,
-                        double *roll, double *pitch, double *yaw) {
-    double sp = 2 * (w * y - z * x);
-    *roll = atan2(2 * (w * x + y * z), 1 - 2 * (x * x + y * y));
-    *pitch = asin(fmax(-1.0, fmin(1.0, sp)));
-    *yaw = atan2(2 * (w * z + x * y), 1 - 2 * (y * y + z * z));
-}
 
 static void seed(Propagators *self, const double *q0) {
     double w = q0[0], x = q0[1], y = q0[2], z = q0[3];
@@ -60,7 +53,7 @@ static void seed(Propagators *self, const double *q0) {
     if (!(q0[0] >= 0)) { mw = -w; mx = -x; my = -y; mz = -z; }
     self->s[0] = mx / (1 + mw); self->s[1] = my / (1 + mw); self->s[2] = mz / (1 + mw);
     self->switches = 0;
-    to_attitude(w, x, y, z, &self->roll, &self->pitch, &self->yaw);
+    kernel_to_attitude(w, x, y, z, &self->roll, &self->pitch, &self->yaw);
     self->singular = fabs(self->pitch) > self->limit;
     self->singular_events = 0;
     self->reinits = 0;
@@ -165,7 +158,7 @@ static void euler_rate(double roll, double pitch, double p, double q, double r, 
 static void euler_step(Propagators *self, double p, double q, double r, double dt) {
     if (self->singular) {
         double roll, pitch, yaw;
-        to_attitude(self->q[0], self->q[1], self->q[2], self->q[3], &roll, &pitch, &yaw);
+        kernel_to_attitude(self->q[0], self->q[1], self->q[2], self->q[3], &roll, &pitch, &yaw);
         if (fabs(pitch) < self->resume) {
             self->roll = roll; self->pitch = pitch; self->yaw = yaw;
             self->singular = 0;

@@ -206,6 +206,21 @@ class ComplementaryFilter:
         if self._ab.started:
             self._ab.lose_track(self.bias)
 
+    def _gather_alignment(self, t: float, gyro, accel, mag=None, *_) -> None:
+        # before the first attitude: the sample (``mag`` as checked) into the alignment,
+        # which aligns once it has enough; the rest of the update's arguments are unused
+        if not self._align.add(accel, mag):
+            self.t = t
+            return
+        self._align_from_sensors(*self._align.means(self._have_mag))
+        self.t = t
+        self.t0 = t
+        self._gyro_prev = (gyro[0], gyro[1], gyro[2])
+
+    def _long_gap(self) -> None:
+        if self._ab.started:  # turns in the gap were never booked
+            self._ab.lose_track(self.bias)
+
     def _align_from_sensors(self, accel, mag) -> None:
         roll, pitch = tilt_of(accel)
         yaw = 0.0 if mag is None else self._compass.yaw(mag, roll, pitch)
@@ -247,13 +262,7 @@ class ComplementaryFilter:
             self._have_mag = True
             mag = self._compass.check(mag, self.q, d)
         if not d.aligned:
-            if not self._align.add(accel, mag):
-                self.t = t
-                return d
-            self._align_from_sensors(*self._align.means(self._have_mag))
-            self.t = t
-            self.t0 = t
-            self._gyro_prev = (gyro[0], gyro[1], gyro[2])
+            self._gather_alignment(t, gyro, accel, mag)
             return d
         if self.t0 is None:
             self.t0 = t
@@ -263,8 +272,7 @@ class ComplementaryFilter:
         if dt <= 0.0 or dt > s.max_dt:
             if dt > s.max_dt:
                 d.long_gaps += 1
-                if self._ab.started:  # turns in the gap were never booked
-                    self._ab.lose_track(self.bias)
+                self._long_gap()
             self._gyro_prev = (gx, gy, gz)
             return d
         w, x, y, z = self.q

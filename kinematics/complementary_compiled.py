@@ -82,22 +82,10 @@ class CompiledComplementaryFilter(ComplementaryFilter):
         super().reset()  # the reference's state, the kernel's part through the attributes
         self._ab = _KernelAccelBias(self.settings, k)
         self._vm.scan = _scan_window  # the velocity match's loop over the IMU history
-        k.bind(self.diag, self._vm, self._unaligned, self._gap)
+        # the rare paths are the reference's own methods
+        k.bind(self.diag, self._vm, self._gather_alignment, self._long_gap)
         # the kernel's own method: a sample is one C call, with no Python frame
         self.update = k.update
-
-    def _unaligned(self, t: float, gyro, accel, mag=None, vel_ned=None, acc_ned=None) -> None:
-        # before the first attitude: the reference's alignment from the sensors
-        if not self._align.add(accel, mag):
-            self.t = t
-            return
-        self._align_from_sensors(*self._align.means(bool(self._have_mag)))
-        self.t = t
-        self.t0 = t
-        self._gyro_prev = (gyro[0], gyro[1], gyro[2])
-
-    def _gap(self) -> None:
-        self._ab.lose_track(self.bias)  # turns in the gap were never booked
 
 
 def complementary_filter(
