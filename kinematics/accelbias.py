@@ -35,7 +35,7 @@ import numpy as np
 from .scalar import body_to_nav
 
 if TYPE_CHECKING:
-    from .complementary import ComplementaryDiagnostics, ComplementarySettings
+    from .complementary_settings import ComplementaryDiagnostics, ComplementarySettings
     from .velocitymatch import Match
 
 # innovations beyond 10 sigma (normalised squared, 3 degrees of freedom) are a glitch, not a

@@ -19,7 +19,7 @@ from typing import TYPE_CHECKING
 from .scalar import wrap_pi
 
 if TYPE_CHECKING:
-    from .complementary import ComplementaryDiagnostics, ComplementarySettings
+    from .complementary_settings import ComplementaryDiagnostics, ComplementarySettings
 
 
 class CompassGuard:

@@ -18,7 +18,7 @@ from typing import TYPE_CHECKING
 from .deadreckoning import STANDARD_GRAVITY as G
 
 if TYPE_CHECKING:
-    from .complementary import ComplementarySettings
+    from .complementary_settings import ComplementarySettings
 
 _EDGE_S = 1e-7  # s: far below any IMU interval, far above the rounding of times in s
 
