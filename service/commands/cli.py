@@ -13,8 +13,8 @@ from mavkin import __version__
 from mavkin.commands.options import (
     add_estimator_options,
     add_sim_options,
+    add_web_options,
     add_zenoh_options,
-    hostport,
     outage,
     positive,
     zenoh_options,
@@ -48,38 +48,7 @@ def build_parser() -> argparse.ArgumentParser:
         formatter_class=argparse.RawDescriptionHelpFormatter,
     )
     run.add_argument("source", nargs="?", default="sim", metavar="SOURCE")
-    run.add_argument(
-        "--http",
-        type=hostport,
-        default=("127.0.0.1", 8000),
-        metavar="HOST:PORT",
-        help="HTTP server (default 127.0.0.1:8000)",
-    )
-    run.add_argument(
-        "--token",
-        default=os.environ.get("MAVKIN_TOKEN"),
-        metavar="T",
-        help="require 'Authorization: Bearer T' (websocket: ?token=T); default $MAVKIN_TOKEN",
-    )
-    run.add_argument(
-        "--insecure",
-        action="store_true",
-        help="allow a non-loopback --http without a token",
-    )
-    run.add_argument(
-        "--no-ws-compression",
-        dest="ws_compression",
-        action="store_false",
-        help="send websocket frames uncompressed: less CPU a dashboard, more bytes on the wire "
-        "(many dashboards on a LAN; default: per-message deflate, for thin links)",
-    )
-    run.add_argument(
-        "--cors",
-        action="append",
-        default=[],
-        metavar="ORIGIN",
-        help="allow this web origin to call the API from a browser (repeatable; default none)",
-    )
+    add_web_options(run)
     run.add_argument(
         "--signing-key",
         metavar="FILE",

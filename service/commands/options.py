@@ -1,9 +1,11 @@
-"""The options that several commands share, with validators that explain a bad value."""
+"""The commands' options, a group a concern (zenoh, estimation, simulator, web), with
+validators that explain a bad value."""
 
 from __future__ import annotations
 
 import argparse
 import math
+import os
 
 
 def add_zenoh_options(p: argparse.ArgumentParser, publishing: bool = True) -> None:
@@ -213,4 +215,41 @@ def add_sim_options(p: argparse.ArgumentParser) -> None:
         type=sysid,
         default=1,
         help="MAVLink system id of the simulated vehicle (default 1)",
+    )
+
+
+def add_web_options(p: argparse.ArgumentParser) -> None:
+    """``mavkin run``'s HTTP server: where, who may use it, and its websocket."""
+    g = p.add_argument_group("web (REST, websocket, dashboard)")
+    g.add_argument(
+        "--http",
+        type=hostport,
+        default=("127.0.0.1", 8000),
+        metavar="HOST:PORT",
+        help="HTTP server (default 127.0.0.1:8000)",
+    )
+    g.add_argument(
+        "--token",
+        default=os.environ.get("MAVKIN_TOKEN"),
+        metavar="T",
+        help="require 'Authorization: Bearer T' (websocket: ?token=T); default $MAVKIN_TOKEN",
+    )
+    g.add_argument(
+        "--insecure",
+        action="store_true",
+        help="allow a non-loopback --http without a token",
+    )
+    g.add_argument(
+        "--no-ws-compression",
+        dest="ws_compression",
+        action="store_false",
+        help="send websocket frames uncompressed: less CPU a dashboard, more bytes on the wire "
+        "(many dashboards on a LAN; default: per-message deflate, for thin links)",
+    )
+    g.add_argument(
+        "--cors",
+        action="append",
+        default=[],
+        metavar="ORIGIN",
+        help="allow this web origin to call the API from a browser (repeatable; default none)",
     )
