@@ -73,6 +73,7 @@ typedef struct {
     double dphi[3], gyro_var, spin;
     /* ---- diagnostics kept here, written to the Python object */
     long samples, long_gaps, accel_ignored_count, mag_rejected_count, mag_gated_count;
+    int aligned, vm_started;  /* diag.aligned and VelocityMatch.started, once seen set */
     PyObject *diag;           /* ComplementaryDiagnostics */
     PyObject *vm;             /* VelocityMatch: its history, once it has started */
     PyObject *hist_append;
@@ -344,12 +345,16 @@ static int update(Kernel *self, double t, const double *gyro, double *accel, dou
     self->samples += 1;
     SET_L(s_samples, self->samples);
     double *q = self->q;
-    /* the Python side's align() sets it: read where the reference reads it */
-    PyObject *a = PyObject_GetAttr(self->diag, s_aligned);
-    if (!a) return -1;
-    int aligned = PyObject_IsTrue(a);
-    Py_DECREF(a);
-    if (aligned < 0) return -1;
+    /* the Python side's alignment and align() set it, and nothing clears it (a new
+     * alignment is a new filter): read until it is seen set */
+    if (!self->aligned) {
+        PyObject *a = PyObject_GetAttr(self->diag, s_aligned);
+        if (!a) return -1;
+        self->aligned = PyObject_IsTrue(a);
+        Py_DECREF(a);
+        if (self->aligned < 0) { self->aligned = 0; return -1; }
+    }
+    int aligned = self->aligned;
     if (mag) {
         self->have_mag = 1;
         int rejected = guard_check(self, mag, q, aligned);
@@ -415,12 +420,14 @@ static int update(Kernel *self, double t, const double *gyro, double *accel, dou
         centripetal = 1;
     }
     SET_B(s_centripetal_corrected, centripetal);
-    /* VelocityMatch.hist, from its first GPS velocity on */
-    PyObject *prev = PyObject_GetAttr(self->vm, s_prev);
-    if (!prev) return -1;
-    int vm_started = prev != Py_None;
-    Py_DECREF(prev);
-    if (vm_started) {
+    /* VelocityMatch.hist, from its first GPS velocity on (it never stops once started) */
+    if (!self->vm_started) {
+        PyObject *prev = PyObject_GetAttr(self->vm, s_prev);
+        if (!prev) return -1;
+        self->vm_started = prev != Py_None;
+        Py_DECREF(prev);
+    }
+    if (self->vm_started) {
         double fnav[3];
         body_to_nav(qs, accel, fnav);
         PyObject *item = Py_BuildValue("(ddddO)", t, fnav[0] * dt, fnav[1] * dt, fnav[2] * dt,
@@ -720,6 +727,7 @@ static int Kernel_init(Kernel *self, PyObject *args, PyObject *kwds) {
     self->repeats = 0;
     self->dphi[0] = self->dphi[1] = self->dphi[2] = 0.0;
     self->gyro_var = self->spin = 0.0;
+    self->aligned = self->vm_started = 0;
     self->samples = self->long_gaps = self->accel_ignored_count = 0;
     self->mag_rejected_count = self->mag_gated_count = 0;
     return 0;
@@ -738,6 +746,7 @@ static PyObject *Kernel_bind(Kernel *self, PyObject *args) {
     Py_INCREF(diag); Py_INCREF(vm); Py_INCREF(on_unaligned); Py_INCREF(on_gap);
     Py_XSETREF(self->diag, diag);
     Py_XSETREF(self->vm, vm);
+    self->aligned = self->vm_started = 0;  /* to be read from these */
     Py_XSETREF(self->hist_append, append);
     Py_XSETREF(self->on_unaligned, on_unaligned);
     Py_XSETREF(self->on_gap, on_gap);
