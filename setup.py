@@ -12,19 +12,13 @@ from setuptools import Extension, setup
 setup(
     ext_modules=[
         Extension(
-            "mavkin.kinematics._propagators",
-            ["kinematics/_propagators.c"],
+            f"mavkin.kinematics.{name}",
+            [f"kinematics/{name}.c"],
             depends=["kinematics/_kernel.h"],
             # no fused multiply-add: the C must round where the Python reference rounds
             extra_compile_args=["-O2", "-ffp-contract=off"],
             optional=True,
-        ),
-        Extension(
-            "mavkin.kinematics._complementary",
-            ["kinematics/_complementary.c"],
-            depends=["kinematics/_kernel.h"],
-            extra_compile_args=["-O2", "-ffp-contract=off"],
-            optional=True,
-        ),
+        )
+        for name in ("_propagators", "_complementary")
     ]
 )
