@@ -13,7 +13,7 @@ $(BIN)/python:
 
 # setup.py and the C source too: an edit of the extension rebuilds it
 BUILD := pyproject.toml setup.py kinematics/_propagators.c kinematics/_complementary.c \
-	kinematics/_kernel.h
+	kinematics/_kernel.h service/mavlink/_framing.c
 
 $(VENV)/.installed: $(BUILD) | $(BIN)/python
 	$(BIN)/python -m pip install --quiet -e .
@@ -45,4 +45,4 @@ bench: $(VENV)/.installed-bench
 	$(BIN)/python bench/suite.py
 
 clean:
-	rm -rf $(VENV) .pytest_cache .ruff_cache .hypothesis build kinematics/*.so
+	rm -rf $(VENV) .pytest_cache .ruff_cache .hypothesis build kinematics/*.so service/mavlink/*.so

@@ -1,10 +1,12 @@
-"""The compiled parts of mavkin: the gyro-only propagators (kinematics/_propagators.c) and
-the complementary filter's per-sample update (kinematics/_complementary.c).
+"""The compiled parts of mavkin: the gyro-only propagators (kinematics/_propagators.c),
+the complementary filter's per-sample update (kinematics/_complementary.c) and the
+framer's one-whole-frame path (service/mavlink/_framing.c).
 
 Everything else is in pyproject.toml. The extensions are optional: where no C compiler is
 found, pip installs mavkin without them and the Python references run instead
 (``mavkin.kinematics.propagators.COMPILED`` and
-``mavkin.kinematics.complementary_compiled.COMPILED`` say which).
+``mavkin.kinematics.complementary_compiled.COMPILED`` and ``mavkin.mavlink.framing.COMPILED``
+say which).
 """
 
 from setuptools import Extension, setup
@@ -20,5 +22,13 @@ setup(
             optional=True,
         )
         for name in ("_propagators", "_complementary")
+    ]
+    + [
+        Extension(
+            "mavkin.mavlink._framing",
+            ["service/mavlink/_framing.c"],
+            extra_compile_args=["-O2"],
+            optional=True,
+        )
     ]
 )

@@ -15,11 +15,17 @@ uses the same), else pymavlink's pure-Python one.
 
 from __future__ import annotations
 
+import os
 import re
 from dataclasses import dataclass, field
 
 from mavkin.counting import BoundedCounter
 from pymavlink.dialects.v20 import ardupilotmega as dialect
+
+try:  # the one-whole-frame path in C, where pip built it (setup.py)
+    from mavkin.mavlink import _framing
+except ImportError:  # pragma: no cover - exercised only without the build
+    _framing = None
 
 try:  # the same CRC function pymavlink picks
     from fastcrc.crc16 import mcrf4xx as _mcrf4xx
@@ -101,6 +107,11 @@ def _by_id(c: BoundedCounter) -> dict[str, int]:
 # Full payload length of every known message (for zero padding of truncated MAVLink 2).
 PAYLOAD_LEN: dict[int, int] = {mid: cls.unpacker.size for mid, cls in dialect.mavlink_map.items()}
 
+# ``MAVKIN_PURE_PYTHON=1`` runs the reference, as for the kinematics kernels
+COMPILED = _framing is not None and os.environ.get("MAVKIN_PURE_PYTHON") != "1"
+if _framing is not None:
+    _framing.configure(CRC_EXTRA, PAYLOAD_LEN, Frame)
+
 
 class Framer:
     """Incremental framer: ``feed(bytes) -> list[Frame]``; ``flush()`` at end of stream.
@@ -162,7 +173,27 @@ class Framer:
 
     def _whole(self, data: bytes) -> Frame | None:
         """``data`` as one good frame and nothing else (a tlog record, a datagram), or None
-        for the general path: what that path would make of it, without the scan."""
+        for the general path: what that path would make of it, without the scan. The C
+        path where built (``COMPILED``), else :meth:`_whole_reference`."""
+        if not COMPILED:
+            return self._whole_reference(data)
+        r = _framing.whole(data)
+        if r is None:
+            return None
+        frame, flags = r
+        stats = self.stats
+        stats.frames += 1
+        if frame.version == 1:
+            stats.v1_frames += 1
+        else:
+            stats.v2_frames += 1
+        if flags:
+            stats.long_payload += flags & 1
+            stats.signed_frames += flags >> 1
+        return frame
+
+    def _whole_reference(self, data: bytes) -> Frame | None:
+        """:meth:`_whole` in Python: the reference the C is tested against."""
         n = len(data)
         if n < 8:
             return None
