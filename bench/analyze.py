@@ -4,14 +4,19 @@ and a one-hour log's wall time and peak memory.
 1. A 10-minute simulator tlog (square, RAW_IMU and attitude at 50 Hz, truth, GPS):
    ``mavkin analyze`` (ingestion, our filter, every comparison, the report object) and,
    as the baseline, pymavlink's ``parse_buffer`` of the same frames. Medians of 3.
+   analyze runs as ``mavkin analyze`` does, with ``jobs`` the core count: on two cores
+   the log is read and ingested in a second process (``mavkin.split``); the row with
+   ``jobs=1`` is everything in one process, for comparison.
 2. A one-hour 50 Hz simulator tlog through ``mavkin analyze --json`` in a child process:
-   wall time and peak RSS (the child's VmHWM). Goal (issue 11): <= 10 s and <= 300 MB.
+   wall time and peak RSS (the child's VmHWM plus its ingestion process's). Goal
+   (issue 11): <= 10 s and <= 300 MB.
 
     .venv/bin/python bench/analyze.py
 """
 
 from __future__ import annotations
 
+import json
 import os
 import subprocess
 import sys
@@ -53,14 +58,20 @@ def main() -> None:
         return p.parse_buffer(blob)
 
     n = len(bare())
-    a = median_time(lambda: analyze(path, progress=False), repeat=3)
+    jobs = os.cpu_count() or 1
+    a = median_time(lambda: analyze(path, progress=False, jobs=jobs), repeat=3)
+    a1 = median_time(lambda: analyze(path, progress=False, jobs=1), repeat=3)
     b = median_time(bare, repeat=3)
-    print(f"{os.cpu_count()} cores; a {MINUTES:g}-minute simulator tlog, {n:,} frames, median of 3")
-    print(f"  mavkin analyze (everything)  : {a:6.2f} s  {n / a:9,.0f} msg/s")
+    procs = analyze(path, progress=False, jobs=jobs)["timing"]["processes"]
+    print(f"{jobs} cores; a {MINUTES:g}-minute simulator tlog, {n:,} frames, median of 3")
+    print(f"  mavkin analyze ({procs} processes)  : {a:6.2f} s  {n / a:9,.0f} msg/s")
+    print(f"  mavkin analyze (one process) : {a1:6.2f} s  {n / a1:9,.0f} msg/s")
     print(f"  pymavlink parse_buffer (bare): {b:6.2f} s  {n / b:9,.0f} msg/s")
-    print(f"  ratio analyze / bare parse: {b / a:.2f}x  (goal >= 1.0x)")
-    record("analyze, msg/s", n / a, "msg/s", ratio=b / a, baseline="pymavlink parse_buffer",
-           goal=">= 1.0x")  # fmt: skip
+    print(f"  ratio analyze / bare parse: {b / a:.2f}x  (goal >= 1.0x); one process {b / a1:.2f}x")
+    record(f"analyze, msg/s ({procs} processes, {jobs} cores)", n / a, "msg/s", ratio=b / a,
+           baseline="pymavlink parse_buffer", goal=">= 1.0x")  # fmt: skip
+    record("analyze in one process, msg/s", n / a1, "msg/s", ratio=b / a1,
+           baseline="pymavlink parse_buffer")  # fmt: skip
 
     long = write(os.path.join(tmp, "hour.tlog"), HOUR_S)
     size = os.path.getsize(long)
@@ -76,6 +87,8 @@ def main() -> None:
     )  # fmt: skip
     wall = time.perf_counter() - t0
     rss_kb = int(r.stderr.strip().splitlines()[-1]) if r.returncode == 0 else -1
+    if r.returncode == 0:  # the two processes' peaks together (they need not coincide)
+        rss_kb += 1e3 * (json.loads(r.stdout)["timing"]["ingest_peak_rss_mb"] or 0.0)
     print(
         f"  one hour at 50 Hz ({size / 1e6:.0f} MB): wall {wall:.1f} s, peak RSS {rss_kb / 1e3:.0f} MB"
         f"  (goal <= 10 s, <= 300 MB); exit {r.returncode}"

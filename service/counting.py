@@ -22,6 +22,11 @@ class BoundedCounter(Counter):
     def __missing__(self, key: Hashable) -> int:
         return 0
 
+    def __reduce__(self):
+        # Counter's own reduce rebuilds with the counts as the constructor's argument,
+        # which here is the limit: the counts would be lost crossing to another process
+        return (type(self), (self.limit,), dict(vars(self)), None, iter(self.items()))
+
     def add(self, key: Hashable, n: int = 1) -> None:
         if key in self or len(self) < self.limit:
             self[key] = self[key] + n

@@ -55,7 +55,8 @@ def test_json_contract_on_a_simulator_log(square_log):
     assert v["alerts"], "the 0.3 deg threshold gives alerts"
     for al in v["alerts"]:
         assert set(al) >= {"start_s", "end_s", "axis", "peak_deg"}
-    assert set(r["timing"]) == {"wall_s", "messages_per_s"}
+    assert set(r["timing"]) == {"wall_s", "messages_per_s", "processes", "ingest_peak_rss_mb"}
+    assert r["timing"]["processes"] == (2 if (os.cpu_count() or 1) >= 2 else 1)
 
 
 def test_yaw_wraps_at_180_instead_of_360_degree_errors(square_log):

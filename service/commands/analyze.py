@@ -12,6 +12,7 @@ import time
 from mavkin.commands.progress import ProgressBar
 from mavkin.session import Session
 from mavkin.sources import SourceError, open_source
+from mavkin.split import can_split, run_split
 from mavkin.vehicle.pipeline import PipelineSettings
 from mavkin.vehicle.scores import COMPARISONS, vehicle_report
 
@@ -23,11 +24,15 @@ def analyze(
     progress: bool = True,
     keep_pipelines: bool = False,
     batch: bool = True,
+    jobs: int = 1,
 ) -> dict:
     """Analyse the log at ``path``; raises SourceError for an unreadable input.
 
     ``batch`` False runs the live service's streaming statistics instead of the deferred
-    ones (the same numbers, slower: tests/test_batch.py compares them)."""
+    ones (the same numbers, slower: tests/test_batch.py compares them). ``jobs`` >= 2
+    reads and ingests the log in a second process, where the machine has two cores
+    (:mod:`mavkin.split`: the same result, sooner; ``mavkin analyze`` does by default);
+    1 does everything in this one."""
     if not os.path.isfile(path):
         raise SourceError(f"no such log file: {path!r}")
     source = open_source(path)
@@ -40,23 +45,36 @@ def analyze(
     ingestor, hub = session.ingestor, session.hub
     bar = ProgressBar(1.0, f"analyze {os.path.basename(path)}") if progress else None
 
-    def tick() -> None:
+    def show(done: float, total: float) -> None:
         if bar is not None:
-            p = source.progress()
-            if p is not None:
-                bar.total = max(p[1], 1.0)
-                bar.update(p[0])
+            bar.total = max(total, 1.0)
+            bar.update(done)
 
+    def tick() -> None:
+        p = source.progress()
+        if p is not None:
+            show(*p)
+
+    split = jobs >= 2 and can_split()
+    reader_rss = None
     t0 = time.perf_counter()
     try:
-        session.run_sync(source, progress=tick)
+        if split:
+            source.close()  # the child opens its own
+            got = run_split(path, hub, progress=show if bar is not None else None)
+            # the child's ingestor is the one the pipelines' link reports read now
+            session.ingestor = hub.ingest = ingestor = got.ingestor
+            records, damage, reader_rss = got.records, got.damage, got.peak_rss_kb
+        else:
+            session.run_sync(source, progress=tick)
+            records, damage = source.records(), source.damage()
     finally:
         source.close()
         if bar is not None:
             bar.close()
     wall = time.perf_counter() - t0
     # MAVLink frames by type; for DataFlash and ULog, the records read by type
-    messages = source.records() or dict(ingestor.stats.messages.most_common())
+    messages = records or dict(ingestor.stats.messages.most_common())
     n_msgs = sum(messages.values())
     vehicles = []
     for sysid in sorted(ingestor.vehicles):
@@ -71,7 +89,7 @@ def analyze(
         "duration_s": round(duration, 3),
         "messages": messages,
         "vehicles": vehicles,
-        "damage": source.damage(),  # None for a log read whole
+        "damage": damage,  # None for a log read whole
         "framing": ingestor.framer.stats.as_dict(),
         "ingest": {
             "rejected": dict(ingestor.stats.rejected),
@@ -82,6 +100,9 @@ def analyze(
         "timing": {
             "wall_s": round(wall, 3),
             "messages_per_s": round(n_msgs / wall) if wall > 0 else None,
+            "processes": 2 if split else 1,
+            # the ingestion process's peak memory (the analysis's is this process's)
+            "ingest_peak_rss_mb": None if reader_rss is None else round(reader_rss / 1e3, 1),
         },
     }
     if keep_pipelines:

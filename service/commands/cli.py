@@ -126,7 +126,8 @@ def build_parser() -> argparse.ArgumentParser:
         "--jobs",
         type=int,
         metavar="N",
-        help="with several logs: worker processes (default: the core count)",
+        help="worker processes (default: the core count): with several logs, logs at once; "
+        "with one, 2 or more read and ingest it in a second process beside the analysis",
     )
     an.add_argument(
         "--dask",
@@ -266,6 +267,7 @@ def cmd_analyze(args) -> int:
         settings=settings,
         progress=not args.no_progress,
         keep_pipelines=bool(args.report or args.series),
+        jobs=args.jobs or os.cpu_count() or 1,
     )
     pipes = report.pop("_pipelines", {})
     if args.series:
