@@ -1,6 +1,7 @@
 """The compiled parts of mavkin: the gyro-only propagators (kinematics/_propagators.c),
-the complementary filter's per-sample update (kinematics/_complementary.c) and the
-framer's one-whole-frame path (service/mavlink/_framing.c).
+the complementary filter's per-sample update (kinematics/_complementary.c) and its
+accelerometer-bias Kalman arithmetic (kinematics/_accelbias.c), and the framer's
+one-whole-frame path (service/mavlink/_framing.c).
 
 Everything else is in pyproject.toml. The extensions are optional: where no C compiler is
 found, pip installs mavkin without them and the Python references run instead
@@ -21,7 +22,7 @@ setup(
             extra_compile_args=["-O2", "-ffp-contract=off"],
             optional=True,
         )
-        for name in ("_propagators", "_complementary")
+        for name in ("_propagators", "_complementary", "_accelbias")
     ]
     + [
         Extension(

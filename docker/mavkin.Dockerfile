@@ -5,8 +5,8 @@ COPY pyproject.toml setup.py README.md ./
 COPY service ./service
 COPY kinematics ./kinematics
 COPY web ./web
-# gcc only to build the three C extensions (the filter's per-sample update, the gyro-only
-# propagators, the framer's one-frame path), then removed
+# gcc only to build the four C extensions (the filter's per-sample update and its bias
+# Kalman arithmetic, the gyro-only propagators, the framer's one-frame path), then removed
 RUN apt-get update && apt-get install -y --no-install-recommends gcc libc6-dev \
     && pip install --no-cache-dir . \
     && python -c "from mavkin.kinematics.propagators import COMPILED; assert COMPILED" \

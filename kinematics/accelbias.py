@@ -22,7 +22,8 @@ bias; the covariance then stays near its prior and says so (``accel_bias_sigma``
 The filter subtracts the estimate from the accelerometer, shrunk towards zero by its
 uncertainty (``b (1 - k^2 sigma^2 / b^2)``, nothing while ``|b| <= k sigma``), so a bias
 that is not yet known is not applied, and never more than ``accel_bias_limit`` an axis. Frames: body FRD, navigation NED; m/s^2, rad,
-rad/s, s. The per-sample part is plain floats; the per-fix update (5-10 Hz) is numpy.
+rad/s, s. Plain floats throughout: the per-fix update's arithmetic is
+:mod:`~mavkin.kinematics.accelbias_kf` (in C in the compiled filter).
 """
 
 from __future__ import annotations
@@ -30,8 +31,7 @@ from __future__ import annotations
 import math
 from typing import TYPE_CHECKING
 
-import numpy as np
-
+from . import accelbias_kf
 from .scalar import body_to_nav
 
 if TYPE_CHECKING:
@@ -67,14 +67,11 @@ _REACQUIRE = 25  # fixes (5 s at 5 Hz) with the biases held while it is found ag
 _X, _Y, _Z = (1.0, 0.0, 0.0), (0.0, 1.0, 0.0), (0.0, 0.0, 1.0)
 
 
-def _inverse3(m: np.ndarray) -> np.ndarray:
-    """The inverse of a symmetric positive definite 3x3 matrix, by cofactors (numpy's
-    general solver costs ten times as much at this size)."""
-    (a, b, c), (_, e, f), (_, _, i) = m.tolist()
-    A, B, C = e * i - f * f, c * f - b * i, b * f - c * e
-    det = a * A + b * B + c * C
-    E, F, I_ = a * i - c * c, b * c - a * f, a * e - b * b
-    return np.array([[A, B, C], [B, E, F], [C, F, I_]]) / det
+def _zero_rows_and_columns(P: list, idx) -> None:
+    for i in idx:
+        for j in range(9):
+            P[9 * i + j] = 0.0
+            P[9 * j + i] = 0.0
 
 
 class AccelBias:
@@ -84,6 +81,10 @@ class AccelBias:
     shrinkage and limit from the filter's settings; ``updates``, ``rejected`` (outliers),
     ``skipped`` (fast turns) and ``lost`` count what became of the fixes."""
 
+    # the Kalman filter's arithmetic: plain floats here, its C twin in the compiled filter
+    _propagate = staticmethod(accelbias_kf.propagate)
+    _measure = staticmethod(accelbias_kf.measure)
+
     def __init__(self, settings: ComplementarySettings) -> None:
         self.settings = settings
         self.reset()
@@ -91,13 +92,13 @@ class AccelBias:
     def reset(self) -> None:
         s = self.settings
         self.started = False
-        self.x = np.zeros(9)  # phi (nav, rad), b_a (body, m/s^2), b_g (body, rad/s)
-        self.P = np.diag(
-            [_PHI0_TILT**2] * 2
-            + [_PHI0_HEADING**2]
-            + [s.accel_bias_prior**2] * 3
+        self.x = [0.0] * 9  # phi (nav, rad), b_a (body, m/s^2), b_g (body, rad/s)
+        self.P = [0.0] * 81  # its covariance, row-major
+        for i, v in enumerate(
+            [_PHI0_TILT**2] * 2 + [_PHI0_HEADING**2] + [s.accel_bias_prior**2] * 3
             + [_GYRO_BIAS0**2] * 3
-        )
+        ):  # fmt: skip
+            self.P[10 * i] = v
         self.applied = (0.0, 0.0, 0.0)  # m/s^2, body: what the filter subtracts
         self.updates = 0
         self.rejected = 0
@@ -117,8 +118,8 @@ class AccelBias:
     def start(self, gyro_bias) -> None:
         """From now on (the filter has settled); ``gyro_bias`` its own estimate (rad/s)."""
         self.started = True
-        self.x[6:9] = gyro_bias
-        self._gyro_bias0 = tuple(gyro_bias)
+        self.x[6:9] = (float(gyro_bias[0]), float(gyro_bias[1]), float(gyro_bias[2]))
+        self._gyro_bias0 = tuple(self.x[6:9])
 
     def lose_track(self, gyro_bias=None) -> None:
         """The filter's attitude error is no longer followed (a gap in the fixes or the
@@ -127,23 +128,20 @@ class AccelBias:
         bias keeps what it learnt, held until the attitude error has been found again."""
         self._forget_attitude(_PHI_LOST_TILT, _PHI_LOST_HEADING)
         # the gyro's bias too: what a stuck IMU's error taught it is not a bias
-        P = self.P
-        P[6:9, :] = 0.0
-        P[:, 6:9] = 0.0
+        _zero_rows_and_columns(self.P, (6, 7, 8))
         for i in (6, 7, 8):
-            P[i, i] = _GYRO_BIAS_LOST**2
+            self.P[10 * i] = _GYRO_BIAS_LOST**2
         if gyro_bias is not None:
-            self._gyro_bias0 = tuple(gyro_bias)
+            self._gyro_bias0 = (float(gyro_bias[0]), float(gyro_bias[1]), float(gyro_bias[2]))
         self.x[6:9] = self._gyro_bias0
         self.lost += 1
 
     def _forget_attitude(self, tilt: float, heading: float) -> None:
         P = self.P
-        P[0:3, :] = 0.0
-        P[:, 0:3] = 0.0
-        P[0, 0] = P[1, 1] = tilt**2
-        P[2, 2] = heading**2
-        self.x[0:3] = 0.0
+        _zero_rows_and_columns(P, (0, 1, 2))
+        P[0] = P[10] = tilt**2
+        P[20] = heading**2
+        self.x[0:3] = (0.0, 0.0, 0.0)
         self._dphi = [0.0, 0.0, 0.0]
         self._gyro_var = 0.0
         self._hold = _REACQUIRE
@@ -222,18 +220,17 @@ class AccelBias:
             self.lose_track()
         self._last_fix = t
         x, P = self.x, self.P
-        # sum [NB] dt over the interval: [NB]'s columns, each body axis in NED (a third of
-        # quat_to_dcm's cost on one quaternion, the same bits)
-        M = np.array((body_to_nav(q_mid, _X), body_to_nav(q_mid, _Y), body_to_nav(q_mid, _Z))).T
-        M *= span
+        # sum [NB] dt over the interval, row-major: [NB]'s columns are the body axes in NED
+        cx, cy, cz = body_to_nav(q_mid, _X), body_to_nav(q_mid, _Y), body_to_nav(q_mid, _Z)
+        M = (
+            cx[0] * span, cy[0] * span, cz[0] * span,
+            cx[1] * span, cy[1] * span, cz[1] * span,
+            cx[2] * span, cy[2] * span, cz[2] * span,
+        )  # fmt: skip
         # propagate: phi moved by the filter's turning and the gyro's bias
-        x[0:3] += self._dphi
-        x[0:3] += M @ x[6:9]
-        P[0:3, :] += M @ P[6:9, :]
-        P[:, 0:3] += P[:, 6:9] @ M.T
         q_phi = self._gyro_var + (s.gyro_bias_walk * span) ** 2
         walk_a, walk_g = s.accel_bias_walk**2 * span, s.gyro_bias_walk**2 * span
-        P.flat[::10] += (q_phi, q_phi, q_phi, walk_a, walk_a, walk_a, walk_g, walk_g, walk_g)
+        self._propagate(x, P, M, self._dphi, q_phi, walk_a, walk_g)
         self._dphi = [0.0, 0.0, 0.0]
         self._gyro_var = 0.0
         spin, self._spin = self._spin, 0.0
@@ -242,23 +239,16 @@ class AccelBias:
             # small-angle model: carried through, not measured
             self.skipped += 1
             return False
-        # measure: what was subtracted goes back in, so that the state is the whole bias
-        e = np.asarray(expected, dtype=float)
-        r = np.asarray(measured, dtype=float) - e + M @ np.asarray(self.applied)
-        H = np.zeros((3, 9))
-        H[0, 1], H[0, 2] = e[2], -e[1]  # phi x e = -[e x] phi
-        H[1, 0], H[1, 2] = -e[2], e[0]
-        H[2, 0], H[2, 1] = e[1], -e[0]
-        H[:, 3:6] = M
-        y = r - H @ x
-        HP = H @ P
-        hph = HP @ H.T
+        # measure: what was subtracted goes back in, so that the state is the whole bias;
+        # while finding our attitude error again (``_hold``) the biases are held, their
+        # uncertainty counted (a Schmidt-Kalman "consider" update), until it is known: else
+        # a filter far off after a stuck IMU would be taken for a bias
         acc_var = accel_noise * accel_noise * dt * span  # the accelerometer's white noise
-        S = hph.copy()
-        S.flat[::4] += self._vel_var + acc_var
-        S_inv = _inverse3(S)
-        nis = float(y @ S_inv @ y)
-        if nis > _GATE:
+        nis, excess = self._measure(
+            x, P, M, measured, expected, self.applied, self._vel_var + acc_var, _GATE,
+            self._hold > 0,
+        )  # fmt: skip
+        if excess is None:
             self.rejected += 1
             self._rejected_run += 1
             if self._rejected_run >= _REJECTED_RUN:
@@ -266,25 +256,12 @@ class AccelBias:
                 self._rejected_run = 0
             return False
         self._rejected_run = 0
-        K = (S_inv @ HP).T
         if self._hold:
-            # finding our attitude error again: the biases are held, their uncertainty
-            # counted (a Schmidt-Kalman "consider" update), until it is known; else a
-            # filter far off after a stuck IMU would be taken for a bias
             self._hold -= 1
-            K[3:6, :] = 0.0
-            x += K @ y
-            ikh = np.eye(9) - K @ H
-            P[:] = ikh @ P @ ikh.T + (self._vel_var + acc_var) * (K @ K.T)
-        else:
-            x += K @ y
-            P -= K @ HP
-        P += P.T
-        P *= 0.5
         # the velocity noise, learnt from what the innovations hold beyond the state's share;
         # one innovation counts for at most twice the noise believed (a stuck IMU or a
         # glitch must not teach it that anything goes: it would gate nothing out)
-        seen = (float(y @ y) - float(hph[0, 0] + hph[1, 1] + hph[2, 2])) / 3.0 - acc_var
+        seen = excess / 3.0 - acc_var
         seen = min(max(seen, _VEL_FLOOR**2), 4.0 * self._vel_var, _VEL_MAX**2)
         self._vel_var += _VEL_RATE * (seen - self._vel_var)
         self.updates += 1
@@ -293,8 +270,8 @@ class AccelBias:
             out = []
             lim = s.accel_bias_limit
             for i in (3, 4, 5):
-                b = float(x[i])
-                b = b * max(0.0, 1.0 - k2 * float(P[i, i]) / b / b) if b else 0.0
+                b = x[i]
+                b = b * max(0.0, 1.0 - k2 * P[10 * i] / b / b) if b else 0.0
                 out.append(min(lim, max(-lim, b)))
             self.applied = (out[0], out[1], out[2])
         return True
@@ -302,10 +279,10 @@ class AccelBias:
     @property
     def bias(self) -> tuple[float, float, float]:
         """m/s^2, body FRD: the accelerometer's bias as estimated."""
-        return (float(self.x[3]), float(self.x[4]), float(self.x[5]))
+        return (self.x[3], self.x[4], self.x[5])
 
     @property
     def sigma(self) -> tuple[float, float, float]:
         """m/s^2, body FRD: its 1-sigma uncertainty (the prior while unobservable)."""
-        d = np.diag(self.P)
-        return (math.sqrt(d[3]), math.sqrt(d[4]), math.sqrt(d[5]))
+        P = self.P
+        return (math.sqrt(P[30]), math.sqrt(P[40]), math.sqrt(P[50]))

@@ -72,6 +72,8 @@ def _state(f) -> dict:
     d["q"] = list(f.q)
     d["bias"] = list(f.bias)
     d["t"], d["t0"] = f.t, f.t0
+    # the accelerometer-bias Kalman filter whole (its arithmetic is C in the kernel's)
+    d["ab_x"], d["ab_P"] = list(f._ab.x), list(f._ab.P)
     return d
 
 
