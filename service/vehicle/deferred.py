@@ -368,8 +368,20 @@ def _in_window(sw: SettledWindow | None, t: float) -> int:
     return 1 if sw is not None and sw.start is not None and t >= sw.start else 0
 
 
+# the last row gathered, with the dict and names it came from (held, so that neither's id
+# can be another object's): the propagators hand out the same dict until their next step,
+# and a sample gathers it for the autopilot's scores and for truth's
+_last_row: list = [None, None, ()]
+
+
 def gather_quats(v: array, names: tuple[str, ...], quats: dict) -> None:
-    """A group's row: each member's quaternion in ``names`` order, NaN for a None one."""
-    for n in names:
-        q = quats.get(n)
-        v.extend(_NAN4 if q is None else q)
+    """A group's row: each member's quaternion in ``names`` order, NaN for a None one.
+    ``quats`` must not change after it was first gathered (the propagators' does not)."""
+    memo = _last_row
+    if quats is not memo[0] or names is not memo[1]:
+        row: list[float] = []
+        for n in names:
+            q = quats.get(n)
+            row.extend(_NAN4 if q is None else q)
+        memo[0], memo[1], memo[2] = quats, names, row
+    v.extend(memo[2])
