@@ -213,6 +213,10 @@ def test_analyze_batch_and_streaming_give_the_same_numbers(log, sim_with_reboot_
     batch = analyze(path, progress=False, keep_pipelines=True)
     stream = analyze(path, progress=False, keep_pipelines=True, batch=False)
     assert _without_timing(batch) == _without_timing(stream)
+    # without the series, truth's statistics are gathered a row a sample (_TruthRows)
+    rows = analyze(path, progress=False)
+    assert _without_timing(rows) == _without_timing(stream)
+
     for sysid, pb in batch["_pipelines"].items():
         ps = stream["_pipelines"][sysid]
         compared = 0
@@ -233,6 +237,15 @@ def test_analyze_batch_and_streaming_give_the_same_numbers(log, sim_with_reboot_
     if log == "sim":
         v = batch["vehicles"][0]
         assert v["reboots"] == 1 and v["alerts"], "the reboot and the faults are in the log"
+
+
+def test_truth_is_gathered_a_row_a_sample_only_in_a_batch_without_series():
+    from mavkin.vehicle.series import SeriesRecorder
+    from mavkin.vehicle.truth import TruthScorer
+
+    assert TruthScorer(None, SettledWindow(), deferred=True)._rows is not None
+    assert TruthScorer(SeriesRecorder(), SettledWindow(), deferred=True)._rows is None
+    assert TruthScorer(None, SettledWindow(), deferred=False)._rows is None
 
 
 def test_times_may_be_numpy_floats():

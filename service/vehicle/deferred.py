@@ -280,6 +280,7 @@ class DeferredQuatGroup:
         self._t = array("d")
         self._in = array("b")
         self._v = array("d")  # per sample: each member's quaternion (NaN: none), the reference
+        self.feeder = None  # what gathers rows for this group elsewhere (its fold() first)
 
     def add_quats(self, t: float, quats: dict, ref) -> None:
         """``quats[name]`` (scalar first, or None) against the 3-2-1 angles ``ref`` (rad)."""
@@ -291,11 +292,14 @@ class DeferredQuatGroup:
             self.fold()
 
     def fold(self) -> None:
-        """The gathered block into every member. The members' attitudes and errors are
-        computed in one pass over the block, and the sums of those that had a quaternion
-        at every sample in one more: a live block is a second of samples, too few for
-        numpy's cost per call to vanish, and per member the fold took four times as long
-        (0.9 ms a second at 50 Hz, as much as scoring each sample as it comes)."""
+        """The gathered block into every member (a feeder's first, when one gathers for
+        this group). The members' attitudes and errors are computed in one pass over the
+        block, and the sums of those that had a quaternion at every sample in one more: a
+        live block is a second of samples, too few for numpy's cost per call to vanish, and
+        per member the fold took four times as long (0.9 ms a second at 50 Hz, as much as
+        scoring each sample as it comes)."""
+        if self.feeder is not None:
+            self.feeder.fold()
         m = len(self._t)
         if not m:
             return
@@ -304,11 +308,19 @@ class DeferredQuatGroup:
         v = np.array(self._v, dtype=float).reshape(m, 4 * k + 3)
         inside = np.array(self._in, dtype=bool)
         self._t, self._in, self._v = array("d"), array("b"), array("d")
-        ref = v[:, 4 * k :]
+        self.fold_block(t, inside, v[:, : 4 * k], v[:, 4 * k :])
+
+    def fold_block(
+        self, t: np.ndarray, inside: np.ndarray, quats: np.ndarray, ref: np.ndarray
+    ) -> None:
+        """A block gathered elsewhere: ``quats`` ``(N, 4 k)`` the members' quaternions in
+        ``names`` order (NaN: none), ``ref`` ``(N, 3)`` the angles (rad) they are scored
+        against, at session times ``t``, ``inside`` the settled window."""
+        m, k = len(t), len(self.names)
         # a member's missing quaternion is NaN: its angles and errors are NaN and left out
-        att = quats_to_attitudes(v[:, : 4 * k].reshape(m * k, 4)).reshape(m, k, 3)
+        att = quats_to_attitudes(np.ascontiguousarray(quats).reshape(m * k, 4)).reshape(m, k, 3)
         err = euler_errors_deg(att, ref[:, None, :])
-        have = ~np.isnan(v[:, 0 : 4 * k : 4])
+        have = ~np.isnan(quats[:, 0 : 4 * k : 4])
         every = have.all(axis=0)
         full = [self.members[n] for n, e in zip(self.names, every.tolist(), strict=True) if e]
         if full:

@@ -83,6 +83,7 @@ class DeferredAngleGroup:
             m._group = self
         self._v = array("d")  # per sample: each member's quaternion (NaN: none), the reference
         self._m = 0
+        self.feeder = None  # what gathers rows for this group elsewhere (its fold() first)
 
     def add_quats(self, quats: dict, q_ref) -> None:
         gather_quats(self._v, self.names, quats)
@@ -92,13 +93,19 @@ class DeferredAngleGroup:
             self.fold()
 
     def fold(self) -> None:
+        if self.feeder is not None:
+            self.feeder.fold()
         if not self._m:
             return
         k = len(self.names)
         v = np.array(self._v, dtype=float).reshape(self._m, 4 * k + 4)
         self._v, self._m = array("d"), 0
-        ref = v[:, 4 * k :]
-        for n, q, have in _member_rows(v, self.names):
+        self.fold_block(v[:, : 4 * k], v[:, 4 * k :])
+
+    def fold_block(self, quats: np.ndarray, ref: np.ndarray) -> None:
+        """A block gathered elsewhere: ``quats`` ``(N, 4 k)`` the members' quaternions in
+        ``names`` order (NaN: none) against the quaternions ``ref`` ``(N, 4)``."""
+        for n, q, have in _member_rows(quats, self.names):
             member = self.members[n]
             member._accumulate(q, ref if have is None else ref[have])
             member.n += len(q)

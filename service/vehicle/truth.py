@@ -8,15 +8,18 @@ once the next sample brackets it), and with the autopilot's reports around it.
 from __future__ import annotations
 
 import math
+from array import array
 from collections import deque
 from typing import TYPE_CHECKING
 
+import numpy as np
 from mavkin.events import Truth
 from mavkin.kinematics.scalar import attitude_to_quat, quat_to_attitude
 from mavkin.vehicle.compare import (
     AngleStats,
     ErrorStats,
     SettledWindow,
+    euler_error_deg,
     nlerp,
 )
 from mavkin.vehicle.deferred import (
@@ -24,6 +27,10 @@ from mavkin.vehicle.deferred import (
     LIVE_BLOCK,
     DeferredErrorStats,
     DeferredQuatGroup,
+    _in_window,
+    euler_errors_deg,
+    gather_quats,
+    quats_to_attitudes,
 )
 from mavkin.vehicle.deferred_angles import DeferredAngleGroup, DeferredAngleStats
 
@@ -69,6 +76,8 @@ class TruthScorer:
             self._angle_group.members if group else {n: AngleStats() for n in PROPAGATORS}
         )
         self.latest: Truth | None = None
+        # analyze: one row a truth sample for all of the above instead of a call each
+        self._rows = _TruthRows(self, block) if deferred and series is None else None
         self.reset()
 
     def reset(self) -> None:
@@ -134,6 +143,11 @@ class TruthScorer:
                     series.autopilot_at_truth(ts_t, ap_e)
 
     def _score(self, ts: float, truth_e, q_true, own_q, props_q, accel, t=None) -> None:
+        if self._rows is not None:
+            ax, ay, az = accel
+            tilt = (math.atan2(-ay, -az), math.atan2(ax, math.hypot(ay, az)), truth_e[2])
+            self._rows.add(ts, truth_e, q_true, own_q, props_q, tilt)
+            return
         if self.series is None:
             self.own.add_quat(ts, own_q, truth_e)
         else:
@@ -156,3 +170,61 @@ class TruthScorer:
                     angles[name] = self.gyro_angle[name].add_quats(qg, q_true)
         if self.series is not None:
             self.series.truth(ts, truth_e, own_e, angle, angles, t)
+
+
+_ROW = 32  # t, settled, truth (3-2-1, quaternion), ours, the tilt's angles, the four's
+
+
+class _TruthRows:
+    """What :class:`TruthScorer` scores against one truth sample, gathered as one row
+    (one call a sample instead of five) and handed, a block at a time, to the same
+    deferred statistics and groups as the samples one by one would have been: the same
+    blocks, the same numbers (tests/test_batch.py compares the whole analysis)."""
+
+    def __init__(self, scorer: TruthScorer, block: int) -> None:
+        self.scorer = scorer
+        self.block = block
+        self._v = array("d")
+        self._m = 0
+        for stats in (scorer.own, scorer.accel_tilt, scorer.angle):
+            stats._group = self  # their reads fold this first
+        scorer._gyro_group.feeder = self
+        scorer._angle_group.feeder = self
+
+    def add(self, ts: float, truth_e, q_true, own_q, props_q: dict, tilt) -> None:
+        v = self._v
+        v.append(ts)
+        v.append(_in_window(self.scorer.own.settled, ts))
+        v.extend(truth_e)
+        v.extend(q_true)
+        v.extend(own_q)
+        v.extend(tilt)
+        gather_quats(v, PROPAGATORS, props_q)
+        self._m += 1
+        if self._m >= self.block:
+            self.fold()
+
+    def fold(self) -> None:
+        m = self._m
+        if not m:
+            return
+        sc = self.scorer
+        v = np.array(self._v, dtype=float).reshape(m, _ROW)
+        self._v, self._m = array("d"), 0
+        t, inside = v[:, 0], v[:, 1] != 0.0
+        truth_e, q_true, own_q, tilt, props = (
+            v[:, 2:5], v[:, 5:9], v[:, 9:13], v[:, 13:16], v[:, 16:32]
+        )  # fmt: skip
+        last = v[-1].tolist()
+        own = sc.own
+        own.n += m
+        own._last = euler_error_deg(quat_to_attitude(*last[9:13]), last[2:5])
+        own._accumulate(t, inside, euler_errors_deg(quats_to_attitudes(own_q), truth_e))
+        at = sc.accel_tilt
+        at.n += m
+        at._last = euler_error_deg(last[13:16], last[2:5])
+        at._accumulate(t, inside, euler_errors_deg(tilt, truth_e))
+        sc.angle.n += m
+        sc.angle._accumulate(own_q, q_true)
+        sc._gyro_group.fold_block(t, inside, props, truth_e)
+        sc._angle_group.fold_block(props, q_true)
