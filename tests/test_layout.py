@@ -28,6 +28,7 @@ RANK = {
     "runner": 4,
     "view": 4,
     "session": 5,
+    "split": 5,
     "outlets": 6,
     "commands": 7,
     "__main__": 8,
