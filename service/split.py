@@ -156,6 +156,7 @@ def run_split(
     child = ctx.Process(target=_child, args=(path, send), name="mavkin-ingest", daemon=True)
     child.start()
     send.close()  # ours: only the child writes; its end closing is our end of stream
+    finished = False
     try:
         while True:
             if not recv.poll(_WAIT_S):
@@ -173,6 +174,7 @@ def run_split(
                 if progress is not None and msg[1] is not None:
                     progress(*msg[1])
             elif msg[0] == "end":
+                finished = True
                 return msg[1]
             else:
                 _, kind, text = msg
@@ -181,7 +183,9 @@ def run_split(
                 raise RuntimeError(f"ingestion failed: {kind}: {text}")
     finally:
         recv.close()
+        if not finished:  # we stopped early (an error here, ^C): it must not linger
+            child.kill()
         child.join(5.0)
-        if child.is_alive():  # we stopped early (an error here, ^C): it must not linger
+        if child.is_alive():
             child.kill()
             child.join()

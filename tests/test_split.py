@@ -190,3 +190,44 @@ def test_a_bounded_counter_keeps_its_counts_limit_and_overflow_across_processes(
     assert (back.limit, back.overflow_keys) == (2, 2)
     back.add(50)  # still bounded after the crossing
     assert back[OTHER] == 3 and len(back) == 3
+
+
+def test_an_interrupted_analysis_exits_130_and_leaves_no_process(square_log, tmp_path):
+    import signal
+    import subprocess
+    import sys
+
+    # a path of its own, to find the processes by; the flight five times over (its clock
+    # going back each time, as reboots), so that it is still being read at the ^C
+    log = str(tmp_path / "interrupted.tlog")
+    with open(square_log, "rb") as f:
+        data = f.read()
+    with open(log, "wb") as f:
+        f.write(data * 5)
+
+    def running() -> list[int]:
+        pids = []
+        for pid in os.listdir("/proc"):
+            try:
+                with open(f"/proc/{pid}/cmdline", "rb") as f:
+                    if log.encode() in f.read():
+                        pids.append(int(pid))
+            except OSError:
+                pass
+        return pids
+
+    p = subprocess.Popen(
+        [sys.executable, "-m", "mavkin", "analyze", "--no-progress", log],
+        stdout=subprocess.PIPE, stderr=subprocess.PIPE, text=True,
+        preexec_fn=lambda: signal.signal(signal.SIGINT, signal.SIG_DFL),
+    )  # fmt: skip
+    # wait (bounded) for the second process, then ^C the first one only
+    for _ in range(200):
+        if len(running()) >= 2 or p.poll() is not None:
+            break
+        threading.Event().wait(0.05)
+    assert len(running()) >= 2, "the child never started"
+    p.send_signal(signal.SIGINT)
+    out, err = p.communicate(timeout=60)
+    assert p.returncode == 130 and "Traceback" not in err
+    assert running() == []
