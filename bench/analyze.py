@@ -6,7 +6,8 @@ and a one-hour log's wall time and peak memory.
    as the baseline, pymavlink's ``parse_buffer`` of the same frames. Medians of 3.
    analyze runs as ``mavkin analyze`` does, with ``jobs`` the core count: on two cores
    the log is read and ingested in a second process (``mavkin.split``); the row with
-   ``jobs=1`` is everything in one process, for comparison.
+   ``jobs=1`` is everything in one process, for comparison. The garbage collector is
+   tuned as ``mavkin analyze`` tunes it (``tune_gc``): this measures the command.
 2. A one-hour 50 Hz simulator tlog through ``mavkin analyze --json`` in a child process:
    wall time and peak RSS (the child's VmHWM plus its ingestion process's). Goal
    (issue 11): <= 10 s and <= 300 MB.
@@ -28,6 +29,7 @@ sys.path[:] = [p for p in sys.path if os.path.abspath(p or ".") != _HERE]
 sys.path.insert(0, os.path.dirname(_HERE))
 
 from mavkin.commands.analyze import analyze  # noqa: E402
+from mavkin.commands.tuning import tune_gc  # noqa: E402
 from mavkin.sim import Simulator  # noqa: E402
 from mavkin.sim.simulator import EPOCH0  # noqa: E402
 from mavkin.sources.tlog import TlogSource, TlogWriter  # noqa: E402
@@ -58,6 +60,7 @@ def main() -> None:
         return p.parse_buffer(blob)
 
     n = len(bare())
+    tune_gc()  # as cmd_analyze does (the bare parse after it runs with it too)
     jobs = os.cpu_count() or 1
     a = median_time(lambda: analyze(path, progress=False, jobs=jobs), repeat=3)
     a1 = median_time(lambda: analyze(path, progress=False, jobs=1), repeat=3)
