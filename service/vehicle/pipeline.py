@@ -314,7 +314,11 @@ class VehiclePipeline:
             self.accel_changes.append((ts, choice.name, choice.own_norm_g))
         f.update(ev.t, ev.gyro, accel, ev.mag, vel, acc)
         ap = self.vs_autopilot.latest
-        turning = ap is not None and max(map(abs, ap.rates)) >= TURNING_RAD_S
+        if ap is None:
+            turning = False
+        else:
+            r = ap.rates  # three, always (a generator over them cost 1 % of analyze)
+            turning = max(abs(r[0]), abs(r[1]), abs(r[2])) >= TURNING_RAD_S
         self.evidence.imu(ts, ev.source, ev.gyro, ev.accel, ev.mag, f.diag, turning)
         out: list[Update] = []
         if not f.diag.aligned:
