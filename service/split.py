@@ -151,7 +151,8 @@ def run_split(
     cannot be read, RuntimeError when the child fails otherwise."""
     # a fork copies the locks other threads may hold (a server's, in a test): with any
     # thread running, the child starts afresh instead (slower by its imports)
-    ctx = multiprocessing.get_context("fork" if threading.active_count() == 1 else "spawn")
+    fork = threading.active_count() == 1 and "fork" in multiprocessing.get_all_start_methods()
+    ctx = multiprocessing.get_context("fork" if fork else "spawn")
     recv, send = ctx.Pipe(duplex=False)
     child = ctx.Process(target=_child, args=(path, send), name="mavkin-ingest", daemon=True)
     child.start()

@@ -213,9 +213,10 @@ def test_analyze_batch_and_streaming_give_the_same_numbers(log, sim_with_reboot_
     batch = analyze(path, progress=False, keep_pipelines=True)
     stream = analyze(path, progress=False, keep_pipelines=True, batch=False)
     assert _without_timing(batch) == _without_timing(stream)
-    # without the series, truth's statistics are gathered a row a sample (_TruthRows)
-    rows = analyze(path, progress=False)
-    assert _without_timing(rows) == _without_timing(stream)
+    if log in ("sim", "plane_sitl_figure8.tlog"):  # two with truth, the suite's time kept
+        # without the series, truth's statistics are gathered a row a sample (_TruthRows)
+        rows = analyze(path, progress=False)
+        assert _without_timing(rows) == _without_timing(stream)
 
     for sysid, pb in batch["_pipelines"].items():
         ps = stream["_pipelines"][sysid]

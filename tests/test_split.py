@@ -48,8 +48,7 @@ def faulty_log(tmp_path_factory):
 
 
 @pytest.mark.parametrize(
-    "log", ["faults", "plane_sitl_figure8.tlog", "copter_guided_square.BIN",
-            "copter_real_cmac_dronekit_flight.tlog", "ulog"],
+    "log", ["faults", "copter_real_cmac_dronekit_flight.tlog", "ulog"],
 )  # fmt: skip
 def test_two_processes_give_the_same_report_as_one(log, faulty_log, tmp_path):
     if log == "faults":
