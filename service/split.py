@@ -62,6 +62,10 @@ def decode(rows: list[tuple]) -> list[Event]:
     return [types[i](*fields) for i, fields in rows]
 
 
+class IngestionProcessError(RuntimeError):
+    """The ingestion process failed or died (not the log: that is a SourceError)."""
+
+
 @dataclass
 class Ingested:
     """What the child's side of a log ends with, for the report."""
@@ -148,7 +152,7 @@ def run_split(
 ) -> Ingested:
     """The log at ``path`` ingested in a child process, its events through ``hub`` here;
     ``progress(done, total)`` as the source reports it. Raises SourceError when the log
-    cannot be read, RuntimeError when the child fails otherwise."""
+    cannot be read, IngestionProcessError when the child fails or dies otherwise."""
     # a fork copies the locks other threads may hold (a server's, in a test): with any
     # thread running, the child starts afresh instead (slower by its imports)
     fork = threading.active_count() == 1 and "fork" in multiprocessing.get_all_start_methods()
@@ -162,12 +166,12 @@ def run_split(
         while True:
             if not recv.poll(_WAIT_S):
                 if not child.is_alive() and not recv.poll(0):
-                    raise RuntimeError(f"the ingestion process ended ({child.exitcode})")
+                    raise IngestionProcessError(f"the ingestion process ended ({child.exitcode})")
                 continue
             try:
                 msg = pickle.loads(recv.recv_bytes())
             except (EOFError, OSError):  # closed, or cut off in a message: it died
-                raise RuntimeError(
+                raise IngestionProcessError(
                     f"the ingestion process ended before the log did ({child.exitcode})"
                 ) from None
             if msg[0] == "events":
@@ -181,7 +185,7 @@ def run_split(
                 _, kind, text = msg
                 if kind == "source":
                     raise SourceError(text)
-                raise RuntimeError(f"ingestion failed: {kind}: {text}")
+                raise IngestionProcessError(f"ingestion failed: {kind}: {text}")
     finally:
         recv.close()
         if not finished:  # we stopped early (an error here, ^C): it must not linger

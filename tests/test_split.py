@@ -16,7 +16,7 @@ from mavkin import events as ev
 from mavkin.commands.analyze import analyze
 from mavkin.sim.faults import Fault
 from mavkin.sources import SourceError
-from mavkin.split import _TYPES, decode, encode, run_split
+from mavkin.split import _TYPES, IngestionProcessError, decode, encode, run_split
 from mavkin.vehicle.pipeline import PipelineSettings
 from mavkin.vehicle.series import series_rows
 
@@ -125,7 +125,7 @@ def test_a_child_that_dies_is_an_error_not_a_hang(faulty_log):
             if child.name == "mavkin-ingest":
                 child.kill()
 
-    with pytest.raises(RuntimeError, match="ingestion process ended"):
+    with pytest.raises(IngestionProcessError, match="ingestion process ended"):
         run_split(faulty_log, Session().hub, progress=kill)
     assert not multiprocessing.active_children()
 
@@ -191,42 +191,68 @@ def test_a_bounded_counter_keeps_its_counts_limit_and_overflow_across_processes(
     assert back[OTHER] == 3 and len(back) == 3
 
 
-def test_an_interrupted_analysis_exits_130_and_leaves_no_process(square_log, tmp_path):
-    import signal
-    import subprocess
-    import sys
-
-    # a path of its own, to find the processes by; the flight five times over (its clock
-    # going back each time, as reboots), so that it is still being read at the ^C
-    log = str(tmp_path / "interrupted.tlog")
+def _long_log(square_log, tmp_path) -> str:
+    """A path of its own, to find the processes by; the flight five times over (its clock
+    going back each time, as reboots), so that it is still being read a second later."""
+    log = str(tmp_path / "long.tlog")
     with open(square_log, "rb") as f:
         data = f.read()
     with open(log, "wb") as f:
         f.write(data * 5)
+    return log
 
-    def running() -> list[int]:
-        pids = []
-        for pid in os.listdir("/proc"):
-            try:
-                with open(f"/proc/{pid}/cmdline", "rb") as f:
-                    if log.encode() in f.read():
-                        pids.append(int(pid))
-            except OSError:
-                pass
-        return pids
+
+def _processes_of(log: str) -> list[int]:
+    """The pids whose command line names ``log`` (the analysis and its forked child)."""
+    pids = []
+    for pid in os.listdir("/proc"):
+        try:
+            with open(f"/proc/{pid}/cmdline", "rb") as f:
+                if log.encode() in f.read():
+                    pids.append(int(pid))
+        except OSError:
+            pass
+    return pids
+
+
+def _analysis_with_its_child(log: str):
+    import signal
+    import subprocess
+    import sys
 
     p = subprocess.Popen(
         [sys.executable, "-m", "mavkin", "analyze", "--no-progress", log],
         stdout=subprocess.PIPE, stderr=subprocess.PIPE, text=True,
         preexec_fn=lambda: signal.signal(signal.SIGINT, signal.SIG_DFL),
     )  # fmt: skip
-    # wait (bounded) for the second process, then ^C the first one only
-    for _ in range(200):
-        if len(running()) >= 2 or p.poll() is not None:
+    for _ in range(200):  # bounded: the second process appears within a second or two
+        if len(_processes_of(log)) >= 2 or p.poll() is not None:
             break
         threading.Event().wait(0.05)
-    assert len(running()) >= 2, "the child never started"
-    p.send_signal(signal.SIGINT)
+    pids = _processes_of(log)
+    assert len(pids) >= 2, "the child never started"
+    return p, [pid for pid in pids if pid != p.pid]
+
+
+def test_an_interrupted_analysis_exits_130_and_leaves_no_process(square_log, tmp_path):
+    import signal
+
+    log = _long_log(square_log, tmp_path)
+    p, _ = _analysis_with_its_child(log)
+    p.send_signal(signal.SIGINT)  # ^C to the analysis only
     out, err = p.communicate(timeout=60)
     assert p.returncode == 130 and "Traceback" not in err
-    assert running() == []
+    assert _processes_of(log) == []
+
+
+def test_a_killed_ingestion_process_is_a_clear_error(square_log, tmp_path):
+    import signal
+
+    log = _long_log(square_log, tmp_path)
+    p, children = _analysis_with_its_child(log)
+    for pid in children:
+        os.kill(pid, signal.SIGKILL)
+    out, err = p.communicate(timeout=60)
+    assert p.returncode == 1 and out == ""
+    assert "mavkin: the ingestion process ended" in err and "--jobs 1" in err
+    assert "Traceback" not in err

@@ -368,6 +368,7 @@ def main(argv: list[str] | None = None) -> int:
     from mavkin.mavlink.signing import SigningKeyError
     from mavkin.outlets.zenoh.options import ZenohConfigError
     from mavkin.sources import SourceError
+    from mavkin.split import IngestionProcessError
     from mavkin.transport import TransportError
 
     try:
@@ -381,6 +382,9 @@ def main(argv: list[str] | None = None) -> int:
     except (SourceError, TransportError, ZenohConfigError, SigningKeyError) as exc:
         print(f"mavkin: {exc}", file=sys.stderr)
         return 2
+    except IngestionProcessError as exc:
+        print(f"mavkin: {exc}; --jobs 1 analyses the log in one process", file=sys.stderr)
+        return 1
     except KeyboardInterrupt:
         return 130
     except BrokenPipeError:
