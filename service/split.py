@@ -29,7 +29,7 @@ from mavkin import events as _events
 from mavkin.events import Event
 from mavkin.hub import Hub
 from mavkin.ingest import Ingestor
-from mavkin.runner import process, route
+from mavkin.runner import run_sync
 from mavkin.sources import SourceError, open_source
 
 BATCH = 2048  # events a message across the pipe (run_sync hands the hub the same)
@@ -77,8 +77,8 @@ class Ingested:
 
 
 class _Outbox:
-    """Stands in for the hub in :func:`~mavkin.runner.route`: the events it keeps go
-    into the pipe instead of the pipelines."""
+    """Stands in for the hub in :func:`~mavkin.runner.run_sync`: the events it is given
+    go into the pipe instead of the pipelines."""
 
     def __init__(self, conn, source) -> None:
         self.conn = conn
@@ -109,24 +109,13 @@ def _peak_rss_kb() -> int | None:
 
 
 def _child(path: str, conn) -> None:
-    """The child: ``run_sync``'s loop, with the pipe where the hub was."""
+    """The child: :func:`~mavkin.runner.run_sync`, with the pipe where the hub was."""
     try:
         source = open_source(path)
         try:
             ingestor = Ingestor()
             box = _Outbox(conn, source)
-            items = source.chunks() if source.kind == "mavlink" else source.events()
-            out: list[Event] = []
-            t_last = 0.0
-            for item in items:
-                process(item, ingestor, out)
-                if isinstance(item, tuple):
-                    t_last = item[0]
-                if len(out) >= BATCH:
-                    route(out, ingestor, source, box)
-                    out = []
-            route(out, ingestor, source, box)
-            route(ingestor.flush(t_last), ingestor, source, box)
+            run_sync(source, ingestor, box, batch=BATCH)  # publish() is all it asks of a hub
             box.send()
             done = Ingested(ingestor, source.records(), source.damage(), _peak_rss_kb())
         finally:
