@@ -195,6 +195,14 @@ class DeferredErrorStats:
             err = euler_errors_deg(quats_to_attitudes(v[:, :4]), v[:, 4:])
         self._accumulate(t, inside, err)
 
+    def add_block(self, t: np.ndarray, inside: np.ndarray, err: np.ndarray, last) -> None:
+        """Errors gathered elsewhere (a group, a feeder; ``err`` deg ``(N, 3)`` at session
+        times ``t``, ``inside`` the settled window), ``last`` the latest as :attr:`last`
+        gives it."""
+        self.n += len(err)
+        self._last = last
+        self._accumulate(t, inside, err)
+
     def _accumulate(self, t: np.ndarray, inside: np.ndarray, err: np.ndarray) -> None:
         """Errors (deg, ``(N, 3)``) at session times ``t``, ``inside`` the settled window."""
         self._sq += (err * err).sum(axis=0)
@@ -329,11 +337,8 @@ class DeferredQuatGroup:
             if every[i] or not have[:, i].any():
                 continue
             h = have[:, i]
-            member = self.members[n]
             e = err[h, i]
-            member.n += len(e)
-            member._last = tuple(e[-1].tolist())
-            member._accumulate(t[h], inside[h], e)
+            self.members[n].add_block(t[h], inside[h], e, tuple(e[-1].tolist()))
 
 
 def _accumulate_together(

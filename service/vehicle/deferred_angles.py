@@ -57,6 +57,11 @@ class DeferredAngleStats:
         self._v = array("d")
         self._accumulate(v[:, :4], v[:, 4:])
 
+    def add_block(self, q1: np.ndarray, q2: np.ndarray) -> None:
+        """Pairs gathered elsewhere (a group, a feeder): ``(N, 4)`` each."""
+        self.n += len(q1)
+        self._accumulate(q1, q2)
+
     def _accumulate(self, q1: np.ndarray, q2: np.ndarray) -> None:
         d = np.abs((q1 * q2).sum(axis=1))
         a = np.degrees(2.0 * np.arccos(np.minimum(1.0, d)))
@@ -106,6 +111,4 @@ class DeferredAngleGroup:
         """A block gathered elsewhere: ``quats`` ``(N, 4 k)`` the members' quaternions in
         ``names`` order (NaN: none) against the quaternions ``ref`` ``(N, 4)``."""
         for n, q, have in _member_rows(quats, self.names):
-            member = self.members[n]
-            member._accumulate(q, ref if have is None else ref[have])
-            member.n += len(q)
+            self.members[n].add_block(q, ref if have is None else ref[have])

@@ -215,16 +215,13 @@ class _TruthRows:
         truth_e, q_true, own_q, tilt, props = (
             v[:, 2:5], v[:, 5:9], v[:, 9:13], v[:, 13:16], v[:, 16:32]
         )  # fmt: skip
+        # the latest errors as the statistics' own ``last`` gives them, per sample
         last = v[-1].tolist()
-        own = sc.own
-        own.n += m
-        own._last = euler_error_deg(quat_to_attitude(*last[9:13]), last[2:5])
-        own._accumulate(t, inside, euler_errors_deg(quats_to_attitudes(own_q), truth_e))
-        at = sc.accel_tilt
-        at.n += m
-        at._last = euler_error_deg(last[13:16], last[2:5])
-        at._accumulate(t, inside, euler_errors_deg(tilt, truth_e))
-        sc.angle.n += m
-        sc.angle._accumulate(own_q, q_true)
+        own_last = euler_error_deg(quat_to_attitude(*last[9:13]), last[2:5])
+        own_err = euler_errors_deg(quats_to_attitudes(own_q), truth_e)
+        sc.own.add_block(t, inside, own_err, own_last)
+        tilt_last = euler_error_deg(last[13:16], last[2:5])
+        sc.accel_tilt.add_block(t, inside, euler_errors_deg(tilt, truth_e), tilt_last)
+        sc.angle.add_block(own_q, q_true)
         sc._gyro_group.fold_block(t, inside, props, truth_e)
         sc._angle_group.fold_block(props, q_true)
