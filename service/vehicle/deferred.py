@@ -300,12 +300,9 @@ class DeferredQuatGroup:
             self.fold()
 
     def fold(self) -> None:
-        """The gathered block into every member (a feeder's first, when one gathers for
-        this group). The members' attitudes and errors are computed in one pass over the
-        block, and the sums of those that had a quaternion at every sample in one more: a
-        live block is a second of samples, too few for numpy's cost per call to vanish, and
-        per member the fold took four times as long (0.9 ms a second at 50 Hz, as much as
-        scoring each sample as it comes)."""
+        """The gathered block into every member (a feeder's first, if any), in one pass
+        and the full members' sums in one more: a live block is a second of samples, and
+        per member the fold took four times as long (0.9 ms a second at 50 Hz)."""
         if self.feeder is not None:
             self.feeder.fold()
         m = len(self._t)
@@ -385,9 +382,8 @@ def _in_window(sw: SettledWindow | None, t: float) -> int:
     return 1 if sw is not None and sw.start is not None and t >= sw.start else 0
 
 
-# the last row gathered, with the dict and names it came from (held, so that neither's id
-# can be another object's): the propagators hand out the same dict until their next step,
-# and a sample gathers it for the autopilot's scores and for truth's
+# the last row, with the dict and names it came from (held: no other object takes their
+# ids); the propagators' dict is the same until their next step, gathered twice a sample
 _last_row: list = [None, None, ()]
 
 
