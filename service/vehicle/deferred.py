@@ -382,19 +382,8 @@ def _in_window(sw: SettledWindow | None, t: float) -> int:
     return 1 if sw is not None and sw.start is not None and t >= sw.start else 0
 
 
-# the last row, with the dict and names it came from (held: no other object takes their
-# ids); the propagators' dict is the same until their next step, gathered twice a sample
-_last_row: list = [None, None, ()]
-
-
 def gather_quats(v: array, names: tuple[str, ...], quats: dict) -> None:
-    """A group's row: each member's quaternion in ``names`` order, NaN for a None one.
-    ``quats`` must not change after it was first gathered (the propagators' does not)."""
-    memo = _last_row
-    if quats is not memo[0] or names is not memo[1]:
-        row: list[float] = []
-        for n in names:
-            q = quats.get(n)
-            row.extend(_NAN4 if q is None else q)
-        memo[0], memo[1], memo[2] = quats, names, row
-    v.extend(memo[2])
+    """A group's row: each member's quaternion in ``names`` order, NaN for a None one."""
+    for n in names:
+        q = quats.get(n)
+        v.extend(_NAN4 if q is None else q)

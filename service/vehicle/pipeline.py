@@ -235,31 +235,17 @@ class VehiclePipeline:
     # ---------------------------------------------------------------- input
 
     def handle(self, ev: Event) -> list[Update]:
-        kind = type(ev)
-        counts = self.counts
-        name = kind.__name__
-        counts[name] = counts.get(name, 0) + 1
-        # the three streams at the IMU's rate first, by exact type (most of a log's events)
-        if kind is ImuSample:
-            return self._imu(ev) if self.order.fresh("ImuSample", ev) else []
-        if kind is AttitudeReport:
-            if not self.order.fresh("AttitudeReport", ev):
+        name = type(ev).__name__
+        self.counts[name] = self.counts.get(name, 0) + 1
+        # the three streams at the IMU's rate first (most of a log's events), stale ones out
+        if isinstance(ev, ImuSample | AttitudeReport | Truth):
+            if not self.order.fresh(name, ev):
                 return []
+            if isinstance(ev, ImuSample):
+                return self._imu(ev)
+            if isinstance(ev, Truth):
+                return self._truth(ev)
             return self._onboard(ev) if ev.source in ONBOARD_DCM else self._attitude(ev)
-        if kind is Truth:
-            return self._truth(ev) if self.order.fresh("Truth", ev) else []
-        return self._handle_other(ev)
-
-    def _handle_other(self, ev: Event) -> list[Update]:
-        name = type(ev).__name__  # (a subclass of one of the three comes here too)
-        if isinstance(ev, ImuSample | AttitudeReport | Truth) and not self.order.fresh(name, ev):
-            return []
-        if isinstance(ev, ImuSample):
-            return self._imu(ev)
-        if isinstance(ev, AttitudeReport):
-            return self._onboard(ev) if ev.source in ONBOARD_DCM else self._attitude(ev)
-        if isinstance(ev, Truth):
-            return self._truth(ev)
         if isinstance(ev, GpsFix):
             return self._gps(ev)
         if isinstance(ev, AUTOPILOT_REPORTS):
