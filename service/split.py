@@ -5,7 +5,7 @@ decoding and checking the log (the :class:`~mavkin.ingest.Ingestor`), and our
 estimators and comparisons (the hub's pipelines). :func:`run_split` runs the first in
 a child process and the second here, so that a log takes the time of its larger half
 on two cores instead of both. The events cross a pipe in batches, as plain tuples
-(about a third of pickle's cost for the dataclasses, both ways), in the order
+(cheaper both ways than pickling the dataclasses), in the order
 ingestion made them: the pipelines see exactly what :func:`~mavkin.runner.run_sync`
 would have given them, and the analysis is the same to the bit (tests/test_split.py).
 
