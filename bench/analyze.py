@@ -3,7 +3,7 @@ and a one-hour log's wall time and peak memory.
 
 1. A 10-minute simulator tlog (square, RAW_IMU and attitude at 50 Hz, truth, GPS):
    ``mavkin analyze`` (ingestion, our filter, every comparison, the report object) and,
-   as the baseline, pymavlink's ``parse_buffer`` of the same frames. Medians of 3.
+   as the baseline, pymavlink's ``parse_buffer`` of the same frames. Medians of 5, the three timed in turns (a slow spell falls on all alike).
    analyze runs as ``mavkin analyze`` does, with ``jobs`` the core count: on two cores
    the log is read and ingested in a second process (``mavkin.split``); the row with
    ``jobs=1`` is everything in one process, for comparison. The garbage collector is
@@ -35,7 +35,7 @@ from mavkin.sim.simulator import EPOCH0  # noqa: E402
 from mavkin.sources.tlog import TlogSource, TlogWriter  # noqa: E402
 from pymavlink.dialects.v20 import ardupilotmega as mavlink  # noqa: E402
 
-from bench._timing import median_time, record  # noqa: E402
+from bench._timing import median_times, record  # noqa: E402
 
 MINUTES = float(os.environ.get("MAVKIN_BENCH_MINUTES", 10))
 HOUR_S = float(os.environ.get("MAVKIN_BENCH_LONG_S", 3600))
@@ -62,11 +62,19 @@ def main() -> None:
     n = len(bare())
     tune_gc()  # as cmd_analyze does (the bare parse after it runs with it too)
     jobs = os.cpu_count() or 1
-    a = median_time(lambda: analyze(path, progress=False, jobs=jobs), repeat=3)
-    a1 = median_time(lambda: analyze(path, progress=False, jobs=1), repeat=3)
-    b = median_time(bare, repeat=3)
+    m = median_times(
+        {
+            "analyze": lambda: analyze(path, progress=False, jobs=jobs),
+            "one process": lambda: analyze(path, progress=False, jobs=1),
+            "bare": bare,
+        },
+        repeat=5,
+    )
+    a, a1, b = m["analyze"], m["one process"], m["bare"]
     procs = analyze(path, progress=False, jobs=jobs)["timing"]["processes"]
-    print(f"{jobs} cores; a {MINUTES:g}-minute simulator tlog, {n:,} frames, median of 3")
+    print(
+        f"{jobs} cores; a {MINUTES:g}-minute simulator tlog, {n:,} frames, median of 5, timed in turns"
+    )
     print(f"  mavkin analyze ({procs} processes)  : {a:6.2f} s  {n / a:9,.0f} msg/s")
     print(f"  mavkin analyze (one process) : {a1:6.2f} s  {n / a1:9,.0f} msg/s")
     print(f"  pymavlink parse_buffer (bare): {b:6.2f} s  {n / b:9,.0f} msg/s")

@@ -23,7 +23,7 @@ from mavkin.sim.simulator import EPOCH0  # noqa: E402
 from mavkin.sources.tlog import TlogSource, TlogWriter  # noqa: E402
 from pymavlink.dialects.v20 import ardupilotmega as mavlink  # noqa: E402
 
-from bench._timing import median_time, record  # noqa: E402
+from bench._timing import median_times, record  # noqa: E402
 
 MINUTES = float(os.environ.get("MAVKIN_BENCH_MINUTES", 10))
 
@@ -63,12 +63,11 @@ def main() -> None:
         crc = "fastcrc"
     except ImportError:
         crc = "pure-Python CRC"
-    a = median_time(ours, repeat=5)
-    b = median_time(bare, repeat=5)
-    c = median_time(bare_per_record, repeat=5)
+    m = median_times({"ours": ours, "bare": bare, "per record": bare_per_record}, repeat=5)
+    a, b, c = m["ours"], m["bare"], m["per record"]
     events = ours().stats.events
     print(
-        f"ingestion of a {MINUTES:g}-minute simulator tlog: {n:,} frames, {len(blob) / 1e6:.1f} MB ({crc}); median of 5"
+        f"ingestion of a {MINUTES:g}-minute simulator tlog: {n:,} frames, {len(blob) / 1e6:.1f} MB ({crc}); median of 5, timed in turns"
     )
     print(
         f"  mavkin ingestion (frames -> SI events): {a * 1e3:8.1f} ms  {n / a:10,.0f} msg/s  ({events:,} events)"
