@@ -1,13 +1,14 @@
 """The compiled parts of mavkin: the gyro-only propagators (kinematics/_propagators.c),
 the complementary filter's per-sample update (kinematics/_complementary.c) and its
-accelerometer-bias Kalman arithmetic (kinematics/_accelbias.c), and the framer's
+accelerometer-bias Kalman arithmetic (kinematics/_accelbias.c), the dead reckoning
+(kinematics/_navigation.c), and the framer's
 one-whole-frame path (service/mavlink/_framing.c).
 
 Everything else is in pyproject.toml. The extensions are optional: where no C compiler is
 found, pip installs mavkin without them and the Python references run instead
 (``mavkin.kinematics.propagators.COMPILED`` and
-``mavkin.kinematics.complementary_compiled.COMPILED`` and ``mavkin.mavlink.framing.COMPILED``
-say which).
+``mavkin.kinematics.complementary_compiled.COMPILED``, ``mavkin.kinematics.navigation.COMPILED``
+and ``mavkin.mavlink.framing.COMPILED`` say which).
 """
 
 from setuptools import Extension, setup
@@ -22,7 +23,7 @@ setup(
             extra_compile_args=["-O2", "-ffp-contract=off"],
             optional=True,
         )
-        for name in ("_propagators", "_complementary", "_accelbias")
+        for name in ("_propagators", "_complementary", "_accelbias", "_navigation")
     ]
     + [
         Extension(

@@ -9,14 +9,27 @@ Both work in a local NED frame about a home point (m), with plain floats.
   corrected at each GPS fix by a small complementary filter on position and
   velocity (gains ``k_pos``, ``k_vel``) that also learns a navigation-frame
   acceleration bias (``k_bias``); free-running without fixes.
+
+These classes are the reference. ``_navigation.c`` has both in C, with the same
+attributes and methods and the same arithmetic to the bit; :func:`planar_dead_reckoner`
+and :func:`strapdown_navigator` give the compiled ones where pip built them
+(:data:`COMPILED`; ``MAVKIN_PURE_PYTHON=1`` forces the reference).
 """
 
 from __future__ import annotations
 
-import math
+import os
 from dataclasses import dataclass
 
 from .deadreckoning import STANDARD_GRAVITY, planar_step
+
+try:
+    from ._navigation import Planar as _Planar
+    from ._navigation import Strapdown as _Strapdown
+except ImportError:  # built without a C compiler: the reference runs
+    _Planar = _Strapdown = None
+
+COMPILED = _Planar is not None and os.environ.get("MAVKIN_PURE_PYTHON") != "1"
 
 
 class PlanarDeadReckoner:
@@ -24,13 +37,11 @@ class PlanarDeadReckoner:
         self.x = self.y = 0.0
         self.started = False
         self.t: float | None = None
-        self.distance = 0.0  # m travelled since the last restart
 
     def restart(self, north: float, east: float, t: float) -> None:
         self.x, self.y = north, east
         self.started = True
         self.t = t
-        self.distance = 0.0
 
     def step(
         self, t: float, heading: float, u: float, v: float = 0.0, yaw_rate: float = 0.0
@@ -44,7 +55,6 @@ class PlanarDeadReckoner:
             return
         # start-of-step heading so that the exact arc ends at ``heading``
         self.x, self.y, _ = planar_step(self.x, self.y, heading - yaw_rate * dt, u, v, yaw_rate, dt)
-        self.distance += math.hypot(u, v) * dt
 
 
 @dataclass
@@ -123,3 +133,15 @@ class StrapdownNavigator:
             self.bias[i] -= s.k_bias * e
             if v_fix is not None:
                 self.v[i] += s.k_vel * (v_fix[i] - self.v[i])
+
+
+def planar_dead_reckoner() -> PlanarDeadReckoner:
+    """The planar dead reckoner: compiled where built (:data:`COMPILED`)."""
+    return _Planar() if COMPILED else PlanarDeadReckoner()
+
+
+def strapdown_navigator(settings: StrapdownSettings | None = None) -> StrapdownNavigator:
+    """The strapdown: compiled where built (:data:`COMPILED`). The compiled one reads the
+    settings' gains once, here; the reference reads them at each step."""
+    settings = settings or StrapdownSettings()
+    return _Strapdown(settings) if COMPILED else StrapdownNavigator(settings)

@@ -11,9 +11,9 @@ import math
 
 from mavkin.events import GpsFix
 from mavkin.kinematics.navigation import (
-    PlanarDeadReckoner,
-    StrapdownNavigator,
     StrapdownSettings,
+    planar_dead_reckoner,
+    strapdown_navigator,
 )
 from mavkin.kinematics.scalar import wrap_pi
 from mavkin.vehicle.compare import DistanceStats, SettledWindow
@@ -38,8 +38,8 @@ class DeadReckoningMonitor:
         self.reset()
 
     def reset(self) -> None:
-        self.planar = PlanarDeadReckoner()
-        self.strap = StrapdownNavigator(self._strapdown_settings)
+        self.planar = planar_dead_reckoner()
+        self.strap = strapdown_navigator(self._strapdown_settings)
         self._track: list[tuple[float, float, float]] = []
 
     def hidden(self, ts: float) -> bool:
