@@ -13,7 +13,7 @@ $(BIN)/python:
 
 # setup.py and the C source too: an edit of the extension rebuilds it
 BUILD := pyproject.toml setup.py kinematics/_propagators.c kinematics/_complementary.c \
-	kinematics/_accelbias.c kinematics/_navigation.c \
+	kinematics/_accelbias.c kinematics/_navigation.c kinematics/_scalar.c \
 	kinematics/_kernel.h service/mavlink/_framing.c
 
 $(VENV)/.installed: $(BUILD) | $(BIN)/python

@@ -1,14 +1,13 @@
 """The compiled parts of mavkin: the gyro-only propagators (kinematics/_propagators.c),
 the complementary filter's per-sample update (kinematics/_complementary.c) and its
 accelerometer-bias Kalman arithmetic (kinematics/_accelbias.c), the dead reckoning
-(kinematics/_navigation.c), and the framer's
-one-whole-frame path (service/mavlink/_framing.c).
+(kinematics/_navigation.c), three per-sample conversions (kinematics/_scalar.c), and the
+framer's one-whole-frame path (service/mavlink/_framing.c).
 
 Everything else is in pyproject.toml. The extensions are optional: where no C compiler is
-found, pip installs mavkin without them and the Python references run instead
-(``mavkin.kinematics.propagators.COMPILED`` and
-``mavkin.kinematics.complementary_compiled.COMPILED``, ``mavkin.kinematics.navigation.COMPILED``
-and ``mavkin.mavlink.framing.COMPILED`` say which).
+found, pip installs mavkin without them and the Python references run instead (the
+``COMPILED`` of ``mavkin.kinematics.propagators``, ``.complementary_compiled``,
+``.navigation`` and ``.scalar``, and of ``mavkin.mavlink.framing``, say which).
 """
 
 from setuptools import Extension, setup
@@ -23,7 +22,7 @@ setup(
             extra_compile_args=["-O2", "-ffp-contract=off"],
             optional=True,
         )
-        for name in ("_propagators", "_complementary", "_accelbias", "_navigation")
+        for name in ("_propagators", "_complementary", "_accelbias", "_navigation", "_scalar")
     ]
     + [
         Extension(

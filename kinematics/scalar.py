@@ -3,11 +3,18 @@
 Same conventions and names as the batch functions (``[NB] = R(q)``, scalar
 first, MAVLink 3-2-1 angles in rad), but on Python floats: a numpy call on one
 3-vector costs more than the arithmetic itself.
+
+:func:`quat_to_attitude`, :func:`attitude_to_quat` and :func:`nlerp` run several times a
+sample: ``_scalar.c`` has them in C, the same bits and the same errors, and they are
+bound here in place of the Python where pip built it (:data:`COMPILED`;
+``MAVKIN_PURE_PYTHON=1`` keeps the Python). The Python stays as ``py_quat_to_attitude``,
+``py_attitude_to_quat`` and ``py_nlerp``, the reference.
 """
 
 from __future__ import annotations
 
 import math
+import os
 
 from .geodesy import WGS84_A, WGS84_E2
 
@@ -37,6 +44,17 @@ def attitude_to_quat(roll: float, pitch: float, yaw: float) -> list[float]:
         sy * cp * cr - cy * sp * sr,
     ]
     return q if q[0] >= 0 else [-v for v in q]
+
+
+def nlerp(q0, q1, a: float) -> list[float]:
+    """Normalised linear interpolation of unit quaternions (shortest way), ``a`` in [0, 1]."""
+    w0, x0, y0, z0 = q0
+    w1, x1, y1, z1 = q1
+    b = a if w0 * w1 + x0 * x1 + y0 * y1 + z0 * z1 >= 0 else -a
+    c = 1 - a
+    w, x, y, z = c * w0 + b * w1, c * x0 + b * x1, c * y0 + b * y1, c * z0 + b * z1
+    n = math.sqrt(w * w + x * x + y * y + z * z)
+    return [w / n, x / n, y / n, z / n]
 
 
 def turn_about_down(q, delta: float) -> list[float]:
@@ -113,3 +131,15 @@ def geodetic_to_ned(
         -so * dx + co * dy,
         -cl * co * dx - cl * so * dy - sl * dz,
     )
+
+
+py_quat_to_attitude, py_attitude_to_quat, py_nlerp = quat_to_attitude, attitude_to_quat, nlerp
+try:
+    from . import _scalar
+except ImportError:  # built without a C compiler: the reference runs
+    _scalar = None
+COMPILED = _scalar is not None and os.environ.get("MAVKIN_PURE_PYTHON") != "1"
+if COMPILED:
+    quat_to_attitude = _scalar.quat_to_attitude  # noqa: F811
+    attitude_to_quat = _scalar.attitude_to_quat  # noqa: F811
+    nlerp = _scalar.nlerp  # noqa: F811

@@ -8,8 +8,8 @@ two reports is compared with the normalised linear interpolation of the two.
 from __future__ import annotations
 
 from mavkin.events import AttitudeReport
-from mavkin.kinematics.scalar import attitude_to_quat
-from mavkin.vehicle.compare import ErrorStats, SettledWindow, euler_error_deg, nlerp
+from mavkin.kinematics.scalar import attitude_to_quat, nlerp
+from mavkin.vehicle.compare import ErrorStats, SettledWindow, euler_error_deg
 from mavkin.vehicle.deferred import BLOCK, LIVE_BLOCK, DeferredErrorStats, DeferredQuatGroup
 from mavkin.vehicle.truth import PROPAGATORS
 

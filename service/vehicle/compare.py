@@ -239,17 +239,6 @@ def angle_between_deg(q1, q2) -> float:
     return math.degrees(2.0 * math.acos(min(1.0, d)))
 
 
-def nlerp(q0, q1, a: float) -> list[float]:
-    """Normalised linear interpolation of unit quaternions (shortest way), ``a`` in [0, 1]."""
-    w0, x0, y0, z0 = q0
-    w1, x1, y1, z1 = q1
-    b = a if w0 * w1 + x0 * x1 + y0 * y1 + z0 * z1 >= 0 else -a
-    c = 1 - a
-    w, x, y, z = c * w0 + b * w1, c * x0 + b * x1, c * y0 + b * y1, c * z0 + b * z1
-    n = math.sqrt(w * w + x * x + y * y + z * z)
-    return [w / n, x / n, y / n, z / n]
-
-
 class AngleStats:
     """RMS and max of an angle error (deg)."""
 

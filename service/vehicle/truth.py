@@ -14,13 +14,12 @@ from typing import TYPE_CHECKING
 
 import numpy as np
 from mavkin.events import Truth
-from mavkin.kinematics.scalar import attitude_to_quat, quat_to_attitude
+from mavkin.kinematics.scalar import attitude_to_quat, nlerp, quat_to_attitude
 from mavkin.vehicle.compare import (
     AngleStats,
     ErrorStats,
     SettledWindow,
     euler_error_deg,
-    nlerp,
 )
 from mavkin.vehicle.deferred import (
     BLOCK,
