@@ -28,6 +28,7 @@ typedef struct {
     int have_prev;
     double prev[3];
     PyObject *quats;      /* the dict of the last quats() call, until the next step */
+    PyObject *row;        /* the tuple of the last row() call, until the next step */
 } Propagators;
 
 /* Python's float % for a positive modulus: the result has the modulus' sign */
@@ -59,6 +60,7 @@ static void seed(Propagators *self, const double *q0) {
     self->reinits = 0;
     self->have_prev = 0;
     Py_CLEAR(self->quats);
+    Py_CLEAR(self->row);
 }
 
 static int read_quat(PyObject *obj, double *q) { return kernel_read_floats(obj, q, 4, "q"); }
@@ -206,6 +208,7 @@ static PyObject *Propagators_step(Propagators *self, PyObject *const *args, Py_s
     double wz = 0.5 * (gz + self->prev[2]);
     self->prev[0] = gx; self->prev[1] = gy; self->prev[2] = gz;
     Py_CLEAR(self->quats);
+    Py_CLEAR(self->row);
     kernel_quat_step(self->q, wx, wy, wz, dt, self->q);
     dcm_step(self->c, wx, wy, wz, dt);
     mrp_step(self, wx, wy, wz, dt);
@@ -292,6 +295,32 @@ static PyObject *Propagators_quats(Propagators *self, PyObject *Py_UNUSED(ignore
     return d;
 }
 
+/* quats() as one tuple of 16 floats in its order (quat, dcm, mrp, euler321), NaN for a
+ * None: the reference's GyroPropagators.row, read from the same dict */
+static PyObject *Propagators_row(Propagators *self, PyObject *Py_UNUSED(ignored)) {
+    static const char *names[4] = {"quat", "dcm", "mrp", "euler321"};
+    if (self->row) {
+        Py_INCREF(self->row);
+        return self->row;
+    }
+    PyObject *d = Propagators_quats(self, NULL);
+    if (!d) return NULL;
+    double v[16];
+    for (int i = 0; i < 4; i++) {
+        PyObject *q = PyDict_GetItemString(d, names[i]);  /* borrowed */
+        if (q == NULL || q == Py_None) {
+            for (int j = 0; j < 4; j++) v[4 * i + j] = Py_NAN;
+        } else if (kernel_read_floats(q, v + 4 * i, 4, "q") < 0) {
+            Py_DECREF(d);
+            return NULL;
+        }
+    }
+    Py_DECREF(d);
+    self->row = kernel_floats(v, 16, 1);
+    Py_XINCREF(self->row);
+    return self->row;
+}
+
 static PyObject *floats(const double *v, int n) { return kernel_floats(v, n, 0); }
 
 static PyObject *get_q(Propagators *self, void *c) { return floats(self->q, 4); }
@@ -322,17 +351,21 @@ static PyMethodDef Propagators_methods[] = {
      "step(gx, gy, gz, dt): one gyro sample (rad/s) after an interval dt (s)"},
     {"quats", (PyCFunction)Propagators_quats, METH_NOARGS,
      "each propagator's quaternion (the same dict until the next step)"},
+    {"row", (PyCFunction)Propagators_row, METH_NOARGS,
+     "quats() as one tuple of 16 floats, NaN for a None (the same until the next step)"},
     {"reset", (PyCFunction)Propagators_reset, METH_O, "reset(q): seed all four from q"},
     {NULL}
 };
 
 static int Propagators_traverse(Propagators *self, visitproc visit, void *arg) {
     Py_VISIT(self->quats);
+    Py_VISIT(self->row);
     return 0;
 }
 
 static int Propagators_clear(Propagators *self) {
     Py_CLEAR(self->quats);
+    Py_CLEAR(self->row);
     return 0;
 }
 

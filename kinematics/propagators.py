@@ -233,6 +233,7 @@ class GyroPropagators:
         self.euler = Euler321Propagator(q)
         self._prev: tuple[float, float, float] | None = None
         self._quats: dict[str, list[float] | None] | None = None
+        self._row: tuple[float, ...] | None = None
 
     def step(self, gx: float, gy: float, gz: float, dt: float) -> None:
         if self._prev is None or dt <= 0:
@@ -242,7 +243,7 @@ class GyroPropagators:
         px, py, pz = self._prev
         wx, wy, wz = 0.5 * (gx + px), 0.5 * (gy + py), 0.5 * (gz + pz)
         self._prev = (gx, gy, gz)
-        self._quats = None
+        self._quats = self._row = None
         self.quaternion.step(wx, wy, wz, dt)
         self.dcm.step(wx, wy, wz, dt)
         self.mrp.step(wx, wy, wz, dt)
@@ -261,6 +262,14 @@ class GyroPropagators:
             }
         return self._quats
 
+    def row(self) -> tuple[float, ...]:
+        """:meth:`quats` as one tuple of 16 floats in its order (quat, dcm, mrp, euler321),
+        NaN for a None: what a batch of statistics gathers. The same until the next step."""
+        if self._row is None:
+            nan4 = (math.nan,) * 4
+            self._row = tuple(v for q in self.quats().values() for v in (nan4 if q is None else q))
+        return self._row
+
 
 class CompiledGyroPropagators:
     """:class:`GyroPropagators` in C, with the same interface: ``step``, ``quats``,
@@ -272,6 +281,7 @@ class CompiledGyroPropagators:
         # bound methods of the kernel: a call is one C call, no Python frame
         self.step = k.step
         self.quats = k.quats
+        self.row = k.row
         # the kernel holds all four's attributes (q, c, s, switches, singular, ...): each
         # propagator's name is the kernel itself, read per sample with no Python in between
         self.quaternion = self.dcm = self.mrp = self.euler = k

@@ -72,8 +72,35 @@ def test_the_kernel_follows_the_reference_through_flips_singularities_and_bad_in
                 assert (qa[name] is None) == (qb[name] is None), (i, name)
                 if qa[name] is not None:
                     _assert_same(qa[name], qb[name], (i, name))
+        if i % 5 == 0:  # the row: the same bits, NaN where the dict has None
+            ra, rb = ref.row(), ker.row()
+            assert type(ra) is type(rb) is tuple and len(rb) == 16
+            assert [math.isnan(v) for v in ra] == [math.isnan(v) for v in rb], i
+            _assert_same([v for v in ra if v == v], [v for v in rb if v == v], i)
         _assert_same(_state(ref), _state(ker), i)
     assert ref.mrp.switches > 0 and ref.euler.singular_events > 0 and ref.euler.reinits > 0
+
+
+@pytest.mark.parametrize("cls", [GyroPropagators, CompiledGyroPropagators])
+def test_the_row_is_quats_flattened_in_the_order_the_scores_gather(cls):
+    from mavkin.vehicle.truth import PROPAGATORS
+
+    if cls is CompiledGyroPropagators and not COMPILED:
+        pytest.skip("mavkin was installed without a C compiler")
+    p = cls([math.cos(0.3), 0.0, math.sin(0.3), 0.0])  # pitched up 34 deg
+    for _ in range(31):  # on past the Euler set's stop at 85 deg: its quaternion is None
+        p.step(0.0, 3.0, 0.0, 0.01)
+    q, row = p.quats(), p.row()
+    assert tuple(q) == PROPAGATORS and q["euler321"] is None and q["quat"] is not None
+    for i, name in enumerate(PROPAGATORS):
+        got = row[4 * i : 4 * i + 4]
+        if q[name] is None:
+            assert all(math.isnan(v) for v in got)
+        else:
+            assert list(got) == q[name]
+    assert p.row() is row  # the same until the next step
+    p.step(0.0, 3.0, 0.0, 0.01)
+    assert p.row() is not row and p.row() != row[:4]
 
 
 @needs_kernel

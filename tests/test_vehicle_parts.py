@@ -239,10 +239,10 @@ def test_truth_between_imu_samples_is_scored_against_our_interpolated_estimate()
     truth_e, q_true = s.take(tr, 1.005)
     assert q_true == pytest.approx(list(scipy_to_quat(r)), abs=1e-12)
     own0 = [1.0, 0.0, 0.0, 0.0]
-    s.score_own(tr, 1.005, truth_e, q_true, 1.0, own0, {}, G)
+    s.score_own(tr, 1.005, truth_e, q_true, 1.0, own0, None, G)
     assert s.waiting and s.own.n == 0
     own1 = list(scipy_to_quat(Rotation.from_euler("ZYX", [0.0, 0.0, 0.2])))
-    s.imu(1.01, own1, {}, G)  # halfway: ours interpolates to roll 0.1 rad, as truth
+    s.imu(1.01, own1, None, G)  # halfway: ours interpolates to roll 0.1 rad, as truth
     assert not s.waiting and s.own.n == 1
     assert abs(s.own.last[0]) < 1e-3 and s.angle.max < 1e-3
 

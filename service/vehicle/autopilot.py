@@ -70,11 +70,12 @@ class AutopilotComparator:
         self._compared_t = t_imu
         return nlerp(prev[1], q_ap, (t_imu - prev[0]) / (ev.t - prev[0]))
 
-    def score(self, ts: float, own, ap_e, props_q: dict | None) -> tuple[float, float, float]:
-        """Own and gyro-only errors (deg) at session time ``ts`` into the statistics;
-        returns ours minus the autopilot (deg), which the alerts watch."""
+    def score(self, ts: float, own, ap_e, props) -> tuple[float, float, float]:
+        """Own and gyro-only errors (deg) at session time ``ts`` into the statistics
+        (``props``: the gyro-only propagators, or None); returns ours minus the autopilot
+        (deg), which the alerts watch."""
         err = euler_error_deg(own, ap_e)
         self.own.add(ts, err)
-        if props_q is not None:
-            self._gyro_group.add_quats(ts, props_q, ap_e)
+        if props is not None:
+            self._gyro_group.add_row(ts, props.row(), ap_e)
         return err

@@ -293,6 +293,15 @@ class DeferredQuatGroup:
     def add_quats(self, t: float, quats: dict, ref) -> None:
         """``quats[name]`` (scalar first, or None) against the 3-2-1 angles ``ref`` (rad)."""
         gather_quats(self._v, self.names, quats)
+        self._add(t, ref)
+
+    def add_row(self, t: float, row, ref) -> None:
+        """The same with the members' quaternions as one row, 4 floats each in ``names``
+        order, NaN for none (the propagators' ``row()``)."""
+        self._v.extend(row)
+        self._add(t, ref)
+
+    def _add(self, t: float, ref) -> None:
         self._v.extend(ref)
         self._t.append(t)
         self._in.append(_in_window(self.settled, t))

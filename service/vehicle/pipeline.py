@@ -325,7 +325,7 @@ class VehiclePipeline:
         prev_yaw = self.own_euler[2] if self.own_euler is not None else None
         self.own_euler = quat_to_attitude(*q)
         if self.vs_truth.waiting:
-            self.vs_truth.imu(ev.t, f.q, self._props_quats(), self.imu.accel)
+            self.vs_truth.imu(ev.t, f.q, self.props, self.imu.accel)
         if was_init and not f.diag.initialising:
             out.append(FilterReadyUpdate(ev.t, ev.t_host))
         self.settled.check(ts, not f.diag.initialising and not self.heading.learning)
@@ -343,9 +343,6 @@ class VehiclePipeline:
             self._last_status = ts
             self.status_due = True
         return out
-
-    def _props_quats(self) -> dict:
-        return self.props.quats() if self.props is not None else {}
 
     # ------------------------------------------------------------- attitude
 
@@ -394,8 +391,7 @@ class VehiclePipeline:
             return out
         own = self.own_euler
         ts_i = self.clock.at(ti)
-        props_q = self.props.quats() if self.props is not None else None
-        err = cmp.score(ts_i, own, ap_e, props_q)
+        err = cmp.score(ts_i, own, ap_e, self.props)
         if self.alerts_held() is None:  # an alert on an estimate without a reference is noise
             for a in self.alerts.update(ts_i, err, self._second_opinion):
                 out.append(self._alert_update(a))
@@ -422,7 +418,7 @@ class VehiclePipeline:
         if self.heading.learning and f.diag.heading_source == "mag":
             return out  # yaw not referenced yet
         self.vs_truth.score_own(
-            ev, ts, truth_e, q_true, self.imu.t, f.q, self._props_quats(), self.imu.accel
+            ev, ts, truth_e, q_true, self.imu.t, f.q, self.props, self.imu.accel
         )
         return out
 

@@ -100,15 +100,24 @@ class TruthScorer:
         """Truth samples wait for the next IMU sample to be scored."""
         return bool(self._for_imu)
 
-    def score_own(self, ev: Truth, ts, truth_e, q_true, t_imu, own_q, props_q, accel) -> None:
-        """Score our estimate now if truth is at or before the last IMU sample, else later."""
+    def score_own(self, ev: Truth, ts, truth_e, q_true, t_imu, own_q, props, accel) -> None:
+        """Score our estimate now if truth is at or before the last IMU sample, else later
+        (``props``: the gyro-only propagators, or None)."""
         if ev.t <= t_imu + 1e-3:
-            self._score(ts, truth_e, q_true, own_q, props_q, accel, ev.t)
+            if self._rows is not None:  # analyze: the propagators' own row, no dict
+                row = props.row() if props is not None else _NAN_ROW
+                self._rows.add(ts, truth_e, q_true, own_q, row, _tilt(accel, truth_e))
+            else:
+                quats = props.quats() if props is not None else {}
+                self._score(ts, truth_e, q_true, own_q, quats, accel, ev.t)
         else:
-            self._for_imu.append((ev.t, ts, truth_e, q_true, t_imu, list(own_q), props_q))
+            quats = props.quats() if props is not None else {}
+            self._for_imu.append((ev.t, ts, truth_e, q_true, t_imu, list(own_q), quats))
 
-    def imu(self, t_imu: float, own_q, props_q, accel) -> None:
-        """A new IMU sample: score the truth it brackets, interpolating ours to its time."""
+    def imu(self, t_imu: float, own_q, props, accel) -> None:
+        """A new IMU sample: score the truth it brackets, interpolating ours (and the
+        gyro-only ``props``, or None) to its time."""
+        props_q = props.quats() if props is not None else {}
         wait = self._for_imu
         while wait and wait[0][0] <= t_imu:
             tt, ts, truth_e, q_true, t0, q0, props0 = wait.popleft()
@@ -143,18 +152,16 @@ class TruthScorer:
 
     def _score(self, ts: float, truth_e, q_true, own_q, props_q, accel, t=None) -> None:
         if self._rows is not None:
-            ax, ay, az = accel
-            tilt = (math.atan2(-ay, -az), math.atan2(ax, math.hypot(ay, az)), truth_e[2])
-            self._rows.add(ts, truth_e, q_true, own_q, props_q, tilt)
+            row = array("d")
+            gather_quats(row, PROPAGATORS, props_q)
+            self._rows.add(ts, truth_e, q_true, own_q, row, _tilt(accel, truth_e))
             return
         if self.series is None:
             self.own.add_quat(ts, own_q, truth_e)
         else:
             own_e = quat_to_attitude(*own_q)
             self.own.add_attitudes(ts, own_e, truth_e)
-        ax, ay, az = accel
-        tilt = (math.atan2(-ay, -az), math.atan2(ax, math.hypot(ay, az)), truth_e[2])
-        self.accel_tilt.add_attitudes(ts, tilt, truth_e)
+        self.accel_tilt.add_attitudes(ts, _tilt(accel, truth_e), truth_e)
         # Euler errors mean little near pitch +-90 deg: the rotation angle always does;
         # deferred statistics give no angle now (None), and the series then has none
         angle = self.angle.add_quats(own_q, q_true)
@@ -172,6 +179,13 @@ class TruthScorer:
 
 
 _ROW = 32  # t, settled, truth (3-2-1, quaternion), ours, the tilt's angles, the four's
+_NAN_ROW = (math.nan,) * 16  # no propagators yet
+
+
+def _tilt(accel, truth_e) -> tuple[float, float, float]:
+    """The accelerometer-tilt "filter"'s attitude (rad), with truth's yaw (it has none)."""
+    ax, ay, az = accel
+    return (math.atan2(-ay, -az), math.atan2(ax, math.hypot(ay, az)), truth_e[2])
 
 
 class _TruthRows:
@@ -190,7 +204,9 @@ class _TruthRows:
         scorer._gyro_group.feeder = self
         scorer._angle_group.feeder = self
 
-    def add(self, ts: float, truth_e, q_true, own_q, props_q: dict, tilt) -> None:
+    def add(self, ts: float, truth_e, q_true, own_q, props_row, tilt) -> None:
+        """``props_row``: the four propagators' quaternions in PROPAGATORS order, NaN for
+        none (16 floats)."""
         v = self._v
         v.append(ts)
         v.append(_in_window(self.scorer.own.settled, ts))
@@ -198,7 +214,7 @@ class _TruthRows:
         v.extend(q_true)
         v.extend(own_q)
         v.extend(tilt)
-        gather_quats(v, PROPAGATORS, props_q)
+        v.extend(props_row)
         self._m += 1
         if self._m >= self.block:
             self.fold()
