@@ -1,4 +1,4 @@
-/* What mavkin's two C kernels (_propagators.c, _complementary.c) share: the exact
+/* What mavkin's C kernels (kinematics/_*.c) share: the exact
  * quaternion step, float vectors in and out of Python, a type added to a module.
  *
  * The arithmetic is the Python reference's, operation for operation (built with
@@ -85,14 +85,22 @@ static PyObject *kernel_floats(const double *v, Py_ssize_t n, int tuple) {
     return l;
 }
 
-/* the module with ``type`` in it as ``name``, or NULL */
-static PyObject *kernel_module(struct PyModuleDef *def, PyTypeObject *type, const char *name) {
-    if (PyType_Ready(type) < 0) return NULL;
-    PyObject *m = PyModule_Create(def);
-    if (!m) return NULL;
+/* ``type`` made ready and added to the module ``m`` as ``name``; -1 with an error */
+static int kernel_add_type(PyObject *m, PyTypeObject *type, const char *name) {
+    if (PyType_Ready(type) < 0) return -1;
     Py_INCREF(type);
     if (PyModule_AddObject(m, name, (PyObject *)type) < 0) {
         Py_DECREF(type);
+        return -1;
+    }
+    return 0;
+}
+
+/* the module with ``type`` in it as ``name``, or NULL */
+static PyObject *kernel_module(struct PyModuleDef *def, PyTypeObject *type, const char *name) {
+    PyObject *m = PyModule_Create(def);
+    if (!m) return NULL;
+    if (kernel_add_type(m, type, name) < 0) {
         Py_DECREF(m);
         return NULL;
     }

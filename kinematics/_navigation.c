@@ -302,13 +302,6 @@ static struct PyModuleDef module = {
 
 PyMODINIT_FUNC PyInit__navigation(void) {
     PyObject *m = kernel_module(&module, &PlanarType, "Planar");
-    if (!m) return NULL;
-    if (PyType_Ready(&StrapdownType) < 0) { Py_DECREF(m); return NULL; }
-    Py_INCREF(&StrapdownType);
-    if (PyModule_AddObject(m, "Strapdown", (PyObject *)&StrapdownType) < 0) {
-        Py_DECREF(&StrapdownType);
-        Py_DECREF(m);
-        return NULL;
-    }
+    if (m && kernel_add_type(m, &StrapdownType, "Strapdown") < 0) Py_CLEAR(m);
     return m;
 }
