@@ -1,22 +1,25 @@
 """Websocket fan-out: N dashboard clients at 20 Hz on one ``mavkin run``.
 
-The simulator streams over UDP loopback (``mavkin sim --serve``, RAW_IMU and attitude at
-50 Hz) into ``mavkin run udpin:``. First ingestion alone is measured for a window, then with
+N simulated vehicles stream over UDP loopback (RAW_IMU and attitude at 50 Hz, what
+``mavkin sim --telemetry vehicle`` sends) into ``mavkin run udpin:``: by default their
+frames are made beforehand and sent in real time from a child process
+(``MAVKIN_BENCH_SENDER=frames``, as ``bench/load.py`` does), so that the load costs the
+cores little besides mavkin; ``MAVKIN_BENCH_SENDER=sim`` runs ``mavkin sim --serve``
+instead, which simulates them as it sends (most of a core at 30 vehicles). First ingestion alone is measured for a window, then with
 N websocket clients (tasks of one event loop in this process, each asking for 20 Hz of one
 vehicle's state)
 for the same window. Printed: each client's received state rate (median and worst), and
 ingestion's frame rate with the clients as a ratio to without. Goal (issue 11): every
 client keeps its rate, ingestion within 5 %.
 
-    .venv/bin/python bench/fanout.py            # 100 clients, 30 vehicles
+    .venv/bin/python bench/fanout.py            # 100 clients, 100 vehicles (the goal's)
+    MAVKIN_BENCH_VEHICLES=30 .venv/bin/python bench/fanout.py    # the lighter load before
     MAVKIN_BENCH_CLIENTS=20 MAVKIN_BENCH_VEHICLES=1 .venv/bin/python bench/fanout.py
     MAVKIN_BENCH_WS_COMPRESSION=off .venv/bin/python bench/fanout.py   # --no-ws-compression
 
-30 vehicles are about the most these 2 cores carry with the simulator and the clients
-beside mavkin (at 50, ingestion alone takes most of a core and the simulator most of the
-other). Printed too: mavkin's CPU share alone and with the clients, and the CPU of the
-clients' own process (the clients are tasks of one event loop) and of the simulator over
-the same window: the three share the two cores.
+Printed too: mavkin's CPU share alone and with the clients, and the CPU of the clients'
+own process (the clients are tasks of one event loop) and of the sender over the same
+window: the three share the two cores.
 """
 
 from __future__ import annotations
@@ -39,10 +42,46 @@ from bench._live import cpu_seconds, free_port, health  # noqa: E402
 from bench._timing import record  # noqa: E402
 
 CLIENTS = int(os.environ.get("MAVKIN_BENCH_CLIENTS", 100))
-VEHICLES = int(os.environ.get("MAVKIN_BENCH_VEHICLES", 30))  # simulated, from one process
+VEHICLES = int(os.environ.get("MAVKIN_BENCH_VEHICLES", 100))  # issue 11's load
 WINDOW_S = float(os.environ.get("MAVKIN_BENCH_WINDOW_S", 10))
 # "off": mavkin run --no-ws-compression (frames sent uncompressed)
 COMPRESSION = os.environ.get("MAVKIN_BENCH_WS_COMPRESSION", "on") != "off"
+SENDER = os.environ.get("MAVKIN_BENCH_SENDER", "frames")
+# the recorded load's length: the start, both windows and the clients' connecting
+SPAN_S = 2 * WINDOW_S + 30.0
+
+
+def _send(frames: list[tuple[float, bytes]], port: int) -> None:
+    """The frames in real time to the UDP port (a child process's whole job)."""
+    sock = socket.socket(socket.AF_INET, socket.SOCK_DGRAM)
+    sock.setsockopt(socket.SOL_SOCKET, socket.SO_SNDBUF, 1 << 22)
+    start = time.perf_counter()
+    for t, raw in frames:
+        delay = start + t - time.perf_counter()
+        if delay > 0:
+            time.sleep(delay)
+        sock.sendto(raw, ("127.0.0.1", port))
+
+
+def _sender(port: int):
+    """The vehicles' sender: a child process replaying frames made now, or the simulator."""
+    if SENDER == "sim":
+        return subprocess.Popen(
+            [sys.executable, "-m", "mavkin", "sim", "--serve", f"udpout:127.0.0.1:{port}",
+             "--vehicles", str(VEHICLES)],
+            stdout=subprocess.DEVNULL, stderr=subprocess.DEVNULL,
+        )  # fmt: skip
+    import multiprocessing
+
+    from mavkin.sim import Simulator
+    from mavkin.sim.serve import merged_frames
+
+    sims = [Simulator(scenario="square", seed=i, sysid=i + 1) for i in range(VEHICLES)]
+    frames = list(merged_frames(sims, SPAN_S, block=10.0))
+    # forked before any thread of this process starts (the clients' loop comes later)
+    proc = multiprocessing.get_context("fork").Process(target=_send, args=(frames, port))
+    proc.start()
+    return proc
 
 
 def _frames(port: int) -> int:
@@ -96,11 +135,7 @@ def main() -> int:
          *([] if COMPRESSION else ["--no-ws-compression"])],
         stdout=subprocess.DEVNULL, stderr=subprocess.DEVNULL,
     )  # fmt: skip
-    sim = subprocess.Popen(
-        [sys.executable, "-m", "mavkin", "sim", "--serve", f"udpout:127.0.0.1:{udp}",
-         "--vehicles", str(VEHICLES)],
-        stdout=subprocess.DEVNULL, stderr=subprocess.DEVNULL,
-    )  # fmt: skip
+    sim = _sender(udp)
     try:
         deadline = time.monotonic() + 30
         while True:
@@ -136,8 +171,13 @@ def main() -> int:
         loaded, cpu_loaded = _rate(http, node.pid, WINDOW_S)
         cpu_clients = (time.process_time() - own0) / WINDOW_S
         cpu_sim = (cpu_seconds(sim.pid) - sim0) / WINDOW_S
+        ran_out = SENDER != "sim" and not sim.is_alive()
         loop.call_soon_threadsafe(window["stop"].set)
         clients.join(10)
+        if ran_out:
+            print(f"the recorded load ({SPAN_S:g} s) ended before the window did: the clients "
+                  "took too long to connect")  # fmt: skip
+            return 1
         rates = sorted(c / WINDOW_S for c in counts)
         ok = rates[0] >= 18.0 and loaded >= 0.95 * alone
         print(f"{os.cpu_count()} cores; {CLIENTS} websocket clients at 20 Hz on one mavkin run "
@@ -150,7 +190,7 @@ def main() -> int:
               f"({loaded / alone:.2f}x; goal >= 0.95x)")  # fmt: skip
         print(f"  mavkin's CPU (of one core): alone {100 * cpu_alone:.0f} %, with the clients "
               f"{100 * cpu_loaded:.0f} %; the clients' process {100 * cpu_clients:.0f} %, "
-              f"the simulator {100 * cpu_sim:.0f} %")  # fmt: skip
+              f"the {'simulator' if SENDER == 'sim' else 'sender'} {100 * cpu_sim:.0f} %")  # fmt: skip
         print(f"  {'goal met' if ok else 'goal NOT met'}")
         what = f"{CLIENTS} websocket clients, {VEHICLES} vehicles"
         record(f"{what}, worst client rate", rates[0], "Hz", goal=">= 18 Hz")
@@ -160,7 +200,10 @@ def main() -> int:
     finally:
         sim.terminate()
         node.terminate()
-        sim.wait(10)
+        if SENDER == "sim":
+            sim.wait(10)
+        else:
+            sim.join(10)
         node.wait(10)
 
 

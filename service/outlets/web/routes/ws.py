@@ -109,10 +109,14 @@ async def websocket(ws: WebSocket) -> None:
         loop = asyncio.get_running_loop()
         next_state = loop.time()
         while not receiver.done():
-            try:  # alerts and events wake us at once; the state waits for its tick
-                await asyncio.wait_for(client.wake.wait(), max(0.0, next_state - loop.time()))
-            except TimeoutError:
-                pass
+            # alerts and events wake us at once; the state waits for its tick (a timer
+            # handle, not wait_for, which makes a task and a future a tick)
+            if next_state > loop.time() and not client.wake.is_set():
+                tick = loop.call_at(next_state, client.wake.set)
+                try:
+                    await client.wake.wait()
+                finally:
+                    tick.cancel()
             client.wake.clear()
             await _send_queued(ws, client)
             now = loop.time()
