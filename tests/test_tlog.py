@@ -78,3 +78,79 @@ def test_record_then_replay_is_byte_identical(tmp_path):
     asyncio.run(session2.pump(open_source(str(rec)), speed=0.0))
     assert hub2.vehicles[1].counts == hub.vehicles[1].counts
     assert hub2.vehicles[1].vs_autopilot.own.summary() == hub.vehicles[1].vs_autopilot.own.summary()
+
+
+def _records_one_by_one(data: bytes) -> tuple[list, int]:
+    """A tlog read a record at a time, as plainly as it can be written: the reference for
+    TlogSource.chunks (its runs, its inlined lengths); returns the chunks and resyncs."""
+    out, i, n, last, resyncs = [], 0, len(data), None, 0
+    while i + 8 < n:
+        ts = struct.unpack_from(">Q", data, i)[0] * 1e-6
+        m = data[i + 8] if i + 11 <= n else None
+        plen = 8 + data[i + 9] if m == 0xFE else None
+        if m == 0xFD:
+            plen = 12 + data[i + 9] + (13 if data[i + 10] & 1 else 0)
+        if plen is None:
+            j = TlogSource._resync(data, i + 1, n, last)
+            out.append(((last or 0.0), data[i:j]))
+            resyncs += 1
+            i = j
+            continue
+        end = min(i + 8 + plen, n)
+        last = ts
+        out.append((ts, data[i + 8 : end]))
+        i = end
+    if i < n:
+        out.append(((last or 0.0), data[i:n]))
+    return out, resyncs
+
+
+def test_chunks_are_the_records_one_by_one_in_damaged_logs(tmp_path):
+    import random
+
+    good = [raw for _, raw in Simulator(scenario="square", seed=3).frames(3.0)]
+    rng = random.Random(11)
+    for case in range(60):
+        parts = []
+        t = 1_700_000_000_000_000
+        for _ in range(rng.randrange(1, 12_000 if case % 10 == 0 else 300)):
+            t += rng.randrange(0, 40_000)
+            r = rng.random()
+            if r < 0.03:  # junk, a cut record, a timestamp with no packet after it
+                parts.append(bytes(rng.randrange(256) for _ in range(rng.randrange(1, 30))))
+            elif r < 0.05:
+                raw = rng.choice(good)
+                parts.append(struct.pack(">Q", t) + raw[: rng.randrange(0, len(raw))])
+            else:
+                parts.append(struct.pack(">Q", t) + rng.choice(good))
+        data = b"".join(parts)[: None if case % 3 else -rng.randrange(1, 12)]
+        path = tmp_path / f"c{case}.tlog"
+        path.write_bytes(data)
+        src = TlogSource(str(path))
+        got = list(src.chunks())
+        want, resyncs = _records_one_by_one(data)
+        assert got == want and src.resyncs == resyncs, case
+        assert src.progress() == (float(len(data)), float(len(data)))
+        src.close()
+    # a log cut anywhere in its last record's timestamp or header
+    v1 = next(raw for raw in good if raw[0] == 0xFE) if any(r[0] == 0xFE for r in good) else None
+    for last in [good[0]] + ([v1] if v1 else []):
+        whole = struct.pack(">Q", 10**15) + good[1] + struct.pack(">Q", 10**15 + 1) + last
+        for cut in range(len(whole) - len(last) - 8, len(whole) + 1):
+            path = tmp_path / "cut.tlog"
+            path.write_bytes(whole[:cut])
+            src = TlogSource(str(path))
+            want, resyncs = _records_one_by_one(whole[:cut])
+            assert list(src.chunks()) == want and src.resyncs == resyncs, cut
+            src.close()
+
+
+def test_progress_moves_while_a_long_log_is_read(tmp_path):
+    path = write_sim_tlog(tmp_path / "long.tlog", 60.0)
+    src = TlogSource(str(path))
+    seen = []
+    for k, _ in enumerate(src.chunks()):
+        if k % 5000 == 0:
+            seen.append(src.progress()[0])
+    assert len(seen) >= 3 and seen[1] > 0 and seen == sorted(seen) and seen[-1] < src.size
+    src.close()

@@ -19,22 +19,11 @@ from collections.abc import Iterator
 from mavkin.sources.base import Source, SourceError
 
 _TS = struct.Struct(">Q")
+_RUN = 4096  # records read between two checks of close()
 _MAGICS = (0xFE, 0xFD)
 # A record timestamp must lie within this many seconds of the previous one to
 # count as a resynchronisation point (real files have gaps of minutes).
 _RESYNC_WINDOW_S = 24 * 3600.0
-
-
-def _packet_len(buf, i: int, n: int) -> int | None:
-    """Length of the MAVLink packet starting at ``i``, or None if there is none."""
-    if i + 3 > n:
-        return None
-    m = buf[i]
-    if m == 0xFE:
-        return 8 + buf[i + 1]
-    if m == 0xFD:
-        return 12 + buf[i + 1] + (13 if buf[i + 2] & 1 else 0)
-    return None
 
 
 class TlogSource(Source):
@@ -60,22 +49,35 @@ class TlogSource(Source):
             n = self.size
             i = 0
             last_ts: float | None = None
-            while i + 8 < n and not self._closed.is_set():
-                ts = _TS.unpack_from(buf, i)[0] * 1e-6
-                plen = _packet_len(buf, i + 8, n)
-                if plen is None:
-                    j = self._resync(buf, i + 1, n, last_ts)
-                    # the skipped bytes still go to the framer, which counts them
-                    yield (last_ts or 0.0), bytes(buf[i:j])
-                    self.resyncs += 1
-                    i = j
+            unpack, closed = _TS.unpack_from, self._closed.is_set
+            while not closed():
+                # records a run at a time between the checks of close() and the position,
+                # the packet's length read inline: a call and a check a record cost more
+                # than the slicing
+                for _ in range(_RUN):
+                    if i + 8 >= n:
+                        break  # no record left, at most a timestamp's bytes
+                    m = buf[i + 8] if i + 11 <= n else None
+                    if m == 0xFE:
+                        end = i + 16 + buf[i + 9]
+                    elif m == 0xFD:
+                        end = i + 20 + buf[i + 9] + (13 if buf[i + 10] & 1 else 0)
+                    else:  # not a packet's start, or too short for its header
+                        j = self._resync(buf, i + 1, n, last_ts)
+                        # the skipped bytes still go to the framer, which counts them
+                        yield (last_ts or 0.0), bytes(buf[i:j])
+                        self.resyncs += 1
+                        i = j
+                        continue
+                    last_ts = unpack(buf, i)[0] * 1e-6
+                    end = min(end, n)
+                    yield last_ts, buf[i + 8 : end]  # an mmap's slice is bytes
+                    i = end
+                else:
+                    self.pos = i
                     continue
-                end = min(i + 8 + plen, n)
-                last_ts = ts
-                yield ts, bytes(buf[i + 8 : end])
-                i = end
-                self.pos = i
-            if i < n and not self._closed.is_set():
+                break
+            if i < n and not closed():
                 yield (last_ts or 0.0), bytes(buf[i:n])
             self.pos = n
 
