@@ -65,9 +65,9 @@ class Hub:
         """Each event through its vehicle's pipeline, the updates to every subscriber;
         then the statuses that fell due, unless ``status_now`` is False (the caller
         calls :meth:`publish_status` soon)."""
-        subs = self._subs
+        subs, vehicles = self._subs, self.vehicles
         for ev in events:
-            p = self.pipeline(ev.sysid)
+            p = vehicles.get(ev.sysid) or self.pipeline(ev.sysid)  # the call only when new
             updates = p.handle(ev)
             if p.status_due:
                 p.status_due = False
