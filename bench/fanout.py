@@ -1,11 +1,13 @@
 """Websocket fan-out: N dashboard clients at 20 Hz on one ``mavkin run``.
 
-N simulated vehicles stream over UDP loopback (RAW_IMU and attitude at 50 Hz, what
-``mavkin sim --telemetry vehicle`` sends) into ``mavkin run udpin:``: by default their
-frames are made beforehand and sent in real time from a child process
-(``MAVKIN_BENCH_SENDER=frames``, as ``bench/load.py`` does), so that the load costs the
-cores little besides mavkin; ``MAVKIN_BENCH_SENDER=sim`` runs ``mavkin sim --serve``
-instead, which simulates them as it sends (most of a core at 30 vehicles). First ingestion alone is measured for a window, then with
+N simulated vehicles stream over UDP loopback into ``mavkin run udpin:``, with
+``bench/load.py``'s load: what a real vehicle's link carries (``mavkin sim --telemetry
+vehicle``: RAW_IMU and ATTITUDE at 50 Hz, GPS at 5 Hz, ...; ``MAVKIN_BENCH_TELEMETRY=sitl``
+adds SIM_STATE truth and ATTITUDE_QUATERNION at 50 Hz). By default their frames are made
+beforehand and sent in real time from a child process (``MAVKIN_BENCH_SENDER=frames``, as
+``bench/load.py`` does), so that the load costs the cores little besides mavkin;
+``MAVKIN_BENCH_SENDER=sim`` runs ``mavkin sim --serve`` instead, which simulates them as
+it sends (most of a core at 30 vehicles). First ingestion alone is measured for a window, then with
 N websocket clients (tasks of one event loop in this process, each asking for 20 Hz of one
 vehicle's state)
 for the same window. Printed: each client's received state rate (median and worst), and
@@ -40,6 +42,7 @@ sys.path.insert(0, os.path.dirname(_HERE))
 
 from bench._live import cpu_seconds, free_port, health  # noqa: E402
 from bench._timing import record  # noqa: E402
+from bench.load import TELEMETRY, fleet_frames  # noqa: E402
 
 CLIENTS = int(os.environ.get("MAVKIN_BENCH_CLIENTS", 100))
 VEHICLES = int(os.environ.get("MAVKIN_BENCH_VEHICLES", 100))  # issue 11's load
@@ -68,16 +71,12 @@ def _sender(port: int):
     if SENDER == "sim":
         return subprocess.Popen(
             [sys.executable, "-m", "mavkin", "sim", "--serve", f"udpout:127.0.0.1:{port}",
-             "--vehicles", str(VEHICLES)],
+             "--vehicles", str(VEHICLES), "--telemetry", TELEMETRY],
             stdout=subprocess.DEVNULL, stderr=subprocess.DEVNULL,
         )  # fmt: skip
     import multiprocessing
 
-    from mavkin.sim import Simulator
-    from mavkin.sim.serve import merged_frames
-
-    sims = [Simulator(scenario="square", seed=i, sysid=i + 1) for i in range(VEHICLES)]
-    frames = list(merged_frames(sims, SPAN_S, block=10.0))
+    frames = fleet_frames(VEHICLES, SPAN_S)
     # forked before any thread of this process starts (the clients' loop comes later)
     proc = multiprocessing.get_context("fork").Process(target=_send, args=(frames, port))
     proc.start()
@@ -181,7 +180,7 @@ def main() -> int:
         rates = sorted(c / WINDOW_S for c in counts)
         ok = rates[0] >= 18.0 and loaded >= 0.95 * alone
         print(f"{os.cpu_count()} cores; {CLIENTS} websocket clients at 20 Hz on one mavkin run "
-              f"ingesting {VEHICLES} simulated vehicle(s); per-message deflate "
+              f"ingesting {VEHICLES} simulated vehicle(s), {TELEMETRY} telemetry; per-message deflate "
               f"{'on' if COMPRESSION else 'off'}")  # fmt: skip
         print(
             f"  client state rate: median {statistics.median(rates):.1f} Hz, worst {rates[0]:.1f} Hz"
