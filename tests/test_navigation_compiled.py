@@ -214,3 +214,29 @@ def test_the_factories_give_the_compiled_twins_where_built():
 
 def test_the_c_twins_are_built_on_ci():
     assert_built_on_ci(nav._Planar is not None, "kinematics/_navigation.c")
+
+
+@skip_without_kernel(nav.COMPILED)
+def test_analyze_says_the_same_with_the_c_and_with_the_reference(tmp_path, monkeypatch):
+    from mavkin.commands.analyze import analyze
+    from mavkin.vehicle.settings import PipelineSettings
+
+    from .conftest import write_sim_tlog
+
+    path = write_sim_tlog(tmp_path / "a.tlog", 90.0, scenario="square", seed=4)
+
+    def settings():  # GPS hidden for 20 s: both run free, then a fix scores and corrects
+        return PipelineSettings(gps_outage=(50.0, 20.0))
+
+    compiled = analyze(path, progress=False, keep_pipelines=True, settings=settings())
+    dr = compiled.pop("_pipelines")[1].dr
+    assert type(dr.strap) is nav._Strapdown and type(dr.planar) is nav._Planar
+    monkeypatch.setattr(nav, "COMPILED", False)
+    reference = analyze(path, progress=False, keep_pipelines=True, settings=settings())
+    assert type(reference.pop("_pipelines")[1].dr.strap) is nav.StrapdownNavigator
+    for r in (compiled, reference):
+        r.pop("timing")
+    v = compiled["vehicles"][0]["dead_reckoning"]
+    assert v["vs_gps"]["fixes"] > 100 and v["strapdown_vs_gps"]["fixes"] > 100
+    assert v["outage"]["error_m"] > 0 and v["outage"]["strapdown_error_m"] > 0
+    assert compiled == reference

@@ -136,3 +136,30 @@ def test_the_module_binds_the_c_where_built():
 
 def test_the_c_is_built_on_ci():
     assert_built_on_ci(C is not None, "kinematics/_scalar.c")
+
+
+@skip_without_kernel(scalar.COMPILED)
+def test_analyze_with_every_kernel_says_what_every_reference_says(tmp_path):
+    """The whole analysis with the C kernels and with ``MAVKIN_PURE_PYTHON=1`` (every
+    reference, these conversions among them, which are bound at import): the same JSON."""
+    import json
+    import os
+    import subprocess
+    import sys
+
+    from .conftest import write_sim_tlog
+
+    path = write_sim_tlog(tmp_path / "a.tlog", 60.0, scenario="aerobatic", seed=5)
+    out = []
+    for pure in ("0", "1"):
+        env = {**os.environ, "MAVKIN_PURE_PYTHON": pure}
+        r = subprocess.run(
+            [sys.executable, "-m", "mavkin", "analyze", "--json", "--no-progress", "--jobs", "1",
+             path],
+            capture_output=True, text=True, env=env, timeout=120, check=True,
+        )  # fmt: skip
+        report = json.loads(r.stdout)
+        report.pop("timing")
+        out.append(report)
+    assert out[0]["vehicles"][0]["attitude"]["vs_truth"] is not None
+    assert out[0] == out[1]
