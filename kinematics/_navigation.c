@@ -26,24 +26,50 @@ static int read_args(PyObject *const *args, Py_ssize_t nargs, Py_ssize_t min, Py
     return 0;
 }
 
-static PyObject *time_or_none(int has, double t) {
-    if (has) return PyFloat_FromDouble(t);
+/* what both keep: the time of the last step (s), and whether they were started */
+typedef struct {
+    double t;
+    int has_t, started;
+} Clock;
+
+/* the interval since the last step (0 for the first), now at ``t`` */
+static double clock_advance(Clock *c, double t) {
+    double dt = c->has_t ? t - c->t : 0.0;
+    c->t = t; c->has_t = 1;
+    return dt;
+}
+
+static void clock_start(Clock *c, double t) {
+    c->t = t; c->has_t = 1; c->started = 1;
+}
+
+typedef struct {  /* how both types begin: their getters of t and started are shared */
+    PyObject_HEAD
+    Clock clock;
+} Clocked;
+
+static PyObject *get_t(Clocked *self, void *c) {
+    if (self->clock.has_t) return PyFloat_FromDouble(self->clock.t);
     Py_RETURN_NONE;
+}
+
+static PyObject *get_started(Clocked *self, void *c) {
+    return PyBool_FromLong(self->clock.started);
 }
 
 /* ------------------------------------------------------------------ planar */
 
 typedef struct {
     PyObject_HEAD
-    double x, y, t;
-    int has_t, started;
+    Clock clock;
+    double x, y;
 } Planar;
 
 static PyObject *Planar_restart(Planar *self, PyObject *const *args, Py_ssize_t nargs) {
     double a[3];
     if (read_args(args, nargs, 3, 3, a, "restart") < 0) return NULL;
-    self->x = a[0]; self->y = a[1]; self->t = a[2];
-    self->has_t = 1; self->started = 1;
+    self->x = a[0]; self->y = a[1];
+    clock_start(&self->clock, a[2]);
     Py_RETURN_NONE;
 }
 
@@ -51,9 +77,8 @@ static PyObject *Planar_step(Planar *self, PyObject *const *args, Py_ssize_t nar
     double a[5] = {0.0, 0.0, 0.0, 0.0, 0.0};
     if (read_args(args, nargs, 3, 5, a, "step") < 0) return NULL;
     double t = a[0], heading = a[1], u = a[2], v = a[3], r = a[4];
-    if (!self->started) Py_RETURN_NONE;
-    double dt = self->has_t ? t - self->t : 0.0;
-    self->t = t; self->has_t = 1;
+    if (!self->clock.started) Py_RETURN_NONE;
+    double dt = clock_advance(&self->clock, t);
     if (dt <= 0.0 || dt > 5.0) Py_RETURN_NONE;
     /* kinematics.deadreckoning.planar_step from the start-of-step heading */
     double phi = heading - r * dt;
@@ -65,8 +90,8 @@ static PyObject *Planar_step(Planar *self, PyObject *const *args, Py_ssize_t nar
     Py_RETURN_NONE;
 }
 
-static PyObject *Planar_get_t(Planar *self, void *c) { return time_or_none(self->has_t, self->t); }
-static PyObject *Planar_get_started(Planar *self, void *c) { return PyBool_FromLong(self->started); }
+
+_Static_assert(offsetof(Planar, clock) == offsetof(Clocked, clock), "Planar begins as Clocked");
 
 static PyMethodDef Planar_methods[] = {
     {"restart", (PyCFunction)(void (*)(void))Planar_restart, METH_FASTCALL,
@@ -84,8 +109,8 @@ static PyMemberDef Planar_members[] = {
 };
 
 static PyGetSetDef Planar_getset[] = {
-    {"t", (getter)Planar_get_t, NULL, "time of the last step (s), or None", NULL},
-    {"started", (getter)Planar_get_started, NULL, "restarted at least once", NULL},
+    {"t", (getter)get_t, NULL, "time of the last step (s), or None", NULL},
+    {"started", (getter)get_started, NULL, "restarted at least once", NULL},
     {NULL}
 };
 
@@ -105,12 +130,16 @@ static PyTypeObject PlanarType = {
 
 typedef struct {
     PyObject_HEAD
-    double p[3], v[3], bias[3], a_prev[3], t;
-    int has_prev, has_t, started;
+    Clock clock;
+    double p[3], v[3], bias[3], a_prev[3];
+    int has_prev;
     /* the settings' gains, read once: the reference reads the same object each time */
     double k_pos, k_vel, k_pos_vel, k_bias, gravity, max_dt;
     PyObject *settings;
 } Strapdown;
+
+_Static_assert(offsetof(Strapdown, clock) == offsetof(Clocked, clock),
+               "Strapdown begins as Clocked");
 
 static int read_setting(PyObject *s, const char *name, double *out) {
     PyObject *o = PyObject_GetAttrString(s, name);
@@ -133,7 +162,8 @@ static int Strapdown_init(Strapdown *self, PyObject *args, PyObject *kwds) {
     Py_INCREF(s);
     Py_XSETREF(self->settings, s);
     for (int i = 0; i < 3; i++) self->p[i] = self->v[i] = self->bias[i] = 0.0;
-    self->has_prev = self->has_t = self->started = 0;
+    self->has_prev = 0;
+    self->clock = (Clock){0.0, 0, 0};
     return 0;
 }
 
@@ -155,8 +185,7 @@ static int Strapdown_clear(Strapdown *self) {
 
 static void strap_start(Strapdown *self, const double *p, const double *v, double t) {
     for (int i = 0; i < 3; i++) { self->p[i] = p[i]; self->v[i] = v[i]; }
-    self->started = 1;
-    self->t = t; self->has_t = 1;
+    clock_start(&self->clock, t);
     self->has_prev = 0;
 }
 
@@ -182,11 +211,10 @@ static PyObject *Strapdown_step(Strapdown *self, PyObject *const *args, Py_ssize
     }
     double t = PyFloat_AsDouble(args[0]);
     if (t == -1.0 && PyErr_Occurred()) return NULL;
-    if (!self->started) Py_RETURN_NONE;
+    if (!self->clock.started) Py_RETURN_NONE;
     if (kernel_read_floats(args[1], q, 4, "q") < 0 || kernel_read_floats(args[2], f, 3, "f_b") < 0)
         return NULL;
-    double dt = self->has_t ? t - self->t : 0.0;
-    self->t = t; self->has_t = 1;
+    double dt = clock_advance(&self->clock, t);
     double w = q[0], x = q[1], y = q[2], z = q[3], fx = f[0], fy = f[1], fz = f[2];
     /* a_N = [NB] f_B + g - bias; [NB] = [BN]^T */
     double ax = (w * w + x * x - y * y - z * z) * fx + 2 * (x * y - w * z) * fy
@@ -225,7 +253,7 @@ static PyObject *Strapdown_correct(Strapdown *self, PyObject *const *args, Py_ss
     if (kernel_read_floats(args[0], pf, 3, "p_fix") < 0
         || (has_v && kernel_read_floats(args[1], vf, 3, "v_fix") < 0))
         return NULL;
-    if (!self->started) {
+    if (!self->clock.started) {
         double zero[3] = {0.0, 0.0, 0.0};
         /* the reference's ``self.t or 0.0``: never started is never stepped, no time yet */
         strap_start(self, pf, has_v ? vf : zero, 0.0);
@@ -245,12 +273,6 @@ static PyObject *Strapdown_get_p(Strapdown *self, void *c) { return kernel_float
 static PyObject *Strapdown_get_v(Strapdown *self, void *c) { return kernel_floats(self->v, 3, 0); }
 static PyObject *Strapdown_get_bias(Strapdown *self, void *c) {
     return kernel_floats(self->bias, 3, 0);
-}
-static PyObject *Strapdown_get_t(Strapdown *self, void *c) {
-    return time_or_none(self->has_t, self->t);
-}
-static PyObject *Strapdown_get_started(Strapdown *self, void *c) {
-    return PyBool_FromLong(self->started);
 }
 
 static PyMethodDef Strapdown_methods[] = {
@@ -274,8 +296,8 @@ static PyGetSetDef Strapdown_getset[] = {
     {"p", (getter)Strapdown_get_p, NULL, "NED position (m), a new list", NULL},
     {"v", (getter)Strapdown_get_v, NULL, "NED velocity (m/s), a new list", NULL},
     {"bias", (getter)Strapdown_get_bias, NULL, "NED acceleration bias (m/s^2), a new list", NULL},
-    {"t", (getter)Strapdown_get_t, NULL, "time of the last step (s), or None", NULL},
-    {"started", (getter)Strapdown_get_started, NULL, "started at least once", NULL},
+    {"t", (getter)get_t, NULL, "time of the last step (s), or None", NULL},
+    {"started", (getter)get_started, NULL, "started at least once", NULL},
     {NULL}
 };
 
