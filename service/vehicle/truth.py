@@ -108,16 +108,16 @@ class TruthScorer:
                 row = props.row() if props is not None else _NAN_ROW
                 self._rows.add(ts, truth_e, q_true, own_q, row, _tilt(accel, truth_e))
             else:
-                quats = props.quats() if props is not None else {}
+                quats = _quats(props)
                 self._score(ts, truth_e, q_true, own_q, quats, accel, ev.t)
         else:
-            quats = props.quats() if props is not None else {}
+            quats = _quats(props)
             self._for_imu.append((ev.t, ts, truth_e, q_true, t_imu, list(own_q), quats))
 
     def imu(self, t_imu: float, own_q, props, accel) -> None:
         """A new IMU sample: score the truth it brackets, interpolating ours (and the
         gyro-only ``props``, or None) to its time."""
-        props_q = props.quats() if props is not None else {}
+        props_q = _quats(props)
         wait = self._for_imu
         while wait and wait[0][0] <= t_imu:
             tt, ts, truth_e, q_true, t0, q0, props0 = wait.popleft()
@@ -180,6 +180,11 @@ class TruthScorer:
 
 _ROW = 32  # t, settled, truth (3-2-1, quaternion), ours, the tilt's angles, the four's
 _NAN_ROW = (math.nan,) * 16  # no propagators yet
+
+
+def _quats(props) -> dict:
+    """The gyro-only propagators' quaternions by name (none before they are seeded)."""
+    return props.quats() if props is not None else {}
 
 
 def _tilt(accel, truth_e) -> tuple[float, float, float]:
