@@ -125,6 +125,27 @@ def test_the_websocket_state_is_encoded_once_per_update_for_every_client():
     assert json.loads("{" + _state_body(v))["online"] is False
 
 
+def test_the_store_tells_of_alerts_and_events_and_versions_the_state_for_the_rest():
+    # a websocket client listens for what it must never skip; the state it reads when it
+    # sends, so that its cost does not grow with the updates of every vehicle
+    store = VehicleStore()
+    heard = []
+    store.listeners.append(lambda sysid, p: heard.append((sysid, p["kind"])))
+    on_update = store.subscriber()
+    on_update(1, EstimateUpdate(1.0, 0.0))
+    on_update(2, EstimateUpdate(1.0, 0.0))
+    on_update(1, StatusUpdate(1.0, 0.0, {"link": "up"}))
+    v = store.vehicles[1]
+    assert heard == [] and (v.state_version, v.status_version) == (1, 1)
+    on_update(1, AlertUpdate(2.0, 0.0, "start", {"axis": "roll", "start_s": 2.0}))
+    on_update(1, RebootUpdate(3.0, 0.0, 1, 300.0))
+    store.set_online(1, False)
+    assert heard == [(1, "alert"), (1, "reboot"), (1, "link")]
+    # the alert (alerts_active) and the link (online) change the state frame; a reboot not
+    assert (v.state_version, v.status_version) == (3, 1)
+    assert store.vehicles[2].state_version == 1
+
+
 def test_a_samples_estimate_goes_out_before_the_status_that_fell_due_with_it_is_made():
     # the status (every running score) is the heaviest update: an outlet must have the
     # sample's estimate before the hub spends its time making it

@@ -53,6 +53,11 @@ class VehicleView:
         self.last_host = 0.0
         self._last_row_t: float | None = None
         self.version = 0  # bumped by every update: lets an outlet cache what it made of it
+        # bumped by whatever changes the state frame (the state kinds' updates, status
+        # apart; an alert; a link change): an outlet that sends the newest state looks
+        # whether it changed instead of hearing of every update
+        self.state_version = 0
+        self.status_version = 0
         self.cache: dict[str, tuple[int, Any]] = {}
 
     def apply(self, p: dict[str, Any]) -> None:
@@ -61,11 +66,16 @@ class VehicleView:
         self.version += 1
         if kind in STATE_KINDS:
             self.latest[kind] = p
+            if kind == "status":
+                self.status_version += 1
+            else:
+                self.state_version += 1
             if kind == "estimate":
                 self._row(p)
             elif kind == "position":
                 self._track(p)
         elif kind == "alert":
+            self.state_version += 1  # the active alerts are in the state
             self.alerts.append(p)
             key = p.get("axis", "?")
             if p.get("state") == "start":
@@ -76,7 +86,9 @@ class VehicleView:
             self.messages.append(p)
         else:
             self.events.append(p)
-            if kind == "reboot":
+            if kind == "link":
+                self.state_version += 1  # online is in the state
+            elif kind == "reboot":
                 self._last_row_t = None  # the boot clock starts again
 
     def _near(self, kind: str, t: float) -> dict[str, Any] | None:
@@ -146,7 +158,10 @@ class VehicleView:
 
 
 class VehicleStore:
-    """All vehicles; ``listeners`` are told of every payload (the websocket's alert feed)."""
+    """All vehicles. ``listeners`` are told of every payload that is not of a state kind
+    (alerts, events, the autopilot's messages: the websocket's feed of what is never
+    skipped); the state is read when wanted, by :attr:`VehicleView.state_version`, so a
+    hundred dashboards cost the ingestion nothing per update."""
 
     def __init__(self) -> None:
         self.vehicles: dict[int, VehicleView] = {}
@@ -166,11 +181,13 @@ class VehicleStore:
         v = self.view(sysid)
         if v is None:
             return
-        if payload.get("kind") == "link":
+        kind = payload.get("kind")
+        if kind == "link":
             v.online = payload.get("state") == "up"
         v.apply(payload)
-        for cb in self.listeners:
-            cb(sysid, payload)
+        if kind not in STATE_KINDS:
+            for cb in self.listeners:
+                cb(sysid, payload)
 
     def set_online(self, sysid: int, online: bool) -> None:
         v = self.view(sysid)

@@ -24,7 +24,7 @@ from fastapi import APIRouter, WebSocket, WebSocketDisconnect
 from mavkin.outlets.web.context import WebContext
 from mavkin.outlets.web.routes.vehicles import state_of
 from mavkin.outlets.web.security import websocket_allowed
-from mavkin.vehicle.updates import STATE_KINDS, to_json
+from mavkin.vehicle.updates import to_json
 from starlette.responses import PlainTextResponse
 
 router = APIRouter()
@@ -32,33 +32,29 @@ router = APIRouter()
 DEFAULT_RATE = 20.0
 MAX_RATE = 60.0
 QUEUE_MAX = 256  # alerts and events waiting for one client
-STATE = tuple(k for k in STATE_KINDS if k != "status")  # status has frames of its own
 
 
 class Client:
-    """One websocket client's slot: which vehicles changed, and the queued alerts."""
+    """One websocket client's slot: what it was last sent of each vehicle, and the queued
+    alerts and events."""
 
     def __init__(self, want: int | None) -> None:
         self.want = want
-        self.dirty: set[int] = set()
-        self.status_dirty: set[int] = set()
+        # sysid -> the VehicleView.state_version / status_version last sent
+        self.sent_state: dict[int, int] = {}
+        self.sent_status: dict[int, int] = {}
         self.queue: deque[tuple[int, dict[str, Any]]] = deque(maxlen=QUEUE_MAX)
         self.dropped = 0
         self.wake = asyncio.Event()
 
-    def on_payload(self, sysid: int, p: dict[str, Any]) -> None:  # on the hot path: O(1)
+    def on_payload(self, sysid: int, p: dict[str, Any]) -> None:
+        """An alert or event (the store tells of no state): queued, and sent at once."""
         if self.want is not None and sysid != self.want:
             return
-        kind = p.get("kind")
-        if kind in STATE:
-            self.dirty.add(sysid)
-        elif kind == "status":
-            self.status_dirty.add(sysid)
-        else:
-            if len(self.queue) == QUEUE_MAX:
-                self.dropped += 1
-            self.queue.append((sysid, p))
-            self.wake.set()
+        if len(self.queue) == QUEUE_MAX:
+            self.dropped += 1
+        self.queue.append((sysid, p))
+        self.wake.set()
 
 
 def _parse(ws: WebSocket) -> tuple[int | None, float] | str:
@@ -96,8 +92,6 @@ async def websocket(ws: WebSocket) -> None:
     store = ctx.store
     store.listeners.append(client.on_payload)
     ctx.ws_clients += 1
-    client.dirty.update(store.vehicles if want is None else [want])
-    client.status_dirty.update(client.dirty)
     receiver = asyncio.create_task(_receive(ws))
     try:
         await ws.send_text(
@@ -150,19 +144,25 @@ async def _send_queued(ws: WebSocket, client: Client) -> None:
 
 
 async def _send_state(ws: WebSocket, client: Client, store) -> None:
-    for sysid in sorted(client.status_dirty):
-        v = store.vehicles.get(sysid)
-        if v is not None and v.latest.get("status") is not None:
-            await ws.send_text(
-                to_json(
-                    {"type": "status", "sysid": sysid, "online": v.online, **v.latest["status"]}
+    """The status, then the state, of each vehicle whose newest changed since sent."""
+    if client.want is None:
+        views = [store.vehicles[s] for s in sorted(store.vehicles)]
+    else:
+        v = store.vehicles.get(client.want)
+        views = [] if v is None else [v]
+    sent = client.sent_status
+    for v in views:
+        if sent.get(v.sysid) != v.status_version:
+            sent[v.sysid] = v.status_version
+            status = v.latest.get("status")
+            if status is not None:
+                await ws.send_text(
+                    to_json({"type": "status", "sysid": v.sysid, "online": v.online, **status})
                 )
-            )
-    client.status_dirty.clear()
-    dirty, client.dirty = client.dirty, set()
-    for sysid in sorted(dirty):
-        v = store.vehicles.get(sysid)
-        if v is not None:
+    sent = client.sent_state
+    for v in views:
+        if sent.get(v.sysid) != v.state_version:
+            sent[v.sysid] = v.state_version
             # sent_host with estimate.t_host gives our own delay
             head = f'{{"type":"state","dropped":{client.dropped},"sent_host":{time.time()!r},'
             await ws.send_text(head + _state_body(v))
