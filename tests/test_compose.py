@@ -66,7 +66,8 @@ def test_every_mavkin_command_is_a_valid_invocation(compose):
     assert "COPY pyproject.toml setup.py README.md ./" in docker and "COPY kinematics " in docker
     assert "gcc" in docker
     for module in ("kinematics.propagators", "kinematics.complementary_compiled",
-                   "kinematics.navigation", "kinematics.scalar", "mavlink.framing"):  # fmt: skip
+                   "kinematics.navigation", "kinematics.scalar", "mavlink.framing",
+                   "transport.udp"):  # fmt: skip
         assert f"from mavkin.{module} import COMPILED; assert COMPILED" in docker  # all built
     for name in mavkin:
         args = parser.parse_args(compose[name]["command"])  # SystemExit on a bad one
