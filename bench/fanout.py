@@ -19,6 +19,11 @@ client keeps its rate, ingestion within 5 %.
     MAVKIN_BENCH_CLIENTS=20 MAVKIN_BENCH_VEHICLES=1 .venv/bin/python bench/fanout.py
     MAVKIN_BENCH_WS_COMPRESSION=off .venv/bin/python bench/fanout.py   # --no-ws-compression
 
+First, in this process: what a payload costs the store (the hub's subscriber that feeds
+the API and the websocket) with the N clients' slots listening, against none (each
+client of one vehicle, the payloads of 100 vehicles): a client's cost must not grow
+with every vehicle's updates.
+
 Printed too: mavkin's CPU share alone and with the clients, and the CPU of the clients'
 own process (the clients are tasks of one event loop) and of the sender over the same
 window: the three share the two cores.
@@ -125,8 +130,41 @@ async def _clients(http: int, counts: list[int], window: dict, loop) -> None:
     await asyncio.gather(*(client(i) for i in range(len(counts))))
 
 
-def main() -> int:
+def store_cost() -> None:
+    """The store's time a payload with CLIENTS websocket slots listening, against none."""
+    from mavkin.outlets.web.routes.ws import Client
+    from mavkin.vehicle.updates import EstimateUpdate
+    from mavkin.view.store import VehicleStore
 
+    from bench._timing import median_times
+
+    payloads = [(s, EstimateUpdate(k / 50, 0.0).payload()) for k in range(100) for s in range(1, 101)]  # fmt: skip
+
+    def feed(clients: int):
+        store = VehicleStore()
+        for _ in range(clients):
+            store.listeners.append(Client(1).on_payload)
+
+        def run() -> None:
+            for sysid, p in payloads:
+                store.apply(sysid, p)
+
+        return run
+
+    loop = asyncio.new_event_loop()  # a Client's wake-up event wants one
+    asyncio.set_event_loop(loop)
+    t = median_times({"none": feed(0), "clients": feed(CLIENTS)}, repeat=7)
+    asyncio.set_event_loop(None)
+    loop.close()
+    with_us, none_us = (1e6 * t[k] / len(payloads) for k in ("clients", "none"))
+    print(f"  the store a payload: {with_us:.2f} us with {CLIENTS} clients listening, "
+          f"{none_us:.2f} us with none ({none_us / with_us:.2f}x)")  # fmt: skip
+    record(f"the store a payload, {CLIENTS} websocket clients listening", with_us, "us",
+           ratio=none_us / with_us, baseline="no client listening")  # fmt: skip
+
+
+def main() -> int:
+    store_cost()
     udp, http = free_port(socket.SOCK_DGRAM), free_port()
     node = subprocess.Popen(
         [sys.executable, "-m", "mavkin", "run", f"udpin:127.0.0.1:{udp}", "--http",
