@@ -8,16 +8,18 @@ ingestion path. A subscriber that
 raises is counted and dropped from that call, never allowed to stop
 ingestion. Subscribers never reach back into the sources.
 
-The 1 Hz status is the heaviest update (every running score, a fraction of a
+The 1 Hz status is the heaviest update (every running score, most of a
 millisecond): a pipeline only marks it due, and :meth:`Hub.publish_status` makes
 it, at the end of each :meth:`Hub.publish` or, live, once the loop has let the
 outlets send the samples' own updates (``publish(..., status_now=False)``), so no
-sample's estimate waits for the status that fell due with it.
+sample's estimate waits for the status that fell due with it; live, a few at a
+time (``budget_s``), with the loop's other tasks between.
 """
 
 from __future__ import annotations
 
 import logging
+import time
 from collections import Counter
 from collections.abc import Callable
 from typing import TYPE_CHECKING
@@ -86,12 +88,21 @@ class Hub:
         """A vehicle's status fell due and :meth:`publish_status` has not made it yet."""
         return bool(self._status_due)
 
-    def publish_status(self) -> None:
-        """The status of every vehicle whose status fell due since the last call."""
-        due, self._status_due = self._status_due, {}
-        for sysid, p in due.items():
+    def publish_status(self, budget_s: float | None = None) -> None:
+        """The status of every vehicle whose status fell due since the last call, in the
+        order they fell due. With ``budget_s``, only until that much time is spent (at
+        least one status): the rest stay pending for the next call, so that a fleet's
+        statuses, which fall due together when the vehicles' clocks are in step, never
+        hold the loop for all of them at once."""
+        due = self._status_due
+        end = None if budget_s is None else time.perf_counter() + budget_s
+        while due:
+            sysid = next(iter(due))
+            p = due.pop(sysid)
             if self._subs and self.vehicles.get(sysid) is p:
                 self._send(sysid, p.status_update())
+            if end is not None and time.perf_counter() >= end:
+                return
 
     def _send(self, sysid: int, update: Update) -> None:
         for cb in self._subs:

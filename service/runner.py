@@ -252,6 +252,50 @@ TURN_S = 0.02  # s of ingestion before the loop lets its other tasks run
 # the statuses that fell due in a batch are made this long after it: time enough for the
 # outlets' threads to take the interpreter and send the batch's estimates first
 STATUS_AFTER_S = 0.001
+# then this long of them at a time, the loop's other tasks between: a hundred vehicles'
+# statuses (most of a millisecond each) fall due together when their clocks are in step,
+# and made at once they held the loop for a tenth of a second (websocket ticks skipped,
+# estimates late)
+STATUS_SLICE_S = 0.005
+
+
+class StatusMaker:
+    """Makes the hub's pending statuses on the loop: ``after_s`` after :meth:`schedule`,
+    then ``slice_s`` at a time, each slice a callback of its own, until none is pending."""
+
+    def __init__(
+        self,
+        hub: Hub,
+        loop: asyncio.AbstractEventLoop,
+        after_s: float = STATUS_AFTER_S,
+        slice_s: float = STATUS_SLICE_S,
+    ) -> None:
+        self._hub = hub
+        self._loop = loop
+        self.after_s = after_s
+        self.slice_s = slice_s
+        self._timer: asyncio.Handle | None = None
+        self.slices = 0  # callbacks that made statuses (for tests and health)
+
+    def schedule(self) -> None:
+        """After a batch: make what fell due, unless that is already on its way."""
+        if self._hub.status_pending and self._timer is None:
+            self._timer = self._loop.call_later(self.after_s, self._slice)
+
+    def _slice(self) -> None:
+        self._timer = None
+        self.slices += 1
+        self._hub.publish_status(budget_s=self.slice_s)
+        if self._hub.status_pending:
+            # call_soon: behind whatever is ready already (the websockets, the API)
+            self._timer = self._loop.call_soon(self._slice)
+
+    def cancel(self) -> None:
+        if self._timer is not None:
+            self._timer.cancel()
+            self._timer = None
+
+
 LIVE_CAPACITY = 50_000  # datagrams or reads (at most ~15 MB of MAVLink)
 REPLAY_CAPACITY = 16_384
 
@@ -310,11 +354,7 @@ async def pump(
     if waiter is not None:
         waiter.add_done_callback(lambda _: hand.interrupt())
     t_last = 0.0
-    status_timer: list[asyncio.TimerHandle] = []
-
-    def publish_status() -> None:
-        status_timer.clear()
-        hub.publish_status()
+    statuses = StatusMaker(hub, loop)
 
     try:
         while True:
@@ -340,13 +380,11 @@ async def pump(
                     # their turn meanwhile, so /api/health answers under any load
                     await asyncio.sleep(0)
                     turn_end = time.monotonic() + TURN_S
-            if hub.status_pending and not status_timer:
-                status_timer.append(loop.call_later(STATUS_AFTER_S, publish_status))
+            statuses.schedule()
             if on_progress is not None:
                 on_progress()
     finally:
-        for timer in status_timer:
-            timer.cancel()
+        statuses.cancel()
         if drops_task is not None:
             drops_task.cancel()
         stopped.set()

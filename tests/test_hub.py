@@ -190,3 +190,66 @@ def test_one_status_a_second_even_when_many_seconds_are_published_at_once():
     at_once.hub.publish_status()
     assert not at_once.hub.status_pending
     assert len(counted) >= 19 and len(statuses) == len(counted)
+
+
+def _fleet_due(n: int):
+    """A session with ``n`` vehicles whose statuses all fell due in one batch (their
+    clocks in step, as simulated vehicles started together are), none made yet."""
+    from mavkin.runner import process
+
+    session = Session()
+    events: list = []
+    for sysid in range(1, n + 1):
+        for item in Simulator(scenario="hover", seed=sysid, sysid=sysid).frames(2):
+            process(item, session.ingestor, events)
+    made: list[int] = []
+    session.hub.subscribe(lambda s, u: made.append(s) if u.kind == "status" else None)
+    session.hub.publish(events, status_now=False)
+    made.clear()  # any made early (a vehicle due twice in the batch): only what is pending
+    return session, made
+
+
+def test_a_fleets_statuses_are_made_a_slice_at_a_time_each_once_in_the_order_due():
+    session, made = _fleet_due(6)
+    hub = session.hub
+    due = list(hub._status_due)
+    assert sorted(due) == [1, 2, 3, 4, 5, 6]
+    calls = 0
+    while hub.status_pending:
+        before = len(made)
+        hub.publish_status(budget_s=0.0)  # no time at all: still one status a call
+        assert len(made) == before + 1
+        calls += 1
+    assert made == due and calls == 6
+    session2, made2 = _fleet_due(6)
+    session2.hub.publish_status()  # no budget: all at once, the same order
+    assert made2 == due and not session2.hub.status_pending
+
+
+def test_the_live_loop_runs_its_other_tasks_between_the_slices_of_statuses():
+    import asyncio
+
+    from mavkin.runner import StatusMaker
+
+    session, made = _fleet_due(5)
+    order: list = []
+    session.hub.subscribe(lambda s, u: order.append(("status", s)) if u.kind == "status" else None)
+
+    async def main() -> None:
+        loop = asyncio.get_running_loop()
+        maker = StatusMaker(session.hub, loop, after_s=0.0, slice_s=0.0)
+        maker.schedule()
+        maker.schedule()  # already on its way: not twice
+        # another task of the loop (a websocket client, the API): a turn each iteration
+        deadline = loop.time() + 10
+        while session.hub.status_pending and loop.time() < deadline:
+            order.append(("other",))
+            await asyncio.sleep(0)
+        assert maker.slices == 5
+
+    asyncio.run(main())
+    statuses = [i for i, e in enumerate(order) if e[0] == "status"]
+    assert [order[i][1] for i in statuses] == [1, 2, 3, 4, 5]
+    # between any two statuses the other task had its turn
+    for a, b in zip(statuses, statuses[1:], strict=False):
+        assert ("other",) in order[a + 1 : b]
