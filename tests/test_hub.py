@@ -125,6 +125,29 @@ def test_the_websocket_state_is_encoded_once_per_update_for_every_client():
     assert json.loads("{" + _state_body(v))["online"] is False
 
 
+def test_the_websocket_status_frame_is_encoded_once_per_status_for_every_client():
+    import json
+
+    from mavkin.outlets.web.routes.ws import _status_frame
+
+    store = VehicleStore()
+    on_update = store.subscriber()
+    on_update(1, EstimateUpdate(1.0, 0.0))
+    v = store.vehicles[1]
+    assert _status_frame(v) is None  # no status yet: nothing to send
+    on_update(1, StatusUpdate(1.0, 0.0, {"link": "up"}))
+    a = _status_frame(v)
+    on_update(1, EstimateUpdate(1.02, 0.0))  # a state update: the status frame stands
+    assert _status_frame(v) is a
+    assert json.loads(a) == {"type": "status", "sysid": 1, "online": True, "kind": "status",
+                             "t": 1.0, "t_host": 0.0, "link": "up"}  # fmt: skip
+    on_update(1, StatusUpdate(2.0, 0.0, {"link": "up"}))
+    b = _status_frame(v)
+    assert b is not a and json.loads(b)["t"] == 2.0
+    store.set_online(1, False)  # the same status, but online is in the frame
+    assert json.loads(_status_frame(v))["online"] is False
+
+
 def test_the_store_tells_of_alerts_and_events_and_versions_the_state_for_the_rest():
     # a websocket client listens for what it must never skip; the state it reads when it
     # sends, so that its cost does not grow with the updates of every vehicle

@@ -154,11 +154,9 @@ async def _send_state(ws: WebSocket, client: Client, store) -> None:
     for v in views:
         if sent.get(v.sysid) != v.status_version:
             sent[v.sysid] = v.status_version
-            status = v.latest.get("status")
-            if status is not None:
-                await ws.send_text(
-                    to_json({"type": "status", "sysid": v.sysid, "online": v.online, **status})
-                )
+            frame = _status_frame(v)
+            if frame is not None:
+                await ws.send_text(frame)
     sent = client.sent_state
     for v in views:
         if sent.get(v.sysid) != v.state_version:
@@ -166,6 +164,21 @@ async def _send_state(ws: WebSocket, client: Client, store) -> None:
             # sent_host with estimate.t_host gives our own delay
             head = f'{{"type":"state","dropped":{client.dropped},"sent_host":{time.time()!r},'
             await ws.send_text(head + _state_body(v))
+
+
+def _status_frame(v) -> str | None:
+    """The status frame (every running score: the largest frame), made once per status and
+    shared by every client like the state's body; None before the first status."""
+    status = v.latest.get("status")
+    if status is None:
+        return None
+    key = (v.status_version, v.online)
+    cached = v.cache.get("ws_status")
+    if cached is not None and cached[0] == key:
+        return cached[1]
+    frame = to_json({"type": "status", "sysid": v.sysid, "online": v.online, **status})
+    v.cache["ws_status"] = (key, frame)
+    return frame
 
 
 def _state_body(v) -> str:
