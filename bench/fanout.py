@@ -12,7 +12,9 @@ N websocket clients (tasks of one event loop in this process, each asking for 20
 vehicle's state)
 for the same window. Printed: each client's received state rate (median and worst), and
 ingestion's frame rate with the clients as a ratio to without. Goal (issue 11): every
-client keeps its rate, ingestion within 5 %.
+client keeps its rate, ingestion within 5 %. Then the same clients beside one vehicle,
+where nothing saturates: mavkin's CPU with them less without, a state frame sent (the
+fan-out's own cost, which the saturated run cannot show).
 
     .venv/bin/python bench/fanout.py            # 100 clients, 100 vehicles (the goal's)
     MAVKIN_BENCH_VEHICLES=30 .venv/bin/python bench/fanout.py    # the lighter load before
@@ -71,17 +73,17 @@ def _send(frames: list[tuple[float, bytes]], port: int) -> None:
         sock.sendto(raw, ("127.0.0.1", port))
 
 
-def _sender(port: int):
+def _sender(port: int, vehicles: int):
     """The vehicles' sender: a child process replaying frames made now, or the simulator."""
     if SENDER == "sim":
         return subprocess.Popen(
             [sys.executable, "-m", "mavkin", "sim", "--serve", f"udpout:127.0.0.1:{port}",
-             "--vehicles", str(VEHICLES), "--telemetry", TELEMETRY],
+             "--vehicles", str(vehicles), "--telemetry", TELEMETRY],
             stdout=subprocess.DEVNULL, stderr=subprocess.DEVNULL,
         )  # fmt: skip
     import multiprocessing
 
-    frames = fleet_frames(VEHICLES, SPAN_S)
+    frames = fleet_frames(vehicles, SPAN_S)
     # forked before any thread of this process starts (the clients' loop comes later)
     proc = multiprocessing.get_context("fork").Process(target=_send, args=(frames, port))
     proc.start()
@@ -163,8 +165,9 @@ def store_cost() -> None:
            ratio=none_us / with_us, baseline="no client listening")  # fmt: skip
 
 
-def main() -> int:
-    store_cost()
+def fan_out(vehicles: int) -> dict | None:
+    """One measurement: ingestion alone, then with the clients (None, said why, if it
+    could not be made)."""
     udp, http = free_port(socket.SOCK_DGRAM), free_port()
     node = subprocess.Popen(
         [sys.executable, "-m", "mavkin", "run", f"udpin:127.0.0.1:{udp}", "--http",
@@ -172,7 +175,7 @@ def main() -> int:
          *([] if COMPRESSION else ["--no-ws-compression"])],
         stdout=subprocess.DEVNULL, stderr=subprocess.DEVNULL,
     )  # fmt: skip
-    sim = _sender(udp)
+    sim = _sender(udp, vehicles)
     try:
         deadline = time.monotonic() + 30
         while True:
@@ -183,7 +186,7 @@ def main() -> int:
                 pass
             if time.monotonic() > deadline:
                 print("the service did not see the simulated vehicle")
-                return 1
+                return None
             time.sleep(0.2)
         time.sleep(2.0)  # the filter initialises
         alone, cpu_alone = _rate(http, node.pid, WINDOW_S)
@@ -198,7 +201,7 @@ def main() -> int:
         clients.start()
         if not window.setdefault("ready", threading.Event()).wait(60):
             print("the websocket clients did not connect")
-            return 1
+            return None
         time.sleep(1.0)  # let every client settle into its rate
         window["t0"] = time.monotonic()
         window["t1"] = window["t0"] + WINDOW_S
@@ -214,26 +217,10 @@ def main() -> int:
         if ran_out:
             print(f"the recorded load ({SPAN_S:g} s) ended before the window did: the clients "
                   "took too long to connect")  # fmt: skip
-            return 1
-        rates = sorted(c / WINDOW_S for c in counts)
-        ok = rates[0] >= 18.0 and loaded >= 0.95 * alone
-        print(f"{os.cpu_count()} cores; {CLIENTS} websocket clients at 20 Hz on one mavkin run "
-              f"ingesting {VEHICLES} simulated vehicle(s), {TELEMETRY} telemetry; per-message deflate "
-              f"{'on' if COMPRESSION else 'off'}")  # fmt: skip
-        print(
-            f"  client state rate: median {statistics.median(rates):.1f} Hz, worst {rates[0]:.1f} Hz"
-        )
-        print(f"  ingestion: alone {alone:,.0f} frames/s, with the clients {loaded:,.0f} frames/s "
-              f"({loaded / alone:.2f}x; goal >= 0.95x)")  # fmt: skip
-        print(f"  mavkin's CPU (of one core): alone {100 * cpu_alone:.0f} %, with the clients "
-              f"{100 * cpu_loaded:.0f} %; the clients' process {100 * cpu_clients:.0f} %, "
-              f"the {'simulator' if SENDER == 'sim' else 'sender'} {100 * cpu_sim:.0f} %")  # fmt: skip
-        print(f"  {'goal met' if ok else 'goal NOT met'}")
-        what = f"{CLIENTS} websocket clients, {VEHICLES} vehicles"
-        record(f"{what}, worst client rate", rates[0], "Hz", goal=">= 18 Hz")
-        record(f"{what}, ingestion", loaded, "frames/s", ratio=loaded / alone,
-               baseline="ingestion alone", goal=">= 0.95x")  # fmt: skip
-        return 0
+            return None
+        return {"rates": sorted(c / WINDOW_S for c in counts), "alone": alone, "loaded": loaded,
+                "cpu_alone": cpu_alone, "cpu_loaded": cpu_loaded, "cpu_clients": cpu_clients,
+                "cpu_sim": cpu_sim}  # fmt: skip
     finally:
         sim.terminate()
         node.terminate()
@@ -242,6 +229,43 @@ def main() -> int:
         else:
             sim.join(10)
         node.wait(10)
+
+
+def main() -> int:
+    store_cost()
+    r = fan_out(VEHICLES)
+    if r is None:
+        return 1
+    rates, alone, loaded = r["rates"], r["alone"], r["loaded"]
+    ok = rates[0] >= 18.0 and loaded >= 0.95 * alone
+    print(f"{os.cpu_count()} cores; {CLIENTS} websocket clients at 20 Hz on one mavkin run "
+          f"ingesting {VEHICLES} simulated vehicle(s), {TELEMETRY} telemetry; per-message deflate "
+          f"{'on' if COMPRESSION else 'off'}")  # fmt: skip
+    print(f"  client state rate: median {statistics.median(rates):.1f} Hz, worst {rates[0]:.1f} Hz")
+    print(f"  ingestion: alone {alone:,.0f} frames/s, with the clients {loaded:,.0f} frames/s "
+          f"({loaded / alone:.2f}x; goal >= 0.95x)")  # fmt: skip
+    print(f"  mavkin's CPU (of one core): alone {100 * r['cpu_alone']:.0f} %, with the clients "
+          f"{100 * r['cpu_loaded']:.0f} %; the clients' process {100 * r['cpu_clients']:.0f} %, "
+          f"the {'simulator' if SENDER == 'sim' else 'sender'} {100 * r['cpu_sim']:.0f} %")  # fmt: skip
+    print(f"  {'goal met' if ok else 'goal NOT met'}")
+    what = f"{CLIENTS} websocket clients, {VEHICLES} vehicles"
+    record(f"{what}, worst client rate", rates[0], "Hz", goal=">= 18 Hz")
+    record(f"{what}, ingestion", loaded, "frames/s", ratio=loaded / alone,
+           baseline="ingestion alone", goal=">= 0.95x")  # fmt: skip
+    if VEHICLES == 1:
+        return 0
+    # the fan-out's own cost, where nothing saturates: the same clients beside one vehicle,
+    # mavkin's CPU with them less without, a state frame sent (with the 1 Hz status frames)
+    one = fan_out(1)
+    if one is None:
+        return 1
+    sent = sum(one["rates"])
+    us = 1e6 * (one["cpu_loaded"] - one["cpu_alone"]) / sent
+    print(f"  the fan-out's own cost, beside 1 vehicle: {us:.0f} us of mavkin's CPU a state "
+          f"frame ({sent:,.0f} frames/s to {CLIENTS} clients, worst {one['rates'][0]:.1f} Hz; "
+          f"mavkin {100 * one['cpu_alone']:.0f} % alone, {100 * one['cpu_loaded']:.0f} % with them)")  # fmt: skip
+    record(f"{CLIENTS} websocket clients, 1 vehicle: mavkin's CPU a frame", us, "us")
+    return 0
 
 
 if __name__ == "__main__":
