@@ -275,7 +275,7 @@ class StatusMaker:
         self.after_s = after_s
         self.slice_s = slice_s
         self._timer: asyncio.Handle | None = None
-        self.slices = 0  # callbacks that made statuses (for tests and health)
+        self.slices = 0  # callbacks that made statuses (the tests count them)
 
     def schedule(self) -> None:
         """After a batch: make what fell due, unless that is already on its way."""
