@@ -200,24 +200,30 @@ class ErrorStats:
 def error_summary(n: int, sq, mx, m: int, recent_sq, settled, yaw: bool) -> dict:
     """The summary of ``n`` errors (deg) with sums of squares ``sq`` and maxima ``mx`` per
     axis; ``m`` of them in the recent window with sums of squares ``recent_sq``;
-    ``settled`` the ``(n, sq, max)`` of the settled window, or None without one.
-    One definition for :class:`ErrorStats` and its deferred twin."""
-    rms = [math.sqrt(s / n) for s in sq]
-    recent = [math.sqrt(max(0.0, s) / m) if m else None for s in recent_sq]
-    out = {f"{ax}_rms_deg": round(rms[i], 4) for i, ax in enumerate(AXES)}
-    out["samples"] = n
-    out.update({f"{ax}_max_deg": round(mx[i], 4) for i, ax in enumerate(AXES)})
-    out.update(
-        {
-            f"{ax}_recent_rms_deg": (round(recent[i], 4) if recent[i] is not None else None)
-            for i, ax in enumerate(AXES)
-        }
-    )
+    ``settled`` the ``(n, sq, max)`` of the settled window, or None without one; the yaw
+    figures None unless ``yaw``. One definition for :class:`ErrorStats` and its deferred
+    twin. Written out key by key: a live status makes a dozen of these a vehicle a second."""
+    s0, s1, s2 = sq
+    x0, x1, x2 = mx
+    out = {
+        "roll_rms_deg": round(math.sqrt(s0 / n), 4),
+        "pitch_rms_deg": round(math.sqrt(s1 / n), 4),
+        "yaw_rms_deg": round(math.sqrt(s2 / n), 4) if yaw else None,
+        "samples": n,
+        "roll_max_deg": round(x0, 4),
+        "pitch_max_deg": round(x1, 4),
+        "yaw_max_deg": round(x2, 4) if yaw else None,
+    }
+    if m:
+        r0, r1, r2 = recent_sq
+        out["roll_recent_rms_deg"] = round(math.sqrt(max(0.0, r0) / m), 4)
+        out["pitch_recent_rms_deg"] = round(math.sqrt(max(0.0, r1) / m), 4)
+        out["yaw_recent_rms_deg"] = round(math.sqrt(max(0.0, r2) / m), 4) if yaw else None
+    else:
+        out["roll_recent_rms_deg"] = out["pitch_recent_rms_deg"] = None
+        out["yaw_recent_rms_deg"] = None
     if settled is not None:
         out["settled"] = settled_summary(*settled, yaw)
-    if not yaw:
-        for k in ("yaw_rms_deg", "yaw_max_deg", "yaw_recent_rms_deg"):
-            out[k] = None
     return out
 
 
@@ -225,12 +231,17 @@ def settled_summary(n: int, sq, mx, yaw: bool) -> dict | None:
     """RMS and max over the settled window, or None before it began."""
     if not n:
         return None
-    out = {f"{ax}_rms_deg": round(math.sqrt(sq[i] / n), 4) for i, ax in enumerate(AXES)}
-    out["samples"] = n
-    out.update({f"{ax}_max_deg": round(mx[i], 4) for i, ax in enumerate(AXES)})
-    if not yaw:
-        out["yaw_rms_deg"] = out["yaw_max_deg"] = None
-    return out
+    s0, s1, s2 = sq
+    x0, x1, x2 = mx
+    return {
+        "roll_rms_deg": round(math.sqrt(s0 / n), 4),
+        "pitch_rms_deg": round(math.sqrt(s1 / n), 4),
+        "yaw_rms_deg": round(math.sqrt(s2 / n), 4) if yaw else None,
+        "samples": n,
+        "roll_max_deg": round(x0, 4),
+        "pitch_max_deg": round(x1, 4),
+        "yaw_max_deg": round(x2, 4) if yaw else None,
+    }
 
 
 def angle_between_deg(q1, q2) -> float:
