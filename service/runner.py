@@ -1,8 +1,8 @@
 """Driving a source through ingestion into the hub.
 
 :func:`pump` is the live service's loop (asyncio): the source is read in a
-thread that hands chunks over, ingestion and the hub run on the loop, and
-replays are paced by the vehicle clock. :func:`run_sync` is the same path
+thread that hands chunks over (:mod:`mavkin.handoff`), ingestion and the hub run on
+the loop, and replays are paced by the vehicle clock. :func:`run_sync` is the same path
 without threads or pacing, for ``analyze`` and tests.
 """
 
@@ -12,10 +12,10 @@ import asyncio
 import logging
 import threading
 import time
-from collections import deque
 from collections.abc import Callable
 
 from mavkin.events import CommandAck, Event, Heartbeat, LinkStatus, Reboot
+from mavkin.handoff import LIVE_CAPACITY, REPLAY_CAPACITY, Handoff
 from mavkin.hub import Hub
 from mavkin.ingest import Ingestor
 from mavkin.sources.base import Source
@@ -116,125 +116,6 @@ class Pacer:
         return d
 
 
-class Handoff:
-    """Items from a source's reader thread to the event loop, bounded by ``capacity``.
-
-    A live source never waits: when the loop falls behind and the buffer is full, the
-    oldest items are dropped and counted (``dropped``; ``overloaded`` while that happened
-    in the last ``OVERLOAD_S``), so memory and latency stay bounded whatever a sender
-    does. A replay waits for room instead: a file can wait, a radio cannot.
-    """
-
-    OVERLOAD_S = 5.0
-
-    def __init__(self, loop: asyncio.AbstractEventLoop, capacity: int, drop_oldest: bool) -> None:
-        self._loop = loop
-        self.capacity = capacity
-        self.drop_oldest = drop_oldest
-        self._items: deque = deque()
-        self._room = threading.Condition()
-        # the loop's waiter in take(): one future, resolved by one callback from the thread
-        # (an asyncio.Event plus asyncio.wait cost a task and several loop turns a wake-up)
-        self._waiter: asyncio.Future | None = None
-        self._interrupted = False
-        self._woken = False
-        self.ended = False
-        self.dropped = 0
-        self._last_drop: float | None = None
-
-    @property
-    def queued(self) -> int:
-        return len(self._items)
-
-    @property
-    def overloaded(self) -> bool:
-        t = self._last_drop
-        return t is not None and time.monotonic() - t < self.OVERLOAD_S
-
-    def put(self, items: list, stop: threading.Event | asyncio.Event | None = None) -> bool:
-        """From the reader thread. False when ``stop`` was set while waiting for room."""
-        with self._room:
-            q = self._items
-            if self.drop_oldest:
-                extra = len(q) + len(items) - self.capacity
-                if extra > 0:
-                    for _ in range(min(extra, len(q))):
-                        q.popleft()
-                    self.dropped += extra
-                    self._last_drop = time.monotonic()
-                    items = items[-self.capacity :]
-            else:
-                while len(q) + len(items) > self.capacity and q:
-                    if not self._room.wait(0.5) and stop is not None and stop.is_set():
-                        return False
-            q.extend(items)
-            wake = not self._woken
-            self._woken = True
-        if wake:
-            self._wake()
-        return True
-
-    def count_dropped(self, n: int) -> None:
-        """``n`` items lost before they reached this hand-over (a full UDP receive buffer):
-        counted with ours."""
-        if n > 0:
-            with self._room:
-                self.dropped += n
-                self._last_drop = time.monotonic()
-
-    def end(self) -> None:
-        """From the reader thread: nothing more will come."""
-        with self._room:
-            self.ended = True
-            self._woken = True
-        self._wake()
-
-    def _wake(self) -> None:
-        try:
-            self._loop.call_soon_threadsafe(self._resolve)
-        except RuntimeError:
-            pass  # the loop is already closed
-
-    def _resolve(self) -> None:
-        w = self._waiter
-        if w is not None and not w.done():
-            w.set_result(None)
-
-    def interrupt(self) -> None:
-        """On the loop: a waiting (or the next) :meth:`take` returns None."""
-        self._interrupted = True
-        self._resolve()
-
-    async def take(self) -> list | None:
-        """On the loop: everything queued (waits while nothing is); [] once ended and empty;
-        None once interrupted (:meth:`interrupt`)."""
-        while True:
-            if self._interrupted:
-                return None
-            with self._room:
-                if self._items:
-                    out = list(self._items)
-                    self._items.clear()
-                    self._room.notify_all()
-                    return out
-                if self.ended:
-                    return []
-                self._woken = False
-            # a put() from now on wakes us: its callback runs after this future exists
-            self._waiter = self._loop.create_future()
-            try:
-                await self._waiter
-            finally:
-                self._waiter = None
-
-    def take_nowait(self) -> list:
-        with self._room:
-            out = list(self._items)
-            self._items.clear()
-            self._room.notify_all()
-            return out
-
-
 async def _count_os_drops(source: Source, hand: Handoff, every_s: float = 1.0) -> None:
     """What a live source loses before its reader thread gets to it (a UDP socket's full
     receive buffer, since it opened) is counted as the hand-over's drops: no datagram is
@@ -294,10 +175,6 @@ class StatusMaker:
         if self._timer is not None:
             self._timer.cancel()
             self._timer = None
-
-
-LIVE_CAPACITY = 50_000  # datagrams or reads (at most ~15 MB of MAVLink)
-REPLAY_CAPACITY = 16_384
 
 
 async def pump(

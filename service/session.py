@@ -15,18 +15,11 @@ import logging
 from collections import Counter
 from collections.abc import Callable, Iterable
 
+from mavkin.handoff import LIVE_CAPACITY, REPLAY_CAPACITY, Handoff
 from mavkin.hub import Hub
 from mavkin.ingest import Ingestor
 from mavkin.mavlink.framing import Frame
-from mavkin.runner import (
-    LIVE_CAPACITY,
-    REPLAY_CAPACITY,
-    Handoff,
-    process,
-    pump,
-    route,
-    run_sync,
-)
+from mavkin.runner import process, pump, route, run_sync
 from mavkin.sources.base import Source
 from mavkin.vehicle.pipeline import PipelineSettings, VehiclePipeline
 

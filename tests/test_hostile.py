@@ -150,7 +150,7 @@ def test_the_live_handoff_drops_the_oldest_and_counts_while_a_replay_waits():
     import asyncio
     import threading
 
-    from mavkin.runner import Handoff
+    from mavkin.handoff import Handoff
 
     async def main():
         loop = asyncio.get_running_loop()
@@ -282,7 +282,8 @@ def test_a_burst_of_reads_never_holds_the_loop_from_its_other_tasks():
     ran them only once the whole burst was in."""
     import asyncio
 
-    from mavkin.runner import TURN_S, Handoff, pump
+    from mavkin.handoff import Handoff
+    from mavkin.runner import TURN_S, pump
     from mavkin.session import Session
     from mavkin.sim import Simulator
     from mavkin.sources.base import Source

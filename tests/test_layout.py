@@ -25,6 +25,7 @@ RANK = {
     "sim": 2,
     "sources": 3,
     "hub": 3,
+    "handoff": 3,
     "runner": 4,
     "view": 4,
     "session": 5,

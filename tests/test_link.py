@@ -496,7 +496,8 @@ def test_datagrams_the_kernel_drops_are_counted_as_dropped():
     """A burst that overflows the UDP socket's receive buffer before the reader gets to it
     is lost in the kernel, where no one sees it: the hand-over counts those too, so every
     datagram sent is either framed or counted in ``dropped`` (and ``overloaded`` says so)."""
-    from mavkin.runner import Handoff, pump
+    from mavkin.handoff import Handoff
+    from mavkin.runner import pump
 
     port = free_port()
     source = LinkSource(f"udpin:127.0.0.1:{port}")
