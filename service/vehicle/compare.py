@@ -201,19 +201,10 @@ def error_summary(n: int, sq, mx, m: int, recent_sq, settled, yaw: bool) -> dict
     """The summary of ``n`` errors (deg) with sums of squares ``sq`` and maxima ``mx`` per
     axis; ``m`` of them in the recent window with sums of squares ``recent_sq``;
     ``settled`` the ``(n, sq, max)`` of the settled window, or None without one; the yaw
-    figures None unless ``yaw``. One definition for :class:`ErrorStats` and its deferred
-    twin. Written out key by key: a live status makes a dozen of these a vehicle a second."""
-    s0, s1, s2 = sq
-    x0, x1, x2 = mx
-    out = {
-        "roll_rms_deg": round(math.sqrt(s0 / n), 4),
-        "pitch_rms_deg": round(math.sqrt(s1 / n), 4),
-        "yaw_rms_deg": round(math.sqrt(s2 / n), 4) if yaw else None,
-        "samples": n,
-        "roll_max_deg": round(x0, 4),
-        "pitch_max_deg": round(x1, 4),
-        "yaw_max_deg": round(x2, 4) if yaw else None,
-    }
+    figures None unless ``yaw``; ``n`` at least 1. One definition for :class:`ErrorStats`
+    and its deferred twin, written out key by key (a live status makes a dozen of these a
+    vehicle a second)."""
+    out = settled_summary(n, sq, mx, yaw)  # the same first keys: RMS, samples, max
     if m:
         r0, r1, r2 = recent_sq
         out["roll_recent_rms_deg"] = round(math.sqrt(max(0.0, r0) / m), 4)
