@@ -3,7 +3,6 @@ datagrams, bytes and senders, in the same order, and the transport the same with
 without it. Loopback only."""
 
 import mmap
-import os
 import random
 import select
 import socket
@@ -12,10 +11,15 @@ import time
 import pytest
 from mavkin.transport import udp
 
-_datagrams = pytest.importorskip("mavkin.transport._datagrams")
-if os.environ.get("CI") == "true":  # CI builds every extension: a missing one fails
-    assert udp.recv_many is not None
-recv_many = _datagrams.recv_many
+from tests.conftest import assert_built_on_ci, skip_without_kernel
+
+# not built: skipped, except on CI, where every test here then fails on the None
+pytestmark = skip_without_kernel(udp.recv_many is not None)
+recv_many = udp.recv_many
+
+
+def test_the_burst_read_is_built_on_ci():
+    assert_built_on_ci(udp.recv_many is not None, "service/transport/_datagrams.c")
 
 
 def _socket() -> socket.socket:
@@ -155,14 +159,34 @@ def test_the_transport_reads_the_same_with_and_without_the_burst_read(monkeypatc
     assert with_c[1] == sum(who for _, who in frames)  # the other peer's, counted
 
 
-def test_an_icmp_refusal_on_udpout_is_no_error_with_the_burst_read(monkeypatch):
-    monkeypatch.setattr(udp, "COMPILED", True)
+def _refused() -> socket.socket:
+    """A UDP socket with a refusal pending: connected to a port nobody listens on, so the
+    kernel's ICMP port unreachable comes back as ECONNREFUSED on the next read (Linux
+    reports it to connected sockets only)."""
     closed = _socket()
-    port = closed.getsockname()[1]
-    closed.close()  # nobody listens there: the kernel answers with port unreachable
-    t = udp.UdpTransport("127.0.0.1", port, listen=False)
-    t.send(b"hello")
-    deadline = time.monotonic() + 2
-    while time.monotonic() < deadline:
-        assert t.recv(0.05) == b""
+    addr = closed.getsockname()
+    closed.close()
+    s = _socket()
+    s.connect(addr)
+    s.send(b"hello")
+    select.select([s], [], [], 10)  # readable: the error is pending
+    return s
+
+
+def test_a_refusal_is_an_error_of_the_burst_read_not_nothing():
+    s = _refused()
+    with pytest.raises(ConnectionRefusedError):
+        recv_many(s.fileno(), mmap.mmap(-1, 65536), 65536)
+    assert recv_many(s.fileno(), mmap.mmap(-1, 65536), 65536) == []  # read once, gone
+    s.close()
+
+
+@pytest.mark.parametrize("compiled", [True, False])
+def test_the_transport_reads_nothing_from_a_refusal_with_either_read(compiled, monkeypatch):
+    monkeypatch.setattr(udp, "COMPILED", compiled)
+    t = udp.UdpTransport("127.0.0.1", 0, listen=True)
+    t.sock.close()
+    t.sock = _refused()  # what udpout meets when nobody listens, on a reporting socket
+    assert t.recv(1.0) == b""  # the refusal is swallowed, as recvfrom's always was
+    assert not t.pending
     t.close()
