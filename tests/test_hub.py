@@ -164,8 +164,9 @@ def test_the_store_tells_of_alerts_and_events_and_versions_the_state_for_the_res
     on_update(1, RebootUpdate(3.0, 0.0, 1, 300.0))
     store.set_online(1, False)
     assert heard == [(1, "alert"), (1, "reboot"), (1, "link")]
-    # the alert (alerts_active) and the link (online) change the state frame; a reboot not
-    assert (v.state_version, v.status_version) == (3, 1)
+    # the alert (alerts_active) and the link (online) change the state frame, the link the
+    # status frame too; a reboot neither
+    assert (v.state_version, v.status_version) == (3, 2)
     assert store.vehicles[2].state_version == 1
 
 

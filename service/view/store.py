@@ -52,18 +52,17 @@ class VehicleView:
         self.messages: deque[dict[str, Any]] = deque(maxlen=MESSAGES_KEPT)
         self.last_host = 0.0
         self._last_row_t: float | None = None
-        self.version = 0  # bumped by every update: lets an outlet cache what it made of it
-        # bumped by whatever changes the state frame (the state kinds' updates, status
-        # apart; an alert; a link change): an outlet that sends the newest state looks
-        # whether it changed instead of hearing of every update
+        # bumped by whatever changes what an outlet makes of the state (the state kinds'
+        # updates, status apart; an alert; a link change) and of the status (a status; a
+        # link change): an outlet sends or re-encodes only when its version moved, and
+        # never needs to hear of every update
         self.state_version = 0
         self.status_version = 0
-        self.cache: dict[str, tuple[int, Any]] = {}
+        self.cache: dict[str, tuple[int, Any]] = {}  # an outlet's encodings, by version
 
     def apply(self, p: dict[str, Any]) -> None:
         kind = p.get("kind")
         self.last_host = time.time()
-        self.version += 1
         if kind in STATE_KINDS:
             self.latest[kind] = p
             if kind == "status":
@@ -86,8 +85,9 @@ class VehicleView:
             self.messages.append(p)
         else:
             self.events.append(p)
-            if kind == "link":
-                self.state_version += 1  # online is in the state
+            if kind == "link":  # online is in the state and the status
+                self.state_version += 1
+                self.status_version += 1
             elif kind == "reboot":
                 self._last_row_t = None  # the boot clock starts again
 

@@ -172,12 +172,11 @@ def _status_frame(v) -> str | None:
     status = v.latest.get("status")
     if status is None:
         return None
-    key = (v.status_version, v.online)
     cached = v.cache.get("ws_status")
-    if cached is not None and cached[0] == key:
+    if cached is not None and cached[0] == v.status_version:
         return cached[1]
     frame = to_json({"type": "status", "sysid": v.sysid, "online": v.online, **status})
-    v.cache["ws_status"] = (key, frame)
+    v.cache["ws_status"] = (v.status_version, frame)
     return frame
 
 
@@ -185,12 +184,12 @@ def _state_body(v) -> str:
     """The state frame's JSON without its opening brace, made once per vehicle update and
     shared by every client (a hundred dashboards cost one encoding, not a hundred)."""
     cached = v.cache.get("ws_state")
-    if cached is not None and cached[0] == v.version:
+    if cached is not None and cached[0] == v.state_version:
         return cached[1]
     frame = state_of(v)
     frame.pop("status", None)
     body = to_json(frame)[1:]
-    v.cache["ws_state"] = (v.version, body)
+    v.cache["ws_state"] = (v.state_version, body)
     return body
 
 
