@@ -132,6 +132,21 @@ async def _clients(http: int, counts: list[int], window: dict, loop) -> None:
     await asyncio.gather(*(client(i) for i in range(len(counts))))
 
 
+def _payload_rate() -> float:
+    """Payloads a second one vehicle sends the store: a simulated minute of this load's
+    telemetry through a session, counted at a hub subscriber."""
+    from mavkin.session import Session
+    from mavkin.sim import Simulator
+
+    sitl = TELEMETRY == "sitl"
+    session = Session()
+    n = [0]
+    session.hub.subscribe(lambda sysid, u: n.__setitem__(0, n[0] + 1))
+    sim = Simulator(scenario="square", seed=0, truth=sitl, attitude_quaternion=sitl)
+    session.feed(sim.frames(60))
+    return n[0] / 60.0
+
+
 def store_cost() -> None:
     """The store's time a payload with CLIENTS websocket slots listening, against none."""
     from mavkin.outlets.web.routes.ws import Client
@@ -159,8 +174,12 @@ def store_cost() -> None:
     asyncio.set_event_loop(None)
     loop.close()
     with_us, none_us = (1e6 * t[k] / len(payloads) for k in ("clients", "none"))
+    rate = _payload_rate()
+    share = max(0.0, with_us - none_us) * 1e-6 * rate * VEHICLES
     print(f"  the store a payload: {with_us:.2f} us with {CLIENTS} clients listening, "
-          f"{none_us:.2f} us with none ({none_us / with_us:.2f}x)")  # fmt: skip
+          f"{none_us:.2f} us with none ({none_us / with_us:.2f}x); a vehicle makes {rate:.0f} "
+          f"payloads a second, so the clients cost {100 * share:.1f} % of a core at "
+          f"{VEHICLES} vehicles")  # fmt: skip
     record(f"the store a payload, {CLIENTS} websocket clients listening", with_us, "us",
            ratio=none_us / with_us, baseline="no client listening")  # fmt: skip
 

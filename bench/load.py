@@ -160,8 +160,42 @@ def run(n: int) -> str:
     )
 
 
+def status_cost(n: int) -> str:
+    """What a vehicle's 1 Hz status costs to make (every running score), a minute into a
+    square with this load's telemetry: the median of 60, one a simulated second. The
+    simulated vehicles start together, so ``n`` of them fall due in one batch."""
+    import statistics
+
+    from mavkin import runner
+    from mavkin.session import Session
+
+    sitl = TELEMETRY == "sitl"
+    frames = list(
+        Simulator(scenario="square", seed=0, truth=sitl, attitude_quaternion=sitl).frames(120)
+    )
+    session = Session()
+    half = len(frames) // 2
+    session.feed(frames[:half])
+    p = session.hub.vehicles[1]
+    step = (len(frames) - half) // 60
+    times = []
+    for k in range(60):
+        session.feed(frames[half + k * step : half + (k + 1) * step])
+        t0 = time.perf_counter()
+        p.status_update()
+        times.append(time.perf_counter() - t0)
+    ms = 1e3 * statistics.median(times)
+    slice_s = getattr(runner, "STATUS_SLICE_S", None)  # None: older code on PYTHONPATH
+    made = "at once" if slice_s is None else f"in slices of {1e3 * slice_s:.0f} ms"
+    return (
+        f"a status: {ms:.2f} ms a vehicle (median of 60); {n} vehicles in step fall due "
+        f"together, {n * ms:.0f} ms of the loop, made {made}"
+    )
+
+
 def main() -> None:
     print(f"{os.cpu_count()} cores, {SECONDS:g} s measured per run, {TELEMETRY} telemetry")
+    print(status_cost(max(COUNTS)), flush=True)
     for n in COUNTS:
         print(run(n), flush=True)
     n = max(COUNTS)
