@@ -81,6 +81,37 @@ def test_attitude_quaternion_gives_mavlink_euler():
     assert ev.roll == pytest.approx(0, abs=1e-7) and ev.q[0] > 0
 
 
+def test_attitude_quaternion_beside_attitude_is_superseded_until_a_reboot():
+    ing = Ingestor()
+    q = (math.cos(math.radians(15)), 0.0, 0.0, math.sin(math.radians(15)))
+
+    def quat(ms, qq=q):
+        return pack(enc().attitude_quaternion_encode(ms, *qq, 0, 0, 0, [0, 0, 0, 0]))
+
+    def att(ms):
+        return pack(enc().attitude_encode(ms, 0, 0, math.radians(30), 0, 0, 0))
+
+    # alone, the quaternion is the autopilot's attitude
+    (ev,) = ing.feed(quat(10_000), 0.0)
+    assert ev.source == "ATTITUDE_QUATERNION"
+    # once ATTITUDE comes, the quaternion is its copy: counted, clocked, not an event
+    evs = ing.feed(att(10_020) + quat(10_020) + att(10_040) + quat(10_040), 0.1)
+    assert [e.source for e in evs] == ["ATTITUDE", "ATTITUDE"]
+    assert ing.stats.superseded == {"ATTITUDE_QUATERNION": 2}
+    veh = ing.vehicles[1]
+    assert veh.rates["ATTITUDE_QUATERNION"].count == 3 and veh.last_host == 0.1
+    # a superseded message is still checked first, and still moves the boot clock
+    assert ing.feed(quat(10_060, (0.5, 0.0, 0.0, 0.0)), 0.2) == []
+    assert ing.stats.rejected["ATTITUDE_QUATERNION: not a unit quaternion"] == 1
+    assert ing.stats.superseded["ATTITUDE_QUATERNION"] == 2
+    assert ing.feed(quat(12_000), 0.3) == [] and veh.t == pytest.approx(12.0)
+    # a reboot: ATTITUDE has not come yet in the new boot, so the quaternion counts again
+    evs = ing.feed(quat(1_000), 0.4)
+    assert [type(e).__name__ for e in evs] == ["Reboot", "AttitudeReport"]
+    assert evs[1].source == "ATTITUDE_QUATERNION" and evs[1].yaw == pytest.approx(math.radians(30))
+    assert ing.stats.as_dict()["superseded"] == {"ATTITUDE_QUATERNION": 3}
+
+
 def test_gps_and_speed_units():
     ing = Ingestor()
     d = pack(

@@ -100,7 +100,7 @@ def test_progress_comes_from_the_child_and_reaches_the_end(faulty_log):
     s.batch = True
     run_split(faulty_log, Session(s).hub, progress=lambda done, total: seen.append((done, total)))
     size = os.path.getsize(faulty_log)
-    assert len(seen) > 10
+    assert len(seen) > 5  # a batch of events a report
     assert all(t == size for _, t in seen)
     assert [d for d, _ in seen] == sorted(d for d, _ in seen) and seen[-1][0] == size
 

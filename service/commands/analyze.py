@@ -95,6 +95,7 @@ def analyze(
             "rejected": dict(ingestor.stats.rejected),
             "other_senders": dict(ingestor.stats.other_senders.most_common()),
             "decode_errors": dict(ingestor.stats.decode_errors),
+            "superseded": dict(ingestor.stats.superseded),
             "sequence": ingestor.stats.as_dict()["sequence"],
         },
         "timing": {

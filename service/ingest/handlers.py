@@ -148,6 +148,7 @@ def attitude(
     t = ing.clock(veh, ms * 1e-3, t_host, sysid, compid, out)
     ev = AttitudeReport(sysid, compid, t, t_host, r, p, y, (wr, wp, wy), None, "ATTITUDE")
     ing.emit(veh, "ATTITUDE", ev, out)
+    veh.euler_stream = True
 
 
 HANDLERS[msgid] = attitude
@@ -195,11 +196,15 @@ def attitude_q(
     n = math.sqrt(w * w + x * x + y * y + z * z)
     if not finite(n, wr, wp, wy) or abs(n - 1.0) > 0.1:
         return ing.reject("ATTITUDE_QUATERNION", "not a unit quaternion")
+    t = ing.clock(veh, ms * 1e-3, t_host, sysid, compid, out)
+    if veh.euler_stream:
+        # ATTITUDE comes too, and is the reference (AutopilotComparator.accept): this copy
+        # would be dropped by the pipeline, a fifth of a SITL link's events
+        return ing.supersede(veh, "ATTITUDE_QUATERNION", t, t_host)
     if w < 0:
         n = -n
     w, x, y, z = w / n, x / n, y / n, z / n
     roll, pitch, yaw = quat_to_attitude(w, x, y, z)  # [NB] = R(q): MAVLink's body to NED
-    t = ing.clock(veh, ms * 1e-3, t_host, sysid, compid, out)
     ev = AttitudeReport(
         sysid,
         compid,

@@ -63,6 +63,8 @@ class VehicleClock:
     last_heartbeat_host: float | None = None
     last_host: float | None = None
     texts: TextAssembler = field(default_factory=TextAssembler)  # STATUSTEXT chunks
+    # ATTITUDE seen since boot: an ATTITUDE_QUATERNION is then its copy (superseded)
+    euler_stream: bool = False
 
 
 @dataclass
@@ -76,6 +78,9 @@ class IngestStats:
     decode_errors: BoundedCounter = field(default_factory=BoundedCounter)
     signing: BoundedCounter = field(default_factory=BoundedCounter)  # rejected, by cause
     events: int = 0
+    # messages decoded, checked and clocked but not made events: a copy of another
+    # message the pipelines would drop (ATTITUDE_QUATERNION beside ATTITUDE), by type
+    superseded: Counter = field(default_factory=Counter)
     untracked_frames: int = 0  # from senders past MAX_SENDERS: not in ``seq``
     # per sender (sysid, compid): [last sequence number, frames received, frames lost]
     seq: dict = field(default_factory=dict)
@@ -90,6 +95,7 @@ class IngestStats:
             "rejected": dict(self.rejected),
             "other_senders": dict(self.other_senders.most_common()),
             "decode_errors": dict(self.decode_errors),
+            "superseded": dict(self.superseded),
             "signing_rejected": dict(self.signing),
             "events": self.events,
             "untracked_frames": self.untracked_frames,
@@ -234,6 +240,7 @@ class Ingestor:
         if veh.t is not None and t < veh.t - REBOOT_BACKSTEP_S:
             veh.segment += 1
             veh.reboots += 1
+            veh.euler_stream = False
             out.append(Reboot(sysid, compid, t, t_host, veh.t, veh.segment))
         if veh.t is None or t > veh.t or veh.t - t > REBOOT_BACKSTEP_S:
             veh.t = t
@@ -272,6 +279,16 @@ class Ingestor:
             "rejected": sum(self.stats.rejected.values()),
             "decode_errors": sum(self.stats.decode_errors.values()),
         }
+
+    def supersede(self, veh: VehicleClock, name: str, t: float, t_host: float) -> None:
+        """A message counted like an event (its rate, the vehicle's last message) but not
+        made one: another message carries the same thing."""
+        meter = veh.rates.get(name)
+        if meter is None:
+            meter = veh.rates[name] = RateMeter()
+        meter.seen(t)
+        veh.last_host = t_host
+        self.stats.superseded[name] += 1
 
     def reject(self, name: str, cause: str) -> None:
         self.stats.rejected.add(f"{name}: {cause}")
