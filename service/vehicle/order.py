@@ -3,8 +3,6 @@ of its stream; it is dropped and counted by type."""
 
 from __future__ import annotations
 
-from mavkin.events import Event
-
 
 class StreamOrder:
     """Streams are (event type, message, instance): a sender picks at most 256 instances."""
@@ -17,11 +15,13 @@ class StreamOrder:
         """A reboot: the boot clock starts again from zero."""
         self._last: dict[tuple, float] = {}
 
-    def fresh(self, name: str, ev: Event) -> bool:
-        key = (name, getattr(ev, "source", None), getattr(ev, "instance", 0))
-        last = self._last.get(key)
-        if last is not None and ev.t <= last:
+    def fresh(self, stream: tuple[str, str, int], t: float) -> bool:
+        """Whether a sample at ``t`` (s, boot clock) is newer than the last of its
+        ``stream``: (event type name, message, instance)."""
+        last = self._last.get(stream)
+        if last is not None and t <= last:
+            name = stream[0]
             self.stale[name] = self.stale.get(name, 0) + 1
             return False
-        self._last[key] = ev.t
+        self._last[stream] = t
         return True

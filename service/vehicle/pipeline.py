@@ -104,6 +104,10 @@ __all__ = ["IMU_PRIORITY", "PROPAGATORS", "PipelineSettings", "VehiclePipeline"]
 NOSE_FIRST = (MAV_TYPE_FIXED_WING, MAV_TYPE_GROUND_ROVER, MAV_TYPE_SURFACE_BOAT)
 
 
+def _nothing(ev: Event) -> list[Update]:
+    return []
+
+
 class VehiclePipeline:
     def __init__(
         self,
@@ -118,7 +122,8 @@ class VehiclePipeline:
         self.s = s = settings or PipelineSettings()
         self.vehicle_type: int | None = None
         self.link_state = "up"
-        self.counts: dict[str, int] = {}  # events handled, by type
+        self._counts: dict[type, int] = {}  # events handled, by type
+        self._on: dict[type, Callable[[Event], list[Update]]] = {}  # handle()'s, by type
         self.order = StreamOrder()
         self.euler_singular_events = 0
         self.series = SeriesRecorder() if s.record else None
@@ -234,50 +239,81 @@ class VehiclePipeline:
 
     # ---------------------------------------------------------------- input
 
+    @property
+    def counts(self) -> dict[str, int]:
+        """Events handled, by type name."""
+        return {cls.__name__: n for cls, n in self._counts.items()}
+
     def handle(self, ev: Event) -> list[Update]:
-        name = type(ev).__name__
-        self.counts[name] = self.counts.get(name, 0) + 1
-        # the three streams at the IMU's rate first (most of a log's events), stale ones out
-        if isinstance(ev, ImuSample | AttitudeReport | Truth):
-            if not self.order.fresh(name, ev):
-                return []
-            if isinstance(ev, ImuSample):
-                return self._imu(ev)
-            if isinstance(ev, Truth):
-                return self._truth(ev)
-            return self._onboard(ev) if ev.source in ONBOARD_DCM else self._attitude(ev)
-        if isinstance(ev, GpsFix):
-            return self._gps(ev)
-        if isinstance(ev, AUTOPILOT_REPORTS):
-            # reports carry no time of their own: they must not open the session clock
-            m = self.evidence.take(ev, max(0.0, self.clock.at(ev.t)))
-            return [] if m is None else [AutopilotMessageUpdate(ev.t, ev.t_host, **m.as_dict())]
-        if isinstance(ev, Speed):
-            self.gps.take_speed(ev)
+        cls = type(ev)
+        self._counts[cls] = self._counts.get(cls, 0) + 1
+        on = self._on.get(cls)
+        if on is None:  # a dict by type: the isinstance chain it replaces was 5 % of analyze
+            on = self._on[cls] = self._handler_of(cls)
+        return on(ev)
+
+    def _handler_of(self, cls: type) -> Callable[[Event], list[Update]]:
+        for types, on in (
+            (ImuSample, self._on_imu), (AttitudeReport, self._on_attitude),
+            (Truth, self._on_truth), (GpsFix, self._gps), (AUTOPILOT_REPORTS, self._on_report),
+            (Speed, self._on_speed), (GlobalPosition, self._on_global_position),
+            (Reboot, self._on_reboot), (Heartbeat, self._on_heartbeat),
+            (LinkStatus, self._on_link),
+        ):  # fmt: skip
+            if issubclass(cls, types):
+                return on
+        return _nothing
+
+    # the three streams at the IMU's rate (most of a log's events), stale samples out
+    def _on_imu(self, ev: ImuSample) -> list[Update]:
+        if not self.order.fresh(("ImuSample", ev.source, ev.instance), ev.t):
             return []
-        if isinstance(ev, GlobalPosition):
-            self.global_position = ev
+        return self._imu(ev)
+
+    def _on_attitude(self, ev: AttitudeReport) -> list[Update]:
+        if not self.order.fresh(("AttitudeReport", ev.source, 0), ev.t):
             return []
-        if isinstance(ev, Reboot):
-            self.order.reset()
-            self.settled.reset()
-            self.clock.reboot(ev)
-            self.evidence.reset()
-            if self.series is not None:
-                self.series.segment = self.clock.segment
-            self._reset_estimators()
-            return [RebootUpdate(ev.t, ev.t_host, self.clock.segment, ev.t_before)]
-        if isinstance(ev, Heartbeat):
-            if ev.vehicle_type != self.vehicle_type:
-                self.vehicle_type = ev.vehicle_type
-                if self.filter.t is None:
-                    self._reset_estimators()
-                return [self.status_update()]  # a new vehicle (or type) is news at once
+        return self._onboard(ev) if ev.source in ONBOARD_DCM else self._attitude(ev)
+
+    def _on_truth(self, ev: Truth) -> list[Update]:
+        if not self.order.fresh(("Truth", ev.source, 0), ev.t):
             return []
-        if isinstance(ev, LinkStatus):
-            self.link_state = ev.state
-            return [LinkUpdate(self.imu.t, ev.t_host, ev.state, ev.detail)]
+        return self._truth(ev)
+
+    def _on_report(self, ev: Event) -> list[Update]:
+        # reports carry no time of their own: they must not open the session clock
+        m = self.evidence.take(ev, max(0.0, self.clock.at(ev.t)))
+        return [] if m is None else [AutopilotMessageUpdate(ev.t, ev.t_host, **m.as_dict())]
+
+    def _on_speed(self, ev: Speed) -> list[Update]:
+        self.gps.take_speed(ev)
         return []
+
+    def _on_global_position(self, ev: GlobalPosition) -> list[Update]:
+        self.global_position = ev
+        return []
+
+    def _on_reboot(self, ev: Reboot) -> list[Update]:
+        self.order.reset()
+        self.settled.reset()
+        self.clock.reboot(ev)
+        self.evidence.reset()
+        if self.series is not None:
+            self.series.segment = self.clock.segment
+        self._reset_estimators()
+        return [RebootUpdate(ev.t, ev.t_host, self.clock.segment, ev.t_before)]
+
+    def _on_heartbeat(self, ev: Heartbeat) -> list[Update]:
+        if ev.vehicle_type != self.vehicle_type:
+            self.vehicle_type = ev.vehicle_type
+            if self.filter.t is None:
+                self._reset_estimators()
+            return [self.status_update()]  # a new vehicle (or type) is news at once
+        return []
+
+    def _on_link(self, ev: LinkStatus) -> list[Update]:
+        self.link_state = ev.state
+        return [LinkUpdate(self.imu.t, ev.t_host, ev.state, ev.detail)]
 
     # ------------------------------------------------------------------ IMU
 
