@@ -14,7 +14,8 @@ $(BIN)/python:
 # setup.py and the C source too: an edit of the extension rebuilds it
 BUILD := pyproject.toml setup.py kinematics/_propagators.c kinematics/_complementary.c \
 	kinematics/_accelbias.c kinematics/_navigation.c kinematics/_scalar.c \
-	kinematics/_kernel.h service/mavlink/_framing.c service/transport/_datagrams.c
+	kinematics/_kernel.h service/mavlink/_framing.c service/transport/_datagrams.c \
+	service/vehicle/_rows.c
 
 $(VENV)/.installed: $(BUILD) | $(BIN)/python
 	$(BIN)/python -m pip install --quiet -e .
@@ -46,4 +47,5 @@ bench: $(VENV)/.installed-bench
 	$(BIN)/python bench/suite.py
 
 clean:
-	rm -rf $(VENV) .pytest_cache .ruff_cache .hypothesis build kinematics/*.so service/mavlink/*.so service/transport/*.so
+	rm -rf $(VENV) .pytest_cache .ruff_cache .hypothesis build kinematics/*.so service/mavlink/*.so service/transport/*.so \
+		service/vehicle/*.so

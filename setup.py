@@ -2,13 +2,15 @@
 the complementary filter's per-sample update (kinematics/_complementary.c) and its
 accelerometer-bias Kalman arithmetic (kinematics/_accelbias.c), the dead reckoning
 (kinematics/_navigation.c), three per-sample conversions (kinematics/_scalar.c), and the
-framer's one-whole-frame path (service/mavlink/_framing.c), and a burst of UDP datagrams
-in one system call (service/transport/_datagrams.c, Linux).
+framer's one-whole-frame path (service/mavlink/_framing.c), the deferred statistics'
+gathering buffer (service/vehicle/_rows.c), and a burst of UDP datagrams in one system
+call (service/transport/_datagrams.c, Linux).
 
 Everything else is in pyproject.toml. The extensions are optional: where no C compiler is
 found, pip installs mavkin without them and the Python references run instead (the
 ``COMPILED`` of ``mavkin.kinematics.propagators``, ``.complementary_compiled``,
-``.navigation`` and ``.scalar``, of ``mavkin.mavlink.framing`` and of ``mavkin.transport.udp``, say which).
+``.navigation`` and ``.scalar``, of ``mavkin.mavlink.framing``, of ``mavkin.vehicle.rows``
+and of ``mavkin.transport.udp``, say which).
 """
 
 from setuptools import Extension, setup
@@ -29,6 +31,12 @@ setup(
         Extension(
             "mavkin.mavlink._framing",
             ["service/mavlink/_framing.c"],
+            extra_compile_args=["-O2"],
+            optional=True,
+        ),
+        Extension(
+            "mavkin.vehicle._rows",
+            ["service/vehicle/_rows.c"],
             extra_compile_args=["-O2"],
             optional=True,
         ),

@@ -67,7 +67,7 @@ def test_every_mavkin_command_is_a_valid_invocation(compose):
     assert "gcc" in docker
     for module in ("kinematics.propagators", "kinematics.complementary_compiled",
                    "kinematics.navigation", "kinematics.scalar", "mavlink.framing",
-                   "transport.udp"):  # fmt: skip
+                   "transport.udp", "vehicle.rows"):  # fmt: skip
         assert f"from mavkin.{module} import COMPILED; assert COMPILED" in docker  # all built
     for name in mavkin:
         args = parser.parse_args(compose[name]["command"])  # SystemExit on a bad one

@@ -15,7 +15,6 @@ rotation-angle statistics are in :mod:`mavkin.vehicle.deferred_angles`.
 from __future__ import annotations
 
 import math
-from array import array
 
 import numpy as np
 from mavkin.kinematics.scalar import quat_to_attitude
@@ -25,6 +24,7 @@ from mavkin.vehicle.compare import (
     euler_error_deg,
     settled_summary,
 )
+from mavkin.vehicle.rows import Rows, block
 
 # what one sample holds, by the method that added it
 _STRIDE = {"error": 3, "attitudes": 6, "quat": 7}
@@ -110,9 +110,10 @@ class DeferredErrorStats:
         self.yaw = yaw
         self.keep = keep
         self._kind: str | None = None
-        self._t = array("d")  # the block being gathered
-        self._in = array("b")  # 1: in the settled window when added
-        self._v = array("d")
+        # the block being gathered, a row a sample: its time, 1 if in the settled window
+        # when added (else 0), what was added
+        self._rows = Rows()
+        self._m = 0  # samples in it
         self.n = 0
         self._sq = np.zeros(3)
         self._max = np.zeros(3)
@@ -134,8 +135,8 @@ class DeferredErrorStats:
     def add(self, t: float, err: tuple[float, float, float]) -> tuple[float, float, float]:
         if self._kind != "error":
             self._kind_is("error")
-        self._v.extend(err)
-        self._take(t)
+        self._rows.add(t, _in_window(self.settled, t), err)
+        self._took()
         return err
 
     def add_attitudes(self, t: float, est, ref) -> None:
@@ -147,16 +148,13 @@ class DeferredErrorStats:
     def _pair(self, kind: str, t: float, est, ref) -> None:
         if self._kind != kind:
             self._kind_is(kind)
-        v = self._v
-        v.extend(est)
-        v.extend(ref)
-        self._take(t)
+        self._rows.add(t, _in_window(self.settled, t), est, ref)
+        self._took()
 
-    def _take(self, t: float) -> None:
-        self._t.append(t)
-        self._in.append(_in_window(self.settled, t))
+    def _took(self) -> None:
         self.n += 1
-        if len(self._t) >= self.block:
+        self._m += 1
+        if self._m >= self.block:
             self._fold()
 
     @property
@@ -164,10 +162,9 @@ class DeferredErrorStats:
         """The latest error (deg), or None."""
         if self._group is not None:
             self._group.fold()
-        if not self._t:
+        if not self._m:
             return self._last
-        k = _STRIDE[self._kind]
-        row = self._v[-k:]
+        row = self._rows.tail(_STRIDE[self._kind])
         if self._kind == "error":
             return tuple(row)
         if self._kind == "attitudes":
@@ -179,14 +176,13 @@ class DeferredErrorStats:
         if self._group is not None:
             self._group.fold()
             return
-        m = len(self._t)
+        m = self._m
         if not m:
             return
         self._last = self.last
-        t = np.array(self._t, dtype=float)
-        v = np.array(self._v, dtype=float).reshape(m, _STRIDE[self._kind])
-        inside = np.array(self._in, dtype=bool)
-        self._t, self._in, self._v = array("d"), array("b"), array("d")
+        rows = block(self._rows, m)
+        self._m = 0
+        t, inside, v = np.ascontiguousarray(rows[:, 0]), rows[:, 1] != 0.0, rows[:, 2:]
         if self._kind == "error":
             err = v
         elif self._kind == "attitudes":
@@ -285,27 +281,26 @@ class DeferredQuatGroup:
         for m in self.members.values():
             m._kind = "quat"
             m._group = self
-        self._t = array("d")
-        self._in = array("b")
-        self._v = array("d")  # per sample: each member's quaternion (NaN: none), the reference
+        # per sample: its time, 1 if in the settled window (else 0), each member's
+        # quaternion (NaN: none), the reference
+        self._rows = Rows()
+        self._m = 0
         self.feeder = None  # what gathers rows for this group elsewhere (its fold() first)
 
     def add_quats(self, t: float, quats: dict, ref) -> None:
         """``quats[name]`` (scalar first, or None) against the 3-2-1 angles ``ref`` (rad)."""
-        gather_quats(self._v, self.names, quats)
-        self._add(t, ref)
+        self._rows.add(t, _in_window(self.settled, t), *gather_quats(self.names, quats), ref)
+        self._took()
 
     def add_row(self, t: float, row, ref) -> None:
         """The same with the members' quaternions as one row, 4 floats each in ``names``
         order, NaN for none (the propagators' ``row()``)."""
-        self._v.extend(row)
-        self._add(t, ref)
+        self._rows.add(t, _in_window(self.settled, t), row, ref)
+        self._took()
 
-    def _add(self, t: float, ref) -> None:
-        self._v.extend(ref)
-        self._t.append(t)
-        self._in.append(_in_window(self.settled, t))
-        if len(self._t) >= self.block:
+    def _took(self) -> None:
+        self._m += 1
+        if self._m >= self.block:
             self.fold()
 
     def fold(self) -> None:
@@ -314,15 +309,14 @@ class DeferredQuatGroup:
         per member the fold took four times as long (0.9 ms a second at 50 Hz)."""
         if self.feeder is not None:
             self.feeder.fold()
-        m = len(self._t)
+        m = self._m
         if not m:
             return
         k = len(self.names)
-        t = np.array(self._t, dtype=float)
-        v = np.array(self._v, dtype=float).reshape(m, 4 * k + 3)
-        inside = np.array(self._in, dtype=bool)
-        self._t, self._in, self._v = array("d"), array("b"), array("d")
-        self.fold_block(t, inside, v[:, : 4 * k], v[:, 4 * k :])
+        v = block(self._rows, m)
+        self._m = 0
+        t, inside = np.ascontiguousarray(v[:, 0]), v[:, 1] != 0.0
+        self.fold_block(t, inside, v[:, 2 : 2 + 4 * k], v[:, 2 + 4 * k :])
 
     def fold_block(
         self, t: np.ndarray, inside: np.ndarray, quats: np.ndarray, ref: np.ndarray
@@ -386,13 +380,12 @@ _NAN4 = (math.nan,) * 4  # a member with no quaternion at this sample
 
 
 def _in_window(sw: SettledWindow | None, t: float) -> int:
-    # 1/0, not the comparison: a log's times may be numpy floats (ULog), and array('b')
-    # takes no numpy bool
+    # 1/0, not the comparison: a log's times may be numpy floats (ULog), whose comparison
+    # is a numpy bool
     return 1 if sw is not None and sw.start is not None and t >= sw.start else 0
 
 
-def gather_quats(v: array, names: tuple[str, ...], quats: dict) -> None:
-    """A group's row: each member's quaternion in ``names`` order, NaN for a None one."""
-    for n in names:
-        q = quats.get(n)
-        v.extend(_NAN4 if q is None else q)
+def gather_quats(names: tuple[str, ...], quats: dict) -> list:
+    """A group's row, as parts for :meth:`Rows.add`: each member's quaternion in
+    ``names`` order, NaN for a None one."""
+    return [_NAN4 if (q := quats.get(n)) is None else q for n in names]

@@ -9,11 +9,10 @@ of the 3-2-1 error statistics (tests/test_batch.py holds them equal).
 
 from __future__ import annotations
 
-from array import array
-
 import numpy as np
 from mavkin.vehicle.compare import angle_summary
 from mavkin.vehicle.deferred import BLOCK, gather_quats
+from mavkin.vehicle.rows import Rows, block
 
 
 def _member_rows(v: np.ndarray, names: tuple[str, ...]):
@@ -34,27 +33,28 @@ class DeferredAngleStats:
     pairs of unit quaternions, gathered as the pairs and summed a block at a time."""
 
     def __init__(self) -> None:
-        self._v = array("d")
+        self._rows = Rows()  # a row a pair: the two quaternions
+        self._m = 0
         self.n = 0
         self._sq = 0.0
         self._max = 0.0
         self._group: DeferredAngleGroup | None = None  # gathers for this one, if set
 
     def add_quats(self, q1, q2) -> None:
-        self._v.extend(q1)
-        self._v.extend(q2)
+        self._rows.add(q1, q2)
         self.n += 1
-        if len(self._v) >= 8 * BLOCK:
+        self._m += 1
+        if self._m >= BLOCK:
             self._fold()
 
     def _fold(self) -> None:
         if self._group is not None:
             self._group.fold()
             return
-        if not self._v:
+        if not self._m:
             return
-        v = np.array(self._v, dtype=float).reshape(-1, 8)
-        self._v = array("d")
+        v = block(self._rows, self._m)
+        self._m = 0
         self._accumulate(v[:, :4], v[:, 4:])
 
     def add_block(self, q1: np.ndarray, q2: np.ndarray) -> None:
@@ -86,13 +86,12 @@ class DeferredAngleGroup:
         self.members = {n: DeferredAngleStats() for n in names}
         for m in self.members.values():
             m._group = self
-        self._v = array("d")  # per sample: each member's quaternion (NaN: none), the reference
+        self._rows = Rows()  # per sample: each member's quaternion (NaN: none), the reference
         self._m = 0
         self.feeder = None  # what gathers rows for this group elsewhere (its fold() first)
 
     def add_quats(self, quats: dict, q_ref) -> None:
-        gather_quats(self._v, self.names, quats)
-        self._v.extend(q_ref)
+        self._rows.add(*gather_quats(self.names, quats), q_ref)
         self._m += 1
         if self._m >= self.block:
             self.fold()
@@ -103,8 +102,8 @@ class DeferredAngleGroup:
         if not self._m:
             return
         k = len(self.names)
-        v = np.array(self._v, dtype=float).reshape(self._m, 4 * k + 4)
-        self._v, self._m = array("d"), 0
+        v = block(self._rows, self._m)
+        self._m = 0
         self.fold_block(v[:, : 4 * k], v[:, 4 * k :])
 
     def fold_block(self, quats: np.ndarray, ref: np.ndarray) -> None:

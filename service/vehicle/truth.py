@@ -8,11 +8,9 @@ once the next sample brackets it), and with the autopilot's reports around it.
 from __future__ import annotations
 
 import math
-from array import array
 from collections import deque
 from typing import TYPE_CHECKING
 
-import numpy as np
 from mavkin.events import Truth
 from mavkin.kinematics.scalar import attitude_to_quat, nlerp, quat_to_attitude
 from mavkin.vehicle.compare import (
@@ -32,6 +30,7 @@ from mavkin.vehicle.deferred import (
     quats_to_attitudes,
 )
 from mavkin.vehicle.deferred_angles import DeferredAngleGroup, DeferredAngleStats
+from mavkin.vehicle.rows import Rows, block
 
 if TYPE_CHECKING:
     from mavkin.vehicle.series import SeriesRecorder
@@ -152,8 +151,7 @@ class TruthScorer:
 
     def _score(self, ts: float, truth_e, q_true, own_q, props_q, accel, t=None) -> None:
         if self._rows is not None:
-            row = array("d")
-            gather_quats(row, PROPAGATORS, props_q)
+            row = [x for q in gather_quats(PROPAGATORS, props_q) for x in q]
             self._rows.add(ts, truth_e, q_true, own_q, row, _tilt(accel, truth_e))
             return
         if self.series is None:
@@ -202,7 +200,7 @@ class _TruthRows:
     def __init__(self, scorer: TruthScorer, block: int) -> None:
         self.scorer = scorer
         self.block = block
-        self._v = array("d")
+        self._v = Rows()
         self._m = 0
         for stats in (scorer.own, scorer.accel_tilt, scorer.angle):
             stats._group = self  # their reads fold this first
@@ -212,14 +210,9 @@ class _TruthRows:
     def add(self, ts: float, truth_e, q_true, own_q, props_row, tilt) -> None:
         """``props_row``: the four propagators' quaternions in PROPAGATORS order, NaN for
         none (16 floats)."""
-        v = self._v
-        v.append(ts)
-        v.append(_in_window(self.scorer.own.settled, ts))
-        v.extend(truth_e)
-        v.extend(q_true)
-        v.extend(own_q)
-        v.extend(tilt)
-        v.extend(props_row)
+        self._v.add(
+            ts, _in_window(self.scorer.own.settled, ts), truth_e, q_true, own_q, tilt, props_row
+        )
         self._m += 1
         if self._m >= self.block:
             self.fold()
@@ -229,8 +222,8 @@ class _TruthRows:
         if not m:
             return
         sc = self.scorer
-        v = np.array(self._v, dtype=float).reshape(m, _ROW)
-        self._v, self._m = array("d"), 0
+        v = block(self._v, m, _ROW)
+        self._m = 0
         t, inside = v[:, 0], v[:, 1] != 0.0
         truth_e, q_true, own_q, tilt, props = (
             v[:, 2:5], v[:, 5:9], v[:, 9:13], v[:, 13:16], v[:, 16:32]
