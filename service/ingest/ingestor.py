@@ -246,12 +246,17 @@ class Ingestor:
             veh.t = t
         return t
 
-    def emit(self, veh: VehicleClock, name: str, ev: Event, out: list[Event]) -> None:
+    def seen(self, veh: VehicleClock, name: str, t: float, t_host: float) -> None:
+        """A message ``name`` of the vehicle at its time ``t``: its rate, the vehicle's last
+        message (host time)."""
         meter = veh.rates.get(name)
         if meter is None:
             meter = veh.rates[name] = RateMeter()
-        meter.seen(ev.t)
-        veh.last_host = ev.t_host
+        meter.seen(t)
+        veh.last_host = t_host
+
+    def emit(self, veh: VehicleClock, name: str, ev: Event, out: list[Event]) -> None:
+        self.seen(veh, name, ev.t, ev.t_host)
         self.stats.events += 1
         out.append(ev)
 
@@ -281,13 +286,9 @@ class Ingestor:
         }
 
     def supersede(self, veh: VehicleClock, name: str, t: float, t_host: float) -> None:
-        """A message counted like an event (its rate, the vehicle's last message) but not
-        made one: another message carries the same thing."""
-        meter = veh.rates.get(name)
-        if meter is None:
-            meter = veh.rates[name] = RateMeter()
-        meter.seen(t)
-        veh.last_host = t_host
+        """A message :meth:`seen` like an event but not made one: another message carries
+        the same thing."""
+        self.seen(veh, name, t, t_host)
         self.stats.superseded[name] += 1
 
     def reject(self, name: str, cause: str) -> None:
