@@ -120,6 +120,9 @@ def test_tail_and_growth(make):
     v = rows.block(r, 40_000, 32)
     assert v.shape == (40_000, 32) and (v == np.arange(32.0)).all()
     assert v.flags.writeable and len(r) == 0
+    r.add(row, 1.0)  # a row one float too long: no block of 32-wide rows
+    with pytest.raises(ValueError):
+        rows.block(r, 1, 32)
     with pytest.raises(TypeError):
         make(5)
 

@@ -180,7 +180,7 @@ class DeferredErrorStats:
         if not m:
             return
         self._last = self.last
-        rows = block(self._rows, m)
+        rows = block(self._rows, m, 2 + _STRIDE[self._kind])
         self._m = 0
         t, inside, v = np.ascontiguousarray(rows[:, 0]), rows[:, 1] != 0.0, rows[:, 2:]
         if self._kind == "error":
@@ -313,7 +313,7 @@ class DeferredQuatGroup:
         if not m:
             return
         k = len(self.names)
-        v = block(self._rows, m)
+        v = block(self._rows, m, 2 + 4 * k + 3)
         self._m = 0
         t, inside = np.ascontiguousarray(v[:, 0]), v[:, 1] != 0.0
         self.fold_block(t, inside, v[:, 2 : 2 + 4 * k], v[:, 2 + 4 * k :])

@@ -53,7 +53,7 @@ class DeferredAngleStats:
             return
         if not self._m:
             return
-        v = block(self._rows, self._m)
+        v = block(self._rows, self._m, 8)
         self._m = 0
         self._accumulate(v[:, :4], v[:, 4:])
 
@@ -102,7 +102,7 @@ class DeferredAngleGroup:
         if not self._m:
             return
         k = len(self.names)
-        v = block(self._rows, self._m)
+        v = block(self._rows, self._m, 4 * k + 4)
         self._m = 0
         self.fold_block(v[:, : 4 * k], v[:, 4 * k :])
 

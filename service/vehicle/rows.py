@@ -81,7 +81,8 @@ COMPILED = CompiledRows is not None and os.environ.get("MAVKIN_PURE_PYTHON") != 
 Rows = CompiledRows if COMPILED else PyRows
 
 
-def block(rows, m: int, width: int = -1) -> np.ndarray:
-    """What ``rows`` holds, ``m`` rows of ``width`` (by default, whatever it holds over
-    ``m``) as an ``(m, width)`` array; the buffer is empty after."""
+def block(rows, m: int, width: int) -> np.ndarray:
+    """What ``rows`` holds, ``m`` rows of ``width``, as an ``(m, width)`` array (a
+    ValueError when it holds anything else: a row laid out wrongly); the buffer is empty
+    after."""
     return np.frombuffer(rows.take(), dtype=float).reshape(m, width)
