@@ -1,14 +1,19 @@
 """Whole-log analysis against bare pymavlink parsing of the same bytes, in the same run,
 and a one-hour log's wall time and peak memory.
 
-1. A 10-minute simulator tlog (square, RAW_IMU and attitude at 50 Hz, truth, GPS):
+1. What gathering one truth row costs (analyze's statistics append some thirty floats a
+   sample and sum them a block at a time): the compiled buffer
+   (``mavkin.vehicle.rows.Rows``) against ``array('d').extend``, which gathered them
+   before, in the same row's shape (time, flag, three tuples of 3-4 floats, a list of 4,
+   16 floats), medians of 5.
+2. A 10-minute simulator tlog (square, RAW_IMU and attitude at 50 Hz, truth, GPS):
    ``mavkin analyze`` (ingestion, our filter, every comparison, the report object) and,
    as the baseline, pymavlink's ``parse_buffer`` of the same frames. Medians of 5, the three timed in turns (a slow spell falls on all alike).
    analyze runs as ``mavkin analyze`` does, with ``jobs`` the core count: on two cores
    the log is read and ingested in a second process (``mavkin.split``); the row with
    ``jobs=1`` is everything in one process, for comparison. The garbage collector is
    tuned as ``mavkin analyze`` tunes it (``tune_gc``): this measures the command.
-2. A one-hour 50 Hz simulator tlog through ``mavkin analyze --json`` in a child process:
+3. A one-hour 50 Hz simulator tlog through ``mavkin analyze --json`` in a child process:
    wall time and peak RSS (the child's VmHWM plus its ingestion process's). Goal
    (issue 11): <= 10 s and <= 300 MB.
 
@@ -19,10 +24,13 @@ from __future__ import annotations
 
 import json
 import os
+import statistics
 import subprocess
 import sys
 import tempfile
 import time
+import timeit
+from array import array
 
 _HERE = os.path.dirname(os.path.abspath(__file__))
 sys.path[:] = [p for p in sys.path if os.path.abspath(p or ".") != _HERE]
@@ -33,6 +41,7 @@ from mavkin.commands.tuning import tune_gc  # noqa: E402
 from mavkin.sim import Simulator  # noqa: E402
 from mavkin.sim.simulator import EPOCH0  # noqa: E402
 from mavkin.sources.tlog import TlogSource, TlogWriter  # noqa: E402
+from mavkin.vehicle import rows as _rows  # noqa: E402
 from pymavlink.dialects.v20 import ardupilotmega as mavlink  # noqa: E402
 
 from bench._timing import median_times, record  # noqa: E402
@@ -49,7 +58,40 @@ def write(path: str, seconds: float) -> str:
     return path
 
 
+def gathering() -> None:
+    """One truth row (32 floats) into the compiled buffer and into array('d'), medians of 5."""
+    parts = (1.0, 1, (0.1, 0.2, 0.3), (1.0, 0.0, 0.0, 0.0), [1.0, 0.0, 0.0, 0.0],
+             (0.1, 0.2, 0.3), tuple(0.5 + i for i in range(16)))  # fmt: skip
+    n = 20_000
+
+    buf = _rows.Rows()
+
+    def into_rows():
+        for _ in range(n):
+            buf.add(*parts)
+        buf.take()
+
+    def into_array():
+        v = array("d")
+        for _ in range(n):
+            v.append(parts[0])
+            v.append(parts[1])
+            for p in parts[2:]:
+                v.extend(p)
+
+    def per_row(fn) -> float:
+        return statistics.median(timeit.repeat(fn, number=1, repeat=5)) / n
+
+    c, a = per_row(into_rows), per_row(into_array)
+    kind = "compiled" if _rows.COMPILED else "the Python reference"
+    print(
+        f"  gathering a truth row of 32 floats: Rows ({kind}) {1e6 * c:.2f} us, "
+        f"array('d') {1e6 * a:.2f} us ({1e9 * a / 32:.0f} ns a float; {a / c:.1f}x)"
+    )
+
+
 def main() -> None:
+    gathering()
     tmp = tempfile.mkdtemp()
     path = write(os.path.join(tmp, "ten.tlog"), MINUTES * 60)
     blob = b"".join(b for _, b in TlogSource(path).chunks())
