@@ -38,7 +38,9 @@ class AutopilotComparator:
         self._compared_t: float | None = None
 
     def accept(self, ev: AttitudeReport) -> bool:
-        """ATTITUDE is the reference when both come; the quaternion is then a copy."""
+        """ATTITUDE is the reference when both come; the quaternion is then a copy.
+        Ingestion already leaves that copy out once ATTITUDE came on its link in this boot
+        (``Ingestor.supersede``); this rule stays for a vehicle seen on several links."""
         if ev.source == "ATTITUDE":
             self._euler_stream = True
         elif self._euler_stream:
