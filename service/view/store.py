@@ -52,6 +52,9 @@ class VehicleView:
         self.messages: deque[dict[str, Any]] = deque(maxlen=MESSAGES_KEPT)
         self.last_host = 0.0
         self._last_row_t: float | None = None
+        # rows and points ever added (the rings drop the oldest): what a mirror has not had
+        self.rows_added = 0
+        self.track_added = 0
         # bumped by whatever changes what an outlet makes of the state (the state kinds'
         # updates, status apart; an alert; a link change) and of the status (a status; a
         # link change): an outlet sends or re-encodes only when its version moved, and
@@ -105,6 +108,7 @@ class VehicleView:
         if last is not None and 0 <= t - last < 1.0 / HISTORY_HZ * 0.999:
             return
         self._last_row_t = t
+        self.rows_added += 1
         ap, tr, er = self._near("autopilot", t), self._near("truth", t), self._near("error", t)
         self.history.append(
             (
@@ -122,6 +126,7 @@ class VehicleView:
         n, e = gps["ned"][0], gps["ned"][1]
         pl = pos.get("planar") or (None, None)
         sd = pos.get("strapdown") or (None, None)
+        self.track_added += 1
         self.track.append((pos.get("t"), n, e, pl[0], pl[1], sd[0], sd[1], bool(pos.get("outage"))))
 
     # --------------------------------------------------------------- views

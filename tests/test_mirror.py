@@ -1,0 +1,142 @@
+"""The store's mirror (``mavkin run --web-process``): a second store fed deltas through
+pickle, as the web process is, reads the same as the store through every view the API and
+the websocket use."""
+
+import pickle
+import random
+from collections import deque
+
+from mavkin.outlets.web.routes.vehicles import state_of
+from mavkin.session import Session
+from mavkin.sim import Simulator
+from mavkin.vehicle.updates import AlertUpdate, AutopilotMessageUpdate, LinkUpdate
+from mavkin.view.mirror import PAYLOADS_MAX, StoreMirror, _added, apply_delta
+from mavkin.view.store import VehicleStore
+
+
+def _ship(mirror: StoreMirror, twin: VehicleStore):
+    """One delta across a process boundary's worth of pickling; returns it."""
+    delta = pickle.loads(pickle.dumps(mirror.delta(), protocol=pickle.HIGHEST_PROTOCOL))
+    apply_delta(twin, delta)
+    return delta
+
+
+def _seen(store: VehicleStore) -> dict:
+    """Everything the API and the websocket read of each vehicle."""
+    out = {"dropped": store.dropped_vehicles}
+    for sysid, v in sorted(store.vehicles.items()):
+        out[sysid] = {
+            "state": state_of(v),
+            "history": v.history_columns(600.0, None),
+            "history_10hz": v.history_columns(30.0, 10.0),
+            "track": list(v.track),
+            "alerts": list(v.alerts),
+            "events": list(v.events),
+            "messages": list(v.messages),
+            "last_host": v.last_host,
+        }
+    return out
+
+
+def _extras(store: VehicleStore, sysid: int, k: int) -> None:
+    """Alerts, a link loss and return, and an autopilot message between the samples."""
+    t = float(k)
+    alert = {"axis": "roll", "start_s": t, "cause": "test"}
+    store.apply(sysid, AlertUpdate(t, 0.0, "start", alert).payload())
+    store.apply(sysid, AutopilotMessageUpdate(t, 0.0, t, "statustext", 4, f"line {k}").payload())
+    if k % 3 == 0:
+        store.apply(sysid, AlertUpdate(t + 0.5, 0.0, "end", alert).payload())
+    if k % 4 == 1:
+        store.apply(sysid, LinkUpdate(t, 0.0, "lost", "no heartbeat").payload())
+        store.apply(sysid, LinkUpdate(t, 0.0, "up", "heartbeat").payload())
+    if k % 5 == 2:
+        store.set_online(sysid, False)
+
+
+def test_a_mirror_fed_deltas_reads_as_the_store_throughout_a_flight():
+    store, twin = VehicleStore(), VehicleStore()
+    session = Session()
+    session.hub.subscribe(store.subscriber())
+    sim = Simulator(scenario="square", seed=3)
+    rng = random.Random(1)
+    session.feed(sim.frames(3.0))  # the mirror starts late: its first delta carries all
+    _extras(store, 1, 0)
+    mirror = StoreMirror(store)
+    for k in range(1, 25):
+        # deltas at uneven intervals, from a twentieth of a second to two seconds
+        session.feed(sim.frames(rng.choice([0.05, 0.3, 1.0, 2.0])))
+        if k % 2:
+            _extras(store, 1, k)
+        if k == 7:
+            _extras(store, 2, k)  # a second vehicle appears between two deltas
+        _ship(mirror, twin)
+        assert _seen(twin) == _seen(store), k
+    assert len(store.vehicles[1].history) > 1000 and len(store.vehicles[1].track) > 50
+    assert any(a["state"] == "end" for a in twin.vehicles[1].alerts)
+    assert twin.vehicles[2].online is False  # set_online's link event, then the flag
+
+
+def test_the_twins_versions_move_only_when_the_stores_do():
+    """A websocket client sends a vehicle's state when its version moved: the mirror must
+    move the twin's exactly then (a status moves only the status's)."""
+    store, twin = VehicleStore(), VehicleStore()
+    session = Session()
+    session.hub.subscribe(store.subscriber())
+    sim = Simulator(scenario="hover", seed=2)
+    session.feed(sim.frames(2.0))
+    mirror = StoreMirror(store)
+    _ship(mirror, twin)
+    v, w = store.vehicles[1], twin.vehicles[1]
+    state, status = w.state_version, w.status_version
+    assert not _ship(mirror, twin).vehicles  # nothing changed: nothing sent
+    assert (w.state_version, w.status_version) == (state, status)
+    store.apply(1, {**v.latest["estimate"], "t": v.latest["estimate"]["t"] + 0.02})
+    d = _ship(mirror, twin)
+    assert set(d.vehicles[0].latest) == {"estimate"}
+    assert w.state_version == state + 1 and w.status_version == status
+    store.apply(1, {**v.latest["status"]})
+    d = _ship(mirror, twin)
+    assert set(d.vehicles[0].latest) == {"status"}
+    assert w.state_version == state + 1 and w.status_version == status + 1
+    # ten estimates between two deltas: the newest only, one version step
+    t0 = v.latest["estimate"]["t"]
+    for i in range(10):
+        store.apply(1, {**v.latest["estimate"], "t": t0 + 0.02 * (i + 1)})
+    d = _ship(mirror, twin)
+    assert d.vehicles[0].latest["estimate"]["t"] == t0 + 0.2
+    assert w.state_version == state + 2
+
+
+def test_alerts_and_events_are_never_coalesced_and_their_overflow_is_counted():
+    store, twin = VehicleStore(), VehicleStore()
+    store.apply(1, LinkUpdate(0.0, 0.0, "up", "heartbeat").payload())
+    mirror = StoreMirror(store)
+    _ship(mirror, twin)
+    heard = []
+    twin.listeners.append(lambda sysid, p: heard.append((sysid, p["kind"], p.get("text"))))
+    for k in range(PAYLOADS_MAX + 7):
+        store.apply(1, AutopilotMessageUpdate(k, 0.0, k, "statustext", 6, f"m{k}").payload())
+    d = _ship(mirror, twin)
+    assert d.dropped_payloads == 7 and mirror.dropped_payloads == 7
+    # the twin's listeners (the websocket clients' queues) hear each one kept, in order
+    assert [h[2] for h in heard] == [f"m{k}" for k in range(7, PAYLOADS_MAX + 7)]
+    assert list(twin.vehicles[1].messages) == list(store.vehicles[1].messages)
+    # messages move no version, but the vehicle's last word (the API's age_s) is theirs
+    assert twin.vehicles[1].last_host == store.vehicles[1].last_host
+
+
+def test_rings_that_dropped_rows_between_two_deltas_are_sent_whole():
+    ring = deque(range(10), maxlen=10)
+    assert _added(ring, 0) == [] and _added(ring, -3) == []
+    assert _added(ring, 3) == [7, 8, 9]
+    assert _added(ring, 10) == list(range(10))
+    ring.extend(range(10, 25))  # 15 added, 10 kept
+    assert _added(ring, 15) == list(range(15, 25))
+
+
+def test_a_mirror_that_is_closed_stops_listening():
+    store = VehicleStore()
+    mirror = StoreMirror(store)
+    assert mirror._on_payload in store.listeners
+    mirror.close()
+    assert store.listeners == []
