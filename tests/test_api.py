@@ -30,10 +30,12 @@ def _ws(url: str, **kw):
     return connect(url, proxy=None, open_timeout=5, **kw)
 
 
-@pytest.fixture(scope="module")
-def service():
+@pytest.fixture(scope="module", params=["one process", "web process"])
+def service(request):
+    """The service, and the same with --web-process: every test of it holds for both."""
+    web = ["--web-process"] if request.param == "web process" else []
     # a low alert threshold, so that alerts start and end within seconds
-    m = Mavkin("run", "sim", "--no-zenoh", "--alert-roll-pitch", "0.1", "--alert-hold", "0.2")
+    m = Mavkin("run", "sim", "--no-zenoh", "--alert-roll-pitch", "0.1", "--alert-hold", "0.2", *web)
     m.wait_up()
 
     def seconds_of_history():
@@ -240,7 +242,7 @@ def test_a_client_gone_mid_websocket_is_let_go_and_the_others_go_on(service):
 
 
 def test_an_oversized_websocket_message_closes_only_that_client(service):
-    from mavkin.commands.run import WS_MAX_BYTES
+    from mavkin.outlets.web.app import WS_MAX_BYTES
 
     with _ws(_ws_url(service, vehicle=1, rate=5), max_size=None) as big:
         assert json.loads(big.recv(timeout=5))["type"] == "hello"

@@ -10,9 +10,11 @@ from .browser import Page
 from .live import Mavkin
 
 
-@pytest.fixture(scope="module")
-def service():
-    with Mavkin("run", "sim", "--no-zenoh") as m:
+@pytest.fixture(scope="module", params=["one process", "web process"])
+def service(request):
+    """The service, and the same with --web-process (the page cannot tell them apart)."""
+    web = ["--web-process"] if request.param == "web process" else []
+    with Mavkin("run", "sim", "--no-zenoh", *web) as m:
         m.wait_up()
         yield m
 

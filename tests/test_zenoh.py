@@ -140,9 +140,10 @@ def test_a_late_subscriber_gets_the_full_state_at_once(router, ingest):
         s.close()
 
 
-def test_a_dashboard_fed_from_zenoh_shows_the_ingest_nodes_vehicle(router, ingest):
+@pytest.mark.parametrize("web", [[], ["--web-process"]], ids=["one process", "web process"])
+def test_a_dashboard_fed_from_zenoh_shows_the_ingest_nodes_vehicle(router, ingest, web):
     with Mavkin(
-        "run", "zenoh", "--zenoh-mode", "client", "--zenoh-connect", router.endpoint
+        "run", "zenoh", "--zenoh-mode", "client", "--zenoh-connect", router.endpoint, *web
     ) as view:
         view.wait_up()
         state = wait_for(lambda: (try_json(view.url + "/api/vehicles/1/state") or {}).get("estimate"),

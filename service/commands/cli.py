@@ -337,7 +337,7 @@ def cmd_run(args) -> int:
 
     opts = RunOptions(
         source=args.source, http=args.http, token=args.token or None, insecure=args.insecure,
-        cors=list(args.cors), ws_compression=args.ws_compression, speed=args.speed, record=args.record, duration=args.duration,
+        cors=list(args.cors), ws_compression=args.ws_compression, web_process=args.web_process, speed=args.speed, record=args.record, duration=args.duration,
         gcs_sysid=args.gcs_sysid, stream_rate=args.stream_rate, status_every=args.status_every,
         signing_key=args.signing_key, signed_only=args.signed_only,
         zenoh=zenoh_options(args), settings=_pipeline_settings(args), sim=_sim_config(args),

@@ -247,6 +247,13 @@ def add_web_options(p: argparse.ArgumentParser) -> None:
         "(many dashboards on a LAN; default: per-message deflate, for thin links)",
     )
     g.add_argument(
+        "--web-process",
+        action="store_true",
+        help="serve the web API and dashboard from a second process fed from this one's "
+        "store 60 times a second: many dashboards then cost ingestion nothing (a second "
+        "core; default: one process)",
+    )
+    g.add_argument(
         "--cors",
         action="append",
         default=[],

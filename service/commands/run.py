@@ -17,7 +17,7 @@ import time
 from dataclasses import dataclass, field
 
 from mavkin.mavlink.signing import load_key, strip_setup_signing
-from mavkin.outlets.web.app import create_app
+from mavkin.outlets.web.app import create_app, web_server
 from mavkin.outlets.web.context import ActionError, WebContext
 from mavkin.outlets.web.security import is_loopback
 from mavkin.outlets.zenoh.options import ZenohOptions, connectivity, open_session
@@ -27,8 +27,6 @@ from mavkin.sources import SourceError, open_source
 from mavkin.sources.tlog import TlogWriter
 from mavkin.vehicle.pipeline import PipelineSettings
 from mavkin.view.store import VehicleStore
-
-WS_MAX_BYTES = 64 * 1024  # a dashboard sends nothing big
 
 
 @dataclass
@@ -41,6 +39,7 @@ class RunOptions:
     insecure: bool = False
     cors: list[str] = field(default_factory=list)
     ws_compression: bool = True  # per-message deflate on the websocket
+    web_process: bool = False  # the web outlet in a child process (mavkin.outlets.web.process)
     speed: float = 1.0
     record: str | None = None
     duration: float | None = None
@@ -121,7 +120,6 @@ def _say(text: str) -> None:
 
 async def run_service(opts: RunOptions) -> int:
     """Run until the source ends (then keep serving) or SIGINT/SIGTERM; returns the exit code."""
-    import uvicorn
 
     check_http(opts)
     viewer = opts.source == "zenoh"
@@ -174,6 +172,8 @@ async def run_service(opts: RunOptions) -> int:
         consumer = ZenohVehicles(zsession, store, loop, opts.zenoh.prefix)
         actions = ZenohActions(zsession, opts.zenoh.prefix)
 
+    web_proc = None  # the web outlet's own process, with --web-process
+
     def health() -> dict:
         out: dict = {}
         if session is not None:
@@ -190,24 +190,33 @@ async def run_service(opts: RunOptions) -> int:
             out["zenoh"] = {"consumer": consumer.stats()}
         if zsession is not None:
             out["zenoh"]["session"] = connectivity(zsession)  # routers 0: the router is gone
+        if web_proc is not None:
+            out["web_process"] = web_proc.stats()
         return out
 
     name = "zenoh" if viewer else source.name
-    ctx = WebContext(store=store, source=name, actions=actions, health=health, token=opts.token)
-    app = create_app(ctx, cors=opts.cors)
-    server = uvicorn.Server(
-        uvicorn.Config(
-            app, log_level="warning", lifespan="off", ws_max_size=WS_MAX_BYTES,
-            ws_ping_interval=10.0, ws_ping_timeout=10.0,
-            ws_per_message_deflate=opts.ws_compression,
-        )
-    )  # fmt: skip
-    server.install_signal_handlers = lambda: None  # we own SIGINT/SIGTERM
+    server = None
+    if opts.web_process:
+        from mavkin.outlets.web.process import WebConfig, WebProcess
+
+        config = WebConfig(
+            source=name, token=opts.token, cors=list(opts.cors),
+            ws_compression=opts.ws_compression, actions=actions is not None,
+        )  # fmt: skip
+        web_proc = WebProcess(store, sock, config, actions=actions, health=health, say=_say)
+        try:
+            web_proc.start()
+        except OSError as exc:
+            raise SourceError(f"cannot start the web process (--web-process): {exc}") from None
+        web = asyncio.create_task(web_proc.run())
+    else:
+        ctx = WebContext(store=store, source=name, actions=actions, health=health, token=opts.token)
+        server = web_server(create_app(ctx, cors=opts.cors), ws_compression=opts.ws_compression)
+        web = asyncio.create_task(server.serve(sockets=[sock]))
     stop = asyncio.Event()
     for sig in (signal.SIGINT, signal.SIGTERM):
         with contextlib.suppress(NotImplementedError):
             loop.add_signal_handler(sig, stop.set)
-    web = asyncio.create_task(server.serve(sockets=[sock]))
     host, port = opts.http
     shown = f"[{host}]" if ":" in host else host
     _say(f"source {name}; dashboard http://{shown}:{port}/ (Ctrl-C to stop)")
@@ -230,9 +239,15 @@ async def run_service(opts: RunOptions) -> int:
         rc = 1
     finally:
         status.cancel()
-        server.should_exit = True
-        with contextlib.suppress(Exception):
-            await asyncio.wait_for(web, 5.0)
+        if server is not None:
+            server.should_exit = True
+            with contextlib.suppress(Exception):
+                await asyncio.wait_for(web, 5.0)
+        else:
+            web.cancel()
+            with contextlib.suppress(asyncio.CancelledError):
+                await web
+            web_proc.close()
         if publisher is not None:
             publisher.close()
         if consumer is not None:

@@ -19,6 +19,23 @@ from mavkin.outlets.web.routes import actions, health, vehicles, ws
 from mavkin.outlets.web.security import require_token
 
 WEB_DIR = os.path.dirname(os.path.abspath(mavkin.web.__file__))
+WS_MAX_BYTES = 64 * 1024  # a dashboard sends nothing big
+
+
+def web_server(app, *, ws_compression: bool = True):
+    """The uvicorn server for ``app``, as ``mavkin run`` serves it (in its own process or
+    beside ingestion): quiet, no lifespan, websocket pings, ``ws_compression`` for
+    per-message deflate. Serve it with ``server.serve(sockets=[sock])``."""
+    import uvicorn
+
+    server = uvicorn.Server(
+        uvicorn.Config(
+            app, log_level="warning", lifespan="off", ws_max_size=WS_MAX_BYTES,
+            ws_ping_interval=10.0, ws_ping_timeout=10.0, ws_per_message_deflate=ws_compression,
+        )
+    )  # fmt: skip
+    server.install_signal_handlers = lambda: None  # the command owns SIGINT/SIGTERM
+    return server
 
 
 def create_app(ctx: WebContext, cors: list[str] | None = None):

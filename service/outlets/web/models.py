@@ -287,6 +287,11 @@ class Health(BaseModel):
     vehicles_dropped: int = Field(0, description="updates of vehicles past the 255 kept")
     ingest: dict | None = Field(None, description="framing and ingestion counts (local sources)")
     zenoh: dict | None = Field(None, description="publisher or consumer counts")
+    web_process: dict | None = Field(
+        None,
+        description="with --web-process: the web process's pid, restarts, deltas and "
+        "coalesced ticks, and how old these counts are (health_age_s)",
+    )
     websocket_clients: int = 0
 
 

@@ -24,5 +24,6 @@ async def health(request: Request) -> Health:
         vehicles_dropped=ctx.store.dropped_vehicles,
         ingest=extra.get("ingest"),
         zenoh=extra.get("zenoh"),
+        web_process=extra.get("web_process"),
         websocket_clients=ctx.ws_clients,
     )

@@ -1,0 +1,417 @@
+"""The web API and dashboard in a child process (``mavkin run --web-process``).
+
+Beside a hundred vehicles, a hundred dashboards' websocket frames (every client's own
+sends, 20 a second each) compete with ingestion for one interpreter. With
+``--web-process`` the ingest process keeps its store and its outlets, and a child process
+serves the HTTP socket from a mirror of that store (:mod:`mavkin.view.mirror`), fed a
+delta ``MIRROR_HZ`` times a second over a pipe; the dashboard's actions come back over a
+second pipe, and ``/api/health``'s counts ride on the deltas (at most ``HEALTH_EVERY_S``
+old; ``web_process.health_age_s`` says how old).
+
+Ingestion never waits for the child: a writer thread sends, and while it is still sending
+one delta the next is not made (the one after carries both: the latest values are
+coalesced, alerts and events queued). If the child exits it is started again (at most
+once every ``RESTART_EVERY_S``) with a full copy. If the ingest process goes, the child
+sees its pipe close and exits.
+"""
+
+from __future__ import annotations
+
+import asyncio
+import contextlib
+import itertools
+import multiprocessing
+import signal
+import socket
+import sys
+import threading
+import time
+from collections import deque
+from collections.abc import Callable
+from dataclasses import dataclass, field
+from typing import Any
+
+from mavkin.outlets.web.context import ActionError, Actions
+from mavkin.view.mirror import StoreMirror, apply_delta
+from mavkin.view.store import VehicleStore
+
+MIRROR_HZ = 60.0  # deltas a second at most: the websocket's own highest rate
+HEALTH_EVERY_S = 0.1
+RESTART_EVERY_S = 1.0  # doubled, to 30 s, while the child dies within STEADY_S of a start
+STEADY_S = 10.0
+ACTION_TIMEOUT_S = 10.0
+
+
+@dataclass
+class WebConfig:
+    """What the child serves with (pickled to it)."""
+
+    source: str
+    token: str | None = None
+    cors: list[str] = field(default_factory=list)
+    ws_compression: bool = True
+    started: float = field(default_factory=time.time)
+    actions: bool = True  # whether the ingest process takes the dashboard's actions
+
+
+def _say(text: str) -> None:
+    print(f"mavkin: {text}", file=sys.stderr, flush=True)
+
+
+# ---------------------------------------------------------------- the ingest process
+
+
+class _Writer:
+    """A thread that sends to the child, so that a full pipe blocks it and not the loop."""
+
+    def __init__(self, conn) -> None:
+        self.conn = conn
+        self._out: deque = deque()
+        self._cond = threading.Condition()
+        self._closed = False
+        self.delta_pending = False  # a delta handed over and not yet written
+        self.broken = False
+        self._thread = threading.Thread(target=self._run, name="mavkin-web-writer", daemon=True)
+        self._thread.start()
+
+    def send(self, msg: tuple, delta: bool = False) -> None:
+        with self._cond:
+            if delta:
+                self.delta_pending = True
+            self._out.append(msg)
+            self._cond.notify()
+
+    def _run(self) -> None:
+        # this thread alone closes the pipe: closed from another while a send is under
+        # way, its descriptor could be reused by the next child's pipe mid-write
+        try:
+            while True:
+                with self._cond:
+                    while not self._out and not self._closed:
+                        self._cond.wait()
+                    if self._closed:
+                        return
+                    msg = self._out.popleft()
+                try:
+                    self.conn.send(msg)
+                except (OSError, ValueError):  # the child is gone (it is restarted)
+                    self.broken = True
+                    return
+                finally:
+                    if msg[0] == "delta":
+                        self.delta_pending = False
+        finally:
+            with contextlib.suppress(OSError):
+                self.conn.close()
+
+    def close(self) -> None:
+        """Stop sending and close the pipe once no send is under way (the child then
+        exits); :meth:`join` after."""
+        with self._cond:
+            self._closed = True
+            self._cond.notify()
+
+    def join(self) -> None:
+        # a send blocked on a child that never reads ends when the child does
+        self._thread.join(2.0)
+
+
+class WebProcess:
+    """The ingest process's side: starts the child on ``sock`` (bound and listening),
+    feeds it ``store``'s deltas, answers its actions with ``actions`` and gives it
+    ``health()``'s counts. :meth:`run` on the loop that writes the store; :meth:`close`
+    at the end."""
+
+    def __init__(
+        self,
+        store: VehicleStore,
+        sock: socket.socket,
+        config: WebConfig,
+        *,
+        actions: Actions | None,
+        health: Callable[[], dict[str, Any]],
+        say: Callable[[str], None] = _say,
+    ) -> None:
+        self.store = store
+        self.sock = sock
+        self.config = config
+        self.actions = actions
+        self.health = health
+        self.say = say
+        self.restarts = 0
+        self.deltas = 0
+        self.coalesced = 0  # ticks passed over while the child was still being sent one
+        self._mp = multiprocessing.get_context("spawn")  # no fork of a threaded process
+        self._proc = None
+        self._writer: _Writer | None = None
+        self._up = None
+        self._mirror: StoreMirror | None = None
+        self._tasks: set[asyncio.Task] = set()
+        self._dropped_before = 0
+        self._closed = False
+
+    @property
+    def pid(self) -> int | None:
+        return self._proc.pid if self._proc is not None else None
+
+    def start(self) -> None:
+        down_r, down_w = self._mp.Pipe(duplex=False)
+        up_r, up_w = self._mp.Pipe(duplex=False)
+        proc = self._mp.Process(
+            target=serve, args=(down_r, up_w, self.sock, self.config), name="mavkin-web",
+            daemon=True,  # never outlives us, whatever the exit
+        )  # fmt: skip
+        try:
+            proc.start()
+        except BaseException:
+            for end in (down_r, down_w, up_r, up_w):
+                end.close()
+            raise
+        finally:
+            down_r.close()  # the child's ends: the child has its own copies
+            up_w.close()
+        self._proc = proc
+        self._mirror = StoreMirror(self.store)
+        self._writer = _Writer(down_w)
+        self._up = up_r
+        asyncio.get_running_loop().add_reader(up_r.fileno(), self._on_request)
+
+    def _stop_child(self, graceful: bool = True) -> None:
+        """Close the pipes and wait for the child: it exits on its own (``graceful``, at
+        the end: it closes its connections first) or is killed (before a restart: it
+        is already gone, or broke its pipe)."""
+        loop = asyncio.get_running_loop()
+        if self._proc is None:
+            return
+        if self._up is not None:
+            loop.remove_reader(self._up.fileno())
+            self._up.close()
+            self._up = None
+        writer = self._writer
+        if writer is not None:
+            writer.close()  # the child sees its pipe close and exits
+            self._writer = None
+        if self._mirror is not None:
+            self._dropped_before += self._mirror.dropped_payloads
+            self._mirror.close()
+            self._mirror = None
+        if not graceful and self._proc.is_alive():
+            self._proc.kill()  # it broke its pipe: nothing of it is worth waiting for
+        self._proc.join(5.0 if graceful else 1.0)
+        if self._proc.is_alive():
+            self._proc.kill()
+            self._proc.join(1.0)
+        if writer is not None:
+            writer.join()
+
+    async def run(self) -> None:
+        """Deltas to the child until cancelled; the child started again if it exits."""
+        period = 1.0 / MIRROR_HZ
+        next_health = 0.0
+        started = next_start = time.monotonic()
+        wait = RESTART_EVERY_S
+        while True:
+            await asyncio.sleep(period)
+            if self._proc is None or not self._proc.is_alive() or self._writer.broken:
+                now = time.monotonic()
+                if now < next_start:
+                    continue
+                code = self._proc.exitcode if self._proc is not None else None
+                self._stop_child(graceful=False)
+                # a child that cannot stay up is started less and less often (and said so)
+                wait = RESTART_EVERY_S if now - started > STEADY_S else min(2 * wait, 30.0)
+                next_start = now + wait
+                self.restarts += 1
+                self.say(f"the web process exited (code {code}): starting it again")
+                try:
+                    self.start()
+                except OSError as exc:
+                    self._proc = None
+                    self.say(f"cannot start the web process: {exc} (trying again in {wait:g} s)")
+                started = now
+                next_health = 0.0
+                continue
+            if self._writer.delta_pending:
+                self.coalesced += 1  # the next delta carries this tick's changes too
+                continue
+            delta = self._mirror.delta()
+            now = time.monotonic()
+            health = None
+            if now >= next_health:
+                health = self.health()
+                next_health = now + HEALTH_EVERY_S
+            if delta.vehicles or delta.payloads or health is not None:
+                self._writer.send(("delta", delta, health), delta=True)
+                self.deltas += 1
+
+    def _on_request(self) -> None:
+        try:
+            while self._up.poll():
+                msg = self._up.recv()
+                if msg[0] == "action":
+                    task = asyncio.ensure_future(self._act(self._writer, *msg[1:]))
+                    self._tasks.add(task)
+                    task.add_done_callback(self._tasks.discard)
+        except (EOFError, OSError):  # the child is gone: run() starts it again
+            asyncio.get_running_loop().remove_reader(self._up.fileno())
+
+    async def _act(self, writer: _Writer, rid: int, sysid: int, name: str, arg) -> None:
+        try:
+            if self.actions is None:
+                raise ActionError(409, "this service only views vehicles")
+            if name == "realign":
+                detail = await self.actions.realign(sysid)
+            else:
+                detail = await self.actions.gps_outage(sysid, arg)
+            writer.send(("answer", rid, None, detail))
+        except ActionError as exc:
+            writer.send(("answer", rid, exc.status, str(exc)))
+        except Exception as exc:  # an action's bug must not stop the service
+            writer.send(("answer", rid, 500, f"the action failed: {exc}"))
+
+    def stats(self) -> dict[str, Any]:
+        dropped = self._dropped_before + (self._mirror.dropped_payloads if self._mirror else 0)
+        return {
+            "pid": self.pid, "restarts": self.restarts, "deltas": self.deltas,
+            "coalesced": self.coalesced, "dropped_payloads": dropped,
+        }  # fmt: skip
+
+    def close(self) -> None:
+        if self._closed:
+            return
+        self._closed = True
+        for task in self._tasks:
+            task.cancel()
+        self._stop_child()
+
+
+# ---------------------------------------------------------------- the web process
+
+
+class ParentLink:
+    """The web process's side of the pipes: applies the deltas to the mirror store (a
+    reader thread hands each to the loop, one at a time), keeps the latest health counts,
+    and asks the ingest process for the dashboard's actions (an ``Actions``)."""
+
+    def __init__(self, down, up, store: VehicleStore, loop: asyncio.AbstractEventLoop) -> None:
+        self.down = down
+        self.up = up
+        self.store = store
+        self.loop = loop
+        self.gone = asyncio.Event()
+        self._health: dict[str, Any] = {}
+        self._health_at = time.monotonic()
+        self._asks: dict[int, asyncio.Future] = {}
+        self._ids = itertools.count(1)
+        self._closed = False
+        self._thread = threading.Thread(target=self._read, name="mavkin-web-reader", daemon=True)
+
+    def start(self) -> None:
+        self._thread.start()
+
+    def _read(self) -> None:
+        while not self._closed:
+            try:
+                msg = self.down.recv()
+            except (EOFError, OSError):
+                break
+            done = threading.Event()
+            try:
+                self.loop.call_soon_threadsafe(self._take, msg, done)
+            except RuntimeError:  # the loop is closed
+                return
+            # one message in the loop's hands at a time: a slow loop slows the pipe, and the
+            # ingest process coalesces what waits
+            while not done.wait(0.5):
+                if self._closed:
+                    return
+        with contextlib.suppress(RuntimeError):
+            self.loop.call_soon_threadsafe(self._parent_gone)
+
+    def _take(self, msg: tuple, done: threading.Event) -> None:
+        try:
+            if msg[0] == "delta":
+                apply_delta(self.store, msg[1])
+                if msg[2] is not None:
+                    self._health, self._health_at = msg[2], time.monotonic()
+            elif msg[0] == "answer":
+                fut = self._asks.pop(msg[1], None)
+                if fut is not None and not fut.done():
+                    fut.set_result((msg[2], msg[3]))
+        finally:
+            done.set()
+
+    def _parent_gone(self) -> None:
+        for fut in self._asks.values():
+            if not fut.done():
+                fut.set_exception(ActionError(503, "the ingest process is gone"))
+        self.gone.set()
+
+    def health(self) -> dict[str, Any]:
+        out = dict(self._health)
+        web = dict(out.get("web_process") or {})
+        web["health_age_s"] = round(time.monotonic() - self._health_at, 3)
+        out["web_process"] = web
+        return out
+
+    async def _ask(self, sysid: int, name: str, arg) -> str:
+        if self.gone.is_set():
+            raise ActionError(503, "the ingest process is gone")
+        rid = next(self._ids)
+        fut = self.loop.create_future()
+        self._asks[rid] = fut
+        try:
+            self.up.send(("action", rid, sysid, name, arg))  # a few bytes: never blocks
+            status, detail = await asyncio.wait_for(fut, ACTION_TIMEOUT_S)
+        except OSError:
+            raise ActionError(503, "the ingest process is gone") from None
+        except TimeoutError:
+            raise ActionError(
+                504, f"the ingest process did not answer within {ACTION_TIMEOUT_S:g} s"
+            ) from None
+        finally:
+            self._asks.pop(rid, None)
+        if status is not None:
+            raise ActionError(status, detail)
+        return detail
+
+    async def realign(self, sysid: int) -> str:
+        return await self._ask(sysid, "realign", None)
+
+    async def gps_outage(self, sysid: int, seconds: float) -> str:
+        return await self._ask(sysid, "gps_outage", seconds)
+
+    def close(self) -> None:
+        self._closed = True
+
+
+def serve(down, up, sock: socket.socket, config: WebConfig) -> None:
+    """The web process's whole job (spawned: its arguments come pickled)."""
+    # Ctrl-C reaches the whole process group: the ingest process handles it, and we go
+    # when it closes our pipe
+    signal.signal(signal.SIGINT, signal.SIG_IGN)
+    asyncio.run(_serve(down, up, sock, config))
+
+
+async def _serve(down, up, sock: socket.socket, config: WebConfig) -> None:
+    from mavkin.outlets.web.app import create_app, web_server
+    from mavkin.outlets.web.context import WebContext
+
+    loop = asyncio.get_running_loop()
+    store = VehicleStore()
+    link = ParentLink(down, up, store, loop)
+    ctx = WebContext(
+        store=store, source=config.source, actions=link if config.actions else None,
+        health=link.health, token=config.token, started=config.started,
+    )  # fmt: skip
+    server = web_server(create_app(ctx, cors=config.cors), ws_compression=config.ws_compression)
+    sock.setblocking(False)
+    web = asyncio.create_task(server.serve(sockets=[sock]))
+    link.start()
+    gone = asyncio.create_task(link.gone.wait())
+    await asyncio.wait({web, gone}, return_when=asyncio.FIRST_COMPLETED)
+    link.close()
+    server.should_exit = True
+    with contextlib.suppress(Exception):
+        await asyncio.wait_for(web, 5.0)
+    gone.cancel()
