@@ -56,6 +56,9 @@ VEHICLES = int(os.environ.get("MAVKIN_BENCH_VEHICLES", 100))  # issue 11's load
 WINDOW_S = float(os.environ.get("MAVKIN_BENCH_WINDOW_S", 10))
 # "off": mavkin run --no-ws-compression (frames sent uncompressed)
 COMPRESSION = os.environ.get("MAVKIN_BENCH_WS_COMPRESSION", "on") != "off"
+# "both" (the default): one process, then mavkin run --web-process (the clients served by a
+# second process); "off" or "on": only the one
+WEB_PROCESS = os.environ.get("MAVKIN_BENCH_WEB_PROCESS", "both")
 SENDER = os.environ.get("MAVKIN_BENCH_SENDER", "frames")
 # the recorded load's length: the start, both windows and the clients' connecting
 SPAN_S = 2 * WINDOW_S + 30.0
@@ -90,16 +93,21 @@ def _sender(port: int, vehicles: int):
     return proc
 
 
-def _frames(port: int) -> int:
-    return health(port)["ingest"]["framing"]["frames"]
+def _frames(port: int) -> tuple[int, float]:
+    """Frames framed so far, and when (monotonic s): with --web-process the counts are
+    the ingest process's, up to a tenth of a second old (``health_age_s`` says how old)."""
+    now = time.monotonic()
+    h = health(port)
+    return h["ingest"]["framing"]["frames"], now - (h.get("web_process") or {}).get("health_age_s", 0.0)  # fmt: skip
 
 
-def _rate(port: int, pid: int, seconds: float) -> tuple[float, float]:
-    """Frames a second and mavkin's CPU share (of one core) over a window."""
-    f0, c0, t0 = _frames(port), cpu_seconds(pid), time.monotonic()
+def _rate(port: int, pids: list[int], seconds: float) -> tuple[float, list[float]]:
+    """Frames a second and the CPU share (of one core) of each of ``pids`` over a window."""
+    (f0, t0), c0, w0 = _frames(port), [cpu_seconds(p) for p in pids], time.monotonic()
     time.sleep(seconds)  # a measurement window
-    dt = time.monotonic() - t0
-    return (_frames(port) - f0) / dt, (cpu_seconds(pid) - c0) / dt
+    (f1, t1), c1 = _frames(port), [cpu_seconds(p) for p in pids]
+    dt = time.monotonic() - w0
+    return (f1 - f0) / (t1 - t0), [(b - a) / dt for a, b in zip(c0, c1, strict=True)]
 
 
 async def _clients(http: int, counts: list[int], window: dict, loop) -> None:
@@ -184,14 +192,15 @@ def store_cost() -> None:
            ratio=none_us / with_us, baseline="no client listening")  # fmt: skip
 
 
-def fan_out(vehicles: int) -> dict | None:
+def fan_out(vehicles: int, web_process: bool = False) -> dict | None:
     """One measurement: ingestion alone, then with the clients (None, said why, if it
     could not be made)."""
     udp, http = free_port(socket.SOCK_DGRAM), free_port()
     node = subprocess.Popen(
         [sys.executable, "-m", "mavkin", "run", f"udpin:127.0.0.1:{udp}", "--http",
          f"127.0.0.1:{http}", "--status-every", "0", "--no-zenoh",
-         *([] if COMPRESSION else ["--no-ws-compression"])],
+         *([] if COMPRESSION else ["--no-ws-compression"]),
+         *(["--web-process"] if web_process else [])],
         stdout=subprocess.DEVNULL, stderr=subprocess.DEVNULL,
     )  # fmt: skip
     sim = _sender(udp, vehicles)
@@ -208,7 +217,10 @@ def fan_out(vehicles: int) -> dict | None:
                 return None
             time.sleep(0.2)
         time.sleep(2.0)  # the filter initialises
-        alone, cpu_alone = _rate(http, node.pid, WINDOW_S)
+        pids = [node.pid]
+        if web_process:
+            pids.append(health(http)["web_process"]["pid"])
+        alone, cpu_alone = _rate(http, pids, WINDOW_S)
 
         counts = [0] * CLIENTS
         window: dict = {}
@@ -227,7 +239,7 @@ def fan_out(vehicles: int) -> dict | None:
         # the clients' own process and the simulator share the cores with mavkin: if the
         # clients take a whole core, they, not mavkin, set the rate
         own0, sim0 = time.process_time(), cpu_seconds(sim.pid)
-        loaded, cpu_loaded = _rate(http, node.pid, WINDOW_S)
+        loaded, cpu_loaded = _rate(http, pids, WINDOW_S)
         cpu_clients = (time.process_time() - own0) / WINDOW_S
         cpu_sim = (cpu_seconds(sim.pid) - sim0) / WINDOW_S
         ran_out = SENDER != "sim" and not sim.is_alive()
@@ -250,27 +262,40 @@ def fan_out(vehicles: int) -> dict | None:
         node.wait(10)
 
 
-def main() -> int:
-    store_cost()
-    r = fan_out(VEHICLES)
-    if r is None:
-        return 1
+def _report(r: dict, web_process: bool) -> None:
     rates, alone, loaded = r["rates"], r["alone"], r["loaded"]
     ok = rates[0] >= 18.0 and loaded >= 0.95 * alone
-    print(f"{os.cpu_count()} cores; {CLIENTS} websocket clients at 20 Hz on one mavkin run "
-          f"ingesting {VEHICLES} simulated vehicle(s), {TELEMETRY} telemetry; per-message deflate "
+    how = "mavkin run --web-process (the web outlet in a second process)" if web_process else (
+        "one mavkin run process")  # fmt: skip
+    print(f"{os.cpu_count()} cores; {CLIENTS} websocket clients at 20 Hz on {how} ingesting "
+          f"{VEHICLES} simulated vehicle(s), {TELEMETRY} telemetry; per-message deflate "
           f"{'on' if COMPRESSION else 'off'}")  # fmt: skip
     print(f"  client state rate: median {statistics.median(rates):.1f} Hz, worst {rates[0]:.1f} Hz")
     print(f"  ingestion: alone {alone:,.0f} frames/s, with the clients {loaded:,.0f} frames/s "
           f"({loaded / alone:.2f}x; goal >= 0.95x)")  # fmt: skip
-    print(f"  mavkin's CPU (of one core): alone {100 * r['cpu_alone']:.0f} %, with the clients "
-          f"{100 * r['cpu_loaded']:.0f} %; the clients' process {100 * r['cpu_clients']:.0f} %, "
-          f"the {'simulator' if SENDER == 'sim' else 'sender'} {100 * r['cpu_sim']:.0f} %")  # fmt: skip
+    cpu_a, cpu_l = r["cpu_alone"], r["cpu_loaded"]
+    cpu = f"alone {100 * cpu_a[0]:.0f} %, with the clients {100 * cpu_l[0]:.0f} %"
+    if web_process:
+        cpu = (f"ingest process {cpu}; web process alone {100 * cpu_a[1]:.0f} %, with the "
+               f"clients {100 * cpu_l[1]:.0f} %")  # fmt: skip
+    print(f"  mavkin's CPU (of one core): {cpu}; the clients' process "
+          f"{100 * r['cpu_clients']:.0f} %, the {'simulator' if SENDER == 'sim' else 'sender'} "
+          f"{100 * r['cpu_sim']:.0f} %")  # fmt: skip
     print(f"  {'goal met' if ok else 'goal NOT met'}")
-    what = f"{CLIENTS} websocket clients, {VEHICLES} vehicles"
+    what = f"{CLIENTS} websocket clients, {VEHICLES} vehicles" + (
+        ", --web-process" if web_process else "")  # fmt: skip
     record(f"{what}, worst client rate", rates[0], "Hz", goal=">= 18 Hz")
     record(f"{what}, ingestion", loaded, "frames/s", ratio=loaded / alone,
            baseline="ingestion alone", goal=">= 0.95x")  # fmt: skip
+
+
+def main() -> int:
+    store_cost()
+    for web_process in {"off": [False], "on": [True]}.get(WEB_PROCESS, [False, True]):
+        r = fan_out(VEHICLES, web_process)
+        if r is None:
+            return 1
+        _report(r, web_process)
     if VEHICLES == 1:
         return 0
     # the fan-out's own cost, where nothing saturates: the same clients beside one vehicle,
@@ -279,10 +304,11 @@ def main() -> int:
     if one is None:
         return 1
     sent = sum(one["rates"])
-    us = 1e6 * (one["cpu_loaded"] - one["cpu_alone"]) / sent
+    cpu_a, cpu_l = one["cpu_alone"][0], one["cpu_loaded"][0]
+    us = 1e6 * (cpu_l - cpu_a) / sent
     print(f"  the fan-out's own cost, beside 1 vehicle: {us:.0f} us of mavkin's CPU a state "
           f"frame ({sent:,.0f} frames/s to {CLIENTS} clients, worst {one['rates'][0]:.1f} Hz; "
-          f"mavkin {100 * one['cpu_alone']:.0f} % alone, {100 * one['cpu_loaded']:.0f} % with them)")  # fmt: skip
+          f"mavkin {100 * cpu_a:.0f} % alone, {100 * cpu_l:.0f} % with them)")  # fmt: skip
     record(f"{CLIENTS} websocket clients, 1 vehicle: mavkin's CPU a frame", us, "us")
     return 0
 
