@@ -118,6 +118,7 @@ async def _clients(http: int, counts: list[int], window: dict, loop) -> None:
 
     ready = window.setdefault("ready", threading.Event())
     stop = window["stop"] = asyncio.Event()
+    delays = window["delays"] = []
     connected = 0
 
     async def client(i: int) -> None:
@@ -136,6 +137,8 @@ async def _clients(http: int, counts: list[int], window: dict, loop) -> None:
                 t = time.monotonic()
                 if frame.get("type") == "state" and window.get("t0", 1e18) <= t <= window.get("t1", 1e18):  # fmt: skip
                     counts[i] += 1
+                    # from mavkin's send to here: a backlog at the clients shows as a delay
+                    delays.append(time.time() - frame["sent_host"])
 
     await asyncio.gather(*(client(i) for i in range(len(counts))))
 
@@ -239,7 +242,10 @@ def fan_out(vehicles: int, web_process: bool = False) -> dict | None:
         # the clients' own process and the simulator share the cores with mavkin: if the
         # clients take a whole core, they, not mavkin, set the rate
         own0, sim0 = time.process_time(), cpu_seconds(sim.pid)
+        w0 = health(http).get("web_process") or {}
         loaded, cpu_loaded = _rate(http, pids, WINDOW_S)
+        w1 = health(http).get("web_process") or {}
+        deltas = {k: (w1[k] - w0[k]) / WINDOW_S for k in ("deltas", "coalesced")} if w0 else {}
         cpu_clients = (time.process_time() - own0) / WINDOW_S
         cpu_sim = (cpu_seconds(sim.pid) - sim0) / WINDOW_S
         ran_out = SENDER != "sim" and not sim.is_alive()
@@ -251,7 +257,7 @@ def fan_out(vehicles: int, web_process: bool = False) -> dict | None:
             return None
         return {"rates": sorted(c / WINDOW_S for c in counts), "alone": alone, "loaded": loaded,
                 "cpu_alone": cpu_alone, "cpu_loaded": cpu_loaded, "cpu_clients": cpu_clients,
-                "cpu_sim": cpu_sim}  # fmt: skip
+                "cpu_sim": cpu_sim, "deltas": deltas, "delays": sorted(window["delays"])}  # fmt: skip
     finally:
         sim.terminate()
         node.terminate()
@@ -271,6 +277,10 @@ def _report(r: dict, web_process: bool) -> None:
           f"{VEHICLES} simulated vehicle(s), {TELEMETRY} telemetry; per-message deflate "
           f"{'on' if COMPRESSION else 'off'}")  # fmt: skip
     print(f"  client state rate: median {statistics.median(rates):.1f} Hz, worst {rates[0]:.1f} Hz")
+    d = r["delays"]
+    if d:
+        print(f"  a state frame from mavkin's send to a client: median {1e3 * statistics.median(d):.1f} "
+              f"ms, p99 {1e3 * d[int(0.99 * (len(d) - 1))]:.1f} ms, max {1e3 * d[-1]:.0f} ms")  # fmt: skip
     print(f"  ingestion: alone {alone:,.0f} frames/s, with the clients {loaded:,.0f} frames/s "
           f"({loaded / alone:.2f}x; goal >= 0.95x)")  # fmt: skip
     cpu_a, cpu_l = r["cpu_alone"], r["cpu_loaded"]
@@ -281,6 +291,10 @@ def _report(r: dict, web_process: bool) -> None:
     print(f"  mavkin's CPU (of one core): {cpu}; the clients' process "
           f"{100 * r['cpu_clients']:.0f} %, the {'simulator' if SENDER == 'sim' else 'sender'} "
           f"{100 * r['cpu_sim']:.0f} %")  # fmt: skip
+    if web_process:
+        d = r["deltas"]
+        print(f"  the web process's deltas: {d['deltas']:.1f} a second, {d['coalesced']:.1f} ticks "
+              "a second coalesced (the pipe still busy with the one before)")  # fmt: skip
     print(f"  {'goal met' if ok else 'goal NOT met'}")
     what = f"{CLIENTS} websocket clients, {VEHICLES} vehicles" + (
         ", --web-process" if web_process else "")  # fmt: skip

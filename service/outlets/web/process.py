@@ -32,6 +32,7 @@ from dataclasses import dataclass, field
 from typing import Any
 
 from mavkin.outlets.web.context import ActionError, Actions
+from mavkin.outlets.web.routes.ws import next_tick
 from mavkin.view.mirror import StoreMirror, apply_delta
 from mavkin.view.store import VehicleStore
 
@@ -210,8 +211,14 @@ class WebProcess:
         next_health = 0.0
         started = next_start = time.monotonic()
         wait = RESTART_EVERY_S
+        loop = asyncio.get_running_loop()
+        tick = loop.time()
         while True:
-            await asyncio.sleep(period)
+            # on a fixed phase: a sleep of a period after each delta would add every late
+            # turn of the loop (ingestion's bursts take 20 ms turns) to the next gap, and
+            # make 40 deltas a second of the 60
+            tick = next_tick(tick, loop.time(), period)
+            await asyncio.sleep(tick - loop.time())
             if self._proc is None or not self._proc.is_alive() or self._writer.broken:
                 now = time.monotonic()
                 if now < next_start:
