@@ -196,9 +196,9 @@ class WebProcess:
             self._dropped_before += self._mirror.dropped_payloads
             self._mirror.close()
             self._mirror = None
-        if not graceful and self._proc.is_alive():
-            self._proc.kill()  # it broke its pipe: nothing of it is worth waiting for
-        self._proc.join(5.0 if graceful else 1.0)
+        # a child that broke its pipe is most often exiting already: a moment for that,
+        # then it is killed (nothing of it is worth waiting for)
+        self._proc.join(5.0 if graceful else 0.5)
         if self._proc.is_alive():
             self._proc.kill()
             self._proc.join(1.0)
@@ -223,8 +223,10 @@ class WebProcess:
                 now = time.monotonic()
                 if now < next_start:
                     continue
-                code = self._proc.exitcode if self._proc is not None else None
+                proc = self._proc
                 self._stop_child(graceful=False)
+                # after the stop: a child that broke its pipe may not have been reaped yet
+                code = proc.exitcode if proc is not None else None
                 # a child that cannot stay up is started less and less often (and said so)
                 wait = RESTART_EVERY_S if now - started > STEADY_S else min(2 * wait, 30.0)
                 next_start = now + wait
