@@ -245,7 +245,7 @@ def fan_out(vehicles: int, web_process: bool = False) -> dict | None:
         w0 = health(http).get("web_process") or {}
         loaded, cpu_loaded = _rate(http, pids, WINDOW_S)
         w1 = health(http).get("web_process") or {}
-        deltas = {k: (w1[k] - w0[k]) / WINDOW_S for k in ("deltas", "coalesced")} if w0 else {}
+        deltas = {k: (w1[k] - w0[k]) / WINDOW_S for k in ("deltas", "coalesced", "bytes")} if w0 else {}  # fmt: skip
         cpu_clients = (time.process_time() - own0) / WINDOW_S
         cpu_sim = (cpu_seconds(sim.pid) - sim0) / WINDOW_S
         ran_out = SENDER != "sim" and not sim.is_alive()
@@ -293,8 +293,8 @@ def _report(r: dict, web_process: bool) -> None:
           f"{100 * r['cpu_sim']:.0f} %")  # fmt: skip
     if web_process:
         d = r["deltas"]
-        print(f"  the web process's deltas: {d['deltas']:.1f} a second, {d['coalesced']:.1f} ticks "
-              "a second coalesced (the pipe still busy with the one before)")  # fmt: skip
+        print(f"  the web process's deltas: {d['deltas']:.1f} a second of {d['bytes'] / max(d['deltas'], 1) / 1e3:.1f} kB "
+              f"each, {d['coalesced']:.1f} ticks a second coalesced (the pipe still busy with the one before)")  # fmt: skip
     print(f"  {'goal met' if ok else 'goal NOT met'}")
     what = f"{CLIENTS} websocket clients, {VEHICLES} vehicles" + (
         ", --web-process" if web_process else "")  # fmt: skip

@@ -9,8 +9,13 @@ from collections import deque
 from mavkin.outlets.web.routes.vehicles import state_of
 from mavkin.session import Session
 from mavkin.sim import Simulator
-from mavkin.vehicle.updates import AlertUpdate, AutopilotMessageUpdate, LinkUpdate
-from mavkin.view.mirror import PAYLOADS_MAX, StoreMirror, _added, apply_delta
+from mavkin.vehicle.updates import (
+    AlertUpdate,
+    AutopilotMessageUpdate,
+    EstimateUpdate,
+    LinkUpdate,
+)
+from mavkin.view.mirror import PAYLOADS_MAX, StoreMirror, _unsent, apply_delta
 from mavkin.view.store import VehicleStore
 
 
@@ -125,13 +130,49 @@ def test_alerts_and_events_are_never_coalesced_and_their_overflow_is_counted():
     assert twin.vehicles[1].last_host == store.vehicles[1].last_host
 
 
-def test_rings_that_dropped_rows_between_two_deltas_are_sent_whole():
+def test_rows_go_oldest_first_within_the_budget_and_those_dropped_count_as_sent():
     ring = deque(range(10), maxlen=10)
-    assert _added(ring, 0) == [] and _added(ring, -3) == []
-    assert _added(ring, 3) == [7, 8, 9]
-    assert _added(ring, 10) == list(range(10))
-    ring.extend(range(10, 25))  # 15 added, 10 kept
-    assert _added(ring, 15) == list(range(15, 25))
+    assert _unsent(ring, 0, 5) == ([], 0) and _unsent(ring, -3, 5) == ([], 0)
+    assert _unsent(ring, 3, 100) == ([7, 8, 9], 3)
+    assert _unsent(ring, 10, 100) == (list(range(10)), 10)
+    assert _unsent(ring, 10, 4) == ([0, 1, 2, 3], 4)  # the oldest unsent first
+    assert _unsent(ring, 10, 0) == ([], 0)
+    ring.extend(range(10, 25))  # 15 added since, 10 kept: 5 are gone
+    assert _unsent(ring, 15, 100) == (list(range(15, 25)), 15)
+    assert _unsent(ring, 15, 3) == ([15, 16, 17], 8)
+    assert _unsent(ring, 15, 0) == ([], 5)
+    big = deque(range(1000))
+    assert _unsent(big, 100, 1000) == (list(range(900, 1000)), 100)
+    assert _unsent(big, 100, 70) == (list(range(900, 970)), 70)
+
+
+def test_a_mirror_started_late_gets_the_history_in_instalments_in_order():
+    store, twin = VehicleStore(), VehicleStore()
+    t = {1: 0.0, 2: 0.0}
+
+    def fly(seconds: float) -> None:
+        for sysid in (1, 2):
+            for _ in range(int(seconds * 50)):
+                t[sysid] += 0.02
+                store.apply(sysid, EstimateUpdate(t[sysid], 0.0).payload())
+
+    fly(60.0)  # 3,000 rows each before the mirror starts
+    mirror = StoreMirror(store)
+    sizes = []
+    for k in range(40):
+        d = mirror.delta(rows_max=700)
+        apply_delta(twin, pickle.loads(pickle.dumps(d)))
+        sizes.append(sum(len(v.rows) for v in d.vehicles))
+        if _seen(twin) == _seen(store):
+            break
+        if k % 2:  # 10 rows each meanwhile, every other delta; between, nothing new
+            fly(0.2)
+    assert _seen(twin) == _seen(store)
+    assert max(sizes) == 700 and 9 <= len(sizes) <= 12, sizes
+    # in time order throughout, each vehicle's from its first row
+    for sysid in (1, 2):
+        ts = [r[0] for r in twin.vehicles[sysid].history]
+        assert ts == sorted(ts) and ts[0] == store.vehicles[sysid].history[0][0]
 
 
 def test_a_mirror_that_is_closed_stops_listening():

@@ -156,7 +156,7 @@ def test_a_web_process_that_cannot_stay_up_is_started_less_and_less_often():
             sock.close()
         times = [t for t, text in said if "the web process exited (code 1)" in text]
         assert len(times) == 3, said
-        gaps = [b - a for a, b in zip(times, times[1:])]
+        gaps = [b - a for a, b in zip(times, times[1:], strict=False)]
         assert 1.8 < gaps[0] < gaps[1] and gaps[1] > 3.8, gaps  # 2 s, then 4 s
 
     asyncio.run(main())

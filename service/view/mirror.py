@@ -13,6 +13,7 @@ late, or again, needs nothing else.
 
 from __future__ import annotations
 
+import itertools
 from collections import deque
 from dataclasses import dataclass, field
 from typing import Any
@@ -20,6 +21,10 @@ from typing import Any
 from mavkin.view.store import VehicleStore
 
 PAYLOADS_MAX = 10_000  # alerts and events waiting for the next delta
+# history rows and track points a delta carries at most, all vehicles together: a mirror
+# started beside a hundred vehicles' 600 s of history gets it in instalments, each a
+# pickle of about half a megabyte, not one of a gigabyte that would stall the loop
+ROWS_PER_DELTA = 4_000
 
 
 @dataclass
@@ -76,25 +81,33 @@ class StoreMirror:
             self.dropped_payloads += 1
         self._payloads.append((sysid, p))
 
-    def delta(self) -> StoreDelta:
-        """What changed since the last call (the first: everything)."""
+    def delta(self, rows_max: int = ROWS_PER_DELTA) -> StoreDelta:
+        """What changed since the last call (the first: everything, but at most
+        ``rows_max`` history rows and track points: the oldest not yet sent)."""
         out = StoreDelta(dropped_vehicles=self.store.dropped_vehicles)
+        budget = rows_max
         for sysid, v in self.store.vehicles.items():
             s = self._sent.get(sysid)
             first = s is None
             if first:
                 s = self._sent[sysid] = _Sent()
             elif (
-                # every payload the store takes moves its last_host; a row, a point or a
-                # change of the online flag comes with a version step
+                # every payload the store takes moves its last_host; the online flag
+                # moves with a version
                 s.last_host == v.last_host
                 and s.state_version == v.state_version
                 and s.status_version == v.status_version
+                and s.rows_added == v.rows_added  # an earlier delta's budget ran out
+                and s.track_added == v.track_added
             ):
                 continue
             latest = {k: p for k, p in v.latest.items() if s.latest.get(k) is not p}
-            rows = _added(v.history, v.rows_added - s.rows_added)
-            track = _added(v.track, v.track_added - s.track_added)
+            rows, n = _unsent(v.history, v.rows_added - s.rows_added, budget)
+            s.rows_added += n
+            budget -= len(rows)
+            track, n = _unsent(v.track, v.track_added - s.track_added, budget)
+            s.track_added += n
+            budget -= len(track)
             kept = None
             if first:
                 kept = (list(v.alerts), dict(v.active_alerts), list(v.events), list(v.messages))
@@ -102,7 +115,6 @@ class StoreMirror:
                 VehicleDelta(sysid, v.online, v.last_host, latest, rows, track, kept)
             )
             s.state_version, s.status_version = v.state_version, v.status_version
-            s.rows_added, s.track_added = v.rows_added, v.track_added
             s.last_host = v.last_host
             s.latest = dict(v.latest)
         out.payloads = list(self._payloads)
@@ -111,14 +123,22 @@ class StoreMirror:
         return out
 
 
-def _added(ring: deque, n: int) -> list:
-    """The last ``n`` items of ``ring`` (all it still holds if it has dropped some since)."""
+def _unsent(ring: deque, n: int, most: int) -> tuple[list, int]:
+    """The oldest ``most`` of the last ``n`` items of ``ring``, and how many of the ``n``
+    that accounts for (those the ring has dropped since count as sent: they are gone)."""
     if n <= 0:
-        return []
-    if n >= len(ring):
-        return list(ring)
-    # a deque is quick to index only near its ends: walk back from the newest
-    return [ring[-i] for i in range(n, 0, -1)]
+        return [], 0
+    size = len(ring)
+    dropped = max(0, n - size)
+    have = n - dropped
+    m = max(0, min(have, most))
+    if m == 0:
+        return [], dropped
+    if m == have and m <= 64:
+        # the usual case, a few new rows: a deque is quick to index near its ends only
+        return [ring[-i] for i in range(m, 0, -1)], n
+    start = size - have
+    return list(itertools.islice(ring, start, start + m)), dropped + m
 
 
 def apply_delta(store: VehicleStore, delta: StoreDelta) -> None:

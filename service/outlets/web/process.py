@@ -8,11 +8,12 @@ delta ``MIRROR_HZ`` times a second over a pipe; the dashboard's actions come bac
 second pipe, and ``/api/health``'s counts ride on the deltas (at most ``HEALTH_EVERY_S``
 old; ``web_process.health_age_s`` says how old).
 
-Ingestion never waits for the child: a writer thread sends, and while it is still sending
-one delta the next is not made (the one after carries both: the latest values are
-coalesced, alerts and events queued). If the child exits it is started again (at most
-once every ``RESTART_EVERY_S``) with a full copy. If the ingest process goes, the child
-sees its pipe close and exits.
+Ingestion never waits for the child: the loop writes to a non-blocking pipe, and while
+the pipe has not yet taken one delta the next is not made (the one after carries both:
+the latest values are coalesced, alerts and events queued). If the child exits it is
+started again, at once and then less and less often while it keeps dying, with the whole
+picture (the history in instalments of ``ROWS_PER_DELTA``). If the ingest process goes,
+the child sees its pipe close and exits.
 """
 
 from __future__ import annotations
@@ -21,12 +22,13 @@ import asyncio
 import contextlib
 import itertools
 import multiprocessing
+import os
+import pickle
 import signal
 import socket
+import struct
 import sys
-import threading
 import time
-from collections import deque
 from collections.abc import Callable
 from dataclasses import dataclass, field
 from typing import Any
@@ -62,59 +64,65 @@ def _say(text: str) -> None:
 # ---------------------------------------------------------------- the ingest process
 
 
-class _Writer:
-    """A thread that sends to the child, so that a full pipe blocks it and not the loop."""
+class _PipeOut:
+    """Messages to the child, written from the loop without ever blocking it: the pipe is
+    non-blocking, and what it does not take at once is kept and written as it drains
+    (``loop.add_writer``). Frames as ``multiprocessing.Connection`` reads them (a 4-byte
+    length, then the pickle), so the child reads with ``recv()``. A thread would do the
+    same but wait for the interpreter at every write, several times a delta on a busy
+    loop."""
 
-    def __init__(self, conn) -> None:
+    def __init__(self, conn, loop: asyncio.AbstractEventLoop) -> None:
         self.conn = conn
-        self._out: deque = deque()
-        self._cond = threading.Condition()
-        self._closed = False
-        self.delta_pending = False  # a delta handed over and not yet written
+        self.fd = conn.fileno()
+        os.set_blocking(self.fd, False)
+        self.loop = loop
+        self._buf = bytearray()
+        self._watching = False
         self.broken = False
-        self._thread = threading.Thread(target=self._run, name="mavkin-web-writer", daemon=True)
-        self._thread.start()
+        self.bytes = 0  # handed to the pipe so far
 
-    def send(self, msg: tuple, delta: bool = False) -> None:
-        with self._cond:
-            if delta:
-                self.delta_pending = True
-            self._out.append(msg)
-            self._cond.notify()
+    @property
+    def busy(self) -> bool:
+        """Something is still waiting for the pipe to take it."""
+        return bool(self._buf)
 
-    def _run(self) -> None:
-        # this thread alone closes the pipe: closed from another while a send is under
-        # way, its descriptor could be reused by the next child's pipe mid-write
+    def send(self, msg: tuple) -> None:
+        if self.broken:
+            return
+        data = pickle.dumps(msg, protocol=pickle.HIGHEST_PROTOCOL)
+        self.bytes += 4 + len(data)
+        self._buf += struct.pack("!i", len(data))
+        self._buf += data
+        self._write()
+
+    def _write(self) -> None:
         try:
-            while True:
-                with self._cond:
-                    while not self._out and not self._closed:
-                        self._cond.wait()
-                    if self._closed:
-                        return
-                    msg = self._out.popleft()
-                try:
-                    self.conn.send(msg)
-                except (OSError, ValueError):  # the child is gone (it is restarted)
-                    self.broken = True
-                    return
-                finally:
-                    if msg[0] == "delta":
-                        self.delta_pending = False
-        finally:
-            with contextlib.suppress(OSError):
-                self.conn.close()
+            n = os.write(self.fd, self._buf)
+        except BlockingIOError:
+            n = 0
+        except OSError:  # the child is gone (it is started again)
+            self.broken = True
+            self._buf.clear()
+            n = 0
+        if n:
+            del self._buf[:n]
+        self._watch(bool(self._buf))
+
+    def _watch(self, want: bool) -> None:
+        if want != self._watching:
+            if want:
+                self.loop.add_writer(self.fd, self._write)
+            else:
+                self.loop.remove_writer(self.fd)
+            self._watching = want
 
     def close(self) -> None:
-        """Stop sending and close the pipe once no send is under way (the child then
-        exits); :meth:`join` after."""
-        with self._cond:
-            self._closed = True
-            self._cond.notify()
-
-    def join(self) -> None:
-        # a send blocked on a child that never reads ends when the child does
-        self._thread.join(2.0)
+        """Close the pipe (the child then exits); what it had not taken is dropped."""
+        self._watch(False)
+        self._buf.clear()
+        with contextlib.suppress(OSError):
+            self.conn.close()
 
 
 class WebProcess:
@@ -144,11 +152,12 @@ class WebProcess:
         self.coalesced = 0  # ticks passed over while the child was still being sent one
         self._mp = multiprocessing.get_context("spawn")  # no fork of a threaded process
         self._proc = None
-        self._writer: _Writer | None = None
+        self._out: _PipeOut | None = None
         self._up = None
         self._mirror: StoreMirror | None = None
         self._tasks: set[asyncio.Task] = set()
         self._dropped_before = 0
+        self._bytes_before = 0
         self._closed = False
 
     @property
@@ -173,7 +182,7 @@ class WebProcess:
             up_w.close()
         self._proc = proc
         self._mirror = StoreMirror(self.store)
-        self._writer = _Writer(down_w)
+        self._out = _PipeOut(down_w, asyncio.get_running_loop())
         self._up = up_r
         asyncio.get_running_loop().add_reader(up_r.fileno(), self._on_request)
 
@@ -188,10 +197,10 @@ class WebProcess:
             loop.remove_reader(self._up.fileno())
             self._up.close()
             self._up = None
-        writer = self._writer
-        if writer is not None:
-            writer.close()  # the child sees its pipe close and exits
-            self._writer = None
+        if self._out is not None:
+            self._bytes_before += self._out.bytes
+            self._out.close()  # the child sees its pipe close and exits
+            self._out = None
         if self._mirror is not None:
             self._dropped_before += self._mirror.dropped_payloads
             self._mirror.close()
@@ -202,8 +211,6 @@ class WebProcess:
         if self._proc.is_alive():
             self._proc.kill()
             self._proc.join(1.0)
-        if writer is not None:
-            writer.join()
 
     async def run(self) -> None:
         """Deltas to the child until cancelled; the child started again if it exits."""
@@ -219,7 +226,7 @@ class WebProcess:
             # make 40 deltas a second of the 60
             tick = next_tick(tick, loop.time(), period)
             await asyncio.sleep(tick - loop.time())
-            if self._proc is None or not self._proc.is_alive() or self._writer.broken:
+            if self._proc is None or not self._proc.is_alive() or self._out.broken:
                 now = time.monotonic()
                 if now < next_start:
                     continue
@@ -240,7 +247,7 @@ class WebProcess:
                 started = now
                 next_health = 0.0
                 continue
-            if self._writer.delta_pending:
+            if self._out.busy:
                 self.coalesced += 1  # the next delta carries this tick's changes too
                 continue
             delta = self._mirror.delta()
@@ -250,7 +257,7 @@ class WebProcess:
                 health = self.health()
                 next_health = now + HEALTH_EVERY_S
             if delta.vehicles or delta.payloads or health is not None:
-                self._writer.send(("delta", delta, health), delta=True)
+                self._out.send(("delta", delta, health))
                 self.deltas += 1
 
     def _on_request(self) -> None:
@@ -258,13 +265,13 @@ class WebProcess:
             while self._up.poll():
                 msg = self._up.recv()
                 if msg[0] == "action":
-                    task = asyncio.ensure_future(self._act(self._writer, *msg[1:]))
+                    task = asyncio.ensure_future(self._act(self._out, *msg[1:]))
                     self._tasks.add(task)
                     task.add_done_callback(self._tasks.discard)
         except (EOFError, OSError):  # the child is gone: run() starts it again
             asyncio.get_running_loop().remove_reader(self._up.fileno())
 
-    async def _act(self, writer: _Writer, rid: int, sysid: int, name: str, arg) -> None:
+    async def _act(self, writer: _PipeOut, rid: int, sysid: int, name: str, arg) -> None:
         try:
             if self.actions is None:
                 raise ActionError(409, "this service only views vehicles")
@@ -283,6 +290,7 @@ class WebProcess:
         return {
             "pid": self.pid, "restarts": self.restarts, "deltas": self.deltas,
             "coalesced": self.coalesced, "dropped_payloads": dropped,
+            "bytes": self._bytes_before + (self._out.bytes if self._out else 0),
         }  # fmt: skip
 
     def close(self) -> None:
@@ -298,9 +306,12 @@ class WebProcess:
 
 
 class ParentLink:
-    """The web process's side of the pipes: applies the deltas to the mirror store (a
-    reader thread hands each to the loop, one at a time), keeps the latest health counts,
-    and asks the ingest process for the dashboard's actions (an ``Actions``)."""
+    """The web process's side of the pipes: reads the deltas on the loop (a non-blocking
+    pipe, ``loop.add_reader``: no thread to wait for the interpreter at every message) and
+    applies them to the mirror store, keeps the latest health counts, and asks the ingest
+    process for the dashboard's actions (an ``Actions``)."""
+
+    READ_BYTES = 1 << 16
 
     def __init__(self, down, up, store: VehicleStore, loop: asyncio.AbstractEventLoop) -> None:
         self.down = down
@@ -308,47 +319,49 @@ class ParentLink:
         self.store = store
         self.loop = loop
         self.gone = asyncio.Event()
+        self._fd = down.fileno()
+        self._buf = bytearray()
         self._health: dict[str, Any] = {}
         self._health_at = time.monotonic()
         self._asks: dict[int, asyncio.Future] = {}
         self._ids = itertools.count(1)
-        self._closed = False
-        self._thread = threading.Thread(target=self._read, name="mavkin-web-reader", daemon=True)
 
     def start(self) -> None:
-        self._thread.start()
+        os.set_blocking(self._fd, False)
+        self.loop.add_reader(self._fd, self._read)
 
     def _read(self) -> None:
-        while not self._closed:
-            try:
-                msg = self.down.recv()
-            except (EOFError, OSError):
-                break
-            done = threading.Event()
-            try:
-                self.loop.call_soon_threadsafe(self._take, msg, done)
-            except RuntimeError:  # the loop is closed
-                return
-            # one message in the loop's hands at a time: a slow loop slows the pipe, and the
-            # ingest process coalesces what waits
-            while not done.wait(0.5):
-                if self._closed:
-                    return
-        with contextlib.suppress(RuntimeError):
-            self.loop.call_soon_threadsafe(self._parent_gone)
-
-    def _take(self, msg: tuple, done: threading.Event) -> None:
+        # one read a turn of the loop: what the pipe holds beyond waits there, and the
+        # ingest process coalesces what it cannot write
         try:
-            if msg[0] == "delta":
-                apply_delta(self.store, msg[1])
-                if msg[2] is not None:
-                    self._health, self._health_at = msg[2], time.monotonic()
-            elif msg[0] == "answer":
-                fut = self._asks.pop(msg[1], None)
-                if fut is not None and not fut.done():
-                    fut.set_result((msg[2], msg[3]))
-        finally:
-            done.set()
+            data = os.read(self._fd, self.READ_BYTES)
+        except BlockingIOError:
+            return
+        except OSError:
+            data = b""
+        if not data:  # the ingest process closed its end, or is gone
+            self.close()
+            self._parent_gone()
+            return
+        buf = self._buf
+        buf += data
+        while len(buf) >= 4:
+            (size,) = struct.unpack_from("!i", buf)
+            if len(buf) < 4 + size:
+                break
+            msg = pickle.loads(buf[4 : 4 + size])
+            del buf[: 4 + size]
+            self._take(msg)
+
+    def _take(self, msg: tuple) -> None:
+        if msg[0] == "delta":
+            apply_delta(self.store, msg[1])
+            if msg[2] is not None:
+                self._health, self._health_at = msg[2], time.monotonic()
+        elif msg[0] == "answer":
+            fut = self._asks.pop(msg[1], None)
+            if fut is not None and not fut.done():
+                fut.set_result((msg[2], msg[3]))
 
     def _parent_gone(self) -> None:
         for fut in self._asks.values():
@@ -391,7 +404,8 @@ class ParentLink:
         return await self._ask(sysid, "gps_outage", seconds)
 
     def close(self) -> None:
-        self._closed = True
+        with contextlib.suppress(ValueError, OSError):
+            self.loop.remove_reader(self._fd)
 
 
 def serve(down, up, sock: socket.socket, config: WebConfig) -> None:
