@@ -294,7 +294,7 @@ def _report(r: dict, web_process: bool) -> None:
     if web_process:
         d = r["deltas"]
         print(f"  the web process's deltas: {d['deltas']:.1f} a second of {d['bytes'] / max(d['deltas'], 1) / 1e3:.1f} kB "
-              f"each, {d['coalesced']:.1f} ticks a second coalesced (the pipe still busy with the one before)")  # fmt: skip
+              f"each, {d['coalesced']:.1f} ticks a second coalesced (the web process still busy with those before)")  # fmt: skip
     print(f"  {'goal met' if ok else 'goal NOT met'}")
     what = f"{CLIENTS} websocket clients, {VEHICLES} vehicles" + (
         ", --web-process" if web_process else "")  # fmt: skip

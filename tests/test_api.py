@@ -6,6 +6,7 @@ import io
 import itertools
 import json
 import re
+import socket
 import subprocess
 import sys
 import threading
@@ -280,6 +281,65 @@ def test_state_ticks_keep_their_phase_on_a_busy_loop():
     assert len(sent) == pytest.approx(200, abs=2)  # 20 Hz over 10 s (re-phasing gave 15)
     gaps = [b - a for a, b in itertools.pairwise(sent)]
     assert min(gaps) >= 0.0 and max(gaps) <= 2.5 * p  # no burst, no long gap
+
+
+def test_updates_that_come_in_pairs_still_give_every_client_its_rate():
+    """A vehicle's state changing twice in 2 ms every 100 ms (as a web process's deltas or
+    zenoh's samples can come: unevenly) at 20 changes a second: a tick that finds nothing
+    new sends at the next change, so every client still gets 20 frames a second, whatever
+    its phase (a tick that simply passed would give 10 to most). A real uvicorn on a free
+    port, the store fed on its loop, three clients connected at different phases."""
+    import asyncio
+
+    from mavkin.outlets.web.app import create_app, web_server
+    from mavkin.outlets.web.context import WebContext
+    from mavkin.vehicle.updates import EstimateUpdate
+    from mavkin.view.store import VehicleStore
+    from websockets.asyncio.client import connect as aconnect
+
+    async def main():
+        store = VehicleStore()
+        server = web_server(create_app(WebContext(store=store, source="test")))
+        sock = socket.socket()
+        sock.bind(("127.0.0.1", 0))
+        sock.listen(16)
+        port = sock.getsockname()[1]
+        web = asyncio.create_task(server.serve(sockets=[sock]))
+        t = [0.0]
+
+        async def feed():
+            while True:
+                for _ in range(2):
+                    t[0] += 0.05
+                    store.apply(1, EstimateUpdate(t[0], time.time()).payload())
+                    await asyncio.sleep(0.002)
+                await asyncio.sleep(0.098)
+
+        feeder = asyncio.create_task(feed())
+
+        async def client(delay: float) -> float:
+            await asyncio.sleep(delay)  # a phase of its own
+            url = f"ws://127.0.0.1:{port}/ws?vehicle=1&rate=20"
+            async with aconnect(url, proxy=None, open_timeout=10) as ws:
+                assert json.loads(await ws.recv())["type"] == "hello"
+                start = time.monotonic() + 0.5  # settled
+                n = 0
+                while time.monotonic() < start + 3.0:
+                    frame = json.loads(await asyncio.wait_for(ws.recv(), 2.0))
+                    if frame["type"] == "state" and time.monotonic() >= start:
+                        n += 1
+                return n / 3.0
+
+        try:
+            return await asyncio.gather(*(client(d) for d in (0.0, 0.017, 0.033)))
+        finally:
+            feeder.cancel()
+            server.should_exit = True
+            await asyncio.wait_for(web, 10)
+            sock.close()
+
+    rates = asyncio.run(main())
+    assert all(17.0 <= r <= 21.0 for r in rates), rates
 
 
 def test_a_slow_websocket_client_skips_frames_and_slows_nobody(service):

@@ -99,10 +99,14 @@ def test_the_twins_versions_move_only_when_the_stores_do():
     d = _ship(mirror, twin)
     assert set(d.vehicles[0].latest) == {"estimate"}
     assert w.state_version == state + 1 and w.status_version == status
+    woken = []
+    w.waiting.append(lambda: woken.append("twin"))
+    v.waiting.append(lambda: woken.append("store"))
     store.apply(1, {**v.latest["status"]})
     d = _ship(mirror, twin)
     assert set(d.vehicles[0].latest) == {"status"}
     assert w.state_version == state + 1 and w.status_version == status + 1
+    assert woken == []  # a status is not the state: a client waiting for it sleeps on
     # ten estimates between two deltas: the newest only, one version step
     t0 = v.latest["estimate"]["t"]
     for i in range(10):
@@ -110,6 +114,8 @@ def test_the_twins_versions_move_only_when_the_stores_do():
     d = _ship(mirror, twin)
     assert d.vehicles[0].latest["estimate"]["t"] == t0 + 0.2
     assert w.state_version == state + 2
+    # whoever waited for the state's next change was woken once, and forgotten
+    assert woken == ["store", "twin"] and v.waiting == [] and w.waiting == []
 
 
 def test_alerts_and_events_are_never_coalesced_and_their_overflow_is_counted():

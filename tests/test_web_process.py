@@ -160,3 +160,64 @@ def test_a_web_process_that_cannot_stay_up_is_started_less_and_less_often():
         assert 1.8 < gaps[0] < gaps[1] and gaps[1] > 3.8, gaps  # 2 s, then 4 s
 
     asyncio.run(main())
+
+
+def test_a_stopped_web_process_costs_nothing_and_shows_the_newest_state_after():
+    """SIGSTOP the web process while the store keeps changing: at most IN_FLIGHT deltas go
+    out unapplied, the rest of the ticks are coalesced (nothing queues: what waits for the
+    pipe stays under one delta), and once it runs again it shows the newest state."""
+    from mavkin.outlets.web.process import IN_FLIGHT
+
+    async def main():
+        store = VehicleStore()
+        sock = socket.socket()
+        sock.bind(("127.0.0.1", 0))
+        sock.listen(16)
+        port = sock.getsockname()[1]
+        proc = WebProcess(store, sock, WebConfig(source="test"), actions=None, health=dict)
+        proc.start()
+        feeder = asyncio.create_task(proc.run())
+        t = 0.0
+
+        async def fly(seconds: float) -> None:
+            nonlocal t
+            for _ in range(int(seconds * 50)):
+                t += 0.02
+                for sysid in range(1, 51):  # 50 vehicles: deltas of some size
+                    store.apply(sysid, EstimateUpdate(t, time.time()).payload())
+                await asyncio.sleep(0.02)
+
+        async def shown(c) -> float | None:
+            try:
+                r = await c.get("/api/vehicles/50/state")
+            except httpx.TransportError:
+                return None
+            return r.json()["t"] if r.status_code == 200 else None
+
+        try:
+            async with httpx.AsyncClient(base_url=f"http://127.0.0.1:{port}", timeout=5) as c:
+                deadline = time.monotonic() + 30
+                while await shown(c) is None:
+                    assert time.monotonic() < deadline, "the web process did not serve"
+                    await fly(0.1)
+                os.kill(proc.pid, signal.SIGSTOP)
+                try:
+                    await fly(0.2)  # what was already under way lands
+                    deltas, coalesced = proc.deltas, proc.coalesced
+                    await fly(2.0)
+                    assert proc.deltas <= deltas + IN_FLIGHT
+                    assert proc.coalesced > coalesced + 50  # about 60 ticks a second passed
+                    assert len(proc._out._buf) < 200_000  # never more than a delta waiting
+                finally:
+                    os.kill(proc.pid, signal.SIGCONT)
+                newest = t
+                deadline = time.monotonic() + 10
+                while (await shown(c)) != newest:
+                    assert time.monotonic() < deadline, (await shown(c), newest)
+                    await asyncio.sleep(0.05)
+        finally:
+            feeder.cancel()
+            proc.close()
+            sock.close()
+
+    asyncio.run(main())

@@ -151,6 +151,7 @@ def apply_delta(store: VehicleStore, delta: StoreDelta) -> None:
         v = store.view(d.sysid)
         if v is None:
             continue
+        state_before = v.state_version
         if d.kept is not None:
             alerts, active, events, messages = d.kept
             v.alerts.extend(alerts)
@@ -173,4 +174,6 @@ def apply_delta(store: VehicleStore, delta: StoreDelta) -> None:
             v.state_version += 1
             v.status_version += 1
         v.last_host = d.last_host
+        if v.waiting and v.state_version != state_before:
+            v.wake_waiting()
     store.dropped_vehicles = delta.dropped_vehicles

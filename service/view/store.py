@@ -62,6 +62,15 @@ class VehicleView:
         self.state_version = 0
         self.status_version = 0
         self.cache: dict[str, tuple[int, Any]] = {}  # an outlet's encodings, by version
+        # woken at the state's next change: websocket clients whose tick found nothing new
+        # (they send at once when it comes, not a tick later)
+        self.waiting: list[Callable[[], None]] = []
+
+    def wake_waiting(self) -> None:
+        """The state changed: wake whoever waits for that (each once)."""
+        waiting, self.waiting = self.waiting, []
+        for wake in waiting:
+            wake()
 
     def apply(self, p: dict[str, Any]) -> None:
         kind = p.get("kind")
@@ -72,12 +81,16 @@ class VehicleView:
                 self.status_version += 1
             else:
                 self.state_version += 1
+                if self.waiting:
+                    self.wake_waiting()
             if kind == "estimate":
                 self._row(p)
             elif kind == "position":
                 self._track(p)
         elif kind == "alert":
             self.state_version += 1  # the active alerts are in the state
+            if self.waiting:
+                self.wake_waiting()
             self.alerts.append(p)
             key = p.get("axis", "?")
             if p.get("state") == "start":
@@ -91,6 +104,8 @@ class VehicleView:
             if kind == "link":  # online is in the state and the status
                 self.state_version += 1
                 self.status_version += 1
+                if self.waiting:
+                    self.wake_waiting()
             elif kind == "reboot":
                 self._last_row_t = None  # the boot clock starts again
 

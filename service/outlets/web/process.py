@@ -9,8 +9,9 @@ second pipe, and ``/api/health``'s counts ride on the deltas (at most ``HEALTH_E
 old; ``web_process.health_age_s`` says how old).
 
 Ingestion never waits for the child: the loop writes to a non-blocking pipe, and while
-the pipe has not yet taken one delta the next is not made (the one after carries both:
-the latest values are coalesced, alerts and events queued). If the child exits it is
+the pipe has not yet taken one delta, or the child has not yet applied ``IN_FLIGHT``, the
+next is not made (the one after carries both: the latest values are coalesced, alerts and
+events queued). If the child exits it is
 started again, at once and then less and less often while it keeps dying, with the whole
 picture (the history in instalments of ``ROWS_PER_DELTA``). If the ingest process goes,
 the child sees its pipe close and exits.
@@ -20,6 +21,7 @@ from __future__ import annotations
 
 import asyncio
 import contextlib
+import fcntl
 import itertools
 import multiprocessing
 import os
@@ -43,6 +45,10 @@ HEALTH_EVERY_S = 0.1
 RESTART_EVERY_S = 1.0  # doubled, to 30 s, while the child dies within STEADY_S of a start
 STEADY_S = 10.0
 ACTION_TIMEOUT_S = 10.0
+# deltas sent and not yet applied: the next waits (and carries the changes since) rather
+# than queue behind them, so the web process shows the newest state, never a backlog
+IN_FLIGHT = 2
+PIPE_BYTES = 1 << 20  # room for a delta or two of a hundred vehicles (about 65 kB each)
 
 
 @dataclass
@@ -76,6 +82,8 @@ class _PipeOut:
         self.conn = conn
         self.fd = conn.fileno()
         os.set_blocking(self.fd, False)
+        with contextlib.suppress(AttributeError, OSError):  # Linux only; a default is fine
+            fcntl.fcntl(self.fd, fcntl.F_SETPIPE_SZ, PIPE_BYTES)
         self.loop = loop
         self._buf = bytearray()
         self._watching = False
@@ -158,6 +166,7 @@ class WebProcess:
         self._tasks: set[asyncio.Task] = set()
         self._dropped_before = 0
         self._bytes_before = 0
+        self._unacked = 0  # deltas sent and not yet applied by the child
         self._closed = False
 
     @property
@@ -183,6 +192,7 @@ class WebProcess:
         self._proc = proc
         self._mirror = StoreMirror(self.store)
         self._out = _PipeOut(down_w, asyncio.get_running_loop())
+        self._unacked = 0
         self._up = up_r
         asyncio.get_running_loop().add_reader(up_r.fileno(), self._on_request)
 
@@ -247,7 +257,7 @@ class WebProcess:
                 started = now
                 next_health = 0.0
                 continue
-            if self._out.busy:
+            if self._out.busy or self._unacked >= IN_FLIGHT:
                 self.coalesced += 1  # the next delta carries this tick's changes too
                 continue
             delta = self._mirror.delta()
@@ -258,13 +268,16 @@ class WebProcess:
                 next_health = now + HEALTH_EVERY_S
             if delta.vehicles or delta.payloads or health is not None:
                 self._out.send(("delta", delta, health))
+                self._unacked += 1
                 self.deltas += 1
 
     def _on_request(self) -> None:
         try:
             while self._up.poll():
                 msg = self._up.recv()
-                if msg[0] == "action":
+                if msg[0] == "ack":
+                    self._unacked -= 1
+                elif msg[0] == "action":
                     task = asyncio.ensure_future(self._act(self._out, *msg[1:]))
                     self._tasks.add(task)
                     task.add_done_callback(self._tasks.discard)
@@ -311,7 +324,7 @@ class ParentLink:
     applies them to the mirror store, keeps the latest health counts, and asks the ingest
     process for the dashboard's actions (an ``Actions``)."""
 
-    READ_BYTES = 1 << 16
+    READ_BYTES = 1 << 18
 
     def __init__(self, down, up, store: VehicleStore, loop: asyncio.AbstractEventLoop) -> None:
         self.down = down
@@ -331,20 +344,23 @@ class ParentLink:
         self.loop.add_reader(self._fd, self._read)
 
     def _read(self) -> None:
-        # one read a turn of the loop: what the pipe holds beyond waits there, and the
-        # ingest process coalesces what it cannot write
-        try:
-            data = os.read(self._fd, self.READ_BYTES)
-        except BlockingIOError:
-            return
-        except OSError:
-            data = b""
-        if not data:  # the ingest process closed its end, or is gone
-            self.close()
-            self._parent_gone()
-            return
+        # all the pipe holds, a turn of the loop: the ingest process keeps at most
+        # IN_FLIGHT deltas unacknowledged, so that is never much
         buf = self._buf
-        buf += data
+        while True:
+            try:
+                data = os.read(self._fd, self.READ_BYTES)
+            except BlockingIOError:
+                break
+            except OSError:
+                data = b""
+            if not data:  # the ingest process closed its end, or is gone
+                self.close()
+                self._parent_gone()
+                return
+            buf += data
+            if len(data) < self.READ_BYTES:
+                break
         while len(buf) >= 4:
             (size,) = struct.unpack_from("!i", buf)
             if len(buf) < 4 + size:
@@ -358,6 +374,8 @@ class ParentLink:
             apply_delta(self.store, msg[1])
             if msg[2] is not None:
                 self._health, self._health_at = msg[2], time.monotonic()
+            with contextlib.suppress(OSError):  # gone: the read says so
+                self.up.send(("ack",))
         elif msg[0] == "answer":
             fut = self._asks.pop(msg[1], None)
             if fut is not None and not fut.done():

@@ -2,7 +2,8 @@
 
 Each client has its own latest-value slot: a timer at ``rate`` (default 20 Hz,
 at most 60) sends the newest state of each vehicle that changed since the last
-frame, so a slow client skips frames and never builds a queue, and nothing it
+frame (a tick that finds nothing new sends at the next change instead), so a slow
+client skips frames and never builds a queue, and nothing it
 does reaches ingestion or the other clients. Alerts and events are never
 skipped: each client keeps them in a bounded queue (overflow counted in the
 next frame's ``dropped``) and they go out before the state.
@@ -46,6 +47,21 @@ class Client:
         self.queue: deque[tuple[int, dict[str, Any]]] = deque(maxlen=QUEUE_MAX)
         self.dropped = 0
         self.wake = asyncio.Event()
+        self._parked: list = []  # the views whose next state change wakes us
+
+    def park(self, views: list) -> None:
+        """Be woken at the next state change of any of ``views``."""
+        for v in views:
+            v.waiting.append(self.wake.set)
+        self._parked = views
+
+    def unpark(self) -> None:
+        for v in self._parked:
+            try:
+                v.waiting.remove(self.wake.set)
+            except ValueError:  # it woke us, and forgot us then
+                pass
+        self._parked = []
 
     def on_payload(self, sysid: int, p: dict[str, Any]) -> None:
         """An alert or event (the store tells of no state): queued, and sent at once."""
@@ -102,21 +118,29 @@ async def websocket(ws: WebSocket) -> None:
         period = 1.0 / rate
         loop = asyncio.get_running_loop()
         next_state = loop.time()
+        owed = False  # the last tick found nothing new: the next change is sent when it comes
         while not receiver.done():
             # alerts and events wake us at once; the state waits for its tick (a timer
-            # handle, not wait_for, which makes a task and a future a tick)
+            # handle, not wait_for, which makes a task and a future a tick), or if owed for
+            # its next change (updates that come unevenly, as a web process's deltas and
+            # zenoh's samples do, would otherwise miss a tick and lose a frame)
             if next_state > loop.time() and not client.wake.is_set():
                 tick = loop.call_at(next_state, client.wake.set)
+                if owed:
+                    client.park(_views(client, store))
                 try:
                     await client.wake.wait()
                 finally:
                     tick.cancel()
+                    client.unpark()
             client.wake.clear()
             await _send_queued(ws, client)
             now = loop.time()
             if now >= next_state:
-                await _send_state(ws, client, store)
+                owed = await _send_state(ws, client, store) == 0
                 next_state = next_tick(next_state, now, period)
+            elif owed:
+                owed = await _send_state(ws, client, store) == 0
     except (WebSocketDisconnect, RuntimeError, OSError):
         pass
     finally:
@@ -143,13 +167,19 @@ async def _send_queued(ws: WebSocket, client: Client) -> None:
         await ws.send_text(to_json({"type": frame_type, "sysid": sysid, **p, "kind": kind}))
 
 
-async def _send_state(ws: WebSocket, client: Client, store) -> None:
-    """The status, then the state, of each vehicle whose newest changed since sent."""
+def _views(client: Client, store) -> list:
     if client.want is None:
-        views = [store.vehicles[s] for s in sorted(store.vehicles)]
-    else:
-        v = store.vehicles.get(client.want)
-        views = [] if v is None else [v]
+        return [store.vehicles[s] for s in sorted(store.vehicles)]
+    v = store.vehicles.get(client.want)
+    return [] if v is None else [v]
+
+
+async def _send_state(ws: WebSocket, client: Client, store) -> int:
+    """The status, then the state, of each vehicle whose newest changed since sent; returns
+    the state frames sent (-1: no vehicle to send of yet)."""
+    views = _views(client, store)
+    if not views:
+        return -1
     sent = client.sent_status
     for v in views:
         if sent.get(v.sysid) != v.status_version:
@@ -158,12 +188,15 @@ async def _send_state(ws: WebSocket, client: Client, store) -> None:
             if frame is not None:
                 await ws.send_text(frame)
     sent = client.sent_state
+    n = 0
     for v in views:
         if sent.get(v.sysid) != v.state_version:
             sent[v.sysid] = v.state_version
             # sent_host with estimate.t_host gives our own delay
             head = f'{{"type":"state","dropped":{client.dropped},"sent_host":{time.time()!r},'
             await ws.send_text(head + _state_body(v))
+            n += 1
+    return n
 
 
 def _status_frame(v) -> str | None:
