@@ -158,6 +158,39 @@ def _payload_rate() -> float:
     return n[0] / 60.0
 
 
+def history_memory() -> None:
+    """What a vehicle's history costs each process that holds the store (one, or two with
+    --web-process): two simulated minutes of this load's payloads into a store, measured
+    with tracemalloc, scaled to the 600 s the ring keeps."""
+    import gc
+    import tracemalloc
+
+    from mavkin.session import Session
+    from mavkin.sim import Simulator
+    from mavkin.view.store import HISTORY_S, VehicleStore
+
+    sitl = TELEMETRY == "sitl"
+    session = Session()
+    payloads = []
+    session.hub.subscribe(lambda sysid, u: payloads.append(u.payload()))
+    session.feed(
+        Simulator(scenario="square", seed=0, truth=sitl, attitude_quaternion=sitl).frames(120)
+    )
+    store = VehicleStore()
+    gc.collect()
+    tracemalloc.start()
+    for p in payloads:
+        store.apply(1, p)
+    gc.collect()
+    held, _ = tracemalloc.get_traced_memory()
+    tracemalloc.stop()
+    rows = len(store.vehicles[1].history)
+    full = held * HISTORY_S / 120.0
+    print(f"  a vehicle's history: {held / rows:.0f} bytes a row with its share of the track and latest "
+          f"({rows} rows in 120 s); its {HISTORY_S:g} s {full / 1e6:.1f} MB, so {VEHICLES} vehicles' "
+          f"{VEHICLES * full / 1e6:,.0f} MB in each process that holds the store")  # fmt: skip
+
+
 def store_cost() -> None:
     """The store's time a payload with CLIENTS websocket slots listening, against none."""
     from mavkin.outlets.web.routes.ws import Client
@@ -305,6 +338,7 @@ def _report(r: dict, web_process: bool) -> None:
 
 def main() -> int:
     store_cost()
+    history_memory()
     for web_process in {"off": [False], "on": [True]}.get(WEB_PROCESS, [False, True]):
         r = fan_out(VEHICLES, web_process)
         if r is None:
