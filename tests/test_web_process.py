@@ -5,6 +5,7 @@ whole picture, a child never outlives the ingest process, actions' answers (refu
 come back over the pipe."""
 
 import asyncio
+import multiprocessing
 import os
 import signal
 import socket
@@ -12,6 +13,8 @@ import time
 
 import httpx
 import pytest
+from hypothesis import given, settings
+from hypothesis import strategies as st
 from mavkin.outlets.web.context import ActionError
 from mavkin.outlets.web.process import WebConfig, WebProcess
 from mavkin.vehicle.updates import EstimateUpdate
@@ -219,5 +222,41 @@ def test_a_stopped_web_process_costs_nothing_and_shows_the_newest_state_after():
             feeder.cancel()
             proc.close()
             sock.close()
+
+    asyncio.run(main())
+
+
+@settings(max_examples=40, deadline=None)
+@given(
+    sizes=st.lists(st.integers(0, 3_000_000), min_size=1, max_size=4),
+    cuts=st.lists(st.integers(1, 1 << 18), min_size=1, max_size=8),
+)
+def test_messages_cross_a_pipe_whole_and_in_order_however_the_reads_cut_them(sizes, cuts):
+    """What the writer could not write at once (a message of up to 3 MB through a pipe of
+    1 MB) it writes as the pipe drains, without blocking its loop; the reader rebuilds
+    every message from reads cut anywhere."""
+    import itertools
+
+    from mavkin.outlets.web.pipe import FrameReader, PipeWriter
+
+    async def main():
+        loop = asyncio.get_running_loop()
+        r, w = multiprocessing.Pipe(duplex=False)
+        out = PipeWriter(w, loop)
+        sent = [("delta", k, b"x" * n) for k, n in enumerate(sizes)]
+        for msg in sent:
+            out.send(msg)  # returns at once, whatever the pipe takes
+        os.set_blocking(r.fileno(), False)
+        frames, got, cut = FrameReader(), [], itertools.cycle(cuts)
+        deadline = time.monotonic() + 30
+        while len(got) < len(sent):
+            assert time.monotonic() < deadline, (len(got), len(sent))
+            try:
+                got += frames.feed(os.read(r.fileno(), next(cut)))
+            except BlockingIOError:
+                await asyncio.sleep(0)  # the writer's turn: it writes as the pipe drains
+        assert got == sent and not out.busy
+        out.close()
+        r.close()
 
     asyncio.run(main())

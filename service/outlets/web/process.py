@@ -20,117 +20,33 @@ the child sees its pipe close and exits.
 from __future__ import annotations
 
 import asyncio
-import contextlib
-import fcntl
-import itertools
 import multiprocessing
-import os
-import pickle
-import signal
 import socket
-import struct
 import sys
 import time
 from collections.abc import Callable
-from dataclasses import dataclass, field
 from typing import Any
 
+from mavkin.outlets.web.child import WebConfig, serve
 from mavkin.outlets.web.context import ActionError, Actions
+from mavkin.outlets.web.pipe import PipeWriter
 from mavkin.outlets.web.routes.ws import next_tick
-from mavkin.view.mirror import StoreMirror, apply_delta
+from mavkin.view.mirror import StoreMirror
 from mavkin.view.store import VehicleStore
+
+__all__ = ["WebConfig", "WebProcess"]
 
 MIRROR_HZ = 60.0  # deltas a second at most: the websocket's own highest rate
 HEALTH_EVERY_S = 0.1
 RESTART_EVERY_S = 1.0  # doubled, to 30 s, while the child dies within STEADY_S of a start
 STEADY_S = 10.0
-ACTION_TIMEOUT_S = 10.0
 # deltas sent and not yet applied: the next waits (and carries the changes since) rather
 # than queue behind them, so the web process shows the newest state, never a backlog
 IN_FLIGHT = 2
-PIPE_BYTES = 1 << 20  # room for a delta or two of a hundred vehicles (about 65 kB each)
-
-
-@dataclass
-class WebConfig:
-    """What the child serves with (pickled to it)."""
-
-    source: str
-    token: str | None = None
-    cors: list[str] = field(default_factory=list)
-    ws_compression: bool = True
-    started: float = field(default_factory=time.time)
-    actions: bool = True  # whether the ingest process takes the dashboard's actions
 
 
 def _say(text: str) -> None:
     print(f"mavkin: {text}", file=sys.stderr, flush=True)
-
-
-# ---------------------------------------------------------------- the ingest process
-
-
-class _PipeOut:
-    """Messages to the child, written from the loop without ever blocking it: the pipe is
-    non-blocking, and what it does not take at once is kept and written as it drains
-    (``loop.add_writer``). Frames as ``multiprocessing.Connection`` reads them (a 4-byte
-    length, then the pickle), so the child reads with ``recv()``. A thread would do the
-    same but wait for the interpreter at every write, several times a delta on a busy
-    loop."""
-
-    def __init__(self, conn, loop: asyncio.AbstractEventLoop) -> None:
-        self.conn = conn
-        self.fd = conn.fileno()
-        os.set_blocking(self.fd, False)
-        with contextlib.suppress(AttributeError, OSError):  # Linux only; a default is fine
-            fcntl.fcntl(self.fd, fcntl.F_SETPIPE_SZ, PIPE_BYTES)
-        self.loop = loop
-        self._buf = bytearray()
-        self._watching = False
-        self.broken = False
-        self.bytes = 0  # handed to the pipe so far
-
-    @property
-    def busy(self) -> bool:
-        """Something is still waiting for the pipe to take it."""
-        return bool(self._buf)
-
-    def send(self, msg: tuple) -> None:
-        if self.broken:
-            return
-        data = pickle.dumps(msg, protocol=pickle.HIGHEST_PROTOCOL)
-        self.bytes += 4 + len(data)
-        self._buf += struct.pack("!i", len(data))
-        self._buf += data
-        self._write()
-
-    def _write(self) -> None:
-        try:
-            n = os.write(self.fd, self._buf)
-        except BlockingIOError:
-            n = 0
-        except OSError:  # the child is gone (it is started again)
-            self.broken = True
-            self._buf.clear()
-            n = 0
-        if n:
-            del self._buf[:n]
-        self._watch(bool(self._buf))
-
-    def _watch(self, want: bool) -> None:
-        if want != self._watching:
-            if want:
-                self.loop.add_writer(self.fd, self._write)
-            else:
-                self.loop.remove_writer(self.fd)
-            self._watching = want
-
-    def close(self) -> None:
-        """Close the pipe (the child then exits); what it had not taken is dropped."""
-        self._watch(False)
-        self._buf.clear()
-        with contextlib.suppress(OSError):
-            self.conn.close()
 
 
 class WebProcess:
@@ -160,7 +76,7 @@ class WebProcess:
         self.coalesced = 0  # ticks passed over while the child was still being sent one
         self._mp = multiprocessing.get_context("spawn")  # no fork of a threaded process
         self._proc = None
-        self._out: _PipeOut | None = None
+        self._out: PipeWriter | None = None
         self._up = None
         self._mirror: StoreMirror | None = None
         self._tasks: set[asyncio.Task] = set()
@@ -191,7 +107,7 @@ class WebProcess:
             up_w.close()
         self._proc = proc
         self._mirror = StoreMirror(self.store)
-        self._out = _PipeOut(down_w, asyncio.get_running_loop())
+        self._out = PipeWriter(down_w, asyncio.get_running_loop())
         self._unacked = 0
         self._up = up_r
         asyncio.get_running_loop().add_reader(up_r.fileno(), self._on_request)
@@ -284,7 +200,7 @@ class WebProcess:
         except (EOFError, OSError):  # the child is gone: run() starts it again
             asyncio.get_running_loop().remove_reader(self._up.fileno())
 
-    async def _act(self, writer: _PipeOut, rid: int, sysid: int, name: str, arg) -> None:
+    async def _act(self, writer: PipeWriter, rid: int, sysid: int, name: str, arg) -> None:
         try:
             if self.actions is None:
                 raise ActionError(409, "this service only views vehicles")
@@ -313,146 +229,3 @@ class WebProcess:
         for task in self._tasks:
             task.cancel()
         self._stop_child()
-
-
-# ---------------------------------------------------------------- the web process
-
-
-class ParentLink:
-    """The web process's side of the pipes: reads the deltas on the loop (a non-blocking
-    pipe, ``loop.add_reader``: no thread to wait for the interpreter at every message) and
-    applies them to the mirror store, keeps the latest health counts, and asks the ingest
-    process for the dashboard's actions (an ``Actions``)."""
-
-    READ_BYTES = 1 << 18
-
-    def __init__(self, down, up, store: VehicleStore, loop: asyncio.AbstractEventLoop) -> None:
-        self.down = down
-        self.up = up
-        self.store = store
-        self.loop = loop
-        self.gone = asyncio.Event()
-        self._fd = down.fileno()
-        self._buf = bytearray()
-        self._health: dict[str, Any] = {}
-        self._health_at = time.monotonic()
-        self._asks: dict[int, asyncio.Future] = {}
-        self._ids = itertools.count(1)
-
-    def start(self) -> None:
-        os.set_blocking(self._fd, False)
-        self.loop.add_reader(self._fd, self._read)
-
-    def _read(self) -> None:
-        # all the pipe holds, a turn of the loop: the ingest process keeps at most
-        # IN_FLIGHT deltas unacknowledged, so that is never much
-        buf = self._buf
-        while True:
-            try:
-                data = os.read(self._fd, self.READ_BYTES)
-            except BlockingIOError:
-                break
-            except OSError:
-                data = b""
-            if not data:  # the ingest process closed its end, or is gone
-                self.close()
-                self._parent_gone()
-                return
-            buf += data
-            if len(data) < self.READ_BYTES:
-                break
-        while len(buf) >= 4:
-            (size,) = struct.unpack_from("!i", buf)
-            if len(buf) < 4 + size:
-                break
-            msg = pickle.loads(buf[4 : 4 + size])
-            del buf[: 4 + size]
-            self._take(msg)
-
-    def _take(self, msg: tuple) -> None:
-        if msg[0] == "delta":
-            apply_delta(self.store, msg[1])
-            if msg[2] is not None:
-                self._health, self._health_at = msg[2], time.monotonic()
-            with contextlib.suppress(OSError):  # gone: the read says so
-                self.up.send(("ack",))
-        elif msg[0] == "answer":
-            fut = self._asks.pop(msg[1], None)
-            if fut is not None and not fut.done():
-                fut.set_result((msg[2], msg[3]))
-
-    def _parent_gone(self) -> None:
-        for fut in self._asks.values():
-            if not fut.done():
-                fut.set_exception(ActionError(503, "the ingest process is gone"))
-        self.gone.set()
-
-    def health(self) -> dict[str, Any]:
-        out = dict(self._health)
-        web = dict(out.get("web_process") or {})
-        web["health_age_s"] = round(time.monotonic() - self._health_at, 3)
-        out["web_process"] = web
-        return out
-
-    async def _ask(self, sysid: int, name: str, arg) -> str:
-        if self.gone.is_set():
-            raise ActionError(503, "the ingest process is gone")
-        rid = next(self._ids)
-        fut = self.loop.create_future()
-        self._asks[rid] = fut
-        try:
-            self.up.send(("action", rid, sysid, name, arg))  # a few bytes: never blocks
-            status, detail = await asyncio.wait_for(fut, ACTION_TIMEOUT_S)
-        except OSError:
-            raise ActionError(503, "the ingest process is gone") from None
-        except TimeoutError:
-            raise ActionError(
-                504, f"the ingest process did not answer within {ACTION_TIMEOUT_S:g} s"
-            ) from None
-        finally:
-            self._asks.pop(rid, None)
-        if status is not None:
-            raise ActionError(status, detail)
-        return detail
-
-    async def realign(self, sysid: int) -> str:
-        return await self._ask(sysid, "realign", None)
-
-    async def gps_outage(self, sysid: int, seconds: float) -> str:
-        return await self._ask(sysid, "gps_outage", seconds)
-
-    def close(self) -> None:
-        with contextlib.suppress(ValueError, OSError):
-            self.loop.remove_reader(self._fd)
-
-
-def serve(down, up, sock: socket.socket, config: WebConfig) -> None:
-    """The web process's whole job (spawned: its arguments come pickled)."""
-    # Ctrl-C reaches the whole process group: the ingest process handles it, and we go
-    # when it closes our pipe
-    signal.signal(signal.SIGINT, signal.SIG_IGN)
-    asyncio.run(_serve(down, up, sock, config))
-
-
-async def _serve(down, up, sock: socket.socket, config: WebConfig) -> None:
-    from mavkin.outlets.web.app import create_app, web_server
-    from mavkin.outlets.web.context import WebContext
-
-    loop = asyncio.get_running_loop()
-    store = VehicleStore()
-    link = ParentLink(down, up, store, loop)
-    ctx = WebContext(
-        store=store, source=config.source, actions=link if config.actions else None,
-        health=link.health, token=config.token, started=config.started,
-    )  # fmt: skip
-    server = web_server(create_app(ctx, cors=config.cors), ws_compression=config.ws_compression)
-    sock.setblocking(False)
-    web = asyncio.create_task(server.serve(sockets=[sock]))
-    link.start()
-    gone = asyncio.create_task(link.gone.wait())
-    await asyncio.wait({web, gone}, return_when=asyncio.FIRST_COMPLETED)
-    link.close()
-    server.should_exit = True
-    with contextlib.suppress(Exception):
-        await asyncio.wait_for(web, 5.0)
-    gone.cancel()
