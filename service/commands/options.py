@@ -250,8 +250,8 @@ def add_web_options(p: argparse.ArgumentParser) -> None:
         "--web-process",
         action="store_true",
         help="serve the web API and dashboard from a second process fed from this one's "
-        "store 60 times a second: many dashboards then cost ingestion nothing (a second "
-        "core; default: one process)",
+        "store up to 60 times a second: many dashboards then cost ingestion only those "
+        "updates (a second core; default: one process)",
     )
     g.add_argument(
         "--cors",
