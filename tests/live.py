@@ -24,6 +24,14 @@ def free_port(kind=socket.SOCK_STREAM) -> int:
     return port
 
 
+def listening() -> tuple[socket.socket, int]:
+    """A TCP socket bound to a free loopback port and listening, and its port."""
+    s = socket.socket()
+    s.bind(("127.0.0.1", 0))
+    s.listen(16)
+    return s, s.getsockname()[1]
+
+
 def wait_for(cond, timeout: float = 20.0, every: float = 0.05, what: str = "condition"):
     """Poll ``cond()`` until it returns something true; fail after ``timeout`` s."""
     deadline = time.monotonic() + timeout

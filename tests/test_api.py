@@ -6,7 +6,6 @@ import io
 import itertools
 import json
 import re
-import socket
 import subprocess
 import sys
 import threading
@@ -17,7 +16,7 @@ import pytest
 from mavkin.view.store import COLUMNS
 
 from .conftest import require
-from .live import ROOT, Mavkin, free_port, wait_for
+from .live import ROOT, Mavkin, free_port, listening, wait_for
 
 require("websockets")
 from websockets.exceptions import WebSocketException  # noqa: E402
@@ -300,10 +299,7 @@ def test_updates_that_come_in_pairs_still_give_every_client_its_rate():
     async def main():
         store = VehicleStore()
         server = web_server(create_app(WebContext(store=store, source="test")))
-        sock = socket.socket()
-        sock.bind(("127.0.0.1", 0))
-        sock.listen(16)
-        port = sock.getsockname()[1]
+        sock, port = listening()
         web = asyncio.create_task(server.serve(sockets=[sock]))
         t = [0.0]
 

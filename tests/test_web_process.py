@@ -20,7 +20,7 @@ from mavkin.outlets.web.process import WebConfig, WebProcess
 from mavkin.vehicle.updates import EstimateUpdate
 from mavkin.view.store import VehicleStore
 
-from .live import Mavkin, try_json, wait_for
+from .live import Mavkin, listening, try_json, wait_for
 
 
 def _gone(pid: int) -> bool:
@@ -92,12 +92,11 @@ def test_actions_and_their_refusals_cross_to_the_ingest_process_and_back():
     async def main():
         store = VehicleStore()
         store.apply(7, EstimateUpdate(1.0, time.time()).payload())
-        sock = socket.socket()
-        sock.bind(("127.0.0.1", 0))
-        sock.listen(16)
-        port = sock.getsockname()[1]
+        sock, port = listening()
         actions = _Actions()
-        proc = WebProcess(store, sock, WebConfig(source="test"), actions=actions, health=lambda: {})
+        proc = WebProcess(
+            store, sock, WebConfig(source="test"), actions=actions, health=dict, say=print
+        )
         proc.start()
         feeder = asyncio.create_task(proc.run())
         try:
@@ -138,9 +137,7 @@ class _Unstartable(WebConfig):
 
 def test_a_web_process_that_cannot_stay_up_is_started_less_and_less_often():
     async def main():
-        sock = socket.socket()
-        sock.bind(("127.0.0.1", 0))
-        sock.listen(1)
+        sock, _ = listening()
         said = []
         proc = WebProcess(
             VehicleStore(), sock, _Unstartable(source="test"), actions=None,
@@ -173,11 +170,10 @@ def test_a_stopped_web_process_costs_nothing_and_shows_the_newest_state_after():
 
     async def main():
         store = VehicleStore()
-        sock = socket.socket()
-        sock.bind(("127.0.0.1", 0))
-        sock.listen(16)
-        port = sock.getsockname()[1]
-        proc = WebProcess(store, sock, WebConfig(source="test"), actions=None, health=dict)
+        sock, port = listening()
+        proc = WebProcess(
+            store, sock, WebConfig(source="test"), actions=None, health=dict, say=print
+        )
         proc.start()
         feeder = asyncio.create_task(proc.run())
         t = 0.0

@@ -22,7 +22,6 @@ from __future__ import annotations
 import asyncio
 import multiprocessing
 import socket
-import sys
 import time
 from collections.abc import Callable
 from typing import Any
@@ -45,14 +44,10 @@ STEADY_S = 10.0
 IN_FLIGHT = 2
 
 
-def _say(text: str) -> None:
-    print(f"mavkin: {text}", file=sys.stderr, flush=True)
-
-
 class WebProcess:
     """The ingest process's side: starts the child on ``sock`` (bound and listening),
     feeds it ``store``'s deltas, answers its actions with ``actions`` and gives it
-    ``health()``'s counts. :meth:`run` on the loop that writes the store; :meth:`close`
+    ``health()``'s counts; ``say`` tells the user of restarts (the command's own voice). :meth:`run` on the loop that writes the store; :meth:`close`
     at the end."""
 
     def __init__(
@@ -63,7 +58,7 @@ class WebProcess:
         *,
         actions: Actions | None,
         health: Callable[[], dict[str, Any]],
-        say: Callable[[str], None] = _say,
+        say: Callable[[str], None],
     ) -> None:
         self.store = store
         self.sock = sock
