@@ -24,7 +24,19 @@ EPOCH_THRESHOLD_S = 1e9
 REBOOT_BACKSTEP_S = 2.0
 MAX_GYRO = 40.0  # rad/s: beyond any MEMS gyro's range (2000 deg/s = 34.9 rad/s)
 MAX_ACCEL = 32 * G  # beyond the int16 mG range of RAW_IMU
-MAX_MAG = 10.0  # gauss
+# The Earth's field is 0.22-0.67 gauss everywhere; a compass reading outside this is a
+# unit mistake (ArduPilot's HIGHRES_IMU, say), a dead sensor or a magnet, not a heading.
+MAG_MIN_GAUSS = 0.1
+MAG_MAX_GAUSS = 1.0
+# At rest the accelerometer reads 1 g. The mean over a window of consecutive samples
+# whose mean rotation rate is small tells a unit mistake (g for m/s^2, a factor of 9.8 or
+# 1000) from flight: vibration averages out of both means (a norm would not: 5 g under
+# heavy motor vibration, and picking the samples whose own gyro is still picks a phase of
+# the vibration), and the bounds leave room for a sustained 45-degree acceleration (1.4 g).
+REST_GYRO = 0.05  # rad/s: a window's mean rate below this on every axis is at rest
+REST_WINDOW = 25  # samples at rest per verdict (0.5 s at 50 Hz)
+REST_ACCEL_MIN_G = 0.3
+REST_ACCEL_MAX_G = 3.0
 
 
 def imu_problem(gyro, accel) -> str | None:
@@ -37,6 +49,57 @@ def imu_problem(gyro, accel) -> str | None:
     ):
         return "out of range"
     return None
+
+
+def mag_problem(mag) -> str | None:
+    """Why a magnetometer reading (gauss, body) is not the Earth's field, or None."""
+    if not finite(*mag):
+        return "non-finite"
+    n = math.sqrt(mag[0] * mag[0] + mag[1] * mag[1] + mag[2] * mag[2])
+    if n < MAG_MIN_GAUSS or n > MAG_MAX_GAUSS:
+        return f"|B| {n:.4g} gauss outside {MAG_MIN_GAUSS}-{MAG_MAX_GAUSS}"
+    return None
+
+
+class AccelAtRest:
+    """Whether one IMU stream's accelerometer reads 1 g at rest (see ``REST_WINDOW``).
+
+    :meth:`take` returns the problem with the stream's scale while the latest window at
+    rest says it is wrong (every sample of the stream is then unusable), else None. Until
+    the first window at rest is full the verdict is None; a window that rotates leaves
+    the verdict as it was.
+    """
+
+    __slots__ = ("sums", "n", "problem")
+
+    def __init__(self) -> None:
+        self.sums = [0.0] * 6  # gyro x y z, accel x y z
+        self.n = 0
+        self.problem: str | None = None
+
+    def take(self, gyro, accel) -> str | None:
+        s = self.sums
+        s[0] += gyro[0]
+        s[1] += gyro[1]
+        s[2] += gyro[2]
+        s[3] += accel[0]
+        s[4] += accel[1]
+        s[5] += accel[2]
+        self.n += 1
+        if self.n >= REST_WINDOW:
+            n = self.n
+            self.sums = [0.0] * 6
+            self.n = 0
+            limit = REST_GYRO * n
+            if abs(s[0]) < limit and abs(s[1]) < limit and abs(s[2]) < limit:
+                g = math.sqrt(s[3] * s[3] + s[4] * s[4] + s[5] * s[5]) / n / G
+                if g < REST_ACCEL_MIN_G or g > REST_ACCEL_MAX_G:
+                    self.problem = (
+                        f"|a| at rest {g:.3g} g, outside {REST_ACCEL_MIN_G}-{REST_ACCEL_MAX_G} g"
+                    )
+                else:
+                    self.problem = None
+        return self.problem
 
 
 def attitude_problem(roll: float, pitch: float, yaw: float, rates) -> str | None:

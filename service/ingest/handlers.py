@@ -29,14 +29,15 @@ from mavkin.ingest.checks import (
     CDEG,
     DEG,
     DEGE7,
-    MAX_MAG,
     MG,
     MGAUSS,
     MRAD,
     UINT16_MAX,
+    AccelAtRest,
     attitude_problem,
     finite,
     imu_problem,
+    mag_problem,
 )
 from mavkin.kinematics.scalar import quat_to_attitude
 from mavkin.mavlink.decode import decoder
@@ -49,6 +50,9 @@ HANDLERS: dict[int, Handler] = {}  # by message id
 
 
 def imu(msgname: str, instance: int | None, time_field: str, acc: float, gyr: float, mag: float):
+    """Register the handler of one IMU message. ``acc``, ``gyr``, ``mag``: SI units (m/s^2,
+    rad/s, gauss) per unit on the wire as the spec says; the vehicle's quirks
+    (:mod:`mavkin.mavlink.quirks`) may say otherwise for HIGHRES_IMU's magnetometer."""
     fields = [
         time_field,
         "xacc",
@@ -65,6 +69,8 @@ def imu(msgname: str, instance: int | None, time_field: str, acc: float, gyr: fl
         fields.append("id")
     msgid, dec = decoder(msgname, *fields)
     tscale = 1e-6 if time_field == "time_usec" else 1e-3
+    highres = msgname == "HIGHRES_IMU"
+    mag_key, accel_key = f"{msgname}.mag", f"{msgname}.accel"
 
     def handle(
         ing: Ingestor, payload: bytes, sysid: int, compid: int, t_host: float, veh, out: list
@@ -74,12 +80,25 @@ def imu(msgname: str, instance: int | None, time_field: str, acc: float, gyr: fl
         accel = (v[1] * acc, v[2] * acc, v[3] * acc)
         problem = imu_problem(gyro, accel)
         if problem is not None:
+            veh.field_problem(f"{msgname}.gyro/accel", problem)
             return ing.reject(msgname, problem)
-        m = (v[7] * mag, v[8] * mag, v[9] * mag)
-        if not finite(*m) or max(abs(m[0]), abs(m[1]), abs(m[2])) > MAX_MAG:
-            m = None
-        elif m == (0.0, 0.0, 0.0):
+        rest = veh.rest.get(msgname)
+        if rest is None:
+            rest = veh.rest[msgname] = AccelAtRest()
+        problem = rest.take(gyro, accel)
+        if problem is not None:
+            veh.field_problem(accel_key, problem)
+            return ing.reject(msgname, "accelerometer scale")
+        ms = veh.quirks.highres_mag_gauss if highres else mag
+        m = (v[7] * ms, v[8] * ms, v[9] * ms)
+        if m == (0.0, 0.0, 0.0):
             m = None  # no magnetometer
+        else:
+            problem = mag_problem(m)
+            if problem is not None:
+                veh.field_problem(mag_key, problem)
+                ing.reject(msgname, "magnetometer")
+                m = None  # the sample's gyro and accelerometer are still good
         t = ing.clock(veh, v[0] * tscale, t_host, sysid, compid, out)
         inst = instance if instance is not None else int(v[10])
         ing.emit(

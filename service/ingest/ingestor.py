@@ -21,9 +21,16 @@ from mavkin.counting import BoundedCounter
 from mavkin.events import (
     Event,
     Heartbeat,
+    ImuSample,
     Reboot,
 )
-from mavkin.ingest.checks import EPOCH_THRESHOLD_S, REBOOT_BACKSTEP_S, event_problem
+from mavkin.ingest.checks import (
+    EPOCH_THRESHOLD_S,
+    REBOOT_BACKSTEP_S,
+    AccelAtRest,
+    event_problem,
+    mag_problem,
+)
 from mavkin.ingest.handlers import HANDLERS
 from mavkin.ingest.rates import RateMeter
 from mavkin.ingest.reports import REPORT_MSGS, TextAssembler
@@ -34,6 +41,7 @@ from mavkin.mavlink.messages import (
     MAV_TYPE_GCS,
     MSG_NAME,
 )
+from mavkin.mavlink.quirks import GENERIC, Quirks, describe, quirks_for
 from mavkin.mavlink.signing import SignatureChecker
 
 ESTIMATOR_MSGS = frozenset(
@@ -65,6 +73,33 @@ class VehicleClock:
     texts: TextAssembler = field(default_factory=TextAssembler)  # STATUSTEXT chunks
     # ATTITUDE seen since boot: an ATTITUDE_QUATERNION is then its copy (superseded)
     euler_stream: bool = False
+    # AUTOPILOT_VERSION's (major, minor, patch) and release type, once it came
+    firmware: tuple[int, int, int] | None = None
+    firmware_kind: str | None = None
+    quirks: Quirks = GENERIC  # of the autopilot its heartbeat names
+    # fields that failed a physics check: "MSG.field" -> [count, the latest problem]
+    field_checks: dict[str, list] = field(default_factory=dict)
+    rest: dict = field(default_factory=dict)  # IMU message -> checks.AccelAtRest
+
+    def field_problem(self, key: str, problem: str) -> None:
+        """Count a field (``"HIGHRES_IMU.mag"``) that failed a physics check."""
+        entry = self.field_checks.get(key)
+        if entry is None:
+            if len(self.field_checks) >= 32:  # keys are ours, but bound them all the same
+                return
+            entry = self.field_checks[key] = [0, problem]
+        entry[0] += 1
+        entry[1] = problem
+
+    def autopilot_report(self) -> dict:
+        """The autopilot as identified (family, firmware) and the quirks mavkin applies."""
+        return {
+            "name": describe(self.autopilot, self.firmware, self.firmware_kind),
+            "family": self.quirks.family,
+            "firmware": None if self.firmware is None else ".".join(map(str, self.firmware)),
+            "quirks": list(self.quirks.notes),
+            "imu_stamp": self.quirks.imu_stamp,
+        }
 
 
 @dataclass
@@ -210,8 +245,30 @@ class Ingestor:
         if problem is not None:
             self.stats.rejected.add(f"{name}: {problem}")
             return
+        if isinstance(ev, ImuSample) and not self._imu_fields(veh, ev):
+            return
         self.clock(veh, ev.t, ev.t_host, ev.sysid, ev.compid, out)
         self.emit(veh, name, ev, out)
+
+    def _imu_fields(self, veh: VehicleClock, ev: ImuSample) -> bool:
+        """The physics checks of a pre-decoded IMU sample's fields, as the frame handlers
+        make them: False when its accelerometer is off scale (the sample is dropped); a
+        magnetometer that is not the Earth's field is removed from it."""
+        rest = veh.rest.get(ev.source)
+        if rest is None:
+            rest = veh.rest[ev.source] = AccelAtRest()
+        problem = rest.take(ev.gyro, ev.accel)
+        if problem is not None:
+            veh.field_problem(f"{ev.source}.accel", problem)
+            self.reject(ev.source, "accelerometer scale")
+            return False
+        if ev.mag is not None:
+            problem = mag_problem(ev.mag)
+            if problem is not None:
+                veh.field_problem(f"{ev.source}.mag", problem)
+                self.reject(ev.source, "magnetometer")
+                ev.mag = None
+        return True
 
     # ---------------------------------------------------------------- helpers
 
@@ -228,7 +285,9 @@ class Ingestor:
         if veh.autopilot_compid is None or veh.autopilot_compid == compid:
             veh.autopilot_compid = compid
             veh.vehicle_type = hb.vehicle_type
-            veh.autopilot = hb.autopilot
+            if veh.autopilot != hb.autopilot:
+                veh.autopilot = hb.autopilot
+                veh.quirks = quirks_for(hb.autopilot, veh.firmware)
         return veh
 
     def clock(self, veh, t: float | None, t_host, sysid, compid, out) -> float:
@@ -283,6 +342,10 @@ class Ingestor:
             },
             "rejected": sum(self.stats.rejected.values()),
             "decode_errors": sum(self.stats.decode_errors.values()),
+            "field_checks": {
+                k: {"count": n, "problem": text} for k, (n, text) in veh.field_checks.items()
+            },
+            "autopilot": veh.autopilot_report(),
         }
 
     def supersede(self, veh: VehicleClock, name: str, t: float, t_host: float) -> None:

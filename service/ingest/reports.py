@@ -1,5 +1,6 @@
-"""Handlers for what the autopilot says of its own health: STATUSTEXT (chunks joined),
-VIBRATION, EKF_STATUS_REPORT and SYS_STATUS, as typed events (:mod:`mavkin.events`).
+"""Handlers for what the autopilot says of itself: STATUSTEXT (chunks joined),
+VIBRATION, EKF_STATUS_REPORT and SYS_STATUS as typed events (:mod:`mavkin.events`), and
+AUTOPILOT_VERSION, which only sets the vehicle's firmware and so its quirks.
 
 They register in :data:`mavkin.ingest.handlers.HANDLERS` like the estimator messages and
 are taken from the vehicle's autopilot only. None of them feeds an estimator: they are
@@ -14,11 +15,14 @@ from mavkin.events import EkfStatus, SensorHealth, StatusText, VibrationReport
 from mavkin.ingest.checks import finite
 from mavkin.ingest.handlers import HANDLERS
 from mavkin.mavlink.decode import decoder
+from mavkin.mavlink.quirks import firmware_version, quirks_for
 
 if TYPE_CHECKING:
     from mavkin.ingest.ingestor import Ingestor
 
-REPORT_MSGS = frozenset({"STATUSTEXT", "VIBRATION", "EKF_STATUS_REPORT", "SYS_STATUS"})
+REPORT_MSGS = frozenset(
+    {"STATUSTEXT", "VIBRATION", "EKF_STATUS_REPORT", "SYS_STATUS", "AUTOPILOT_VERSION"}
+)
 TEXT_LEN = 50  # STATUSTEXT.text: a chunk shorter than this (NUL-terminated) is the last
 MAX_CHUNKS = 20  # a long text of more chunks than this is cut (ArduPilot sends at most a few)
 
@@ -144,3 +148,16 @@ def sys_status(
 
 
 HANDLERS[msgid] = sys_status
+
+msgid, dec_version = decoder("AUTOPILOT_VERSION", "flight_sw_version")
+
+
+def autopilot_version(
+    ing: Ingestor, payload: bytes, sysid: int, compid: int, t_host: float, veh, out: list
+) -> None:
+    (sw,) = dec_version(payload)
+    veh.firmware, veh.firmware_kind = firmware_version(sw)
+    veh.quirks = quirks_for(veh.autopilot, veh.firmware)
+
+
+HANDLERS[msgid] = autopilot_version

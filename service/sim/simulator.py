@@ -2,7 +2,8 @@
 
 Deterministic for a given seed: the same arguments give the same bytes.
 Streams (rates configurable): HEARTBEAT 1 Hz; RAW_IMU (ArduPilot-scaled, int16
-mG, mrad/s, mgauss) or HIGHRES_IMU (float SI) at ``imu_rate``, with noise,
+mG, mrad/s, mgauss) or HIGHRES_IMU (float SI, but the magnetometer in milligauss x
+1000 as ArduPilot sends it) at ``imu_rate``, with noise,
 bias and bias drift; ATTITUDE and ATTITUDE_QUATERNION (the autopilot's
 estimate: truth plus a small slowly varying error); SIM_STATE (the truth,
 right after each IMU sample, as ArduPilot SITL sends it); GPS_RAW_INT
@@ -265,12 +266,12 @@ class Simulator:
                     msg = mav.raw_imu_encode(
                         us, *ai[n].tolist(), *gi[n].tolist(), *mi[n].tolist(), 0, 0
                     )
-                else:
+                else:  # as ArduPilot sends it: the magnetometer in milligauss x 1000
                     msg = mav.highres_imu_encode(
                         us,
                         *a[n].tolist(),
                         *g[n].tolist(),
-                        *m[n].tolist(),
+                        *(m[n] * 1e6).tolist(),
                         1013.0,
                         0.0,
                         0.0,

@@ -4,9 +4,7 @@ from __future__ import annotations
 
 from mavkin.events import ImuSample
 from mavkin.kinematics import STANDARD_GRAVITY
-
-# lower is preferred: HIGHRES_IMU is SI floats, RAW_IMU the first IMU in integers
-IMU_PRIORITY = {"HIGHRES_IMU": 0, "RAW_IMU": 1, "SCALED_IMU": 2, "SCALED_IMU2": 3, "SCALED_IMU3": 4}
+from mavkin.mavlink.quirks import GENERIC, Quirks
 
 
 class ImuSelector:
@@ -14,11 +12,20 @@ class ImuSelector:
 
     ``rate_hz`` (an exponential average of recent intervals) survives a reset,
     so status keeps reporting the rate across a reboot until new samples come.
+    Which message is preferred is the autopilot's (:class:`~mavkin.mavlink.quirks.Quirks`
+    ``imu_priority``, set by :meth:`prefer` from its heartbeat): a better-ranked message
+    takes over when it first comes.
     """
 
     def __init__(self) -> None:
         self.rate_hz = 0.0
+        self.quirks: Quirks = GENERIC
         self.reset()
+
+    def prefer(self, quirks: Quirks) -> None:
+        """Rank the IMU messages as this autopilot family sends them; a stream now ranked
+        below another that comes gives way at that one's next sample."""
+        self.quirks = quirks
 
     def reset(self) -> None:
         self.source: str | None = None
@@ -45,7 +52,8 @@ class ImuSelector:
         """Whether this sample is the one stream that feeds the estimators."""
         src = ev.source
         cur = self.source
-        if cur is None or IMU_PRIORITY.get(src, 9) < IMU_PRIORITY.get(cur, 9):
+        rank = self.quirks.rank
+        if cur is None or rank(src) < rank(cur):
             self.source = cur = src
             self.instance = None  # the instance numbers of another message mean other IMUs
         if src != cur:

@@ -62,6 +62,7 @@ from mavkin.mavlink.messages import (
     MAV_TYPE_GROUND_ROVER,
     MAV_TYPE_SURFACE_BOAT,
 )
+from mavkin.mavlink.quirks import quirks_for
 from mavkin.vehicle.accels import AccelChoice
 from mavkin.vehicle.autopilot import AutopilotComparator
 from mavkin.vehicle.clock import SegmentClock
@@ -72,7 +73,7 @@ from mavkin.vehicle.divergence import DivergenceMonitor
 from mavkin.vehicle.evidence import TURNING_RAD_S, Evidence
 from mavkin.vehicle.gps import GpsTrack
 from mavkin.vehicle.heading import ALIGNED, HeadingReference
-from mavkin.vehicle.imu import IMU_PRIORITY, ImuSelector
+from mavkin.vehicle.imu import ImuSelector
 from mavkin.vehicle.onboard import OnboardDcm
 from mavkin.vehicle.order import StreamOrder
 from mavkin.vehicle.series import SeriesRecorder
@@ -98,7 +99,7 @@ from mavkin.vehicle.updates import (
     Update,
 )
 
-__all__ = ["IMU_PRIORITY", "PROPAGATORS", "PipelineSettings", "VehiclePipeline"]
+__all__ = ["PROPAGATORS", "PipelineSettings", "VehiclePipeline"]
 
 # vehicles that move nose-first, so that the GPS course is a heading reference
 NOSE_FIRST = (MAV_TYPE_FIXED_WING, MAV_TYPE_GROUND_ROVER, MAV_TYPE_SURFACE_BOAT)
@@ -304,6 +305,9 @@ class VehiclePipeline:
         return [RebootUpdate(ev.t, ev.t_host, self.clock.segment, ev.t_before)]
 
     def _on_heartbeat(self, ev: Heartbeat) -> list[Update]:
+        quirks = quirks_for(ev.autopilot)
+        if quirks is not self.imu.quirks:
+            self.imu.prefer(quirks)
         if ev.vehicle_type != self.vehicle_type:
             self.vehicle_type = ev.vehicle_type
             if self.filter.t is None:
