@@ -177,7 +177,7 @@ def test_gcs_heartbeat_stream_requests_and_fallback(mode):
         if not [m for m in ap.types("HEARTBEAT") if m.get_srcSystem() == 255]:
             return False
         if mode == "ack":
-            return len(ap.types("COMMAND_LONG")) >= 9
+            return len(ap.types("COMMAND_LONG")) >= 10
         return len(ap.types("REQUEST_DATA_STREAM")) >= 5
 
     ok, _ = asyncio.run(run_until(source, cond, timeout=10))
@@ -189,11 +189,17 @@ def test_gcs_heartbeat_stream_requests_and_fallback(mode):
     assert hbs and all(
         m.type == mavlink.MAV_TYPE_GCS and m.autopilot == mavlink.MAV_AUTOPILOT_INVALID for m in hbs
     )
-    cmds = ap.types("COMMAND_LONG")
+    every = ap.types("COMMAND_LONG")
+    # the firmware first, once, then the streams one at a time
+    assert every[0].command == mavlink.MAV_CMD_REQUEST_MESSAGE
+    assert int(every[0].param1) == mavlink.MAVLINK_MSG_ID_AUTOPILOT_VERSION
+    cmds = [c for c in every if c.command != mavlink.MAV_CMD_REQUEST_MESSAGE]
     assert cmds and cmds[0].command == MAV_CMD_SET_MESSAGE_INTERVAL and cmds[0].target_system == 1
     if mode == "ack":
         ids = {int(c.param1) for c in cmds}
         assert mavlink.MAVLINK_MSG_ID_RAW_IMU in ids and mavlink.MAVLINK_MSG_ID_ATTITUDE in ids
+        # an ArduPilot heartbeat: its HIGHRES_IMU is not the sample stream, not asked for
+        assert mavlink.MAVLINK_MSG_ID_HIGHRES_IMU not in ids
         raw = next(c for c in cmds if int(c.param1) == mavlink.MAVLINK_MSG_ID_RAW_IMU)
         assert raw.param2 == pytest.approx(25_000)  # 40 Hz
         assert not ap.types("REQUEST_DATA_STREAM")

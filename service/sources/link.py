@@ -2,8 +2,9 @@
 
 - Sends HEARTBEAT at 1 Hz as MAV_TYPE_GCS / MAV_AUTOPILOT_INVALID (sysid 255
   and compid 190 by default).
-- When it first hears a vehicle's autopilot, after a reboot and after the link
-  comes back, asks for the streams mavkin needs with
+- When it first hears a vehicle's autopilot, after a reboot, after the link
+  comes back and after the transport connects again, asks for the streams (the IMU
+  messages the autopilot family samples in, :mod:`mavkin.mavlink.quirks`) with
   MAV_CMD_SET_MESSAGE_INTERVAL, one command at a time; if a command is refused
   or not acknowledged within ``ack_timeout`` it falls back to
   REQUEST_DATA_STREAM for the whole set.
@@ -25,6 +26,7 @@ from mavkin.events import CommandAck, Event, Heartbeat, LinkStatus, Reboot
 from mavkin.mavlink.heartbeat import autopilot_heartbeat
 from mavkin.mavlink.messages import (
     MAV_AUTOPILOT_INVALID,
+    MAV_CMD_REQUEST_MESSAGE,
     MAV_CMD_SET_MESSAGE_INTERVAL,
     MAV_RESULT_ACCEPTED,
     MAV_RESULT_DENIED,
@@ -32,22 +34,24 @@ from mavkin.mavlink.messages import (
     MAV_TYPE_GCS,
     MSG_ID,
 )
+from mavkin.mavlink.quirks import quirks_for
 from mavkin.mavlink.signing import now_timestamp
 from mavkin.sources.base import Source, SourceError
 from mavkin.transport import LinkSpec, TransportError, open_transport, parse_link
 from pymavlink.dialects.v20 import ardupilotmega as mavlink
 
-# (message, default rate key) mavkin asks for; "imu" streams use imu_rate.
+# (message, default rate key) mavkin asks for besides the IMU messages, which are the
+# autopilot family's (mavkin.mavlink.quirks); "imu" streams use imu_rate. SIM_STATE (the
+# simulator's truth) comes last: only SITL has it, and a refusal of the first request
+# would read as an autopilot that knows no SET_MESSAGE_INTERVAL.
 WANTED = (
-    ("RAW_IMU", "imu"),
-    ("SCALED_IMU2", "imu"),
-    ("HIGHRES_IMU", "imu"),
     ("ATTITUDE", "imu"),
     ("ATTITUDE_QUATERNION", "imu"),
     ("GLOBAL_POSITION_INT", "other"),
     ("GPS_RAW_INT", "other"),
     ("VFR_HUD", "other"),
     ("LOCAL_POSITION_NED", "other"),
+    ("SIM_STATE", "imu"),
 )
 KEEP_S = 0.01  # s: control replies, heartbeat, stream requests and loss checks at most this often
 # REQUEST_DATA_STREAM fallback: (MAV_DATA_STREAM id, rate key)
@@ -92,6 +96,7 @@ class LinkSource(Source):
         self._control: queue.SimpleQueue = queue.SimpleQueue()
         self._closed = threading.Event()
         self.target: tuple[int, int] | None = None
+        self.autopilot: int | None = None  # MAV_AUTOPILOT of the target's heartbeat
         self.last_vehicle_heartbeat = 0.0
         self.link_up = False
         # stream request state
@@ -123,8 +128,20 @@ class LinkSource(Source):
             )
         )
 
-    def _start_requests(self) -> None:
-        self._to_request = [(name, self.rates[key]) for name, key in WANTED]
+    def _start_requests(self, autopilot: int | None) -> None:
+        """Ask for the streams: the IMU messages this autopilot family samples in
+        (:func:`~mavkin.mavlink.quirks.quirks_for`), then the rest of :data:`WANTED`; and
+        once, unacknowledged, for AUTOPILOT_VERSION (the firmware, for status and quirks)."""
+        imu = [(name, self.rates["imu"]) for name in quirks_for(autopilot).imu_requests]
+        self._to_request = imu + [(name, self.rates[key]) for name, key in WANTED]
+        if self.target is not None:
+            sysid, compid = self.target
+            self._send(
+                self.mav.command_long_encode(
+                    sysid, compid, MAV_CMD_REQUEST_MESSAGE, 0, MSG_ID["AUTOPILOT_VERSION"],
+                    0, 0, 0, 0, 0, 0,
+                )
+            )  # fmt: skip
         self._awaiting = None
         self.stream_mode = "interval"
         self.accepted = 0
@@ -189,7 +206,8 @@ class LinkSource(Source):
                 if first:
                     self.link_up = True
                     out.append(LinkStatus(ev.sysid, ev.compid, ev.t, time.time(), "up", self.name))
-                    self._start_requests()
+                    self.autopilot = ev.autopilot
+                    self._start_requests(ev.autopilot)
         elif isinstance(ev, CommandAck):
             if ev.command == MAV_CMD_SET_MESSAGE_INTERVAL and self._awaiting is not None:
                 self._awaiting = None
@@ -203,7 +221,7 @@ class LinkSource(Source):
                 else:
                     self.refused.append(self._last_requested)
         elif isinstance(ev, Reboot):
-            self._start_requests()
+            self._start_requests(self.autopilot)
 
     # ------------------------------------------------------------- the loop
 
@@ -242,6 +260,13 @@ class LinkSource(Source):
                     )
                 st = getattr(t, "status", "up")
                 if st != status:
+                    if st == "up" and self.target is not None:
+                        # a new connection may be to an autopilot that restarted (SITL
+                        # rebooted, a TCP bridge): it streams nothing until asked, and
+                        # without a timed message no reboot can be seen
+                        self._start_requests(self.autopilot)
+                        if self.link_up:  # heartbeats came on before the timeout
+                            out.append(LinkStatus(*self.target, 0.0, time.time(), "up", self.name))
                     status = st
                     if self.target is not None and st == "reconnecting":
                         out.append(
