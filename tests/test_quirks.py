@@ -158,3 +158,13 @@ def test_autopilot_version_sets_the_firmware_in_the_link_report():
     report = ing.link_report(1)["autopilot"]
     assert report["name"] == "ArduPilot 4.7.0-dev" and report["firmware"] == "4.7.0"
     assert any("milligauss x 1000" in q for q in report["quirks"])
+
+
+def test_a_compass_only_scaled_imu_is_no_sample_and_no_fault():
+    """ArduPlane SITL's SCALED_IMU3: a third compass, no third IMU (zero accel and gyro)."""
+    ing = Ingestor()
+    ing.feed(heartbeat(AP), 1.0)
+    msg = enc().scaled_imu3_encode(5000, 0, 0, 0, 0, 0, 0, 224, 80, -528, 0)
+    assert [e for e in ing.feed(pack(msg), 1.1) if isinstance(e, ImuSample)] == []
+    assert ing.vehicles[1].field_checks == {}
+    assert ing.stats.rejected["SCALED_IMU3: no accelerometer or gyro (all zero)"] == 1

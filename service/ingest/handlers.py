@@ -76,6 +76,10 @@ def imu(msgname: str, instance: int | None, time_field: str, acc: float, gyr: fl
         ing: Ingestor, payload: bytes, sysid: int, compid: int, t_host: float, veh, out: list
     ) -> None:
         v = dec(payload)
+        if not (v[1] or v[2] or v[3] or v[4] or v[5] or v[6]):
+            # ArduPilot sends SCALED_IMU2/3 for a compass with no IMU of that number
+            # behind it: accelerometer and gyro zero. No sample, and no fault either.
+            return ing.reject(msgname, "no accelerometer or gyro (all zero)")
         gyro = (v[4] * gyr, v[5] * gyr, v[6] * gyr)
         accel = (v[1] * acc, v[2] * acc, v[3] * acc)
         problem = imu_problem(gyro, accel)

@@ -13,6 +13,9 @@ HEARTBEAT's ``autopilot`` and, once known, the firmware version of AUTOPILOT_VER
   message is stamped with ``AP_HAL::micros64()`` when it is sent, not when the sample was
   taken: the sample is the latest of the 400 Hz loop, at most one loop old. RAW_IMU is the
   sample stream; HIGHRES_IMU is taken only when nothing else comes, with its units fixed.
+  ``send_scaled_imu`` sends SCALED_IMU2/3 whenever a compass of that number exists, with
+  a zero accelerometer and gyro where no IMU does (ArduPlane SITL's SCALED_IMU3): such a
+  message carries no sample (dropped and counted, not a fault).
 - **PX4** (``src/modules/mavlink/streams/HIGHRES_IMU.hpp``): HIGHRES_IMU is the selected
   IMU in SI units and gauss, stamped ``timestamp_sample``, with EKF2's bias estimates
   already subtracted. It is PX4's sample stream.
@@ -71,6 +74,7 @@ ARDUPILOT = Quirks(
         "HIGHRES_IMU magnetometer is milligauss x 1000: scaled by 1e-6 to gauss",
         "HIGHRES_IMU is the primary IMU, which may change: RAW_IMU (IMU 0) is used first",
         "IMU time_usec is the send time, not the sample's (within one 400 Hz loop)",
+        "SCALED_IMU2/3 of a compass with no IMU behind it has zero accelerometer and gyro",
     ),
 )
 
