@@ -82,6 +82,10 @@ class FakeAutopilot(threading.Thread):
                             m.command, mavlink.MAV_RESULT_ACCEPTED, 0, 0, 255, 190
                         )
                     )
+                elif self.mode == "capped":  # ArduPlane: no rate above its loop allows
+                    ok = m.param2 >= 25_000
+                    result = mavlink.MAV_RESULT_ACCEPTED if ok else mavlink.MAV_RESULT_DENIED
+                    self._send(self.mav.command_ack_encode(m.command, result, 0, 0, 255, 190))
                 elif self.mode == "unsupported":
                     self._send(
                         self.mav.command_ack_encode(
@@ -537,3 +541,27 @@ def test_datagrams_the_kernel_drops_are_counted_as_dropped():
         source.shutdown()
     assert framed + dropped == len(frames), (framed, dropped, len(frames))
     assert dropped > 0 and framed > 0 and overloaded
+
+
+def test_a_rate_the_autopilot_refuses_is_asked_again_lower():
+    """ArduPlane SITL denies 45 and 50 Hz and accepts 40: each stream is asked again at
+    0.8 of the refused rate, with no fall-back to REQUEST_DATA_STREAM."""
+    ap = FakeAutopilot(mode="capped")
+    port = free_port()
+    ap.port = port
+    source = LinkSource(f"udpin:127.0.0.1:{port}", imu_rate=50.0, ack_timeout=0.5)
+    ap.start()
+
+    def cond(_hub):
+        return "ATTITUDE" in source.lowered
+
+    ok, _ = asyncio.run(run_until(source, cond, timeout=10))
+    ap.stop.set()
+    ap.join(2)
+    source.shutdown()
+    assert ok
+    raw = [c.param2 for c in ap.types("COMMAND_LONG")
+           if c.command == MAV_CMD_SET_MESSAGE_INTERVAL and int(c.param1) == mavlink.MAVLINK_MSG_ID_RAW_IMU]  # fmt: skip
+    assert raw == [pytest.approx(20_000), pytest.approx(25_000)]
+    assert source.lowered["RAW_IMU"] == 40.0 and source.stream_mode == "interval"
+    assert not ap.types("REQUEST_DATA_STREAM") and source.refused == []

@@ -49,7 +49,8 @@ def handle_incoming(sim: Simulator, frames, send) -> None:
             if target not in (0, cfg.sysid) or command != mavlink.MAV_CMD_SET_MESSAGE_INTERVAL:
                 continue
             name = MSG_NAME.get(int(p1))
-            result = mavlink.MAV_RESULT_ACCEPTED if name in SIMULATED else mavlink.MAV_RESULT_DENIED
+            # as ArduPilot answers a message it does not send: FAILED
+            result = mavlink.MAV_RESULT_ACCEPTED if name in SIMULATED else mavlink.MAV_RESULT_FAILED
             if name in SIMULATED:
                 sim.interval_overrides[name] = p2 * 1e-6 if p2 > 0 else (0.0 if p2 < 0 else None)
             send(sim.command_ack(command, result, fr.sysid, fr.compid))

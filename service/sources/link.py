@@ -30,6 +30,7 @@ from mavkin.mavlink.messages import (
     MAV_CMD_SET_MESSAGE_INTERVAL,
     MAV_RESULT_ACCEPTED,
     MAV_RESULT_DENIED,
+    MAV_RESULT_TEMPORARILY_REJECTED,
     MAV_RESULT_UNSUPPORTED,
     MAV_TYPE_GCS,
     MSG_ID,
@@ -53,6 +54,10 @@ WANTED = (
     ("LOCAL_POSITION_NED", "other"),
     ("SIM_STATE", "imu"),
 )
+RATE_REFUSED = (MAV_RESULT_DENIED, MAV_RESULT_TEMPORARILY_REJECTED)
+# a refused rate is asked again at RATE_STEP of it, down to MIN_RATE_HZ (50, 40, 32, ...)
+RATE_STEP = 0.8
+MIN_RATE_HZ = 10.0
 KEEP_S = 0.01  # s: control replies, heartbeat, stream requests and loss checks at most this often
 # REQUEST_DATA_STREAM fallback: (MAV_DATA_STREAM id, rate key)
 FALLBACK_STREAMS = ((1, "imu"), (10, "imu"), (2, "other"), (6, "other"), (11, "other"))
@@ -107,7 +112,10 @@ class LinkSource(Source):
         self.fallbacks = 0
         self.accepted = 0
         self.refused: list[str] = []
+        self.lowered: dict[str, float] = {}  # message -> the rate accepted, below the asked
+        self._asked: dict[str, float] = {}
         self._last_requested = ""
+        self._last_rate = 0.0
 
     # ------------------------------------------------------------ control in
 
@@ -146,6 +154,8 @@ class LinkSource(Source):
         self.stream_mode = "interval"
         self.accepted = 0
         self.refused = []
+        self.lowered = {}
+        self._asked = {}
 
     def _next_request(self, now: float) -> None:
         if self.target is None:
@@ -160,6 +170,7 @@ class LinkSource(Source):
         if not self._to_request:
             return
         name, rate = self._to_request.pop(0)
+        self._asked.setdefault(name, rate)
         sysid, compid = self.target
         interval_us = 1e6 / rate if rate > 0 else -1
         self._send(
@@ -180,6 +191,7 @@ class LinkSource(Source):
         self.requests_sent += 1
         self._awaiting = (name, now)
         self._last_requested = name
+        self._last_rate = rate
 
     def _fallback(self) -> None:
         """The autopilot does not know SET_MESSAGE_INTERVAL: ask by data stream."""
@@ -211,15 +223,19 @@ class LinkSource(Source):
         elif isinstance(ev, CommandAck):
             if ev.command == MAV_CMD_SET_MESSAGE_INTERVAL and self._awaiting is not None:
                 self._awaiting = None
+                name, rate = self._last_requested, self._last_rate
                 if ev.result == MAV_RESULT_ACCEPTED:
                     self.accepted += 1
-                elif self.accepted == 0 and ev.result in (
-                    MAV_RESULT_UNSUPPORTED,
-                    MAV_RESULT_DENIED,
-                ):
-                    self._fallback()
+                    if rate < self._asked.get(name, rate):
+                        self.lowered[name] = round(rate, 2)
+                elif ev.result in RATE_REFUSED and rate * RATE_STEP >= MIN_RATE_HZ:
+                    # ArduPilot refuses a rate its loop cannot keep (ArduPlane's 50 Hz
+                    # loop: 40 Hz and below); ask again a step lower
+                    self._to_request.insert(0, (name, rate * RATE_STEP))
+                elif self.accepted == 0 and ev.result == MAV_RESULT_UNSUPPORTED:
+                    self._fallback()  # the command itself is unknown
                 else:
-                    self.refused.append(self._last_requested)
+                    self.refused.append(name)
         elif isinstance(ev, Reboot):
             self._start_requests(self.autopilot)
 
