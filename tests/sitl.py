@@ -127,7 +127,9 @@ class Pilot:
     SIM_STATE), ``alt`` (t, relative altitude m) and ``texts``.
     """
 
-    def __init__(self, sitl: Sitl, rate_hz: float = 50.0) -> None:
+    def __init__(self, sitl: Sitl, rate_hz: float | None = None) -> None:
+        """``rate_hz``: of ATTITUDE and truth; ArduCopter's 400 Hz loop gives 50,
+        ArduPlane's 50 Hz loop denies 45 and 50 Hz and gives 40 (the default for each)."""
         from pymavlink import mavutil
 
         self.mavutil = mavutil
@@ -141,7 +143,8 @@ class Pilot:
         self.texts: list[str] = []
         self.hb = None
         self._t = None  # time_boot_ms of the latest ATTITUDE, s
-        self._rate_hz = rate_hz
+        self._truth_msg: str | None = None
+        self._rate_hz = rate_hz or (50.0 if sitl.vehicle == "copter" else 40.0)
         self.wait(lambda: self.hb is not None, 60, "a heartbeat on SITL's second port")
         self.ask_streams()
 
@@ -150,6 +153,7 @@ class Pilot:
         for mid, hz in (
             (ml.MAVLINK_MSG_ID_ATTITUDE, self._rate_hz),
             (ml.MAVLINK_MSG_ID_SIM_STATE, self._rate_hz),
+            (ml.MAVLINK_MSG_ID_SIMSTATE, self._rate_hz),
             (ml.MAVLINK_MSG_ID_GLOBAL_POSITION_INT, 10),
         ):
             self.command(ml.MAV_CMD_SET_MESSAGE_INTERVAL, mid, 1e6 / hz)
@@ -172,8 +176,13 @@ class Pilot:
         if kind == "ATTITUDE":
             self._t = msg.time_boot_ms * 1e-3
             self.attitude.append((self._t, msg.roll, msg.pitch, msg.yaw))
-        elif kind == "SIM_STATE" and self._t is not None:
-            self.truth.append((self._t, msg.roll, msg.pitch, msg.yaw))
+        elif kind in ("SIM_STATE", "SIMSTATE") and self._t is not None:
+            # SIMSTATE (ArduPilot's dialect) where SIM_STATE is not sent (ArduPlane);
+            # one of the two, never both, so that each instant counts once
+            if self._truth_msg is None:
+                self._truth_msg = kind
+            if kind == self._truth_msg:
+                self.truth.append((self._t, msg.roll, msg.pitch, msg.yaw))
         elif kind == "GLOBAL_POSITION_INT":
             self.alt.append((msg.time_boot_ms * 1e-3, msg.relative_alt * 1e-3))
         elif kind == "HEARTBEAT" and msg.get_srcComponent() == 1:
@@ -266,6 +275,62 @@ class Pilot:
         self.set_mode(COPTER_LAND)
         self.wait(lambda: not self.armed, 120, "landing and disarming")
         return t_up, t_down
+
+    def upload_mission(self, items: list[tuple[int, float, float, float, tuple]]) -> None:
+        """Upload a mission of ``(MAV_CMD, lat deg, lon deg, alt m above home, params)``
+        items through the MISSION_ITEM_INT protocol (item 0 is home, as ArduPilot wants)."""
+        ml = self.mavutil.mavlink
+        home = (-35.363261, 149.165230)
+        mission = [(ml.MAV_CMD_NAV_WAYPOINT, *home, 0.0, ())] + list(items)
+        self.m.mav.mission_count_send(1, 1, len(mission), ml.MAV_MISSION_TYPE_MISSION)
+        sent: set[int] = set()
+        deadline = time.monotonic() + 30
+        while True:
+            msg = self.m.recv_match(
+                type=["MISSION_REQUEST_INT", "MISSION_REQUEST", "MISSION_ACK"],
+                blocking=True, timeout=1,
+            )  # fmt: skip
+            if time.monotonic() > deadline:
+                raise AssertionError(f"mission upload stalled after items {sorted(sent)}")
+            if msg is None:
+                continue
+            if msg.get_type() == "MISSION_ACK":
+                assert msg.type == ml.MAV_MISSION_ACCEPTED, msg
+                return
+            cmd, lat, lon, alt, params = mission[msg.seq]
+            p = list(params) + [0.0] * (4 - len(params))
+            self.m.mav.mission_item_int_send(
+                1, 1, msg.seq, ml.MAV_FRAME_GLOBAL_RELATIVE_ALT_INT, cmd, 0, 1, *p,
+                int(lat * 1e7), int(lon * 1e7), alt, ml.MAV_MISSION_TYPE_MISSION,
+            )  # fmt: skip
+            sent.add(msg.seq)
+
+    def fly_plane_circuit(self, side_m: float = 500.0, alt: float = 80.0) -> tuple[float, float]:
+        """A take-off and a square circuit of ``side_m`` at ``alt`` in AUTO; returns the
+        airborne window (boot s): from 20 m above home to the last waypoint reached."""
+        ml = self.mavutil.mavlink
+        lat0, lon0 = -35.363261, 149.165230
+        dlat = side_m / 111_320.0
+        dlon = side_m / (111_320.0 * math.cos(math.radians(lat0)))
+        corners = [(lat0 + dlat, lon0), (lat0 + dlat, lon0 + dlon), (lat0, lon0 + dlon),
+                   (lat0, lon0)]  # fmt: skip
+        items = [(ml.MAV_CMD_NAV_TAKEOFF, lat0, lon0, alt, (15.0,))]
+        items += [(ml.MAV_CMD_NAV_WAYPOINT, la, lo, alt, ()) for la, lo in corners]
+        self.upload_mission(items)
+        last = len(items)
+        self.wait_gps()
+        self.set_mode(PLANE_AUTO)
+        self.arm()
+        self.wait(lambda: self.relative_alt() > 20.0, 120, "the take-off")
+        t_up = self._t
+        self.wait(
+            lambda: (
+                (r := self.m.messages.get("MISSION_ITEM_REACHED")) is not None and r.seq >= last
+            ),
+            300,
+            "the circuit's last waypoint",
+        )
+        return t_up, self._t
 
     def close(self) -> None:
         self.m.close()

@@ -1,0 +1,58 @@
+"""mavkin as the ground station of real ArduPlane SITL (``../shared/sitl``): a mission
+uploaded by the test (take-off, a 500 m square circuit at 80 m) flown in AUTO, mavkin's
+attitude scored airborne against the simulator's truth the test reads on its own link,
+as tests/test_sitl_copter.py scores the copter, and the stream rates ArduPlane's slower
+loop allows."""
+
+from __future__ import annotations
+
+import numpy as np
+import pytest
+
+from .live import Mavkin
+from .sitl import Pilot, Sitl, errors_vs_truth
+
+pytestmark = pytest.mark.sitl
+
+
+def test_an_auto_circuit_scored_against_truth():
+    sitl = Sitl("plane").start()
+    mk = Mavkin("run", f"tcp:127.0.0.1:{sitl.port}", "--no-zenoh")
+    pilot = None
+    try:
+        mk.wait_up(30)
+        pilot = Pilot(sitl)
+        up, down = pilot.fly_plane_circuit()
+        h = mk.api("/api/vehicles/1/history?seconds=600", timeout=20)
+        status = mk.api("/api/vehicles/1/state")["status"]
+        metrics = mk.api("/api/vehicles/1/metrics", timeout=10)
+    finally:
+        mk.stop()
+        if pilot is not None:
+            pilot.close()
+        sitl.stop()
+    assert status["vehicle_type"] == 1 and status["imu_source"] == "RAW_IMU"
+    assert status["link_stats"]["field_checks"] == {}
+    # ArduPlane refuses 50 Hz: mavkin asks again at 40, by message interval (SIM_STATE is
+    # in no data stream, so a fall-back to REQUEST_DATA_STREAM would not have it)
+    rates = status["link_stats"]["rates_hz"]
+    for name in ("RAW_IMU", "ATTITUDE", "SIM_STATE"):
+        assert rates[name] == pytest.approx(40.0, rel=0.05), (name, rates)
+    t = np.array(h["t"])
+    sel = (t >= up) & (t <= down)
+
+    def col(k):
+        return np.array([np.nan if v is None else v for v in h[k]])[sel]
+
+    ours = errors_vs_truth(pilot.truth, t[sel], col("own_roll"), col("own_pitch"), col("own_yaw"))
+    att = np.array(pilot.attitude)
+    sa = (att[:, 0] >= up) & (att[:, 0] <= down)
+    ap = errors_vs_truth(pilot.truth, att[sa, 0], att[sa, 1], att[sa, 2], att[sa, 3])
+    print(f"plane airborne RMS deg: ours {ours}, autopilot {ap}")
+    assert ours["n"] > 1000 and ap["n"] > 1000
+    # Ours is 2.5-4x the EKF's error in roll (0.24-0.38 against 0.09 deg RMS) and 1.1-1.7x
+    # in pitch (0.20-0.29 against 0.17) over the runs made: 1.2x is the estimator's goal
+    # to meet. Held here at 0.6 deg so that a regression fails.
+    assert ours["roll"] <= 0.6 and ours["pitch"] <= 0.6
+    assert ours["yaw"] <= 3.0
+    assert metrics["alerts_total"] == 0, metrics["alerts"]
