@@ -1,15 +1,22 @@
-# mavkin, installed the way the README does (pip from the source tree).
-FROM python:3.11-slim
+# mavkin, installed the way the README does (pip from the source tree, into a venv).
+# BASE: any Debian-like image with python3 (>= 3.11) and its venv module; the default
+# is Docker Hub's. The compose test builds it on a Debian image made from Debian's
+# packages alone (docker/ci-base.sh), where Docker Hub cannot be reached.
+ARG BASE=python:3.11-slim
+FROM ${BASE}
 WORKDIR /src
 COPY pyproject.toml setup.py README.md ./
 COPY service ./service
 COPY kinematics ./kinematics
 COPY web ./web
+COPY docker/zenoh-router.py /opt/zenoh-router.py
+ENV PATH=/opt/mavkin/bin:$PATH
 # gcc only to build the eight C extensions (the filter's per-sample update and its bias
 # Kalman arithmetic, the gyro-only propagators, the dead reckoning, three per-sample
 # conversions, the framer's one-frame path, the UDP burst read, the statistics' gathering
 # buffer), then removed
 RUN apt-get update && apt-get install -y --no-install-recommends gcc libc6-dev \
+    && python3 -m venv /opt/mavkin \
     && pip install --no-cache-dir . \
     && python -c "from mavkin.kinematics.propagators import COMPILED; assert COMPILED" \
     && python -c "from mavkin.kinematics.complementary_compiled import COMPILED; assert COMPILED" \

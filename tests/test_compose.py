@@ -1,18 +1,21 @@
 """docker-compose.yml: valid for docker-compose, every mavkin command a valid invocation of
-our CLI, and the ports and endpoints of the services agree. (No Docker engine runs here:
-what needs one, building and running the images, is not tested.)"""
+our CLI, the ports and endpoints of the services agree; and the stack built and brought up
+on a real Docker engine with docker/compose.ci.yml (host networking, a Debian base image
+made by docker/ci-base.sh, a zenoh-python router, SITL from ../shared/sitl), then down."""
 
 import json
 import os
 import re
 import shutil
 import subprocess
+import time
 
 import pytest
 from mavkin.commands.cli import build_parser
 
 from .conftest import IN_CI, require
-from .live import ROOT
+from .live import ROOT, free_port, try_json, wait_for
+from .sitl import SITL_DIR, free_instance, sitl_binary
 
 
 @pytest.fixture(scope="module")
@@ -98,3 +101,124 @@ def test_ports_and_endpoints_agree(compose):
         else re.fullmatch(r"([\d.]+):(\d+):(\d+)(?:/tcp)?", mapping).groups()
     )
     assert http.endswith(f":{container}") and host_ip == "127.0.0.1"
+
+
+BASE_IMAGE = "mavkin-base:bookworm"
+
+
+def _docker_ready() -> None:
+    """A Docker engine that answers and the base image: fail in CI (.ci/run starts dockerd
+    and runs docker/ci-base.sh), skip elsewhere."""
+
+    def missing(why):
+        if IN_CI:
+            pytest.fail(why)
+        pytest.skip(why)
+
+    if shutil.which("docker") is None or shutil.which("docker-compose") is None:
+        missing("docker or docker-compose not installed (.ci/run installs Debian's)")
+    if subprocess.run(["docker", "info"], capture_output=True, timeout=30).returncode != 0:
+        missing("no Docker engine answers (.ci/run starts dockerd)")
+    probe = subprocess.run(["docker", "image", "inspect", BASE_IMAGE], capture_output=True)
+    if probe.returncode != 0:
+        missing(f"no {BASE_IMAGE} image: make it with docker/ci-base.sh")
+
+
+def _project_containers(project: str) -> list[str]:
+    out = subprocess.run(
+        ["docker", "ps", "-aq", "--filter", f"label=com.docker.compose.project={project}"],
+        capture_output=True, text=True, timeout=30,
+    )  # fmt: skip
+    return out.stdout.split()
+
+
+@pytest.mark.compose
+def test_the_stack_comes_up_serves_and_goes_down(tmp_path):
+    """docker-compose.yml with docker/compose.ci.yml: mavkin's image built, the four
+    services up, the dashboard's health, SITL's vehicle online at its IMU rate, estimates
+    on zenoh at the host; then down, and nothing of the project left."""
+    yaml = require("yaml")
+    zenoh = require("zenoh")
+    _docker_ready()
+    sitl_binary("arducopter")
+    t0 = time.monotonic()
+    instance = free_instance()
+    zport, http, ingest_http = free_port(), free_port(), free_port()
+    env = {
+        **os.environ, "MAVKIN_TOKEN": "", "MAVKIN_CI_BASE": BASE_IMAGE,
+        "MAVKIN_CI_SITL_DIR": SITL_DIR, "MAVKIN_CI_SITL_INSTANCE": str(instance),
+        "MAVKIN_CI_SITL_PORT": str(5760 + 10 * instance), "MAVKIN_CI_ZENOH_PORT": str(zport),
+        "MAVKIN_CI_HTTP_PORT": str(http), "MAVKIN_CI_INGEST_HTTP_PORT": str(ingest_http),
+    }  # fmt: skip
+    files = ["-f", "docker-compose.yml", "-f", "docker/compose.ci.yml"]
+    merged = subprocess.run(
+        ["docker-compose", *files, "config"], cwd=ROOT, env=env, capture_output=True,
+        text=True, timeout=60,
+    )  # fmt: skip
+    assert merged.returncode == 0, merged.stderr
+    config = yaml.safe_load(merged.stdout)
+    for service in config["services"].values():
+        # host networking publishes nothing, and the engine refuses a port mapping with it
+        assert service["network_mode"] == "host"
+        service.pop("ports", None)
+    path = tmp_path / "compose.yml"
+    path.write_text(yaml.safe_dump(config))
+    project = f"mavkinci{os.getpid()}"
+    compose = ["docker-compose", "-p", project, "-f", str(path)]
+
+    def run(*args, timeout=300):
+        res = subprocess.run(
+            [*compose, *args], cwd=ROOT, env=env, capture_output=True, text=True,
+            timeout=timeout,
+        )  # fmt: skip
+        assert res.returncode == 0, f"{' '.join(args)}: {res.stderr[-3000:]}"
+        return res
+
+    run("build", "zenoh")  # the image of zenoh, ingest and dashboard alike
+    try:
+        run("up", "-d", "--no-build")
+        url = f"http://127.0.0.1:{http}"
+        wait_for(lambda: try_json(url + "/api/health"), 60, what="the dashboard's health")
+
+        def vehicle():
+            for v in try_json(url + "/api/vehicles") or []:
+                if v["online"] and (v.get("imu_rate_hz") or 0) > 40:
+                    return v
+            return None
+
+        v = wait_for(vehicle, 120, what="SITL's vehicle online at its IMU rate")
+        assert v["imu_source"] == "RAW_IMU"
+        conf = zenoh.Config()
+        conf.insert_json5("mode", json.dumps("client"))
+        conf.insert_json5("scouting/multicast/enabled", "false")
+        conf.insert_json5("connect/endpoints", json.dumps([f"tcp/127.0.0.1:{zport}"]))
+        session = zenoh.open(conf)
+        try:
+            seen = []
+            sub = session.declare_subscriber(
+                "mavkin/**", lambda s: seen.append((str(s.key_expr), s.payload.to_string()))
+            )
+            estimate = wait_for(
+                lambda: [x for x in seen if x[0].endswith("estimate/attitude")],
+                30,
+                what="an estimate on zenoh at the host",
+            )
+            assert "roll" in json.loads(estimate[-1][1])
+            sub.undeclare()
+        finally:
+            session.close()
+    finally:
+        logs = subprocess.run(
+            [*compose, "logs", "--tail", "20"], cwd=ROOT, env=env, capture_output=True,
+            text=True, timeout=60,
+        ).stdout  # fmt: skip
+        run("down", "--remove-orphans", "--timeout", "10", timeout=180)
+        # the images a rebuild replaced, so that runs on one machine do not fill its disk
+        subprocess.run(
+            ["docker", "image", "prune", "-f", "--filter", "label=org.mavkin.image=ci"],
+            capture_output=True, timeout=120,
+        )  # fmt: skip
+    assert _project_containers(project) == [], logs
+    elapsed = time.monotonic() - t0
+    print(f"compose: built, up, checked and down in {elapsed:.0f} s")
+    assert elapsed < 300, f"the compose test took {elapsed:.0f} s"
