@@ -11,6 +11,7 @@ mavkin says of truth. The reboot and the kill of SITL each have a SITL of their 
 from __future__ import annotations
 
 import os
+import socket
 import subprocess
 import sys
 import time
@@ -19,7 +20,7 @@ from dataclasses import dataclass
 import numpy as np
 import pytest
 
-from .live import ROOT, Mavkin, wait_for
+from .live import ROOT, Mavkin, free_port, wait_for
 from .sitl import Pilot, Sitl, errors_vs_truth
 
 pytestmark = pytest.mark.sitl
@@ -223,3 +224,67 @@ def test_sitl_killed_and_started_again_is_a_lost_link_then_up_again(sitl_and_mav
     finally:
         restarted.stop()
     os.makedirs(sitl.cwd, exist_ok=True)  # for the fixture's own stop
+
+
+PARAMS = (
+    "RTL_ALT", "FRAME_CLASS", "ATC_RAT_RLL_P", "INS_GYRO_FILTER", "WPNAV_SPEED",
+    "PILOT_SPEED_UP", "ARMING_CHECK", "SERIAL0_BAUD", "EK3_ENABLE", "LOG_BITMASK",
+)  # fmt: skip
+
+
+def _fetch_params(conn, names, timeout: float = 20.0) -> dict[str, float]:
+    """PARAM_REQUEST_READ of each name, until every one is answered (asked again every
+    second)."""
+    got: dict[str, float] = {}
+    deadline = time.monotonic() + timeout
+    next_ask = 0.0
+    while len(got) < len(names):
+        now = time.monotonic()
+        assert now < deadline, f"parameters unanswered: {set(names) - set(got)}"
+        if now >= next_ask:
+            for n in set(names) - set(got):
+                conn.mav.param_request_read_send(1, 1, n.encode(), -1)
+            next_ask = now + 1.0
+        msg = conn.recv_match(type="PARAM_VALUE", blocking=True, timeout=0.2)
+        if msg is not None and msg.param_id in names:
+            got[msg.param_id] = msg.param_value
+    return got
+
+
+def test_a_ground_station_on_out_sees_the_autopilot_as_a_direct_link_does():
+    from pymavlink import mavutil
+
+    sitl = Sitl("copter").start()
+    gport = free_port(socket.SOCK_DGRAM)
+    mk = Mavkin(
+        "run", f"tcp:127.0.0.1:{sitl.port}", "--no-zenoh", "--out", f"udpin:127.0.0.1:{gport}"
+    )
+    gcs = None
+    pilot = None
+    try:
+        mk.wait_up(30)
+        pilot = Pilot(sitl)  # the direct link: SITL's second port
+        gcs = mavutil.mavlink_connection(
+            f"udpout:127.0.0.1:{gport}", source_system=251, source_component=190
+        )
+        deadline = time.monotonic() + 20
+        hb = None
+        while hb is None:  # the endpoint answers whoever sent to it last: say hello
+            assert time.monotonic() < deadline, "no vehicle heartbeat through --out"
+            gcs.mav.heartbeat_send(6, 8, 0, 0, 4)
+            msg = gcs.recv_match(type="HEARTBEAT", blocking=True, timeout=0.5)
+            if msg is not None and msg.get_srcComponent() == 1:
+                hb = msg
+        assert (hb.get_srcSystem(), hb.type, hb.autopilot) == (1, 2, 3)
+        assert (hb.type, hb.autopilot) == (pilot.hb.type, pilot.hb.autopilot)
+        through = _fetch_params(gcs, PARAMS)
+        direct = _fetch_params(pilot.m, PARAMS)
+        assert through == direct and len(through) == 10
+        fwd = mk.api("/api/health")["forwarding"][0]
+        assert fwd["from_endpoint"]["chunks"] >= 11 and fwd["dropped_chunks"] == 0
+    finally:
+        mk.stop()
+        for c in (gcs, pilot):
+            if c is not None:
+                c.close()
+        sitl.stop()

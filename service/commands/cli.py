@@ -76,6 +76,16 @@ def build_parser() -> argparse.ArgumentParser:
         "--gcs-sysid", type=int, default=255, help="our MAVLink system id on links (default 255)"
     )
     run.add_argument(
+        "--out",
+        action="append",
+        default=[],
+        metavar="ENDPOINT",
+        help="forward the vehicle's link to ENDPOINT and back, byte for byte, for another "
+        "ground station (repeatable): udpout:HOST:PORT (QGroundControl listens on "
+        "udpout:127.0.0.1:14550), udpin:HOST:PORT, tcp:HOST:PORT, tcpin:HOST:PORT or a "
+        "serial device",
+    )
+    run.add_argument(
         "--stream-rate",
         type=positive,
         default=50.0,
@@ -339,6 +349,7 @@ def cmd_run(args) -> int:
         source=args.source, http=args.http, token=args.token or None, insecure=args.insecure,
         cors=list(args.cors), ws_compression=args.ws_compression, web_process=args.web_process, speed=args.speed, record=args.record, duration=args.duration,
         gcs_sysid=args.gcs_sysid, stream_rate=args.stream_rate, status_every=args.status_every,
+        out=list(args.out),
         signing_key=args.signing_key, signed_only=args.signed_only,
         zenoh=zenoh_options(args), settings=_pipeline_settings(args), sim=_sim_config(args),
     )  # fmt: skip

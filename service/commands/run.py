@@ -44,6 +44,7 @@ class RunOptions:
     record: str | None = None
     duration: float | None = None
     gcs_sysid: int = 255
+    out: list[str] = field(default_factory=list)  # --out: forwarding endpoints of a link
     stream_rate: float = 50.0
     status_every: float = 5.0
     signing_key: str | None = None  # a key file (never the key itself)
@@ -137,9 +138,16 @@ async def run_service(opts: RunOptions) -> int:
         # the link options only matter (and are only used) when SOURCE is a live link
         source = open_source(
             opts.source, speed=opts.speed, sim_config=opts.sim, duration=opts.duration,
-            gcs_sysid=opts.gcs_sysid, imu_rate=opts.stream_rate,
+            gcs_sysid=opts.gcs_sysid, imu_rate=opts.stream_rate, out=tuple(opts.out),
             **({"signing_key": key} if key is not None else {}),
         )  # fmt: skip
+        if opts.out and not source.live:
+            raise SourceError(
+                f"--out forwards a live link; {opts.source!r} is not one (give a "
+                "connection string such as udpin:0.0.0.0:14550 or tcp:127.0.0.1:5760)"
+            )
+    elif opts.out:
+        raise SourceError("--out forwards a live link, not 'zenoh'")
     sock = _bind(*opts.http)
     loop = asyncio.get_running_loop()
     store = VehicleStore()
@@ -192,6 +200,8 @@ async def run_service(opts: RunOptions) -> int:
             out["zenoh"]["session"] = connectivity(zsession)  # routers 0: the router is gone
         if web_proc is not None:
             out["web_process"] = web_proc.stats()
+        if getattr(source, "endpoints", None):
+            out["forwarding"] = source.forward_stats()
         return out
 
     name = "zenoh" if viewer else source.name

@@ -10,6 +10,7 @@
   REQUEST_DATA_STREAM for the whole set.
 - No vehicle heartbeat for ``link_timeout`` (3 s) is a lost link, reported as a
   LinkStatus event; the TCP client reconnects by itself.
+- With ``out`` endpoints, forwards every byte both ways (:mod:`mavkin.sources.forward`).
 
 All link I/O happens in the reader thread that runs :meth:`chunks`; the
 ingestion loop only hands control events back through :meth:`on_event`.
@@ -38,6 +39,7 @@ from mavkin.mavlink.messages import (
 from mavkin.mavlink.quirks import quirks_for
 from mavkin.mavlink.signing import now_timestamp
 from mavkin.sources.base import Source, SourceError
+from mavkin.sources.forward import Endpoint
 from mavkin.transport import LinkSpec, TransportError, open_transport, parse_link
 from pymavlink.dialects.v20 import ardupilotmega as mavlink
 
@@ -80,7 +82,10 @@ class LinkSource(Source):
         ack_timeout: float = 1.0,
         transport=None,
         signing_key: bytes | None = None,
+        out: tuple[str, ...] | list[str] = (),
     ) -> None:
+        """``out``: endpoints (connection strings) that get every byte from the vehicle
+        and whose bytes go to the vehicle (:mod:`mavkin.sources.forward`)."""
         try:
             self.spec = parse_link(spec) if isinstance(spec, str) else spec
             self.transport = transport or open_transport(self.spec)
@@ -116,6 +121,15 @@ class LinkSource(Source):
         self._asked: dict[str, float] = {}
         self._last_requested = ""
         self._last_rate = 0.0
+        # our sends and the endpoints' come from different threads: one frame at a time
+        self._send_lock = threading.Lock()
+        self.endpoints: list[Endpoint] = []
+        try:
+            for spec in out:
+                self.endpoints.append(Endpoint(spec, self.send_raw))
+        except TransportError as exc:
+            self.shutdown()
+            raise SourceError(str(exc)) from None
 
     # ------------------------------------------------------------ control in
 
@@ -126,8 +140,18 @@ class LinkSource(Source):
     # -------------------------------------------------------------- sending
 
     def _send(self, msg) -> None:
-        self.transport.send(msg.pack(self.mav))
+        data = msg.pack(self.mav)
         self.mav.seq = (self.mav.seq + 1) % 256
+        self.send_raw(data)
+
+    def send_raw(self, data: bytes) -> None:
+        """Bytes to the vehicle as they are (ours, or a forwarding endpoint's)."""
+        with self._send_lock:
+            self.transport.send(data)
+
+    def forward_stats(self) -> list[dict]:
+        """Each ``--out`` endpoint's counts, both ways."""
+        return [ep.stats() for ep in self.endpoints]
 
     def _heartbeat(self) -> None:
         self._send(
@@ -298,6 +322,8 @@ class LinkSource(Source):
                 yield from out
             data = t.recv(0.05)
             if data:
+                for ep in self.endpoints:
+                    ep.put(data)
                 if may_lock and t.wants_peer and autopilot_heartbeat(data):
                     t.lock(t.last_addr)
                 yield time.time(), data
@@ -313,4 +339,6 @@ class LinkSource(Source):
         self._closed.set()
 
     def shutdown(self) -> None:
+        for ep in self.endpoints:
+            ep.close()
         self.transport.close()

@@ -287,6 +287,11 @@ class Health(BaseModel):
     vehicles_dropped: int = Field(0, description="updates of vehicles past the 255 kept")
     ingest: dict | None = Field(None, description="framing and ingestion counts (local sources)")
     zenoh: dict | None = Field(None, description="publisher or consumer counts")
+    forwarding: list[dict] | None = Field(
+        None,
+        description="with --out: each endpoint's chunks and bytes to and from it, chunks "
+        "dropped because it did not keep up, and its status",
+    )
     web_process: dict | None = Field(
         None,
         description="with --web-process: the web process's pid, restarts, deltas and "

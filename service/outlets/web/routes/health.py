@@ -25,5 +25,6 @@ async def health(request: Request) -> Health:
         ingest=extra.get("ingest"),
         zenoh=extra.get("zenoh"),
         web_process=extra.get("web_process"),
+        forwarding=extra.get("forwarding"),
         websocket_clients=ctx.ws_clients,
     )
