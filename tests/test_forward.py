@@ -141,3 +141,37 @@ def test_a_client_that_stops_reading_slows_nobody():
     finally:
         sim.terminate()
         sim.wait(10)
+
+
+def test_passive_sends_the_vehicle_not_one_byte_and_names_what_it_lacks():
+    """With --passive mavkin only listens: over 4 s of a vehicle's heartbeats and a 10 Hz
+    RAW_IMU, the vehicle's socket receives nothing, and status names RAW_IMU among the
+    streams under the rate mavkin would ask. The same without --passive gets heartbeats."""
+    for passive in (True, False):
+        vport = free_port(socket.SOCK_DGRAM)
+        vehicle = _udp()
+        vmav = mavlink.MAVLink(None, srcSystem=1, srcComponent=1)
+        args = ["run", f"udpin:127.0.0.1:{vport}", "--no-zenoh"] + (
+            ["--passive"] if passive else []
+        )
+        with Mavkin(*args) as mk:
+            mk.wait_up()
+            heard = []
+            for k in range(40):  # 4 s: heartbeats at 1 Hz, RAW_IMU at 10 Hz
+                if k % 10 == 0:
+                    vehicle.sendto(
+                        vmav.heartbeat_encode(2, 3, 0, 0, 4).pack(vmav), ("127.0.0.1", vport)
+                    )
+                m = vmav.raw_imu_encode(k * 100_000, 0, 0, -1000, 0, 0, 0, 224, 80, -528, 0, 0)
+                vehicle.sendto(m.pack(vmav), ("127.0.0.1", vport))
+                heard += _drain(vehicle, 0.1)
+            link = mk.api("/api/vehicles/1/state")["status"]["link_stats"]
+        if passive:
+            assert heard == []
+            lacking = {x["message"]: x for x in link["streams_lacking"]}
+            assert lacking["RAW_IMU"]["rate_hz"] == pytest.approx(10.0, rel=0.1)
+            assert lacking["RAW_IMU"]["wanted_hz"] == 50.0 and "ATTITUDE" in lacking
+            assert "SIM_STATE" not in lacking  # only a simulator has it
+        else:
+            kinds = {m.get_type() for m in _msgs(heard)}
+            assert "HEARTBEAT" in kinds and "COMMAND_LONG" in kinds

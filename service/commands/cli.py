@@ -76,6 +76,13 @@ def build_parser() -> argparse.ArgumentParser:
         "--gcs-sysid", type=int, default=255, help="our MAVLink system id on links (default 255)"
     )
     run.add_argument(
+        "--passive",
+        action="store_true",
+        help="send the vehicle nothing of ours (no heartbeat, no stream requests, no "
+        "commands), for a link another ground station owns; status then names the "
+        "streams that do not come at the rate mavkin would ask (link_stats.streams_lacking)",
+    )
+    run.add_argument(
         "--out",
         action="append",
         default=[],
@@ -349,7 +356,7 @@ def cmd_run(args) -> int:
         source=args.source, http=args.http, token=args.token or None, insecure=args.insecure,
         cors=list(args.cors), ws_compression=args.ws_compression, web_process=args.web_process, speed=args.speed, record=args.record, duration=args.duration,
         gcs_sysid=args.gcs_sysid, stream_rate=args.stream_rate, status_every=args.status_every,
-        out=list(args.out),
+        out=list(args.out), passive=args.passive,
         signing_key=args.signing_key, signed_only=args.signed_only,
         zenoh=zenoh_options(args), settings=_pipeline_settings(args), sim=_sim_config(args),
     )  # fmt: skip

@@ -45,6 +45,7 @@ class RunOptions:
     duration: float | None = None
     gcs_sysid: int = 255
     out: list[str] = field(default_factory=list)  # --out: forwarding endpoints of a link
+    passive: bool = False  # --passive: send the vehicle nothing of ours
     stream_rate: float = 50.0
     status_every: float = 5.0
     signing_key: str | None = None  # a key file (never the key itself)
@@ -139,15 +140,16 @@ async def run_service(opts: RunOptions) -> int:
         source = open_source(
             opts.source, speed=opts.speed, sim_config=opts.sim, duration=opts.duration,
             gcs_sysid=opts.gcs_sysid, imu_rate=opts.stream_rate, out=tuple(opts.out),
-            **({"signing_key": key} if key is not None else {}),
+            passive=opts.passive, **({"signing_key": key} if key is not None else {}),
         )  # fmt: skip
-        if opts.out and not source.live:
-            raise SourceError(
-                f"--out forwards a live link; {opts.source!r} is not one (give a "
-                "connection string such as udpin:0.0.0.0:14550 or tcp:127.0.0.1:5760)"
-            )
-    elif opts.out:
-        raise SourceError("--out forwards a live link, not 'zenoh'")
+        for flag, given in (("--out", opts.out), ("--passive", opts.passive)):
+            if given and not source.live:
+                raise SourceError(
+                    f"{flag} is for a live link; {opts.source!r} is not one (give a "
+                    "connection string such as udpin:0.0.0.0:14550 or tcp:127.0.0.1:5760)"
+                )
+    elif opts.out or opts.passive:
+        raise SourceError("--out and --passive are for a live link, not 'zenoh'")
     sock = _bind(*opts.http)
     loop = asyncio.get_running_loop()
     store = VehicleStore()
@@ -159,6 +161,8 @@ async def run_service(opts: RunOptions) -> int:
         if zsession is not None:
             settings.publish_rate_hz = opts.zenoh.rate_hz
         session = Session(settings, signed_only=key if opts.signed_only else None)
+        if hasattr(source, "wanted"):  # a live link: status names the streams that lack
+            session.ingestor.wanted = lambda ap: source.wanted(ap, truth=False)
         session.hub.subscribe(store.subscriber())
         actions = LocalActions(session)
         if opts.record:

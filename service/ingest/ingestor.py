@@ -160,6 +160,9 @@ class Ingestor:
         self.vehicles: dict[int, VehicleClock] = {}
         self.on_frame = on_frame
         self._seq = self.stats.seq
+        # a live link's streams wanted of an autopilot (MAV_AUTOPILOT -> [(message, Hz)]):
+        # the link report then names those that do not come at their rate
+        self.wanted: Callable[[int | None], list[tuple[str, float]]] | None = None
 
     # ------------------------------------------------------------------ input
 
@@ -346,7 +349,19 @@ class Ingestor:
                 k: {"count": n, "problem": text} for k, (n, text) in veh.field_checks.items()
             },
             "autopilot": veh.autopilot_report(),
+            **({} if self.wanted is None else {"streams_lacking": self._lacking(veh)}),
         }
+
+    def _lacking(self, veh: VehicleClock) -> list[dict]:
+        """The wanted streams that come at under 90 % of their rate (vehicle time), or not
+        at all, with the rate they come at."""
+        out = []
+        for name, hz in self.wanted(veh.autopilot):
+            meter = veh.rates.get(name)
+            rate = meter.rate_hz if meter is not None else 0.0
+            if rate < 0.9 * hz:
+                out.append({"message": name, "wanted_hz": hz, "rate_hz": round(rate, 2)})
+        return out
 
     def supersede(self, veh: VehicleClock, name: str, t: float, t_host: float) -> None:
         """A message :meth:`seen` like an event but not made one: another message carries

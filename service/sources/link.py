@@ -83,9 +83,13 @@ class LinkSource(Source):
         transport=None,
         signing_key: bytes | None = None,
         out: tuple[str, ...] | list[str] = (),
+        passive: bool = False,
     ) -> None:
         """``out``: endpoints (connection strings) that get every byte from the vehicle
-        and whose bytes go to the vehicle (:mod:`mavkin.sources.forward`)."""
+        and whose bytes go to the vehicle (:mod:`mavkin.sources.forward`). ``passive``:
+        send the vehicle nothing of ours (no heartbeat, no stream request, no command),
+        for a link another ground station owns; endpoints' bytes still go through."""
+        self.passive = passive
         try:
             self.spec = parse_link(spec) if isinstance(spec, str) else spec
             self.transport = transport or open_transport(self.spec)
@@ -160,13 +164,20 @@ class LinkSource(Source):
             )
         )
 
+    def wanted(self, autopilot: int | None, truth: bool = True) -> list[tuple[str, float]]:
+        """The streams mavkin asks of (or, passive, would ask of) this autopilot family,
+        with their rates (Hz); ``truth=False`` leaves out SIM_STATE, which only a
+        simulator sends."""
+        imu = [(name, self.rates["imu"]) for name in quirks_for(autopilot).imu_requests]
+        rest = [(n, self.rates[key]) for n, key in WANTED if truth or n != "SIM_STATE"]
+        return imu + rest
+
     def _start_requests(self, autopilot: int | None) -> None:
         """Ask for the streams: the IMU messages this autopilot family samples in
         (:func:`~mavkin.mavlink.quirks.quirks_for`), then the rest of :data:`WANTED`; and
         once, unacknowledged, for AUTOPILOT_VERSION (the firmware, for status and quirks)."""
-        imu = [(name, self.rates["imu"]) for name in quirks_for(autopilot).imu_requests]
-        self._to_request = imu + [(name, self.rates[key]) for name, key in WANTED]
-        if self.target is not None:
+        self._to_request = self.wanted(autopilot)
+        if self.target is not None and not self.passive:
             sysid, compid = self.target
             self._send(
                 self.mav.command_long_encode(
@@ -281,10 +292,11 @@ class LinkSource(Source):
                         self._handle_control(self._control.get_nowait(), now, out)
                     except queue.Empty:
                         break
-                if now >= next_hb:
+                if now >= next_hb and not self.passive:
                     self._heartbeat()
                     next_hb = now + 1.0
-                self._next_request(now)
+                if not self.passive:
+                    self._next_request(now)
                 if self.link_up and now - self.last_vehicle_heartbeat > self.link_timeout:
                     self.link_up = False
                     sysid, compid = self.target

@@ -196,6 +196,19 @@ class LinkStats(_Open):
     bad_frames: dict[str, int] = Field(default_factory=dict, description="whole stream, by cause")
     rejected: int = Field(0, description="implausible values dropped")
     decode_errors: int = 0
+    field_checks: dict[str, dict] = Field(
+        default_factory=dict,
+        description="IMU fields that failed a physics check, by 'MESSAGE.field': count and "
+        "the latest problem in words",
+    )
+    autopilot: dict | None = Field(
+        None, description="name (family and firmware), family, firmware, quirks, imu_stamp"
+    )
+    streams_lacking: list[dict] | None = Field(
+        None,
+        description="live links: the streams mavkin asks (or with --passive would ask) "
+        "that come at under 90 % of that rate: message, wanted_hz, rate_hz",
+    )
 
 
 class Status(_Open):
