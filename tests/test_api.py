@@ -200,7 +200,10 @@ def _ws_url(service, **params):
 
 
 def test_websocket_rejects_bad_parameters(service):
-    for params in ({"rate": 1000}, {"rate": 0}, {"rate": "fast"}, {"vehicle": "abc"}):
+    for params in (
+        {"rate": 1000}, {"rate": 0}, {"rate": "fast"}, {"vehicle": "abc"}, {"rate": "1e-9"},
+        {"rate": "5e-324"}, {"rate": 0.09}, {"vehicle": "%C2%B2"}, {"vehicle": "0"},
+    ):  # fmt: skip
         with pytest.raises(WS_ERRORS) as info:
             _ws(_ws_url(service, **params)).close()
         assert "422" in str(info.value), params
@@ -208,6 +211,18 @@ def test_websocket_rejects_bad_parameters(service):
 
 def _clients(service) -> int:
     return httpx.get(service.url + "/api/health").json()["websocket_clients"]
+
+
+def test_a_slow_websocket_client_that_closes_is_let_go_at_once(service):
+    """At 0.1 Hz the next tick is 10 s away: the close must end the handler, not the
+    tick. 20 such clients of a vehicle that sends nothing (no alert wakes them either)
+    come and go; none is left counted."""
+    before = _clients(service)
+    for _ in range(20):
+        ws = _ws(_ws_url(service, vehicle=7, rate=0.1))
+        ws.recv(timeout=5)  # hello
+        ws.close()
+    wait_for(lambda: _clients(service) == before, 3, what="the closed clients let go")
 
 
 def test_a_client_gone_mid_websocket_is_let_go_and_the_others_go_on(service):

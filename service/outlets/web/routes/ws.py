@@ -1,7 +1,7 @@
 """WS /ws?vehicle={sysid|all}&rate={hz}: live frames for the dashboard.
 
 Each client has its own latest-value slot: a timer at ``rate`` (default 20 Hz,
-at most 60) sends the newest state of each vehicle that changed since the last
+0.1 to 60) sends the newest state of each vehicle that changed since the last
 frame (a tick that finds nothing new sends at the next change instead), so a slow
 client skips frames and never builds a queue, and nothing it
 does reaches ingestion or the other clients. Alerts and events are never
@@ -31,6 +31,7 @@ from starlette.responses import PlainTextResponse
 router = APIRouter()
 
 DEFAULT_RATE = 20.0
+MIN_RATE = 0.1  # a slower tick would put the next one past any timeout (1e-9: never)
 MAX_RATE = 60.0
 QUEUE_MAX = 256  # alerts and events waiting for one client
 
@@ -78,15 +79,16 @@ def _parse(ws: WebSocket) -> tuple[int | None, float] | str:
     rate_s = ws.query_params.get("rate", str(DEFAULT_RATE))
     want = None
     if vehicle != "all":
-        if not vehicle.isdigit() or not 0 < int(vehicle) < 256:
+        # isdigit alone takes "²" (and int() then fails): ASCII digits only
+        if not (vehicle.isascii() and vehicle.isdigit()) or not 0 < int(vehicle) < 256:
             return f"vehicle must be a sysid (1-255) or 'all', got {vehicle!r}"
         want = int(vehicle)
     try:
         rate = float(rate_s)
     except ValueError:
         return f"rate must be a number of Hz, got {rate_s!r}"
-    if not (math.isfinite(rate) and 0 < rate <= MAX_RATE):
-        return f"rate must be above 0 and at most {MAX_RATE:g} Hz, got {rate_s}"
+    if not (math.isfinite(rate) and MIN_RATE <= rate <= MAX_RATE):
+        return f"rate must be {MIN_RATE:g} to {MAX_RATE:g} Hz, got {rate_s}"
     return want, rate
 
 
@@ -109,6 +111,8 @@ async def websocket(ws: WebSocket) -> None:
     store.listeners.append(client.on_payload)
     ctx.ws_clients += 1
     receiver = asyncio.create_task(_receive(ws))
+    # a close wakes the handler at once, whatever its tick (else it waits for the tick)
+    receiver.add_done_callback(lambda _: client.wake.set())
     try:
         await ws.send_text(
             to_json(
