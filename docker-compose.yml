@@ -34,6 +34,8 @@ services:
       - tcp/zenoh:7447
       - --status-every
       - "10"
+    environment:
+      - MAVKIN_TOKEN  # the dashboard's buttons act here only with the same token
     depends_on:
       - zenoh
       - sitl

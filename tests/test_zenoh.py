@@ -5,6 +5,7 @@ import json
 import math
 import threading
 import time
+import urllib.error
 import urllib.request
 
 import pytest
@@ -62,10 +63,10 @@ class Collector:
             return [v for k, v, _ in self.samples if k.endswith(suffix)]
 
 
-def _ingest(router, *extra):
+def _ingest(router, *extra, headers=None):
     return Mavkin(
         "run", "sim", "--zenoh-mode", "client", "--zenoh-connect", router.endpoint, *extra
-    ).wait_up()
+    ).wait_up(headers=headers)
 
 
 @pytest.fixture(scope="module")
@@ -155,14 +156,61 @@ def test_a_dashboard_fed_from_zenoh_shows_the_ingest_nodes_vehicle(router, inges
         vehicles = view.api("/api/vehicles")
         assert vehicles[0]["sysid"] == 1 and vehicles[0]["online"] is True
         assert view.api("/api/health")["source"] == "zenoh"
-        # the buttons work through zenoh: the drill runs on the ingest node's pipeline
+        # an ingest node without --token acts on nothing from zenoh: the button says why
         req = urllib.request.Request(
             view.url + "/api/vehicles/1/gps-outage?seconds=5", method="POST"
         )
-        with urllib.request.urlopen(req, timeout=10) as r:
-            assert "GPS hidden" in json.loads(r.read())["detail"]
-        wait_for(lambda: (try_json(ingest.url + "/api/vehicles/1/state") or {}).get("position", {}).get("outage"),
-                 10, what="the drill on the ingest node")  # fmt: skip
+        with pytest.raises(urllib.error.HTTPError) as info:
+            urllib.request.urlopen(req, timeout=10)
+        assert info.value.code == 401 and "--token" in json.loads(info.value.read())["detail"]
+        refused = ingest.api("/api/health")["zenoh"]["publisher"]["actions_refused"]
+        assert refused.get("no token", 0) >= 1
+
+
+def test_zenoh_actions_act_only_with_the_nodes_token_and_never_hold_zenoh(router):
+    """An ingest node with --token T: a zenoh get without a token, or with another, is
+    refused (401) and counted, and nothing happens; a dashboard node with the same token
+    runs the drill on the ingest node's pipeline; 300 refused queries at once are all
+    answered and the node keeps ingesting."""
+    auth = {"Authorization": "Bearer T0k3n"}
+    s = router.client()
+    try:
+        with _ingest(router, "--sysid", "9", "--token", "T0k3n", headers=auth) as node:
+            wait_for(lambda: list(s.get("mavkin/vehicle/9/state", timeout=2.0)), 20,
+                     what="vehicle 9 on zenoh")  # fmt: skip
+            for selector in ("mavkin/vehicle/9/action/gps-outage?seconds=5",
+                             "mavkin/vehicle/9/action/gps-outage?seconds=5;token=wrong"):  # fmt: skip
+                (reply,) = list(s.get(selector, timeout=5.0))
+                assert reply.ok is None
+                assert json.loads(reply.err.payload.to_string())["status"] == 401
+            state = node.api("/api/vehicles/9/state", headers=auth)
+            assert not (state.get("position") or {}).get("outage")  # no drill ran
+            refused = node.api("/api/health", headers=auth)["zenoh"]["publisher"]["actions_refused"]
+            assert refused == {"no token given": 1, "wrong token": 1}
+            # a flood of refused queries: every one answered, none waits on another
+            t0 = time.monotonic()
+            handlers = [s.get("mavkin/vehicle/9/action/realign", timeout=10.0) for _ in range(300)]
+            answered = sum(len(list(h)) for h in handlers)
+            assert answered == 300 and time.monotonic() - t0 < 10.0
+            f0 = node.api("/api/health", headers=auth)["ingest"]["framing"]["frames"]
+            wait_for(lambda: node.api("/api/health", headers=auth)["ingest"]["framing"]["frames"] > f0 + 50,
+                     5, what="ingestion going on")  # fmt: skip
+            with Mavkin("run", "zenoh", "--zenoh-mode", "client", "--zenoh-connect",
+                        router.endpoint, "--token", "T0k3n") as view:  # fmt: skip
+                view.wait_up(headers=auth)
+                wait_for(lambda: try_json(view.url + "/api/vehicles/9/state", headers=auth),
+                         20, what="vehicle 9 on the dashboard")  # fmt: skip
+                req = urllib.request.Request(
+                    view.url + "/api/vehicles/9/gps-outage?seconds=5", method="POST", headers=auth
+                )
+                with urllib.request.urlopen(req, timeout=10) as r:
+                    assert "GPS hidden" in json.loads(r.read())["detail"]
+            wait_for(
+                lambda: (node.api("/api/vehicles/9/state", headers=auth).get("position") or {}).get("outage"),
+                10, what="the drill on the ingest node",
+            )  # fmt: skip
+    finally:
+        s.close()
 
 
 def test_liveliness_goes_with_the_ingest_process_and_the_dashboard_marks_it_offline(router):

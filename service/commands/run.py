@@ -176,13 +176,15 @@ async def run_service(opts: RunOptions) -> int:
         if zsession is not None:
             from mavkin.outlets.zenoh.publisher import ZenohPublisher
 
-            publisher = ZenohPublisher(zsession, opts.zenoh.prefix, actions=actions.run, loop=loop)
+            publisher = ZenohPublisher(
+                zsession, opts.zenoh.prefix, actions=actions.run, loop=loop, token=opts.token
+            )
             session.hub.subscribe(publisher)
     else:
         from mavkin.outlets.zenoh.consumer import ZenohActions, ZenohVehicles
 
         consumer = ZenohVehicles(zsession, store, loop, opts.zenoh.prefix)
-        actions = ZenohActions(zsession, opts.zenoh.prefix)
+        actions = ZenohActions(zsession, opts.zenoh.prefix, token=opts.token)
 
     web_proc = None  # the web outlet's own process, with --web-process
 

@@ -135,15 +135,21 @@ class ZenohActions:
     """The dashboard's actions sent to the ingest node that holds the vehicle (its
     ``action`` queryable); implements the web outlet's ``Actions``."""
 
-    def __init__(self, session, prefix: str = "mavkin", timeout: float = 5.0) -> None:
+    def __init__(
+        self, session, prefix: str = "mavkin", timeout: float = 5.0, token: str | None = None
+    ) -> None:
+        """``token``: sent with each action (the ingest node acts only with its own)."""
         self.session = session
         self.prefix = prefix
         self.timeout = timeout
+        self.token = token
 
     async def _ask(self, sysid: int, name: str, params: str = "") -> str:
         from mavkin.outlets.web.context import ActionError
 
-        selector = f"{self.prefix}/vehicle/{sysid}/action/{name}" + (f"?{params}" if params else "")
+        # zenoh separates a selector's parameters with ";"
+        query = ";".join(p for p in (params, f"token={self.token}" if self.token else "") if p)
+        selector = f"{self.prefix}/vehicle/{sysid}/action/{name}" + (f"?{query}" if query else "")
 
         def get():
             return list(self.session.get(selector, timeout=self.timeout))

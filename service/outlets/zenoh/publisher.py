@@ -8,13 +8,20 @@ with congestion control DROP; the rest (alerts, events, status, GPS, position) a
 reliable and BLOCK, which only ever blocks this thread.
 
 Also: a queryable ``{prefix}/vehicle/{sysid}/state`` that answers with the
-latest of everything, and a liveliness token ``{prefix}/vehicle/{sysid}/alive``
-held while the vehicle's link is up.
+latest of everything, a liveliness token ``{prefix}/vehicle/{sysid}/alive``
+held while the vehicle's link is up, and the actions' queryable
+``{prefix}/vehicle/{sysid}/action/{name}?token=T``. An action acts only with the token
+this node's HTTP API takes (``--token``, compared in constant time); a node without one
+refuses every action from zenoh, which reaches beyond this machine where HTTP without a
+token does not. Refusals are counted (``actions_refused`` by cause). An action runs on
+the event loop and is answered from there: zenoh's thread only checks and queues it, and
+at most ``ACTIONS_IN_FLIGHT`` wait at once (more are refused, 429).
 """
 
 from __future__ import annotations
 
 import asyncio
+import hmac
 import logging
 import threading
 import time
@@ -28,6 +35,7 @@ from mavkin.vehicle.updates import Update, to_json
 log = logging.getLogger("mavkin.zenoh")
 
 QUEUE_MAX = 8192  # updates waiting for the publishing thread
+ACTIONS_IN_FLIGHT = 8  # action queries queued to the loop at once; more are refused
 
 # ``await actions(sysid, name, params)`` -> what was done, in words (raises ActionError)
 ActionRunner = Callable[[int, str, dict], Awaitable[str]]
@@ -43,9 +51,16 @@ class ZenohPublisher:
         queue_max: int = QUEUE_MAX,
         actions: ActionRunner | None = None,
         loop: asyncio.AbstractEventLoop | None = None,
+        token: str | None = None,
     ) -> None:
+        """``token``: the credential an action query must carry (``?token=T``); None
+        refuses them all."""
         import zenoh
 
+        self._token = token
+        self.actions_refused: Counter = Counter()
+        self._in_flight = 0
+        self._flight_lock = threading.Lock()
         self._z = zenoh
         self.session = session
         self.prefix = prefix
@@ -173,21 +188,63 @@ class ZenohPublisher:
                     self.errors[type(exc).__name__] += 1
 
     def _on_action(self, query) -> None:
-        """``{prefix}/vehicle/{sysid}/action/{realign|gps-outage}[?seconds=S]``: run it on
-        the event loop (where the pipelines live) and reply with what was done."""
-        z = self._z
+        """``{prefix}/vehicle/{sysid}/action/{realign|gps-outage}?token=T[;seconds=S]``:
+        checked here, run on the event loop (where the pipelines live) and answered from
+        there with what was done; zenoh's thread never waits for it."""
         key = str(query.key_expr)
-        parts = key.split("/")
+        params = dict(query.parameters) if query.parameters else {}
+        given = params.pop("token", None)
+        if self._token is None:
+            return self._refuse(query, "no token", 401,
+                                "this node has no --token: actions over zenoh need one (give "
+                                "the same token to this node and to the dashboard)")  # fmt: skip
+        if given is None or not hmac.compare_digest(given.encode(), self._token.encode()):
+            cause = "no token given" if given is None else "wrong token"
+            return self._refuse(query, cause, 401, f"{cause}: add ?token=TOKEN to the selector")
+        with self._flight_lock:
+            if self._in_flight >= ACTIONS_IN_FLIGHT:
+                busy = True
+            else:
+                busy = False
+                self._in_flight += 1
+        if busy:
+            return self._refuse(query, "busy", 429, "too many actions in flight: try again")
         try:
+            parts = key.split("/")
             sysid, name = int(parts[-3]), parts[-1]
-            params = dict(query.parameters) if query.parameters else {}
             fut = asyncio.run_coroutine_threadsafe(self._actions(sysid, name, params), self._loop)
-            detail = fut.result(timeout=5.0)
+        except Exception as exc:
+            self._done()
+            return self._reply_error(query, exc)
+        fut.add_done_callback(lambda f: self._answer(query, key, sysid, name, f))
+
+    def _answer(self, query, key: str, sysid: int, name: str, fut) -> None:
+        z = self._z
+        try:
+            detail = fut.result()
             query.reply(key, to_json({"sysid": sysid, "action": name, "detail": detail}),
                         encoding=z.Encoding.APPLICATION_JSON)  # fmt: skip
         except Exception as exc:  # the asker gets the reason; we keep serving
-            status = getattr(exc, "status", 400)
+            self._reply_error(query, exc)
+        finally:
+            self._done(query)
+
+    def _done(self, query=None) -> None:
+        with self._flight_lock:
+            self._in_flight -= 1
+        if query is not None:
+            query.drop()  # the reply is final: the asker's get() ends now
+
+    def _refuse(self, query, cause: str, status: int, detail: str) -> None:
+        self.actions_refused[cause] += 1
+        query.reply_err(to_json({"status": status, "detail": detail}))
+
+    def _reply_error(self, query, exc: Exception) -> None:
+        status = getattr(exc, "status", 400)
+        try:
             query.reply_err(to_json({"status": status, "detail": str(exc) or type(exc).__name__}))
+        except Exception as err:
+            self.errors[type(err).__name__] += 1
 
     # -------------------------------------------------------------- the end
 
@@ -221,4 +278,5 @@ class ZenohPublisher:
             "queued": len(self._queue),
             "dropped": self.dropped,
             "errors": dict(self.errors),
+            "actions_refused": dict(self.actions_refused),
         }
