@@ -122,11 +122,14 @@ def test_bad_parameters_get_422_and_unknown_vehicles_404(http):
         assert r.status_code == 422, (path, params, r.text)
     for seconds in (0, -5, 1e6):
         assert (
-            http.post("/api/vehicles/1/gps-outage", params={"seconds": seconds}).status_code == 422
+            http.post(
+                "/api/vehicles/1/gps-outage", params={"seconds": seconds}, json={}
+            ).status_code
+            == 422
         )
     r = http.get("/api/vehicles/42/state")
     assert r.status_code == 404 and "no vehicle with sysid 42" in r.json()["detail"]
-    assert http.post("/api/vehicles/42/realign").status_code == 404
+    assert http.post("/api/vehicles/42/realign", json={}).status_code == 404
 
 
 def test_export_of_a_range_as_csv_and_json_lines(http):
@@ -145,14 +148,14 @@ def test_export_of_a_range_as_csv_and_json_lines(http):
 
 
 def test_the_gps_outage_drill_and_realign_on_the_live_stream(http):
-    r = http.post("/api/vehicles/1/gps-outage", params={"seconds": 3})
+    r = http.post("/api/vehicles/1/gps-outage", params={"seconds": 3}, json={})
     assert r.status_code == 200 and "GPS hidden" in r.json()["detail"]
     wait_for(lambda: http.get("/api/vehicles/1/state").json()["position"]["outage"], 10,
              what="fixes hidden by the drill")  # fmt: skip
     out = wait_for(lambda: http.get("/api/vehicles/1/metrics").json()["dead_reckoning"]["outage"],
                    15, what="the drill's score")  # fmt: skip
     assert out["seconds"] == 3 and out["error_m"] is not None and out["distance_m"] >= 0
-    r = http.post("/api/vehicles/1/realign")
+    r = http.post("/api/vehicles/1/realign", json={})
     assert r.status_code == 200 and "restarts alignment" in r.json()["detail"]
     # the filter goes through initialisation again, then is aligned
     wait_for(lambda: http.get("/api/vehicles/1/state").json()["status"]["filter"]["initialising"],
@@ -393,7 +396,7 @@ def test_a_slow_websocket_client_skips_frames_and_slows_nobody(service):
         t.start()
     assert ready["fast"].wait(10) and ready["slow"].wait(10)
     # a realign now: the filter initialises again, and says so (an event) when it is ready
-    assert httpx.post(service.url + "/api/vehicles/1/realign").status_code == 200
+    assert httpx.post(service.url + "/api/vehicles/1/realign", json={}).status_code == 200
     t0 = time.monotonic()
     health_ms = []
     while time.monotonic() - t0 < 10.0:  # the API stays quick meanwhile
@@ -441,7 +444,7 @@ def test_with_a_token_rest_and_websocket_answer_401_without_it():
         # the token in the wrong place (a query parameter on REST) is not accepted
         assert httpx.get(m.url + "/api/health", params={"token": token}).status_code == 401
         assert httpx.get(m.url + "/api/vehicles/1/state").status_code == 401
-        assert httpx.post(m.url + "/api/vehicles/1/realign").status_code == 401
+        assert httpx.post(m.url + "/api/vehicles/1/realign", json={}).status_code == 401
         assert httpx.get(m.url + "/").status_code == 200  # the page holds no data
         with pytest.raises(WS_ERRORS) as info:
             _ws(f"ws://127.0.0.1:{m.port}/ws?vehicle=all").close()
@@ -491,3 +494,36 @@ def test_a_busy_http_port_is_a_clear_error():
         s.close()
     assert res.returncode == 2 and f"cannot serve HTTP on 127.0.0.1:{port}" in res.stderr
     assert "Traceback" not in res.stderr
+
+
+def test_other_sites_in_the_users_browser_are_kept_out(service):
+    """A page of another site (or a DNS-rebinding one) cannot act on a tokenless service
+    on loopback: a text/plain POST (a CORS 'simple request', no preflight) is 415, a POST
+    or websocket with another Origin 403, a Host that is not the service's 421; the
+    service's own page (same Origin, JSON) acts, and so does a client with no Origin."""
+    url = service.url + "/api/vehicles/1/realign"
+    own = f"http://127.0.0.1:{service.port}"
+    plain = httpx.post(
+        url, content=b"x", headers={"Content-Type": "text/plain", "Origin": "http://evil.example"}
+    )
+    assert plain.status_code in (403, 415)
+    assert httpx.post(url, content=b"x", headers={"Content-Type": "text/plain"}).status_code == 415
+    assert httpx.post(url, json={}, headers={"Origin": "http://evil.example"}).status_code == 403
+    assert httpx.post(url, json={}, headers={"Origin": own}).status_code == 200
+    assert httpx.post(url, json={}).status_code == 200
+    rebound = httpx.get(
+        service.url + "/api/vehicles", headers={"Host": f"evil.example:{service.port}"}
+    )
+    assert rebound.status_code == 421 and "--allow-host" in rebound.json()["detail"]
+    assert (
+        httpx.get(
+            service.url + "/api/vehicles", headers={"Host": f"localhost:{service.port}"}
+        ).status_code
+        == 200
+    )
+    with pytest.raises(WS_ERRORS):
+        _ws(
+            _ws_url(service, vehicle=1), additional_headers={"Origin": "http://evil.example"}
+        ).close()
+    with _ws(_ws_url(service, vehicle=1), additional_headers={"Origin": own}) as ws:
+        assert json.loads(ws.recv(timeout=5))["type"] == "hello"

@@ -110,13 +110,13 @@ def test_actions_and_their_refusals_cross_to_the_ingest_process_and_back():
                         pass
                     assert time.monotonic() < deadline, "the web process did not serve"
                     await asyncio.sleep(0.1)
-                r = await c.post("/api/vehicles/7/realign")
+                r = await c.post("/api/vehicles/7/realign", json={})
                 assert r.status_code == 409 and "not flying" in r.json()["detail"]
-                r = await c.post("/api/vehicles/7/gps-outage?seconds=12")
+                r = await c.post("/api/vehicles/7/gps-outage?seconds=12", json={})
                 assert r.status_code == 200
                 assert r.json()["detail"] == "vehicle 7: GPS hidden for 12 s"
                 # a vehicle the mirror has not got is refused there, never asked for
-                assert (await c.post("/api/vehicles/8/realign")).status_code == 404
+                assert (await c.post("/api/vehicles/8/realign", json={})).status_code == 404
             assert actions.calls == [("realign", 7), ("gps_outage", 7, 12.0)]
             pid = proc.pid
         finally:

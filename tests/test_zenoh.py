@@ -158,7 +158,10 @@ def test_a_dashboard_fed_from_zenoh_shows_the_ingest_nodes_vehicle(router, inges
         assert view.api("/api/health")["source"] == "zenoh"
         # an ingest node without --token acts on nothing from zenoh: the button says why
         req = urllib.request.Request(
-            view.url + "/api/vehicles/1/gps-outage?seconds=5", method="POST"
+            view.url + "/api/vehicles/1/gps-outage?seconds=5",
+            method="POST",
+            data=b"{}",
+            headers={"Content-Type": "application/json"},
         )
         with pytest.raises(urllib.error.HTTPError) as info:
             urllib.request.urlopen(req, timeout=10)
@@ -201,8 +204,9 @@ def test_zenoh_actions_act_only_with_the_nodes_token_and_never_hold_zenoh(router
                 wait_for(lambda: try_json(view.url + "/api/vehicles/9/state", headers=auth),
                          20, what="vehicle 9 on the dashboard")  # fmt: skip
                 req = urllib.request.Request(
-                    view.url + "/api/vehicles/9/gps-outage?seconds=5", method="POST", headers=auth
-                )
+                    view.url + "/api/vehicles/9/gps-outage?seconds=5", method="POST",
+                    data=b"{}", headers={**auth, "Content-Type": "application/json"},
+                )  # fmt: skip
                 with urllib.request.urlopen(req, timeout=10) as r:
                     assert "GPS hidden" in json.loads(r.read())["detail"]
             wait_for(

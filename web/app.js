@@ -604,7 +604,10 @@
     if (S.sysid === null) { out.textContent = "no vehicle selected"; return; }
     out.textContent = label + "...";
     try {
-      const r = await api(`/api/vehicles/${S.sysid}/${path}`, { method: "POST" });
+      // a JSON POST: the service refuses any other (a page of another site cannot send one)
+      const r = await api(`/api/vehicles/${S.sysid}/${path}`, {
+        method: "POST", headers: { "Content-Type": "application/json" }, body: "{}",
+      });
       out.textContent = r.detail;
     } catch (e) {
       out.textContent = label + " failed: " + e.message;

@@ -260,3 +260,11 @@ def add_web_options(p: argparse.ArgumentParser) -> None:
         metavar="ORIGIN",
         help="allow this web origin to call the API from a browser (repeatable; default none)",
     )
+    g.add_argument(
+        "--allow-host",
+        action="append",
+        default=[],
+        metavar="NAME",
+        help="a name this service may be reached by besides its --http address (repeatable; "
+        "a request with another Host header is refused, as a DNS-rebinding page's is)",
+    )

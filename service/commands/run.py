@@ -19,7 +19,7 @@ from dataclasses import dataclass, field
 from mavkin.mavlink.signing import load_key, strip_setup_signing
 from mavkin.outlets.web.app import create_app, web_server
 from mavkin.outlets.web.context import ActionError, WebContext
-from mavkin.outlets.web.security import is_loopback
+from mavkin.outlets.web.security import allowed_hosts, is_loopback
 from mavkin.outlets.zenoh.options import ZenohOptions, connectivity, open_session
 from mavkin.session import Session
 from mavkin.sim import SimConfig
@@ -38,6 +38,7 @@ class RunOptions:
     token: str | None = None
     insecure: bool = False
     cors: list[str] = field(default_factory=list)
+    allow_hosts: list[str] = field(default_factory=list)  # --allow-host: Host names besides --http
     ws_compression: bool = True  # per-message deflate on the websocket
     web_process: bool = False  # the web outlet in a child process (mavkin.outlets.web.process)
     speed: float = 1.0
@@ -218,6 +219,7 @@ async def run_service(opts: RunOptions) -> int:
         config = WebConfig(
             source=name, token=opts.token, cors=list(opts.cors),
             ws_compression=opts.ws_compression, actions=actions is not None,
+            hosts=allowed_hosts(opts.http[0], opts.allow_hosts),
         )  # fmt: skip
         web_proc = WebProcess(store, sock, config, actions=actions, health=health, say=_say)
         try:
@@ -227,7 +229,8 @@ async def run_service(opts: RunOptions) -> int:
         web = asyncio.create_task(web_proc.run())
     else:
         ctx = WebContext(store=store, source=name, actions=actions, health=health, token=opts.token)
-        server = web_server(create_app(ctx, cors=opts.cors), ws_compression=opts.ws_compression)
+        app = create_app(ctx, cors=opts.cors, hosts=allowed_hosts(opts.http[0], opts.allow_hosts))
+        server = web_server(app, ws_compression=opts.ws_compression)
         web = asyncio.create_task(server.serve(sockets=[sock]))
     stop = asyncio.Event()
     for sig in (signal.SIGINT, signal.SIGTERM):

@@ -16,7 +16,7 @@ from mavkin import __version__
 from mavkin.outlets.web.context import WebContext
 from mavkin.outlets.web.models import problems
 from mavkin.outlets.web.routes import actions, health, vehicles, ws
-from mavkin.outlets.web.security import require_token
+from mavkin.outlets.web.security import BrowserRules, require_token
 
 WEB_DIR = os.path.dirname(os.path.abspath(mavkin.web.__file__))
 WS_MAX_BYTES = 64 * 1024  # a dashboard sends nothing big
@@ -38,7 +38,10 @@ def web_server(app, *, ws_compression: bool = True):
     return server
 
 
-def create_app(ctx: WebContext, cors: list[str] | None = None):
+def create_app(ctx: WebContext, cors: list[str] | None = None, hosts: frozenset | None = None):
+    """The app. ``cors``: web origins allowed to call the API; ``hosts``: the names a
+    request's Host may carry (:func:`~mavkin.outlets.web.security.allowed_hosts`; None:
+    any)."""
     app = FastAPIOffline(
         title="mavkin",
         version=__version__,
@@ -61,6 +64,7 @@ def create_app(ctx: WebContext, cors: list[str] | None = None):
             allow_methods=["GET", "POST"],
             allow_headers=["Authorization"],
         )
+    app.add_middleware(BrowserRules, hosts=hosts, origins=cors)  # outermost: first to see
     # StaticFiles resolves every path inside WEB_DIR: nothing outside it is served
     app.mount("/static", StaticFiles(directory=WEB_DIR), name="static")
 

@@ -33,6 +33,7 @@ class WebConfig:
     ws_compression: bool = True
     started: float = field(default_factory=time.time)
     actions: bool = True  # whether the ingest process takes the dashboard's actions
+    hosts: frozenset | None = None  # the Host names allowed (security.allowed_hosts)
 
 
 class ParentLink:
@@ -157,7 +158,8 @@ async def _serve(down, up, sock: socket.socket, config: WebConfig) -> None:
         store=store, source=config.source, actions=link if config.actions else None,
         health=link.health, token=config.token, started=config.started,
     )  # fmt: skip
-    server = web_server(create_app(ctx, cors=config.cors), ws_compression=config.ws_compression)
+    app = create_app(ctx, cors=config.cors, hosts=config.hosts)
+    server = web_server(app, ws_compression=config.ws_compression)
     sock.setblocking(False)
     web = asyncio.create_task(server.serve(sockets=[sock]))
     link.start()

@@ -192,6 +192,14 @@ class ZenohPublisher:
         checked here, run on the event loop (where the pipelines live) and answered from
         there with what was done; zenoh's thread never waits for it."""
         key = str(query.key_expr)
+        try:
+            sysid, name = int(key.split("/")[-3]), key.split("/")[-1]
+        except (ValueError, IndexError):
+            return  # not a key of ours
+        with self._lock:
+            ours = sysid in self._latest
+        if not ours:
+            return  # another node's vehicle: it answers, this one stays silent
         params = dict(query.parameters) if query.parameters else {}
         given = params.pop("token", None)
         if self._token is None:
@@ -210,8 +218,6 @@ class ZenohPublisher:
         if busy:
             return self._refuse(query, "busy", 429, "too many actions in flight: try again")
         try:
-            parts = key.split("/")
-            sysid, name = int(parts[-3]), parts[-1]
             fut = asyncio.run_coroutine_threadsafe(self._actions(sysid, name, params), self._loop)
         except Exception as exc:
             self._done()
