@@ -11,7 +11,7 @@ import time
 
 from mavkin.sim import SimConfig, Simulator
 
-from .live import Mavkin, free_port, get_json
+from .live import Mavkin, free_port, get_json, wait_for
 
 SECONDS = 10.0  # of real time at 400 Hz IMU, 50 Hz attitude and truth, 5 Hz GPS
 
@@ -74,3 +74,24 @@ def test_a_400_hz_recording_holds_every_frame_received_across_sigterm(tmp_path):
     assert got == sent[: len(got)]  # byte for byte, in order, nothing lost or duplicated
     imu = sum(1 for p in got if p[7] == 27)
     assert imu > 0.9 * 400 * (SECONDS - 1.0)  # the IMU really ran at 400 Hz throughout
+
+
+def test_a_full_disk_stops_the_recording_with_one_line_and_ingestion_goes_on():
+    """/dev/full refuses every write with ENOSPC, as a full disk does: one line says the
+    recording stopped, health says so too, ingestion goes on, no traceback, exit 0."""
+    with Mavkin("run", "sim", "--no-zenoh", "--record", "/dev/full") as mk:
+        mk.wait_up()
+
+        def failed():
+            return get_json(mk.url + "/api/health")["recording"]["failed"]
+
+        why = wait_for(failed, 20, what="the recording's failure")
+        assert "No space left on device" in why and "/dev/full" in why
+        f0 = get_json(mk.url + "/api/health")["ingest"]["framing"]["frames"]
+        wait_for(lambda: get_json(mk.url + "/api/health")["ingest"]["framing"]["frames"] > f0 + 100,
+                 10, what="ingestion going on")  # fmt: skip
+        rec = get_json(mk.url + "/api/health")["recording"]
+        assert rec["lost"] > 0
+    assert mk.proc.returncode == 0
+    assert "Traceback" not in mk.stderr
+    assert [ln for ln in mk.stderr.splitlines() if "No space left" in ln] == [f"mavkin: {why}"]

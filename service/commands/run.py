@@ -167,7 +167,7 @@ async def run_service(opts: RunOptions) -> int:
         session.hub.subscribe(store.subscriber())
         actions = LocalActions(session)
         if opts.record:
-            recorder = TlogWriter(opts.record)
+            recorder = TlogWriter(opts.record, on_fail=_say)
             # SETUP_SIGNING carries a key: it never goes into a recording
             session.subscribe_frames(
                 lambda frame, t_host: (
@@ -207,6 +207,8 @@ async def run_service(opts: RunOptions) -> int:
             out["zenoh"]["session"] = connectivity(zsession)  # routers 0: the router is gone
         if web_proc is not None:
             out["web_process"] = web_proc.stats()
+        if recorder is not None:
+            out["recording"] = recorder.stats()
         if getattr(source, "endpoints", None):
             out["forwarding"] = source.forward_stats()
         return out
@@ -275,7 +277,8 @@ async def run_service(opts: RunOptions) -> int:
             zsession.close()
         if recorder is not None:
             recorder.close()
-            _say(f"recorded {recorder.frames} frames to {recorder.path}")
+            if recorder.failed is None:
+                _say(f"recorded {recorder.frames} frames to {recorder.path}")
         sock.close()
     return rc
 

@@ -35,9 +35,9 @@ def open_source(
             "replays to its end, a link runs until Ctrl-C or SIGTERM"
         )
     lower = s.lower()
-    if lower.endswith(LOG_SUFFIXES) or os.path.isfile(s):
-        if not os.path.exists(s):
-            raise SourceError(f"log file not found: {s!r}")
+    # a device path is a serial link (parse_link), anything else that exists is a log
+    if lower.endswith(LOG_SUFFIXES) or (os.path.lexists(s) and not s.startswith("/dev/")):
+        _check_regular(s)
         if lower.endswith(".bin"):
             from mavkin.sources.dataflash import DataFlashSource
 
@@ -52,6 +52,30 @@ def open_source(
     from mavkin.sources.link import LinkSource
 
     return LinkSource(s, **link_options)
+
+
+def _check_regular(path: str) -> None:
+    """A log is a regular file: a FIFO would block the replay for ever, a device never
+    ends, a folder is for ``analyze``; each is named for what it is."""
+    import stat
+
+    if os.path.islink(path) and not os.path.exists(path):
+        raise SourceError(f"{path!r} is a link to {os.readlink(path)!r}, which does not exist")
+    try:
+        mode = os.stat(path).st_mode
+    except FileNotFoundError:
+        raise SourceError(f"log file not found: {path!r}") from None
+    except OSError as exc:
+        raise SourceError(f"cannot read {path!r}: {exc.strerror}") from None
+    if stat.S_ISREG(mode):
+        return
+    what = (
+        "a FIFO" if stat.S_ISFIFO(mode) else "a device" if stat.S_ISCHR(mode) or stat.S_ISBLK(mode)
+        else "a folder (give its logs to 'mavkin analyze')" if stat.S_ISDIR(mode)
+        else "a socket" if stat.S_ISSOCK(mode) else "not a regular file"
+    )  # fmt: skip
+    hint = " (a serial link is DEVICE,BAUD, e.g. /dev/ttyACM0,115200)" if "device" in what else ""
+    raise SourceError(f"{path!r} is {what}, not a log file{hint}")
 
 
 __all__ = ["LOG_SUFFIXES", "Source", "SourceError", "open_source"]

@@ -111,29 +111,58 @@ class TlogSource(Source):
 class TlogWriter:
     """Appends frames as tlog records; flushed every ``flush_s`` and on close.
 
-    Safe to call from one thread (the service's loop).
+    Safe to call from one thread (the service's loop). A write error (the disk full, the
+    device gone) ends the recording, never ingestion: ``failed`` then says why in words,
+    ``on_fail`` (if given) hears it once, and later frames are counted in ``lost``.
     """
 
-    def __init__(self, path: str, flush_s: float = 0.5) -> None:
+    def __init__(self, path: str, flush_s: float = 0.5, on_fail=None) -> None:
         try:
             self._f = open(path, "wb")  # noqa: SIM115 - closed in close()
         except OSError as exc:
             raise SourceError(f"cannot write recording {path!r}: {exc.strerror}") from None
         self.path = path
         self.frames = 0
+        self.lost = 0
+        self.failed: str | None = None
+        self.on_fail = on_fail
         self._flush_s = flush_s
         self._last_flush = time.monotonic()
 
     def write(self, t_host: float, raw: bytes) -> None:
-        self._f.write(_TS.pack(int(t_host * 1e6)) + raw)
-        self.frames += 1
-        now = time.monotonic()
-        if now - self._last_flush >= self._flush_s:
-            self._f.flush()
-            self._last_flush = now
+        if self.failed is not None:
+            self.lost += 1
+            return
+        try:
+            self._f.write(_TS.pack(int(t_host * 1e6)) + raw)
+            self.frames += 1
+            now = time.monotonic()
+            if now - self._last_flush >= self._flush_s:
+                self._f.flush()
+                self._last_flush = now
+        except OSError as exc:
+            self._fail(exc)
+
+    def _fail(self, exc: OSError) -> None:
+        self.failed = (
+            f"recording to {self.path!r} stopped after {self.frames} frames: {exc.strerror or exc}"
+        )
+        try:
+            self._f.close()
+        except OSError:
+            pass  # what was buffered is lost with the disk that refused it
+        if self.on_fail is not None:
+            self.on_fail(self.failed)
+
+    def stats(self) -> dict:
+        return {"path": self.path, "frames": self.frames, "lost": self.lost, "failed": self.failed}
 
     def close(self) -> None:
-        if not self._f.closed:
+        if self.failed is not None or self._f.closed:
+            return
+        try:
             self._f.flush()
             os.fsync(self._f.fileno())
             self._f.close()
+        except OSError as exc:
+            self._fail(exc)

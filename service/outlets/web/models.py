@@ -300,6 +300,11 @@ class Health(BaseModel):
     vehicles_dropped: int = Field(0, description="updates of vehicles past the 255 kept")
     ingest: dict | None = Field(None, description="framing and ingestion counts (local sources)")
     zenoh: dict | None = Field(None, description="publisher or consumer counts")
+    recording: dict | None = Field(
+        None,
+        description="with --record: path, frames written, frames lost after a write error, "
+        "and failed (why the recording stopped, in words) or null",
+    )
     forwarding: list[dict] | None = Field(
         None,
         description="with --out: each endpoint's chunks and bytes to and from it, chunks "

@@ -26,5 +26,6 @@ async def health(request: Request) -> Health:
         zenoh=extra.get("zenoh"),
         web_process=extra.get("web_process"),
         forwarding=extra.get("forwarding"),
+        recording=extra.get("recording"),
         websocket_clients=ctx.ws_clients,
     )
