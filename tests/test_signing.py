@@ -99,3 +99,48 @@ def test_signed_only_without_a_key_is_a_clear_error():
         capture_output=True, text=True, timeout=60,
     )  # fmt: skip
     assert res.returncode == 2 and "--signing-key" in res.stderr and "Traceback" not in res.stderr
+
+
+def test_with_signed_only_an_unsigned_sender_cannot_take_the_udpin_link(tmp_path):
+    """An unsigned sender's HEARTBEAT comes first, from another address (sysid 2); the
+    signed vehicle's after it. The link locks onto the signed vehicle: it hears our
+    HEARTBEATs and stream requests, the impostor hears nothing."""
+    import socket
+
+    from .live import Mavkin, free_port, wait_for
+
+    keyfile = tmp_path / "link.key"
+    keyfile.write_text(KEY.hex())
+    port = free_port(socket.SOCK_DGRAM)
+    socks = []
+    for _ in range(2):
+        s = socket.socket(socket.AF_INET, socket.SOCK_DGRAM)
+        s.bind(("127.0.0.1", 0))
+        s.settimeout(0.05)
+        socks.append(s)
+    impostor, vehicle = socks
+    bad, good = _vehicle(None, sysid=2), _vehicle(KEY)
+    heard = {"impostor": [], "vehicle": []}
+
+    def listen():
+        for name, s in (("impostor", impostor), ("vehicle", vehicle)):
+            try:
+                heard[name].append(s.recv(65535))
+            except TimeoutError:
+                pass
+
+    with Mavkin("run", f"udpin:127.0.0.1:{port}", "--signing-key", str(keyfile),
+                "--signed-only", "--no-zenoh") as mk:  # fmt: skip
+        mk.wait_up()
+        impostor.sendto(_hb(bad), ("127.0.0.1", port))
+        time.sleep(0.2)  # the impostor is heard first: it had its chance to take the lock
+        for _ in range(30):  # 3 s of both talking
+            impostor.sendto(_hb(bad), ("127.0.0.1", port))
+            vehicle.sendto(_hb(good), ("127.0.0.1", port))
+            listen()
+            time.sleep(0.05)
+        wait_for(lambda: listen() or heard["vehicle"], 5, what="mavkin to answer the vehicle")
+    assert heard["impostor"] == []
+    framer = Framer()
+    frames = [f for d in heard["vehicle"] for f in framer.feed(d)]
+    assert {f.sysid for f in frames} == {255} and any(f.msgid == 0 for f in frames)

@@ -141,7 +141,8 @@ async def run_service(opts: RunOptions) -> int:
         source = open_source(
             opts.source, speed=opts.speed, sim_config=opts.sim, duration=opts.duration,
             gcs_sysid=opts.gcs_sysid, imu_rate=opts.stream_rate, out=tuple(opts.out),
-            passive=opts.passive, **({"signing_key": key} if key is not None else {}),
+            passive=opts.passive, signed_only=opts.signed_only,
+            **({"signing_key": key} if key is not None else {}),
         )  # fmt: skip
         for flag, given in (("--out", opts.out), ("--passive", opts.passive)):
             if given and not source.live:

@@ -9,6 +9,7 @@ The key is secret: nothing here logs or prints it.
 from __future__ import annotations
 
 import hashlib
+import hmac
 import struct
 import time
 from collections import OrderedDict
@@ -50,6 +51,14 @@ def load_key(path: str) -> bytes:
 def now_timestamp() -> int:
     """The current signing timestamp (10 us units since 2015-01-01)."""
     return int((time.time() - EPOCH_2015) * 100_000)
+
+
+def signed_with(raw: bytes, key: bytes) -> bool:
+    """Whether a whole frame (MAVLink 2, its raw bytes) carries a signature made with
+    ``key``; its timestamp is not checked here (:class:`SignatureChecker` does that)."""
+    if len(raw) < 12 + SIGNATURE_LEN or raw[0] != 0xFD or not raw[2] & 0x01:
+        return False
+    return hmac.compare_digest(hashlib.sha256(key + raw[:-6]).digest()[:6], raw[-6:])
 
 
 class SignatureChecker:

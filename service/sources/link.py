@@ -84,12 +84,16 @@ class LinkSource(Source):
         signing_key: bytes | None = None,
         out: tuple[str, ...] | list[str] = (),
         passive: bool = False,
+        signed_only: bool = False,
     ) -> None:
         """``out``: endpoints (connection strings) that get every byte from the vehicle
         and whose bytes go to the vehicle (:mod:`mavkin.sources.forward`). ``passive``:
         send the vehicle nothing of ours (no heartbeat, no stream request, no command),
         for a link another ground station owns; endpoints' bytes still go through."""
         self.passive = passive
+        # --signed-only: a udpin link locks onto a peer only for a HEARTBEAT signed with
+        # the key, so that an unsigned sender never receives what we send the vehicle
+        self._lock_key = signing_key if signed_only else None
         try:
             self.spec = parse_link(spec) if isinstance(spec, str) else spec
             self.transport = transport or open_transport(self.spec)
@@ -336,7 +340,7 @@ class LinkSource(Source):
             if data:
                 for ep in self.endpoints:
                     ep.put(data)
-                if may_lock and t.wants_peer and autopilot_heartbeat(data):
+                if may_lock and t.wants_peer and autopilot_heartbeat(data, self._lock_key):
                     t.lock(t.last_addr)
                 yield time.time(), data
 
