@@ -183,3 +183,28 @@ def test_the_sitl_squares_accelerometer_bias_is_learnt_as_the_zero_its_parameter
     assert np.all(sd < 0.02) and np.all(np.abs(est) < 3 * sd), (est, sd)
     assert np.all(np.abs(ab["applied_mps2"]) < 0.005), ab
     assert "accelerometer bias (body, m/s^2): x " in format_table(sitl_report)
+
+
+@pytest.mark.parametrize(
+    "name",
+    ["copter_real_dronekit_la_log171.bin", "copter_real_ardudiscuss_pixhawk_althold_fall.bin",
+     "copter_real_ardudiscuss_pixhawk_althold_hover.bin"],
+)  # fmt: skip
+def test_a_real_dataflash_log_is_one_boot_as_long_as_its_imu_records_say(name):
+    """The real DataFlash logs are each one boot. ArduCopter 3.3's records carry TimeMS, but
+    its GPS's TimeMS is the GPS time of week (boot time is T): read as the clock, it gave
+    626,783,387 s, 256 segments and 1,037 reboots. The duration and the IMU records' time
+    span are read here with pymavlink on its own."""
+    from pymavlink import DFReader
+
+    path = shared_log(name)
+    r = DFReader.DFReader_binary(path, zero_time_base=True)
+    first = last = None
+    while (m := r.recv_match(type="IMU")) is not None:
+        t = m.TimeUS * 1e-6 if hasattr(m, "TimeUS") else m.TimeMS * 1e-3
+        first = t if first is None else first
+        last = t
+    report = analyze(path, progress=False)
+    (v,) = report["vehicles"]
+    assert v["reboots"] == 0 and len(v["segments"]) == 1
+    assert report["duration_s"] == pytest.approx(last - first, abs=2.0)

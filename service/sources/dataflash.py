@@ -55,10 +55,17 @@ def _report(kind: str, m, t: float):
     return None
 
 
-def _t(m) -> float | None:
+def _t(m, kind: str) -> float | None:
+    """A record's boot time, s. ``TimeUS`` where the log has it; older logs (ArduCopter
+    3.3 and before) have ``TimeMS``, except GPS, whose ``TimeMS`` is the GPS time of week
+    and whose boot time is ``T``: read as boot time, each fix jumped the clock by days
+    and every IMU record after it was a reboot."""
     us = getattr(m, "TimeUS", None)
     if us is not None:
         return us * 1e-6
+    if kind == "GPS":
+        ms = getattr(m, "T", None)
+        return ms * 1e-3 if ms is not None else None
     ms = getattr(m, "TimeMS", None)
     return ms * 1e-3 if ms is not None else None
 
@@ -170,6 +177,7 @@ class DataFlashSource(Source):
         r = self._reader
         noise = self._noise
         mag = None
+        last_t = None
         yield Heartbeat(SYSID, COMPID, 0.0, 0.0, 0, 3, 0, 0, 0, 3)
         while not self._closed.is_set():
             try:
@@ -191,9 +199,12 @@ class DataFlashSource(Source):
             self.pos = getattr(r, "offset", self.pos)
             kind = m.get_type()
             self._records[kind] = self._records.get(kind, 0) + 1
-            t = _t(m)
+            t = _t(m, kind)
             if t is None:
-                continue
+                if kind != "MSG" or last_t is None:
+                    continue
+                t = last_t  # an old log's MSG has no time: it comes when it is written
+            last_t = t
             t_host = t
             if kind == "MAG" and getattr(m, "I", 0) == 0:
                 mag = (m.MagX * 1e-3, m.MagY * 1e-3, m.MagZ * 1e-3)
