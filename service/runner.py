@@ -250,7 +250,12 @@ async def pump(
                     if d > 0.001:
                         if hub.status_pending:  # a paced replay has the time before it waits
                             hub.publish_status()
-                        await asyncio.sleep(d)
+                        if waiter is None:
+                            await asyncio.sleep(d)
+                        else:  # a stop ends the wait: a batch of a slow log spans minutes
+                            await asyncio.wait({waiter}, timeout=d)
+                            if waiter.done():
+                                pacer = None  # the rest of what came, in order, unpaced
                         turn_end = time.monotonic() + TURN_S
                 if time.monotonic() > turn_end:
                     # a burst can hold thousands of reads: the API and websockets get
@@ -260,6 +265,8 @@ async def pump(
             statuses.schedule()
             if on_progress is not None:
                 on_progress()
+            if waiter is not None and waiter.done():
+                break
     finally:
         statuses.cancel()
         if drops_task is not None:

@@ -152,3 +152,29 @@ def test_an_alert_shows_its_cause_and_evidence_as_the_api_gives_them(browser):
             assert p.errors == []
         finally:
             p.close()
+
+
+def test_a_replay_says_so_and_shows_no_age_against_this_machines_clock(browser):
+    """A real tlog from 2015 replayed: its host times are the log's wall clock. The page
+    says "replay at 1x" where a live link says "live", and the delay and heartbeat age
+    (which would be years) are not given; health says it too."""
+    from .conftest import shared_log
+
+    log = shared_log("sub_real_ardusub_small.tlog")
+    with Mavkin("run", log, "--no-zenoh") as m:
+        m.wait_up()
+        assert httpx.get(m.url + "/api/health").json()["replay"] == {"speed": 1.0}
+        p = Page(browser, m.url + "/")
+        try:
+            p.wait("window.mavkin.last && window.mavkin.last.estimate", 30, what="a state frame")
+            p.wait("document.getElementById('link').textContent.includes('last heartbeat')",
+                   20, what="the link rows")  # fmt: skip
+            assert p.text("#conn") == "replay at 1x"
+            assert p.text("#latency") == "- (replay)"
+            age = p.js(
+                "[...document.querySelectorAll('#link dt')]"
+                ".find((d) => d.textContent === 'last heartbeat').nextElementSibling.textContent"
+            )
+            assert age == "- (replay)"
+        finally:
+            p.close()

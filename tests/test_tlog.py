@@ -154,3 +154,21 @@ def test_progress_moves_while_a_long_log_is_read(tmp_path):
             seen.append(src.progress()[0])
     assert len(seen) >= 3 and seen[1] > 0 and seen == sorted(seen) and seen[-1] < src.size
     src.close()
+
+
+def test_a_paced_replay_of_a_slow_log_stops_at_once_on_sigterm():
+    """The real copter tlog streams at 3.7 Hz: a batch of its records spans minutes of
+    log time, and the paced replay waited out the batch before seeing SIGTERM (it never
+    stopped in 20 s). Now a stop ends the wait; what was read is still ingested."""
+    import time as _time
+
+    from .conftest import shared_log
+    from .live import Mavkin, wait_for
+
+    with Mavkin("run", shared_log("copter_real_cmac_dronekit_flight.tlog"), "--no-zenoh") as m:
+        m.wait_up()
+        wait_for(lambda: m.api("/api/health")["ingest"]["framing"]["frames"] > 100, 20,
+                 what="the replay under way")  # fmt: skip
+        t0 = _time.monotonic()
+        assert m.stop() == 0
+        assert _time.monotonic() - t0 < 5.0

@@ -15,7 +15,7 @@
   const S = {
     vehicles: [], sysid: params.get("vehicle") ? Number(params.get("vehicle")) : null,
     series: newSeries(), track: [], alerts: [], active: {}, status: null, state: null,
-    online: true, thresholds: { roll: 5, pitch: 5, yaw: 15 }, dirty: true,
+    online: true, thresholds: { roll: 5, pitch: 5, yaw: 15 }, dirty: true, replay: null,
   };
   // what the tests (and curious users) can read: last frame, frame times, counts
   const M = (window.mavkin = { last: null, frameTimes: [], frames: 0, reconnects: 0, outageFixes: 0 });
@@ -100,7 +100,7 @@
     ws = new WebSocket(`${proto}//${location.host}/ws?${q}`);
     ws.onopen = () => {
       backoff = 0.5;
-      conn("live", true);
+      conn(S.replay ? replayText(S.replay) : "live", true);
     };
     ws.onmessage = (ev) => onFrame(JSON.parse(ev.data));
     ws.onclose = () => {
@@ -113,6 +113,10 @@
     };
   }
 
+  function replayText(r) {
+    return r.speed > 0 ? `replay at ${r.speed}x` : "replay, as fast as it reads";
+  }
+
   function conn(text, ok) {
     const c = $("conn");
     c.textContent = text;
@@ -122,6 +126,9 @@
   function onFrame(f) {
     M.frames++;
     if (f.type === "hello") {
+      // a replay's host times are the log's wall clock: no age against now is shown
+      S.replay = f.replay || null;
+      if (S.replay) conn(replayText(S.replay), true);
       if (S.sysid === null && f.vehicles.length) select(f.vehicles[0]);
       return;
     }
@@ -152,7 +159,8 @@
         push(e.t, [e.roll, e.pitch, e.yaw], ap && [ap.roll, ap.pitch, ap.yaw],
           tr && [tr.roll, tr.pitch, tr.yaw], er && [er.roll_deg, er.pitch_deg, er.yaw_deg]);
       }
-      if (e.t_host && f.sent_host) $("latency").textContent = Math.max(0, (f.sent_host - e.t_host) * 1000).toFixed(0);
+      if (S.replay) $("latency").textContent = "- (replay)";
+      else if (e.t_host && f.sent_host) $("latency").textContent = Math.max(0, (f.sent_host - e.t_host) * 1000).toFixed(0);
     }
     const p = f.position;
     if (p && f.gps && (!S.track.length || S.track[S.track.length - 1].t !== p.t)) {
@@ -261,7 +269,8 @@
       ["rates (Hz)", rates || "-"],
       ["frames", `${ls.received || 0} received, ${ls.lost || 0} lost`],
       ["bad input", bad || "none"],
-      ["last heartbeat", ls.last_heartbeat_host ? `${fmt(now - ls.last_heartbeat_host)} s ago` : "-"],
+      ["last heartbeat", S.replay ? "- (replay)"
+        : ls.last_heartbeat_host ? `${fmt(now - ls.last_heartbeat_host)} s ago` : "-"],
       ["tilt reference", st.filter && st.filter.accel_spare
         ? `${st.filter.accel_spare}'s accelerometer (${st.imu_source}'s reads far from g)`
         : `${st.imu_source || "-"}'s accelerometer`],

@@ -215,6 +215,10 @@ async def run_service(opts: RunOptions) -> int:
         return out
 
     name = "zenoh" if viewer else source.name
+    # a log (not the simulator, whose host times are now): replayed at --speed
+    replay = None
+    if source is not None and not source.live and source.name != "sim":
+        replay = {"speed": opts.speed}
     server = None
     if opts.web_process:
         from mavkin.outlets.web.process import WebConfig, WebProcess
@@ -222,7 +226,7 @@ async def run_service(opts: RunOptions) -> int:
         config = WebConfig(
             source=name, token=opts.token, cors=list(opts.cors),
             ws_compression=opts.ws_compression, actions=actions is not None,
-            hosts=allowed_hosts(opts.http[0], opts.allow_hosts),
+            hosts=allowed_hosts(opts.http[0], opts.allow_hosts), replay=replay,
         )  # fmt: skip
         web_proc = WebProcess(store, sock, config, actions=actions, health=health, say=_say)
         try:
@@ -231,7 +235,10 @@ async def run_service(opts: RunOptions) -> int:
             raise SourceError(f"cannot start the web process (--web-process): {exc}") from None
         web = asyncio.create_task(web_proc.run())
     else:
-        ctx = WebContext(store=store, source=name, actions=actions, health=health, token=opts.token)
+        ctx = WebContext(
+            store=store, source=name, actions=actions, health=health, token=opts.token,
+            replay=replay,
+        )  # fmt: skip
         app = create_app(ctx, cors=opts.cors, hosts=allowed_hosts(opts.http[0], opts.allow_hosts))
         server = web_server(app, ws_compression=opts.ws_compression)
         web = asyncio.create_task(server.serve(sockets=[sock]))

@@ -34,6 +34,7 @@ class WebConfig:
     started: float = field(default_factory=time.time)
     actions: bool = True  # whether the ingest process takes the dashboard's actions
     hosts: frozenset | None = None  # the Host names allowed (security.allowed_hosts)
+    replay: dict | None = None  # WebContext.replay
 
 
 class ParentLink:
@@ -156,7 +157,7 @@ async def _serve(down, up, sock: socket.socket, config: WebConfig) -> None:
     link = ParentLink(down, up, store, loop)
     ctx = WebContext(
         store=store, source=config.source, actions=link if config.actions else None,
-        health=link.health, token=config.token, started=config.started,
+        health=link.health, token=config.token, started=config.started, replay=config.replay,
     )  # fmt: skip
     app = create_app(ctx, cors=config.cors, hosts=config.hosts)
     server = web_server(app, ws_compression=config.ws_compression)

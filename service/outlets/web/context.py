@@ -38,3 +38,6 @@ class WebContext:
     token: str | None = None
     started: float = field(default_factory=time.time)
     ws_clients: int = 0
+    # a log replayed: {"speed": X} (0: as fast as it reads). Its host times are the log's
+    # wall clock, not now: no age or delay against this machine's clock means anything
+    replay: dict | None = None

@@ -300,6 +300,11 @@ class Health(BaseModel):
     vehicles_dropped: int = Field(0, description="updates of vehicles past the 255 kept")
     ingest: dict | None = Field(None, description="framing and ingestion counts (local sources)")
     zenoh: dict | None = Field(None, description="publisher or consumer counts")
+    replay: dict | None = Field(
+        None,
+        description="a log replayed: speed (0: as fast as it reads). Host times (t_host, "
+        "last_heartbeat_host) are then the log's wall clock, not this machine's",
+    )
     recording: dict | None = Field(
         None,
         description="with --record: path, frames written, frames lost after a write error, "

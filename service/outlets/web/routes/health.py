@@ -27,5 +27,6 @@ async def health(request: Request) -> Health:
         web_process=extra.get("web_process"),
         forwarding=extra.get("forwarding"),
         recording=extra.get("recording"),
+        replay=ctx.replay,
         websocket_clients=ctx.ws_clients,
     )

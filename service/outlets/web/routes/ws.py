@@ -116,7 +116,13 @@ async def websocket(ws: WebSocket) -> None:
     try:
         await ws.send_text(
             to_json(
-                {"type": "hello", "rate": rate, "vehicle": want, "vehicles": sorted(store.vehicles)}
+                {
+                    "type": "hello",
+                    "rate": rate,
+                    "vehicle": want,
+                    "vehicles": sorted(store.vehicles),
+                    "replay": ctx.replay,
+                }  # fmt: skip
             )
         )
         period = 1.0 / rate
