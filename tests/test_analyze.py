@@ -101,10 +101,8 @@ def test_unreadable_and_empty_inputs(tmp_path):
     assert res.returncode == 2 and "missing.tlog" in res.stderr and "Traceback" not in res.stderr
     junk = tmp_path / "junk.tlog"
     junk.write_bytes(os.urandom(5000))
-    res = mavkin("analyze", str(junk), "--json")
-    assert res.returncode == 0, res.stderr
-    r = json.loads(res.stdout)
-    assert r["vehicles"] == [] and r["framing"]["frames"] == 0
+    res = mavkin("analyze", str(junk), "--json")  # no frame in it: not a log, whatever its name
+    assert res.returncode == 2 and "not a log" in res.stderr and res.stdout == ""
 
 
 def test_a_log_without_imu_still_reports_what_is_missing(tmp_path):
@@ -275,7 +273,7 @@ def test_analyze_many_logs_and_a_folder_one_failure_never_stops_the_others(tmp_p
     assert first == single  # the same analysis as one log alone, on a worker process
     assert out["logs"][1]["vehicles"][0]["vehicle_type"] == 10
     assert set(out["logs"][2]) >= {"source", "error"} and "c.ulg" in out["logs"][2]["path"]
-    assert "cannot read ULog" in out["logs"][2]["error"]
+    assert "not a log" in out["logs"][2]["error"]  # by its bytes: no ULog header
     s = out["summary"]
     assert s["logs"] == 3 and s["failed"] == 1 and s["vehicles"] == 2
     assert s["duration_s"] == pytest.approx(
@@ -285,7 +283,7 @@ def test_analyze_many_logs_and_a_folder_one_failure_never_stops_the_others(tmp_p
     assert table.returncode == 0 and "3 logs (1 failed)" in table.stdout
     assert "1 of 3 logs failed" in table.stderr
     rows = [ln for ln in table.stdout.splitlines() if ln.startswith(("a.tlog", "b.tlog", "c.ulg"))]
-    assert len(rows) == 3 and "cannot read ULog" in rows[2]
+    assert len(rows) == 3 and "not a log" in rows[2]
     assert mavkin("analyze", a, b, "--report", str(tmp_path / "r.html")).returncode == 2
 
 
@@ -339,3 +337,25 @@ def test_a_fifo_a_dangling_link_and_a_folder_are_refused_by_name(tmp_path):
         res = mavkin("run", str(path), "--status-every", "0", "--no-zenoh")
         assert res.returncode == 2 and words in res.stderr, res.stderr
         assert "Traceback" not in res.stderr and len(res.stderr.strip().splitlines()) == 1
+
+
+def test_only_logs_are_logs(tmp_path):
+    """A file is a log by its bytes, whatever its name: text, HTML, random bytes and an
+    empty file are each one line and exit 2, from run and from analyze."""
+    import numpy as np
+
+    files = {
+        "README.md": b"# mavkin\n\nA MAVLink ground station.\n" * 50,
+        "report.html": b"<!doctype html><html><body><p>0 messages</p></body></html>\n" * 20,
+        "noise.tlog": np.random.default_rng(7).bytes(300_000),
+        "empty.bin": b"",
+    }
+    for name, data in files.items():
+        path = tmp_path / name
+        path.write_bytes(data)
+        for cmd in (["run", str(path), "--no-zenoh", "--status-every", "0"],
+                    ["analyze", str(path), "--no-progress"]):  # fmt: skip
+            res = mavkin(*cmd)
+            lines = res.stderr.strip().splitlines()
+            assert res.returncode == 2 and len(lines) == 1, (cmd, res.stderr)
+            assert "not a log" in lines[0] and "Traceback" not in res.stderr

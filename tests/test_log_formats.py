@@ -6,7 +6,7 @@ import random
 import pytest
 from mavkin.commands.analyze import analyze
 from mavkin.events import AttitudeReport, GpsFix, ImuSample
-from mavkin.sources import open_source
+from mavkin.sources import SourceError, open_source
 
 from .logwriters import write_dataflash, write_ulog
 
@@ -43,13 +43,14 @@ def test_analyze_scores_a_non_mavlink_log(tmp_path, writer, suffix):
     assert v["dead_reckoning"]["vs_gps"]["distance_m"] > 50
 
 
-def test_a_bin_of_zeros_reads_as_nothing_and_says_it_is_damaged(tmp_path):
+def test_a_bin_of_zeros_is_not_a_log_and_says_what_was_looked_for(tmp_path):
+    """DFReader opens it and reads nothing (it printed "damaged log:" and no more): no
+    DataFlash format record starts it, so it is refused before."""
     p = tmp_path / "x.bin"
     p.write_bytes(b"\x00" * 100)
-    src = open_source(str(p))  # DFReader opens it: no record can start anywhere
-    assert list(src.events())[1:] == []  # (the first event is mavkin's own heartbeat)
-    d = src.damage()
-    assert d["bad_headers"] > 90 and d["size"] == 100
+    with pytest.raises(SourceError) as info:
+        open_source(str(p))
+    assert "not a log" in str(info.value) and "DataFlash format record" in str(info.value)
 
 
 def _damaged(tmp_path, writer, suffix, how):

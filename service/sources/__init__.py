@@ -38,11 +38,12 @@ def open_source(
     # a device path is a serial link (parse_link), anything else that exists is a log
     if lower.endswith(LOG_SUFFIXES) or (os.path.lexists(s) and not s.startswith("/dev/")):
         _check_regular(s)
-        if lower.endswith(".bin"):
+        kind = log_kind(s)
+        if kind == "bin":
             from mavkin.sources.dataflash import DataFlashSource
 
             return DataFlashSource(s)
-        if lower.endswith(".ulg"):
+        if kind == "ulg":
             from mavkin.sources.ulog import ULogSource
 
             return ULogSource(s)
@@ -52,6 +53,37 @@ def open_source(
     from mavkin.sources.link import LinkSource
 
     return LinkSource(s, **link_options)
+
+
+SNIFF_BYTES = 256 * 1024  # what is read of a file to tell its format
+ULOG_MAGIC = b"ULog\x01\x12\x35"
+DATAFLASH_HEAD = b"\xa3\x95\x80"  # a DataFlash log begins with its FMT records
+
+
+def log_kind(path: str) -> str:
+    """``"tlog"``, ``"bin"`` or ``"ulg"`` by what the file's bytes are, not its name: a
+    ULog header, a DataFlash format record, or MAVLink frames with a good CRC in its
+    first ``SNIFF_BYTES``. Anything else (text, HTML, random bytes, an empty file) is a
+    :class:`SourceError` that says what was looked for."""
+    from mavkin.mavlink.framing import Framer
+
+    with open(path, "rb") as f:
+        head = f.read(SNIFF_BYTES)
+    if not head:
+        raise SourceError(f"{path!r} is empty: not a log")
+    if head.startswith(ULOG_MAGIC):
+        return "ulg"
+    if head.startswith(DATAFLASH_HEAD):
+        return "bin"
+    frames = Framer().feed(head)
+    # random bytes hold a frame with a good CRC about once in 64k candidates: a log holds
+    # three, or is mostly frames (a tiny one)
+    if len(frames) >= 3 or sum(len(f.raw) for f in frames) >= 0.5 * len(head):
+        return "tlog"
+    raise SourceError(
+        f"{path!r} is not a log: in its first {len(head):,} bytes no MAVLink frame with a "
+        "good CRC (tlog), no DataFlash format record (.bin) and no ULog header (.ulg)"
+    )
 
 
 def _check_regular(path: str) -> None:
@@ -78,4 +110,4 @@ def _check_regular(path: str) -> None:
     raise SourceError(f"{path!r} is {what}, not a log file{hint}")
 
 
-__all__ = ["LOG_SUFFIXES", "Source", "SourceError", "open_source"]
+__all__ = ["LOG_SUFFIXES", "Source", "SourceError", "log_kind", "open_source"]
