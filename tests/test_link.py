@@ -565,3 +565,49 @@ def test_a_rate_the_autopilot_refuses_is_asked_again_lower():
     assert raw == [pytest.approx(20_000), pytest.approx(25_000)]
     assert source.lowered["RAW_IMU"] == 40.0 and source.stream_mode == "interval"
     assert not ap.types("REQUEST_DATA_STREAM") and source.refused == []
+
+
+def test_each_vehicle_on_one_link_is_lost_by_its_own_heartbeats():
+    """Three vehicles on one UDP link; vehicle 2 goes quiet: it is lost within the
+    heartbeat timeout (3 s), offline in the API with link 'lost', while 1 and 3 stay up."""
+    from .live import Mavkin
+
+    port = free_port(socket.SOCK_DGRAM)
+    sock = socket.socket(socket.AF_INET, socket.SOCK_DGRAM)
+    sock.bind(("127.0.0.1", 0))
+    mavs = {n: mavlink.MAVLink(None, srcSystem=n, srcComponent=1) for n in (1, 2, 3)}
+    with Mavkin("run", f"udpin:127.0.0.1:{port}", "--no-zenoh") as mk:
+        mk.wait_up()
+
+        def beat(sysids, k):
+            for n in sysids:
+                m = mavs[n]
+                sock.sendto(m.heartbeat_encode(2, 3, 0, 0, 4).pack(m), ("127.0.0.1", port))
+                imu = m.raw_imu_encode(k * 20_000, 0, 0, -1000, 0, 0, 0, 224, 80, -528, 0, 0)
+                sock.sendto(imu.pack(m), ("127.0.0.1", port))
+
+        def summary():
+            return {v["sysid"]: v for v in mk.api("/api/vehicles")}
+
+        k = 0
+        deadline = time.monotonic() + 15
+        while not all(s.get("online") for s in summary().values()) or len(summary()) < 3:
+            assert time.monotonic() < deadline, summary()
+            beat((1, 2, 3), k)
+            k += 1
+            time.sleep(0.1)
+        t_quiet = time.monotonic()
+        lost_at = None
+        while time.monotonic() < t_quiet + 5.0:
+            beat((1, 3), k)
+            k += 1
+            s = summary()
+            if lost_at is None and not s[2]["online"]:
+                lost_at = time.monotonic()
+            assert s[1]["online"] and s[3]["online"], s
+            time.sleep(0.1)
+        s = summary()
+    sock.close()
+    assert lost_at is not None and lost_at - t_quiet <= 3.0 + 0.5
+    assert s[2]["online"] is False and s[2]["link"] == "lost"
+    assert s[1]["link"] == "up" and s[3]["link"] == "up"

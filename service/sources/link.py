@@ -9,7 +9,8 @@
   or not acknowledged within ``ack_timeout`` it falls back to
   REQUEST_DATA_STREAM for the whole set.
 - No vehicle heartbeat for ``link_timeout`` (3 s) is a lost link, reported as a
-  LinkStatus event; the TCP client reconnects by itself.
+  LinkStatus event, for each vehicle on the link by its own heartbeats; the TCP client
+  reconnects by itself.
 - With ``out`` endpoints, forwards every byte both ways (:mod:`mavkin.sources.forward`).
 
 All link I/O happens in the reader thread that runs :meth:`chunks`; the
@@ -117,6 +118,9 @@ class LinkSource(Source):
         self.autopilot: int | None = None  # MAV_AUTOPILOT of the target's heartbeat
         self.last_vehicle_heartbeat = 0.0
         self.link_up = False
+        # the other vehicles heard on the link: sysid -> (compid, last heartbeat, up);
+        # bounded by the 255 sysids there are
+        self.others: dict[int, tuple[int, float, bool]] = {}
         # stream request state
         self._to_request: list[tuple[str, float]] = []
         self._awaiting: tuple[str, float] | None = None
@@ -246,9 +250,28 @@ class LinkSource(Source):
                 )
             )
 
+    def _other_heartbeat(self, ev: Heartbeat, now: float, out: list) -> None:
+        """A heartbeat of another vehicle on the link (a fleet on one radio or router):
+        its own liveness, reported as its own LinkStatus; streams are asked of the first
+        vehicle only."""
+        known = self.others.get(ev.sysid)
+        self.others[ev.sysid] = (ev.compid, now, True)
+        if known is None or not known[2]:
+            out.append(LinkStatus(ev.sysid, ev.compid, ev.t, time.time(), "up", self.name))
+
+    def _others_lost(self, now: float, out: list) -> None:
+        for sysid, (compid, seen, up) in list(self.others.items()):
+            if up and now - seen > self.link_timeout:
+                self.others[sysid] = (compid, seen, False)
+                out.append(LinkStatus(sysid, compid, 0.0, time.time(), "lost",
+                                      f"no heartbeat for {self.link_timeout:g} s"))  # fmt: skip
+
     def _handle_control(self, ev: Event, now: float, out: list) -> None:
         if isinstance(ev, Heartbeat):
             if ev.autopilot == MAV_AUTOPILOT_INVALID or ev.vehicle_type == MAV_TYPE_GCS:
+                return
+            if self.target is not None and self.target[0] != ev.sysid:
+                self._other_heartbeat(ev, now, out)
                 return
             if self.target is None or self.target[0] == ev.sysid:
                 first = self.target is None or not self.link_up
@@ -301,6 +324,8 @@ class LinkSource(Source):
                     next_hb = now + 1.0
                 if not self.passive:
                     self._next_request(now)
+                if self.others:
+                    self._others_lost(now, out)
                 if self.link_up and now - self.last_vehicle_heartbeat > self.link_timeout:
                     self.link_up = False
                     sysid, compid = self.target
