@@ -352,3 +352,48 @@ def test_a_sudden_magnetic_disturbance_is_not_followed(monkeypatch):
     print(f"yaw error in the disturbance: gated {guarded:.1f} deg, followed {followed:.1f} deg")
     # gated, the heading coasts on the gyro: its bias, not the compass, sets the error
     assert guarded < 10.0 and followed > 30.0, (guarded, followed)
+
+
+def test_a_gps_teleport_is_dropped_alerted_and_the_dead_reckoning_stays(square):
+    """GPS_RAW_INT and GLOBAL_POSITION_INT 9 deg of latitude (1,000 km) away for 3 s: the
+    fixes are dropped as no vehicle could make them, counted, and alerted once for the
+    episode; the dead reckoning after it is as good as without the teleport."""
+    s, frames = square
+
+    def teleport(name, field):
+        def change(m):
+            setattr(m, field, getattr(m, field) + 90_000_000)
+
+        out, n = [], 0
+        for t, raw in frames:
+            if T0 <= t < T0 + 3.0 and msgid(raw) == MSG_ID[name]:
+                ((t2, raw2),) = repack([(t, raw)], name, 1, change)[0]
+                out.append((t2, raw2))
+                n += 1
+            else:
+                out.append((t, raw))
+        return out, n
+
+    bad, n = teleport("GPS_RAW_INT", "lat")
+    updates, _ = replay(bad)
+    clean, _ = replay(frames)
+    assert n > 10
+    starts = [
+        u
+        for u in of(updates, AlertUpdate)
+        if u.state == "start" and u.alert["axis"] == "gps_impossible"
+    ]
+    assert len(starts) == 1 and T0 - 1 <= starts[0].alert["start_s"] <= T0 + 1
+    assert "jump of" in starts[0].alert["cause"]
+    status = [u for u in of(updates, StatusUpdate)][-1].payload()
+    assert status["gps_impossible"] > 0 and "gps_impossible" not in active_axes(
+        of(updates, StatusUpdate)[-1]
+    )
+
+    def farthest(us):  # the dead reckoning's farthest point from home after it (m)
+        from mavkin.vehicle.updates import PositionUpdate
+
+        ps = [u for u in of(us, PositionUpdate) if u.t > T0 + 5]
+        return max(math.hypot(*u.planar) for u in ps)
+
+    assert farthest(updates) < farthest(clean) + 5.0  # the square's, not 1,000 km

@@ -13,6 +13,16 @@ STILL_SPEED = 0.5  # m/s: below this, a fix may repeat its position
 # s: a fix this much older than the last is a reordered datagram, dropped; further back,
 # the receiver's clock was reset (a GPS reboot), and its fixes are taken again
 LATE_S = 2.0
+# What no vehicle mavkin monitors does: faster than 300 m/s (over Mach 0.85), or 10 g
+# between two fixes a second apart. A fix that implies either is a glitch or a forgery:
+# taken, one teleport of 1,000 km put the dead reckoning 185 km off for the rest of a
+# session. A GPS error of tens of metres is the autopilot's EKF's business, not this.
+MAX_SPEED = 300.0  # m/s
+MAX_ACCEL = 100.0  # m/s^2
+JUMP_SLACK_M = 50.0  # m of position noise allowed on top of MAX_SPEED * dt
+# s: fixes that keep disagreeing with the last good one this long are the truth (the
+# vehicle is there; the fix before was the wrong one), and are taken again
+REANCHOR_S = 5.0
 
 
 class GpsTrack:
@@ -20,6 +30,7 @@ class GpsTrack:
         self.home: tuple[float, float, float] | None = None  # lat, lon (rad), alt (m)
         self.distance = 0.0  # horizontal track length (m), across segments
         self.late = 0  # fixes older than the last by their fix time (reordered), dropped
+        self.impossible = 0  # new fixes dropped as physically impossible (see MAX_SPEED)
         self.reset()
 
     def reset(self) -> None:
@@ -31,6 +42,8 @@ class GpsTrack:
         self._climb: deque = deque(maxlen=64)
         self._key = None
         self._fix_time: float | None = None
+        self._good: GpsFix | None = None  # the last fix that passed :meth:`implausible`
+        self._bad_since: float | None = None  # vehicle time of the first fix refused since
 
     def is_new(self, ev: GpsFix) -> bool:
         """A 3-D fix we have not seen (GPS_RAW_INT is sent faster than fixes come).
@@ -57,6 +70,36 @@ class GpsTrack:
             self._key = key
             return True
         return moved_on and (ev.ground_speed or 0.0) < STILL_SPEED
+
+    def implausible(self, ev: GpsFix) -> str | None:
+        """Why a new fix cannot be where the vehicle is, in words, or None (then it is the
+        new reference). Its reported speed, and its distance and change of velocity from
+        the last good fix, are held against :data:`MAX_SPEED` and :data:`MAX_ACCEL`."""
+        problem = None
+        v = ev.vel_ned
+        speed = math.hypot(v[0], v[1]) if v is not None else (ev.ground_speed or 0.0)
+        good = self._good
+        if speed > MAX_SPEED:
+            problem = f"a reported speed of {speed:.0f} m/s"
+        elif good is not None and ev.t > good.t:
+            dt = ev.t - good.t
+            n, e, _ = geodetic_to_ned(ev.lat, ev.lon, ev.alt, good.lat, good.lon, good.alt)
+            dist = math.hypot(n, e)
+            if dist > MAX_SPEED * dt + JUMP_SLACK_M:
+                problem = f"a jump of {dist:,.0f} m in {dt:.2f} s ({dist / dt:,.0f} m/s)"
+            elif v is not None and good.vel_ned is not None and dt <= 1.0:
+                gv = good.vel_ned
+                dv = math.hypot(v[0] - gv[0], v[1] - gv[1]) / dt
+                if dv > MAX_ACCEL:
+                    problem = f"an acceleration of {dv:.0f} m/s^2"
+        if problem is not None:
+            if self._bad_since is None:
+                self._bad_since = ev.t
+            if ev.t - self._bad_since < REANCHOR_S:
+                self.impossible += 1
+                return problem
+        self._good, self._bad_since = ev, None
+        return None
 
     def place(self, ev: GpsFix) -> tuple[float, float, float]:
         """NED (m) of a new fix about home (the first fix is home); adds to the distance."""

@@ -78,7 +78,7 @@ from mavkin.vehicle.onboard import OnboardDcm
 from mavkin.vehicle.order import StreamOrder
 from mavkin.vehicle.series import SeriesRecorder
 from mavkin.vehicle.settings import PipelineSettings
-from mavkin.vehicle.silence import IMU_MISSING, SilenceWatch
+from mavkin.vehicle.silence import GPS_IMPOSSIBLE, IMU_MISSING, SilenceWatch
 from mavkin.vehicle.status import vehicle_metrics, vehicle_status
 from mavkin.vehicle.truth import PROPAGATORS, TruthScorer
 from mavkin.vehicle.updates import (
@@ -474,6 +474,16 @@ class VehiclePipeline:
         out: list[Update] = [self._alert_update(a) for a in self.silence.gps(ev.t, ts)]
         if not g.is_new(ev):
             return out
+        problem = g.implausible(ev)
+        if problem is not None:  # dropped: never home, never dead reckoning, never a match
+            a = self.alerts.raise_silence(GPS_IMPOSSIBLE, ts, ts)
+            if a:
+                cause = f"GPS fixes dropped as no vehicle could make them: {problem}"
+                a[1]["cause"] = self.alerts.active[GPS_IMPOSSIBLE]["cause"] = cause
+                out.append(self._alert_update(a))
+            return out
+        if GPS_IMPOSSIBLE in self.alerts.active:
+            out.append(self._alert_update(self.alerts.clear_silence(GPS_IMPOSSIBLE, ts)))
         if g.home is None and self.heading.at_home(ev.lat, ev.lon, self.filter):
             self.own_euler = quat_to_attitude(*self.filter.q)
             self.props = None  # their seed had the old heading reference

@@ -8,6 +8,7 @@ from mavkin.vehicle.divergence import DivergenceMonitor
 AP_MISSING = "autopilot_attitude_missing"
 IMU_MISSING = "imu_missing"
 GPS_MISSING = "gps_missing"
+GPS_IMPOSSIBLE = "gps_impossible"  # fixes dropped as no vehicle could be there (vehicle.gps)
 
 
 class SilenceWatch:
