@@ -73,7 +73,8 @@ class LiveNode:
         self.proc = subprocess.Popen(
             [sys.executable, "-m", "mavkin", "run", *src, "--http",
              f"127.0.0.1:{self.http}", "--status-every", "0", "--zenoh-mode", "client",
-             "--zenoh-connect", endpoint, "--zenoh-rate", f"{zenoh_rate:g}"],
+             "--zenoh-connect", endpoint, "--zenoh-rate", f"{zenoh_rate:g}",
+             "--max-vehicles", "255"],
             stderr=subprocess.DEVNULL,
         )  # fmt: skip
         self.session = open_session(ZenohOptions(mode="client", connect=[endpoint]))

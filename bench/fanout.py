@@ -234,7 +234,7 @@ def fan_out(vehicles: int, web_process: bool = False) -> dict | None:
     udp, http = free_port(socket.SOCK_DGRAM), free_port()
     node = subprocess.Popen(
         [sys.executable, "-m", "mavkin", "run", f"udpin:127.0.0.1:{udp}", "--http",
-         f"127.0.0.1:{http}", "--status-every", "0", "--no-zenoh",
+         f"127.0.0.1:{http}", "--status-every", "0", "--no-zenoh", "--max-vehicles", "255",
          *([] if COMPRESSION else ["--no-ws-compression"]),
          *(["--web-process"] if web_process else [])],
         stdout=subprocess.DEVNULL, stderr=subprocess.DEVNULL,

@@ -24,6 +24,7 @@ from collections import Counter
 from collections.abc import Callable
 from typing import TYPE_CHECKING
 
+from mavkin.counting import BoundedCounter
 from mavkin.events import Event
 from mavkin.vehicle.pipeline import VehiclePipeline
 from mavkin.vehicle.updates import Update
@@ -34,16 +35,25 @@ if TYPE_CHECKING:  # the hub reads the ingestor's counters for status; it never 
 log = logging.getLogger("mavkin.hub")
 
 Subscriber = Callable[[int, Update], None]
+MAX_VEHICLES = 255  # MAVLink system ids; ``mavkin run`` sets its own (--max-vehicles)
 
 
 class Hub:
     """Vehicles by sysid; ``ingest`` is the Ingestor feeding this hub (read for status)."""
 
     def __init__(
-        self, pipeline_factory: Callable[[int], VehiclePipeline], ingest: Ingestor | None = None
+        self,
+        pipeline_factory: Callable[[int], VehiclePipeline],
+        ingest: Ingestor | None = None,
+        max_vehicles: int = MAX_VEHICLES,
     ) -> None:
+        """``max_vehicles``: pipelines at most; the events of a vehicle beyond them are
+        dropped and counted by sysid in ``refused`` (any sender on a link picks sysids:
+        this number, not the 255 there are, is what bounds the memory)."""
         self._factory = pipeline_factory
         self.ingest = ingest
+        self.max_vehicles = max_vehicles
+        self.refused: BoundedCounter = BoundedCounter(limit=256)
         self.vehicles: dict[int, VehiclePipeline] = {}
         self._subs: list[Subscriber] = []
         self.subscriber_errors: Counter = Counter()
@@ -69,7 +79,12 @@ class Hub:
         calls :meth:`publish_status` soon)."""
         subs, vehicles = self._subs, self.vehicles
         for ev in events:
-            p = vehicles.get(ev.sysid) or self.pipeline(ev.sysid)  # the call only when new
+            p = vehicles.get(ev.sysid)
+            if p is None:  # new: the call only then
+                if len(vehicles) >= self.max_vehicles:
+                    self.refused.add(ev.sysid)
+                    continue
+                p = self.pipeline(ev.sysid)
             updates = p.handle(ev)
             if p.status_due:
                 p.status_due = False

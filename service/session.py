@@ -16,7 +16,7 @@ from collections import Counter
 from collections.abc import Callable, Iterable
 
 from mavkin.handoff import LIVE_CAPACITY, REPLAY_CAPACITY, Handoff
-from mavkin.hub import Hub
+from mavkin.hub import MAX_VEHICLES, Hub
 from mavkin.ingest import Ingestor
 from mavkin.mavlink.framing import Frame
 from mavkin.runner import process, pump, route, run_sync
@@ -30,12 +30,16 @@ FrameSubscriber = Callable[[Frame, float], None]
 
 class Session:
     def __init__(
-        self, settings: PipelineSettings | None = None, signed_only: bytes | None = None
+        self,
+        settings: PipelineSettings | None = None,
+        signed_only: bytes | None = None,
+        max_vehicles: int = MAX_VEHICLES,
     ) -> None:
-        """``signed_only``: accept only frames signed with this MAVLink 2 key."""
+        """``signed_only``: accept only frames signed with this MAVLink 2 key;
+        ``max_vehicles``: pipelines at most (:class:`~mavkin.hub.Hub`)."""
         self.settings = settings or PipelineSettings()
         self.ingestor = Ingestor(signed_only=signed_only)
-        self.hub = Hub(self._new_pipeline, self.ingestor)
+        self.hub = Hub(self._new_pipeline, self.ingestor, max_vehicles=max_vehicles)
         self._frame_subs: list[FrameSubscriber] = []
         self.handoff: Handoff | None = None
         self.frame_subscriber_errors: Counter = Counter()

@@ -324,3 +324,47 @@ def test_a_burst_of_reads_never_holds_the_loop_from_its_other_tasks():
     # without turns the other task runs only at the awaits around the batch (a few times);
     # with them, once per TURN_S of ingestion (half of that: slack for the tick itself)
     assert turns >= max(10, 0.5 * wall / TURN_S - 3), (turns, wall)
+
+
+def test_made_up_system_ids_cannot_grow_the_service_past_max_vehicles():
+    """A sender making up system ids 2-255 (a heartbeat and an IMU sample each, over and
+    over) beside a simulated vehicle 1: mavkin follows at most --max-vehicles vehicles,
+    counts the rest's events as refused, and vehicle 1's estimate never goes stale."""
+    from .live import Mavkin, free_port, wait_for
+
+    port = free_port(socket.SOCK_DGRAM)
+    sim = subprocess.Popen(
+        [sys.executable, "-m", "mavkin", "sim", "--serve", f"udpout:127.0.0.1:{port}",
+         "--duration", "60"],
+        stdout=subprocess.DEVNULL, stderr=subprocess.DEVNULL,
+    )  # fmt: skip
+    flood = socket.socket(socket.AF_INET, socket.SOCK_DGRAM)
+    mavs = [mavlink.MAVLink(None, srcSystem=n, srcComponent=1) for n in range(2, 256)]
+    try:
+        with Mavkin("run", f"udpin:127.0.0.1:{port}", "--no-zenoh", "--max-vehicles", "8") as mk:
+            mk.wait_up()
+            wait_for(lambda: (mk.api("/api/vehicles/1/state") or {}).get("estimate"), 20,
+                     what="vehicle 1's estimate")  # fmt: skip
+            stale = 0.0
+            end = time.monotonic() + 8.0
+            k = 0
+            while time.monotonic() < end:
+                for m in mavs:  # 254 made-up vehicles, a heartbeat and a sample each
+                    flood.sendto(m.heartbeat_encode(2, 3, 0, 0, 4).pack(m), ("127.0.0.1", port))
+                    imu = m.raw_imu_encode(
+                        k * 20_000 + 1, 0, 0, -1000, 0, 0, 0, 224, 80, -528, 0, 0
+                    )
+                    flood.sendto(imu.pack(m), ("127.0.0.1", port))
+                k += 1
+                est = mk.api("/api/vehicles/1/state")["estimate"]
+                stale = max(stale, time.time() - est["t_host"])
+                time.sleep(0.1)
+            health = mk.api("/api/health")
+    finally:
+        flood.close()
+        sim.terminate()
+        sim.wait(10)
+    assert len(health["vehicles"]) <= 8 and 1 in health["vehicles"]
+    refused = health["ingest"]["vehicles_refused"]
+    assert health["ingest"]["max_vehicles"] == 8 and len(refused) >= 240
+    assert stale < 1.0, stale

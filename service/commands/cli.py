@@ -17,6 +17,7 @@ from mavkin.commands.options import (
     add_zenoh_options,
     outage,
     positive,
+    vehicle_count,
     zenoh_options,
 )
 from mavkin.commands.tuning import tune_gc
@@ -74,6 +75,15 @@ def build_parser() -> argparse.ArgumentParser:
     )
     run.add_argument(
         "--gcs-sysid", type=int, default=255, help="our MAVLink system id on links (default 255)"
+    )
+    run.add_argument(
+        "--max-vehicles",
+        type=vehicle_count,
+        default=32,
+        metavar="N",
+        help="follow at most N vehicles (default 32): the events of more are dropped and "
+        "counted (/api/health ingest.vehicles_refused), so that a sender making up system "
+        "ids cannot make mavkin's memory grow past N vehicles' worth",
     )
     run.add_argument(
         "--passive",
@@ -356,7 +366,7 @@ def cmd_run(args) -> int:
         source=args.source, http=args.http, token=args.token or None, insecure=args.insecure,
         cors=list(args.cors), allow_hosts=list(args.allow_host), ws_compression=args.ws_compression, web_process=args.web_process, speed=args.speed, record=args.record, duration=args.duration,
         gcs_sysid=args.gcs_sysid, stream_rate=args.stream_rate, status_every=args.status_every,
-        out=list(args.out), passive=args.passive,
+        out=list(args.out), passive=args.passive, max_vehicles=args.max_vehicles,
         signing_key=args.signing_key, signed_only=args.signed_only,
         zenoh=zenoh_options(args), settings=_pipeline_settings(args), sim=_sim_config(args),
     )  # fmt: skip

@@ -106,6 +106,16 @@ def sysid(text: str) -> int:
     return int(text)
 
 
+def vehicle_count(text: str) -> int:
+    try:
+        n = int(text)
+    except ValueError:
+        n = 0
+    if not 1 <= n <= 255:
+        raise argparse.ArgumentTypeError(f"a number of vehicles is 1-255, got {text!r}")
+    return n
+
+
 def positive(text: str) -> float:
     v = float(text)
     if not v > 0 or not math.isfinite(v):

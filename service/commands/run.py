@@ -47,6 +47,7 @@ class RunOptions:
     gcs_sysid: int = 255
     out: list[str] = field(default_factory=list)  # --out: forwarding endpoints of a link
     passive: bool = False  # --passive: send the vehicle nothing of ours
+    max_vehicles: int = 32  # --max-vehicles: pipelines at most
     stream_rate: float = 50.0
     status_every: float = 5.0
     signing_key: str | None = None  # a key file (never the key itself)
@@ -162,7 +163,10 @@ async def run_service(opts: RunOptions) -> int:
         settings = opts.settings
         if zsession is not None:
             settings.publish_rate_hz = opts.zenoh.rate_hz
-        session = Session(settings, signed_only=key if opts.signed_only else None)
+        session = Session(
+            settings, signed_only=key if opts.signed_only else None,
+            max_vehicles=opts.max_vehicles,
+        )  # fmt: skip
         if hasattr(source, "wanted"):  # a live link: status names the streams that lack
             session.ingestor.wanted = lambda ap: source.wanted(ap, truth=False)
         session.hub.subscribe(store.subscriber())
@@ -199,6 +203,9 @@ async def run_service(opts: RunOptions) -> int:
                 "framing": ing.framer.stats.as_dict(),
                 **ing.stats.as_dict(),
                 "subscriber_errors": dict(session.hub.subscriber_errors),
+                "max_vehicles": session.hub.max_vehicles,
+                # events of vehicles past --max-vehicles, dropped, by sysid
+                "vehicles_refused": {str(k): n for k, n in session.hub.refused.items()},
             }
         if publisher is not None:
             out["zenoh"] = {"publisher": publisher.stats()}
