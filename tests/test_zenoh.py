@@ -496,3 +496,36 @@ def test_alerts_carry_their_cause_and_the_autopilots_messages_have_their_own_key
         )
     finally:
         s.close()
+
+
+def test_forged_samples_are_dropped_and_counted_and_the_viewer_keeps_answering(router, ingest):
+    """Puts on mavkin's keys that are not what they claim ({"t": "abc"} as an estimate, an
+    alert whose axis is an object, a status whose rate is a word): a zenoh-fed dashboard
+    drops and counts each, and every endpoint still answers 200 with the real vehicle."""
+    s = router.client()
+    try:
+        with Mavkin("run", "zenoh", "--zenoh-mode", "client", "--zenoh-connect",
+                    router.endpoint) as view:  # fmt: skip
+            view.wait_up()
+            wait_for(lambda: (try_json(view.url + "/api/vehicles/1/state") or {}).get("estimate"),
+                     20, what="the vehicle on the dashboard")  # fmt: skip
+            forged = [
+                ("mavkin/vehicle/1/estimate/attitude", {"t": "abc"}),
+                ("mavkin/vehicle/1/alert", {"axis": {"x": 1}, "state": "start", "t": 1.0}),
+                ("mavkin/vehicle/1/status", {"t": 1.0, "imu_rate_hz": "fast"}),
+                ("mavkin/vehicle/3/gps", {"t": 1.0, "ned": "here"}),
+            ]
+            for key, value in forged:
+                s.put(key, json.dumps(value))
+            wait_for(lambda: view.api("/api/health")["zenoh"]["consumer"]["bad"] >= 4, 10,
+                     what="the forged samples counted")  # fmt: skip
+            for path in ("/api/vehicles", "/api/vehicles/1/state", "/api/vehicles/1/metrics",
+                         "/api/vehicles/1/history?seconds=30"):  # fmt: skip
+                with urllib.request.urlopen(view.url + path, timeout=5) as r:
+                    assert r.status == 200, path
+            assert [v["sysid"] for v in view.api("/api/vehicles")] == [1]  # no vehicle 3
+            causes = view.api("/api/health")["zenoh"]["consumer"]["bad_causes"]
+            assert any("t is not a number" in c for c in causes)
+            assert any("axis" in c for c in causes) and any("imu_rate_hz" in c for c in causes)
+    finally:
+        s.close()

@@ -16,7 +16,9 @@ import logging
 from collections import deque
 from typing import Any
 
+from mavkin.counting import BoundedCounter
 from mavkin.outlets.zenoh.keys import KIND_OF, parse_vehicle_key
+from mavkin.outlets.zenoh.validate import payload_problem
 from mavkin.vehicle.updates import STATE_KINDS
 from mavkin.view.store import VehicleStore
 
@@ -34,7 +36,8 @@ class ZenohVehicles:
         self.prefix = prefix
         self.loop = loop
         self.received = 0
-        self.bad = 0
+        self.bad = 0  # samples that were not JSON objects, or not the update they claim
+        self.bad_causes = BoundedCounter()
         self.dropped = 0
         self._pending: deque[tuple[int, dict[str, Any] | bool]] = deque()
         self._scheduled = False
@@ -60,6 +63,11 @@ class ZenohVehicles:
             return
         if suffix in KIND_OF and "kind" not in payload:
             payload["kind"] = KIND_OF[suffix]
+        problem = payload_problem(payload)
+        if problem is not None:  # never stored: a forged sample must not break the API
+            self.bad += 1
+            self.bad_causes.add(problem)
+            return
         self._hand_over(sysid, payload)
 
     def _on_alive(self, sample) -> None:
@@ -115,11 +123,16 @@ class ZenohVehicles:
 
         answers = await asyncio.to_thread(get)
         for sysid, state in answers:
-            for kind in STATE_KINDS:
-                if isinstance(state.get(kind), dict):
-                    self.store.apply(sysid, {**state[kind], "kind": kind})
-            for alert in state.get("alerts_active") or []:
-                self.store.apply(sysid, {**alert, "kind": "alert"})
+            parts = [{**state[k], "kind": k} for k in STATE_KINDS if isinstance(state.get(k), dict)]
+            alerts = state.get("alerts_active")
+            parts += [{**a, "kind": "alert"} for a in alerts or [] if isinstance(a, dict)]
+            for p in parts:
+                problem = payload_problem(p)
+                if problem is None:
+                    self.store.apply(sysid, p)
+                else:
+                    self.bad += 1
+                    self.bad_causes.add(problem)
             self.store.set_online(sysid, bool(state.get("online", True)))
         return len(answers)
 
@@ -128,7 +141,10 @@ class ZenohVehicles:
         self._alive.undeclare()
 
     def stats(self) -> dict[str, Any]:
-        return {"received": self.received, "bad": self.bad, "dropped": self.dropped}
+        return {
+            "received": self.received, "bad": self.bad, "bad_causes": dict(self.bad_causes),
+            "dropped": self.dropped,
+        }  # fmt: skip
 
 
 class ZenohActions:
