@@ -208,3 +208,31 @@ def test_a_real_dataflash_log_is_one_boot_as_long_as_its_imu_records_say(name):
     (v,) = report["vehicles"]
     assert v["reboots"] == 0 and len(v["segments"]) == 1
     assert report["duration_s"] == pytest.approx(last - first, abs=2.0)
+
+
+@pytest.mark.parametrize(
+    "name",
+    ["copter_real_dronekit_la_log171.bin", "copter_real_ardudiscuss_pixhawk_althold_fall.bin",
+     "copter_real_ardudiscuss_pixhawk_althold_hover.bin", "copter_guided_square.BIN",
+     "copter_real_px4_cubeorange_takeoff_land.ulg", "copter_real_px4_fmuv6c_stabilized_nogps.ulg"],
+)  # fmt: skip
+def test_the_vehicle_type_is_the_one_the_log_says(name):
+    """A DataFlash log names its firmware in a MSG ("APM:Copter V3.3-dev", "ArduCopter
+    V4.7.0-dev"); a ULog has the MAV_TYPE parameter. Each was 'type 0'. Read here with
+    pymavlink and pyulog on their own."""
+    path = shared_log(name)
+    if name.endswith(".ulg"):
+        from pyulog import ULog
+
+        expected = int(ULog(path, []).initial_parameters["MAV_TYPE"])
+    else:
+        from pymavlink import DFReader
+
+        r = DFReader.DFReader_binary(path)
+        banners = []
+        while len(banners) < 5 and (m := r.recv_match(type="MSG")) is not None:
+            banners.append(m.Message)
+        assert any("Copter" in b for b in banners), banners
+        expected = 2  # MAV_TYPE_QUADROTOR: every one of these is a quad
+    (v,) = analyze(path, progress=False)["vehicles"]
+    assert v["vehicle_type"] == expected

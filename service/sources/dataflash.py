@@ -33,6 +33,26 @@ SYSID, COMPID = 1, 1
 
 
 REPORTS = frozenset({"MSG", "VIBE", "XKF4"})
+# The firmware's first MSG names it ("ArduCopter V4.7.0-dev", "APM:Copter V3.3"): the
+# vehicle's MAV_TYPE, as its HEARTBEAT would say (a copter as a quadrotor; its frame
+# class is in FRAME_CLASS, which older logs lack)
+FIRMWARE_TYPES = (
+    (re.compile(r"^(ArduCopter|APM:Copter|ArduHeli)\b"), 2),
+    (re.compile(r"^(ArduPlane|APM:Plane)\b"), 1),
+    (re.compile(r"^(ArduRover|APM:Rover|Rover)\b"), 10),
+    (re.compile(r"^(ArduSub|APM:Sub)\b"), 12),
+    (re.compile(r"^(Blimp)\b"), 7),
+)
+
+
+def firmware_type(text: str) -> int | None:
+    """MAV_TYPE from a firmware banner MSG, or None when the text is not one."""
+    for pattern, mav_type in FIRMWARE_TYPES:
+        if pattern.match(text):
+            return mav_type
+    return None
+
+
 # XKF4.SS (the EKF's nav_filter_status bits) -> EKF_STATUS_FLAGS: bits 0-9 are the same
 _SS_GLITCHING, _SS_INITIALISED = 1 << 14, 1 << 16
 
@@ -178,6 +198,7 @@ class DataFlashSource(Source):
         noise = self._noise
         mag = None
         last_t = None
+        typed = False  # a firmware MSG told the vehicle's type
         yield Heartbeat(SYSID, COMPID, 0.0, 0.0, 0, 3, 0, 0, 0, 3)
         while not self._closed.is_set():
             try:
@@ -199,6 +220,12 @@ class DataFlashSource(Source):
             self.pos = getattr(r, "offset", self.pos)
             kind = m.get_type()
             self._records[kind] = self._records.get(kind, 0) + 1
+            if kind == "MSG" and not typed:
+                mav_type = firmware_type(str(m.Message))
+                if mav_type is not None:  # the vehicle's type, as a heartbeat tells it
+                    typed = True
+                    at = last_t or 0.0  # the banner comes first, often before any time
+                    yield Heartbeat(SYSID, COMPID, at, at, mav_type, 3, 0, 0, 0, 3)
             t = _t(m, kind)
             if t is None:
                 if kind != "MSG" or last_t is None:

@@ -217,8 +217,17 @@ class ULogSource(Source):
         self._total = sum(len(d["timestamp"]) for d in data.values())
         return streams
 
+    def vehicle_type(self) -> int:
+        """MAV_TYPE of the vehicle, from the log's MAV_TYPE parameter (0: not there)."""
+        v = self._ulog.initial_parameters.get("MAV_TYPE")
+        try:
+            return int(v) if v is not None and 0 <= int(v) < 256 else 0
+        except (TypeError, ValueError):
+            return 0
+
     def events(self) -> Iterator[Event]:
-        yield Heartbeat(SYSID, COMPID, 0.0, 0.0, 0, 12, 0, 0, 0, 3)
+        # MAV_AUTOPILOT_PX4 (12), and the type the log's parameters say
+        yield Heartbeat(SYSID, COMPID, 0.0, 0.0, self.vehicle_type(), 12, 0, 0, 0, 3)
         for _, ev in heapq.merge(*self._streams(), key=lambda x: x[0]):
             if self._closed.is_set():
                 return
