@@ -236,3 +236,21 @@ def test_the_vehicle_type_is_the_one_the_log_says(name):
         expected = 2  # MAV_TYPE_QUADROTOR: every one of these is a quad
     (v,) = analyze(path, progress=False)["vehicles"]
     assert v["vehicle_type"] == expected
+
+
+def test_bad_crcs_are_told_by_message_and_one_that_dominates_is_named(copter_report, sub_report):
+    """The real copter's 1,314 bad CRCs are all message 142 (its definition changed since):
+    the table and the report say so, and why; the sub's four, of four messages, get no
+    cause."""
+    from mavkin.commands.analyze import format_table
+    from mavkin.outlets.report import html_report
+
+    table = format_table(copter_report)
+    line = next(ln for ln in table.splitlines() if "bad CRC by message" in ln)
+    assert "RESOURCE_REQUEST (142) x1,314" in line and "differs from mavkin&#x27;s" not in line
+    assert "differs from mavkin's" in line
+    r = analyze(shared_log("copter_real_cmac_dronekit_flight.tlog"), progress=False,
+                keep_pipelines=True)  # fmt: skip
+    assert "differs from mavkin&#x27;s" in html_report(r, r.pop("_pipelines"))
+    sub = next(ln for ln in format_table(sub_report).splitlines() if "bad CRC by message" in ln)
+    assert sub.count(" x1") == 4 and "differs" not in sub

@@ -10,6 +10,7 @@ import os
 import time
 
 from mavkin.commands.progress import ProgressBar
+from mavkin.outlets.report.summary import bad_crc_line
 from mavkin.session import Session
 from mavkin.sources import SourceError, open_source
 from mavkin.split import can_split, run_split
@@ -166,6 +167,9 @@ def format_table(report: dict) -> str:
             f"  framing: {fr['frames']} frames (MAVLink1 {fr['mavlink1_frames']}, MAVLink2 {fr['mavlink2_frames']}), "
             f"bad CRC {fr['bad_crc']}, unknown id {fr['unknown_msgid']}, junk {fr['junk_bytes']} B, truncated {fr['truncated_bytes']} B"
         )
+    crc = bad_crc_line(fr) if mavlink else None
+    if crc:
+        lines.append(f"  {crc}")
     dmg = report.get("damage")
     if dmg:
         lines.append(f"  damaged log: {describe_damage(dmg)}")

@@ -24,7 +24,7 @@ from mavkin.outlets.report.plots import (
     to_svg,
     track_figure,
 )
-from mavkin.outlets.report.summary import WARNING, alert_line, sentences
+from mavkin.outlets.report.summary import WARNING, alert_line, bad_crc_line, sentences
 from mavkin.vehicle.compare import euler_error_deg
 from mavkin.vehicle.scores import COMPARISONS
 from mavkin.vehicle.truth import PROPAGATORS
@@ -251,6 +251,9 @@ def html_report(report: dict, pipelines: dict) -> str:
         f"analysed in {report['timing']['wall_s']:.2f} s. Times are seconds from the start of "
         "the log (the session clock), angles degrees.</p>",
     ]
+    crc = bad_crc_line(report.get("framing") or {})
+    if crc:
+        parts.append(f"<p>{_e(crc[0].upper() + crc[1:])}.</p>")
     if report.get("damage"):
         parts.append(f"<p><strong>Damaged log:</strong> {_e(report['damage'].get('reason'))}</p>")
     if not report["vehicles"]:

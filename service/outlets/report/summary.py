@@ -81,3 +81,33 @@ def sentences(v: dict) -> list[str]:
             f"(the first at {first['t_s']:.1f} s: {first['text']!r})."
         )
     return out
+
+
+DOMINANT = 0.9  # of the bad CRCs: one message id this much of them has its own cause
+
+
+def bad_crc_line(framing: dict) -> str | None:
+    """The bad CRCs by message, the most first, and when one id is most of them, the
+    likely cause: a frame that is whole and well formed but whose CRC fails, again and
+    again for one message, was packed with another definition of it (CRC_EXTRA is a hash
+    of the definition): a newer dialect, or another one."""
+    by_id = framing.get("bad_crc_by_msgid") or {}
+    total = sum(by_id.values())
+    if not total:
+        return None
+    from mavkin.mavlink.messages import MSG_NAME
+
+    def name(k: str) -> str:
+        return MSG_NAME.get(int(k), "?") if k.isdigit() else k
+
+    top = sorted(by_id.items(), key=lambda kv: -kv[1])
+    shown = ", ".join(f"{name(k)} ({k}) x{n:,}" for k, n in top[:5])
+    more = f" and {len(top) - 5} more" if len(top) > 5 else ""
+    line = f"bad CRC by message: {shown}{more}"
+    k, n = top[0]
+    if n >= DOMINANT * total and total >= 20:
+        line += (
+            f"; {100 * n / total:.0f} % are {name(k)} ({k}): the sender's definition of it "
+            "differs from mavkin's (a newer or another dialect), not a noisy link"
+        )
+    return line
