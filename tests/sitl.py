@@ -362,3 +362,20 @@ def errors_vs_truth(truth, t, roll, pitch, yaw) -> dict[str, float]:
         out[name] = rms_deg(wrap(np.asarray(ours)[inside] - ref))
     out["n"] = int(t.size)
     return out
+
+
+def airborne_scores(history: dict, truth, attitude, window) -> tuple[dict, dict]:
+    """RMS (deg) against truth inside ``window`` (boot s): mavkin's estimate from its
+    ``/history`` and the autopilot's ATTITUDE the pilot recorded, each with ``n``."""
+    up, down = window
+    t = np.array(history["t"])
+    sel = (t >= up) & (t <= down)
+
+    def col(k):
+        return np.array([np.nan if v is None else v for v in history[k]])[sel]
+
+    ours = errors_vs_truth(truth, t[sel], col("own_roll"), col("own_pitch"), col("own_yaw"))
+    att = np.array(attitude)
+    sa = (att[:, 0] >= up) & (att[:, 0] <= down)
+    ap = errors_vs_truth(truth, att[sa, 0], att[sa, 1], att[sa, 2], att[sa, 3])
+    return ours, ap

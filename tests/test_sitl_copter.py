@@ -17,11 +17,10 @@ import sys
 import time
 from dataclasses import dataclass
 
-import numpy as np
 import pytest
 
 from .live import ROOT, Mavkin, free_port, wait_for
-from .sitl import Pilot, Sitl, errors_vs_truth
+from .sitl import Pilot, Sitl, airborne_scores
 
 pytestmark = pytest.mark.sitl
 
@@ -95,19 +94,7 @@ def test_the_streams_asked_arrive_at_their_rates_with_no_loss(flight):
 def test_attitude_against_truth_airborne(flight):
     """Roll and pitch against SIM_STATE within the bounds below of the autopilot's own
     EKF3 over the same samples, yaw within 3 deg RMS; no divergence alert."""
-    up, down = flight.window
-    h = flight.history
-    t = np.array(h["t"])
-    sel = (t >= up) & (t <= down)
-    assert sel.sum() > 1000, "too little airborne history"
-
-    def col(k):
-        return np.array([np.nan if v is None else v for v in h[k]])[sel]
-
-    ours = errors_vs_truth(flight.truth, t[sel], col("own_roll"), col("own_pitch"), col("own_yaw"))
-    att = np.array(flight.attitude)
-    sa = (att[:, 0] >= up) & (att[:, 0] <= down)
-    ap = errors_vs_truth(flight.truth, att[sa, 0], att[sa, 1], att[sa, 2], att[sa, 3])
+    ours, ap = airborne_scores(flight.history, flight.truth, flight.attitude, flight.window)
     print(f"airborne RMS deg: ours {ours}, autopilot {ap}")
     assert ours["n"] > 1000 and ap["n"] > 1000
     # Ours is 0.9-1.5x the EKF's error in roll and pitch over the runs made (0.13-0.20

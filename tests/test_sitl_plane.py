@@ -6,11 +6,10 @@ loop allows."""
 
 from __future__ import annotations
 
-import numpy as np
 import pytest
 
 from .live import Mavkin
-from .sitl import Pilot, Sitl, errors_vs_truth
+from .sitl import Pilot, Sitl, airborne_scores
 
 pytestmark = pytest.mark.sitl
 
@@ -38,16 +37,7 @@ def test_an_auto_circuit_scored_against_truth():
     rates = status["link_stats"]["rates_hz"]
     for name in ("RAW_IMU", "ATTITUDE", "SIM_STATE"):
         assert rates[name] == pytest.approx(40.0, rel=0.05), (name, rates)
-    t = np.array(h["t"])
-    sel = (t >= up) & (t <= down)
-
-    def col(k):
-        return np.array([np.nan if v is None else v for v in h[k]])[sel]
-
-    ours = errors_vs_truth(pilot.truth, t[sel], col("own_roll"), col("own_pitch"), col("own_yaw"))
-    att = np.array(pilot.attitude)
-    sa = (att[:, 0] >= up) & (att[:, 0] <= down)
-    ap = errors_vs_truth(pilot.truth, att[sa, 0], att[sa, 1], att[sa, 2], att[sa, 3])
+    ours, ap = airborne_scores(h, pilot.truth, pilot.attitude, (up, down))
     print(f"plane airborne RMS deg: ours {ours}, autopilot {ap}")
     assert ours["n"] > 1000 and ap["n"] > 1000
     # Ours is 2.5-4x the EKF's error in roll (0.24-0.38 against 0.09 deg RMS) and 1.1-1.7x
