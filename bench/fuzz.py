@@ -19,6 +19,7 @@ from __future__ import annotations
 
 import json
 import os
+import random
 import socket
 import subprocess
 import sys
@@ -215,7 +216,34 @@ def main() -> int:
     record("fuzz replayed through analyze", N / rep["wall_s"], "cases/s",
            ratio=base_s / rep["wall_s"], baseline="pymavlink parse_buffer")  # fmt: skip
     print(f"expected: {expected}")
+    magic_cost()
     return 1 if failures else 0
+
+
+def magic_cost(reps: int = 2000) -> float:
+    """What a datagram of magic bytes (1,400 of 0xFD: every byte a candidate) costs the
+    framer against 1,400 random bytes, in this run; the resync's goal is a few times at
+    most (a per-candidate scan in Python made it 29x)."""
+    magic, noise = b"\xfd" * 1400, random.Random(SEED).randbytes(1400)
+
+    def cost(data: bytes) -> float:
+        t0 = time.perf_counter()
+        for _ in range(reps):
+            f = Framer()
+            f.feed(data)
+            f.flush()
+        return (time.perf_counter() - t0) / reps
+
+    c_noise = min(cost(noise) for _ in range(3))
+    worst = 0.0
+    for name, flood in (("0xFD", magic), ("0xFE", b"\xfe" * 1400)):
+        c_magic = min(cost(flood) for _ in range(3))
+        print(f"resync: a {name} datagram {c_magic * 1e6:.0f} us, random bytes "
+              f"{c_noise * 1e6:.0f} us ({c_magic / c_noise:.1f}x)")  # fmt: skip
+        record(f"resync: a datagram of {name} against random bytes", c_magic * 1e6, "us",
+               ratio=c_noise / c_magic, baseline="1,400 random bytes", goal="cost <= a few x")  # fmt: skip
+        worst = max(worst, c_magic / c_noise)
+    return worst
 
 
 if __name__ == "__main__":

@@ -171,3 +171,59 @@ def test_bad_tables_are_refused_and_the_good_ones_restored():
 
 def test_the_extension_is_built_on_ci():
     assert_built_on_ci(framing.COMPILED, "service/mavlink/_framing.c")
+
+
+# ------------------------------------------------------------------ the scan in C
+
+
+def _pieces():
+    """Good frames (MAVLink 1 and 2, signed), frames with a bad CRC or unknown id, runs of
+    magic bytes, bad flags and random junk: what a dirty link carries."""
+    hb = v2(0, bytes(9))
+    good = st.sampled_from([hb, v1(0, bytes(9)), v2(30, bytes(28)), v2(0, bytes(9), flags=1,
+                            signature=bytes(13)), v1(27, bytes(26))])  # fmt: skip
+    bad = st.sampled_from([v2(0, bytes(9), extra=1), v1(0, bytes(9), extra=3),
+                           v2(0xFFFF00 & 0x7FFF00, bytes(4)), b"\xfd\x09\x02" + bytes(20)])  # fmt: skip
+    runs = st.integers(1, 300).flatmap(lambda k: st.sampled_from([b"\xfd" * k, b"\xfe" * k]))
+    return st.lists(st.one_of(good, bad, runs, st.binary(max_size=64)), max_size=30)
+
+
+@settings(max_examples=300)
+@given(_pieces(), st.lists(st.integers(1, 400), max_size=20))
+def test_the_scan_in_c_decides_as_its_reference_for_any_stream_in_any_chunks(pieces, cuts):
+    """Both framers take the same stream in the same chunks: the same frames, the same
+    counts of every kind, the same bytes held back, then the same at the end."""
+    data = b"".join(pieces)
+    a, b = Framer(compiled=True), Framer(compiled=False)
+    pos = 0
+    for cut in [*cuts, len(data)]:
+        chunk = data[pos : pos + cut]
+        pos += len(chunk)
+        assert a.feed(chunk) == b.feed(chunk)
+        assert a.buffered == b.buffered
+    assert a.flush() == b.flush()
+    assert a.stats == b.stats
+
+
+def test_a_datagram_of_magic_bytes_costs_a_few_random_ones():
+    """The flood that made resync an amplifier: 1,400 bytes of 0xFD, or of 0xFE (every
+    byte a candidate; 0xFE's message 254 is known, so each is a checksum over 261 bytes)
+    against 1,400 random bytes, through the scan in C. A ratio in one run, not a time:
+    printed, and held under 10x (the scan in Python gave 21x for 0xFD)."""
+    import os
+    import time
+
+    magic, noise = b"\xfd" * 1400, os.urandom(1400)
+
+    def cost(data, reps=300):
+        t0 = time.perf_counter()
+        for _ in range(reps):
+            f = Framer()
+            f.feed(data)
+            f.flush()
+        return (time.perf_counter() - t0) / reps
+
+    for name, flood in (("0xFD", magic), ("0xFE", b"\xfe" * 1400)):
+        ratio = min(cost(flood) / cost(noise) for _ in range(3))
+        print(f"\n{name} datagram vs random bytes: {ratio:.1f}x")
+        assert ratio < 10.0, name

@@ -368,3 +368,51 @@ def test_made_up_system_ids_cannot_grow_the_service_past_max_vehicles():
     refused = health["ingest"]["vehicles_refused"]
     assert health["ingest"]["max_vehicles"] == 8 and len(refused) >= 240
     assert stale < 1.0, stale
+
+
+def test_a_flood_of_magic_byte_datagrams_leaves_the_vehicle_fresh():
+    """1,400-byte datagrams of 0xFD (every byte a candidate frame) as fast as one sender
+    sends them, for 8 s, beside a simulated vehicle: its estimate is never 1 s stale and
+    its link never reported lost (with the resync in Python it went 21 s stale)."""
+    from .live import Mavkin, free_port, wait_for
+
+    port = free_port(socket.SOCK_DGRAM)
+    sim = subprocess.Popen(
+        [sys.executable, "-m", "mavkin", "sim", "--serve", f"udpout:127.0.0.1:{port}",
+         "--duration", "60"],
+        stdout=subprocess.DEVNULL, stderr=subprocess.DEVNULL,
+    )  # fmt: skip
+    flood = socket.socket(socket.AF_INET, socket.SOCK_DGRAM)
+    flood.setblocking(False)
+    junk = b"\xfd" * 1400
+    sent = 0
+    try:
+        with Mavkin("run", f"udpin:127.0.0.1:{port}", "--no-zenoh") as mk:
+            mk.wait_up()
+            wait_for(lambda: (mk.api("/api/vehicles/1/state") or {}).get("estimate"), 20,
+                     what="vehicle 1's estimate")  # fmt: skip
+            stale, links = 0.0, set()
+            end = time.monotonic() + 8.0
+            next_poll = 0.0
+            while time.monotonic() < end:
+                for _ in range(200):
+                    try:
+                        flood.sendto(junk, ("127.0.0.1", port))
+                        sent += 1
+                    except BlockingIOError:
+                        break
+                if time.monotonic() >= next_poll:
+                    state = mk.api("/api/vehicles/1/state", timeout=5)
+                    stale = max(stale, time.time() - state["estimate"]["t_host"])
+                    links.add(state["status"]["link"])
+                    next_poll = time.monotonic() + 0.1
+            health = mk.api("/api/health")
+    finally:
+        flood.close()
+        sim.terminate()
+        sim.wait(10)
+    read = health["ingest"]["framing"]["bytes_in"]
+    print(f"\n0xFD flood: {sent:,} datagrams sent, {read:,} bytes read, worst staleness "
+          f"{stale:.2f} s")  # fmt: skip
+    assert read > 50_000_000  # a real flood reached the framer (the kernel drops the rest)
+    assert stale < 1.0 and links == {"up"}

@@ -13,6 +13,7 @@
 #define PY_SSIZE_T_CLEAN
 #include <Python.h>
 #include <stdint.h>
+#include <string.h>
 
 #define MAGIC_V1 0xFE
 #define MAGIC_V2 0xFD
@@ -149,7 +150,92 @@ done:
     return result;
 }
 
+/* scan(buf, i, n, final, pend_end) -> (code, at, a, b): from i, the next thing the scan
+ * of Framer.feed must decide, passing over in C what it would pass over byte by byte.
+ * pend_end: -1 no failed candidate pending; -2 one pending that no position judges (a
+ * truncated one); >= 0 the end of the pending one, judged at the first candidate at or
+ * past it. Codes: 0 no magic byte from i (at = n); 1 judge the pending candidate (at =
+ * where the scan stands); 2 a good frame at `at` of `a` bytes; 3 the candidate at `at`
+ * needs more bytes; 4 a failed candidate at `at` while none is pending: `a` its span's
+ * end, b = kind (0 header, 1 crc, 2 unknown id, 3 truncated) << 24 | msgid & 0xFFFFFF.
+ * Framer._scan_reference is the reference, decision for decision. */
+static PyObject *scan(PyObject *mod, PyObject *args) {
+    Py_buffer view;
+    Py_ssize_t i, n, pend_end;
+    int final;
+    if (!configured) {
+        PyErr_SetString(PyExc_RuntimeError, "_framing.configure() was not called");
+        return NULL;
+    }
+    if (!PyArg_ParseTuple(args, "y*nnpn", &view, &i, &n, &final, &pend_end)) return NULL;
+    const uint8_t *b = (const uint8_t *)view.buf;
+    if (n > view.len) n = view.len;
+    int code = 0;
+    Py_ssize_t at = n, a = 0, kind_id = 0;
+    int pending = pend_end != -1;
+    Py_ssize_t failed_at = -2, failed_total = 0; /* the last candidate whose CRC failed */
+    for (; i <= n; i++) {
+        while (i < n && b[i] != MAGIC_V1 && b[i] != MAGIC_V2) i++;
+        if (pend_end >= 0 && i >= pend_end) { code = 1; at = i; break; }
+        if (i >= n) { code = 0; at = n; break; }
+        if (n - i < 3) { code = 3; at = i; break; }
+        uint8_t plen = b[i + 1];
+        Py_ssize_t hlen, total;
+        if (b[i] == MAGIC_V1) {
+            hlen = 6;
+            total = 8 + plen;
+        } else {
+            uint8_t f = b[i + 2];
+            if (f & ~SIGNED) {
+                if (!pending) {
+                    code = 4; at = i;
+                    a = i + 12 + plen + ((f & SIGNED) ? SIGNATURE_LEN : 0);
+                    kind_id = (0L << 24) | 0xFFFFFF;
+                    break;
+                }
+                continue;
+            }
+            hlen = 10;
+            total = 12 + plen + ((f & SIGNED) ? SIGNATURE_LEN : 0);
+        }
+        if (n - i < total) {
+            if (!final) { code = 3; at = i; break; }
+            if (!pending) { code = 4; at = i; a = n; kind_id = (3L << 24) | 0xFFFFFF; break; }
+            continue;
+        }
+        long msgid = b[i] == MAGIC_V1 ? b[i + 5]
+                                      : (b[i + 7] | (b[i + 8] << 8) | ((long)b[i + 9] << 16));
+        int known = msgid < IDS && crc_extra[msgid] >= 0;
+        Py_ssize_t end = i + hlen + plen;
+        int good = 0;
+        if (known) {
+            /* a candidate whose bytes are the one before's, shifted by one (a run of one
+             * byte value: a flood of magic bytes), has that one's checksum: it failed */
+            if (failed_at == i - 1 && failed_total == total &&
+                memcmp(b + i - 1, b + i, (size_t)total) == 0) {
+                failed_at = i;
+            } else {
+                uint8_t ex = (uint8_t)crc_extra[msgid];
+                uint16_t crc = x25(x25(0xFFFF, b + i + 1, end - i - 1), &ex, 1);
+                good = (b[end] | (b[end + 1] << 8)) == crc;
+                if (!good) { failed_at = i; failed_total = total; }
+            }
+        }
+        if (good) { code = 2; at = i; a = total; break; }
+        if (!pending) {
+            code = 4; at = i; a = i + total;
+            kind_id = ((Py_ssize_t)(known ? 1 : 2) << 24) | (msgid & 0xFFFFFF);
+            break;
+        }
+    }
+    PyBuffer_Release(&view);
+    return Py_BuildValue("(innn)", code, at, a, kind_id);
+}
+
 static PyMethodDef methods[] = {
+    {"scan", scan, METH_VARARGS,
+     "scan(buf, i, n, final, pend_end) -> (code, at, a, b): the next decision of the "
+     "framer's scan from i (see the comment above it in _framing.c)."},
     {"configure", configure, METH_VARARGS,
      "configure(crc_extra, payload_len, frame_type): the dialect's tables (message id to "
      "CRC_EXTRA and to full payload length) and the class whole() makes."},

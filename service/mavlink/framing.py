@@ -41,6 +41,61 @@ SIGNATURE_LEN = 13
 CRC_EXTRA: dict[int, int] = {mid: cls.crc_extra for mid, cls in dialect.mavlink_map.items()}
 
 
+_KINDS = ("header", "crc", "unknown", "truncated")  # scan's kinds of failed candidate
+
+
+def _scan_reference(buf, i: int, n: int, final: bool, pend_end: int) -> tuple[int, int, int, int]:
+    """The next decision of :meth:`Framer.feed`'s scan from ``i``, in Python: the
+    reference of ``_framing.scan`` (its comment says what the codes and ``pend_end``
+    mean); failed candidates while one is pending are passed over, as the C does."""
+    pending = pend_end != -1
+    while True:
+        m = _MAGIC.search(buf, i)
+        i = n if m is None else m.start()
+        if pend_end >= 0 and i >= pend_end:
+            return 1, i, 0, 0
+        if m is None:
+            return 0, n, 0, 0
+        if n - i < 3:
+            return 3, i, 0, 0
+        magic = buf[i]
+        plen = buf[i + 1]
+        if magic == MAGIC_V1:
+            hlen = 6
+            total = 8 + plen
+        else:
+            hlen = 10
+            flags = buf[i + 2]
+            if flags & ~_SIGNED:
+                # unknown flags: the frame cannot be read; its span is claimed as
+                # pymavlink claims it (signature included when bit 0 is set)
+                if not pending:
+                    span = 12 + plen + (SIGNATURE_LEN if flags & _SIGNED else 0)
+                    return 4, i, i + span, 0xFFFFFF
+                i += 1
+                continue
+            total = 12 + plen + (SIGNATURE_LEN if flags & _SIGNED else 0)
+        if n - i < total:
+            if not final:
+                return 3, i, 0, 0
+            if not pending:
+                return 4, i, n, (3 << 24) | 0xFFFFFF
+            i += 1
+            continue
+        msgid = (
+            buf[i + 5] if magic == MAGIC_V1 else buf[i + 7] | (buf[i + 8] << 8) | (buf[i + 9] << 16)
+        )
+        extra = CRC_EXTRA.get(msgid)
+        end_payload = i + hlen + plen
+        if extra is not None and (buf[end_payload] | (buf[end_payload + 1] << 8)) == crc_x25(
+            bytes(buf[i + 1 : end_payload]), extra
+        ):
+            return 2, i, total, 0
+        if not pending:
+            return 4, i, i + total, ((2 if extra is None else 1) << 24) | (msgid & 0xFFFFFF)
+        i += 1
+
+
 def crc_x25(data: bytes, extra: int) -> int:
     """MAVLink checksum of ``data`` (header after the magic byte, and payload) plus CRC_EXTRA."""
     if _mcrf4xx is not None:
@@ -121,7 +176,10 @@ class Framer:
     end, ``truncated_bytes``.
     """
 
-    def __init__(self) -> None:
+    def __init__(self, compiled: bool | None = None) -> None:
+        """``compiled``: the scan in C (``_framing.scan``, the default where built) or its
+        Python reference (``_scan_reference``)."""
+        self.compiled = COMPILED if compiled is None else compiled and COMPILED
         self._buf = bytearray()
         self.stats = FramingStats()
         # Failed candidate not yet judged: (start, end, kind, msgid), start == 0
@@ -175,7 +233,7 @@ class Framer:
         """``data`` as one good frame and nothing else (a tlog record, a datagram), or None
         for the general path: what that path would make of it, without the scan. The C
         path where built (``COMPILED``), else :meth:`_whole_reference`."""
-        if not COMPILED:
+        if not self.compiled:
             return self._whole_reference(data)
         r = _framing.whole(data)
         if r is None:
@@ -233,68 +291,36 @@ class Framer:
         pending = self._pending
         i = self._resume
         acc = 0  # first byte not yet accounted for
+        scan = _framing.scan if self.compiled else _scan_reference
         while True:
-            m = _MAGIC.search(buf, i)
-            i = n if m is None else m.start()
-            # (a "truncated" candidate claims up to n: flush() judges it)
-            if pending is not None and i >= pending[1] and pending[2] != "truncated":
+            # -1: no failed candidate pending; -2: one no position judges ("truncated"
+            # claims up to n: flush() judges it)
+            pend_end = -1 if pending is None else -2 if pending[2] == "truncated" else pending[1]
+            code, at, a, b = scan(buf, i, n, final, pend_end)
+            if code == 1:
                 # Scanned past a failed candidate without a good frame inside: a bad frame.
                 # Judged before the candidate at i, which may be the next bad frame.
                 self._count_bad(pending[2], pending[3])
                 stats.junk_bytes += pending[0] - acc
                 acc = pending[1]
                 pending = None
-            if m is None:
-                break
-            if n - i < 3:
-                break
-            magic = buf[i]
-            plen = buf[i + 1]
-            if magic == MAGIC_V1:
-                hlen = 6
-                total = 8 + plen
-                signed = False
-            else:
-                hlen = 10
-                flags = buf[i + 2]
-                if flags & ~_SIGNED:
-                    # unknown flags: the frame cannot be read; its span is claimed as
-                    # pymavlink claims it (signature included when bit 0 is set)
-                    if pending is None:
-                        span = 12 + plen + (SIGNATURE_LEN if flags & _SIGNED else 0)
-                        pending = (i, i + span, "header", -1)
-                    i += 1
-                    continue
-                signed = bool(flags & _SIGNED)
-                total = 12 + plen + (SIGNATURE_LEN if signed else 0)
-            if n - i < total:
-                if not final:
-                    break
-                if pending is None:
-                    pending = (i, n, "truncated", -1)
-                i += 1
+                i = at
                 continue
-            msgid = (
-                buf[i + 5]
-                if magic == MAGIC_V1
-                else buf[i + 7] | (buf[i + 8] << 8) | (buf[i + 9] << 16)
-            )
-            extra = CRC_EXTRA.get(msgid)
-            end_payload = i + hlen + plen
-            if extra is None or (buf[end_payload] | (buf[end_payload + 1] << 8)) != crc_x25(
-                bytes(buf[i + 1 : end_payload]), extra
-            ):
-                if pending is None:
-                    pending = (i, i + total, "unknown" if extra is None else "crc", msgid)
-                i += 1
+            if code == 2:  # a good frame at i
+                # (a failed candidate still pending overlaps this good frame: it was junk)
+                stats.junk_bytes += at - acc
+                pending = None
+                out.append(self._good(buf, at, a))
+                i = at + a
+                acc = i
                 continue
-            # A good frame at i.
-            # (a failed candidate still pending overlaps this good frame: it was junk)
-            stats.junk_bytes += i - acc
-            pending = None
-            out.append(self._good(buf, i, total))
-            i += total
-            acc = i
+            if code == 4:
+                kind = _KINDS[b >> 24]
+                pending = (at, a, kind, -1 if kind in ("header", "truncated") else b & 0xFFFFFF)
+                i = at + 1
+                continue
+            i = at  # 0: no candidate left; 3: the candidate at i waits for more bytes
+            break
         keep = pending[0] if pending is not None else i
         if keep > acc:
             stats.junk_bytes += keep - acc
