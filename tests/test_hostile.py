@@ -373,7 +373,7 @@ def test_made_up_system_ids_cannot_grow_the_service_past_max_vehicles():
 def test_a_flood_of_magic_byte_datagrams_leaves_the_vehicle_fresh():
     """1,400-byte datagrams of 0xFD (every byte a candidate frame) as fast as one sender
     sends them, for 8 s, beside a simulated vehicle: its estimate is never 1 s stale and
-    its link never reported lost (with the resync in Python it went 21 s stale)."""
+    its link never reported lost (the scan in Python, MAVKIN_PURE_PYTHON=1, fails this)."""
     from .live import Mavkin, free_port, wait_for
 
     port = free_port(socket.SOCK_DGRAM)

@@ -44,8 +44,8 @@ def test_analyze_scores_a_non_mavlink_log(tmp_path, writer, suffix):
 
 
 def test_a_bin_of_zeros_is_not_a_log_and_says_what_was_looked_for(tmp_path):
-    """DFReader opens it and reads nothing (it printed "damaged log:" and no more): no
-    DataFlash format record starts it, so it is refused before."""
+    """DFReader would open it and read nothing: no DataFlash format record starts it,
+    so it is refused before it is read."""
     p = tmp_path / "x.bin"
     p.write_bytes(b"\x00" * 100)
     with pytest.raises(SourceError) as info:

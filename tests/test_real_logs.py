@@ -192,8 +192,8 @@ def test_the_sitl_squares_accelerometer_bias_is_learnt_as_the_zero_its_parameter
 )  # fmt: skip
 def test_a_real_dataflash_log_is_one_boot_as_long_as_its_imu_records_say(name):
     """The real DataFlash logs are each one boot. ArduCopter 3.3's records carry TimeMS, but
-    its GPS's TimeMS is the GPS time of week (boot time is T): read as the clock, it gave
-    626,783,387 s, 256 segments and 1,037 reboots. The duration and the IMU records' time
+    its GPS's TimeMS is the GPS time of week (boot time is T): read as the clock, it would
+    make hundreds of millions of seconds and a reboot at every fix. The duration and the IMU records' time
     span are read here with pymavlink on its own."""
     from pymavlink import DFReader
 
@@ -218,7 +218,7 @@ def test_a_real_dataflash_log_is_one_boot_as_long_as_its_imu_records_say(name):
 )  # fmt: skip
 def test_the_vehicle_type_is_the_one_the_log_says(name):
     """A DataFlash log names its firmware in a MSG ("APM:Copter V3.3-dev", "ArduCopter
-    V4.7.0-dev"); a ULog has the MAV_TYPE parameter. Each was 'type 0'. Read here with
+    V4.7.0-dev"); a ULog has the MAV_TYPE parameter. Read here with
     pymavlink and pyulog on their own."""
     path = shared_log(name)
     if name.endswith(".ulg"):

@@ -158,8 +158,8 @@ def test_progress_moves_while_a_long_log_is_read(tmp_path):
 
 def test_a_paced_replay_of_a_slow_log_stops_at_once_on_sigterm():
     """The real copter tlog streams at 3.7 Hz: a batch of its records spans minutes of
-    log time, and the paced replay waited out the batch before seeing SIGTERM (it never
-    stopped in 20 s). Now a stop ends the wait; what was read is still ingested."""
+    log time: a stop must end the pacer's wait, not wait out the batch; what was read is
+    still ingested."""
     import time as _time
 
     from .conftest import shared_log

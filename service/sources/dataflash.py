@@ -78,8 +78,8 @@ def _report(kind: str, m, t: float):
 def _t(m, kind: str) -> float | None:
     """A record's boot time, s. ``TimeUS`` where the log has it; older logs (ArduCopter
     3.3 and before) have ``TimeMS``, except GPS, whose ``TimeMS`` is the GPS time of week
-    and whose boot time is ``T``: read as boot time, each fix jumped the clock by days
-    and every IMU record after it was a reboot."""
+    and whose boot time is ``T``: read as boot time, each fix would jump the clock by
+    days and make every IMU record after it a reboot."""
     us = getattr(m, "TimeUS", None)
     if us is not None:
         return us * 1e-6

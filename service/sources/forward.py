@@ -21,7 +21,8 @@ from mavkin.transport import TransportError, open_transport, parse_link
 QUEUE_BYTES = 1 << 20  # per endpoint: about 20 s of a 50 Hz SITL link's telemetry
 POLL_S = 0.005  # an endpoint's thread looks for its queue this often while it reads
 # what the kernel may hold for an endpoint: telemetry seconds old is no use to a ground
-# station, and Linux lets a loopback TCP socket buffer 4 MB, which hid a stalled client
+# station, and Linux lets a loopback TCP socket buffer 4 MB, which would hide a stalled
+# client for minutes
 SNDBUF_BYTES = 64 * 1024
 
 

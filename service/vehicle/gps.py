@@ -15,7 +15,7 @@ STILL_SPEED = 0.5  # m/s: below this, a fix may repeat its position
 LATE_S = 2.0
 # What no vehicle mavkin monitors does: faster than 300 m/s (over Mach 0.85), or 10 g
 # between two fixes a second apart. A fix that implies either is a glitch or a forgery:
-# taken, one teleport of 1,000 km put the dead reckoning 185 km off for the rest of a
+# taken, a teleport of 1,000 km would put the dead reckoning far off for the rest of a
 # session. A GPS error of tens of metres is the autopilot's EKF's business, not this.
 MAX_SPEED = 300.0  # m/s
 MAX_ACCEL = 100.0  # m/s^2

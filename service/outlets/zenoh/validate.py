@@ -1,8 +1,8 @@
 """What a sample from zenoh must be before a viewer stores it.
 
 Anyone who can put on mavkin's keys can send anything: ``{"t": "abc"}`` under an
-estimate key, or an alert whose ``axis`` is an object, once made every API answer of
-``mavkin run zenoh`` a 500. A payload is checked against the update it claims to be
+estimate key, or an alert whose ``axis`` is an object, stored as it came, would make
+every API answer of ``mavkin run zenoh`` a 500. A payload is checked against the update it claims to be
 (:mod:`mavkin.vehicle.updates`, field by field, by the fields' declared types) and an
 alert against the fields the store and the API read; what fails is dropped and counted.
 """
