@@ -611,3 +611,52 @@ def test_each_vehicle_on_one_link_is_lost_by_its_own_heartbeats():
     assert lost_at is not None and lost_at - t_quiet <= 3.0 + 0.5
     assert s[2]["online"] is False and s[2]["link"] == "lost"
     assert s[1]["link"] == "up" and s[3]["link"] == "up"
+
+
+def test_the_vehicles_own_address_takes_the_udpin_link_back_and_a_second_claimant_is_counted():
+    """Vehicle 1 talks from address A; it falls silent past the link timeout and B, also
+    claiming sysid 1, takes the link; when A talks again it takes the link back, and B's
+    heartbeats from then on are counted as spoofed_sysid."""
+    from .live import Mavkin
+
+    port = free_port(socket.SOCK_DGRAM)
+    a, b = (socket.socket(socket.AF_INET, socket.SOCK_DGRAM) for _ in range(2))
+    for s in (a, b):
+        s.bind(("127.0.0.1", 0))
+        s.settimeout(0.02)
+    mav = mavlink.MAVLink(None, srcSystem=1, srcComponent=1)
+
+    def hb():
+        return mav.heartbeat_encode(2, 3, 0, 0, 4).pack(mav)
+
+    def heard(s):
+        got = []
+        try:
+            while True:
+                got.append(s.recv(65535))
+        except TimeoutError:
+            return got
+
+    def talk(senders, seconds):
+        out = {id(s): [] for s in (a, b)}
+        end = time.monotonic() + seconds
+        while time.monotonic() < end:
+            for s in senders:
+                s.sendto(hb(), ("127.0.0.1", port))
+            for s in (a, b):
+                out[id(s)] += heard(s)
+            time.sleep(0.1)
+        return len(out[id(a)]), len(out[id(b)])
+
+    with Mavkin("run", f"udpin:127.0.0.1:{port}", "--no-zenoh") as mk:
+        mk.wait_up()
+        got_a, got_b = talk([a], 2.0)
+        assert got_a > 0 and got_b == 0  # A is the peer
+        got_a, got_b = talk([b], 5.0)  # A silent past the 3 s timeout: B takes the link
+        assert got_b > 0
+        talk([a, b], 1.0)  # A is back: it takes the link back
+        got_a, got_b = talk([a, b], 2.0)
+        link = mk.api("/api/health")["ingest"]["link"]
+    assert got_a > 0 and got_b == 0
+    assert link["peer_returns"] >= 1 and link["spoofed_sysid"] >= 10
+    assert link["peer"] == f"127.0.0.1:{a.getsockname()[1]}"

@@ -61,6 +61,7 @@ RATE_REFUSED = (MAV_RESULT_DENIED, MAV_RESULT_TEMPORARILY_REJECTED)
 # a refused rate is asked again at RATE_STEP of it, down to MIN_RATE_HZ (50, 40, 32, ...)
 RATE_STEP = 0.8
 MIN_RATE_HZ = 10.0
+HEARTBEAT_DATAGRAM = 64  # bytes: a datagram this small may be a lone HEARTBEAT (signed: 34)
 KEEP_S = 0.01  # s: control replies, heartbeat, stream requests and loss checks at most this often
 # REQUEST_DATA_STREAM fallback: (MAV_DATA_STREAM id, rate key)
 FALLBACK_STREAMS = ((1, "imu"), (10, "imu"), (2, "other"), (6, "other"), (11, "other"))
@@ -121,6 +122,11 @@ class LinkSource(Source):
         # the other vehicles heard on the link: sysid -> (compid, last heartbeat, up);
         # bounded by the 255 sysids there are
         self.others: dict[int, tuple[int, float, bool]] = {}
+        # udpin: the address that first sent the autopilot's HEARTBEAT, the HEARTBEATs of
+        # other addresses while the peer talks, and the times the first peer took it back
+        self.first_peer: tuple[str, int] | None = None
+        self.spoofed_sysid = 0
+        self.peer_returns = 0
         # stream request state
         self._to_request: list[tuple[str, float]] = []
         self._awaiting: tuple[str, float] | None = None
@@ -365,9 +371,30 @@ class LinkSource(Source):
             if data:
                 for ep in self.endpoints:
                     ep.put(data)
-                if may_lock and t.wants_peer and autopilot_heartbeat(data, self._lock_key):
-                    t.lock(t.last_addr)
+                if may_lock:
+                    self._watch_peer(t, data)
                 yield time.time(), data
+
+    def _watch_peer(self, t, data: bytes) -> None:
+        """A udpin link's peer: the first sender of an autopilot HEARTBEAT, until it is
+        silent for the link timeout. Another address's HEARTBEAT while it talks is counted
+        (``spoofed_sysid``: a second sender claiming a vehicle); the first peer coming back
+        takes the link back from whoever took it in its silence."""
+        addr = t.last_addr
+        if t.wants_peer:
+            if autopilot_heartbeat(data, self._lock_key):
+                t.lock(addr)
+                if self.first_peer is None:
+                    self.first_peer = addr
+            return
+        if addr == t.peers[0] or len(data) > HEARTBEAT_DATAGRAM:
+            return  # the peer's own, or more than a lone heartbeat: not looked into
+        if autopilot_heartbeat(data, self._lock_key):
+            if addr == self.first_peer:
+                t.lock(addr)  # the vehicle's own address is back
+                self.peer_returns += 1
+            else:
+                self.spoofed_sysid += 1
 
     def pending(self) -> bool:
         return getattr(self.transport, "pending", False)
