@@ -316,6 +316,14 @@ def to_json(payload: dict[str, Any]) -> str:
         return json.dumps(_finite_or_none(payload), separators=(",", ":"))
 
 
+def to_json_bytes(payload: dict[str, Any]) -> bytes:
+    """:func:`to_json` as bytes, for a response body (no decode and encode again)."""
+    try:
+        return orjson.dumps(payload, option=_ORJSON)
+    except TypeError:
+        return json.dumps(_finite_or_none(payload), separators=(",", ":")).encode()
+
+
 def _finite_or_none(v: Any) -> Any:
     if isinstance(v, float):
         return v if math.isfinite(v) else None

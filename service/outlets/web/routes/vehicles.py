@@ -9,7 +9,7 @@ import time
 from collections.abc import Iterator
 
 from fastapi import APIRouter, HTTPException, Query, Request
-from fastapi.responses import StreamingResponse
+from fastapi.responses import Response, StreamingResponse
 from mavkin.outlets.web.context import WebContext
 from mavkin.outlets.web.models import (
     AutopilotMessage,
@@ -20,9 +20,16 @@ from mavkin.outlets.web.models import (
     VehicleSummary,
     problems,
 )
+from mavkin.vehicle.updates import to_json_bytes
 from mavkin.view.store import COLUMNS, HISTORY_S, VehicleView
 
 router = APIRouter()
+# A history of 600 s is 36,000 rows, 8 MB of JSON and 150 ms to make (most of it checking
+# the rows against the response model). Made once and served to every client that asks
+# for the same window within HISTORY_FRESH_S, 300 clients at once cost the loop one, and
+# what they get is at most that old; HISTORY_CACHED windows are kept per vehicle.
+HISTORY_FRESH_S = 0.25
+HISTORY_CACHED = 8
 NO_VEHICLE = problems(c404="no vehicle with this sysid (yet): see /api/vehicles")
 
 
@@ -89,20 +96,25 @@ async def history(
     hz: float | None = Query(None, gt=0, le=100, description="at most this many rows a second"),
 ) -> dict:
     v = view_of(request, sysid)
+    cache = v.cache.setdefault("history", {})  # (seconds, hz) -> (made, encoded body)
+    now = time.monotonic()
+    hit = cache.get((seconds, hz))
+    if hit is not None and now - hit[0] < HISTORY_FRESH_S:
+        return Response(hit[1], media_type="application/json")
     cols = v.history_columns(seconds, hz)
     t0 = cols["t"][0] if cols["t"] else None
     track = [list(p) for p in v.track if t0 is None or (p[0] is not None and p[0] >= t0 - 1.0)]
     if hz and track:
         keep = max(1, int(len(track) / max(1.0, seconds * min(hz, 5.0))))
         track = track[::keep]
-    return {
-        "sysid": sysid,
-        "seconds": seconds,
-        "hz": hz,
-        **cols,
-        "track": track,
-        "alerts": list(v.alerts),
-    }
+    body = to_json_bytes(
+        {"sysid": sysid, "seconds": seconds, "hz": hz, **cols, "track": track,
+         "alerts": list(v.alerts)}
+    )  # fmt: skip
+    if len(cache) >= HISTORY_CACHED:
+        cache.pop(next(iter(cache)))
+    cache[(seconds, hz)] = (now, body)
+    return Response(body, media_type="application/json")
 
 
 @router.get(
