@@ -16,7 +16,7 @@ from mavkin.commands.analyze import analyze
 from mavkin.sources.tlog import TlogSource
 from mavkin.vehicle.pipeline import PipelineSettings
 
-from .conftest import ingest_all, write_sim_tlog
+from .conftest import ingest_all, shared_log, write_sim_tlog
 
 MAVKIN = [sys.executable, "-m", "mavkin"]
 ROOT = os.path.dirname(os.path.dirname(os.path.abspath(__file__)))
@@ -359,3 +359,22 @@ def test_only_logs_are_logs(tmp_path):
             lines = res.stderr.strip().splitlines()
             assert res.returncode == 2 and len(lines) == 1, (cmd, res.stderr)
             assert "not a log" in lines[0] and "Traceback" not in res.stderr
+
+
+def test_the_table_says_how_many_alerts_and_warnings_it_does_not_list():
+    """Twelve alerts and twelve warnings: ten of each listed, and the count of the rest;
+    a silence alert gives its length, not 'peak None'."""
+    from mavkin.commands.analyze import format_table
+
+    r = analyze(shared_log("copter_real_cmac_dronekit_flight.tlog"), progress=False)
+    (v,) = r["vehicles"]
+    v["alerts"] = [
+        {"axis": "gps_missing", "start_s": float(k), "end_s": k + 2.0, "peak_deg": None,
+         "silent_s": 2.0} for k in range(12)
+    ]  # fmt: skip
+    v["autopilot_messages"] = [
+        {"t_s": float(k), "severity": 4, "text": f"warn {k}"} for k in range(12)
+    ]
+    table = format_table(r)
+    assert "and 2 more (analyze --json has them all)" in table and "and 2 more warnings" in table
+    assert "peak None" not in table and "silent 2.0 s" in table

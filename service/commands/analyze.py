@@ -154,6 +154,9 @@ def _accel_bias_line(ab: dict | None) -> str | None:
     )
 
 
+LISTED = 10  # alerts and warnings the table lists; it says how many more there are
+
+
 def format_table(report: dict) -> str:
     """A readable summary of :func:`analyze`'s result."""
     fr = report["framing"]
@@ -235,12 +238,18 @@ def format_table(report: dict) -> str:
                 f"  GPS outage {o['start_s']:g}+{o['seconds']:g} s: error {o['error_m']} m after {o['distance_m']} m ({pct:.1f} %)"
             )
         lines.append(f"  alerts: {len(v['alerts'])}")
-        for al in v["alerts"][:10]:
-            lines.append(
-                f"    {al['axis']:<28} {al['start_s']:8.1f} .. {al['end_s'] if al['end_s'] is not None else 'open'}  peak {al.get('peak_deg')}"
-            )
+        for al in v["alerts"][:LISTED]:
+            end = f"{al['end_s']:.1f}" if al.get("end_s") is not None else "open"
+            # a divergence has its peak; a silence (a stream stopped) its length
+            size = (
+                f"peak {al['peak_deg']:.2f} deg" if al.get("peak_deg") is not None
+                else f"silent {al['silent_s']:.1f} s" if al.get("silent_s") is not None else ""
+            )  # fmt: skip
+            lines.append(f"    {al['axis']:<28} {al['start_s']:8.1f} .. {end}  {size}".rstrip())
             if al.get("cause"):
                 lines.append(f"      cause: {al['cause']}")
+        if len(v["alerts"]) > LISTED:
+            lines.append(f"    and {len(v['alerts']) - LISTED} more (analyze --json has them all)")
         msgs = v.get("autopilot_messages") or []
         warn = [m for m in msgs if m["severity"] <= 4]
         if msgs:
@@ -248,8 +257,10 @@ def format_table(report: dict) -> str:
                 f"  autopilot messages: {v.get('autopilot_messages_total', len(msgs))}"
                 f" ({len(warn)} warnings or worse)"
             )
-            for m in warn[:10]:
+            for m in warn[:LISTED]:
                 lines.append(f"    {m['t_s']:8.1f}  {m['text']}")
+            if len(warn) > LISTED:
+                lines.append(f"    and {len(warn) - LISTED} more warnings")
     t = report["timing"]
     lines.append(f"wall {t['wall_s']:.2f} s, {t['messages_per_s']} messages/s")
     return "\n".join(lines)
