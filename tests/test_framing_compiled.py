@@ -208,22 +208,8 @@ def test_the_scan_in_c_decides_as_its_reference_for_any_stream_in_any_chunks(pie
 def test_a_datagram_of_magic_bytes_costs_a_few_random_ones():
     """The flood that made resync an amplifier: 1,400 bytes of 0xFD, or of 0xFE (every
     byte a candidate; 0xFE's message 254 is known, so each is a checksum over 261 bytes)
-    against 1,400 random bytes, through the scan in C. A ratio in one run, not a time:
-    printed, and held under 10x (the scan in Python gave 21x for 0xFD)."""
-    import os
-    import time
+    against 1,400 random bytes, through the scan in C, as bench/fuzz.py measures it. A
+    ratio in one run, not a time: held under 10x (the scan in Python gives 21x for 0xFD)."""
+    from bench.fuzz import magic_cost
 
-    magic, noise = b"\xfd" * 1400, os.urandom(1400)
-
-    def cost(data, reps=300):
-        t0 = time.perf_counter()
-        for _ in range(reps):
-            f = Framer()
-            f.feed(data)
-            f.flush()
-        return (time.perf_counter() - t0) / reps
-
-    for name, flood in (("0xFD", magic), ("0xFE", b"\xfe" * 1400)):
-        ratio = min(cost(flood) / cost(noise) for _ in range(3))
-        print(f"\n{name} datagram vs random bytes: {ratio:.1f}x")
-        assert ratio < 10.0, name
+    assert magic_cost(reps=300) < 10.0

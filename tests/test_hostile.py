@@ -1,5 +1,6 @@
 """Hostile input from the link: frames that are valid on the wire but lie about their size."""
 
+import contextlib
 import json
 import socket
 import subprocess
@@ -326,10 +327,10 @@ def test_a_burst_of_reads_never_holds_the_loop_from_its_other_tasks():
     assert turns >= max(10, 0.5 * wall / TURN_S - 3), (turns, wall)
 
 
-def test_made_up_system_ids_cannot_grow_the_service_past_max_vehicles():
-    """A sender making up system ids 2-255 (a heartbeat and an IMU sample each, over and
-    over) beside a simulated vehicle 1: mavkin follows at most --max-vehicles vehicles,
-    counts the rest's events as refused, and vehicle 1's estimate never goes stale."""
+@contextlib.contextmanager
+def _vehicle_and_mavkin(*args: str):
+    """A simulated vehicle served over UDP into ``mavkin run udpin:`` (with ``args``), up
+    and estimating; yields (mavkin, its port). Both stopped by their PIDs."""
     from .live import Mavkin, free_port, wait_for
 
     port = free_port(socket.SOCK_DGRAM)
@@ -338,13 +339,25 @@ def test_made_up_system_ids_cannot_grow_the_service_past_max_vehicles():
          "--duration", "60"],
         stdout=subprocess.DEVNULL, stderr=subprocess.DEVNULL,
     )  # fmt: skip
-    flood = socket.socket(socket.AF_INET, socket.SOCK_DGRAM)
-    mavs = [mavlink.MAVLink(None, srcSystem=n, srcComponent=1) for n in range(2, 256)]
     try:
-        with Mavkin("run", f"udpin:127.0.0.1:{port}", "--no-zenoh", "--max-vehicles", "8") as mk:
+        with Mavkin("run", f"udpin:127.0.0.1:{port}", "--no-zenoh", *args) as mk:
             mk.wait_up()
             wait_for(lambda: (mk.api("/api/vehicles/1/state") or {}).get("estimate"), 20,
                      what="vehicle 1's estimate")  # fmt: skip
+            yield mk, port
+    finally:
+        sim.terminate()
+        sim.wait(10)
+
+
+def test_made_up_system_ids_cannot_grow_the_service_past_max_vehicles():
+    """A sender making up system ids 2-255 (a heartbeat and an IMU sample each, over and
+    over) beside a simulated vehicle 1: mavkin follows at most --max-vehicles vehicles,
+    counts the rest's events as refused, and vehicle 1's estimate never goes stale."""
+    flood = socket.socket(socket.AF_INET, socket.SOCK_DGRAM)
+    mavs = [mavlink.MAVLink(None, srcSystem=n, srcComponent=1) for n in range(2, 256)]
+    try:
+        with _vehicle_and_mavkin("--max-vehicles", "8") as (mk, port):
             stale = 0.0
             end = time.monotonic() + 8.0
             k = 0
@@ -362,8 +375,6 @@ def test_made_up_system_ids_cannot_grow_the_service_past_max_vehicles():
             health = mk.api("/api/health")
     finally:
         flood.close()
-        sim.terminate()
-        sim.wait(10)
     assert len(health["vehicles"]) <= 8 and 1 in health["vehicles"]
     refused = health["ingest"]["vehicles_refused"]
     assert health["ingest"]["max_vehicles"] == 8 and len(refused) >= 240
@@ -374,23 +385,12 @@ def test_a_flood_of_magic_byte_datagrams_leaves_the_vehicle_fresh():
     """1,400-byte datagrams of 0xFD (every byte a candidate frame) as fast as one sender
     sends them, for 8 s, beside a simulated vehicle: its estimate is never 1 s stale and
     its link never reported lost (the scan in Python, MAVKIN_PURE_PYTHON=1, fails this)."""
-    from .live import Mavkin, free_port, wait_for
-
-    port = free_port(socket.SOCK_DGRAM)
-    sim = subprocess.Popen(
-        [sys.executable, "-m", "mavkin", "sim", "--serve", f"udpout:127.0.0.1:{port}",
-         "--duration", "60"],
-        stdout=subprocess.DEVNULL, stderr=subprocess.DEVNULL,
-    )  # fmt: skip
     flood = socket.socket(socket.AF_INET, socket.SOCK_DGRAM)
     flood.setblocking(False)
     junk = b"\xfd" * 1400
     sent = 0
     try:
-        with Mavkin("run", f"udpin:127.0.0.1:{port}", "--no-zenoh") as mk:
-            mk.wait_up()
-            wait_for(lambda: (mk.api("/api/vehicles/1/state") or {}).get("estimate"), 20,
-                     what="vehicle 1's estimate")  # fmt: skip
+        with _vehicle_and_mavkin() as (mk, port):
             stale, links = 0.0, set()
             end = time.monotonic() + 8.0
             next_poll = 0.0
@@ -409,8 +409,6 @@ def test_a_flood_of_magic_byte_datagrams_leaves_the_vehicle_fresh():
             health = mk.api("/api/health")
     finally:
         flood.close()
-        sim.terminate()
-        sim.wait(10)
     read = health["ingest"]["framing"]["bytes_in"]
     print(f"\n0xFD flood: {sent:,} datagrams sent, {read:,} bytes read, worst staleness "
           f"{stale:.2f} s")  # fmt: skip
