@@ -12,12 +12,12 @@ import sys
 from mavkin import __version__
 from mavkin.commands.options import (
     add_estimator_options,
+    add_link_options,
     add_sim_options,
     add_web_options,
     add_zenoh_options,
     outage,
     positive,
-    vehicle_count,
     zenoh_options,
 )
 from mavkin.commands.tuning import tune_gc
@@ -51,16 +51,6 @@ def build_parser() -> argparse.ArgumentParser:
     run.add_argument("source", nargs="?", default="sim", metavar="SOURCE")
     add_web_options(run)
     run.add_argument(
-        "--signing-key",
-        metavar="FILE",
-        help="MAVLink 2 signing key (32 bytes, 64 hex digits or a passphrase): sign what we send",
-    )
-    run.add_argument(
-        "--signed-only",
-        action="store_true",
-        help="with --signing-key: drop (and count) frames not signed with it, or replayed",
-    )
-    run.add_argument(
         "--speed",
         type=float,
         default=1.0,
@@ -73,42 +63,7 @@ def build_parser() -> argparse.ArgumentParser:
         metavar="S",
         help="the simulator only: stop after S simulated seconds, and exit",
     )
-    run.add_argument(
-        "--gcs-sysid", type=int, default=255, help="our MAVLink system id on links (default 255)"
-    )
-    run.add_argument(
-        "--max-vehicles",
-        type=vehicle_count,
-        default=32,
-        metavar="N",
-        help="follow at most N vehicles (default 32): the events of more are dropped and "
-        "counted (/api/health ingest.vehicles_refused), so that a sender making up system "
-        "ids cannot make mavkin's memory grow past N vehicles' worth",
-    )
-    run.add_argument(
-        "--passive",
-        action="store_true",
-        help="send the vehicle nothing of ours (no heartbeat, no stream requests, no "
-        "commands), for a link another ground station owns; status then names the "
-        "streams that do not come at the rate mavkin would ask (link_stats.streams_lacking)",
-    )
-    run.add_argument(
-        "--out",
-        action="append",
-        default=[],
-        metavar="ENDPOINT",
-        help="forward the vehicle's link to ENDPOINT and back, byte for byte, for another "
-        "ground station (repeatable): udpout:HOST:PORT (QGroundControl listens on "
-        "udpout:127.0.0.1:14550), udpin:HOST:PORT, tcp:HOST:PORT, tcpin:HOST:PORT or a "
-        "serial device",
-    )
-    run.add_argument(
-        "--stream-rate",
-        type=positive,
-        default=50.0,
-        metavar="HZ",
-        help="IMU and attitude rate asked of the autopilot (default 50)",
-    )
+    add_link_options(run)
     run.add_argument(
         "--status-every",
         type=float,

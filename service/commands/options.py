@@ -123,6 +123,58 @@ def positive(text: str) -> float:
     return v
 
 
+def add_link_options(p: argparse.ArgumentParser) -> None:
+    """``mavkin run``'s options of a live link: signing, who mavkin is on it, what it
+    asks, forwards and follows."""
+    g = p.add_argument_group("live link")
+    g.add_argument(
+        "--signing-key",
+        metavar="FILE",
+        help="MAVLink 2 signing key (32 bytes, 64 hex digits or a passphrase): sign what we send",
+    )
+    g.add_argument(
+        "--signed-only",
+        action="store_true",
+        help="with --signing-key: drop (and count) frames not signed with it, or replayed",
+    )
+    g.add_argument(
+        "--gcs-sysid", type=int, default=255, help="our MAVLink system id on links (default 255)"
+    )
+    g.add_argument(
+        "--max-vehicles",
+        type=vehicle_count,
+        default=32,
+        metavar="N",
+        help="follow at most N vehicles (default 32): the events of more are dropped and "
+        "counted (/api/health ingest.vehicles_refused), so that a sender making up system "
+        "ids cannot make mavkin's memory grow past N vehicles' worth",
+    )
+    g.add_argument(
+        "--passive",
+        action="store_true",
+        help="send the vehicle nothing of ours (no heartbeat, no stream requests, no "
+        "commands), for a link another ground station owns; status then names the "
+        "streams that do not come at the rate mavkin would ask (link_stats.streams_lacking)",
+    )
+    g.add_argument(
+        "--out",
+        action="append",
+        default=[],
+        metavar="ENDPOINT",
+        help="forward the vehicle's link to ENDPOINT and back, byte for byte, for another "
+        "ground station (repeatable): udpout:HOST:PORT (QGroundControl listens on "
+        "udpout:127.0.0.1:14550), udpin:HOST:PORT, tcp:HOST:PORT, tcpin:HOST:PORT or a "
+        "serial device",
+    )
+    g.add_argument(
+        "--stream-rate",
+        type=positive,
+        default=50.0,
+        metavar="HZ",
+        help="IMU and attitude rate asked of the autopilot (default 50)",
+    )
+
+
 def add_estimator_options(p: argparse.ArgumentParser) -> None:
     g = p.add_argument_group("estimation")
     g.add_argument(

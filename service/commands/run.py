@@ -219,19 +219,9 @@ async def run_service(opts: RunOptions) -> int:
             out["recording"] = recorder.stats()
         if getattr(source, "endpoints", None):
             out["forwarding"] = source.forward_stats()
-        peer = getattr(getattr(source, "transport", None), "peers", None)
-        if (
-            source is not None
-            and source.live
-            and peer is not None
-            and hasattr(source, "spoofed_sysid")
-        ):
-            out["ingest"]["link"] = {
-                "peer": f"{peer[0][0]}:{peer[0][1]}" if peer else None,
-                "foreign_datagrams": getattr(source.transport, "foreign", 0),
-                "spoofed_sysid": source.spoofed_sysid,
-                "peer_returns": source.peer_returns,
-            }
+        peer = source.peer_report() if hasattr(source, "peer_report") else None
+        if peer is not None:
+            out["ingest"]["link"] = peer
         return out
 
     name = "zenoh" if viewer else source.name

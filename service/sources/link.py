@@ -25,7 +25,6 @@ import time
 from collections.abc import Iterator
 
 from mavkin.events import CommandAck, Event, Heartbeat, LinkStatus, Reboot
-from mavkin.mavlink.heartbeat import autopilot_heartbeat
 from mavkin.mavlink.messages import (
     MAV_AUTOPILOT_INVALID,
     MAV_CMD_REQUEST_MESSAGE,
@@ -41,6 +40,7 @@ from mavkin.mavlink.quirks import quirks_for
 from mavkin.mavlink.signing import now_timestamp
 from mavkin.sources.base import Source, SourceError
 from mavkin.sources.forward import Endpoint
+from mavkin.sources.peers import OtherVehicles, UdpPeer
 from mavkin.transport import LinkSpec, TransportError, open_transport, parse_link
 from pymavlink.dialects.v20 import ardupilotmega as mavlink
 
@@ -61,7 +61,6 @@ RATE_REFUSED = (MAV_RESULT_DENIED, MAV_RESULT_TEMPORARILY_REJECTED)
 # a refused rate is asked again at RATE_STEP of it, down to MIN_RATE_HZ (50, 40, 32, ...)
 RATE_STEP = 0.8
 MIN_RATE_HZ = 10.0
-HEARTBEAT_DATAGRAM = 64  # bytes: a datagram this small may be a lone HEARTBEAT (signed: 34)
 KEEP_S = 0.01  # s: control replies, heartbeat, stream requests and loss checks at most this often
 # REQUEST_DATA_STREAM fallback: (MAV_DATA_STREAM id, rate key)
 FALLBACK_STREAMS = ((1, "imu"), (10, "imu"), (2, "other"), (6, "other"), (11, "other"))
@@ -95,7 +94,7 @@ class LinkSource(Source):
         self.passive = passive
         # --signed-only: a udpin link locks onto a peer only for a HEARTBEAT signed with
         # the key, so that an unsigned sender never receives what we send the vehicle
-        self._lock_key = signing_key if signed_only else None
+        self.peer = UdpPeer(signing_key if signed_only else None)
         try:
             self.spec = parse_link(spec) if isinstance(spec, str) else spec
             self.transport = transport or open_transport(self.spec)
@@ -119,14 +118,7 @@ class LinkSource(Source):
         self.autopilot: int | None = None  # MAV_AUTOPILOT of the target's heartbeat
         self.last_vehicle_heartbeat = 0.0
         self.link_up = False
-        # the other vehicles heard on the link: sysid -> (compid, last heartbeat, up);
-        # bounded by the 255 sysids there are
-        self.others: dict[int, tuple[int, float, bool]] = {}
-        # udpin: the address that first sent the autopilot's HEARTBEAT, the HEARTBEATs of
-        # other addresses while the peer talks, and the times the first peer took it back
-        self.first_peer: tuple[str, int] | None = None
-        self.spoofed_sysid = 0
-        self.peer_returns = 0
+        self.others = OtherVehicles(self.name, link_timeout)
         # stream request state
         self._to_request: list[tuple[str, float]] = []
         self._awaiting: tuple[str, float] | None = None
@@ -256,28 +248,12 @@ class LinkSource(Source):
                 )
             )
 
-    def _other_heartbeat(self, ev: Heartbeat, now: float, out: list) -> None:
-        """A heartbeat of another vehicle on the link (a fleet on one radio or router):
-        its own liveness, reported as its own LinkStatus; streams are asked of the first
-        vehicle only."""
-        known = self.others.get(ev.sysid)
-        self.others[ev.sysid] = (ev.compid, now, True)
-        if known is None or not known[2]:
-            out.append(LinkStatus(ev.sysid, ev.compid, ev.t, time.time(), "up", self.name))
-
-    def _others_lost(self, now: float, out: list) -> None:
-        for sysid, (compid, seen, up) in list(self.others.items()):
-            if up and now - seen > self.link_timeout:
-                self.others[sysid] = (compid, seen, False)
-                out.append(LinkStatus(sysid, compid, 0.0, time.time(), "lost",
-                                      f"no heartbeat for {self.link_timeout:g} s"))  # fmt: skip
-
     def _handle_control(self, ev: Event, now: float, out: list) -> None:
         if isinstance(ev, Heartbeat):
             if ev.autopilot == MAV_AUTOPILOT_INVALID or ev.vehicle_type == MAV_TYPE_GCS:
                 return
             if self.target is not None and self.target[0] != ev.sysid:
-                self._other_heartbeat(ev, now, out)
+                self.others.heard(ev, now, out)
                 return
             if self.target is None or self.target[0] == ev.sysid:
                 first = self.target is None or not self.link_up
@@ -330,8 +306,8 @@ class LinkSource(Source):
                     next_hb = now + 1.0
                 if not self.passive:
                     self._next_request(now)
-                if self.others:
-                    self._others_lost(now, out)
+                if self.others.seen:
+                    self.others.check(now, out)
                 if self.link_up and now - self.last_vehicle_heartbeat > self.link_timeout:
                     self.link_up = False
                     sysid, compid = self.target
@@ -372,29 +348,14 @@ class LinkSource(Source):
                 for ep in self.endpoints:
                     ep.put(data)
                 if may_lock:
-                    self._watch_peer(t, data)
+                    self.peer.watch(t, data)
                 yield time.time(), data
 
-    def _watch_peer(self, t, data: bytes) -> None:
-        """A udpin link's peer: the first sender of an autopilot HEARTBEAT, until it is
-        silent for the link timeout. Another address's HEARTBEAT while it talks is counted
-        (``spoofed_sysid``: a second sender claiming a vehicle); the first peer coming back
-        takes the link back from whoever took it in its silence."""
-        addr = t.last_addr
-        if t.wants_peer:
-            if autopilot_heartbeat(data, self._lock_key):
-                t.lock(addr)
-                if self.first_peer is None:
-                    self.first_peer = addr
-            return
-        if addr == t.peers[0] or len(data) > HEARTBEAT_DATAGRAM:
-            return  # the peer's own, or more than a lone heartbeat: not looked into
-        if autopilot_heartbeat(data, self._lock_key):
-            if addr == self.first_peer:
-                t.lock(addr)  # the vehicle's own address is back
-                self.peer_returns += 1
-            else:
-                self.spoofed_sysid += 1
+    def peer_report(self) -> dict | None:
+        """On ``udpin``: the peer, datagrams from others, HEARTBEATs of a second claimant
+        and the times the vehicle's address took the link back; else None."""
+        t = self.transport
+        return self.peer.report(t) if hasattr(t, "wants_peer") else None
 
     def pending(self) -> bool:
         return getattr(self.transport, "pending", False)

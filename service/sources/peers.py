@@ -1,0 +1,76 @@
+"""Who a live link hears besides the vehicle it asks streams of: the other vehicles on it
+(each up or lost by its own heartbeats) and, on ``udpin``, which address is the peer."""
+
+from __future__ import annotations
+
+import time
+
+from mavkin.events import Heartbeat, LinkStatus
+from mavkin.mavlink.heartbeat import autopilot_heartbeat
+
+HEARTBEAT_DATAGRAM = 64  # bytes: a datagram this small may be a lone HEARTBEAT (signed: 34)
+
+
+class OtherVehicles:
+    """The vehicles heard on a link besides the first (a fleet on one radio or router):
+    each reported up at its first heartbeat and lost after ``timeout`` s without one, as
+    its own :class:`~mavkin.events.LinkStatus`. Bounded by the 255 system ids."""
+
+    def __init__(self, name: str, timeout: float) -> None:
+        self.name = name
+        self.timeout = timeout
+        self.seen: dict[int, tuple[int, float, bool]] = {}  # sysid -> (compid, last, up)
+
+    def heard(self, ev: Heartbeat, now: float, out: list) -> None:
+        known = self.seen.get(ev.sysid)
+        self.seen[ev.sysid] = (ev.compid, now, True)
+        if known is None or not known[2]:
+            out.append(LinkStatus(ev.sysid, ev.compid, ev.t, time.time(), "up", self.name))
+
+    def check(self, now: float, out: list) -> None:
+        for sysid, (compid, seen, up) in list(self.seen.items()):
+            if up and now - seen > self.timeout:
+                self.seen[sysid] = (compid, seen, False)
+                out.append(LinkStatus(sysid, compid, 0.0, time.time(), "lost",
+                                      f"no heartbeat for {self.timeout:g} s"))  # fmt: skip
+
+
+class UdpPeer:
+    """A ``udpin`` link's peer: the first sender of an autopilot HEARTBEAT (with ``key``,
+    one signed with it), until it is silent for the link timeout. Another address's
+    HEARTBEAT while it talks is counted (``spoofed_sysid``: a second sender claiming a
+    vehicle); the first peer coming back takes the link back from whoever took it in its
+    silence (``returns``)."""
+
+    def __init__(self, key: bytes | None = None) -> None:
+        self.key = key
+        self.first: tuple[str, int] | None = None
+        self.spoofed_sysid = 0
+        self.returns = 0
+
+    def watch(self, t, data: bytes) -> None:
+        """A datagram just read from the udpin transport ``t``."""
+        addr = t.last_addr
+        if t.wants_peer:
+            if autopilot_heartbeat(data, self.key):
+                t.lock(addr)
+                if self.first is None:
+                    self.first = addr
+            return
+        if addr == t.peers[0] or len(data) > HEARTBEAT_DATAGRAM:
+            return  # the peer's own, or more than a lone heartbeat: not looked into
+        if autopilot_heartbeat(data, self.key):
+            if addr == self.first:
+                t.lock(addr)  # the vehicle's own address is back
+                self.returns += 1
+            else:
+                self.spoofed_sysid += 1
+
+    def report(self, t) -> dict:
+        peer = t.peers[0] if t.peers else None
+        return {
+            "peer": None if peer is None else f"{peer[0]}:{peer[1]}",
+            "foreign_datagrams": t.foreign,
+            "spoofed_sysid": self.spoofed_sysid,
+            "peer_returns": self.returns,
+        }
