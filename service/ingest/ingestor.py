@@ -24,6 +24,7 @@ from mavkin.events import (
     ImuSample,
     Reboot,
 )
+from mavkin.ingest import imu as _imu_handlers  # noqa: F401 (they register on import)
 from mavkin.ingest.checks import (
     EPOCH_THRESHOLD_S,
     REBOOT_BACKSTEP_S,
