@@ -23,6 +23,7 @@ def test_an_auto_circuit_scored_against_truth():
         pilot = Pilot(sitl)
         up, down = pilot.fly_plane_circuit()
         h = mk.api("/api/vehicles/1/history?seconds=600", timeout=20)
+        streams = mk.api("/api/health")["ingest"]["streams"]
         status = mk.api("/api/vehicles/1/state")["status"]
         metrics = mk.api("/api/vehicles/1/metrics", timeout=10)
     finally:
@@ -34,6 +35,7 @@ def test_an_auto_circuit_scored_against_truth():
     assert status["link_stats"]["field_checks"] == {}
     # ArduPlane refuses 50 Hz: mavkin asks again at 40, by message interval (SIM_STATE is
     # in no data stream, so a fall-back to REQUEST_DATA_STREAM would not have it)
+    assert streams["mode"] == "interval" and streams["lowered_hz"]["RAW_IMU"] == 40.0
     rates = status["link_stats"]["rates_hz"]
     for name in ("RAW_IMU", "ATTITUDE", "SIM_STATE"):
         assert rates[name] == pytest.approx(40.0, rel=0.05), (name, rates)

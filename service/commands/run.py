@@ -219,9 +219,11 @@ async def run_service(opts: RunOptions) -> int:
             out["recording"] = recorder.stats()
         if getattr(source, "endpoints", None):
             out["forwarding"] = source.forward_stats()
-        peer = source.peer_report() if hasattr(source, "peer_report") else None
-        if peer is not None:
-            out["ingest"]["link"] = peer
+        if hasattr(source, "requests_report"):  # a live link of ours
+            out["ingest"]["streams"] = source.requests_report()
+            peer = source.peer_report()
+            if peer is not None:
+                out["ingest"]["link"] = peer
         return out
 
     name = "zenoh" if viewer else source.name

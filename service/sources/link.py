@@ -351,6 +351,15 @@ class LinkSource(Source):
                     self.peer.watch(t, data)
                 yield time.time(), data
 
+    def requests_report(self) -> dict:
+        """What came of the stream requests: how they were made (``interval`` or
+        ``data_stream``), how many were accepted, the messages refused, and those taken
+        at a lower rate than asked (message -> Hz)."""
+        return {
+            "mode": self.stream_mode, "sent": self.requests_sent, "accepted": self.accepted,
+            "refused": list(self.refused), "lowered_hz": dict(self.lowered),
+        }  # fmt: skip
+
     def peer_report(self) -> dict | None:
         """On ``udpin``: the peer, datagrams from others, HEARTBEATs of a second claimant
         and the times the vehicle's address took the link back; else None."""
