@@ -181,6 +181,17 @@ class LinkStatus(Event):
 
 
 @dataclass(slots=True)
+class LinkWarning(Event):
+    """Something wrong on a live link that is not the vehicle's doing: ``kind``
+    ``"spoofed_sysid"`` (another address sends the vehicle's HEARTBEAT), ``active`` while
+    it goes on, ``detail`` in words."""
+
+    kind: str
+    detail: str
+    active: bool
+
+
+@dataclass(slots=True)
 class StatusText(Event):
     """STATUSTEXT (DataFlash MSG): the autopilot's own words. ``severity`` as MAV_SEVERITY
     (0 emergency .. 7 debug); ``text`` whole, chunks joined as MAVLink 2 specifies;

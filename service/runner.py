@@ -14,7 +14,7 @@ import threading
 import time
 from collections.abc import Callable
 
-from mavkin.events import CommandAck, Event, Heartbeat, LinkStatus, Reboot
+from mavkin.events import CommandAck, Event, Heartbeat, LinkStatus, LinkWarning, Reboot
 from mavkin.handoff import LIVE_CAPACITY, REPLAY_CAPACITY, Handoff
 from mavkin.hub import Hub
 from mavkin.ingest import Ingestor
@@ -54,7 +54,7 @@ def process(item, ingestor: Ingestor, out: list[Event]) -> None:
     if isinstance(item, tuple):
         t_host, data = item
         out.extend(ingestor.feed(data, t_host))
-    elif isinstance(item, LinkStatus):
+    elif isinstance(item, LinkStatus | LinkWarning):  # the link's own word: no clock
         out.append(item)
     else:
         ingestor.ingest_event(item, out)

@@ -657,6 +657,9 @@ def test_the_vehicles_own_address_takes_the_udpin_link_back_and_a_second_claiman
         talk([a, b], 1.0)  # A is back: it takes the link back
         got_a, got_b = talk([a, b], 2.0)
         link = mk.api("/api/health")["ingest"]["link"]
+        alerts = mk.api("/api/vehicles/1/state")["alerts_active"]
     assert got_a > 0 and got_b == 0
     assert link["peer_returns"] >= 1 and link["spoofed_sysid"] >= 10
     assert link["peer"] == f"127.0.0.1:{a.getsockname()[1]}"
+    (spoof,) = [al for al in alerts if al["axis"] == "spoofed_sysid"]
+    assert f"127.0.0.1:{b.getsockname()[1]}" in spoof["cause"]

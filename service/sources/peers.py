@@ -48,23 +48,26 @@ class UdpPeer:
         self.spoofed_sysid = 0
         self.returns = 0
 
-    def watch(self, t, data: bytes) -> None:
-        """A datagram just read from the udpin transport ``t``."""
+    def watch(self, t, data: bytes) -> tuple[str, int] | None:
+        """A datagram just read from the udpin transport ``t``; the address, when it was a
+        second sender's HEARTBEAT (counted in ``spoofed_sysid``)."""
         addr = t.last_addr
         if t.wants_peer:
             if autopilot_heartbeat(data, self.key):
                 t.lock(addr)
                 if self.first is None:
                     self.first = addr
-            return
+            return None
         if addr == t.peers[0] or len(data) > HEARTBEAT_DATAGRAM:
-            return  # the peer's own, or more than a lone heartbeat: not looked into
+            return None  # the peer's own, or more than a lone heartbeat: not looked into
         if autopilot_heartbeat(data, self.key):
             if addr == self.first:
                 t.lock(addr)  # the vehicle's own address is back
                 self.returns += 1
             else:
                 self.spoofed_sysid += 1
+                return addr
+        return None
 
     def report(self, t) -> dict:
         peer = t.peers[0] if t.peers else None

@@ -45,6 +45,7 @@ from mavkin.events import (
     Heartbeat,
     ImuSample,
     LinkStatus,
+    LinkWarning,
     Reboot,
     Speed,
     Truth,
@@ -259,7 +260,7 @@ class VehiclePipeline:
             (Truth, self._on_truth), (GpsFix, self._gps), (AUTOPILOT_REPORTS, self._on_report),
             (Speed, self._on_speed), (GlobalPosition, self._on_global_position),
             (Reboot, self._on_reboot), (Heartbeat, self._on_heartbeat),
-            (LinkStatus, self._on_link),
+            (LinkStatus, self._on_link), (LinkWarning, self._on_link_warning),
         ):  # fmt: skip
             if issubclass(cls, types):
                 return on
@@ -314,6 +315,17 @@ class VehiclePipeline:
                 self._reset_estimators()
             return [self.status_update()]  # a new vehicle (or type) is news at once
         return []
+
+    def _on_link_warning(self, ev: LinkWarning) -> list[Update]:
+        """A second sender claiming this vehicle on the link: an alert while it goes on."""
+        ts = self.clock.at(self.imu.t) if self.imu.t is not None else 0.0
+        if ev.active:
+            a = self.alerts.raise_silence(ev.kind, ts, ts)
+            if a:
+                a[1]["cause"] = self.alerts.active[ev.kind]["cause"] = ev.detail
+        else:
+            a = self.alerts.clear_silence(ev.kind, ts)
+        return [self._alert_update(a)] if a else []
 
     def _on_link(self, ev: LinkStatus) -> list[Update]:
         self.link_state = ev.state
