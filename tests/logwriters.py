@@ -82,12 +82,25 @@ def _ulog_msg(kind: bytes, payload: bytes) -> bytes:
     return struct.pack("<HB", len(payload), kind[0]) + payload
 
 
-def write_ulog(path, scenario="square", seconds=60.0):
+def write_ulog(path, scenario="square", seconds=60.0, mag_in="vehicle_magnetometer"):
+    """``mag_in``: where the magnetometer is, as PX4 versions log it:
+    ``vehicle_magnetometer`` (``magnetometer_ga``), ``sensor_combined`` (its own
+    ``magnetometer_ga`` fields, older logs), ``sensor_mag`` (``x``, ``y``, ``z``) or
+    ``none``."""
     t, tr, g, a, m, (lat, lon, alt) = sim_samples(scenario, seconds)
+    sc = "uint64_t timestamp;float[3] gyro_rad;float[3] accelerometer_m_s2;"
+    mag_topic, mag_fields = {
+        "vehicle_magnetometer": ("vehicle_magnetometer", "float[3] magnetometer_ga;"),
+        "sensor_mag": ("sensor_mag", "float x;float y;float z;"),
+        "sensor_combined": ("unused_mag", "float[3] unused;"),
+        "none": ("unused_mag", "float[3] unused;"),  # no magnetometer at all
+    }[mag_in]
+    if mag_in == "sensor_combined":
+        sc += "float[3] magnetometer_ga;"
     formats = [
-        ("sensor_combined", "uint64_t timestamp;float[3] gyro_rad;float[3] accelerometer_m_s2;"),
+        ("sensor_combined", sc),
         ("vehicle_attitude", "uint64_t timestamp;float[4] q;"),
-        ("vehicle_magnetometer", "uint64_t timestamp;float[3] magnetometer_ga;"),
+        (mag_topic, "uint64_t timestamp;" + mag_fields),
         (
             "vehicle_gps_position",
             "uint64_t timestamp;int32_t lat;int32_t lon;int32_t alt;float vel_n_m_s;float vel_e_m_s;float vel_d_m_s;uint8_t fix_type;uint8_t satellites_used;",
@@ -100,8 +113,11 @@ def write_ulog(path, scenario="square", seconds=60.0):
         out += _ulog_msg(b"A", struct.pack("<BH", 0, msg_id) + name.encode())
     for i in range(t.size):
         us = int(t[i] * 1e6)
-        out += _ulog_msg(b"D", struct.pack("<HQ3f3f", 0, us, *g[i], *a[i]))
-        out += _ulog_msg(b"D", struct.pack("<HQ3f", 2, us, *m[i]))
+        if mag_in == "sensor_combined":
+            out += _ulog_msg(b"D", struct.pack("<HQ3f3f3f", 0, us, *g[i], *a[i], *m[i]))
+        else:
+            out += _ulog_msg(b"D", struct.pack("<HQ3f3f", 0, us, *g[i], *a[i]))
+            out += _ulog_msg(b"D", struct.pack("<HQ3f", 2, us, *m[i]))
         if i % 2 == 0:
             out += _ulog_msg(b"D", struct.pack("<HQ4f", 1, us, *tr["q"][i]))
         if i % 10 == 0:

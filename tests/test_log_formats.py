@@ -91,3 +91,20 @@ def test_a_damaged_log_reports_where_reading_stopped(tmp_path, capfd, writer, su
     from mavkin.commands.analyze import format_table
 
     assert "damaged log: " in format_table(r)
+
+
+def test_a_ulog_magnetometer_is_read_wherever_the_px4_version_logs_it(tmp_path):
+    """The same flight with its magnetometer in vehicle_magnetometer, in sensor_combined's
+    own fields (older PX4) or in sensor_mag: the same heading, so the same scores; without
+    any magnetometer the yaw is not that good."""
+    from mavkin.commands.analyze import analyze
+
+    from .logwriters import write_ulog
+
+    scores = {}
+    for where in ("vehicle_magnetometer", "sensor_combined", "sensor_mag", "none"):
+        path = write_ulog(tmp_path / f"{where}.ulg", seconds=40, mag_in=where)
+        (v,) = analyze(path, progress=False)["vehicles"]
+        scores[where] = v["attitude"]["vs_autopilot"]["settled"]["yaw_rms_deg"]
+    with_mag = {scores[w] for w in ("vehicle_magnetometer", "sensor_combined", "sensor_mag")}
+    assert len(with_mag) == 1 and scores["none"] > 3 * with_mag.pop(), scores

@@ -254,3 +254,19 @@ def test_bad_crcs_are_told_by_message_and_one_that_dominates_is_named(copter_rep
     assert "differs from mavkin&#x27;s" in html_report(r, r.pop("_pipelines"))
     sub = next(ln for ln in format_table(sub_report).splitlines() if "bad CRC by message" in ln)
     assert sub.count(" x1") == 4 and "differs" not in sub
+
+
+@pytest.mark.parametrize(
+    "name",
+    ["copter_real_px4_cubeorange_takeoff_land.ulg", "copter_real_px4_fmuv6c_stabilized_nogps.ulg"],
+)
+def test_a_ulogs_own_messages_are_in_the_autopilots_timeline(name):
+    """PX4's logged messages (pyulog's logged_messages, read here on its own) are the
+    autopilot's timeline, in order, with their level as the severity."""
+    from pyulog import ULog
+
+    path = shared_log(name)
+    logged = sorted(ULog(path, []).logged_messages, key=lambda m: m.timestamp)
+    (v,) = analyze(path, progress=False)["vehicles"]
+    got = [(m["text"], m["severity"]) for m in v["autopilot_messages"]]
+    assert got == [(m.message.rstrip(), m.log_level - 48) for m in logged]

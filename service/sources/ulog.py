@@ -13,7 +13,7 @@ import os
 import threading
 from collections.abc import Iterator
 
-from mavkin.events import AttitudeReport, Event, GpsFix, Heartbeat, ImuSample
+from mavkin.events import AttitudeReport, Event, GpsFix, Heartbeat, ImuSample, StatusText
 from mavkin.kinematics.scalar import quat_to_attitude
 from mavkin.sources.base import Source, SourceError
 
@@ -24,6 +24,7 @@ TOPICS = [
     "vehicle_gps_position",
     "sensor_gps",
     "vehicle_magnetometer",
+    "sensor_mag",  # one sensor's own reading, in its own frame: the last fall-back
 ]
 
 
@@ -55,6 +56,23 @@ def _col(d, *names):
         if n in d:
             return d[n]
     return None
+
+
+def _magnetometer(data: dict):
+    """``(timestamps, [x, y, z] columns)`` of the magnetometer in gauss, body frame, from
+    where the log has it: ``vehicle_magnetometer`` (PX4 1.11 on), else the
+    ``magnetometer_ga`` fields of ``sensor_combined`` (older logs), else ``sensor_mag``
+    (one sensor's own reading); ``(None, None)`` when there is none."""
+    vm = data.get("vehicle_magnetometer")
+    if vm is not None and "magnetometer_ga[0]" in vm:
+        return vm["timestamp"], [vm[f"magnetometer_ga[{i}]"] for i in range(3)]
+    sc = data.get("sensor_combined")
+    if sc is not None and "magnetometer_ga[0]" in sc:
+        return sc["timestamp"], [sc[f"magnetometer_ga[{i}]"] for i in range(3)]
+    sm = data.get("sensor_mag")
+    if sm is not None and "x" in sm:
+        return sm["timestamp"], [sm["x"], sm["y"], sm["z"]]
+    return None, None
 
 
 class ULogSource(Source):
@@ -111,14 +129,12 @@ class ULogSource(Source):
 
     def _streams(self):
         data = {d.name: d.data for d in self._ulog.data_list if d.multi_id == 0}
-        mag = data.get("vehicle_magnetometer")
-        mag_t = mag["timestamp"] if mag is not None else None
         streams = []
         sc = data.get("sensor_combined")
+        mag_t, mg = _magnetometer(data)
         if sc is not None:
             g = [sc[f"gyro_rad[{i}]"] for i in range(3)]
             a = [sc[f"accelerometer_m_s2[{i}]"] for i in range(3)]
-            mg = [mag[f"magnetometer_ga[{i}]"] for i in range(3)] if mag is not None else None
 
             def imu():
                 j = -1
@@ -214,7 +230,19 @@ class ULogSource(Source):
                     )
 
             streams.append(gps())
-        self._total = sum(len(d["timestamp"]) for d in data.values())
+        logged = sorted(self._ulog.logged_messages, key=lambda m: m.timestamp)
+        if logged:
+
+            def messages():
+                # the log level is an ASCII digit, '0' emergency .. '7' debug, as MAV_SEVERITY
+                for m in logged:
+                    t = int(m.timestamp) * 1e-6
+                    severity = min(7, max(0, int(m.log_level) - 48))
+                    text = str(m.message).rstrip()
+                    yield t, StatusText(SYSID, COMPID, t, t, severity, text)
+
+            streams.append(messages())
+        self._total = sum(len(d["timestamp"]) for d in data.values()) + len(logged)
         return streams
 
     def vehicle_type(self) -> int:
