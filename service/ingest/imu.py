@@ -26,18 +26,7 @@ def imu(msgname: str, instance: int | None, time_field: str, acc: float, gyr: fl
     """Register the handler of one IMU message. ``acc``, ``gyr``, ``mag``: SI units (m/s^2,
     rad/s, gauss) per unit on the wire as the spec says; the vehicle's quirks
     (:mod:`mavkin.mavlink.quirks`) may say otherwise for HIGHRES_IMU's magnetometer."""
-    fields = [
-        time_field,
-        "xacc",
-        "yacc",
-        "zacc",
-        "xgyro",
-        "ygyro",
-        "zgyro",
-        "xmag",
-        "ymag",
-        "zmag",
-    ]
+    fields = [time_field, "xacc", "yacc", "zacc", "xgyro", "ygyro", "zgyro", "xmag", "ymag", "zmag"]
     if instance is None:
         fields.append("id")
     msgid, dec = decoder(msgname, *fields)

@@ -61,7 +61,6 @@ RATE_REFUSED = (MAV_RESULT_DENIED, MAV_RESULT_TEMPORARILY_REJECTED)
 # a refused rate is asked again at RATE_STEP of it, down to MIN_RATE_HZ (50, 40, 32, ...)
 RATE_STEP = 0.8
 MIN_RATE_HZ = 10.0
-SPOOF_QUIET_S = 10.0  # s without a second claimant's HEARTBEAT: its episode is over
 KEEP_S = 0.01  # s: control replies, heartbeat, stream requests and loss checks at most this often
 # REQUEST_DATA_STREAM fallback: (MAV_DATA_STREAM id, rate key)
 FALLBACK_STREAMS = ((1, "imu"), (10, "imu"), (2, "other"), (6, "other"), (11, "other"))
@@ -120,8 +119,6 @@ class LinkSource(Source):
         self.last_vehicle_heartbeat = 0.0
         self.link_up = False
         self.others = OtherVehicles(self.name, link_timeout)
-        self._spoof: tuple[str, float] | None = None  # a second claimant: who, when last
-        self._warnings: list[LinkWarning] = []  # made on the read path, yielded with the rest
         # stream request state
         self._to_request: list[tuple[str, float]] = []
         self._awaiting: tuple[str, float] | None = None
@@ -345,40 +342,18 @@ class LinkSource(Source):
                                 self.name,
                             )
                         )
-                if self._spoof is not None and now - self._spoof[1] > SPOOF_QUIET_S:
-                    self._spoof_warning(out, False, f"no HEARTBEAT from {self._spoof[0]} "
-                                                    f"for {SPOOF_QUIET_S:g} s")  # fmt: skip
-                    self._spoof = None
-                out += self._warnings
-                self._warnings = []
+                if self.target is not None:  # a second sender claiming the vehicle
+                    for active, detail in self.peer.news(now):
+                        out.append(LinkWarning(*self.target, 0.0, time.time(), "spoofed_sysid",
+                                               detail, active))  # fmt: skip
                 yield from out
             data = t.recv(0.05)
             if data:
                 for ep in self.endpoints:
                     ep.put(data)
                 if may_lock:
-                    spoofer = self.peer.watch(t, data)
-                    if spoofer is not None:
-                        self._spoofed(spoofer, time.monotonic())
+                    self.peer.watch(t, data)
                 yield time.time(), data
-
-    def _spoofed(self, addr: tuple[str, int], now: float) -> None:
-        """A second address sent the vehicle's HEARTBEAT: a warning when it starts (one
-        an episode), its end after :data:`SPOOF_QUIET_S` without another."""
-        if self._spoof is None:
-            who = f"{addr[0]}:{addr[1]}"
-            self._spoof_warning(
-                self._warnings, True,
-                f"HEARTBEATs of the vehicle's system id from {who}, not the link's peer",
-            )  # fmt: skip
-        self._spoof = (f"{addr[0]}:{addr[1]}", now)
-
-    def _spoof_warning(self, out: list, active: bool, detail: str) -> None:
-        if self.target is not None:
-            sysid, compid = self.target
-            out.append(
-                LinkWarning(sysid, compid, 0.0, time.time(), "spoofed_sysid", detail, active)
-            )
 
     def requests_report(self) -> dict:
         """What came of the stream requests: how they were made (``interval`` or

@@ -9,6 +9,7 @@ from mavkin.events import Heartbeat, LinkStatus
 from mavkin.mavlink.heartbeat import autopilot_heartbeat
 
 HEARTBEAT_DATAGRAM = 64  # bytes: a datagram this small may be a lone HEARTBEAT (signed: 34)
+SPOOF_QUIET_S = 10.0  # s without a second claimant's HEARTBEAT: its episode is over
 
 
 class OtherVehicles:
@@ -40,13 +41,16 @@ class UdpPeer:
     one signed with it), until it is silent for the link timeout. Another address's
     HEARTBEAT while it talks is counted (``spoofed_sysid``: a second sender claiming a
     vehicle); the first peer coming back takes the link back from whoever took it in its
-    silence (``returns``)."""
+    silence (``returns``). :meth:`news` tells when a second claimant's episode starts
+    and ends."""
 
     def __init__(self, key: bytes | None = None) -> None:
         self.key = key
         self.first: tuple[str, int] | None = None
         self.spoofed_sysid = 0
         self.returns = 0
+        self._spoof: tuple[str, float] | None = None  # the claimant, when it was last heard
+        self._news: list[tuple[bool, str]] = []
 
     def watch(self, t, data: bytes) -> tuple[str, int] | None:
         """A datagram just read from the udpin transport ``t``; the address, when it was a
@@ -66,8 +70,24 @@ class UdpPeer:
                 self.returns += 1
             else:
                 self.spoofed_sysid += 1
+                who = f"{addr[0]}:{addr[1]}"
+                if self._spoof is None:
+                    self._news.append((True, f"HEARTBEATs of the vehicle's system id from {who}, "
+                                             "not the link's peer"))  # fmt: skip
+                self._spoof = (who, time.monotonic())
                 return addr
         return None
+
+    def news(self, now: float) -> list[tuple[bool, str]]:
+        """``(active, detail)`` of each start and end of a second claimant's episode since
+        the last call; an episode ends :data:`SPOOF_QUIET_S` after its last HEARTBEAT."""
+        if self._spoof is not None and now - self._spoof[1] > SPOOF_QUIET_S:
+            self._news.append(
+                (False, f"no HEARTBEAT from {self._spoof[0]} for {SPOOF_QUIET_S:g} s")
+            )
+            self._spoof = None
+        out, self._news = self._news, []
+        return out
 
     def report(self, t) -> dict:
         peer = t.peers[0] if t.peers else None
