@@ -329,7 +329,9 @@ class VehiclePipeline:
 
     def _on_link(self, ev: LinkStatus) -> list[Update]:
         self.link_state = ev.state
-        return [LinkUpdate(self.imu.t, ev.t_host, ev.state, ev.detail)]
+        # the status is made with the IMU's samples, and a lost link brings none: it goes
+        # with the change (rare: its cost does not matter)
+        return [LinkUpdate(self.imu.t, ev.t_host, ev.state, ev.detail), self.status_update()]
 
     # ------------------------------------------------------------------ IMU
 

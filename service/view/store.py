@@ -102,10 +102,6 @@ class VehicleView:
         else:
             self.events.append(p)
             if kind == "link":  # online is in the state and the status
-                st = self.latest.get("status")
-                if st is not None and st.get("link") != p.get("state"):
-                    # the status is made with the IMU's samples: a lost link sends none
-                    self.latest["status"] = {**st, "link": p.get("state")}
                 self.state_version += 1
                 self.status_version += 1
                 if self.waiting:
