@@ -1,11 +1,12 @@
 # mavkin: `make run` starts the service on the built-in simulator,
 # `make test` runs lint and the whole test suite. Both create .venv first.
+# `make bench` measures speed and writes docs/speed.md; `make docs` builds docs/ as a site.
 PYTHON ?= python3
 VENV   := .venv
 BIN    := $(VENV)/bin
 ARGS   ?=
 
-.PHONY: run test lint format bench clean
+.PHONY: run test lint format bench docs clean
 
 $(BIN)/python:
 	$(PYTHON) -m venv $(VENV)
@@ -46,6 +47,10 @@ $(VENV)/.installed-bench: $(BUILD) | $(BIN)/python
 bench: $(VENV)/.installed-bench
 	$(BIN)/python bench/suite.py
 
+# docs/ as a static site in site/ (strict: a broken link fails)
+docs: $(VENV)/.installed-dev
+	$(BIN)/mkdocs build --strict
+
 clean:
-	rm -rf $(VENV) .pytest_cache .ruff_cache .hypothesis build kinematics/*.so service/mavlink/*.so service/transport/*.so \
+	rm -rf site $(VENV) .pytest_cache .ruff_cache .hypothesis build kinematics/*.so service/mavlink/*.so service/transport/*.so \
 		service/vehicle/*.so

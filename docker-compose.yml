@@ -1,7 +1,7 @@
 # mavkin with ArduPilot SITL and a zenoh router:
 #   sitl ──MAVLink tcp 5760──> ingest ──zenoh──> zenoh router ──zenoh──> dashboard :8000
 # `docker-compose up --build`, then open http://127.0.0.1:8000/.
-# For a real vehicle instead of SITL, see the README ("docker-compose").
+# For a real vehicle instead of SITL, see docs/guide.md ("docker-compose").
 version: "3.8"
 
 services:

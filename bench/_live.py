@@ -56,9 +56,19 @@ class RelayNode:
 
     def close(self) -> None:
         self.proc.send_signal(signal.SIGINT)
-        self.proc.wait(10)
+        _stop(self.proc)
         self.session.close()
         self.router.close()
+
+
+def _stop(proc: subprocess.Popen) -> None:
+    """Wait for a child asked to stop; kill it after 10 s. A zenoh session can take
+    longer than that to close while its router goes away, and the figures are taken."""
+    try:
+        proc.wait(10)
+    except subprocess.TimeoutExpired:
+        proc.kill()
+        proc.wait(10)
 
 
 class LiveNode:
@@ -81,7 +91,7 @@ class LiveNode:
 
     def close(self) -> None:
         self.proc.terminate()
-        self.proc.wait(10)
+        _stop(self.proc)
         self.session.close()
         self.router.close()
 

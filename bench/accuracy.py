@@ -3,10 +3,12 @@
 For the simulator's square and fixed-wing flights (5 minutes, RAW_IMU at 50 Hz; and the
 same at 200 Hz under heavy vibration) and the three ArduPilot SITL tlogs of
 ../shared/data (SIMSTATE truth), prints the RMS error against truth, over the whole log
-and over the settled window (the same for every row: see README, "Accuracy"), of:
+and over the settled window (the same for every row: docs/accuracy.md), of:
 mavkin's complementary filter (the service's pipeline), the autopilot's ATTITUDE (its
 EKF), its onboard DCM (AHRS2), imufusion (x-io's C AHRS on the same samples, magnetic
-heading turned by the same declination) and a plain accelerometer tilt.
+heading turned by the same declination) and a plain accelerometer tilt. Then, for the
+real flown logs of ../shared/data, which have no truth, ours against the autopilot's
+EKF; and heavy vibration against calm with the white-noise floor.
 
     .venv/bin/python bench/accuracy.py
 """
@@ -36,6 +38,12 @@ from bench._timing import record  # noqa: E402
 DATA = os.path.join(os.path.dirname(_HERE), "..", "shared", "data")
 SITL_LOGS = (
     "copter_guided_square.tlog", "plane_sitl_figure8.tlog", "copter_vibe_motor_guided_loops.tlog",
+)  # fmt: skip
+REAL_LOGS = (
+    "copter_guided_square.BIN", "copter_real_ardudiscuss_pixhawk_althold_hover.bin",
+    "copter_real_ardudiscuss_pixhawk_althold_fall.bin", "copter_real_dronekit_la_log171.bin",
+    "copter_real_px4_cubeorange_takeoff_land.ulg", "copter_real_px4_fmuv6c_stabilized_nogps.ulg",
+    "copter_real_cmac_dronekit_flight.tlog", "sub_real_ardusub_small.tlog",
 )  # fmt: skip
 
 
@@ -142,13 +150,33 @@ def vibration_goal(tmp: str) -> None:
             s = analyze(p, progress=False)["vehicles"][0]["attitude"]["vs_truth"]["settled"]
             out.append((s["roll_rms_deg"], s["pitch_rms_deg"]))
         (cr, cp), (hr, hp) = out
+        # what calm error and the floor add up to, if independent
+        br, bp = math.hypot(cr, floor), math.hypot(cp, floor)
         print(
             f"  {scenario:<11} calm {cr:.2f}/{cp:.2f}  heavy {hr:.2f}/{hp:.2f}"
             f"  ratio {hr / cr:.2f}/{hp / cp:.2f}  goal 1.5x: {1.5 * cr:.2f}/{1.5 * cp:.2f}"
+            f"  against sqrt(calm^2 + floor^2) {hr / br:.2f}/{hp / bp:.2f}"
         )
         for axis, h, c in (("roll", hr, cr), ("pitch", hp, cp)):
             record(f"heavy vibration / calm, {scenario} {axis} (accuracy)", h / c, "x",
                    goal="<= 1.5x")  # fmt: skip
+
+
+def real_logs() -> None:
+    """Ours against the autopilot's EKF on the logs without truth: the autopilot's own log
+    of the SITL square, and the real flights."""
+    print("logs without truth: ours against the autopilot's EKF (ATTITUDE, ATT, vehicle_attitude)")
+    print(f"  {'':<52}{'whole log':^21}   |{'settled':^21}")
+    for name in REAL_LOGS:
+        p = os.path.join(DATA, name)
+        if not os.path.exists(p):
+            continue
+        a = analyze(p, progress=False)["vehicles"][0]["attitude"]
+        vs = a["vs_autopilot"]
+        if vs is None or vs.get("roll_rms_deg") is None:
+            print(f"  {name:<52}{a.get('reason') or 'no comparison'}")
+            continue
+        print(f"  {name:<52}{_cells(vs)}   |{_cells(vs.get('settled'))}")
 
 
 def main() -> None:
@@ -181,6 +209,7 @@ def main() -> None:
         imf = imufusion_errors(path, math.radians(a["declination_deg"]), start)
         row("imufusion (same samples)", *(imf or (None, None)))
         row("accelerometer tilt only", *both(a["accel_tilt_vs_truth"]))
+    real_logs()
     vibration_goal(tmp)
 
 

@@ -3,8 +3,8 @@ and a one-hour log's wall time and peak memory.
 
 1. What gathering one truth row costs (analyze's statistics append some thirty floats a
    sample and sum them a block at a time): the compiled buffer
-   (``mavkin.vehicle.rows.Rows``) against ``array('d').extend``, which gathered them
-   before, in the same row's shape (time, flag, three tuples of 3-4 floats, a list of 4,
+   (``mavkin.vehicle.rows.Rows``) against ``array('d').extend``, the plain Python way,
+   in the same row's shape (time, flag, three tuples of 3-4 floats, a list of 4,
    16 floats), medians of 5.
 2. A 10-minute simulator tlog (square, RAW_IMU and attitude at 50 Hz, truth, GPS):
    ``mavkin analyze`` (ingestion, our filter, every comparison, the report object) and,
@@ -14,8 +14,8 @@ and a one-hour log's wall time and peak memory.
    ``jobs=1`` is everything in one process, for comparison. The garbage collector is
    tuned as ``mavkin analyze`` tunes it (``tune_gc``): this measures the command.
 3. A one-hour 50 Hz simulator tlog through ``mavkin analyze --json`` in a child process:
-   wall time and peak RSS (the child's VmHWM plus its ingestion process's). Goal
-   (issue 11): <= 10 s and <= 300 MB.
+   wall time and peak RSS (the child's VmHWM plus its ingestion process's). Goal:
+   <= 10 s and <= 300 MB.
 
     .venv/bin/python bench/analyze.py
 """

@@ -11,13 +11,13 @@ it sends (most of a core at 30 vehicles). First ingestion alone is measured for 
 N websocket clients (tasks of one event loop in this process, each asking for 20 Hz of one
 vehicle's state)
 for the same window. Printed: each client's received state rate (median and worst), and
-ingestion's frame rate with the clients as a ratio to without. Goal (issue 11): every
+ingestion's frame rate with the clients as a ratio to without. Goal: every
 client keeps its rate, ingestion within 5 %. Then the same clients beside one vehicle,
 where nothing saturates: mavkin's CPU with them less without, a state frame sent (the
 fan-out's own cost, which the saturated run cannot show).
 
     .venv/bin/python bench/fanout.py            # 100 clients, 100 vehicles (the goal's)
-    MAVKIN_BENCH_VEHICLES=30 .venv/bin/python bench/fanout.py    # the lighter load before
+    MAVKIN_BENCH_VEHICLES=30 .venv/bin/python bench/fanout.py    # a lighter load
     MAVKIN_BENCH_CLIENTS=20 MAVKIN_BENCH_VEHICLES=1 .venv/bin/python bench/fanout.py
     MAVKIN_BENCH_WS_COMPRESSION=off .venv/bin/python bench/fanout.py   # --no-ws-compression
 
@@ -52,7 +52,7 @@ from bench._timing import record  # noqa: E402
 from bench.load import TELEMETRY, fleet_frames  # noqa: E402
 
 CLIENTS = int(os.environ.get("MAVKIN_BENCH_CLIENTS", 100))
-VEHICLES = int(os.environ.get("MAVKIN_BENCH_VEHICLES", 100))  # issue 11's load
+VEHICLES = int(os.environ.get("MAVKIN_BENCH_VEHICLES", 100))  # the goal's load
 WINDOW_S = float(os.environ.get("MAVKIN_BENCH_WINDOW_S", 10))
 # "off": mavkin run --no-ws-compression (frames sent uncompressed)
 COMPRESSION = os.environ.get("MAVKIN_BENCH_WS_COMPRESSION", "on") != "off"

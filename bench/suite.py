@@ -4,7 +4,8 @@ Each script runs as a child process (its own output goes to the terminal as it c
 and records its figures through ``bench._timing.record`` in a file this run reads back.
 The table gives each figure, its ratio to the baseline measured in the same run where
 there is one (above 1: mavkin faster), and the goal; the header names the date, the
-core count and the command, so a README table can say where it came from.
+machine and the command. A whole run that succeeds also writes the table to
+docs/speed.md, which is that page's only source.
 
     .venv/bin/python bench/suite.py                 # all of them (about 15 minutes)
     .venv/bin/python bench/suite.py ingest analyze  # some
@@ -16,12 +17,14 @@ from __future__ import annotations
 import datetime
 import json
 import os
+import platform
 import subprocess
 import sys
 import tempfile
 import time
 
 HERE = os.path.dirname(os.path.abspath(__file__))
+SPEED_PAGE = os.path.join(HERE, "..", "docs", "speed.md")
 SCRIPTS = (
     "kinematics", "ingest", "estimator", "analyze", "fleet", "zenoh", "load", "fanout", "fuzz",
     "accuracy",
@@ -53,6 +56,31 @@ def table(rows: list[dict], markdown: bool) -> str:
     )
 
 
+def machine() -> str:
+    """The processor, its cores, the OS and Python, in one line."""
+    cpu = platform.processor() or platform.machine()
+    try:
+        with open("/proc/cpuinfo", encoding="ascii", errors="replace") as f:
+            names = [ln.split(":", 1)[1].strip() for ln in f if ln.startswith("model name")]
+        cpu = names[0] if names else cpu
+    except OSError:
+        pass
+    return (
+        f"{cpu}, {os.cpu_count()} cores, {platform.system()} {platform.release()}, "
+        f"Python {platform.python_version()}"
+    )
+
+
+def speed_page(rows: list[dict], when: str, minutes: float) -> str:
+    """docs/speed.md: this run's table, its machine and its date."""
+    return (
+        "# Speed\n\n"
+        f"Written by `make bench` on {when} ({minutes:.0f} min): {machine()}.\n"
+        "What each row measures and against what: [benchmarks](benchmarks.md).\n\n"
+        f"{table(rows, markdown=True)}\n"
+    )
+
+
 def main(argv: list[str]) -> int:
     markdown = "--markdown" in argv
     names = [a for a in argv if not a.startswith("--")] or list(SCRIPTS)
@@ -78,11 +106,17 @@ def main(argv: list[str]) -> int:
     when = datetime.date.today().isoformat()
     cmd = "make bench" if names == list(SCRIPTS) else "python bench/suite.py " + " ".join(names)
     print()
-    print(f"{when}, {os.cpu_count()} cores, `{cmd}` ({sum(took.values()) / 60:.0f} min)")
+    minutes = sum(took.values()) / 60
+    print(f"{when}, {machine()}, `{cmd}` ({minutes:.0f} min)")
     print(table(rows, markdown))
     if failed:
         print(f"failed: {', '.join(failed)}")
-    return 1 if failed else 0
+        return 1
+    if names == list(SCRIPTS):
+        with open(SPEED_PAGE, "w", encoding="utf-8") as f:
+            f.write(speed_page(rows, when, minutes))
+        print(f"wrote {os.path.relpath(SPEED_PAGE)}")
+    return 0
 
 
 if __name__ == "__main__":

@@ -1,6 +1,9 @@
-"""mavkin.kinematics: rigid-body attitude kinematics in pure numpy.
+"""mavkin.kinematics: rigid-body attitude kinematics, batch-first in numpy.
 
-Conventions (see the project's DESIGN.md): navigation frame NED, body FRD;
+The batch functions are numpy; the estimator's parts step per sample on plain floats,
+their per-sample work compiled where pip built the C kernels (docs/architecture.md).
+
+Conventions (docs/api.md): navigation frame NED, body FRD;
 ``dcm`` means ``[BN]`` (``v_B = [BN] v_N``); quaternions scalar first
 ``(w, x, y, z)``, Hamilton product, ``[NB] = R(q)``; Euler angles as
 ``angles[..., i]`` = i-th rotation of the sequence; radians; batch-first

@@ -5,7 +5,7 @@ same operations in the same order and so gives the same bits.
 The state ``x`` is a list of 9 floats (phi: nav, rad; b_a: body, m/s^2; b_g: body,
 rad/s), the covariance ``P`` a list of 81 (row-major); both are changed in place. ``M``
 is ``sum [NB] dt`` over the fix interval, 9 floats row-major (a body axis per column).
-numpy was the first implementation: at 9 states its cost is the calls, not the
+Plain floats rather than numpy: at 9 states numpy's cost is its calls, not the
 arithmetic, and its matrix products (BLAS: its own summation order, fused multiply-adds)
 cannot be followed to the bit in C.
 """

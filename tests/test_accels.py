@@ -104,10 +104,9 @@ def test_on_the_vibration_sitl_log_the_second_imu_saves_the_attitude_after_touch
     vibe_report,
 ):
     """After touchdown (210.1 s) with the motors running, RAW_IMU reads 0.87 g and 15 deg
-    of false tilt, SCALED_IMU2 0.96 g and 3 deg; before the spare, our roll error grew to
-    10.7 deg there and whole-log roll RMS was 3.4 deg (ArduPilot's EKF 2.4). Landed, the
-    GPS fixes repeat every field but their time: taken for one fix, velocity matching
-    stopped and whole-log roll, pitch and yaw were 1.47, 1.46 and 2.92 deg."""
+    of false tilt, SCALED_IMU2 0.96 g and 3 deg: without the spare, our roll error grows
+    to about 11 deg there. Landed, the GPS fixes repeat every field but their time: taken
+    for one fix, they would stop velocity matching."""
     from mavkin.commands.analyze import format_table
 
     r = vibe_report

@@ -1,4 +1,4 @@
-"""Accuracy of our own estimation on the deterministic simulator (the figures in the README)."""
+"""Accuracy of our own estimation on the deterministic simulator (docs/accuracy.md)."""
 
 import numpy as np
 import pytest
@@ -22,7 +22,7 @@ def test_complementary_filter_vs_truth(scenario):
     assert s["samples"] > 12_000
     # the simulator's accelerometer bias at seed 11 is (0.028, 0.078, 0.001) m/s^2: its y
     # alone tilts a filter that trusts the accelerometer by 0.078 / g = 0.46 deg of roll
-    # (0.45 before the bias was learnt); learnt and subtracted, 0.30 and 0.32
+    # unless the bias is learnt and subtracted
     assert s["roll_rms_deg"] <= 0.38 and s["pitch_rms_deg"] <= 0.45
     assert s["yaw_rms_deg"] <= 3.0
     true_bias = np.array(Simulator(scenario=scenario, seed=11, imu_rate=50.0).accel_bias)
@@ -74,7 +74,7 @@ def test_aerobatic_filter_recovers_within_5_s():
         assert m.any() and a[m].max() < 3.0, (
             f"not recovered 5 s after the manoeuvre ending at {end} s"
         )
-    # the README's "within 6 deg of truth through loops at 3 g and full rolls"
+    # docs/accuracy.md's "within 6 deg of truth through loops at 3 g and full rolls"
     flying = t > 10.0  # after alignment and initialisation
     assert a[flying].max() < 6.0, a[flying].max()
 

@@ -2,7 +2,7 @@
 
 Each test cuts or damages the simulator's real frames, replays them through a
 :class:`~mavkin.session.Session` (host time = simulation time) and checks the documented
-outcome (README, "Reliability"): the fault is visible in status while it lasts, and
+outcome (docs/reliability.md): the fault is visible in status while it lasts, and
 within 2 s of its end the estimate is flowing again and agrees with the simulator's
 truth (computed here with scipy, not with mavkin's quaternion code).
 """

@@ -68,7 +68,8 @@ def test_sitl_log_scores_ours_and_the_autopilot_against_truth(sitl_report):
     a = v["attitude"]
     assert a["reason"] is None and a["imu_rate_hz"] > 150
     ours, ap, tilt = a["vs_truth"], a["autopilot_vs_truth"], a["accel_tilt_vs_truth"]
-    assert ap["roll_rms_deg"] < 0.5 and ap["pitch_rms_deg"] < 0.5  # the README's ~0.15 deg
+    # about 0.15 deg (docs/accuracy.md)
+    assert ap["roll_rms_deg"] < 0.5 and ap["pitch_rms_deg"] < 0.5
     # ours beats a plain accelerometer-tilt filter on roll and pitch
     assert (
         ours["roll_rms_deg"] < tilt["roll_rms_deg"]
@@ -76,7 +77,7 @@ def test_sitl_log_scores_ours_and_the_autopilot_against_truth(sitl_report):
     )
     assert ours["samples"] > 5000
     assert v["dead_reckoning"]["vs_gps"]["distance_m"] > 100
-    # the README's claim, over the settled window (the same samples for both): roll and pitch
+    # docs/accuracy.md's claim, over the settled window (the same samples for both): roll and pitch
     # within 1.2x of ArduPilot's EKF against truth, yaw bounded
     so, sa = ours["settled"], ap["settled"]
     assert a["settled"]["start_s"] is not None and so["samples"] > 5000

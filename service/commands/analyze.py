@@ -1,7 +1,7 @@
 """``mavkin analyze``: score a whole log as fast as possible.
 
 Runs the log through the same ingestion and per-vehicle pipeline as the live
-service and returns the DESIGN.md JSON object (more keys are extras).
+service and returns the JSON object of docs/api.md ("analyze JSON").
 """
 
 from __future__ import annotations

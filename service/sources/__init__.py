@@ -29,7 +29,7 @@ def open_source(
         except ValueError as exc:
             raise SourceError(str(exc)) from None
     if duration is not None:
-        # silently ignored before: a log ends by itself, a link runs until it is stopped
+        # a mistake to say, not to ignore: a log ends by itself, a link runs until stopped
         raise SourceError(
             f"--duration is for the simulator (sim, sim:SCENARIO), not {spec!r}: a log "
             "replays to its end, a link runs until Ctrl-C or SIGTERM"

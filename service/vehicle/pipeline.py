@@ -250,7 +250,7 @@ class VehiclePipeline:
         cls = type(ev)
         self._counts[cls] = self._counts.get(cls, 0) + 1
         on = self._on.get(cls)
-        if on is None:  # a dict by type: the isinstance chain it replaces was 5 % of analyze
+        if on is None:  # found once a type: per event, a dict lookup is all it costs
             on = self._on[cls] = self._handler_of(cls)
         return on(ev)
 

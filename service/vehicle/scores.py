@@ -1,5 +1,5 @@
 """What a vehicle pipeline scored, as the ``analyze --json`` object of one vehicle
-(DESIGN.md), and the comparisons the table and the report show."""
+(docs/api.md, "analyze JSON"), and the comparisons the table and the report show."""
 
 from __future__ import annotations
 

@@ -93,7 +93,7 @@ class Alert(_Open):
     )
     cause: str | None = Field(
         None,
-        description="why, in words (README, Diagnosis), e.g. \"the autopilot's EKF is degraded by "
+        description="why, in words (docs/estimator.md, Diagnosis), e.g. \"the autopilot's EKF is degraded by "
         'vibration"; null when the stream holds no evidence. Refined when the alert ends',
     )
     evidence: list[Evidence] = Field(default_factory=list, description="ranked, strongest first")

@@ -1,2 +1,2 @@
-"""The zenoh outlet: mavkin's estimates on a zenoh network (DESIGN.md key space), and
+"""The zenoh outlet: mavkin's estimates on a zenoh network (the key space of docs/api.md), and
 the consumer that feeds a dashboard from it (``mavkin run zenoh``)."""
