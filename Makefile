@@ -13,8 +13,8 @@ $(BIN)/python:
 	$(BIN)/python -m pip install --quiet --upgrade pip
 
 # setup.py and the C source too: an edit of the extension rebuilds it
-BUILD := pyproject.toml setup.py kinematics/_propagators.c kinematics/_complementary.c \
-	kinematics/_accelbias.c kinematics/_navigation.c kinematics/_scalar.c \
+BUILD := pyproject.toml setup.py kinematics/propagators.py kinematics/_complementary.c \
+	kinematics/_accelbias.c kinematics/_navigation.c kinematics/scalar.py \
 	kinematics/_kernel.h service/mavlink/_framing.c service/transport/_datagrams.c \
 	service/vehicle/_rows.c
 

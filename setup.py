@@ -1,10 +1,14 @@
-"""The compiled parts of mavkin: the gyro-only propagators (kinematics/_propagators.c),
-the complementary filter's per-sample update (kinematics/_complementary.c) and its
+"""The compiled parts of mavkin.
+
+Cython pure-Python-mode modules, one file that runs as Python and compiles to C as a
+module of its own beside it (``scalar.py`` -> ``_scalar``): the per-sample conversions
+(kinematics/scalar.py) and the gyro-only propagators (kinematics/propagators.py). C: the
+complementary filter's per-sample update (kinematics/_complementary.c) and its
 accelerometer-bias Kalman arithmetic (kinematics/_accelbias.c), the dead reckoning
-(kinematics/_navigation.c), three per-sample conversions (kinematics/_scalar.c), and the
-framer's one-whole-frame path (service/mavlink/_framing.c), the deferred statistics'
-gathering buffer (service/vehicle/_rows.c), and a burst of UDP datagrams in one system
-call (service/transport/_datagrams.c, Linux).
+(kinematics/_navigation.c), the framer's one-whole-frame path
+(service/mavlink/_framing.c), the deferred statistics' gathering buffer
+(service/vehicle/_rows.c), and a burst of UDP datagrams in one system call
+(service/transport/_datagrams.c, Linux).
 
 Everything else is in pyproject.toml. The extensions are optional: where no C compiler is
 found, pip installs mavkin without them and the Python references run instead (the
@@ -15,8 +19,33 @@ and of ``mavkin.transport.udp``, say which).
 
 from setuptools import Extension, setup
 
+# one source, two modules: the .py as it is, and the same file compiled under the name
+# of the module that the .py binds in place of its own functions where it was built
+CYTHON = {
+    "mavkin.kinematics._scalar": "kinematics/scalar.py",
+    "mavkin.kinematics._propagators": "kinematics/propagators.py",
+}
+
+
+def cython_extensions() -> list[Extension]:
+    try:
+        from Cython.Build import cythonize
+    except ImportError:  # no Cython in the build: the .py files run as they are
+        return []
+    exts = [
+        # no fused multiply-add: compiled, a kernel rounds where its Python rounds
+        Extension(name, [src], extra_compile_args=["-O2", "-ffp-contract=off"], optional=True)
+        for name, src in CYTHON.items()
+    ]
+    return cythonize(
+        exts, build_dir="build/cython", language_level=3, quiet=True,
+        compiler_directives={"binding": False, "embedsignature": True},
+    )  # fmt: skip
+
+
 setup(
-    ext_modules=[
+    ext_modules=cython_extensions()
+    + [
         Extension(
             f"mavkin.kinematics.{name}",
             [f"kinematics/{name}.c"],
@@ -25,7 +54,7 @@ setup(
             extra_compile_args=["-O2", "-ffp-contract=off"],
             optional=True,
         )
-        for name in ("_propagators", "_complementary", "_accelbias", "_navigation", "_scalar")
+        for name in ("_complementary", "_accelbias", "_navigation")
     ]
     + [
         Extension(

@@ -12,10 +12,11 @@ pitch is back below ``euler_resume_deg``.
 Body rates in rad/s (FRD), time in s. Each step uses the trapezoid of two
 successive samples as the constant rate over the interval.
 
-:class:`GyroPropagators` is the reference; :func:`gyro_propagators` gives the same four
-compiled (``_propagators.c``: 1.5 us a sample instead of 15-17, ``bench/estimator.py``)
-where the extension was built, the reference elsewhere. ``COMPILED`` says which;
-``MAVKIN_PURE_PYTHON=1`` in the environment picks the reference anyway.
+A Cython pure-Python-mode module: this file runs as Python, and pip compiles the same
+file to C as ``mavkin.kinematics._propagators`` where it finds a compiler (the state in
+C doubles, a step one C call, ``bench/estimator.py`` measures both).
+:func:`gyro_propagators` gives the compiled classes where they were built
+(:data:`COMPILED`; ``MAVKIN_PURE_PYTHON=1`` picks these anyway).
 """
 
 from __future__ import annotations
@@ -23,145 +24,269 @@ from __future__ import annotations
 import math
 import os
 
-from .scalar import attitude_to_quat, quat_step, quat_to_attitude
+from .scalar import attitude_to_quat, quat_to_attitude
 
 try:
-    from ._propagators import Propagators as _Kernel
-except ImportError:  # built without a C compiler: the reference runs
-    _Kernel = None
+    import cython
+except ModuleNotFoundError:  # running as Python without Cython installed
+    from . import _cython as cython
 
-COMPILED = _Kernel is not None and os.environ.get("MAVKIN_PURE_PYTHON") != "1"
+if cython.compiled:  # the C library's, which Python's math calls for finite floats
+    from cython.cimports.libc.math import cos, sin, sqrt
+else:
+    from math import cos, sin, sqrt
+
+PI = cython.declare(cython.double, math.pi)
+NAN4 = (math.nan, math.nan, math.nan, math.nan)  # a row's four floats for no quaternion
 
 
+@cython.final
+@cython.cclass
 class QuaternionPropagator:
+    """The quaternion, stepped by the exact exponential ``q (x) exp(w dt / 2)`` and
+    renormalised."""
+
     name = "quat"
+    w: cython.double
+    x: cython.double
+    y: cython.double
+    z: cython.double
 
     def __init__(self, q) -> None:
-        self.q = list(q)
+        self.w, self.x, self.y, self.z = q[0], q[1], q[2], q[3]
 
-    def step(self, wx: float, wy: float, wz: float, dt: float) -> None:
-        self.q = quat_step(self.q, wx, wy, wz, dt)
+    @property
+    def q(self) -> list[float]:
+        """The quaternion, scalar first (not sign-canonical)."""
+        return [self.w, self.x, self.y, self.z]
+
+    @cython.ccall
+    @cython.locals(
+        hx=cython.double, hy=cython.double, hz=cython.double, a2=cython.double,
+        a=cython.double, c=cython.double, sc=cython.double, px=cython.double,
+        py=cython.double, pz=cython.double, nw=cython.double, nx=cython.double,
+        ny=cython.double, nz=cython.double, inv=cython.double,
+    )  # fmt: skip
+    def step(self, wx: cython.double, wy: cython.double, wz: cython.double, dt: cython.double):
+        w, x, y, z = self.w, self.x, self.y, self.z
+        hx, hy, hz = 0.5 * wx * dt, 0.5 * wy * dt, 0.5 * wz * dt
+        a2 = hx * hx + hy * hy + hz * hz
+        if a2 < 1e-8:
+            c, sc = 1.0 - 0.5 * a2, 1.0 - a2 / 6.0
+        else:
+            a = sqrt(a2)
+            c, sc = cos(a), sin(a) / a
+        px, py, pz = hx * sc, hy * sc, hz * sc
+        nw = w * c - x * px - y * py - z * pz
+        nx = w * px + x * c + y * pz - z * py
+        ny = w * py - x * pz + y * c + z * px
+        nz = w * pz + x * py - y * px + z * c
+        inv = 1.0 / sqrt(nw * nw + nx * nx + ny * ny + nz * nz)
+        self.w, self.x, self.y, self.z = nw * inv, nx * inv, ny * inv, nz * inv
 
     def quat(self) -> list[float]:
-        return self.q if self.q[0] >= 0 else [-v for v in self.q]
+        if self.w >= 0:
+            return [self.w, self.x, self.y, self.z]
+        return [-self.w, -self.x, -self.y, -self.z]
 
 
+@cython.final
+@cython.cclass
 class DcmPropagator:
-    """``[BN]`` as 9 floats (row-major), Rodrigues step ``[B'N] = exp(-[w~] dt) [BN]``."""
+    """``[BN]`` as 9 floats (row-major), Rodrigues step ``[B'N] = exp(-[w~] dt) [BN]``,
+    then Premerlani-Bizard renormalisation."""
 
     name = "dcm"
+    c0: cython.double
+    c1: cython.double
+    c2: cython.double
+    c3: cython.double
+    c4: cython.double
+    c5: cython.double
+    c6: cython.double
+    c7: cython.double
+    c8: cython.double
 
     def __init__(self, q) -> None:
-        w, x, y, z = q
-        self.c = [
-            w * w + x * x - y * y - z * z, 2 * (x * y + w * z), 2 * (x * z - w * y),
-            2 * (x * y - w * z), w * w - x * x + y * y - z * z, 2 * (y * z + w * x),
-            2 * (x * z + w * y), 2 * (y * z - w * x), w * w - x * x - y * y + z * z,
-        ]  # fmt: skip
+        w, x, y, z = q[0], q[1], q[2], q[3]
+        self.c0, self.c1, self.c2 = (
+            w * w + x * x - y * y - z * z,
+            2 * (x * y + w * z),
+            2 * (x * z - w * y),
+        )
+        self.c3, self.c4, self.c5 = (
+            2 * (x * y - w * z),
+            w * w - x * x + y * y - z * z,
+            2 * (y * z + w * x),
+        )
+        self.c6, self.c7, self.c8 = 2 * (x * z + w * y), 2 * (y * z - w * x), w * w - x * x - y * y + z * z  # fmt: skip
 
-    def step(self, wx: float, wy: float, wz: float, dt: float) -> None:
+    @property
+    def c(self) -> list[float]:
+        """``[BN]``, row-major."""
+        return [self.c0, self.c1, self.c2, self.c3, self.c4, self.c5, self.c6, self.c7, self.c8]
+
+    @cython.ccall
+    @cython.locals(
+        ax=cython.double, ay=cython.double, az=cython.double, th2=cython.double,
+        th=cython.double, s=cython.double, k=cython.double, e=cython.double, f=cython.double,
+        r00=cython.double, r01=cython.double, r02=cython.double, r10=cython.double,
+        r11=cython.double, r12=cython.double, n0=cython.double, n1=cython.double, n2=cython.double,
+        n3=cython.double, n4=cython.double, n5=cython.double,
+        a00=cython.double, a01=cython.double, a02=cython.double, a10=cython.double,
+        a11=cython.double, a12=cython.double, a20=cython.double, a21=cython.double,
+        a22=cython.double,
+    )  # fmt: skip
+    def step(self, wx: cython.double, wy: cython.double, wz: cython.double, dt: cython.double):
         ax, ay, az = wx * dt, wy * dt, wz * dt
         th2 = ax * ax + ay * ay + az * az
         if th2 < 1e-10:
             s, k = 1.0 - th2 / 6.0, 0.5 - th2 / 24.0
         else:
-            th = math.sqrt(th2)
-            s, k = math.sin(th) / th, (1.0 - math.cos(th)) / th2
-        # R = I - s [a~] + k [a~]^2, [a~]^2 = a a^T - th2 I
+            th = sqrt(th2)
+            s, k = sin(th) / th, (1.0 - cos(th)) / th2
+        # R = I - s [a~] + k [a~]^2, [a~]^2 = a a^T - th2 I; its rows 0 and 1 (row 2 of
+        # the result is rebuilt from theirs)
         r00 = 1.0 + k * (ax * ax - th2)
         r11 = 1.0 + k * (ay * ay - th2)
-        r22 = 1.0 + k * (az * az - th2)
         r01 = s * az + k * ax * ay
         r10 = -s * az + k * ax * ay
         r02 = -s * ay + k * ax * az
-        r20 = s * ay + k * ax * az
         r12 = s * ax + k * ay * az
-        r21 = -s * ax + k * ay * az
-        c = self.c
-        n = [
-            r00 * c[0] + r01 * c[3] + r02 * c[6], r00 * c[1] + r01 * c[4] + r02 * c[7], r00 * c[2] + r01 * c[5] + r02 * c[8],
-            r10 * c[0] + r11 * c[3] + r12 * c[6], r10 * c[1] + r11 * c[4] + r12 * c[7], r10 * c[2] + r11 * c[5] + r12 * c[8],
-            r20 * c[0] + r21 * c[3] + r22 * c[6], r20 * c[1] + r21 * c[4] + r22 * c[7], r20 * c[2] + r21 * c[5] + r22 * c[8],
-        ]  # fmt: skip
+        c0, c1, c2, c3, c4 = self.c0, self.c1, self.c2, self.c3, self.c4
+        c5, c6, c7, c8 = self.c5, self.c6, self.c7, self.c8
+        # rows 0 and 1 of R [BN]; row 2 is rebuilt from them
+        n0, n1, n2 = r00 * c0 + r01 * c3 + r02 * c6, r00 * c1 + r01 * c4 + r02 * c7, r00 * c2 + r01 * c5 + r02 * c8  # fmt: skip
+        n3, n4, n5 = r10 * c0 + r11 * c3 + r12 * c6, r10 * c1 + r11 * c4 + r12 * c7, r10 * c2 + r11 * c5 + r12 * c8  # fmt: skip
         # Premerlani-Bizard renormalisation of rows 0 and 1, row 2 = r0 x r1
-        e = n[0] * n[3] + n[1] * n[4] + n[2] * n[5]
-        a0 = [n[0] - 0.5 * e * n[3], n[1] - 0.5 * e * n[4], n[2] - 0.5 * e * n[5]]
-        a1 = [n[3] - 0.5 * e * n[0], n[4] - 0.5 * e * n[1], n[5] - 0.5 * e * n[2]]
-        a2 = [
-            a0[1] * a1[2] - a0[2] * a1[1],
-            a0[2] * a1[0] - a0[0] * a1[2],
-            a0[0] * a1[1] - a0[1] * a1[0],
-        ]
-        out = []
-        for r in (a0, a1, a2):
-            f = 0.5 * (3.0 - (r[0] * r[0] + r[1] * r[1] + r[2] * r[2]))
-            out.extend((r[0] * f, r[1] * f, r[2] * f))
-        self.c = out
+        e = n0 * n3 + n1 * n4 + n2 * n5
+        a00, a01, a02 = n0 - 0.5 * e * n3, n1 - 0.5 * e * n4, n2 - 0.5 * e * n5
+        a10, a11, a12 = n3 - 0.5 * e * n0, n4 - 0.5 * e * n1, n5 - 0.5 * e * n2
+        a20 = a01 * a12 - a02 * a11
+        a21 = a02 * a10 - a00 * a12
+        a22 = a00 * a11 - a01 * a10
+        f = 0.5 * (3.0 - (a00 * a00 + a01 * a01 + a02 * a02))
+        self.c0, self.c1, self.c2 = a00 * f, a01 * f, a02 * f
+        f = 0.5 * (3.0 - (a10 * a10 + a11 * a11 + a12 * a12))
+        self.c3, self.c4, self.c5 = a10 * f, a11 * f, a12 * f
+        f = 0.5 * (3.0 - (a20 * a20 + a21 * a21 + a22 * a22))
+        self.c6, self.c7, self.c8 = a20 * f, a21 * f, a22 * f
 
+    @cython.locals(tr=cython.double, t0=cython.double, t1=cython.double, t2=cython.double,
+                   t3=cython.double, r=cython.double, m=cython.int)  # fmt: skip
     def quat(self) -> list[float]:
-        c = self.c
-        tr = c[0] + c[4] + c[8]
-        t = (1.0 + tr, 1.0 + 2 * c[0] - tr, 1.0 + 2 * c[4] - tr, 1.0 + 2 * c[8] - tr)
-        m = max(range(4), key=t.__getitem__)
-        r = 0.5 / math.sqrt(t[m])  # Sheppard: divide row m of 4 b b^T by 4 |b_m|
+        """Shepperd's method: the largest of the four ``4 q_i^2`` picks the row."""
+        c0, c1, c2, c3, c4 = self.c0, self.c1, self.c2, self.c3, self.c4
+        c5, c6, c7, c8 = self.c5, self.c6, self.c7, self.c8
+        tr = c0 + c4 + c8
+        t0, t1, t2, t3 = 1.0 + tr, 1.0 + 2 * c0 - tr, 1.0 + 2 * c4 - tr, 1.0 + 2 * c8 - tr
+        m, tm = 0, t0
+        if t1 > tm:
+            m, tm = 1, t1
+        if t2 > tm:
+            m, tm = 2, t2
+        if t3 > tm:
+            m, tm = 3, t3
+        r = 0.5 / sqrt(tm)  # divide row m of 4 b b^T by 4 |b_m|
         if m == 0:
-            q = [t[0], c[5] - c[7], c[6] - c[2], c[1] - c[3]]
+            q = [t0 * r, (c5 - c7) * r, (c6 - c2) * r, (c1 - c3) * r]
         elif m == 1:
-            q = [c[5] - c[7], t[1], c[1] + c[3], c[6] + c[2]]
+            q = [(c5 - c7) * r, t1 * r, (c1 + c3) * r, (c6 + c2) * r]
         elif m == 2:
-            q = [c[6] - c[2], c[1] + c[3], t[2], c[5] + c[7]]
+            q = [(c6 - c2) * r, (c1 + c3) * r, t2 * r, (c5 + c7) * r]
         else:
-            q = [c[1] - c[3], c[6] + c[2], c[5] + c[7], t[3]]
-        q = [v * r for v in q]
-        return q if q[0] >= 0 else [-v for v in q]
+            q = [(c1 - c3) * r, (c6 + c2) * r, (c5 + c7) * r, t3 * r]
+        return q if q[0] >= 0 else [-q[0], -q[1], -q[2], -q[3]]
 
 
+@cython.final
+@cython.cclass
 class MrpPropagator:
-    """MRP with RK4 on ``ds/dt = 1/4 ((1 - s.s) I + 2 [s~] + 2 s s^T) w``; shadow set when ``|s| > 1``."""
+    """MRP with RK4 on ``ds/dt = 1/4 ((1 - s.s) I + 2 [s~] + 2 s s^T) w``; the shadow set
+    ``-s / s.s`` when ``|s| > 1``."""
 
     name = "mrp"
+    s0: cython.double
+    s1: cython.double
+    s2: cython.double
+    switches = cython.declare(cython.int, visibility="readonly")  # to the shadow set
 
     def __init__(self, q) -> None:
-        w, x, y, z = q if q[0] >= 0 else [-v for v in q]
-        self.s = [x / (1 + w), y / (1 + w), z / (1 + w)]
+        w, x, y, z = (q[0], q[1], q[2], q[3]) if q[0] >= 0 else (-q[0], -q[1], -q[2], -q[3])
+        self.s0, self.s1, self.s2 = x / (1 + w), y / (1 + w), z / (1 + w)
         self.switches = 0
 
-    @staticmethod
-    def _rate(s0, s1, s2, wx, wy, wz):
-        n2 = s0 * s0 + s1 * s1 + s2 * s2
-        sw = s0 * wx + s1 * wy + s2 * wz
-        a = 1.0 - n2
-        return (
-            0.25 * (a * wx + 2 * (s1 * wz - s2 * wy) + 2 * s0 * sw),
-            0.25 * (a * wy + 2 * (s2 * wx - s0 * wz) + 2 * s1 * sw),
-            0.25 * (a * wz + 2 * (s0 * wy - s1 * wx) + 2 * s2 * sw),
-        )
+    @property
+    def s(self) -> list[float]:
+        return [self.s0, self.s1, self.s2]
 
-    def step(self, wx: float, wy: float, wz: float, dt: float) -> None:
-        s0, s1, s2 = self.s
-        f = self._rate
-        k1 = f(s0, s1, s2, wx, wy, wz)
+    @cython.ccall
+    @cython.locals(
+        h=cython.double, c=cython.double, n2=cython.double, s0=cython.double,
+        s1=cython.double, s2=cython.double, k1x=cython.double, k1y=cython.double,
+        k1z=cython.double, k2x=cython.double, k2y=cython.double, k2z=cython.double,
+        k3x=cython.double, k3y=cython.double, k3z=cython.double, k4x=cython.double,
+        k4y=cython.double, k4z=cython.double,
+    )  # fmt: skip
+    def step(self, wx: cython.double, wy: cython.double, wz: cython.double, dt: cython.double):
+        s0, s1, s2 = self.s0, self.s1, self.s2
+        k1x, k1y, k1z = _mrp_rate(s0, s1, s2, wx, wy, wz)
         h = 0.5 * dt
-        k2 = f(s0 + h * k1[0], s1 + h * k1[1], s2 + h * k1[2], wx, wy, wz)
-        k3 = f(s0 + h * k2[0], s1 + h * k2[1], s2 + h * k2[2], wx, wy, wz)
-        k4 = f(s0 + dt * k3[0], s1 + dt * k3[1], s2 + dt * k3[2], wx, wy, wz)
+        k2x, k2y, k2z = _mrp_rate(s0 + h * k1x, s1 + h * k1y, s2 + h * k1z, wx, wy, wz)
+        k3x, k3y, k3z = _mrp_rate(s0 + h * k2x, s1 + h * k2y, s2 + h * k2z, wx, wy, wz)
+        k4x, k4y, k4z = _mrp_rate(s0 + dt * k3x, s1 + dt * k3y, s2 + dt * k3z, wx, wy, wz)
         c = dt / 6.0
-        s0 += c * (k1[0] + 2 * k2[0] + 2 * k3[0] + k4[0])
-        s1 += c * (k1[1] + 2 * k2[1] + 2 * k3[1] + k4[1])
-        s2 += c * (k1[2] + 2 * k2[2] + 2 * k3[2] + k4[2])
+        s0 += c * (k1x + 2 * k2x + 2 * k3x + k4x)
+        s1 += c * (k1y + 2 * k2y + 2 * k3y + k4y)
+        s2 += c * (k1z + 2 * k2z + 2 * k3z + k4z)
         n2 = s0 * s0 + s1 * s1 + s2 * s2
         if n2 > 1.0:
             s0, s1, s2 = -s0 / n2, -s1 / n2, -s2 / n2
             self.switches += 1
-        self.s = [s0, s1, s2]
+        self.s0, self.s1, self.s2 = s0, s1, s2
 
+    @cython.locals(n2=cython.double, d=cython.double)
     def quat(self) -> list[float]:
-        s0, s1, s2 = self.s
+        s0, s1, s2 = self.s0, self.s1, self.s2
         n2 = s0 * s0 + s1 * s1 + s2 * s2
         d = 1.0 / (1.0 + n2)
         return [(1.0 - n2) * d, 2 * s0 * d, 2 * s1 * d, 2 * s2 * d]
 
 
+@cython.cfunc
+@cython.inline
+@cython.locals(n2=cython.double, sw=cython.double, a=cython.double)
+def _mrp_rate(
+    s0: cython.double, s1: cython.double, s2: cython.double,
+    wx: cython.double, wy: cython.double, wz: cython.double,
+) -> tuple[cython.double, cython.double, cython.double]:  # fmt: skip
+    """``ds/dt`` of Schaub eq. (3.163)."""
+    n2 = s0 * s0 + s1 * s1 + s2 * s2
+    sw = s0 * wx + s1 * wy + s2 * wz
+    a = 1.0 - n2
+    return (
+        0.25 * (a * wx + 2 * (s1 * wz - s2 * wy) + 2 * s0 * sw),
+        0.25 * (a * wy + 2 * (s2 * wx - s0 * wz) + 2 * s1 * sw),
+        0.25 * (a * wz + 2 * (s0 * wy - s1 * wx) + 2 * s2 * sw),
+    )
+
+
+@cython.cfunc
+@cython.inline
+@cython.locals(sr=cython.double, cr=cython.double, cp=cython.double, yaw_dot=cython.double)
+def _euler321_rate(
+    roll: cython.double, pitch: cython.double, p: cython.double, q: cython.double,
+    r: cython.double,
+) -> tuple[cython.double, cython.double, cython.double]:  # fmt: skip
+    """``dE/dt = B(E) w`` for 3-2-1 angles (Schaub eq. 3.57): roll, pitch, yaw rates."""
+    sr, cr = sin(roll), cos(roll)
+    cp = cos(pitch)
+    yaw_dot = (sr * q + cr * r) / cp
+    return p + sin(pitch) * yaw_dot, cr * q - sr * r, yaw_dot
+
+
+@cython.final
+@cython.cclass
 class Euler321Propagator:
     """3-2-1 Euler angles by RK4 on ``dE/dt = B(E) w``; honest about pitch +-90 deg.
 
@@ -170,49 +295,64 @@ class Euler321Propagator:
     """
 
     name = "euler321"
+    roll = cython.declare(cython.double, visibility="public")
+    pitch = cython.declare(cython.double, visibility="public")
+    yaw = cython.declare(cython.double, visibility="public")
+    limit = cython.declare(cython.double, visibility="readonly")
+    resume = cython.declare(cython.double, visibility="readonly")
+    singular = cython.declare(cython.bint, visibility="readonly")
+    singular_events = cython.declare(cython.int, visibility="readonly")
+    reinits = cython.declare(cython.int, visibility="readonly")
 
     def __init__(self, q, singular_deg: float = 85.0, resume_deg: float = 80.0) -> None:
-        self.roll, self.pitch, self.yaw = quat_to_attitude(*q)
+        self.roll, self.pitch, self.yaw = quat_to_attitude(q[0], q[1], q[2], q[3])
         self.limit = math.radians(singular_deg)
         self.resume = math.radians(resume_deg)
         self.singular = abs(self.pitch) > self.limit
         self.singular_events = 0
         self.reinits = 0
 
-    @staticmethod
-    def _rate(roll, pitch, p, q, r):
-        sr, cr = math.sin(roll), math.cos(roll)
-        cp = math.cos(pitch)
-        yaw_dot = (sr * q + cr * r) / cp
-        return p + math.sin(pitch) * yaw_dot, cr * q - sr * r, yaw_dot
-
-    def step(self, p: float, q: float, r: float, dt: float, reference_quat=None) -> None:
+    @cython.ccall
+    @cython.locals(
+        h=cython.double, c=cython.double, ro=cython.double, pi=cython.double,
+        ya=cython.double, roll=cython.double, pitch=cython.double, yaw=cython.double,
+        k1r=cython.double, k1p=cython.double, k1y=cython.double, k2r=cython.double,
+        k2p=cython.double, k2y=cython.double, k3r=cython.double, k3p=cython.double,
+        k3y=cython.double, k4r=cython.double, k4p=cython.double, k4y=cython.double,
+    )  # fmt: skip
+    def step(
+        self, p: cython.double, q: cython.double, r: cython.double, dt: cython.double,
+        reference: QuaternionPropagator | None = None,
+    ):  # fmt: skip
+        """One interval; stopped at the singularity, it restarts from ``reference`` once
+        that is back below ``resume``."""
         if self.singular:
-            if reference_quat is not None:
-                roll, pitch, yaw = quat_to_attitude(*reference_quat)
+            if reference is not None:
+                roll, pitch, yaw = quat_to_attitude(
+                    reference.w, reference.x, reference.y, reference.z
+                )
                 if abs(pitch) < self.resume:
                     self.roll, self.pitch, self.yaw = roll, pitch, yaw
                     self.singular = False
                     self.reinits += 1
             return
-        f = self._rate
         ro, pi, ya = self.roll, self.pitch, self.yaw
-        k1 = f(ro, pi, p, q, r)
+        k1r, k1p, k1y = _euler321_rate(ro, pi, p, q, r)
         h = 0.5 * dt
-        k2 = f(ro + h * k1[0], pi + h * k1[1], p, q, r)
-        k3 = f(ro + h * k2[0], pi + h * k2[1], p, q, r)
-        k4 = f(ro + dt * k3[0], pi + dt * k3[1], p, q, r)
+        k2r, k2p, k2y = _euler321_rate(ro + h * k1r, pi + h * k1p, p, q, r)
+        k3r, k3p, k3y = _euler321_rate(ro + h * k2r, pi + h * k2p, p, q, r)
+        k4r, k4p, k4y = _euler321_rate(ro + dt * k3r, pi + dt * k3p, p, q, r)
         c = dt / 6.0
-        ro += c * (k1[0] + 2 * k2[0] + 2 * k3[0] + k4[0])
-        pi += c * (k1[1] + 2 * k2[1] + 2 * k3[1] + k4[1])
-        ya += c * (k1[2] + 2 * k2[2] + 2 * k3[2] + k4[2])
+        ro += c * (k1r + 2 * k2r + 2 * k3r + k4r)
+        pi += c * (k1p + 2 * k2p + 2 * k3p + k4p)
+        ya += c * (k1y + 2 * k2y + 2 * k3y + k4y)
         if abs(pi) > self.limit:
             self.singular = True
             self.singular_events += 1
             return
-        self.roll = (ro + math.pi) % (2 * math.pi) - math.pi
+        self.roll = (ro + PI) % (2 * PI) - PI
         self.pitch = pi
-        self.yaw = (ya + math.pi) % (2 * math.pi) - math.pi
+        self.yaw = (ya + PI) % (2 * PI) - PI
 
     def quat(self) -> list[float] | None:
         if self.singular:
@@ -220,39 +360,59 @@ class Euler321Propagator:
         return attitude_to_quat(self.roll, self.pitch, self.yaw)
 
 
+@cython.final
+@cython.cclass
 class GyroPropagators:
-    """The four propagators, seeded from one attitude and stepped with the same samples."""
+    """The four propagators, seeded from one attitude and stepped with the same samples:
+    ``quaternion``, ``dcm``, ``mrp``, ``euler``."""
+
+    quaternion = cython.declare(QuaternionPropagator, visibility="readonly")
+    dcm = cython.declare(DcmPropagator, visibility="readonly")
+    mrp = cython.declare(MrpPropagator, visibility="readonly")
+    euler = cython.declare(Euler321Propagator, visibility="readonly")
+    have_prev: cython.bint
+    px: cython.double
+    py: cython.double
+    pz: cython.double
+    _quats: object
+    _row: object
 
     def __init__(self, q) -> None:
         self.reset(q)
 
     def reset(self, q) -> None:
+        """Seed all four from the quaternion ``q`` (scalar first, 4 floats)."""
+        if len(q) != 4:
+            raise ValueError(f"a quaternion has 4 floats, not {len(q)}")
         self.quaternion = QuaternionPropagator(q)
         self.dcm = DcmPropagator(q)
         self.mrp = MrpPropagator(q)
         self.euler = Euler321Propagator(q)
-        self._prev: tuple[float, float, float] | None = None
-        self._quats: dict[str, list[float] | None] | None = None
-        self._row: tuple[float, ...] | None = None
+        self.have_prev = False
+        self._quats = self._row = None
 
-    def step(self, gx: float, gy: float, gz: float, dt: float) -> None:
-        if self._prev is None or dt <= 0:
-            self._prev = (gx, gy, gz)
+    @cython.ccall
+    @cython.locals(wx=cython.double, wy=cython.double, wz=cython.double)
+    def step(self, gx: cython.double, gy: cython.double, gz: cython.double, dt: cython.double):
+        """One gyro sample (rad/s, body) ``dt`` s after the last: the trapezoid of the two
+        as the rate over the interval. No interval (``dt <= 0``) moves nothing."""
+        if not self.have_prev or dt <= 0:
+            self.px, self.py, self.pz = gx, gy, gz
+            self.have_prev = True
             if dt <= 0:
                 return
-        px, py, pz = self._prev
-        wx, wy, wz = 0.5 * (gx + px), 0.5 * (gy + py), 0.5 * (gz + pz)
-        self._prev = (gx, gy, gz)
+        wx, wy, wz = 0.5 * (gx + self.px), 0.5 * (gy + self.py), 0.5 * (gz + self.pz)
+        self.px, self.py, self.pz = gx, gy, gz
         self._quats = self._row = None
         self.quaternion.step(wx, wy, wz, dt)
         self.dcm.step(wx, wy, wz, dt)
         self.mrp.step(wx, wy, wz, dt)
-        self.euler.step(wx, wy, wz, dt, self.quaternion.q)
+        self.euler.step(wx, wy, wz, dt, self.quaternion)
 
-    def quats(self) -> dict[str, list[float] | None]:
+    def quats(self) -> dict:
         """Each propagator's attitude as a quaternion (scalar first, ``q[0] >= 0``; None
-        for Euler angles stopped at their singularity). The same object until the next
-        step: the caller must not change it."""
+        for Euler angles stopped at their singularity), by name. The same object until
+        the next step: the caller must not change it."""
         if self._quats is None:
             self._quats = {
                 "quat": self.quaternion.quat(),
@@ -262,34 +422,32 @@ class GyroPropagators:
             }
         return self._quats
 
-    def row(self) -> tuple[float, ...]:
+    def row(self) -> tuple:
         """:meth:`quats` as one tuple of 16 floats in its order (quat, dcm, mrp, euler321),
         NaN for a None: what a batch of statistics gathers. The same until the next step."""
         if self._row is None:
-            nan4 = (math.nan,) * 4
-            self._row = tuple(v for q in self.quats().values() for v in (nan4 if q is None else q))
+            q = self.quats()
+            e = q["euler321"]
+            self._row = (*q["quat"], *q["dcm"], *q["mrp"], *(NAN4 if e is None else e))
         return self._row
 
 
-class CompiledGyroPropagators:
-    """:class:`GyroPropagators` in C, with the same interface: ``step``, ``quats``,
-    ``reset`` and the ``quaternion.q``, ``dcm.c``, ``mrp.s``/``switches`` and
-    ``euler.singular``/``singular_events``/``reinits``/``roll``... of the four."""
-
-    def __init__(self, q) -> None:
-        k = self._k = _Kernel(list(q))
-        # bound methods of the kernel: a call is one C call, no Python frame
-        self.step = k.step
-        self.quats = k.quats
-        self.row = k.row
-        # the kernel holds all four's attributes (q, c, s, switches, singular, ...): each
-        # propagator's name is the kernel itself, read per sample with no Python in between
-        self.quaternion = self.dcm = self.mrp = self.euler = k
-
-    def reset(self, q) -> None:
-        self._k.reset(list(q))
+def _compiled_twin():
+    """This file compiled (``_propagators``), when this is the Python and pip built it."""
+    if cython.compiled:
+        return None
+    try:
+        from . import _propagators
+    except ImportError:  # built without a C compiler: the Python runs
+        return None
+    return _propagators
 
 
-def gyro_propagators(q) -> GyroPropagators | CompiledGyroPropagators:
-    """The four propagators seeded from ``q``: compiled where built (``COMPILED``)."""
+_twin = _compiled_twin()
+COMPILED = _twin is not None and os.environ.get("MAVKIN_PURE_PYTHON") != "1"
+CompiledGyroPropagators = _twin.GyroPropagators if _twin is not None else None
+
+
+def gyro_propagators(q) -> GyroPropagators:
+    """The four propagators seeded from ``q``: compiled where built (:data:`COMPILED`)."""
     return CompiledGyroPropagators(q) if COMPILED else GyroPropagators(q)

@@ -4,11 +4,11 @@ Same conventions and names as the batch functions (``[NB] = R(q)``, scalar
 first, MAVLink 3-2-1 angles in rad), but on Python floats: a numpy call on one
 3-vector costs more than the arithmetic itself.
 
-:func:`quat_to_attitude`, :func:`attitude_to_quat` and :func:`nlerp` run several times a
-sample: ``_scalar.c`` has them in C, the same bits and the same errors, and they are
-bound here in place of the Python where pip built it (:data:`COMPILED`;
-``MAVKIN_PURE_PYTHON=1`` keeps the Python). The Python stays as ``py_quat_to_attitude``,
-``py_attitude_to_quat`` and ``py_nlerp``, the reference.
+A Cython pure-Python-mode module: this file runs as Python, and pip compiles the same
+file to C as ``mavkin.kinematics._scalar`` where it finds a compiler. The functions of
+the compiled module are bound here in place of the Python ones (:data:`COMPILED`;
+``MAVKIN_PURE_PYTHON=1`` keeps the Python), which stay as ``py_quat_to_attitude``,
+``py_attitude_to_quat`` and ``py_nlerp``.
 """
 
 from __future__ import annotations
@@ -18,13 +18,20 @@ import os
 
 from .geodesy import WGS84_A, WGS84_E2
 
+try:
+    import cython
+except ModuleNotFoundError:  # running as Python without Cython installed
+    from . import _cython as cython
+
 
 def wrap_pi(a: float) -> float:
     """An angle (rad) wrapped to [-pi, pi] (IEEE remainder: exact, no rounding)."""
     return math.remainder(a, 2.0 * math.pi)
 
 
-def quat_to_attitude(w: float, x: float, y: float, z: float) -> tuple[float, float, float]:
+def quat_to_attitude(
+    w: cython.double, x: cython.double, y: cython.double, z: cython.double
+) -> tuple[float, float, float]:
     """MAVLink ``(roll, pitch, yaw)`` of a unit quaternion (cf. :func:`kinematics.quat_to_attitude`)."""
     roll = math.atan2(2 * (w * x + y * z), 1 - 2 * (x * x + y * y))
     pitch = math.asin(max(-1.0, min(1.0, 2 * (w * y - z * x))))
@@ -32,7 +39,7 @@ def quat_to_attitude(w: float, x: float, y: float, z: float) -> tuple[float, flo
     return roll, pitch, yaw
 
 
-def attitude_to_quat(roll: float, pitch: float, yaw: float) -> list[float]:
+def attitude_to_quat(roll: cython.double, pitch: cython.double, yaw: cython.double) -> list[float]:
     """Canonical quaternion of MAVLink roll, pitch, yaw (cf. :func:`kinematics.attitude_to_quat`)."""
     cr, sr = math.cos(roll / 2), math.sin(roll / 2)
     cp, sp = math.cos(pitch / 2), math.sin(pitch / 2)
@@ -46,7 +53,13 @@ def attitude_to_quat(roll: float, pitch: float, yaw: float) -> list[float]:
     return q if q[0] >= 0 else [-v for v in q]
 
 
-def nlerp(q0, q1, a: float) -> list[float]:
+@cython.locals(
+    w0=cython.double, x0=cython.double, y0=cython.double, z0=cython.double,
+    w1=cython.double, x1=cython.double, y1=cython.double, z1=cython.double,
+    b=cython.double, c=cython.double, w=cython.double, x=cython.double, y=cython.double,
+    z=cython.double, n=cython.double,
+)  # fmt: skip
+def nlerp(q0, q1, a: cython.double) -> list[float]:
     """Normalised linear interpolation of unit quaternions (shortest way), ``a`` in [0, 1]."""
     w0, x0, y0, z0 = q0
     w1, x1, y1, z1 = q1
@@ -134,12 +147,22 @@ def geodetic_to_ned(
 
 
 py_quat_to_attitude, py_attitude_to_quat, py_nlerp = quat_to_attitude, attitude_to_quat, nlerp
-try:
-    from . import _scalar
-except ImportError:  # built without a C compiler: the reference runs
-    _scalar = None
+
+
+def _compiled_twin():
+    """This file compiled (``_scalar``), when this is the Python and pip built it."""
+    if cython.compiled:
+        return None
+    try:
+        from . import _scalar
+    except ImportError:  # built without a C compiler: the Python runs
+        return None
+    return _scalar
+
+
+_scalar = _compiled_twin()
 COMPILED = _scalar is not None and os.environ.get("MAVKIN_PURE_PYTHON") != "1"
 if COMPILED:
-    quat_to_attitude = _scalar.quat_to_attitude  # noqa: F811
-    attitude_to_quat = _scalar.attitude_to_quat  # noqa: F811
-    nlerp = _scalar.nlerp  # noqa: F811
+    quat_to_attitude = _scalar.quat_to_attitude
+    attitude_to_quat = _scalar.attitude_to_quat
+    nlerp = _scalar.nlerp

@@ -105,3 +105,40 @@ def test_arrows_point_one_way():
                 if RANK.get(dst, 99) >= RANK[src]:
                     wrong.append(f"{name} ({src}) imports {t} ({dst})")
     assert wrong == []
+
+
+# the standard library's own private names that are its documented API
+STDLIB_PRIVATE = {"os._exit"}
+
+
+def private_reaches(tree: ast.AST) -> list[tuple[int, str]]:
+    """``obj._name`` where ``obj`` is not ``self`` or ``cls``: one part reading or writing
+    another's private attribute (or a class's private method called on it by name)."""
+    found = []
+    for node in ast.walk(tree):
+        if not isinstance(node, ast.Attribute):
+            continue
+        if not node.attr.startswith("_") or node.attr.startswith("__"):
+            continue
+        if isinstance(node.value, ast.Name) and node.value.id in ("self", "cls"):
+            continue
+        text = ast.unparse(node)
+        if text not in STDLIB_PRIVATE:
+            found.append((node.lineno, text))
+    return found
+
+
+def test_parts_talk_through_public_names():
+    """No module of the package touches another object's private attribute: each part
+    gives what others need through public methods and properties."""
+    wrong = []
+    for name, path in _modules():
+        with open(path, encoding="utf-8") as f:
+            tree = ast.parse(f.read())
+        wrong += [f"{name}:{line}: {text}" for line, text in private_reaches(tree)]
+    assert wrong == []
+
+
+def test_the_private_reach_check_finds_one():
+    tree = ast.parse("def f(p, rec):\n    p._sq += 1\n    self._ok = rec._data\n    os._exit(0)")
+    assert private_reaches(tree) == [(2, "p._sq"), (3, "rec._data")]

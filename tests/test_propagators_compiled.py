@@ -1,4 +1,5 @@
-"""The compiled gyro-only propagators against the Python reference, step for step."""
+"""The gyro-only propagators compiled by Cython (``_propagators``) against the same file
+run as Python, step for step; and that file runs as Python without Cython installed."""
 
 import math
 import random
@@ -20,7 +21,7 @@ needs_kernel = skip_without_kernel(COMPILED)
 
 
 def test_ci_runs_the_compiled_kernel():
-    assert_built_on_ci(COMPILED, "kinematics/_propagators.c")
+    assert_built_on_ci(COMPILED, "kinematics/propagators.py (Cython)")
 
 
 def _state(p):
@@ -140,3 +141,22 @@ def test_the_pipeline_runs_the_kernel_and_analyze_says_the_same_with_the_referen
     att = compiled["vehicles"][0]["attitude"]
     assert att["euler321_singular_events"] >= 2 and att["gyro_only"]["euler321"]["vs_truth"]
     assert compiled == reference
+
+
+def test_the_module_runs_as_python_without_cython_installed():
+    """pip builds in an environment of its own: where it found no compiler, Cython is not
+    installed beside mavkin and the module's ``cython`` is mavkin's own stand-in."""
+    import subprocess
+    import sys
+
+    code = (
+        "import sys; sys.modules['cython'] = None\n"
+        "from mavkin.kinematics import propagators as p, scalar\n"
+        "assert p.cython.__name__ == 'mavkin.kinematics._cython' and not p.cython.compiled\n"
+        "g = p.GyroPropagators([1.0, 0.0, 0.0, 0.0])\n"
+        "for _ in range(55): g.step(0.0, 3.0, 0.0, 0.01)\n"
+        "assert g.euler.singular and g.quats()['euler321'] is None and len(g.row()) == 16\n"
+        "print(scalar.py_quat_to_attitude(*g.quats()['quat']))\n"
+    )
+    r = subprocess.run([sys.executable, "-c", code], capture_output=True, text=True, timeout=60)
+    assert r.returncode == 0, r.stderr

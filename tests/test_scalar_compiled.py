@@ -1,6 +1,6 @@
-"""The per-sample conversions of mavkin.kinematics.scalar: both the Python reference and
-its C twin (kinematics/_scalar.c) against scipy's Rotation, and the C against the
-reference to the bit, with the same errors, on any floats."""
+"""The per-sample conversions of mavkin.kinematics.scalar: the module as Python and the
+same file compiled by Cython (``_scalar``) against scipy's Rotation, and the compiled
+against the Python to the bit, with the same errors, on any floats."""
 
 from __future__ import annotations
 
@@ -119,12 +119,9 @@ def test_the_c_takes_what_the_reference_takes():
     assert C.nlerp(np.array(q), list(q), 1) == scalar.py_nlerp(np.array(q), list(q), 1)
     assert C.attitude_to_quat(0, 1, 2) == scalar.py_attitude_to_quat(0, 1, 2)
     assert type(C.quat_to_attitude(*q)) is tuple and type(C.attitude_to_quat(0, 0, 0)) is list
-    with pytest.raises(TypeError, match="takes 4 arguments"):
-        C.quat_to_attitude(1.0, 0.0, 0.0)
-    with pytest.raises(ValueError, match="q1 must have 4"):
-        C.nlerp(q, q[:3], 0.5)
-    with pytest.raises(TypeError):
-        C.attitude_to_quat("0", 0.0, 0.0)
+    for i, args in ((0, (1.0, 0.0, 0.0)), (2, (q, q[:3], 0.5)), (1, ("0", 0.0, 0.0))):
+        ref, c = PAIRS[i]
+        assert isinstance(_outcome(ref, *args), type) and _outcome(ref, *args) == _outcome(c, *args)
 
 
 def test_the_module_binds_the_c_where_built():
@@ -135,7 +132,7 @@ def test_the_module_binds_the_c_where_built():
 
 
 def test_the_c_is_built_on_ci():
-    assert_built_on_ci(C is not None, "kinematics/_scalar.c")
+    assert_built_on_ci(C is not None, "kinematics/scalar.py (Cython)")
 
 
 @skip_without_kernel(scalar.COMPILED)

@@ -127,6 +127,40 @@ class DeferredErrorStats:
         self._last: tuple[float, float, float] | None = None
         self._group: DeferredQuatGroup | None = None  # gathers for this one, if set
 
+    def gathered_by(self, gatherer, kind: str | None = None) -> None:
+        """Another part gathers this one's samples (a group, or a row of several
+        statistics) and hands them over a block at a time: every read folds it first.
+        ``kind``: what it gathers, if the part is to read this one's own rows."""
+        if kind is not None:
+            self._kind_is(kind)
+        self._group = gatherer
+
+    @property
+    def recent_times(self) -> np.ndarray:
+        """Session times (s) of the recent window, after the folded samples."""
+        return self._recent_t
+
+    def add_sums(
+        self, t: np.ndarray, err: np.ndarray, sums: tuple, settled: tuple | None,
+        recent_t: np.ndarray | None,
+    ) -> None:  # fmt: skip
+        """A block of errors (deg, ``(N, 3)``, at session times ``t``) whose sums were taken
+        elsewhere, with others' at the same samples: ``sums`` its sum of squares and
+        maximum per axis, ``settled`` the same over the settled window's ``n`` samples as
+        ``(n, sq, max)`` (None: none), ``recent_t`` the recent window's times when they
+        are this one's too."""
+        sq, mx = sums
+        self.n += len(err)
+        self._last = tuple(err[-1].tolist())
+        self._sq += sq
+        np.maximum(self._max, mx, out=self._max)
+        if settled is not None:
+            s_n, s_sq, s_mx = settled
+            self._s_n += s_n
+            self._s_sq += s_sq
+            np.maximum(self._s_max, s_mx, out=self._s_max)
+        self._extend(t, err, recent_t)
+
     def _kind_is(self, kind: str) -> None:
         if self._kind is not None:
             raise ValueError(f"this statistic holds {self._kind!r}, not {kind!r}")
@@ -279,8 +313,7 @@ class DeferredQuatGroup:
         self.block = block
         self.members = {n: DeferredErrorStats(window_s, settled, keep=keep) for n in names}
         for m in self.members.values():
-            m._kind = "quat"
-            m._group = self
+            m.gathered_by(self, "quat")
         # per sample: its time, 1 if in the settled window (else 0), each member's
         # quaternion (NaN: none), the reference
         self._rows = Rows()
@@ -344,7 +377,7 @@ class DeferredQuatGroup:
 def _accumulate_together(
     members: list[DeferredErrorStats], t: np.ndarray, inside: np.ndarray, err: np.ndarray
 ) -> None:
-    """``DeferredErrorStats._accumulate`` for members scored at the same samples: ``err``
+    """What each member would accumulate alone, for members scored at the same samples: ``err``
     is ``(N, len(members), 3)`` (deg). Their sums and maxima are taken in one pass; so is
     the recent window's start when their windows hold the same times (the same array,
     as this leaves them), else each member finds its own. Every member's window must span
@@ -354,9 +387,9 @@ def _accumulate_together(
     sel = err[inside]
     s_sq = (sel * sel).sum(axis=0) if len(sel) else None
     s_mx = np.abs(sel).max(axis=0) if len(sel) else None
-    rt0 = members[0]._recent_t
+    rt0 = members[0].recent_times
     shared = all(
-        mb._recent_t is rt0 or (len(mb._recent_t) == len(rt0) and np.array_equal(mb._recent_t, rt0))
+        (rt := mb.recent_times) is rt0 or (len(rt) == len(rt0) and np.array_equal(rt, rt0))
         for mb in members[1:]
     )
     recent_t = None
@@ -364,16 +397,8 @@ def _accumulate_together(
         rt = np.concatenate([rt0, t])
         recent_t = rt[recent_start(rt, members[0].window_s, present=len(rt0)) :]
     for j, mb in enumerate(members):
-        e = err[:, j]
-        mb.n += len(e)
-        mb._last = tuple(e[-1].tolist())
-        mb._sq += sq[j]
-        np.maximum(mb._max, mx[j], out=mb._max)
-        if s_sq is not None:
-            mb._s_n += len(sel)
-            mb._s_sq += s_sq[j]
-            np.maximum(mb._s_max, s_mx[j], out=mb._s_max)
-        mb._extend(t, e, recent_t)
+        settled = None if s_sq is None else (len(sel), s_sq[j], s_mx[j])
+        mb.add_sums(t, err[:, j], (sq[j], mx[j]), settled, recent_t)
 
 
 _NAN4 = (math.nan,) * 4  # a member with no quaternion at this sample

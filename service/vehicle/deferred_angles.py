@@ -40,6 +40,11 @@ class DeferredAngleStats:
         self._max = 0.0
         self._group: DeferredAngleGroup | None = None  # gathers for this one, if set
 
+    def gathered_by(self, gatherer) -> None:
+        """Another part gathers this one's samples and hands them over a block at a time
+        (:meth:`add_block`): every read folds it first."""
+        self._group = gatherer
+
     def add_quats(self, q1, q2) -> None:
         self._rows.add(q1, q2)
         self.n += 1
@@ -85,7 +90,7 @@ class DeferredAngleGroup:
         self.block = block
         self.members = {n: DeferredAngleStats() for n in names}
         for m in self.members.values():
-            m._group = self
+            m.gathered_by(self)
         self._rows = Rows()  # per sample: each member's quaternion (NaN: none), the reference
         self._m = 0
         self.feeder = None  # what gathers rows for this group elsewhere (its fold() first)

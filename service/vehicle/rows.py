@@ -81,6 +81,26 @@ COMPILED = CompiledRows is not None and os.environ.get("MAVKIN_PURE_PYTHON") != 
 Rows = CompiledRows if COMPILED else PyRows
 
 
+class RowLayout:
+    """Named columns of a gathered row, in the order they are added:
+    ``RowLayout(t=1, truth=3)``. ``width`` floats a row; ``columns(v)`` a block's columns
+    by name (``(m,)`` for one float, ``(m, w)`` else); ``of(row)`` one row's parts by name."""
+
+    def __init__(self, **widths: int) -> None:
+        self.slices: dict[str, int | slice] = {}
+        start = 0
+        for name, w in widths.items():
+            self.slices[name] = start if w == 1 else slice(start, start + w)
+            start += w
+        self.width = start
+
+    def columns(self, v: np.ndarray) -> dict[str, np.ndarray]:
+        return {name: v[:, s] for name, s in self.slices.items()}
+
+    def of(self, row: list) -> dict:
+        return {name: row[s] for name, s in self.slices.items()}
+
+
 def block(rows, m: int, width: int) -> np.ndarray:
     """What ``rows`` holds, ``m`` rows of ``width``, as an ``(m, width)`` array (a
     ValueError when it holds anything else: a row laid out wrongly); the buffer is empty

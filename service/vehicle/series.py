@@ -148,7 +148,7 @@ def series_rows(rec: SeriesRecorder):
     """The rows of ``analyze --series``, in time order: one per autopilot comparison (ours
     and the autopilot's at our IMU sample) and one per truth sample scored (ours and the
     autopilot's interpolated to it). Vehicle time in s, angles in rad, None where absent."""
-    d = rec._data
+    d = rec  # its columns by name
     ap_at = {row[0]: row[1:] for row in d["ap_at_truth"]}  # by session time
     none3 = (None, None, None)
 

@@ -30,7 +30,7 @@ from mavkin.vehicle.deferred import (
     quats_to_attitudes,
 )
 from mavkin.vehicle.deferred_angles import DeferredAngleGroup, DeferredAngleStats
-from mavkin.vehicle.rows import Rows, block
+from mavkin.vehicle.rows import RowLayout, Rows, block
 
 if TYPE_CHECKING:
     from mavkin.vehicle.series import SeriesRecorder
@@ -58,20 +58,20 @@ class TruthScorer:
         # AutopilotComparator's), unless a streaming series wants their angles per sample
         block = BLOCK if deferred else LIVE_BLOCK
         group = deferred or series is None
-        self._gyro_group = (
+        self.gyro_group = (
             DeferredQuatGroup(PROPAGATORS, settled=settled, block=block) if group else None
         )
         self.gyro = (
-            self._gyro_group.members
+            self.gyro_group.members
             if group
             else {n: ErrorStats(settled=settled) for n in PROPAGATORS}
         )
         # a plain accelerometer-tilt "filter", for reference: it has no yaw of its own
         self.accel_tilt = stats(settled=settled, yaw=False)
         self.angle = angles()
-        self._angle_group = DeferredAngleGroup(PROPAGATORS, block) if group else None
+        self.angle_group = DeferredAngleGroup(PROPAGATORS, block) if group else None
         self.gyro_angle = (
-            self._angle_group.members if group else {n: AngleStats() for n in PROPAGATORS}
+            self.angle_group.members if group else {n: AngleStats() for n in PROPAGATORS}
         )
         self.latest: Truth | None = None
         # analyze: one row a truth sample for all of the above instead of a call each
@@ -164,9 +164,9 @@ class TruthScorer:
         # deferred statistics give no angle now (None), and the series then has none
         angle = self.angle.add_quats(own_q, q_true)
         angles = {}
-        if self._gyro_group is not None:  # gathered: no angles now
-            self._gyro_group.add_quats(ts, props_q, truth_e)
-            self._angle_group.add_quats(props_q, q_true)
+        if self.gyro_group is not None:  # gathered: no angles now
+            self.gyro_group.add_quats(ts, props_q, truth_e)
+            self.angle_group.add_quats(props_q, q_true)
         else:
             for name, qg in props_q.items():
                 if qg is not None:
@@ -176,7 +176,9 @@ class TruthScorer:
             self.series.truth(ts, truth_e, own_e, angle, angles, t)
 
 
-_ROW = 32  # t, settled, truth (3-2-1, quaternion), ours, the tilt's angles, the four's
+# a truth row: session time, 1 in the settled window, truth (3-2-1 angles, quaternion),
+# ours, the accelerometer tilt's angles, the four propagators' quaternions
+_ROW = RowLayout(t=1, settled=1, truth=3, truth_q=4, own_q=4, tilt=3, props=16)
 _NAN_ROW = (math.nan,) * 16  # no propagators yet
 
 
@@ -203,9 +205,9 @@ class _TruthRows:
         self._v = Rows()
         self._m = 0
         for stats in (scorer.own, scorer.accel_tilt, scorer.angle):
-            stats._group = self  # their reads fold this first
-        scorer._gyro_group.feeder = self
-        scorer._angle_group.feeder = self
+            stats.gathered_by(self)  # their reads fold this first
+        scorer.gyro_group.feeder = self
+        scorer.angle_group.feeder = self
 
     def add(self, ts: float, truth_e, q_true, own_q, props_row, tilt) -> None:
         """``props_row``: the four propagators' quaternions in PROPAGATORS order, NaN for
@@ -222,19 +224,20 @@ class _TruthRows:
         if not m:
             return
         sc = self.scorer
-        v = block(self._v, m, _ROW)
+        v = block(self._v, m, _ROW.width)
         self._m = 0
-        t, inside = v[:, 0], v[:, 1] != 0.0
+        c = _ROW.columns(v)
+        t, inside = c["t"], c["settled"] != 0.0
         truth_e, q_true, own_q, tilt, props = (
-            v[:, 2:5], v[:, 5:9], v[:, 9:13], v[:, 13:16], v[:, 16:32]
+            c["truth"], c["truth_q"], c["own_q"], c["tilt"], c["props"]
         )  # fmt: skip
         # the latest errors as the statistics' own ``last`` gives them, per sample
-        last = v[-1].tolist()
-        own_last = euler_error_deg(quat_to_attitude(*last[9:13]), last[2:5])
+        last = _ROW.of(v[-1].tolist())
+        own_last = euler_error_deg(quat_to_attitude(*last["own_q"]), last["truth"])
         own_err = euler_errors_deg(quats_to_attitudes(own_q), truth_e)
         sc.own.add_block(t, inside, own_err, own_last)
-        tilt_last = euler_error_deg(last[13:16], last[2:5])
+        tilt_last = euler_error_deg(last["tilt"], last["truth"])
         sc.accel_tilt.add_block(t, inside, euler_errors_deg(tilt, truth_e), tilt_last)
         sc.angle.add_block(own_q, q_true)
-        sc._gyro_group.fold_block(t, inside, props, truth_e)
-        sc._angle_group.fold_block(props, q_true)
+        sc.gyro_group.fold_block(t, inside, props, truth_e)
+        sc.angle_group.fold_block(props, q_true)

@@ -42,10 +42,10 @@ class Update:
         """The JSON object; the same dict on every call, which no one may change."""
         p = self._payload
         if p is None:
-            p = self._payload = self._build()
+            p = self._payload = self.build_payload()
         return p
 
-    def _build(self) -> dict[str, Any]:
+    def build_payload(self) -> dict[str, Any]:
         # the fields as they are (dataclasses.asdict copies deeply, at 5x the cost): every
         # update is built from fresh values, and no one changes a payload
         d = {n: getattr(self, n) for n in _field_names(type(self))}
@@ -84,7 +84,7 @@ class AttitudeUpdate(Update):
     pitch: float = 0.0
     yaw: float = 0.0
 
-    def _build(self) -> dict[str, Any]:
+    def build_payload(self) -> dict[str, Any]:
         return {"kind": self.kind, "t": self.t, "t_host": self.t_host, **_attitude(
             self.q, self.roll, self.pitch, self.yaw
         )}  # fmt: skip
@@ -100,8 +100,8 @@ class EstimateUpdate(AttitudeUpdate):
     accel_ignored: bool = False
     heading_source: str | None = None
 
-    def _build(self) -> dict[str, Any]:
-        d = AttitudeUpdate._build(self)
+    def build_payload(self) -> dict[str, Any]:
+        d = AttitudeUpdate.build_payload(self)
         d.update(
             rates=list(self.rates),
             bias=list(self.bias),
@@ -143,8 +143,8 @@ class ErrorUpdate(Update):
     pitch_deg: float = 0.0
     yaw_deg: float = 0.0
 
-    def _build(self) -> dict[str, Any]:
-        d = Update._build(self)
+    def build_payload(self) -> dict[str, Any]:
+        d = Update.build_payload(self)
         d.update(
             roll=math.radians(self.roll_deg),
             pitch=math.radians(self.pitch_deg),
@@ -184,7 +184,7 @@ class StatusUpdate(Update):
     kind: ClassVar[str] = "status"
     status: dict[str, Any] = field(default_factory=dict)
 
-    def _build(self) -> dict[str, Any]:
+    def build_payload(self) -> dict[str, Any]:
         return {"kind": self.kind, "t": self.t, "t_host": self.t_host, **self.status}
 
 
@@ -196,7 +196,7 @@ class AlertUpdate(Update):
     state: str = "start"
     alert: dict[str, Any] = field(default_factory=dict)
 
-    def _build(self) -> dict[str, Any]:
+    def build_payload(self) -> dict[str, Any]:
         return {
             "kind": self.kind,
             "t": self.t,

@@ -22,7 +22,7 @@ _CLASSES = {
     for c in vars(u).values()
     if isinstance(c, type) and issubclass(c, u.Update) and c is not u.Update
 }
-# the alert's own fields, flattened into its payload (AlertUpdate._build)
+# the alert's own fields, flattened into its payload (AlertUpdate.build_payload)
 _ALERT = {"axis": str, "start_s": float, "end_s": float, "peak_deg": float, "silent_s": float}
 _MAX_NUMBERS = 64  # a tuple field is a few numbers: a long list is no vector of ours
 
