@@ -2,10 +2,10 @@
 
 Cython pure-Python-mode modules, one file that runs as Python and compiles to C as a
 module of its own beside it (``scalar.py`` -> ``_scalar``): the per-sample conversions
-(kinematics/scalar.py) and the gyro-only propagators (kinematics/propagators.py). C: the
-complementary filter's per-sample update (kinematics/_complementary.c) and its
-accelerometer-bias Kalman arithmetic (kinematics/_accelbias.c), the dead reckoning
-(kinematics/_navigation.c), the framer's one-whole-frame path
+(kinematics/scalar.py), the gyro-only propagators (kinematics/propagators.py), the
+accelerometer-bias Kalman arithmetic (kinematics/accelbias_kf.py) and the dead reckoning
+(kinematics/navigation.py). C: the complementary filter's per-sample update
+(kinematics/_complementary.c), the framer's one-whole-frame path
 (service/mavlink/_framing.c), the deferred statistics' gathering buffer
 (service/vehicle/_rows.c), and a burst of UDP datagrams in one system call
 (service/transport/_datagrams.c, Linux).
@@ -24,6 +24,8 @@ from setuptools import Extension, setup
 CYTHON = {
     "mavkin.kinematics._scalar": "kinematics/scalar.py",
     "mavkin.kinematics._propagators": "kinematics/propagators.py",
+    "mavkin.kinematics._accelbias": "kinematics/accelbias_kf.py",
+    "mavkin.kinematics._navigation": "kinematics/navigation.py",
 }
 
 
@@ -54,7 +56,7 @@ setup(
             extra_compile_args=["-O2", "-ffp-contract=off"],
             optional=True,
         )
-        for name in ("_complementary", "_accelbias", "_navigation")
+        for name in ("_complementary",)
     ]
     + [
         Extension(

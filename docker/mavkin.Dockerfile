@@ -11,10 +11,8 @@ COPY kinematics ./kinematics
 COPY web ./web
 COPY docker/zenoh-router.py /opt/zenoh-router.py
 ENV PATH=/opt/mavkin/bin:$PATH
-# gcc only to build the eight C extensions (the filter's per-sample update and its bias
-# Kalman arithmetic, the gyro-only propagators, the dead reckoning, three per-sample
-# conversions, the framer's one-frame path, the UDP burst read, the statistics' gathering
-# buffer), then removed
+# gcc only to build the compiled kernels (docs/architecture.md: Cython's from their .py
+# files, with Cython from PyPI in pip's build environment, and the C ones), then removed
 RUN apt-get update && apt-get install -y --no-install-recommends gcc libc6-dev \
     && python3 -m venv /opt/mavkin \
     && pip install --no-cache-dir . \
@@ -22,6 +20,7 @@ RUN apt-get update && apt-get install -y --no-install-recommends gcc libc6-dev \
     && python -c "from mavkin.kinematics.complementary_compiled import COMPILED; assert COMPILED" \
     && python -c "from mavkin.kinematics.navigation import COMPILED; assert COMPILED" \
     && python -c "from mavkin.kinematics.scalar import COMPILED; assert COMPILED" \
+    && python -c "from mavkin.kinematics.accelbias_kf import COMPILED; assert COMPILED" \
     && python -c "from mavkin.mavlink.framing import COMPILED; assert COMPILED" \
     && python -c "from mavkin.transport.udp import COMPILED; assert COMPILED" \
     && python -c "from mavkin.vehicle.rows import COMPILED; assert COMPILED" \

@@ -23,7 +23,7 @@ The filter subtracts the estimate from the accelerometer, shrunk towards zero by
 uncertainty (``b (1 - k^2 sigma^2 / b^2)``, nothing while ``|b| <= k sigma``), so a bias
 that is not yet known is not applied, and never more than ``accel_bias_limit`` an axis. Frames: body FRD, navigation NED; m/s^2, rad,
 rad/s, s. Plain floats throughout: the per-fix update's arithmetic is
-:mod:`~mavkin.kinematics.accelbias_kf` (in C in the compiled filter).
+:mod:`~mavkin.kinematics.accelbias_kf` (compiled by Cython where built).
 """
 
 from __future__ import annotations

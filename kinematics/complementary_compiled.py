@@ -6,9 +6,8 @@ and the velocity match's loop over the IMU history (``scan_window``) in C. What 
 once in a while stays the reference's own Python: alignment from the sensors, the rest
 of GPS velocity matching (:mod:`.velocitymatch`) and the accelerometer-bias Kalman
 update (:mod:`.accelbias`), reading and writing the kernel's state through the
-attributes below; that update's arithmetic is C too (``_accelbias.c``, the twin of
-:mod:`.accelbias_kf`). The two agree to the last bit
-(``tests/test_complementary_compiled.py``).
+attributes below; that update's arithmetic is compiled too (:mod:`.accelbias_kf`, by
+Cython). The two agree to the last bit (``tests/test_complementary_compiled.py``).
 
 Where the extension was not built (no C compiler when pip installed mavkin), or with
 ``MAVKIN_PURE_PYTHON=1`` in the environment, :func:`complementary_filter` gives the
@@ -25,11 +24,10 @@ from .accelbias import AccelBias
 from .complementary import ComplementaryFilter, ComplementarySettings
 
 try:
-    from . import _accelbias
     from ._complementary import Kernel as _Kernel
     from ._complementary import scan_window as _scan_window
 except ImportError:  # built without a C compiler: the reference runs
-    _Kernel = _scan_window = _accelbias = None
+    _Kernel = _scan_window = None
 
 COMPILED = _Kernel is not None and os.environ.get("MAVKIN_PURE_PYTHON") != "1"
 
@@ -57,9 +55,6 @@ class _KernelAccelBias(AccelBias):
     _spin = _kernel_attr("spin", "rad/s, the fastest body rate since the last fix")
     _dphi = _kernel_attr("dphi", "nav, rad: the filter's own turning since the last fix")
     _gyro_var = _kernel_attr("gyro_var", "rad^2: the gyro noise's share of phi since then")
-    if _accelbias is not None:  # the Kalman arithmetic of each fix
-        _propagate = staticmethod(_accelbias.propagate)
-        _measure = staticmethod(_accelbias.measure)
 
     def __init__(self, settings: ComplementarySettings, kernel) -> None:
         self._k = kernel

@@ -10,10 +10,11 @@ Both work in a local NED frame about a home point (m), with plain floats.
   velocity (gains ``k_pos``, ``k_vel``) that also learns a navigation-frame
   acceleration bias (``k_bias``); free-running without fixes.
 
-These classes are the reference. ``_navigation.c`` has both in C, with the same
-attributes and methods and the same arithmetic to the bit; :func:`planar_dead_reckoner`
-and :func:`strapdown_navigator` give the compiled ones where pip built them
-(:data:`COMPILED`; ``MAVKIN_PURE_PYTHON=1`` forces the reference).
+A Cython pure-Python-mode module: this file runs as Python, and pip compiles the same
+file to C as ``mavkin.kinematics._navigation`` where it finds a compiler (the state in C
+doubles). :func:`planar_dead_reckoner` and :func:`strapdown_navigator` give the compiled
+classes where they were built (:data:`COMPILED`; ``MAVKIN_PURE_PYTHON=1`` gives these).
+Frames: NED about home; m, m/s, m/s^2, rad, s.
 """
 
 from __future__ import annotations
@@ -24,33 +25,49 @@ from dataclasses import dataclass
 from .deadreckoning import STANDARD_GRAVITY, planar_step
 
 try:
-    from ._navigation import Planar as _Planar
-    from ._navigation import Strapdown as _Strapdown
-except ImportError:  # built without a C compiler: the reference runs
-    _Planar = _Strapdown = None
-
-COMPILED = _Planar is not None and os.environ.get("MAVKIN_PURE_PYTHON") != "1"
+    import cython
+except ModuleNotFoundError:  # running as Python without Cython installed
+    from . import _cython as cython
 
 
+@cython.final
+@cython.cclass
 class PlanarDeadReckoner:
+    """The planar model's position (north ``x``, east ``y``, m), restarted at each fix."""
+
+    x = cython.declare(cython.double, visibility="public")
+    y = cython.declare(cython.double, visibility="public")
+    started = cython.declare(cython.bint, visibility="readonly")
+    t_last: cython.double
+    has_t: cython.bint
+
     def __init__(self) -> None:
         self.x = self.y = 0.0
         self.started = False
-        self.t: float | None = None
+        self.has_t = False
+        self.t_last = 0.0
 
-    def restart(self, north: float, east: float, t: float) -> None:
+    @property
+    def t(self) -> float | None:
+        """s: the last step's time (None before the first)."""
+        return self.t_last if self.has_t else None
+
+    def restart(self, north: cython.double, east: cython.double, t: cython.double) -> None:
         self.x, self.y = north, east
         self.started = True
-        self.t = t
+        self.t_last, self.has_t = t, True
 
+    @cython.ccall
+    @cython.locals(dt=cython.double)
     def step(
-        self, t: float, heading: float, u: float, v: float = 0.0, yaw_rate: float = 0.0
-    ) -> None:
+        self, t: cython.double, heading: cython.double, u: cython.double,
+        v: cython.double = 0.0, yaw_rate: cython.double = 0.0,
+    ):  # fmt: skip
         """Advance to ``t`` with heading (rad), speeds (m/s) and yaw rate (rad/s) at ``t``."""
         if not self.started:
             return
-        dt = t - self.t if self.t is not None else 0.0
-        self.t = t
+        dt = t - self.t_last if self.has_t else 0.0
+        self.t_last, self.has_t = t, True
         if dt <= 0.0 or dt > 5.0:
             return
         # start-of-step heading so that the exact arc ends at ``heading``
@@ -67,31 +84,88 @@ class StrapdownSettings:
     max_dt: float = 0.5
 
 
+@cython.final
+@cython.cclass
 class StrapdownNavigator:
+    """Position ``p`` and velocity ``v`` (NED about home, m and m/s) and the learnt
+    acceleration bias ``bias`` (NED, m/s^2). The gains are read from ``settings`` once,
+    when it is made."""
+
+    settings = cython.declare(object, visibility="readonly")
+    started = cython.declare(cython.bint, visibility="readonly")
+    p0: cython.double
+    p1: cython.double
+    p2: cython.double
+    v0: cython.double
+    v1: cython.double
+    v2: cython.double
+    b0: cython.double
+    b1: cython.double
+    b2: cython.double
+    a0: cython.double
+    a1: cython.double
+    a2: cython.double
+    has_a: cython.bint
+    t_last: cython.double
+    has_t: cython.bint
+    k_pos: cython.double
+    k_vel: cython.double
+    k_pos_vel: cython.double
+    k_bias: cython.double
+    gravity: cython.double
+    max_dt: cython.double
+
     def __init__(self, settings: StrapdownSettings | None = None) -> None:
-        self.settings = settings or StrapdownSettings()
-        self.p = [0.0, 0.0, 0.0]
-        self.v = [0.0, 0.0, 0.0]
-        self.bias = [0.0, 0.0, 0.0]
-        self.started = False
-        self.t: float | None = None
-        self._a_prev: tuple[float, float, float] | None = None
+        s = self.settings = settings or StrapdownSettings()
+        self.k_pos, self.k_vel, self.k_pos_vel = s.k_pos, s.k_vel, s.k_pos_vel
+        self.k_bias, self.gravity, self.max_dt = s.k_bias, s.gravity, s.max_dt
+        self.p0 = self.p1 = self.p2 = self.v0 = self.v1 = self.v2 = 0.0
+        self.b0 = self.b1 = self.b2 = self.a0 = self.a1 = self.a2 = 0.0
+        self.started = self.has_a = self.has_t = False
+        self.t_last = 0.0
 
-    def start(self, p, v, t: float) -> None:
-        self.p = list(p)
-        self.v = list(v)
+    @property
+    def p(self) -> list[float]:
+        return [self.p0, self.p1, self.p2]
+
+    @property
+    def v(self) -> list[float]:
+        return [self.v0, self.v1, self.v2]
+
+    @property
+    def bias(self) -> list[float]:
+        return [self.b0, self.b1, self.b2]
+
+    @property
+    def t(self) -> float | None:
+        """s: the last step's time (None before the first)."""
+        return self.t_last if self.has_t else None
+
+    @cython.locals(p0=cython.double, p1=cython.double, p2=cython.double,
+                   v0=cython.double, v1=cython.double, v2=cython.double)  # fmt: skip
+    def start(self, p, v, t: cython.double) -> None:
+        p0, p1, p2, v0, v1, v2 = p[0], p[1], p[2], v[0], v[1], v[2]
+        self.p0, self.p1, self.p2, self.v0, self.v1, self.v2 = p0, p1, p2, v0, v1, v2
         self.started = True
-        self.t = t
-        self._a_prev = None
+        self.t_last, self.has_t = t, True
+        self.has_a = False
 
-    def step(self, t: float, q, f_b) -> None:
-        """Advance to ``t`` with attitude ``q`` ([NB] = R(q)) and specific force ``f_b`` (m/s^2)."""
+    @cython.ccall
+    @cython.locals(
+        dt=cython.double, w=cython.double, x=cython.double, y=cython.double,
+        z=cython.double, fx=cython.double, fy=cython.double, fz=cython.double,
+        ax=cython.double, ay=cython.double, az=cython.double, px=cython.double,
+        py=cython.double, pz=cython.double, vn=cython.double,
+    )  # fmt: skip
+    def step(self, t: cython.double, q, f_b):
+        """Advance to ``t`` with attitude ``q`` ([NB] = R(q)) and specific force ``f_b``
+        (body, m/s^2)."""
         if not self.started:
             return
-        dt = t - self.t if self.t is not None else 0.0
-        self.t = t
-        w, x, y, z = q
-        fx, fy, fz = f_b
+        w, x, y, z = q[0], q[1], q[2], q[3]  # first: a bad input changes nothing
+        fx, fy, fz = f_b[0], f_b[1], f_b[2]
+        dt = t - self.t_last if self.has_t else 0.0
+        self.t_last, self.has_t = t, True
         # a_N = [NB] f_B + g - bias; [NB] = [BN]^T
         ax = (
             (w * w + x * x - y * y - z * z) * fx
@@ -108,31 +182,64 @@ class StrapdownNavigator:
             + 2 * (y * z + w * x) * fy
             + (w * w - x * x - y * y + z * z) * fz
         )
-        a = (ax - self.bias[0], ay - self.bias[1], az + self.settings.gravity - self.bias[2])
-        if dt <= 0.0 or dt > self.settings.max_dt:
-            self._a_prev = a
+        ax, ay, az = ax - self.b0, ay - self.b1, az + self.gravity - self.b2
+        if dt <= 0.0 or dt > self.max_dt:
+            self.a0, self.a1, self.a2, self.has_a = ax, ay, az, True
             return
-        ap = self._a_prev or a
-        self._a_prev = a
-        p, v = self.p, self.v
-        for i in range(3):
-            vn = v[i] + 0.5 * (a[i] + ap[i]) * dt
-            p[i] += 0.5 * (v[i] + vn) * dt
-            v[i] = vn
+        px, py, pz = (self.a0, self.a1, self.a2) if self.has_a else (ax, ay, az)
+        self.a0, self.a1, self.a2, self.has_a = ax, ay, az, True
+        # trapezoids: the velocity on the mean acceleration, the position on the mean velocity
+        vn = self.v0 + 0.5 * (ax + px) * dt
+        self.p0 += 0.5 * (self.v0 + vn) * dt
+        self.v0 = vn
+        vn = self.v1 + 0.5 * (ay + py) * dt
+        self.p1 += 0.5 * (self.v1 + vn) * dt
+        self.v1 = vn
+        vn = self.v2 + 0.5 * (az + pz) * dt
+        self.p2 += 0.5 * (self.v2 + vn) * dt
+        self.v2 = vn
 
+    @cython.locals(e=cython.double)
     def correct(self, p_fix, v_fix, dt_since_last: float) -> None:
         """Blend in a GPS fix (NED position, and velocity or None)."""
-        s = self.settings
         if not self.started:
-            self.start(p_fix, v_fix or (0.0, 0.0, 0.0), self.t or 0.0)
+            self.start(p_fix, v_fix or (0.0, 0.0, 0.0), self.t_last if self.has_t else 0.0)
             return
-        for i in range(3):
-            e = p_fix[i] - self.p[i]
-            self.p[i] += s.k_pos * e
-            self.v[i] += s.k_pos_vel * e
-            self.bias[i] -= s.k_bias * e
-            if v_fix is not None:
-                self.v[i] += s.k_vel * (v_fix[i] - self.v[i])
+        e = p_fix[0] - self.p0
+        self.p0 += self.k_pos * e
+        self.v0 += self.k_pos_vel * e
+        self.b0 -= self.k_bias * e
+        if v_fix is not None:
+            self.v0 += self.k_vel * (v_fix[0] - self.v0)
+        e = p_fix[1] - self.p1
+        self.p1 += self.k_pos * e
+        self.v1 += self.k_pos_vel * e
+        self.b1 -= self.k_bias * e
+        if v_fix is not None:
+            self.v1 += self.k_vel * (v_fix[1] - self.v1)
+        e = p_fix[2] - self.p2
+        self.p2 += self.k_pos * e
+        self.v2 += self.k_pos_vel * e
+        self.b2 -= self.k_bias * e
+        if v_fix is not None:
+            self.v2 += self.k_vel * (v_fix[2] - self.v2)
+
+
+def _compiled_twin():
+    """This file compiled (``_navigation``), when this is the Python and pip built it."""
+    if cython.compiled:
+        return None
+    try:
+        from . import _navigation
+    except ImportError:  # built without a C compiler: the Python runs
+        return None
+    return _navigation
+
+
+_twin = _compiled_twin()
+COMPILED = _twin is not None and os.environ.get("MAVKIN_PURE_PYTHON") != "1"
+_Planar = _twin.PlanarDeadReckoner if _twin is not None else None
+_Strapdown = _twin.StrapdownNavigator if _twin is not None else None
 
 
 def planar_dead_reckoner() -> PlanarDeadReckoner:
@@ -141,7 +248,6 @@ def planar_dead_reckoner() -> PlanarDeadReckoner:
 
 
 def strapdown_navigator(settings: StrapdownSettings | None = None) -> StrapdownNavigator:
-    """The strapdown: compiled where built (:data:`COMPILED`). The compiled one reads the
-    settings' gains once, here; the reference reads them at each step."""
+    """The strapdown: compiled where built (:data:`COMPILED`)."""
     settings = settings or StrapdownSettings()
     return _Strapdown(settings) if COMPILED else StrapdownNavigator(settings)

@@ -1,6 +1,6 @@
-"""The accelerometer-bias Kalman filter's arithmetic: the plain-float reference
-(mavkin.kinematics.accelbias_kf) against the textbook equations in numpy, and its C twin
-(kinematics/_accelbias.c) against the reference, to the bit."""
+"""The accelerometer-bias Kalman filter's arithmetic (mavkin.kinematics.accelbias_kf):
+the module as Python against the textbook equations in numpy, and the same file compiled
+by Cython (``_accelbias``) against the Python, to the bit."""
 
 from __future__ import annotations
 
@@ -11,11 +11,16 @@ import numpy as np
 import pytest
 from hypothesis import given
 from hypothesis import strategies as st
-from mavkin.kinematics import accelbias_kf, complementary_compiled
+from mavkin.kinematics import accelbias_kf
 
 from .conftest import assert_built_on_ci, skip_without_kernel
 
-_C = complementary_compiled._accelbias
+_C = accelbias_kf._accelbias  # the compiled module, or None
+
+
+class _Python:
+    propagate = staticmethod(accelbias_kf.py_propagate)
+    measure = staticmethod(accelbias_kf.py_measure)
 
 
 def _case(rng: random.Random, scale: float = 1.0):
@@ -64,7 +69,7 @@ def test_the_reference_is_the_kalman_update(seed, hold):
     noise_var = rng.uniform(1e-4, 1e-2)
     want_x, want_P, want_nis, y, H = _textbook(x, P, M, e, measured, applied, noise_var, hold)
     hph = H @ np.array(P).reshape(9, 9) @ H.T
-    nis, excess = accelbias_kf.measure(
+    nis, excess = _Python.measure(
         x, P, M.ravel().tolist(), measured, e, applied, noise_var, 1e9, hold
     )
     assert nis == pytest.approx(want_nis, rel=1e-9)
@@ -79,7 +84,7 @@ def test_a_gated_innovation_changes_nothing():
     x, P, M, e, measured, applied = _case(random.Random(3))
     measured = [v + 50.0 for v in measured]  # a glitch
     x0, P0 = list(x), list(P)
-    nis, excess = accelbias_kf.measure(x, P, M.ravel().tolist(), measured, e, applied, 1e-3,
+    nis, excess = _Python.measure(x, P, M.ravel().tolist(), measured, e, applied, 1e-3,
                                        100.0, False)  # fmt: skip
     assert nis > 100.0 and excess is None
     assert (x, P) == (x0, P0)
@@ -95,26 +100,26 @@ def test_propagation_is_f_p_f_transposed_plus_the_noise(q_phi, walk_a, walk_g, s
     Q = np.diag([q_phi] * 3 + [walk_a] * 3 + [walk_g] * 3)
     want_x = F @ np.array(x) + np.concatenate([dphi, np.zeros(6)])
     want_P = F @ np.array(P).reshape(9, 9) @ F.T + Q
-    accelbias_kf.propagate(x, P, M.ravel().tolist(), dphi, q_phi, walk_a, walk_g)
+    _Python.propagate(x, P, M.ravel().tolist(), dphi, q_phi, walk_a, walk_g)
     assert np.allclose(x, want_x, rtol=1e-12, atol=1e-15)
     assert np.allclose(np.array(P).reshape(9, 9), want_P, rtol=1e-10, atol=1e-15)
 
 
-# ----------------------------------------------------------------- the C twin
+# ----------------------------------------------------------------- compiled
 
 
 def _both(fn: str, args: tuple):
-    """The reference and the C on copies of the same lists: results and lists after."""
+    """The Python and the compiled on copies of the same lists: results and lists after."""
     out = []
-    for impl in (accelbias_kf, _C):
+    for impl in (_Python, _C):
         a = [list(v) if isinstance(v, list) else v for v in args]
         out.append((getattr(impl, fn)(*a), a[0], a[1]))
     return out
 
 
-@skip_without_kernel(complementary_compiled.COMPILED)
+@skip_without_kernel(accelbias_kf.COMPILED)
 @pytest.mark.parametrize("seed", range(40))
-def test_the_c_twin_gives_the_references_bits(seed):
+def test_compiled_it_gives_the_pythons_bits(seed):
     rng = random.Random(100 + seed)
     x, P, M, e, measured, applied = _case(rng, scale=rng.choice([0.01, 1.0, 30.0]))
     Mf = M.ravel().tolist()
@@ -131,22 +136,28 @@ def test_the_c_twin_gives_the_references_bits(seed):
         assert ref[0][1] is not None  # these reach the update (with and without hold)
 
 
-@skip_without_kernel(complementary_compiled.COMPILED)
-def test_the_c_twin_refuses_bad_input_and_leaves_the_lists_alone():
+@skip_without_kernel(accelbias_kf.COMPILED)
+def test_compiled_it_refuses_what_the_python_refuses_and_leaves_the_lists_alone():
     x, P, M, e, measured, applied = _case(random.Random(1))
     Mf = M.ravel().tolist()
-    with pytest.raises(TypeError, match="x must be a list of 9"):
-        _C.measure(tuple(x), P, Mf, measured, e, applied, 1e-3, 1e9, False)
-    with pytest.raises(TypeError, match="P must be a list of 81"):
-        _C.propagate(x, P[:80], Mf, [0.0] * 3, 0.0, 0.0, 0.0)
     bad = list(P)
     bad[5] = "x"
-    with pytest.raises(TypeError):
-        _C.propagate(x, bad, Mf, [0.0] * 3, 0.0, 0.0, 0.0)
-    with pytest.raises(ValueError, match="M must have 9"):
-        _C.propagate(x, P, Mf[:8], [0.0] * 3, 0.0, 0.0, 0.0)
+    for fn, args in (
+        ("measure", (tuple(x), P, Mf, measured, e, applied, 1e-3, 1e9, False)),
+        ("propagate", (x, P[:80], Mf, [0.0] * 3, 0.0, 0.0, 0.0)),
+        ("propagate", (x, bad, Mf, [0.0] * 3, 0.0, 0.0, 0.0)),
+        ("propagate", (x, P, Mf[:8], [0.0] * 3, 0.0, 0.0, 0.0)),
+    ):
+        errors = []
+        for impl in (_Python, _C):
+            a = [list(v) if isinstance(v, list) else v for v in args]
+            with pytest.raises(Exception) as err:
+                getattr(impl, fn)(*a)
+            errors.append(err.type)
+        assert errors[0] in (TypeError, IndexError) and errors[0] is errors[1], (fn, errors)
+        assert a[0] == args[0] and a[1] == args[1]  # the compiled changed nothing
     zero = [0.0] * 81
-    for impl in (accelbias_kf, _C):  # no covariance and no noise: S is singular
+    for impl in (_Python, _C):  # no covariance and no noise: S is singular
         with pytest.raises(ZeroDivisionError):
             impl.measure(list(x), list(zero), [0.0] * 9, measured, [0.0] * 3, applied, 0.0,
                          1e9, False)  # fmt: skip
@@ -157,15 +168,15 @@ def test_the_c_twin_refuses_bad_input_and_leaves_the_lists_alone():
     assert [math.isnan(v) for v in ref[1]] == [math.isnan(v) for v in c[1]]
 
 
-def test_the_c_twin_is_built_on_ci():
-    assert_built_on_ci(complementary_compiled._accelbias is not None, "kinematics/_accelbias.c")
+def test_it_is_compiled_on_ci():
+    assert_built_on_ci(accelbias_kf.COMPILED, "kinematics/accelbias_kf.py (Cython)")
 
 
-@skip_without_kernel(complementary_compiled.COMPILED)
-def test_the_c_twin_gates_where_the_reference_does():
+@skip_without_kernel(accelbias_kf.COMPILED)
+def test_compiled_it_gates_where_the_python_does():
     x, P, M, e, measured, applied = _case(random.Random(7))
     Mf = M.ravel().tolist()
-    nis, _ = accelbias_kf.measure(list(x), list(P), Mf, measured, e, applied, 1e-3, 1e9, False)
+    nis, _ = _Python.measure(list(x), list(P), Mf, measured, e, applied, 1e-3, 1e9, False)
     for gate, gated in ((nis, False), (0.75 * nis, True), (math.nextafter(nis, 0.0), True)):
         ref, c = _both("measure", (x, P, Mf, measured, e, applied, 1e-3, gate, False))
         assert (ref[0][1] is None) == gated

@@ -69,7 +69,8 @@ def test_every_mavkin_command_is_a_valid_invocation(compose):
     assert "COPY pyproject.toml setup.py README.md ./" in docker and "COPY kinematics " in docker
     assert "gcc" in docker
     for module in ("kinematics.propagators", "kinematics.complementary_compiled",
-                   "kinematics.navigation", "kinematics.scalar", "mavlink.framing",
+                   "kinematics.navigation", "kinematics.scalar", "kinematics.accelbias_kf",
+                   "mavlink.framing",
                    "transport.udp", "vehicle.rows"):  # fmt: skip
         assert f"from mavkin.{module} import COMPILED; assert COMPILED" in docker  # all built
     for name in mavkin:

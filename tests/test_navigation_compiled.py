@@ -1,6 +1,6 @@
-"""The per-sample dead reckoning: the Python reference (mavkin.kinematics.navigation)
-against the batch formulas with scipy's rotations, and its C twin (kinematics/_navigation.c)
-against the reference, to the bit, over random runs with every branch."""
+"""The per-sample dead reckoning (mavkin.kinematics.navigation): the module as Python
+against the batch formulas with scipy's rotations, and the same file compiled by Cython
+(``_navigation``) against the Python, to the bit, over random runs with every branch."""
 
 from __future__ import annotations
 
@@ -181,22 +181,29 @@ def test_a_fix_corrects_position_velocity_and_bias_by_the_gains():
 
 
 @skip_without_kernel(nav.COMPILED)
-def test_the_c_twins_refuse_bad_input_with_the_argument_named():
+def test_compiled_they_refuse_what_the_python_refuses_and_change_nothing():
+    bad = (
+        ("start", ((0.0, 0.0), (0.0, 0.0, 0.0), 0.0)),
+        ("step", (0.1, None, (0.0, 0.0, -9.8))),
+        ("step", (0.1, (1.0, 0.0, 0.0, 0.0), (0.0, -9.8))),
+        ("step", ("now", (1.0, 0.0, 0.0, 0.0), (0.0, 0.0, -9.8))),
+    )
+    for name, args in bad:
+        errors = []
+        for cls in (nav.StrapdownNavigator, nav._Strapdown):
+            s = cls(SETTINGS)
+            s.start((0.0, 0.0, 0.0), (0.0, 0.0, 0.0), 0.0)
+            with pytest.raises((TypeError, IndexError)) as err:
+                getattr(s, name)(*args)
+            errors.append(err.type)
+            assert _strap_state(s) == ([0.0] * 3, [0.0] * 3, [0.0] * 3, 0.0, True)  # untouched
+        assert errors[0] is errors[1], (name, errors)
+    for cls in (nav.PlanarDeadReckoner, nav._Planar):
+        with pytest.raises(TypeError):
+            cls().step(1.0, 2.0)
+        with pytest.raises(AttributeError):
+            nav._Strapdown(object())  # settings without the gains
     s = nav._Strapdown(SETTINGS)
-    with pytest.raises(ValueError, match="p must have 3"):
-        s.start((0.0, 0.0), (0.0, 0.0, 0.0), 0.0)
-    s.start((0.0, 0.0, 0.0), (0.0, 0.0, 0.0), 0.0)
-    with pytest.raises(TypeError, match="q must be a sequence"):
-        s.step(0.1, None, (0.0, 0.0, -9.8))
-    with pytest.raises(ValueError, match="f_b must have 3"):
-        s.step(0.1, (1.0, 0.0, 0.0, 0.0), (0.0, -9.8))
-    with pytest.raises(TypeError):
-        s.step("now", (1.0, 0.0, 0.0, 0.0), (0.0, 0.0, -9.8))
-    assert _strap_state(s) == ([0.0] * 3, [0.0] * 3, [0.0] * 3, 0.0, True)  # untouched
-    with pytest.raises(TypeError, match="takes 3 to 5"):
-        nav._Planar().step(1.0, 2.0)
-    with pytest.raises(AttributeError):
-        nav._Strapdown(object())  # settings without the gains
     p = s.p
     p[0] = 99.0  # a copy: the state is not changed through it
     assert s.p[0] == 0.0
@@ -212,8 +219,8 @@ def test_the_factories_give_the_compiled_twins_where_built():
     assert strap.settings == nav.StrapdownSettings()
 
 
-def test_the_c_twins_are_built_on_ci():
-    assert_built_on_ci(nav._Planar is not None, "kinematics/_navigation.c")
+def test_they_are_compiled_on_ci():
+    assert_built_on_ci(nav._Planar is not None, "kinematics/navigation.py (Cython)")
 
 
 @skip_without_kernel(nav.COMPILED)
