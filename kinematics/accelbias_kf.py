@@ -15,7 +15,7 @@ these), the same bits either way (``tests/test_accelbias_kf.py``).
 
 from __future__ import annotations
 
-import os
+from .compiled import PURE_PYTHON, twin
 
 try:
     import cython
@@ -198,19 +198,8 @@ def _joseph(
             )
 
 
-def _compiled_twin():
-    """This file compiled (``_accelbias``), when this is the Python and pip built it."""
-    if cython.compiled:
-        return None
-    try:
-        from . import _accelbias
-    except ImportError:  # built without a C compiler: the Python runs
-        return None
-    return _accelbias
-
-
 py_propagate, py_measure = propagate, measure
-_accelbias = _compiled_twin()
-COMPILED = _accelbias is not None and os.environ.get("MAVKIN_PURE_PYTHON") != "1"
+_accelbias = twin("_accelbias", cython.compiled)
+COMPILED = _accelbias is not None and not PURE_PYTHON
 if COMPILED:
     propagate, measure = _accelbias.propagate, _accelbias.measure

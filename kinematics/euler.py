@@ -218,9 +218,18 @@ def attitude_to_quat(roll, pitch, yaw) -> np.ndarray:
 
 
 def quat_to_attitude(q) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
-    """MAVLink ``(roll, pitch, yaw)`` (rad) from a scalar-first quaternion."""
-    e = quat_to_euler(q, "321")
-    return e[..., 2], e[..., 1], e[..., 0]
+    """MAVLink ``(roll, pitch, yaw)`` (rad) from scalar-first unit quaternion(s), by
+    ArduPilot's formula (``atan2``, ``asin``): the batch form of
+    :func:`mavkin.kinematics.scalar.quat_to_attitude`, to the same numbers, so that
+    per-sample and batch statistics agree. Near pitch +-90 deg roll and yaw are what the
+    rounding of ``q`` leaves; :func:`quat_to_euler` (``"321"``) gives the gimbal-lock
+    convention instead (roll 0, yaw carrying the rotation)."""
+    q = np.asarray(q, dtype=float)
+    w, x, y, z = q[..., 0], q[..., 1], q[..., 2], q[..., 3]
+    roll = np.arctan2(2 * (w * x + y * z), 1 - 2 * (x * x + y * y))
+    pitch = np.arcsin(np.clip(2 * (w * y - z * x), -1.0, 1.0))
+    yaw = np.arctan2(2 * (w * z + x * y), 1 - 2 * (y * y + z * z))
+    return roll, pitch, yaw
 
 
 def _axis_columns(a: np.ndarray, seq: str) -> np.ndarray:

@@ -19,10 +19,11 @@ Frames: NED about home; m, m/s, m/s^2, rad, s.
 
 from __future__ import annotations
 
-import os
 from dataclasses import dataclass
 
+from .compiled import PURE_PYTHON, twin
 from .deadreckoning import STANDARD_GRAVITY, planar_step
+from .scalar import body_to_nav
 
 try:
     import cython
@@ -152,9 +153,7 @@ class StrapdownNavigator:
 
     @cython.ccall
     @cython.locals(
-        dt=cython.double, w=cython.double, x=cython.double, y=cython.double,
-        z=cython.double, fx=cython.double, fy=cython.double, fz=cython.double,
-        ax=cython.double, ay=cython.double, az=cython.double, px=cython.double,
+        dt=cython.double, ax=cython.double, ay=cython.double, az=cython.double, px=cython.double,
         py=cython.double, pz=cython.double, vn=cython.double,
     )  # fmt: skip
     def step(self, t: cython.double, q, f_b):
@@ -162,26 +161,10 @@ class StrapdownNavigator:
         (body, m/s^2)."""
         if not self.started:
             return
-        w, x, y, z = q[0], q[1], q[2], q[3]  # first: a bad input changes nothing
-        fx, fy, fz = f_b[0], f_b[1], f_b[2]
+        ax, ay, az = body_to_nav(q, f_b)  # first: a bad input changes nothing
         dt = t - self.t_last if self.has_t else 0.0
         self.t_last, self.has_t = t, True
-        # a_N = [NB] f_B + g - bias; [NB] = [BN]^T
-        ax = (
-            (w * w + x * x - y * y - z * z) * fx
-            + 2 * (x * y - w * z) * fy
-            + 2 * (x * z + w * y) * fz
-        )
-        ay = (
-            2 * (x * y + w * z) * fx
-            + (w * w - x * x + y * y - z * z) * fy
-            + 2 * (y * z - w * x) * fz
-        )
-        az = (
-            2 * (x * z - w * y) * fx
-            + 2 * (y * z + w * x) * fy
-            + (w * w - x * x - y * y + z * z) * fz
-        )
+        # a_N = [NB] f_B + g - bias
         ax, ay, az = ax - self.b0, ay - self.b1, az + self.gravity - self.b2
         if dt <= 0.0 or dt > self.max_dt:
             self.a0, self.a1, self.a2, self.has_a = ax, ay, az, True
@@ -225,19 +208,8 @@ class StrapdownNavigator:
             self.v2 += self.k_vel * (v_fix[2] - self.v2)
 
 
-def _compiled_twin():
-    """This file compiled (``_navigation``), when this is the Python and pip built it."""
-    if cython.compiled:
-        return None
-    try:
-        from . import _navigation
-    except ImportError:  # built without a C compiler: the Python runs
-        return None
-    return _navigation
-
-
-_twin = _compiled_twin()
-COMPILED = _twin is not None and os.environ.get("MAVKIN_PURE_PYTHON") != "1"
+_twin = twin("_navigation", cython.compiled)
+COMPILED = _twin is not None and not PURE_PYTHON
 _Planar = _twin.PlanarDeadReckoner if _twin is not None else None
 _Strapdown = _twin.StrapdownNavigator if _twin is not None else None
 

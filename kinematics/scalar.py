@@ -8,14 +8,15 @@ A Cython pure-Python-mode module: this file runs as Python, and pip compiles the
 file to C as ``mavkin.kinematics._scalar`` where it finds a compiler. The functions of
 the compiled module are bound here in place of the Python ones (:data:`COMPILED`;
 ``MAVKIN_PURE_PYTHON=1`` keeps the Python), which stay as ``py_quat_to_attitude``,
-``py_attitude_to_quat`` and ``py_nlerp``.
+``py_attitude_to_quat``, ``py_nlerp``, ``py_quat_step``, ``py_body_to_nav`` and
+``py_nav_to_body``.
 """
 
 from __future__ import annotations
 
 import math
-import os
 
+from .compiled import PURE_PYTHON, twin
 from .geodesy import WGS84_A, WGS84_E2
 
 try:
@@ -77,7 +78,15 @@ def turn_about_down(q, delta: float) -> list[float]:
     return [c * w - s * z, c * x - s * y, c * y + s * x, c * z + s * w]
 
 
-def quat_step(q, wx: float, wy: float, wz: float, dt: float) -> list[float]:
+@cython.locals(
+    w=cython.double, x=cython.double, y=cython.double, z=cython.double, hx=cython.double,
+    hy=cython.double, hz=cython.double, a2=cython.double, a=cython.double, c=cython.double,
+    sc=cython.double, px=cython.double, py=cython.double, pz=cython.double,
+    nw=cython.double, nx=cython.double, ny=cython.double, nz=cython.double, inv=cython.double,
+)  # fmt: skip
+def quat_step(
+    q, wx: cython.double, wy: cython.double, wz: cython.double, dt: cython.double
+) -> list[float]:
     """Exact step for a constant body rate: ``q (x) exp(w dt / 2)``, renormalised
     (cf. :func:`kinematics.quat_step`); not sign-canonical."""
     w, x, y, z = q
@@ -147,22 +156,15 @@ def geodetic_to_ned(
 
 
 py_quat_to_attitude, py_attitude_to_quat, py_nlerp = quat_to_attitude, attitude_to_quat, nlerp
+py_quat_step, py_body_to_nav, py_nav_to_body = quat_step, body_to_nav, nav_to_body
 
 
-def _compiled_twin():
-    """This file compiled (``_scalar``), when this is the Python and pip built it."""
-    if cython.compiled:
-        return None
-    try:
-        from . import _scalar
-    except ImportError:  # built without a C compiler: the Python runs
-        return None
-    return _scalar
-
-
-_scalar = _compiled_twin()
-COMPILED = _scalar is not None and os.environ.get("MAVKIN_PURE_PYTHON") != "1"
+_scalar = twin("_scalar", cython.compiled)
+COMPILED = _scalar is not None and not PURE_PYTHON
 if COMPILED:
     quat_to_attitude = _scalar.quat_to_attitude
     attitude_to_quat = _scalar.attitude_to_quat
     nlerp = _scalar.nlerp
+    quat_step = _scalar.quat_step
+    body_to_nav = _scalar.body_to_nav
+    nav_to_body = _scalar.nav_to_body

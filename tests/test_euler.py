@@ -1,3 +1,5 @@
+import math
+
 import numpy as np
 import pytest
 from hypothesis import given
@@ -173,3 +175,23 @@ def test_mrp_to_euler_matches_scipy(seq):
     ref = r.as_euler(scipy_seq(seq))
     got = k.mrp_to_euler(r.as_mrp(), seq)
     assert np.abs(np.angle(np.exp(1j * (got - ref)))).max() < 1e-12
+
+
+@given(
+    st.floats(-math.pi, math.pi),
+    st.floats(-1e-6, 1e-6) | st.floats(-math.pi / 2, math.pi / 2),
+    st.floats(-math.pi, math.pi),
+    st.sampled_from([1.0, -1.0]),
+)
+def test_the_batch_and_per_sample_quat_to_attitude_agree_even_at_the_gimbal_lock(r, dp, y, sign):
+    """One formula under one name: kinematics.quat_to_attitude on arrays and
+    kinematics.scalar.quat_to_attitude on floats give the same angles, also within 1e-6
+    rad of pitch +-90 deg (where quat_to_euler's convention differs)."""
+    from mavkin.kinematics import scalar
+
+    pitch = math.copysign(math.pi / 2, dp) - dp if abs(dp) < 1e-5 else dp
+    q = sign * k.attitude_to_quat(r, pitch, y)
+    batch = k.quat_to_attitude(q)
+    one = scalar.quat_to_attitude(*q.tolist())
+    for b, s in zip(batch, one, strict=True):
+        assert abs(math.remainder(float(b) - s, 2 * math.pi)) < 1e-12

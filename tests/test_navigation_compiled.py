@@ -193,7 +193,7 @@ def test_compiled_they_refuse_what_the_python_refuses_and_change_nothing():
         for cls in (nav.StrapdownNavigator, nav._Strapdown):
             s = cls(SETTINGS)
             s.start((0.0, 0.0, 0.0), (0.0, 0.0, 0.0), 0.0)
-            with pytest.raises((TypeError, IndexError)) as err:
+            with pytest.raises((TypeError, IndexError, ValueError)) as err:
                 getattr(s, name)(*args)
             errors.append(err.type)
             assert _strap_state(s) == ([0.0] * 3, [0.0] * 3, [0.0] * 3, 0.0, True)  # untouched

@@ -17,6 +17,7 @@ from __future__ import annotations
 import math
 
 import numpy as np
+from mavkin.kinematics import euler
 from mavkin.kinematics.scalar import quat_to_attitude
 from mavkin.vehicle.compare import (
     SettledWindow,
@@ -43,16 +44,10 @@ def euler_errors_deg(est: np.ndarray, ref: np.ndarray) -> np.ndarray:
 
 
 def quats_to_attitudes(q: np.ndarray) -> np.ndarray:
-    """MAVLink ``(roll, pitch, yaw)`` of ``(N, 4)`` unit quaternions (scalar first), the
-    formula of :func:`mavkin.kinematics.scalar.quat_to_attitude` on arrays. Not
-    :func:`mavkin.kinematics.quat_to_attitude`: its better-conditioned method differs from
-    the per-sample formula near pitch +-90 deg, and the two paths must give one answer."""
-    w, x, y, z = q[:, 0], q[:, 1], q[:, 2], q[:, 3]
-    out = np.empty((len(q), 3))
-    out[:, 0] = np.arctan2(2 * (w * x + y * z), 1 - 2 * (x * x + y * y))
-    out[:, 1] = np.arcsin(np.clip(2 * (w * y - z * x), -1.0, 1.0))
-    out[:, 2] = np.arctan2(2 * (w * z + x * y), 1 - 2 * (y * y + z * z))
-    return out
+    """MAVLink ``(roll, pitch, yaw)`` (rad) of ``(N, 4)`` unit quaternions (scalar first)
+    as ``(N, 3)``: :func:`mavkin.kinematics.quat_to_attitude`, the per-sample formula on
+    arrays."""
+    return np.stack(euler.quat_to_attitude(q), axis=-1)
 
 
 def recent_start(t: np.ndarray, window_s: float, present: int = 1) -> int:
