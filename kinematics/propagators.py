@@ -46,7 +46,6 @@ class QuaternionPropagator:
     """The quaternion, stepped by the exact exponential ``q (x) exp(w dt / 2)`` and
     renormalised."""
 
-    name = "quat"
     w: cython.double
     x: cython.double
     y: cython.double
@@ -61,12 +60,6 @@ class QuaternionPropagator:
         return [self.w, self.x, self.y, self.z]
 
     @cython.ccall
-    @cython.locals(
-        hx=cython.double, hy=cython.double, hz=cython.double, a2=cython.double,
-        a=cython.double, c=cython.double, sc=cython.double, px=cython.double,
-        py=cython.double, pz=cython.double, nw=cython.double, nx=cython.double,
-        ny=cython.double, nz=cython.double, inv=cython.double,
-    )  # fmt: skip
     def step(self, wx: cython.double, wy: cython.double, wz: cython.double, dt: cython.double):
         w, x, y, z = self.w, self.x, self.y, self.z
         hx, hy, hz = 0.5 * wx * dt, 0.5 * wy * dt, 0.5 * wz * dt
@@ -96,47 +89,22 @@ class DcmPropagator:
     """``[BN]`` as 9 floats (row-major), Rodrigues step ``[B'N] = exp(-[w~] dt) [BN]``,
     then Premerlani-Bizard renormalisation."""
 
-    name = "dcm"
-    c0: cython.double
-    c1: cython.double
-    c2: cython.double
-    c3: cython.double
-    c4: cython.double
-    c5: cython.double
-    c6: cython.double
-    c7: cython.double
-    c8: cython.double
+    m: cython.double[9]  # [BN], row-major
 
     def __init__(self, q) -> None:
         w, x, y, z = q[0], q[1], q[2], q[3]
-        self.c0, self.c1, self.c2 = (
-            w * w + x * x - y * y - z * z,
-            2 * (x * y + w * z),
-            2 * (x * z - w * y),
-        )
-        self.c3, self.c4, self.c5 = (
-            2 * (x * y - w * z),
-            w * w - x * x + y * y - z * z,
-            2 * (y * z + w * x),
-        )
-        self.c6, self.c7, self.c8 = 2 * (x * z + w * y), 2 * (y * z - w * x), w * w - x * x - y * y + z * z  # fmt: skip
+        self.m = [
+            w * w + x * x - y * y - z * z, 2 * (x * y + w * z), 2 * (x * z - w * y),
+            2 * (x * y - w * z), w * w - x * x + y * y - z * z, 2 * (y * z + w * x),
+            2 * (x * z + w * y), 2 * (y * z - w * x), w * w - x * x - y * y + z * z,
+        ]  # fmt: skip
 
     @property
     def c(self) -> list[float]:
         """``[BN]``, row-major."""
-        return [self.c0, self.c1, self.c2, self.c3, self.c4, self.c5, self.c6, self.c7, self.c8]
+        return [self.m[i] for i in range(9)]
 
     @cython.ccall
-    @cython.locals(
-        ax=cython.double, ay=cython.double, az=cython.double, th2=cython.double,
-        th=cython.double, s=cython.double, k=cython.double, e=cython.double, f=cython.double,
-        r00=cython.double, r01=cython.double, r02=cython.double, r10=cython.double,
-        r11=cython.double, r12=cython.double, n0=cython.double, n1=cython.double, n2=cython.double,
-        n3=cython.double, n4=cython.double, n5=cython.double,
-        a00=cython.double, a01=cython.double, a02=cython.double, a10=cython.double,
-        a11=cython.double, a12=cython.double, a20=cython.double, a21=cython.double,
-        a22=cython.double,
-    )  # fmt: skip
     def step(self, wx: cython.double, wy: cython.double, wz: cython.double, dt: cython.double):
         ax, ay, az = wx * dt, wy * dt, wz * dt
         th2 = ax * ax + ay * ay + az * az
@@ -153,8 +121,8 @@ class DcmPropagator:
         r10 = -s * az + k * ax * ay
         r02 = -s * ay + k * ax * az
         r12 = s * ax + k * ay * az
-        c0, c1, c2, c3, c4 = self.c0, self.c1, self.c2, self.c3, self.c4
-        c5, c6, c7, c8 = self.c5, self.c6, self.c7, self.c8
+        c0, c1, c2, c3, c4 = self.m[0], self.m[1], self.m[2], self.m[3], self.m[4]
+        c5, c6, c7, c8 = self.m[5], self.m[6], self.m[7], self.m[8]
         # rows 0 and 1 of R [BN]; row 2 is rebuilt from them
         n0, n1, n2 = r00 * c0 + r01 * c3 + r02 * c6, r00 * c1 + r01 * c4 + r02 * c7, r00 * c2 + r01 * c5 + r02 * c8  # fmt: skip
         n3, n4, n5 = r10 * c0 + r11 * c3 + r12 * c6, r10 * c1 + r11 * c4 + r12 * c7, r10 * c2 + r11 * c5 + r12 * c8  # fmt: skip
@@ -166,18 +134,17 @@ class DcmPropagator:
         a21 = a02 * a10 - a00 * a12
         a22 = a00 * a11 - a01 * a10
         f = 0.5 * (3.0 - (a00 * a00 + a01 * a01 + a02 * a02))
-        self.c0, self.c1, self.c2 = a00 * f, a01 * f, a02 * f
+        self.m[0], self.m[1], self.m[2] = a00 * f, a01 * f, a02 * f
         f = 0.5 * (3.0 - (a10 * a10 + a11 * a11 + a12 * a12))
-        self.c3, self.c4, self.c5 = a10 * f, a11 * f, a12 * f
+        self.m[3], self.m[4], self.m[5] = a10 * f, a11 * f, a12 * f
         f = 0.5 * (3.0 - (a20 * a20 + a21 * a21 + a22 * a22))
-        self.c6, self.c7, self.c8 = a20 * f, a21 * f, a22 * f
+        self.m[6], self.m[7], self.m[8] = a20 * f, a21 * f, a22 * f
 
-    @cython.locals(tr=cython.double, t0=cython.double, t1=cython.double, t2=cython.double,
-                   t3=cython.double, r=cython.double, m=cython.int)  # fmt: skip
+    @cython.locals(m=cython.int)
     def quat(self) -> list[float]:
         """Shepperd's method: the largest of the four ``4 q_i^2`` picks the row."""
-        c0, c1, c2, c3, c4 = self.c0, self.c1, self.c2, self.c3, self.c4
-        c5, c6, c7, c8 = self.c5, self.c6, self.c7, self.c8
+        c0, c1, c2, c3, c4 = self.m[0], self.m[1], self.m[2], self.m[3], self.m[4]
+        c5, c6, c7, c8 = self.m[5], self.m[6], self.m[7], self.m[8]
         tr = c0 + c4 + c8
         t0, t1, t2, t3 = 1.0 + tr, 1.0 + 2 * c0 - tr, 1.0 + 2 * c4 - tr, 1.0 + 2 * c8 - tr
         m, tm = 0, t0
@@ -205,7 +172,6 @@ class MrpPropagator:
     """MRP with RK4 on ``ds/dt = 1/4 ((1 - s.s) I + 2 [s~] + 2 s s^T) w``; the shadow set
     ``-s / s.s`` when ``|s| > 1``."""
 
-    name = "mrp"
     s0: cython.double
     s1: cython.double
     s2: cython.double
@@ -221,13 +187,6 @@ class MrpPropagator:
         return [self.s0, self.s1, self.s2]
 
     @cython.ccall
-    @cython.locals(
-        h=cython.double, c=cython.double, n2=cython.double, s0=cython.double,
-        s1=cython.double, s2=cython.double, k1x=cython.double, k1y=cython.double,
-        k1z=cython.double, k2x=cython.double, k2y=cython.double, k2z=cython.double,
-        k3x=cython.double, k3y=cython.double, k3z=cython.double, k4x=cython.double,
-        k4y=cython.double, k4z=cython.double,
-    )  # fmt: skip
     def step(self, wx: cython.double, wy: cython.double, wz: cython.double, dt: cython.double):
         s0, s1, s2 = self.s0, self.s1, self.s2
         k1x, k1y, k1z = _mrp_rate(s0, s1, s2, wx, wy, wz)
@@ -245,7 +204,6 @@ class MrpPropagator:
             self.switches += 1
         self.s0, self.s1, self.s2 = s0, s1, s2
 
-    @cython.locals(n2=cython.double, d=cython.double)
     def quat(self) -> list[float]:
         s0, s1, s2 = self.s0, self.s1, self.s2
         n2 = s0 * s0 + s1 * s1 + s2 * s2
@@ -255,7 +213,6 @@ class MrpPropagator:
 
 @cython.cfunc
 @cython.inline
-@cython.locals(n2=cython.double, sw=cython.double, a=cython.double)
 def _mrp_rate(
     s0: cython.double, s1: cython.double, s2: cython.double,
     wx: cython.double, wy: cython.double, wz: cython.double,
@@ -273,7 +230,6 @@ def _mrp_rate(
 
 @cython.cfunc
 @cython.inline
-@cython.locals(sr=cython.double, cr=cython.double, cp=cython.double, yaw_dot=cython.double)
 def _euler321_rate(
     roll: cython.double, pitch: cython.double, p: cython.double, q: cython.double,
     r: cython.double,
@@ -294,7 +250,6 @@ class Euler321Propagator:
     ``singular_events`` counts how often that happened; ``quat()`` is None then.
     """
 
-    name = "euler321"
     roll = cython.declare(cython.double, visibility="public")
     pitch = cython.declare(cython.double, visibility="public")
     yaw = cython.declare(cython.double, visibility="public")
@@ -313,13 +268,6 @@ class Euler321Propagator:
         self.reinits = 0
 
     @cython.ccall
-    @cython.locals(
-        h=cython.double, c=cython.double, ro=cython.double, pi=cython.double,
-        ya=cython.double, roll=cython.double, pitch=cython.double, yaw=cython.double,
-        k1r=cython.double, k1p=cython.double, k1y=cython.double, k2r=cython.double,
-        k2p=cython.double, k2y=cython.double, k3r=cython.double, k3p=cython.double,
-        k3y=cython.double, k4r=cython.double, k4p=cython.double, k4y=cython.double,
-    )  # fmt: skip
     def step(
         self, p: cython.double, q: cython.double, r: cython.double, dt: cython.double,
         reference: QuaternionPropagator | None = None,
@@ -392,7 +340,6 @@ class GyroPropagators:
         self._quats = self._row = None
 
     @cython.ccall
-    @cython.locals(wx=cython.double, wy=cython.double, wz=cython.double)
     def step(self, gx: cython.double, gy: cython.double, gz: cython.double, dt: cython.double):
         """One gyro sample (rad/s, body) ``dt`` s after the last: the trapezoid of the two
         as the rate over the interval. No interval (``dt <= 0``) moves nothing."""
