@@ -18,25 +18,15 @@ from dataclasses import dataclass, field
 
 import numpy as np
 from mavkin import kinematics as k
-from mavkin.sim.faults import VIBRATION_TONE, Fault, FaultSet
+from mavkin.sim.faults import Fault, FaultSet
 from mavkin.sim.scenarios import Scenario, make_scenario
 from mavkin.sim.sensors import EARTH_FIELD_NED, AutopilotError, GaussMarkov, ImuErrors, ImuModel
+from mavkin.sim.streams import EPOCH0, HOME, G, SimStreams
+
+__all__ = ["EPOCH0", "HOME", "SimConfig", "Simulator"]
 from pymavlink.dialects.v20 import ardupilotmega as mavlink
 
-HOME = (math.radians(-35.3632621), math.radians(149.1652374), 584.0)  # CMAC, lat/lon rad, alt m
-G = k.STANDARD_GRAVITY
-EPOCH0 = 1_750_000_000.0  # host/GPS clock of the simulated boot, fixed for reproducible logs
 _H = 1e-4  # central-difference step (s) for rates and accelerations
-
-
-BOOT_TEXTS = [(0.5, 6, "ArduPilot Ready"), (1.5, 6, "EKF3 IMU0 initialised")]
-EKF_FLAGS_OK = 831  # attitude, velocities, positions, predicted positions: as ArduPilot SITL flies
-EKF_GPS_GLITCHING = 32768
-SENSORS = 1 | 2 | 4 | 32 | 2097152  # gyro, accelerometer, magnetometer, GPS, AHRS
-
-
-def _i16(x: np.ndarray) -> np.ndarray:
-    return np.clip(np.rint(x), -32768, 32767).astype(np.int64)
 
 
 class _Sink:
@@ -81,7 +71,7 @@ class SimConfig:
     imus: int = 1  # 2: a second IMU, sent as SCALED_IMU2 at attitude_rate
 
 
-class Simulator:
+class Simulator(SimStreams):
     """Generates time-ordered MAVLink frames ``(t, bytes)`` block by block.
 
     ``t`` is the simulation time (s from the start); ``boot_time(t)`` gives the
@@ -237,244 +227,19 @@ class Simulator:
         return np.einsum("nij,j->ni", dcm, EARTH_FIELD_NED)
 
     def _block(self, t0: float, t1: float) -> list[tuple[float, bytes]]:
-        cfg = self.cfg
-        out: list[tuple[float, int, bytes]] = []
-        mav = self._mav
-        imu_rate = self.rate_of(cfg.imu_message, cfg.imu_rate)
-        # --- IMU, truth
-        ti = self._stream_times(imu_rate, t0, t1) if imu_rate > 0 else np.empty(0)
-        if ti.size:
-            tr = self.truth(ti)
-            mag_true = self._mag_true(ti, tr)
-            g, a, m, _ = self._imu.measure(tr["gyro"], tr["accel"], mag_true, 1.0 / imu_rate)
-            rng_a = cfg.imu_errors.accel_range
-            g, a, m, _ = self._faults.imu(ti, g, a, m, rng_a)
-            counts = self._clips + np.cumsum((np.abs(a) >= rng_a).sum(axis=1))
-            self._clip_times, self._clip_counts = ti, counts
-            self._clips = int(counts[-1])
-            boot = self.boot_time(ti)
-            silent = self._silent(ti)
-            euler = k.quat_to_euler(tr["q"], "321")
-            lat, lon, alt = k.ned_to_geodetic(tr["pos"], *HOME)
-            if cfg.imu_message == "RAW_IMU":
-                ai, gi, mi = _i16(a / G * 1000.0), _i16(g * 1000.0), _i16(m * 1000.0)
-            for n in range(ti.size):
-                if silent[n]:
-                    continue
-                us = int(round(boot[n] * 1e6))
-                if cfg.imu_message == "RAW_IMU":
-                    msg = mav.raw_imu_encode(
-                        us, *ai[n].tolist(), *gi[n].tolist(), *mi[n].tolist(), 0, 0
-                    )
-                else:  # as ArduPilot sends it: the magnetometer in milligauss x 1000
-                    msg = mav.highres_imu_encode(
-                        us,
-                        *a[n].tolist(),
-                        *g[n].tolist(),
-                        *(m[n] * 1e6).tolist(),
-                        1013.0,
-                        0.0,
-                        0.0,
-                        25.0,
-                        0x1FF,
-                        0,
-                    )
-                out.append((ti[n], 0, msg))
-                if cfg.truth:
-                    q = tr["q"][n]
-                    v = tr["vel"][n]
-                    msg = mav.sim_state_encode(
-                        *q.tolist(), euler[n, 2], euler[n, 1], euler[n, 0], *tr["accel"][n].tolist(),
-                        *tr["gyro"][n].tolist(), math.degrees(lat[n]), math.degrees(lon[n]), alt[n],
-                        0.0, 0.0, *v.tolist(), int(round(math.degrees(lat[n]) * 1e7)),
-                        int(round(math.degrees(lon[n]) * 1e7)),
-                    )  # fmt: skip
-                    out.append((ti[n], 1, msg))
+        """Every stream's frames of ``[t0, t1)``, packed in time order (and, at one
+        instant, in :data:`~mavkin.sim.streams.ORDER`), so that sequence numbers run as
+        on a real link."""
+        imu_rate = self.rate_of(self.cfg.imu_message, self.cfg.imu_rate)
+        out = self._imu_frames(t0, t1, imu_rate)
         if self._imu2 is not None:
             out += self._second_imu(t0, t1)
-        # --- the autopilot's attitude estimate
-        ta, tr, q_ap, e = self._estimate(
-            "ATTITUDE", cfg.attitude_rate, self._ap, t0, t1, 0.5 / max(imu_rate, 1.0)
-        )
-        if ta.size:
-            boot_ms = np.rint(self.boot_time(ta) * 1000).astype(np.int64)
-            silent = self._silent(ta)
-            for n in range(ta.size):
-                if silent[n]:
-                    continue
-                w = tr["gyro"][n].tolist()
-                out.append(
-                    (
-                        ta[n],
-                        2,
-                        mav.attitude_encode(int(boot_ms[n]), e[n, 2], e[n, 1], e[n, 0], *w),
-                    )
-                )
-                if not cfg.attitude_quaternion:
-                    continue
-                q = q_ap[n].tolist()
-                out.append(
-                    (
-                        ta[n],
-                        3,
-                        mav.attitude_quaternion_encode(int(boot_ms[n]), *q, *w, [0.0] * 4),
-                    )
-                )
-        # --- the autopilot's onboard DCM (AHRS2): no time field, sent after the attitude
-        td, tr, _, e = self._estimate(
-            "AHRS2", cfg.ahrs2_rate, self._dcm, t0, t1, 0.6 / max(imu_rate, 1.0)
-        )
-        if td.size:
-            lat, lon, alt = k.ned_to_geodetic(tr["pos"], *HOME)
-            silent = self._silent(td)
-            for n in range(td.size):
-                if silent[n]:
-                    continue
-                msg = mav.ahrs2_encode(
-                    e[n, 2], e[n, 1], e[n, 0], float(alt[n]),
-                    int(round(math.degrees(lat[n]) * 1e7)), int(round(math.degrees(lon[n]) * 1e7)),
-                )  # fmt: skip
-                out.append((td[n], 4, msg))
-        # --- GPS (delayed, noisy), fused position, speeds
-        gps_rate = self.rate_of("GPS_RAW_INT", cfg.gps_rate)
-        tg = self._stream_times(gps_rate, t0, t1, 0.013) if gps_rate > 0 else np.empty(0)
-        if tg.size:
-            tr = self.truth(tg - cfg.gps_delay)
-            err = self._gps_err.sample(tg.size, 1.0 / gps_rate)
-            white = self._gps_white.normal(0.0, 1.0, (tg.size, 3)) * np.array([0.1, 0.1, 0.2])
-            pos = tr["pos"] + err + white + self._faults.gps_offset(tg)
-            glitch = self._faults.window("gps-glitch", tg)
-            vel = tr["vel"] + self._gps_vel_noise.normal(0.0, 0.05, (tg.size, 3))
-            lat, lon, alt = k.ned_to_geodetic(pos, *HOME)
-            silent = self._silent(tg)
-            for n in range(tg.size):
-                if silent[n]:
-                    continue
-                gs = math.hypot(vel[n, 0], vel[n, 1])
-                cog = math.degrees(math.atan2(vel[n, 1], vel[n, 0])) % 360.0 if gs > 0.2 else 0.0
-                msg = mav.gps_raw_int_encode(
-                    int(round((EPOCH0 + tg[n]) * 1e6)), 3, int(round(math.degrees(lat[n]) * 1e7)),
-                    int(round(math.degrees(lon[n]) * 1e7)), int(round(alt[n] * 1000)),
-                    900 if glitch[n] else 80, 120, int(round(gs * 100)),
-                    int(round(cog * 100)) % 36000, 5 if glitch[n] else 14,
-                    int(round((alt[n] + 20.0) * 1000)), 9000 if glitch[n] else 800, 1200, 100, 0, 0,
-                )  # fmt: skip
-                out.append((tg[n], 4, msg))
-        pos_rate = self.rate_of("GLOBAL_POSITION_INT", cfg.position_rate)
-        tp = self._stream_times(pos_rate, t0, t1, 0.027) if pos_rate > 0 else np.empty(0)
-        if tp.size:
-            tr = self.truth(tp)
-            lat, lon, alt = k.ned_to_geodetic(tr["pos"], *HOME)
-            yaw = k.quat_to_euler(tr["q"], "321")[:, 0]
-            boot_ms = np.rint(self.boot_time(tp) * 1000).astype(np.int64)
-            silent = self._silent(tp)
-            for n in range(tp.size):
-                if silent[n]:
-                    continue
-                v = tr["vel"][n]
-                msg = mav.global_position_int_encode(
-                    int(boot_ms[n]), int(round(math.degrees(lat[n]) * 1e7)), int(round(math.degrees(lon[n]) * 1e7)),
-                    int(round(alt[n] * 1000)), int(round(-tr["pos"][n, 2] * 1000)), int(round(v[0] * 100)),
-                    int(round(v[1] * 100)), int(round(v[2] * 100)), int(round(math.degrees(yaw[n]) % 360 * 100)) % 36000,
-                )  # fmt: skip
-                out.append((tp[n], 5, msg))
-        vfr_rate = self.rate_of("VFR_HUD", cfg.vfr_rate)
-        tv = self._stream_times(vfr_rate, t0, t1, 0.041) if vfr_rate > 0 else np.empty(0)
-        if tv.size:
-            tr = self.truth(tv)
-            yaw = k.quat_to_euler(tr["q"], "321")[:, 0]
-            _, _, alt = k.ned_to_geodetic(tr["pos"], *HOME)
-            silent = self._silent(tv)
-            for n in range(tv.size):
-                if silent[n]:
-                    continue
-                v = tr["vel"][n]
-                gs = math.hypot(v[0], v[1])
-                air = float(np.linalg.norm(v))
-                hdg = int(round(math.degrees(yaw[n]))) % 360
-                msg = mav.vfr_hud_encode(air, gs, hdg, 50, float(alt[n]), float(-v[2]))
-                out.append((tv[n], 6, msg))
+        out += self._attitude_frames(t0, t1, imu_rate)
+        out += self._ahrs2_frames(t0, t1, imu_rate)
+        out += self._gps_frames(t0, t1)
+        out += self._position_frames(t0, t1)
+        out += self._vfr_frames(t0, t1)
         out += self._health(t0, t1)
-        # --- heartbeat
-        th = self._stream_times(1.0, t0, t1, 0.003)
-        silent = self._silent(th)
-        for n in range(th.size):
-            if silent[n]:
-                continue
-            msg = mav.heartbeat_encode(
-                self.scenario.mav_type, mavlink.MAV_AUTOPILOT_ARDUPILOTMEGA,
-                mavlink.MAV_MODE_FLAG_CUSTOM_MODE_ENABLED | mavlink.MAV_MODE_FLAG_SAFETY_ARMED, 4,
-                mavlink.MAV_STATE_ACTIVE,
-            )  # fmt: skip
-            out.append((th[n], 7, msg))
+        out += self._heartbeat_frames(t0, t1)
         out.sort(key=lambda x: (x[0], x[1]))
-        # packed in time order, so that sequence numbers run as on a real link
         return [(t, self._pack(m)) for t, _, m in out]
-
-    def _second_imu(self, t0: float, t1: float) -> list[tuple[float, int, object]]:
-        """SCALED_IMU2 (mG, mrad/s, mgauss) from the second IMU: its own noise and bias, the
-        board's vibration and magnetic disturbance, none of the first IMU's own faults."""
-        cfg = self.cfg
-        rate = self.rate_of("SCALED_IMU2", cfg.attitude_rate)
-        t = self._stream_times(rate, t0, t1, 0.007) if rate > 0 else np.empty(0)
-        if not t.size:
-            return []
-        tr = self.truth(t)
-        mag_true = self._mag_true(t, tr)
-        g, a, m, _ = self._imu2.measure(tr["gyro"], tr["accel"], mag_true, 1.0 / rate)
-        g, a, m, _ = self._faults.imu(t, g, a, m, cfg.imu_errors.accel_range, first=False)
-        ai, gi, mi = _i16(a / G * 1000.0), _i16(g * 1000.0), _i16(m * 1000.0)
-        boot_ms = np.rint(self.boot_time(t) * 1000).astype(np.int64)
-        silent = self._silent(t)
-        mav = self._mav
-        return [
-            (t[n], 5, mav.scaled_imu2_encode(
-                int(boot_ms[n]), *ai[n].tolist(), *gi[n].tolist(), *mi[n].tolist(), 2500
-            ))
-            for n in range(t.size) if not silent[n]
-        ]  # fmt: skip
-
-    def _health(self, t0: float, t1: float) -> list[tuple[float, int, object]]:
-        """What the autopilot says of its health: VIBRATION and EKF_STATUS_REPORT at
-        ``health_rate``, SYS_STATUS at half of it, STATUSTEXT at boot and about faults."""
-        cfg = self.cfg
-        mav = self._mav
-        f = self._faults
-        out: list[tuple[float, int, object]] = []
-        rate = self.rate_of("VIBRATION", cfg.health_rate)
-        tv = self._stream_times(rate, t0, t1, 0.071) if rate > 0 else np.empty(0)
-        e = cfg.imu_errors
-        base = math.sqrt(e.accel_noise**2 + e.vibration**2 + e.motor_accel**2 / 2)
-        for t, vib, silent in zip(tv, f.window("vibration", tv), self._silent(tv), strict=True):
-            if silent:
-                continue
-            level = base + (VIBRATION_TONE / math.sqrt(2) if vib else 0.0)
-            i = np.searchsorted(self._clip_times, t, side="right") - 1
-            clips = int(self._clip_counts[i]) if i >= 0 else 0
-            us = int(round(self.boot_time(t) * 1e6))
-            msg = mav.vibration_encode(us, level, level * 0.9, level * 1.1, clips, 0, 0)
-            out.append((t, 8, msg))
-        rate = self.rate_of("EKF_STATUS_REPORT", cfg.health_rate)
-        te = self._stream_times(rate, t0, t1, 0.083) if rate > 0 else np.empty(0)
-        vib, gps, mag = (f.window(kind, te) for kind in ("vibration", "gps-glitch", "compass"))
-        for n, t in enumerate(te):
-            if self._silent(t):
-                continue
-            flags = EKF_FLAGS_OK | (EKF_GPS_GLITCHING if gps[n] else 0)
-            msg = mav.ekf_status_report_encode(
-                flags, 0.7 if vib[n] else 0.02, 1.2 if gps[n] else 0.01, 0.01,
-                0.9 if mag[n] else 0.02, 0.0, 0.0,
-            )  # fmt: skip
-            out.append((t, 9, msg))
-        rate = self.rate_of("SYS_STATUS", cfg.health_rate / 2)
-        ts = self._stream_times(rate, t0, t1, 0.097) if rate > 0 else np.empty(0)
-        for t in ts:
-            if not self._silent(t):
-                msg = mav.sys_status_encode(
-                    SENSORS, SENSORS, SENSORS, 200, 12000, 500, 80, 0, 0, 0, 0, 0, 0
-                )
-                out.append((t, 10, msg))
-        for t, severity, text in BOOT_TEXTS + f.texts():
-            if t0 <= t < t1 and not self._silent(t):
-                out.append((t, 11, mav.statustext_encode(severity, text.encode())))
-        return out
