@@ -17,13 +17,9 @@ from hypothesis import strategies as st
 from mavkin.commands.analyze import analyze
 from mavkin.sim.faults import Fault
 from mavkin.vehicle.compare import AngleStats, ErrorStats, SettledWindow
-from mavkin.vehicle.deferred import (
-    DeferredErrorStats,
-    DeferredQuatGroup,
-    quats_to_attitudes,
-    recent_start,
-)
+from mavkin.vehicle.deferred import DeferredErrorStats, quats_to_attitudes, recent_start
 from mavkin.vehicle.deferred_angles import DeferredAngleGroup, DeferredAngleStats
+from mavkin.vehicle.deferred_groups import DeferredQuatGroup
 from mavkin.vehicle.truth import PROPAGATORS
 from scipy.spatial.transform import Rotation
 

@@ -128,17 +128,54 @@ def private_reaches(tree: ast.AST) -> list[tuple[int, str]]:
     return found
 
 
+def private_imports(tree: ast.AST, folder: str) -> list[tuple[int, str]]:
+    """``from M import _name`` of a private function, class or constant of another module
+    (a private module, such as a compiled kernel, is fine: ``folder`` holds its file)."""
+    found = []
+    for node in ast.walk(tree):
+        if not isinstance(node, ast.ImportFrom):
+            continue
+        for alias in node.names:
+            n = alias.name
+            if not n.startswith("_") or n.startswith("__"):
+                continue
+            if any(f.split(".")[0] == n for f in os.listdir(folder)) or n in COMPILED_TWINS:
+                continue  # a module of the package
+            found.append((node.lineno, f"from {node.module} import {n}"))
+    return found
+
+
+def _compiled_twins() -> set[str]:
+    """The modules that exist only as Cython's compiled copies of a .py: setup.py's CYTHON."""
+    with open(os.path.join(ROOT, "setup.py"), encoding="utf-8") as f:
+        tree = ast.parse(f.read())
+    (table,) = [
+        n.value for n in tree.body
+        if isinstance(n, ast.Assign) and getattr(n.targets[0], "id", "") == "CYTHON"
+    ]  # fmt: skip
+    return {ast.literal_eval(k).rsplit(".", 1)[1] for k in table.keys}
+
+
+COMPILED_TWINS = _compiled_twins()
+
+
 def test_parts_talk_through_public_names():
-    """No module of the package touches another object's private attribute: each part
-    gives what others need through public methods and properties."""
+    """No module of the package touches another object's private attribute or imports
+    another module's private names: each part gives what others need through public
+    methods, properties and names."""
     wrong = []
     for name, path in _modules():
         with open(path, encoding="utf-8") as f:
             tree = ast.parse(f.read())
         wrong += [f"{name}:{line}: {text}" for line, text in private_reaches(tree)]
+        folder = os.path.dirname(path)
+        wrong += [f"{name}:{line}: {text}" for line, text in private_imports(tree, folder)]
     assert wrong == []
 
 
 def test_the_private_reach_check_finds_one():
     tree = ast.parse("def f(p, rec):\n    p._sq += 1\n    self._ok = rec._data\n    os._exit(0)")
     assert private_reaches(tree) == [(2, "p._sq"), (3, "rec._data")]
+    here = os.path.join(ROOT, "kinematics")
+    tree = ast.parse("from mavkin.vehicle.deferred import _in_window\nfrom . import _cython")
+    assert private_imports(tree, here) == [(1, "from mavkin.vehicle.deferred import _in_window")]

@@ -14,7 +14,7 @@ import pytest
 from hypothesis import given, settings
 from hypothesis import strategies as st
 from mavkin.vehicle import rows
-from mavkin.vehicle.deferred import gather_quats
+from mavkin.vehicle.deferred_groups import gather_quats
 
 from .conftest import assert_built_on_ci, skip_without_kernel
 

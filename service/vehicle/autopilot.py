@@ -10,7 +10,8 @@ from __future__ import annotations
 from mavkin.events import AttitudeReport
 from mavkin.kinematics.scalar import attitude_to_quat, nlerp
 from mavkin.vehicle.compare import ErrorStats, SettledWindow, euler_error_deg
-from mavkin.vehicle.deferred import BLOCK, LIVE_BLOCK, DeferredErrorStats, DeferredQuatGroup
+from mavkin.vehicle.deferred import BLOCK, LIVE_BLOCK, DeferredErrorStats
+from mavkin.vehicle.deferred_groups import DeferredQuatGroup
 from mavkin.vehicle.truth import PROPAGATORS
 
 MAX_REPORT_GAP_S = 1.0  # no interpolation across a longer silence

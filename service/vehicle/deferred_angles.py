@@ -11,7 +11,8 @@ from __future__ import annotations
 
 import numpy as np
 from mavkin.vehicle.compare import angle_summary
-from mavkin.vehicle.deferred import BLOCK, gather_quats
+from mavkin.vehicle.deferred import BLOCK
+from mavkin.vehicle.deferred_groups import gather_quats
 from mavkin.vehicle.rows import Rows, block
 
 

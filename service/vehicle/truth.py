@@ -23,13 +23,12 @@ from mavkin.vehicle.deferred import (
     BLOCK,
     LIVE_BLOCK,
     DeferredErrorStats,
-    DeferredQuatGroup,
-    _in_window,
     euler_errors_deg,
-    gather_quats,
+    in_window,
     quats_to_attitudes,
 )
 from mavkin.vehicle.deferred_angles import DeferredAngleGroup, DeferredAngleStats
+from mavkin.vehicle.deferred_groups import DeferredQuatGroup, gather_quats
 from mavkin.vehicle.rows import RowLayout, Rows, block
 
 if TYPE_CHECKING:
@@ -213,7 +212,7 @@ class _TruthRows:
         """``props_row``: the four propagators' quaternions in PROPAGATORS order, NaN for
         none (16 floats)."""
         self._v.add(
-            ts, _in_window(self.scorer.own.settled, ts), truth_e, q_true, own_q, tilt, props_row
+            ts, in_window(self.scorer.own.settled, ts), truth_e, q_true, own_q, tilt, props_row
         )
         self._m += 1
         if self._m >= self.block:
