@@ -188,9 +188,13 @@ def test_run_serves_the_api_records_and_stops_cleanly_on_sigterm(tmp_path):
         page = urllib.request.urlopen(f"http://127.0.0.1:{port}/", timeout=2).read().decode()
         # the dashboard and everything it loads come from this service, nothing from outside
         refs = re.findall(r'(?:src|href)="([^"]+)"', page)
-        assert "/static/app.js" in refs and all(r.startswith("/") for r in refs), refs
+        assert {"/static/app.js", "/static/draw.js"} <= set(refs), refs
+        assert all(r.startswith("/") for r in refs), refs
+        for js in ("app.js", "draw.js"):
+            body = urllib.request.urlopen(f"http://127.0.0.1:{port}/static/{js}", timeout=2).read()
+            assert b"http://" not in body and b"https://" not in body, js
         app_js = urllib.request.urlopen(f"http://127.0.0.1:{port}/static/app.js", timeout=2).read()
-        assert b"/api/vehicles" in app_js and b"http://" not in app_js
+        assert b"/api/vehicles" in app_js
         with pytest.raises(urllib.error.HTTPError):
             _get(f"http://127.0.0.1:{port}/api/vehicles/42/state")
         metrics = _get(f"http://127.0.0.1:{port}/api/vehicles/1/metrics")

@@ -1,0 +1,278 @@
+// mavkin dashboard: the canvas drawings (horizon, heading tape, strip charts, map), by
+// hand with no library. Each function draws what it is given; app.js owns the state.
+"use strict";
+
+window.mavkinDraw = (function () {
+  const DEG = 180 / Math.PI;
+  const WINDOW_S = 60; // strip charts
+  const css = (name) => getComputedStyle(document.documentElement).getPropertyValue(name).trim();
+  const fmt = (v, d = 1) => (v === null || v === undefined || Number.isNaN(v) ? "-" : v.toFixed(d));
+
+  function fit(canvas) {
+    // draw at the displayed size times the pixel ratio, so lines stay sharp
+    const r = window.devicePixelRatio || 1;
+    const w = Math.max(10, Math.round(canvas.clientWidth * r));
+    const h = Math.max(10, Math.round(canvas.clientHeight * r));
+    if (canvas.width !== w || canvas.height !== h) {
+      canvas.width = w;
+      canvas.height = h;
+    }
+    const ctx = canvas.getContext("2d");
+    ctx.setTransform(r, 0, 0, r, 0, 0);
+    return [ctx, w / r, h / r];
+  }
+
+  // the artificial horizon: ours (``est``), the autopilot's (``ap``) dashed over it
+  function horizon(canvas, est, ap) {
+    const [ctx, w, h] = fit(canvas);
+    const e = est;
+    const roll = e ? e.roll : 0;
+    const pitch = e ? e.pitch : 0;
+    const ppd = h / 60; // pixels per degree of pitch
+    ctx.save();
+    ctx.translate(w / 2, h / 2);
+    ctx.rotate(-roll);
+    ctx.translate(0, pitch * DEG * ppd);
+    ctx.fillStyle = "#2f6fb0";
+    ctx.fillRect(-w * 2, -h * 4, w * 4, h * 4);
+    ctx.fillStyle = "#7a5230";
+    ctx.fillRect(-w * 2, 0, w * 4, h * 4);
+    ctx.strokeStyle = "#fff";
+    ctx.fillStyle = "#fff";
+    ctx.lineWidth = 1;
+    ctx.font = "10px system-ui";
+    for (let d = -80; d <= 80; d += 10) {
+      const y = -d * ppd;
+      const len = d === 0 ? w * 2 : d % 20 === 0 ? 40 : 20;
+      ctx.beginPath();
+      ctx.moveTo(-len, y);
+      ctx.lineTo(len, y);
+      ctx.stroke();
+      if (d && d % 20 === 0) ctx.fillText(String(d), len + 4, y + 3);
+    }
+    ctx.restore();
+    // the autopilot's horizon, relative to ours: a dashed line where it says the horizon is
+    if (ap) {
+      ctx.save();
+      ctx.translate(w / 2, h / 2);
+      ctx.rotate(-ap.roll);
+      ctx.translate(0, ap.pitch * DEG * ppd);
+      ctx.strokeStyle = css("--ap");
+      ctx.lineWidth = 2.5;
+      ctx.setLineDash([8, 6]);
+      ctx.beginPath();
+      ctx.moveTo(-w * 0.45, 0);
+      ctx.lineTo(w * 0.45, 0);
+      ctx.stroke();
+      ctx.restore();
+    }
+    // our aircraft symbol, fixed at the centre
+    ctx.strokeStyle = css("--own");
+    ctx.lineWidth = 3;
+    ctx.beginPath();
+    ctx.moveTo(w / 2 - 60, h / 2);
+    ctx.lineTo(w / 2 - 18, h / 2);
+    ctx.lineTo(w / 2, h / 2 + 10);
+    ctx.lineTo(w / 2 + 18, h / 2);
+    ctx.lineTo(w / 2 + 60, h / 2);
+    ctx.stroke();
+    // roll scale at the top
+    ctx.fillStyle = "#fff";
+    ctx.font = "12px system-ui";
+    ctx.fillText(`roll ${fmt(roll * DEG)}  pitch ${fmt(pitch * DEG)}`, 8, 16);
+  }
+
+  // the heading tape: ours filled, the autopilot's outlined
+  function heading(canvas, est, ap) {
+    const [ctx, w, h] = fit(canvas);
+    ctx.fillStyle = "#111820";
+    ctx.fillRect(0, 0, w, h);
+    const yaw = est ? est.yaw * DEG : 0;
+    const ppd = w / 90;
+    ctx.strokeStyle = "#fff";
+    ctx.fillStyle = "#fff";
+    ctx.font = "11px system-ui";
+    ctx.textAlign = "center";
+    const names = { 0: "N", 90: "E", 180: "S", 270: "W" };
+    for (let d = Math.floor((yaw - 50) / 5) * 5; d <= yaw + 50; d += 5) {
+      const x = w / 2 + (d - yaw) * ppd;
+      const deg = ((d % 360) + 360) % 360;
+      ctx.beginPath();
+      ctx.moveTo(x, 0);
+      ctx.lineTo(x, deg % 10 === 0 ? 10 : 5);
+      ctx.stroke();
+      if (deg % 30 === 0) ctx.fillText(names[deg] || String(deg), x, 24);
+    }
+    const mark = (deg, color, filled) => {
+      let d = deg - yaw;
+      d = ((d + 540) % 360) - 180;
+      const x = w / 2 + d * ppd;
+      ctx.beginPath();
+      ctx.moveTo(x, h - 12);
+      ctx.lineTo(x - 6, h - 1);
+      ctx.lineTo(x + 6, h - 1);
+      ctx.closePath();
+      ctx.strokeStyle = color;
+      ctx.fillStyle = color;
+      ctx.lineWidth = 2;
+      if (filled) ctx.fill();
+      else ctx.stroke();
+    };
+    if (ap) mark(ap.yaw * DEG, css("--ap"), false);
+    mark(yaw, css("--own"), true);
+    ctx.textAlign = "left";
+  }
+
+  // a strip chart of the last WINDOW_S seconds: ``lines`` [{y, color, width, dash, wrap}]
+  // over times ``t``; opts: label, min (the smallest span), range, marks, spans (alerts)
+  function chart(canvas, t, lines, opts) {
+    const [ctx, w, h] = fit(canvas);
+    ctx.clearRect(0, 0, w, h);
+    const left = 40;
+    const now = t.length ? t[t.length - 1] : 0;
+    const x = (ti) => left + ((ti - (now - WINDOW_S)) / WINDOW_S) * (w - left - 4);
+    let lo = Infinity;
+    let hi = -Infinity;
+    for (const l of lines) for (const v of l.y) if (v !== null && v !== undefined) { lo = Math.min(lo, v); hi = Math.max(hi, v); }
+    for (const v of opts.marks || []) { lo = Math.min(lo, v); hi = Math.max(hi, v); }
+    if (opts.range) { lo = opts.range[0]; hi = opts.range[1]; }
+    if (!Number.isFinite(lo)) { lo = -1; hi = 1; }
+    if (hi - lo < opts.min) { const c = (hi + lo) / 2; lo = c - opts.min / 2; hi = c + opts.min / 2; }
+    const pad = (hi - lo) * 0.08;
+    lo -= pad; hi += pad;
+    const y = (v) => 4 + (1 - (v - lo) / (hi - lo)) * (h - 20);
+    ctx.strokeStyle = "#2b3642";
+    ctx.fillStyle = "#8b98a5";
+    ctx.lineWidth = 1;
+    ctx.font = "10px system-ui";
+    const step = niceStep((hi - lo) / 4);
+    for (let v = Math.ceil(lo / step) * step; v <= hi; v += step) {
+      ctx.beginPath(); ctx.moveTo(left, y(v)); ctx.lineTo(w, y(v)); ctx.stroke();
+      ctx.fillText(String(Math.round(v * 100) / 100), 2, y(v) + 3);
+    }
+    for (let s = 0; s <= WINDOW_S; s += 10) ctx.fillText(`-${WINDOW_S - s}s`, left + (s / WINDOW_S) * (w - left - 30), h - 3);
+    ctx.fillText(opts.label, left + 4, 12);
+    // alerts, shaded from their start frame to their end frame (vehicle time)
+    for (const a of opts.spans || []) {
+      const t1 = a.t_end === null || a.t_end === undefined ? now : a.t_end;
+      if (a.t_start === null || a.t_start === undefined || t1 < now - WINDOW_S) continue;
+      ctx.fillStyle = "rgba(255, 107, 107, 0.18)";
+      const x0 = Math.max(left, x(a.t_start));
+      ctx.fillRect(x0, 4, Math.max(2, x(t1) - x0), h - 20);
+    }
+    for (const v of opts.marks || []) {
+      ctx.strokeStyle = css("--bad");
+      ctx.setLineDash([4, 4]);
+      ctx.beginPath(); ctx.moveTo(left, y(v)); ctx.lineTo(w, y(v)); ctx.stroke();
+      ctx.setLineDash([]);
+    }
+    for (const l of lines) {
+      ctx.strokeStyle = l.color;
+      ctx.lineWidth = l.width || 1.5;
+      ctx.setLineDash(l.dash || []);
+      ctx.beginPath();
+      let pen = false;
+      let prev = null;
+      for (let i = 0; i < t.length; i++) {
+        const v = l.y[i];
+        if (v === null || v === undefined || (l.wrap && prev !== null && Math.abs(v - prev) > 180)) {
+          pen = false;
+          prev = v === undefined ? null : v;
+          if (v === null || v === undefined) continue;
+        }
+        if (pen) ctx.lineTo(x(t[i]), y(v));
+        else ctx.moveTo(x(t[i]), y(v));
+        pen = true;
+        prev = v;
+      }
+      ctx.stroke();
+    }
+    ctx.setLineDash([]);
+  }
+
+  function niceStep(raw) {
+    const p = Math.pow(10, Math.floor(Math.log10(Math.max(raw, 1e-9))));
+    for (const m of [1, 2, 5, 10]) if (raw <= m * p) return m * p;
+    return 10 * p;
+  }
+
+  // the map in metres, north up: GPS, planar and strapdown dead reckoning, the fixes a
+  // drill hid in red; returns how many of those
+  function map(canvas, tr) {
+    const [ctx, w, h] = fit(canvas);
+    ctx.fillStyle = "#111820";
+    ctx.fillRect(0, 0, w, h);
+    let n0 = Infinity, n1 = -Infinity, e0 = Infinity, e1 = -Infinity;
+    for (const p of tr) {
+      for (const [n, e] of [[p.gn, p.ge], [p.pn, p.pe]]) {
+        if (n === null || e === null) continue;
+        n0 = Math.min(n0, n); n1 = Math.max(n1, n); e0 = Math.min(e0, e); e1 = Math.max(e1, e);
+      }
+    }
+    ctx.fillStyle = "#8b98a5";
+    ctx.font = "11px system-ui";
+    if (!Number.isFinite(n0)) {
+      ctx.fillText("no GPS fix yet", 10, 20);
+      canvas.dataset.outageFixes = "0";
+      return 0;
+    }
+    const span = Math.max(n1 - n0, e1 - e0, 10) * 1.15;
+    const cn = (n0 + n1) / 2, ce = (e0 + e1) / 2;
+    const sc = Math.min(w, h) / span;
+    const X = (e) => w / 2 + (e - ce) * sc;
+    const Y = (n) => h / 2 - (n - cn) * sc;
+    const path = (key, color, width, dash) => {
+      ctx.strokeStyle = color; ctx.lineWidth = width; ctx.setLineDash(dash || []);
+      ctx.beginPath();
+      let pen = false;
+      for (const p of tr) {
+        const n = p[key + "n"], e = p[key + "e"];
+        if (n === null || e === null || n === undefined) { pen = false; continue; }
+        if (pen) ctx.lineTo(X(e), Y(n)); else ctx.moveTo(X(e), Y(n));
+        pen = true;
+      }
+      ctx.stroke();
+      ctx.setLineDash([]);
+    };
+    path("g", css("--gps"), 2);
+    path("s", css("--sd"), 1, [3, 3]);
+    path("p", css("--own"), 1.5);
+    let outage = 0;
+    ctx.fillStyle = css("--bad");
+    for (const p of tr) {
+      if (!p.outage) continue;
+      outage++;
+      ctx.fillRect(X(p.ge) - 2, Y(p.gn) - 2, 4, 4);
+    }
+    canvas.dataset.outageFixes = String(outage);
+    // a scale bar with a round length
+    const bar = niceStep(span / 4);
+    ctx.strokeStyle = "#e6edf3"; ctx.fillStyle = "#e6edf3"; ctx.lineWidth = 2;
+    ctx.beginPath(); ctx.moveTo(10, h - 12); ctx.lineTo(10 + bar * sc, h - 12); ctx.stroke();
+    ctx.fillText(`${bar} m`, 12, h - 18);
+    ctx.fillText("N ↑", w - 30, 16);
+    return outage;
+  }
+
+  // the four strip charts: roll, pitch and yaw (truth, the autopilot's, ours) and our
+  // difference with the thresholds; ``series`` {t, own, ap, truth, err}, rad and deg
+  function charts(s, alerts, th) {
+    const $ = (id) => document.getElementById(id);
+    const pick = (arr, i, scale = DEG) => arr.map((a) => (a ? a[i] * scale : null));
+    const axes = ["roll", "pitch", "yaw"];
+    axes.forEach((ax, i) => {
+      chart($(`chart-${ax}`), s.t, [
+        { y: pick(s.truth, i), color: css("--truth"), dash: [2, 3], wrap: ax !== "pitch" },
+        { y: pick(s.ap, i), color: css("--ap"), dash: [6, 4], wrap: ax !== "pitch" },
+        { y: pick(s.own, i), color: css("--own"), width: 2, wrap: ax !== "pitch" },
+      ], { label: `${ax} (deg)`, min: 4, range: ax === "yaw" ? [-180, 180] : null,
+        spans: alerts.filter((a) => a.axis === ax) });
+    });
+    const marks = [];
+    for (const v of [th.roll, th.pitch]) marks.push(v, -v);
+    const errs = axes.map((ax, i) => ({ y: s.err.map((e) => (e ? e[i] : null)), color: css(`--${ax}`) }));
+    chart($("chart-err"), s.t, errs, { label: "ours minus autopilot (deg)", min: 2, marks, spans: alerts });
+  }
+
+  return { fit, horizon, heading, chart, charts, map, niceStep };
+})();
