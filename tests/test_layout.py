@@ -7,7 +7,7 @@ import sys
 import tomllib
 
 ROOT = os.path.dirname(os.path.dirname(os.path.abspath(__file__)))
-FOLDERS = {"service": "mavkin", "kinematics": "mavkin.kinematics", "web": "mavkin.web"}
+FOLDERS = {"service": "mavkin", "kinematics": "mavkin.kinematics", "web": "mavkin.dashboard"}
 
 # Who may import whom: a module of a layer imports only from layers of lower rank or
 # its own folder. (commands -> outlets/sources -> hub -> pipeline -> kinematics;
@@ -19,7 +19,7 @@ RANK = {
     "events": 1,
     "mavlink": 1,
     "transport": 1,
-    "web": 1,
+    "dashboard": 1,
     "ingest": 2,
     "vehicle": 2,
     "sim": 2,
@@ -54,7 +54,7 @@ def _modules():
 
 def test_import_service_fails_and_mavkin_imports_after_install(tmp_path):
     ok = subprocess.run(
-        [sys.executable, "-c", "import mavkin, mavkin.kinematics, mavkin.web"], cwd=tmp_path
+        [sys.executable, "-c", "import mavkin, mavkin.kinematics, mavkin.dashboard"], cwd=tmp_path
     )
     assert ok.returncode == 0
     for name in ("service", "kinematics", "web"):

@@ -10,7 +10,7 @@ from mavkin.kinematics.complementary import ComplementaryFilter, ComplementarySe
 from mavkin.kinematics.navigation import StrapdownSettings
 from mavkin.vehicle.autopilot import AutopilotComparator
 from mavkin.vehicle.clock import MAX_SEGMENTS, SegmentClock
-from mavkin.vehicle.deadreckoning import DeadReckoningMonitor
+from mavkin.vehicle.dead_reckoning_monitor import DeadReckoningMonitor
 from mavkin.vehicle.divergence import AlertSettings, DivergenceMonitor
 from mavkin.vehicle.gps import GpsTrack
 from mavkin.vehicle.heading import GIVEN, LEARNT, MODEL, HeadingReference, model_declination_deg

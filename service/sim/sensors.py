@@ -122,7 +122,7 @@ class GaussMarkov:
         return out
 
 
-class AutopilotError:
+class EstimatorDrift:
     """The autopilot's own estimate: truth turned by a slowly varying small rotation.
 
     Tilt errors of about ``tilt_deg`` and a heading error of about

@@ -20,7 +20,7 @@ import numpy as np
 from mavkin import kinematics as k
 from mavkin.sim.faults import Fault, FaultSet
 from mavkin.sim.scenarios import Scenario, make_scenario
-from mavkin.sim.sensors import EARTH_FIELD_NED, AutopilotError, GaussMarkov, ImuErrors, ImuModel
+from mavkin.sim.sensors import EARTH_FIELD_NED, EstimatorDrift, GaussMarkov, ImuErrors, ImuModel
 from mavkin.sim.streams import EPOCH0, HOME, G, SimStreams
 
 __all__ = ["EPOCH0", "HOME", "SimConfig", "Simulator"]
@@ -94,7 +94,7 @@ class Simulator(SimStreams):
         self.scenario: Scenario = make_scenario(cfg.scenario)
         rng = np.random.default_rng(cfg.seed)
         self._imu = ImuModel(cfg.imu_errors, np.random.default_rng(rng.integers(1 << 62)))
-        self._ap = AutopilotError(
+        self._ap = EstimatorDrift(
             np.random.default_rng(rng.integers(1 << 62)),
             cfg.autopilot_tilt_deg,
             cfg.autopilot_heading_deg,
@@ -109,7 +109,7 @@ class Simulator(SimStreams):
         self._t = 0.0
         self.interval_overrides: dict[str, float] = {}
         # drawn last, so that every other stream stays what it was without it
-        self._dcm = AutopilotError(
+        self._dcm = EstimatorDrift(
             np.random.default_rng(rng.integers(1 << 62)), cfg.dcm_tilt_deg, cfg.dcm_heading_deg
         )
         self._faults = FaultSet(cfg.faults, np.random.default_rng(rng.integers(1 << 62)))
@@ -206,7 +206,7 @@ class Simulator(SimStreams):
 
     def _estimate(self, name: str, rate: float, error, t0: float, t1: float, offset: float):
         """An autopilot estimator's stream: ``(times, truth, q, 3-2-1 euler)``, truth turned
-        by the estimator's own slowly varying error (``error``: an AutopilotError) and, for
+        by the estimator's own slowly varying error (``error``: an EstimatorDrift) and, for
         the EKF (ATTITUDE), by what the faults pull it off."""
         rate = self.rate_of(name, rate)
         t = self._stream_times(rate, t0, t1, offset) if rate > 0 else np.empty(0)

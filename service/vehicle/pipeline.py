@@ -13,7 +13,7 @@ coordinates small parts, each with one job:
   finished initialising and the heading reference is known;
 - :class:`~mavkin.vehicle.heading.HeadingReference`: the magnetic declination;
 - :class:`~mavkin.vehicle.gps.GpsTrack` and
-  :class:`~mavkin.vehicle.deadreckoning.DeadReckoningMonitor`: GPS about home,
+  :class:`~mavkin.vehicle.dead_reckoning_monitor.DeadReckoningMonitor`: GPS about home,
   planar and strapdown dead reckoning scored against it, the outage drill;
 - :class:`~mavkin.vehicle.order.StreamOrder`: stale (duplicated, reordered) samples out;
 - :class:`~mavkin.vehicle.autopilot.AutopilotComparator`,
@@ -65,7 +65,7 @@ from mavkin.vehicle.accels import AccelChoice
 from mavkin.vehicle.autopilot import AutopilotComparator
 from mavkin.vehicle.clock import SegmentClock
 from mavkin.vehicle.compare import SettledWindow
-from mavkin.vehicle.deadreckoning import DeadReckoningMonitor
+from mavkin.vehicle.dead_reckoning_monitor import DeadReckoningMonitor
 from mavkin.vehicle.divergence import DivergenceMonitor
 from mavkin.vehicle.evidence import Evidence
 from mavkin.vehicle.gps import GpsTrack

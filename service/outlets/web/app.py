@@ -1,12 +1,12 @@
 """The web outlet: FastAPI REST + websocket over a :class:`~mavkin.view.store.VehicleStore`,
-and the dashboard (``mavkin.web``) as static files. ``/docs`` and ``/redoc`` are
+and the dashboard (``mavkin.dashboard``, the folder web/) as static files. ``/docs`` and ``/redoc`` are
 served from a pip-installed package (fastapi-offline): they work with no internet."""
 
 from __future__ import annotations
 
 import os
 
-import mavkin.web
+import mavkin.dashboard
 from fastapi import Depends
 from fastapi.middleware.cors import CORSMiddleware
 from fastapi.responses import FileResponse
@@ -18,7 +18,7 @@ from mavkin.outlets.web.models import problems
 from mavkin.outlets.web.routes import actions, health, vehicles, ws
 from mavkin.outlets.web.security import BrowserRules, require_token
 
-WEB_DIR = os.path.dirname(os.path.abspath(mavkin.web.__file__))
+WEB_DIR = os.path.dirname(os.path.abspath(mavkin.dashboard.__file__))
 WS_MAX_BYTES = 64 * 1024  # a dashboard sends nothing big
 
 

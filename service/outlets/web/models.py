@@ -37,7 +37,7 @@ class Estimate(Attitude):
     heading_source: str | None = Field(None, description="mag, gps_course, none")
 
 
-class AttitudeError(_Open):
+class AttitudeDifference(_Open):
     t: float | None = Field(None, description="vehicle time, s")
     t_host: float | None = None
     t_session: float | None = Field(None, description="s since this vehicle's first message")
@@ -247,7 +247,7 @@ class VehicleState(BaseModel):
     onboard_dcm: Attitude | None = Field(
         None, description="the autopilot's onboard DCM (AHRS2), its second estimator"
     )
-    error: AttitudeError | None = None
+    error: AttitudeDifference | None = None
     truth: Attitude | None = None
     position: Position | None = None
     gps: Gps | None = None
