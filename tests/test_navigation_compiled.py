@@ -236,11 +236,11 @@ def test_analyze_says_the_same_with_the_c_and_with_the_reference(tmp_path, monke
         return PipelineSettings(gps_outage=(50.0, 20.0))
 
     compiled = analyze(path, progress=False, keep_pipelines=True, settings=settings())
-    dr = compiled.pop("_pipelines")[1].dr
+    dr = compiled.pop("_pipelines")[1].dead_reckoning
     assert type(dr.strap) is nav._Strapdown and type(dr.planar) is nav._Planar
     monkeypatch.setattr(nav, "COMPILED", False)
     reference = analyze(path, progress=False, keep_pipelines=True, settings=settings())
-    assert type(reference.pop("_pipelines")[1].dr.strap) is nav.StrapdownNavigator
+    assert type(reference.pop("_pipelines")[1].dead_reckoning.strap) is nav.StrapdownNavigator
     for r in (compiled, reference):
         r.pop("timing")
     v = compiled["vehicles"][0]["dead_reckoning"]

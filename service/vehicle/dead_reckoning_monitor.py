@@ -20,6 +20,8 @@ from mavkin.vehicle.compare import DistanceStats, SettledWindow
 from mavkin.vehicle.series import SeriesRecorder
 from mavkin.vehicle.updates import PositionUpdate
 
+DR_KEYS = ("vs_gps", "strapdown_vs_gps", "outage")  # what scores() gives
+
 
 class DeadReckoningMonitor:
     def __init__(
@@ -105,6 +107,15 @@ class DeadReckoningMonitor:
             "distance_m": round(dist + math.hypot(ned[0] - track[-1][1], ned[1] - track[-1][2]), 2),
             "strapdown_error_m": None if serr is None else round(serr, 3),
         }  # fmt: skip
+
+    def scores(self, distance_m: float) -> dict:
+        """Planar and strapdown dead reckoning against GPS (m; ``distance_m`` flown) and
+        the last drill's result, under the keys of :data:`DR_KEYS`."""
+        return {
+            "vs_gps": self.planar_stats.summary(distance_m),
+            "strapdown_vs_gps": self.strapdown_stats.summary(distance_m),
+            "outage": self.outage_result,
+        }
 
     def update(self, ev: GpsFix, outage: bool) -> PositionUpdate:
         return PositionUpdate(

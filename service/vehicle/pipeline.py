@@ -113,7 +113,7 @@ class VehiclePipeline(SensorStreams, PipelineViews):
         (rates, frames lost, bad frames: what ingestion counted)."""
         self.sysid = sysid
         self._link_report = link_report
-        self.s = s = settings or PipelineSettings()
+        self.settings = s = settings or PipelineSettings()
         self.vehicle_type: int | None = None
         self.link_state = "up"
         self._counts: dict[type, int] = {}  # events handled, by type
@@ -129,7 +129,9 @@ class VehiclePipeline(SensorStreams, PipelineViews):
         self.heading = HeadingReference(s.declination_deg, s.declination_learn_s)
         self.gps = GpsTrack()
         self.settled = SettledWindow()
-        self.dr = DeadReckoningMonitor(s.strapdown, s.gps_outage, self.series, self.settled)
+        self.dead_reckoning = DeadReckoningMonitor(
+            s.strapdown, s.gps_outage, self.series, self.settled
+        )
         self.vs_autopilot = AutopilotComparator(self.settled, s.batch, keep=s.record)
         self.onboard = OnboardDcm(self.settled, s.batch)  # AHRS2: the autopilot's second estimator
         self.vs_truth = TruthScorer(self.series, self.settled, s.batch)
@@ -141,7 +143,7 @@ class VehiclePipeline(SensorStreams, PipelineViews):
         self._reset_estimators()
 
     def _reset_estimators(self) -> None:
-        s = self.s
+        s = self.settings
         fs = ComplementarySettings(**vars(s.filter))
         self.heading.reset()
         self.heading.configure(fs)
@@ -153,7 +155,7 @@ class VehiclePipeline(SensorStreams, PipelineViews):
         if self.accels.source is not None:  # a restart goes back to our own accelerometer
             self.accel_changes.append((self.clock.now, None, self.accels.own_norm_g))
         for part in (
-            self.imu, self.accels, self.gps, self.dr, self.vs_autopilot, self.onboard,
+            self.imu, self.accels, self.gps, self.dead_reckoning, self.vs_autopilot, self.onboard,
             self.vs_truth, self.silence,
         ):  # fmt: skip
             part.reset()
@@ -175,7 +177,7 @@ class VehiclePipeline(SensorStreams, PipelineViews):
     def gps_outage(self, seconds: float) -> str:
         """A dead-reckoning drill: hide GPS from our estimators for ``seconds`` from now."""
         start = self.clock.now
-        self.dr.drill(start, seconds)
+        self.dead_reckoning.drill(start, seconds)
         return (
             f"vehicle {self.sysid}: GPS hidden from {start:.1f} s for {seconds:g} s of session "
             "time; the dead-reckoning error at its end is in metrics.dead_reckoning.outage"

@@ -5,6 +5,7 @@ from __future__ import annotations
 
 import math
 
+from mavkin.vehicle.dead_reckoning_monitor import DR_KEYS
 from mavkin.vehicle.pipeline import PROPAGATORS, VehiclePipeline
 from mavkin.vehicle.status import accel_bias_summary
 
@@ -73,9 +74,7 @@ def vehicle_report(sysid: int, clock, pipe: VehiclePipeline) -> dict:
         dr_reason = "dead reckoning needs our own heading: " + reason
     dr_ok = dr_reason is None
     dead_reckoning = {
-        "vs_gps": pipe.dr.planar_stats.summary(pipe.gps.distance) if dr_ok else None,
-        "strapdown_vs_gps": pipe.dr.strapdown_stats.summary(pipe.gps.distance) if dr_ok else None,
-        "outage": pipe.dr.outage_result if dr_ok else None,
+        **(pipe.dead_reckoning.scores(pipe.gps.distance) if dr_ok else dict.fromkeys(DR_KEYS)),
         "reason": dr_reason,
         "home": None
         if pipe.gps.home is None

@@ -37,11 +37,7 @@ def vehicle_metrics(p: VehiclePipeline) -> dict:
         "vs_onboard_dcm": p.onboard.vs_ours.own.summary(),
         "onboard_dcm_vs_truth": p.vs_truth.onboard.summary(),
         "gyro_only_vs_autopilot": {n: s.summary() for n, s in p.vs_autopilot.gyro.items()},
-        "dead_reckoning": {
-            "vs_gps": p.dr.planar_stats.summary(dist),
-            "strapdown_vs_gps": p.dr.strapdown_stats.summary(dist),
-            "outage": p.dr.outage_result,
-        },
+        "dead_reckoning": p.dead_reckoning.scores(dist),
         "alerts": p.alerts.all_alerts()[-RECENT_ALERTS:],  # the latest, in start order
         "alerts_total": p.alerts.closed_total + len(p.alerts.active),
     }
@@ -49,7 +45,7 @@ def vehicle_metrics(p: VehiclePipeline) -> dict:
 
 def vehicle_status(p: VehiclePipeline) -> dict:
     f = p.filter
-    a = p.s.alerts
+    a = p.settings.alerts
     props = None
     if p.props is not None:
         props = {

@@ -36,8 +36,8 @@ class SensorStreams:
         self.clock.last_t_host = ev.t_host
         dt = self.imu.advance(ev)
         vel = acc = None
-        if not self.dr.hidden(ts):
-            vel, acc = self.gps.fresh_velocity(ev.t, self.s.gps_fresh_s)
+        if not self.dead_reckoning.hidden(ts):
+            vel, acc = self.gps.fresh_velocity(ev.t, self.settings.gps_fresh_s)
         f = self.filter
         was_init = f.diag.initialising or not f.diag.aligned
         choice = self.accels
@@ -76,8 +76,10 @@ class SensorStreams:
         if was_init and not f.diag.initialising:
             out.append(FilterReadyUpdate(ev.t, ev.t_host))
         self.settled.check(ts, not f.diag.initialising and not self.heading.learning)
-        u = self.gps.forward_speed(ev.t, self.s.speed_fresh_s)
-        self.dr.imu(ev.t, q, ev.accel, self.own_euler[2], prev_yaw, dt, u, self.gps.ned_last)
+        u = self.gps.forward_speed(ev.t, self.settings.speed_fresh_s)
+        self.dead_reckoning.imu(
+            ev.t, q, ev.accel, self.own_euler[2], prev_yaw, dt, u, self.gps.ned_last
+        )
         for a in self.silence.imu(ev.t, ts):
             out.append(self._alert_update(a))
         if self._estimates.due(ts):
@@ -86,7 +88,7 @@ class SensorStreams:
 
     def _status_due(self, ts: float, out: list[Update]) -> list[Update]:
         # marked, not made: the hub makes it once this sample's own updates are out
-        if ts - self._last_status >= 1.0 and not self.s.batch:  # a batch has no one to tell
+        if ts - self._last_status >= 1.0 and not self.settings.batch:  # a batch has no one to tell
             self._last_status = ts
             self.status_due = True
         return out
@@ -113,7 +115,7 @@ class SensorStreams:
             # the IMU path makes the 1 Hz snapshot; while it is silent, this one does
             self._status_due(ts, out)
         f = self.filter
-        if not f.diag.aligned and self.s.align == "autopilot":
+        if not f.diag.aligned and self.settings.align == "autopilot":
             f.align(q_ap, self.imu.t)
             self.heading.source = self.heading.source or ALIGNED
         prev = cmp.bracket(ev, q_ap)
@@ -195,15 +197,17 @@ class SensorStreams:
                 ev.vel_ned, ev.fix_type, ev.satellites,
             )
         )  # fmt: skip
-        if self.dr.hidden(ts):
-            self.dr.hidden_fix(ts, ned)
-            out.append(self.dr.update(ev, outage=True))
+        if self.dead_reckoning.hidden(ts):
+            self.dead_reckoning.hidden_fix(ts, ned)
+            out.append(self.dead_reckoning.update(ev, outage=True))
             return out
         g.use(ev)
         self.evidence.fix(ts, ev, ned)
-        v = g.velocity_for_filter(ev, self.s.speed_fresh_s, self.filter.diag.gps_delay or 0.0)
+        v = g.velocity_for_filter(
+            ev, self.settings.speed_fresh_s, self.filter.diag.gps_delay or 0.0
+        )
         if v is not None:
             self.filter.gps_velocity(ev.t, v)
-        self.dr.fix(ev, ts, ned, self.imu.t)
-        out.append(self.dr.update(ev, outage=False))
+        self.dead_reckoning.fix(ev, ts, ned, self.imu.t)
+        out.append(self.dead_reckoning.update(ev, outage=False))
         return out

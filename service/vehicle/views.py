@@ -69,7 +69,9 @@ class PipelineViews:
         return self.onboard.second_opinion(i, err, self.imu.t)
 
     def _explain(self, alert: dict, t: float) -> dict:
-        return diagnose(alert, self.evidence, t, self.s.diagnosis, self.alerts.active.values())
+        return diagnose(
+            alert, self.evidence, t, self.settings.diagnosis, self.alerts.active.values()
+        )
 
     def _alert_update(self, a) -> AlertUpdate:
         state, alert = a
@@ -99,7 +101,7 @@ class PipelineViews:
 
     def attitude_validity(self) -> str | None:
         """None when the attitude comparison means something, else the reason."""
-        return self.imu.unusable_reason(self.s.min_imu_rate_hz)
+        return self.imu.unusable_reason(self.settings.min_imu_rate_hz)
 
     def stale_samples(self) -> dict[str, int]:
         """Samples dropped as stale (duplicated, reordered), by event type."""

@@ -198,7 +198,7 @@ def _plots(v: dict, p, marked: list[dict]) -> list[str]:
         )
     if s["t"]:
         errors = [euler_error_deg(o, ap) for o, ap in zip(s["own"], s["ap"], strict=True)]
-        thr = {"roll": p.s.alerts.roll_deg, "yaw": p.s.alerts.yaw_deg}
+        thr = {"roll": p.settings.alerts.roll_deg, "yaw": p.settings.alerts.yaw_deg}
         truth_lines = None
         if s["truth_t"]:
             ap_at = {row[0]: row[1:] for row in s["ap_at_truth"]}
