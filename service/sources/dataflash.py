@@ -247,23 +247,10 @@ class DataFlashSource(Source):
                     0,
                     "IMU",
                 )
-            elif kind == "ATT":
-                yield AttitudeReport(
-                    SYSID,
-                    COMPID,
-                    t,
-                    t_host,
-                    m.Roll * DEG,
-                    m.Pitch * DEG,
-                    m.Yaw * DEG,
-                    (0.0, 0.0, 0.0),
-                    None,
-                    "ATTITUDE",
-                )
-            elif kind == "AHR2":  # the onboard DCM
+            elif kind in ("ATT", "AHR2"):  # the EKF's attitude, the onboard DCM's
                 yield AttitudeReport(
                     SYSID, COMPID, t, t_host, m.Roll * DEG, m.Pitch * DEG, m.Yaw * DEG,
-                    (0.0, 0.0, 0.0), None, "AHR2",
+                    (0.0, 0.0, 0.0), None, "ATTITUDE" if kind == "ATT" else "AHR2",
                 )  # fmt: skip
             elif kind == "GPS" and getattr(m, "I", 0) == 0:
                 spd, crs = m.Spd, m.GCrs * DEG
