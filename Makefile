@@ -15,7 +15,7 @@ $(BIN)/python:
 # setup.py and the C source too: an edit of the extension rebuilds it
 BUILD := pyproject.toml setup.py kinematics/propagators.py kinematics/_complementary.c \
 	kinematics/accelbias_kf.py kinematics/navigation.py kinematics/scalar.py \
-	kinematics/_kernel.h service/mavlink/_framing.c service/transport/_datagrams.c \
+	kinematics/_kernel.h service/mavlink/_framing.c \
 	service/vehicle/_rows.c
 
 $(VENV)/.installed: $(BUILD) | $(BIN)/python
@@ -52,5 +52,5 @@ docs: $(VENV)/.installed-dev
 	$(BIN)/mkdocs build --strict
 
 clean:
-	rm -rf site $(VENV) .pytest_cache .ruff_cache .hypothesis build kinematics/*.so service/mavlink/*.so service/transport/*.so \
+	rm -rf site $(VENV) .pytest_cache .ruff_cache .hypothesis build kinematics/*.so service/mavlink/*.so \
 		service/vehicle/*.so

@@ -6,9 +6,8 @@ module of its own beside it (``scalar.py`` -> ``_scalar``): the per-sample conve
 accelerometer-bias Kalman arithmetic (kinematics/accelbias_kf.py) and the dead reckoning
 (kinematics/navigation.py). C: the complementary filter's per-sample update
 (kinematics/_complementary.c), the framer's one-whole-frame path
-(service/mavlink/_framing.c), the deferred statistics' gathering buffer
-(service/vehicle/_rows.c), and a burst of UDP datagrams in one system call
-(service/transport/_datagrams.c, Linux).
+(service/mavlink/_framing.c) and the deferred statistics' gathering buffer
+(service/vehicle/_rows.c).
 
 Everything else is in pyproject.toml. The extensions are optional: where no C compiler is
 found, pip installs mavkin without them and the Python references run instead (the
@@ -68,12 +67,6 @@ setup(
         Extension(
             "mavkin.vehicle._rows",
             ["service/vehicle/_rows.c"],
-            extra_compile_args=["-O2"],
-            optional=True,
-        ),
-        Extension(
-            "mavkin.transport._datagrams",
-            ["service/transport/_datagrams.c"],
             extra_compile_args=["-O2"],
             optional=True,
         ),

@@ -70,8 +70,7 @@ def test_every_mavkin_command_is_a_valid_invocation(compose):
     assert "gcc" in docker
     for module in ("kinematics.propagators", "kinematics.complementary_compiled",
                    "kinematics.navigation", "kinematics.scalar", "kinematics.accelbias_kf",
-                   "mavlink.framing",
-                   "transport.udp", "vehicle.rows"):  # fmt: skip
+                   "mavlink.framing", "vehicle.rows"):  # fmt: skip
         assert f"from mavkin.{module} import COMPILED; assert COMPILED" in docker  # all built
     for name in mavkin:
         args = parser.parse_args(compose[name]["command"])  # SystemExit on a bad one

@@ -10,28 +10,15 @@ after the peer has been silent for ``silence_s``.
 
 from __future__ import annotations
 
-import mmap
 import os
 import select
 import socket
 import time
 from collections import deque
 
-try:
-    from mavkin.transport._datagrams import recv_many
-except ImportError:  # not built (no C compiler), or not Linux
-    recv_many = None
-
 RCVBUF_BYTES = 4 << 20  # asked for; Linux caps it at net.core.rmem_max (x2)
 # datagrams taken from the socket per wake-up: one select for a burst instead of one each
 DRAIN = 256
-# recv_many's slots: each the largest UDP datagram, so none is ever cut short. The
-# buffer is an anonymous map: only the pages the datagrams land on are ever resident
-SLOT = 65536
-SLOTS = 64
-# a burst in one system call (_datagrams.c) where built; MAVKIN_PURE_PYTHON=1 reads a
-# datagram a recvfrom, as the reference
-COMPILED = recv_many is not None and os.environ.get("MAVKIN_PURE_PYTHON") != "1"
 
 
 class UdpTransport:
@@ -57,7 +44,6 @@ class UdpTransport:
         self.foreign = 0  # datagrams from peers other than the locked one
         self._peer_seen = 0.0
         self._ready: deque[tuple[bytes, tuple[str, int]]] = deque()
-        self._slots = mmap.mmap(-1, SLOT * SLOTS) if COMPILED else None
 
     @property
     def pending(self) -> bool:
@@ -65,17 +51,6 @@ class UdpTransport:
         return bool(self._ready)
 
     def _drain(self) -> None:
-        if self._slots is not None:
-            fd = self.sock.fileno()
-            for _ in range(DRAIN // SLOTS):
-                try:
-                    burst = recv_many(fd, self._slots, SLOT)
-                except OSError:  # ICMP port unreachable on udpout, as below
-                    return
-                self._ready.extend(burst)
-                if len(burst) < SLOTS:
-                    return
-            return
         for _ in range(DRAIN):
             try:
                 self._ready.append(self.sock.recvfrom(65535, socket.MSG_DONTWAIT))
@@ -135,5 +110,3 @@ class UdpTransport:
 
     def close(self) -> None:
         self.sock.close()
-        if self._slots is not None:
-            self._slots.close()
