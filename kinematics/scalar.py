@@ -24,6 +24,13 @@ try:
 except ModuleNotFoundError:  # running as Python without Cython installed
     from . import _cython as cython
 
+if cython.compiled:  # the C library's, which Python's math calls for finite floats
+    from cython.cimports.libc.math import asin, atan2, cos, isinf, sin, sqrt
+else:
+    from math import asin, atan2, cos, isinf, sin, sqrt
+
+DOMAIN = "math domain error"  # what Python's math says of cos(inf), raised here for both
+
 
 def wrap_pi(a: float) -> float:
     """An angle (rad) wrapped to [-pi, pi] (IEEE remainder: exact, no rounding)."""
@@ -34,17 +41,19 @@ def quat_to_attitude(
     w: cython.double, x: cython.double, y: cython.double, z: cython.double
 ) -> tuple[float, float, float]:
     """MAVLink ``(roll, pitch, yaw)`` of a unit quaternion (cf. :func:`kinematics.quat_to_attitude`)."""
-    roll = math.atan2(2 * (w * x + y * z), 1 - 2 * (x * x + y * y))
-    pitch = math.asin(max(-1.0, min(1.0, 2 * (w * y - z * x))))
-    yaw = math.atan2(2 * (w * z + x * y), 1 - 2 * (y * y + z * z))
+    roll = atan2(2 * (w * x + y * z), 1 - 2 * (x * x + y * y))
+    pitch = asin(max(-1.0, min(1.0, 2 * (w * y - z * x))))
+    yaw = atan2(2 * (w * z + x * y), 1 - 2 * (y * y + z * z))
     return roll, pitch, yaw
 
 
 def attitude_to_quat(roll: cython.double, pitch: cython.double, yaw: cython.double) -> list[float]:
     """Canonical quaternion of MAVLink roll, pitch, yaw (cf. :func:`kinematics.attitude_to_quat`)."""
-    cr, sr = math.cos(roll / 2), math.sin(roll / 2)
-    cp, sp = math.cos(pitch / 2), math.sin(pitch / 2)
-    cy, sy = math.cos(yaw / 2), math.sin(yaw / 2)
+    if isinf(roll) or isinf(pitch) or isinf(yaw):
+        raise ValueError(DOMAIN)
+    cr, sr = cos(roll / 2), sin(roll / 2)
+    cp, sp = cos(pitch / 2), sin(pitch / 2)
+    cy, sy = cos(yaw / 2), sin(yaw / 2)
     q = [
         cy * cp * cr + sy * sp * sr,
         cy * cp * sr - sy * sp * cr,
@@ -67,7 +76,7 @@ def nlerp(q0, q1, a: cython.double) -> list[float]:
     b = a if w0 * w1 + x0 * x1 + y0 * y1 + z0 * z1 >= 0 else -a
     c = 1 - a
     w, x, y, z = c * w0 + b * w1, c * x0 + b * x1, c * y0 + b * y1, c * z0 + b * z1
-    n = math.sqrt(w * w + x * x + y * y + z * z)
+    n = sqrt(w * w + x * x + y * y + z * z)
     return [w / n, x / n, y / n, z / n]
 
 
@@ -95,14 +104,16 @@ def quat_step(
     if a2 < 1e-8:
         c, sc = 1.0 - 0.5 * a2, 1.0 - a2 / 6.0
     else:
-        a = math.sqrt(a2)
-        c, sc = math.cos(a), math.sin(a) / a
+        a = sqrt(a2)
+        if isinf(a):
+            raise ValueError(DOMAIN)
+        c, sc = cos(a), sin(a) / a
     px, py, pz = hx * sc, hy * sc, hz * sc
     nw = w * c - x * px - y * py - z * pz
     nx = w * px + x * c + y * pz - z * py
     ny = w * py - x * pz + y * c + z * px
     nz = w * pz + x * py - y * px + z * c
-    inv = 1.0 / math.sqrt(nw * nw + nx * nx + ny * ny + nz * nz)
+    inv = 1.0 / sqrt(nw * nw + nx * nx + ny * ny + nz * nz)
     return [nw * inv, nx * inv, ny * inv, nz * inv]
 
 
