@@ -382,3 +382,21 @@ def test_the_table_says_how_many_alerts_and_warnings_it_does_not_list():
     table = format_table(r)
     assert "and 2 more (analyze --json has them all)" in table and "and 2 more warnings" in table
     assert "peak None" not in table and "silent 2.0 s" in table
+
+
+def test_series_leaves_ours_empty_where_the_imu_is_too_slow_to_score(tmp_path):
+    """A real telemetry log at 3 Hz of RAW_IMU: analyze says our attitude means nothing
+    there, and the series has the autopilot's angles with our cells empty, not values."""
+    import csv
+
+    out = tmp_path / "slow.csv"
+    log = shared_log("copter_real_cmac_dronekit_flight.tlog")
+    res = mavkin("analyze", log, "--json", "--no-progress", "--series", str(out))
+    assert res.returncode == 0, res.stderr
+    att = json.loads(res.stdout)["vehicles"][0]["attitude"]
+    assert att["vs_autopilot"] is None and "below 10 Hz" in att["reason"]
+    with open(out, newline="") as f:
+        rows = list(csv.DictReader(f))
+    assert len(rows) > 100
+    assert all(r["own_roll"] == r["own_pitch"] == r["own_yaw"] == "" for r in rows)
+    assert all(r["ap_roll"] != "" for r in rows)

@@ -215,15 +215,16 @@ def write_series(path: str, pipes: dict) -> None:
 
     from mavkin.vehicle.series import SERIES_COLUMNS, series_rows
 
-    recorded = {s: p.series for s, p in sorted(pipes.items()) if p.series is not None}
+    recorded = {s: p for s, p in sorted(pipes.items()) if p.series is not None}
     stem, ext = os.path.splitext(path)
-    for sysid, rec in recorded.items():
+    for sysid, pipe in recorded.items():
         out = path if len(recorded) == 1 else f"{stem}-{sysid}{ext or '.csv'}"
         with open(out, "w", newline="", encoding="utf-8") as f:
             w = csv.writer(f)
             w.writerow(SERIES_COLUMNS)
             n = 0
-            for row in series_rows(rec):
+            # ours only where it means something (analyze's attitude scores are null else)
+            for row in series_rows(pipe.series, own=pipe.attitude_validity() is None):
                 w.writerow(["" if v is None else repr(v) for v in row])
                 n += 1
         print(f"series of vehicle {sysid} ({n} rows) written to {out}", file=sys.stderr)

@@ -144,26 +144,28 @@ SERIES_COLUMNS = (
 )  # fmt: skip
 
 
-def series_rows(rec: SeriesRecorder):
+def series_rows(rec: SeriesRecorder, own: bool = True):
     """The rows of ``analyze --series``, in time order: one per autopilot comparison (ours
     and the autopilot's at our IMU sample) and one per truth sample scored (ours and the
-    autopilot's interpolated to it). Vehicle time in s, angles in rad, None where absent."""
+    autopilot's interpolated to it). Vehicle time in s, angles in rad, None where absent;
+    ours absent throughout without ``own`` (an IMU too slow for our attitude to mean
+    anything, as ``analyze`` says of it)."""
     d = rec  # its columns by name
     ap_at = {row[0]: row[1:] for row in d["ap_at_truth"]}  # by session time
     none3 = (None, None, None)
 
     def at_imu():
-        for ts, vt, seg, own, ap in zip(
+        for ts, vt, seg, ours, ap in zip(
             d["t"], d["vt"], d["segment"], d["own"], d["ap"], strict=True
         ):
-            yield ts, (vt, int(seg), *own, *ap, *none3)
+            yield ts, (vt, int(seg), *(ours if own else none3), *ap, *none3)
 
     def at_truth():
-        for ts, vt, seg, tr, own in zip(
+        for ts, vt, seg, tr, ours in zip(
             d["truth_t"], d["truth_vt"], d["truth_segment"], d["truth"], d["own_at_truth"],
             strict=True,
         ):  # fmt: skip
-            yield ts, (vt, int(seg), *own, *ap_at.get(ts, none3), *tr)
+            yield ts, (vt, int(seg), *(ours if own else none3), *ap_at.get(ts, none3), *tr)
 
     if _ordered(d["t"].values()) and _ordered(d["truth_t"].values()):
         # each stream is in time order: merge them (stable: comparisons first on a tie)
