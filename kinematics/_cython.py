@@ -10,7 +10,6 @@ compiled = False
 double = float
 bint = bool
 int = int  # noqa: A001 (the name is cython's)
-Py_ssize_t = int
 
 
 def _same(x):
@@ -21,10 +20,6 @@ cclass = final = cfunc = ccall = inline = _same
 
 
 def locals(**_types):  # noqa: A001
-    return _same
-
-
-def exceptval(*_args, **_kwargs):
     return _same
 
 

@@ -94,18 +94,10 @@ class StrapdownNavigator:
 
     settings = cython.declare(object, visibility="readonly")
     started = cython.declare(cython.bint, visibility="readonly")
-    p0: cython.double
-    p1: cython.double
-    p2: cython.double
-    v0: cython.double
-    v1: cython.double
-    v2: cython.double
-    b0: cython.double
-    b1: cython.double
-    b2: cython.double
-    a0: cython.double
-    a1: cython.double
-    a2: cython.double
+    pos: cython.double[3]
+    vel: cython.double[3]
+    acc_bias: cython.double[3]
+    a_prev: cython.double[3]  # the last step's acceleration (NED), when has_a
     has_a: cython.bint
     t_last: cython.double
     has_t: cython.bint
@@ -120,42 +112,41 @@ class StrapdownNavigator:
         s = self.settings = settings or StrapdownSettings()
         self.k_pos, self.k_vel, self.k_pos_vel = s.k_pos, s.k_vel, s.k_pos_vel
         self.k_bias, self.gravity, self.max_dt = s.k_bias, s.gravity, s.max_dt
-        self.p0 = self.p1 = self.p2 = self.v0 = self.v1 = self.v2 = 0.0
-        self.b0 = self.b1 = self.b2 = self.a0 = self.a1 = self.a2 = 0.0
+        self.pos = [0.0, 0.0, 0.0]
+        self.vel = [0.0, 0.0, 0.0]
+        self.acc_bias = [0.0, 0.0, 0.0]
+        self.a_prev = [0.0, 0.0, 0.0]
         self.started = self.has_a = self.has_t = False
         self.t_last = 0.0
 
     @property
     def p(self) -> list[float]:
-        return [self.p0, self.p1, self.p2]
+        return [self.pos[0], self.pos[1], self.pos[2]]
 
     @property
     def v(self) -> list[float]:
-        return [self.v0, self.v1, self.v2]
+        return [self.vel[0], self.vel[1], self.vel[2]]
 
     @property
     def bias(self) -> list[float]:
-        return [self.b0, self.b1, self.b2]
+        return [self.acc_bias[0], self.acc_bias[1], self.acc_bias[2]]
 
     @property
     def t(self) -> float | None:
         """s: the last step's time (None before the first)."""
         return self.t_last if self.has_t else None
 
-    @cython.locals(p0=cython.double, p1=cython.double, p2=cython.double,
-                   v0=cython.double, v1=cython.double, v2=cython.double)  # fmt: skip
     def start(self, p, v, t: cython.double) -> None:
-        p0, p1, p2, v0, v1, v2 = p[0], p[1], p[2], v[0], v[1], v[2]
-        self.p0, self.p1, self.p2, self.v0, self.v1, self.v2 = p0, p1, p2, v0, v1, v2
+        pos: cython.double[3] = [p[0], p[1], p[2]]  # both read first: a bad one changes nothing
+        vel: cython.double[3] = [v[0], v[1], v[2]]
+        self.pos, self.vel = pos, vel
         self.started = True
         self.t_last, self.has_t = t, True
         self.has_a = False
 
     @cython.ccall
-    @cython.locals(
-        dt=cython.double, ax=cython.double, ay=cython.double, az=cython.double, px=cython.double,
-        py=cython.double, pz=cython.double, vn=cython.double,
-    )  # fmt: skip
+    @cython.locals(i=cython.int, dt=cython.double, vn=cython.double, ax=cython.double,
+                   ay=cython.double, az=cython.double)  # fmt: skip
     def step(self, t: cython.double, q, f_b):
         """Advance to ``t`` with attitude ``q`` ([NB] = R(q)) and specific force ``f_b``
         (body, m/s^2)."""
@@ -165,47 +156,34 @@ class StrapdownNavigator:
         dt = t - self.t_last if self.has_t else 0.0
         self.t_last, self.has_t = t, True
         # a_N = [NB] f_B + g - bias
-        ax, ay, az = ax - self.b0, ay - self.b1, az + self.gravity - self.b2
+        a: cython.double[3] = [ax, ay, az + self.gravity]
+        ap: cython.double[3] = [0.0, 0.0, 0.0]
+        for i in range(3):
+            a[i] -= self.acc_bias[i]
+            ap[i] = self.a_prev[i] if self.has_a else a[i]
+            self.a_prev[i] = a[i]
+        self.has_a = True
         if dt <= 0.0 or dt > self.max_dt:
-            self.a0, self.a1, self.a2, self.has_a = ax, ay, az, True
             return
-        px, py, pz = (self.a0, self.a1, self.a2) if self.has_a else (ax, ay, az)
-        self.a0, self.a1, self.a2, self.has_a = ax, ay, az, True
         # trapezoids: the velocity on the mean acceleration, the position on the mean velocity
-        vn = self.v0 + 0.5 * (ax + px) * dt
-        self.p0 += 0.5 * (self.v0 + vn) * dt
-        self.v0 = vn
-        vn = self.v1 + 0.5 * (ay + py) * dt
-        self.p1 += 0.5 * (self.v1 + vn) * dt
-        self.v1 = vn
-        vn = self.v2 + 0.5 * (az + pz) * dt
-        self.p2 += 0.5 * (self.v2 + vn) * dt
-        self.v2 = vn
+        for i in range(3):
+            vn = self.vel[i] + 0.5 * (a[i] + ap[i]) * dt
+            self.pos[i] += 0.5 * (self.vel[i] + vn) * dt
+            self.vel[i] = vn
 
-    @cython.locals(e=cython.double)
+    @cython.locals(i=cython.int, e=cython.double)
     def correct(self, p_fix, v_fix, dt_since_last: float) -> None:
         """Blend in a GPS fix (NED position, and velocity or None)."""
         if not self.started:
             self.start(p_fix, v_fix or (0.0, 0.0, 0.0), self.t_last if self.has_t else 0.0)
             return
-        e = p_fix[0] - self.p0
-        self.p0 += self.k_pos * e
-        self.v0 += self.k_pos_vel * e
-        self.b0 -= self.k_bias * e
-        if v_fix is not None:
-            self.v0 += self.k_vel * (v_fix[0] - self.v0)
-        e = p_fix[1] - self.p1
-        self.p1 += self.k_pos * e
-        self.v1 += self.k_pos_vel * e
-        self.b1 -= self.k_bias * e
-        if v_fix is not None:
-            self.v1 += self.k_vel * (v_fix[1] - self.v1)
-        e = p_fix[2] - self.p2
-        self.p2 += self.k_pos * e
-        self.v2 += self.k_pos_vel * e
-        self.b2 -= self.k_bias * e
-        if v_fix is not None:
-            self.v2 += self.k_vel * (v_fix[2] - self.v2)
+        for i in range(3):
+            e = p_fix[i] - self.pos[i]
+            self.pos[i] += self.k_pos * e
+            self.vel[i] += self.k_pos_vel * e
+            self.acc_bias[i] -= self.k_bias * e
+            if v_fix is not None:
+                self.vel[i] += self.k_vel * (v_fix[i] - self.vel[i])
 
 
 _twin = twin("_navigation", cython.compiled)

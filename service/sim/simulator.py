@@ -175,6 +175,10 @@ class Simulator(SimStreams):
     # ----------------------------------------------------------------- frames
 
     def _stream_times(self, rate: float, t0: float, t1: float, offset: float = 0.0) -> np.ndarray:
+        """The times in ``[t0, t1)`` of a stream at ``rate`` Hz, phase ``offset`` s; none
+        for a stream switched off (rate 0)."""
+        if rate <= 0:
+            return np.empty(0)
         n0 = math.ceil((t0 - offset) * rate - 1e-9)
         n1 = math.ceil((t1 - offset) * rate - 1e-9)
         return offset + np.arange(n0, n1) / rate
@@ -209,7 +213,7 @@ class Simulator(SimStreams):
         by the estimator's own slowly varying error (``error``: an EstimatorDrift) and, for
         the EKF (ATTITUDE), by what the faults pull it off."""
         rate = self.rate_of(name, rate)
-        t = self._stream_times(rate, t0, t1, offset) if rate > 0 else np.empty(0)
+        t = self._stream_times(rate, t0, t1, offset)
         if not t.size:
             return t, None, None, None
         tr = self.truth(t)

@@ -56,7 +56,7 @@ class SimStreams:
         cfg = self.cfg
         mav = self._mav
         out: Frames = []
-        ti = self._stream_times(imu_rate, t0, t1) if imu_rate > 0 else np.empty(0)
+        ti = self._stream_times(imu_rate, t0, t1)
         if not ti.size:
             return out
         tr = self.truth(ti)
@@ -147,7 +147,7 @@ class SimStreams:
         mav = self._mav
         out: Frames = []
         gps_rate = self.rate_of("GPS_RAW_INT", cfg.gps_rate)
-        tg = self._stream_times(gps_rate, t0, t1, 0.013) if gps_rate > 0 else np.empty(0)
+        tg = self._stream_times(gps_rate, t0, t1, 0.013)
         if not tg.size:
             return out
         tr = self.truth(tg - cfg.gps_delay)
@@ -176,7 +176,7 @@ class SimStreams:
         """GLOBAL_POSITION_INT: the autopilot's fused position (here, truth)."""
         mav = self._mav
         rate = self.rate_of("GLOBAL_POSITION_INT", self.cfg.position_rate)
-        tp = self._stream_times(rate, t0, t1, 0.027) if rate > 0 else np.empty(0)
+        tp = self._stream_times(rate, t0, t1, 0.027)
         if not tp.size:
             return []
         tr = self.truth(tp)
@@ -202,7 +202,7 @@ class SimStreams:
         """VFR_HUD: airspeed (the speed through still air), ground speed, heading."""
         mav = self._mav
         rate = self.rate_of("VFR_HUD", self.cfg.vfr_rate)
-        tv = self._stream_times(rate, t0, t1, 0.041) if rate > 0 else np.empty(0)
+        tv = self._stream_times(rate, t0, t1, 0.041)
         if not tv.size:
             return []
         tr = self.truth(tv)
@@ -239,7 +239,7 @@ class SimStreams:
         board's vibration and magnetic disturbance, none of the first IMU's own faults."""
         cfg = self.cfg
         rate = self.rate_of("SCALED_IMU2", cfg.attitude_rate)
-        t = self._stream_times(rate, t0, t1, 0.007) if rate > 0 else np.empty(0)
+        t = self._stream_times(rate, t0, t1, 0.007)
         if not t.size:
             return []
         tr = self.truth(t)
@@ -265,7 +265,7 @@ class SimStreams:
         f = self._faults
         out: list[tuple[float, int, object]] = []
         rate = self.rate_of("VIBRATION", cfg.health_rate)
-        tv = self._stream_times(rate, t0, t1, 0.071) if rate > 0 else np.empty(0)
+        tv = self._stream_times(rate, t0, t1, 0.071)
         e = cfg.imu_errors
         base = math.sqrt(e.accel_noise**2 + e.vibration**2 + e.motor_accel**2 / 2)
         for t, vib, silent in zip(tv, f.window("vibration", tv), self._silent(tv), strict=True):
@@ -278,7 +278,7 @@ class SimStreams:
             msg = mav.vibration_encode(us, level, level * 0.9, level * 1.1, clips, 0, 0)
             out.append((t, ORDER["VIBRATION"], msg))
         rate = self.rate_of("EKF_STATUS_REPORT", cfg.health_rate)
-        te = self._stream_times(rate, t0, t1, 0.083) if rate > 0 else np.empty(0)
+        te = self._stream_times(rate, t0, t1, 0.083)
         vib, gps, mag = (f.window(kind, te) for kind in ("vibration", "gps-glitch", "compass"))
         for n, t in enumerate(te):
             if self._silent(t):
@@ -290,7 +290,7 @@ class SimStreams:
             )  # fmt: skip
             out.append((t, ORDER["EKF_STATUS_REPORT"], msg))
         rate = self.rate_of("SYS_STATUS", cfg.health_rate / 2)
-        ts = self._stream_times(rate, t0, t1, 0.097) if rate > 0 else np.empty(0)
+        ts = self._stream_times(rate, t0, t1, 0.097)
         for t in ts:
             if not self._silent(t):
                 msg = mav.sys_status_encode(
