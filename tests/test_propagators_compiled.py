@@ -145,7 +145,8 @@ def test_the_pipeline_runs_the_kernel_and_analyze_says_the_same_with_the_referen
 
 def test_the_module_runs_as_python_without_cython_installed():
     """pip builds in an environment of its own: where it found no compiler, Cython is not
-    installed beside mavkin and the module's ``cython`` is mavkin's own stand-in."""
+    installed beside mavkin and the kernels' ``cython`` is mavkin's own stand-in (the
+    propagators, the conversions, the dead reckoning and the bias filter's arithmetic)."""
     import subprocess
     import sys
 
@@ -157,6 +158,12 @@ def test_the_module_runs_as_python_without_cython_installed():
         "for _ in range(55): g.step(0.0, 3.0, 0.0, 0.01)\n"
         "assert g.euler.singular and g.quats()['euler321'] is None and len(g.row()) == 16\n"
         "print(scalar.py_quat_to_attitude(*g.quats()['quat']))\n"
+        "from mavkin.kinematics import accelbias_kf as kf, navigation as nav\n"
+        "s = nav.StrapdownNavigator(); s.start((0, 0, 0), (0, 0, 0), 0.0)\n"
+        "s.step(0.1, (1.0, 0.0, 0.0, 0.0), (0.0, 0.0, -9.80665)); assert s.p == [0, 0, 0]\n"
+        "P = [1.0 if i % 10 == 0 else 0.0 for i in range(81)]\n"
+        "kf.py_propagate([0.0] * 9, P, [0.0] * 9, (0.0,) * 3, 1e-6, 0.0, 0.0)\n"
+        "assert P[0] == 1.0 + 1e-6\n"
     )
     r = subprocess.run([sys.executable, "-c", code], capture_output=True, text=True, timeout=60)
     assert r.returncode == 0, r.stderr
