@@ -224,7 +224,7 @@ def quat_to_attitude(q) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
     per-sample and batch statistics agree. Near pitch +-90 deg roll and yaw are what the
     rounding of ``q`` leaves; :func:`quat_to_euler` (``"321"``) gives the gimbal-lock
     convention instead (roll 0, yaw carrying the rotation)."""
-    q = np.asarray(q, dtype=float)
+    q = as_vectors(q, 4, "q")
     w, x, y, z = q[..., 0], q[..., 1], q[..., 2], q[..., 3]
     roll = np.arctan2(2 * (w * x + y * z), 1 - 2 * (x * x + y * y))
     pitch = np.arcsin(np.clip(2 * (w * y - z * x), -1.0, 1.0))

@@ -195,3 +195,8 @@ def test_the_batch_and_per_sample_quat_to_attitude_agree_even_at_the_gimbal_lock
     one = scalar.quat_to_attitude(*q.tolist())
     for b, s in zip(batch, one, strict=True):
         assert abs(math.remainder(float(b) - s, 2 * math.pi)) < 1e-12
+
+
+def test_quat_to_attitude_names_a_bad_shape():
+    with pytest.raises(ValueError, match=r"q must have shape \(\.\.\., 4\)"):
+        k.quat_to_attitude([1.0, 0.0, 0.0])
