@@ -13,7 +13,12 @@ and a one-hour log's wall time and peak memory.
    the log is read and ingested in a second process (``mavkin.split``); the row with
    ``jobs=1`` is everything in one process, for comparison. The garbage collector is
    tuned as ``mavkin analyze`` tunes it (``tune_gc``): this measures the command.
-3. A one-hour 50 Hz simulator tlog through ``mavkin analyze --json`` in a child process:
+3. ArduPilot's own DataFlash log of the SITL square (``copter_guided_square.BIN`` in
+   ``../shared/data``, or the file ``MAVKIN_BENCH_BIN`` names): ``analyze`` in one
+   process and as the command runs it, against a bare pymavlink pass over the same
+   record types (``DFReader_binary`` opened, then ``recv_match`` of the types mavkin
+   reads until the end), medians of 5 timed in turns. Goal: >= 1.0x.
+4. A one-hour 50 Hz simulator tlog through ``mavkin analyze --json`` in a child process:
    wall time and peak RSS (the child's VmHWM plus its ingestion process's). Goal:
    <= 10 s and <= 300 MB.
 
@@ -90,8 +95,66 @@ def gathering() -> None:
     )
 
 
+BIN = os.environ.get(
+    "MAVKIN_BENCH_BIN",
+    os.path.join(os.path.dirname(_HERE), "..", "shared", "data", "copter_guided_square.BIN"),
+)
+
+
+def against(path: str, bare) -> tuple[float, float, float, int]:
+    """Median seconds of ``analyze`` as the command runs it, of ``analyze`` in one
+    process and of ``bare()``, timed in turns; and how many processes the first used."""
+    jobs = os.cpu_count() or 1
+    m = median_times(
+        {
+            "analyze": lambda: analyze(path, progress=False, jobs=jobs),
+            "one process": lambda: analyze(path, progress=False, jobs=1),
+            "bare": bare,
+        },
+        repeat=5,
+    )
+    procs = analyze(path, progress=False, jobs=jobs)["timing"]["processes"]
+    return m["analyze"], m["one process"], m["bare"], procs
+
+
+def dataflash() -> None:
+    """analyze of a DataFlash log against a bare DFReader pass over the types it reads."""
+    import contextlib
+    import io
+
+    from mavkin.sources.dataflash_events import READ
+    from pymavlink import DFReader
+
+    if not os.path.isfile(BIN):
+        print(f"  no DataFlash log at {BIN}: the DataFlash row is not measured")
+        return
+    types = set(READ)
+
+    def bare():
+        with contextlib.redirect_stderr(io.StringIO()):  # its notes on the cut last record
+            r = DFReader.DFReader_binary(BIN, zero_time_base=True)
+            n = 0
+            while r.recv_match(type=types) is not None:
+                n += 1
+        return n
+
+    n = bare()
+    a, a1, b, procs = against(BIN, bare)
+    size = os.path.getsize(BIN) / 1e6
+    print(f"  {os.path.basename(BIN)} ({size:.1f} MB, {n:,} records of the types read):")
+    what = f"{procs} process{'es' if procs > 1 else ''}"
+    print(f"    mavkin analyze ({what}): {a:6.3f} s;  one process {a1:6.3f} s")
+    print(f"    pymavlink DFReader recv_match (bare): {b:6.3f} s")
+    print(f"    ratio analyze / bare pass: {b / a:.2f}x (goal >= 1.0x); one process {b / a1:.2f}x")
+    record(f"analyze of a DataFlash log ({what}), MB/s", size / a, "MB/s",
+           ratio=b / a, baseline="pymavlink DFReader recv_match", goal=">= 1.0x")  # fmt: skip
+    record("analyze of a DataFlash log in one process, MB/s", size / a1, "MB/s",
+           ratio=b / a1, baseline="pymavlink DFReader recv_match")  # fmt: skip
+
+
 def main() -> None:
     gathering()
+    dataflash()
     tmp = tempfile.mkdtemp()
     path = write(os.path.join(tmp, "ten.tlog"), MINUTES * 60)
     blob = b"".join(b for _, b in TlogSource(path).chunks())
@@ -104,16 +167,7 @@ def main() -> None:
     n = len(bare())
     tune_gc()  # as cmd_analyze does (the bare parse after it runs with it too)
     jobs = os.cpu_count() or 1
-    m = median_times(
-        {
-            "analyze": lambda: analyze(path, progress=False, jobs=jobs),
-            "one process": lambda: analyze(path, progress=False, jobs=1),
-            "bare": bare,
-        },
-        repeat=5,
-    )
-    a, a1, b = m["analyze"], m["one process"], m["bare"]
-    procs = analyze(path, progress=False, jobs=jobs)["timing"]["processes"]
+    a, a1, b, procs = against(path, bare)
     print(
         f"{jobs} cores; a {MINUTES:g}-minute simulator tlog, {n:,} frames, median of 5, timed in turns"
     )

@@ -31,9 +31,9 @@ def analyze(
 
     ``batch`` False runs the live service's streaming statistics instead of the deferred
     ones (the same numbers, slower: tests/test_batch.py compares them). ``jobs`` >= 2
-    reads and ingests the log in a second process, where the machine has two cores
-    (:mod:`mavkin.split`: the same result, sooner; ``mavkin analyze`` does by default);
-    1 does everything in this one."""
+    reads and ingests the log in a second process, where the machine has two cores and
+    the source's reading is worth it (:mod:`mavkin.split`: the same result, sooner;
+    ``mavkin analyze`` does by default); 1 does everything in this one."""
     if not os.path.isfile(path):
         raise SourceError(f"no such log file: {path!r}")
     source = open_source(path)
@@ -56,7 +56,7 @@ def analyze(
         if p is not None:
             show(*p)
 
-    split = jobs >= 2 and can_split()
+    split = jobs >= 2 and can_split() and source.splits
     reader_rss = None
     t0 = time.perf_counter()
     try:

@@ -26,6 +26,9 @@ class Source:
     name: str = "source"
     kind: str = "mavlink"
     live: bool = False
+    # whether reading this log in a second process (``analyze --jobs``) pays: not where
+    # reading costs less than handing its events over a pipe
+    splits: bool = True
 
     def chunks(self) -> Iterator[tuple[float, bytes] | Event]:
         """``(t_host, bytes)`` as received; a live link may interleave LinkStatus events."""

@@ -1,133 +1,55 @@
-"""ArduPilot DataFlash logs (``.bin``), read with pymavlink's DFReader and mapped onto
-the same events as MAVLink: IMU -> ImuSample (with the latest MAG), ATT ->
-AttitudeReport, GPS -> GpsFix, SIM -> Truth. Times from ``TimeUS``."""
+"""ArduPilot DataFlash logs (``.bin``), indexed by pymavlink and decoded a column at a
+time (:mod:`mavkin.sources.dataflash_records`), mapped onto the same events as MAVLink:
+IMU -> ImuSample (with the latest MAG), ATT / AHR2 -> AttitudeReport, GPS -> GpsFix,
+SIM -> Truth, MSG / VIBE / XKF4 -> the autopilot's reports. Times from each record's
+own ``TimeUS`` (``TimeMS`` in older logs)."""
 
 from __future__ import annotations
 
 import contextlib
 import io
 import logging
-import math
 import os
-import re
 import sys
 import threading
 from collections.abc import Iterator
 
-from mavkin.events import (
-    AttitudeReport,
-    EkfStatus,
-    Event,
-    GpsFix,
-    Heartbeat,
-    ImuSample,
-    StatusText,
-    Truth,
-    VibrationReport,
-)
+import numpy as np
+from mavkin.events import Event, Heartbeat
 from mavkin.sources.base import Source, SourceError
+from mavkin.sources.dataflash_events import COMPID, READ, SYSID, Carry, window_events
+from mavkin.sources.dataflash_records import FormatError, Layout, LogIndex, Records, index_log
 
-DEG = math.pi / 180.0
 log = logging.getLogger("mavkin.dataflash")
-SYSID, COMPID = 1, 1
-
-
-REPORTS = frozenset({"MSG", "VIBE", "XKF4"})
-# The firmware's first MSG names it ("ArduCopter V4.7.0-dev", "APM:Copter V3.3"): the
-# vehicle's MAV_TYPE, as its HEARTBEAT would say (a copter as a quadrotor; its frame
-# class is in FRAME_CLASS, which older logs lack)
-FIRMWARE_TYPES = (
-    (re.compile(r"^(ArduCopter|APM:Copter|ArduHeli)\b"), 2),
-    (re.compile(r"^(ArduPlane|APM:Plane)\b"), 1),
-    (re.compile(r"^(ArduRover|APM:Rover|Rover)\b"), 10),
-    (re.compile(r"^(ArduSub|APM:Sub)\b"), 12),
-    (re.compile(r"^(Blimp)\b"), 7),
-)
-
-
-def firmware_type(text: str) -> int | None:
-    """MAV_TYPE from a firmware banner MSG, or None when the text is not one."""
-    for pattern, mav_type in FIRMWARE_TYPES:
-        if pattern.match(text):
-            return mav_type
-    return None
-
-
-# XKF4.SS (the EKF's nav_filter_status bits) -> EKF_STATUS_FLAGS: bits 0-9 are the same
-_SS_GLITCHING, _SS_INITIALISED = 1 << 14, 1 << 16
-
-
-def _report(kind: str, m, t: float):
-    """The autopilot's health records as the events MAVLink gives: MSG -> StatusText,
-    VIBE (IMU 0) -> VibrationReport, XKF4 (core 0) -> EkfStatus."""
-    if kind == "MSG":
-        return StatusText(SYSID, COMPID, t, t, int(getattr(m, "Sev", 6)), str(m.Message))
-    if kind == "VIBE" and getattr(m, "IMU", 0) == 0:
-        clips = (int(getattr(m, "Clip", 0)), 0, 0)
-        if hasattr(m, "Clip0"):  # older logs: one count per accelerometer
-            clips = (int(m.Clip0), int(m.Clip1), int(m.Clip2))
-        return VibrationReport(SYSID, COMPID, t, t, (m.VibeX, m.VibeY, m.VibeZ), clips)
-    if kind == "XKF4" and getattr(m, "C", 0) == 0:
-        ss = int(getattr(m, "SS", 0))
-        flags = (ss & 0x3FF) | (32768 if ss & _SS_GLITCHING else 0)
-        flags |= 0 if ss & _SS_INITIALISED else 1024
-        return EkfStatus(SYSID, COMPID, t, t, flags, m.SV, m.SP, m.SH, m.SM, getattr(m, "SVT", 0.0))
-    return None
-
-
-def _t(m, kind: str) -> float | None:
-    """A record's boot time, s. ``TimeUS`` where the log has it; older logs (ArduCopter
-    3.3 and before) have ``TimeMS``, except GPS, whose ``TimeMS`` is the GPS time of week
-    and whose boot time is ``T``: read as boot time, each fix would jump the clock by
-    days and make every IMU record after it a reboot."""
-    us = getattr(m, "TimeUS", None)
-    if us is not None:
-        return us * 1e-6
-    if kind == "GPS":
-        ms = getattr(m, "T", None)
-        return ms * 1e-3 if ms is not None else None
-    ms = getattr(m, "TimeMS", None)
-    return ms * 1e-3 if ms is not None else None
-
-
-_SKIPPED = re.compile(r"Skipped (\d+) bad bytes in log at offset (\d+)")
+WINDOW = 1 << 20  # bytes of log decoded at once: the bound on what is held decoded
 
 
 class _ReaderNoise(io.TextIOBase):
-    """DFReader prints what it skips (a line per bad byte, then a summary) to stderr, and a
-    few warnings to stdout: caught here, so that neither floods the terminal nor reaches
-    ``analyze --json``'s output, and counted."""
+    """What pymavlink prints while it indexes a log (a "bad header" line per byte where
+    no record starts, format warnings): caught here, so that it neither floods the
+    terminal nor reaches ``analyze --json``'s output, and counted."""
 
     def __init__(self) -> None:
-        self.skipped_bytes = 0
-        self.skips = 0
-        self.first_at: int | None = None
-        self.bad_headers = 0  # from the indexer, which reads the whole file first
+        self.bad_headers = 0
 
     def write(self, text: str) -> int:
         self.bad_headers += text.count("bad header")
-        for m in _SKIPPED.finditer(text):
-            self.skipped_bytes += int(m.group(1))
-            self.skips += 1
-            if self.first_at is None:
-                self.first_at = int(m.group(2))
         return len(text)
 
 
-def _end_of_whole_records(r, size: int) -> int:
-    """Where the last whole record ends, from DFReader's index of record starts (its
-    ``offset`` at the end of a read is not that: with an index it jumps to the end)."""
+def _end_of_whole_records(ix: LogIndex, size: int) -> int:
+    """Where the last whole record ends, from the index of record starts."""
     try:
-        start, mtype = max((r.offsets[t][r.counts[t] - 1], t) for t in range(256) if r.counts[t])
-        length = r.formats[mtype].len
-    except (AttributeError, KeyError, IndexError, ValueError, TypeError):
+        start, mtype = max((ix.offsets[t][-1], t) for t in range(256) if ix.count(t))
+        length = ix.formats[mtype].len
+    except (KeyError, ValueError):
         return size  # no index to judge by: say nothing
     return start + length if start + length <= size else start
 
 
 @contextlib.contextmanager
 def _fd2_to(sink: _ReaderNoise):
-    """pymavlink's C indexer writes "bad header" lines to file descriptor 2 itself: while
+    """pymavlink's compiled indexer writes "bad header" lines to file descriptor 2 itself: while
     it runs (once, when the log is opened), fd 2 goes to a file whose lines are counted."""
     import tempfile
 
@@ -146,13 +68,18 @@ def _fd2_to(sink: _ReaderNoise):
 
 
 class DataFlashSource(Source):
+    """A DataFlash log's records of the types in ``READ``, as events in file order.
+
+    DFReader indexes the log when it is opened; each ``WINDOW`` of the file is then
+    decoded a column at a time (:mod:`mavkin.sources.dataflash_records`), its events
+    made per type and put back in file order."""
+
     name = "dataflash"
     kind = "events"
     live = False
+    splits = False  # decoded a column at a time: cheaper here than sent over a pipe
 
     def __init__(self, path: str) -> None:
-        from pymavlink import DFReader
-
         self.path = path
         self.size = os.path.getsize(path)
         self._noise = _ReaderNoise()
@@ -162,30 +89,54 @@ class DataFlashSource(Source):
                 contextlib.redirect_stdout(self._noise),
                 contextlib.redirect_stderr(self._noise),
             ):
-                self._reader = DFReader.DFReader_binary(path, zero_time_base=True)
-        except Exception as exc:  # DFReader raises many kinds on garbage
+                self._index = index_log(path)
+        except Exception as exc:  # the indexer and DFReader raise many kinds on garbage
             raise SourceError(f"cannot read DataFlash log {path!r}: {exc}") from None
+        ix = self._index
         self._closed = threading.Event()
         self.pos = 0
-        self._records: dict[str, int] = {}  # DataFlash has at most 256 record types
+        self._bad_formats: list[str] = []
+        self._layouts: dict[str, Layout] = {}
+        self._offsets: dict[str, np.ndarray] = {}
+        for name in READ:
+            mtype = ix.name_to_id.get(name)
+            if mtype is None or not ix.count(mtype):
+                continue
+            try:
+                self._layouts[name] = Layout.of(ix.formats[mtype])
+            except FormatError as exc:  # that type is lost, the rest of the log is not
+                self._bad_formats.append(str(exc))
+                continue
+            self._offsets[name] = np.asarray(ix.offsets[mtype], dtype=np.int64)
+        self._records = {}
+        for t in range(256):
+            if ix.count(t) and t in ix.formats:
+                fmt = ix.formats[t]
+                # a record cut short by the end of the file is indexed, not read
+                n = ix.count(t) - (ix.offsets[t][-1] + fmt.len > self.size)
+                if n:
+                    self._records[fmt.name] = n
         self._stopped: tuple[int, str] | None = None
+        self._skips = _gaps(ix, self.size)
 
     def records(self) -> dict[str, int]:
+        """Records in the log by type, most first (DFReader's index counts them all)."""
         return dict(sorted(self._records.items(), key=lambda kv: -kv[1]))
 
     def damage(self) -> dict | None:
-        n = self._noise
-        if self._stopped is None and not n.skips and not n.bad_headers:
+        skipped, skips, first_at = self._skips
+        bad_headers = self._noise.bad_headers
+        if self._stopped is None and not skips and not bad_headers and not self._bad_formats:
             return None
         out: dict = {"size": self.size}
         if self._stopped is not None:
             out["stopped_at"], out["reason"] = self._stopped
-        if n.skips:
-            out["skipped_bytes"], out["skips"], out["first_skip_at"] = (
-                n.skipped_bytes, n.skips, n.first_at,
-            )  # fmt: skip
-        if n.bad_headers:
-            out["bad_headers"] = n.bad_headers  # bytes where no record could start
+        if skips:
+            out["skipped_bytes"], out["skips"], out["first_skip_at"] = skipped, skips, first_at
+        if bad_headers:
+            out["bad_headers"] = bad_headers  # bytes where no record could start
+        if self._bad_formats:
+            out["bad_formats"] = list(self._bad_formats)
         return out
 
     def _stop(self, at: int, reason: str, level: int = logging.WARNING) -> None:
@@ -194,96 +145,31 @@ class DataFlashSource(Source):
                 self.path, at, self.size, reason)  # fmt: skip
 
     def events(self) -> Iterator[Event]:
-        r = self._reader
-        noise = self._noise
-        mag = None
-        last_t = None
-        typed = False  # a firmware MSG told the vehicle's type
         yield Heartbeat(SYSID, COMPID, 0.0, 0.0, 0, 3, 0, 0, 0, 3)
-        while not self._closed.is_set():
-            try:
-                with contextlib.redirect_stdout(noise), contextlib.redirect_stderr(noise):
-                    m = r.recv_msg()
-            except Exception as exc:  # a damaged record: DFReader cannot go on past it
-                self._stop(int(getattr(r, "offset", self.pos)), f"{type(exc).__name__}: {exc}")
+        data = self._index.data
+        state = Carry()
+        for lo in range(0, self.size, WINDOW):
+            if self._closed.is_set():
                 break
-            if m is None:
-                end = _end_of_whole_records(r, self.size)
-                if end < self.size:  # the last record is cut short: a truncated file
-                    # as logs stopped by a power-off are: said, not warned about
-                    self._stop(
-                        end,
-                        f"the log ends inside a record (the last {self.size - end} bytes)",
-                        logging.INFO,
-                    )
-                break
-            self.pos = getattr(r, "offset", self.pos)
-            kind = m.get_type()
-            self._records[kind] = self._records.get(kind, 0) + 1
-            if kind == "MSG" and not typed:
-                mav_type = firmware_type(str(m.Message))
-                if mav_type is not None:  # the vehicle's type, as a heartbeat tells it
-                    typed = True
-                    at = last_t or 0.0  # the banner comes first, often before any time
-                    yield Heartbeat(SYSID, COMPID, at, at, mav_type, 3, 0, 0, 0, 3)
-            t = _t(m, kind)
-            if t is None:
-                if kind != "MSG" or last_t is None:
-                    continue
-                t = last_t  # an old log's MSG has no time: it comes when it is written
-            last_t = t
-            t_host = t
-            if kind == "MAG" and getattr(m, "I", 0) == 0:
-                mag = (m.MagX * 1e-3, m.MagY * 1e-3, m.MagZ * 1e-3)
-            elif kind == "IMU" and getattr(m, "I", 0) == 0:
-                yield ImuSample(
-                    SYSID,
-                    COMPID,
-                    t,
-                    t_host,
-                    (m.GyrX, m.GyrY, m.GyrZ),
-                    (m.AccX, m.AccY, m.AccZ),
-                    mag,
-                    0,
-                    "IMU",
-                )
-            elif kind in ("ATT", "AHR2"):  # the EKF's attitude, the onboard DCM's
-                yield AttitudeReport(
-                    SYSID, COMPID, t, t_host, m.Roll * DEG, m.Pitch * DEG, m.Yaw * DEG,
-                    (0.0, 0.0, 0.0), None, "ATTITUDE" if kind == "ATT" else "AHR2",
-                )  # fmt: skip
-            elif kind == "GPS" and getattr(m, "I", 0) == 0:
-                spd, crs = m.Spd, m.GCrs * DEG
-                vz = getattr(m, "VZ", None)
-                yield GpsFix(
-                    SYSID, COMPID, t, t_host, m.Lat * DEG, m.Lng * DEG, m.Alt,
-                    (spd * math.cos(crs), spd * math.sin(crs), vz), spd, crs, int(m.Status),
-                    None, None, getattr(m, "NSats", None), "GPS", t,
-                )  # fmt: skip
-            elif kind in REPORTS:
-                ev = _report(kind, m, t)
-                if ev is not None:
-                    yield ev
-            elif kind == "SIM":
-                lat = getattr(m, "Lat", 0.0) * DEG
-                lng = getattr(m, "Lng", 0.0) * DEG
-                yield Truth(
-                    SYSID,
-                    COMPID,
-                    t,
-                    t_host,
-                    m.Roll * DEG,
-                    m.Pitch * DEG,
-                    m.Yaw * DEG,
-                    None,
-                    None,
-                    None,
-                    lat,
-                    lng,
-                    getattr(m, "Alt", None),
-                    None,
-                    "SIM",
-                )
+            hi = lo + WINDOW
+            window = {}
+            for name, offs in self._offsets.items():
+                a, b = np.searchsorted(offs, (lo, hi))
+                if b > a:
+                    window[name] = Records.read(self._layouts[name], data, offs[a:b])
+            for ev in window_events(window, state):
+                if self._closed.is_set():
+                    break
+                yield ev
+            self.pos = min(hi, self.size)
+        end = _end_of_whole_records(self._index, self.size)
+        if end < self.size and not self._closed.is_set():
+            # the last record cut short, as a log stopped by a power-off is: said, not
+            # warned about
+            self._stop(
+                end, f"the log ends inside a record (the last {self.size - end} bytes)",
+                logging.INFO,
+            )  # fmt: skip
         self.pos = self.size
 
     def progress(self) -> tuple[float, float]:
@@ -291,3 +177,32 @@ class DataFlashSource(Source):
 
     def close(self) -> None:
         self._closed.set()
+
+
+def _gaps(ix: LogIndex, size: int) -> tuple[int, int, int | None]:
+    """Bytes between indexed records (damage passed over): how many, in how many places,
+    where the first is. Garbage in the last 528 bytes is not counted, as DFReader does
+    not count it (APM logs often end in it)."""
+    kinds = [t for t in range(256) if ix.count(t) and t in ix.formats]
+    whole = sum(ix.count(t) * ix.formats[t].len for t in kinds)
+    first = min((ix.offsets[t][0] for t in kinds), default=0)
+    last = max((ix.offsets[t][-1] + ix.formats[t].len for t in kinds), default=0)
+    if first == 0 and whole == last:
+        return 0, 0, None  # the records follow one another from the first byte: no gap
+    starts, ends = [], []
+    for t in range(256):
+        if ix.count(t) and t in ix.formats:
+            o = np.asarray(ix.offsets[t], dtype=np.int64)
+            starts.append(o)
+            ends.append(o + ix.formats[t].len)
+    if not starts:
+        return 0, 0, None
+    s = np.concatenate(starts)
+    order = np.argsort(s, kind="stable")
+    s, e = s[order], np.concatenate(ends)[order]
+    gap = s[1:] - e[:-1]
+    where = (gap > 0) & (size - s[1:] >= 528)
+    first = s[0] if s[0] > 0 else None  # bytes before the first record
+    n, skipped = int(where.sum()) + (first is not None), int(gap[where].sum()) + int(first or 0)
+    first_at = 0 if first is not None else (int(e[:-1][where][0]) if n else None)
+    return skipped, n, first_at

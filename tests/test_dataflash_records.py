@@ -1,0 +1,110 @@
+"""The column decoder of DataFlash records against pymavlink's DFReader, record by
+record, on every shared DataFlash log; and the source's windows, gaps and counts."""
+
+from __future__ import annotations
+
+import contextlib
+import io
+import math
+import random
+
+import numpy as np
+import pytest
+from mavkin.events import ImuSample
+from mavkin.sources import dataflash as D
+from mavkin.sources.dataflash_events import READ
+from mavkin.sources.dataflash_records import FormatError, Layout, Records, index_log
+from pymavlink import DFReader
+
+from .conftest import shared_log
+from .logwriters import write_dataflash
+
+BINS = [
+    "copter_guided_square.BIN",
+    "copter_real_ardudiscuss_pixhawk_althold_fall.bin",
+    "copter_real_ardudiscuss_pixhawk_althold_hover.bin",
+    "copter_real_dronekit_la_log171.bin",
+]
+
+
+def _same(a, b) -> bool:
+    if isinstance(a, float) and isinstance(b, float) and math.isnan(a) and math.isnan(b):
+        return True
+    return type(a) is type(b) and a == b
+
+
+@pytest.mark.parametrize("log", BINS)
+def test_every_column_mavkin_reads_is_dfreaders_value_bit_for_bit(log):
+    path = shared_log(log)
+    with contextlib.redirect_stderr(io.StringIO()), contextlib.redirect_stdout(io.StringIO()):
+        r = DFReader.DFReader_binary(path, zero_time_base=True)
+        theirs: dict[str, list] = {t: [] for t in READ}
+        while (m := r.recv_match(type=set(READ))) is not None:
+            if m.get_type() in theirs:
+                theirs[m.get_type()].append(m)
+    ix = index_log(path)
+    checked = 0
+    for name, msgs in theirs.items():
+        if not msgs:
+            continue
+        mtype = ix.name_to_id[name]
+        rec = Records.read(Layout.of(ix.formats[mtype]), ix.data, np.asarray(ix.offsets[mtype]))
+        assert len(rec) >= len(msgs) >= len(rec) - 1  # a last record cut short is not read
+        for col in ix.formats[mtype].columns:
+            ours = rec.column(col)[: len(msgs)]
+            pairs = enumerate(zip(ours, msgs, strict=True))
+            bad = [i for i, (a, m) in pairs if not _same(a, getattr(m, col))]
+            assert not bad, (name, col, bad[:3], ours[bad[0]], getattr(msgs[bad[0]], col))
+            checked += len(msgs)
+    assert checked > 10_000
+
+
+def test_a_format_the_decoder_cannot_lay_out_is_named():
+    class Fmt:
+        name, columns = "XYZ", ["TimeUS", "A"]
+
+        def __init__(self, fmt, length):
+            self.format, self.len = fmt, length
+
+    assert Layout.of(Fmt("Qf", 3 + 12)).dtype.itemsize == 12
+    with pytest.raises(FormatError, match="XYZ: its fields take 12 bytes, its FMT says 13"):
+        Layout.of(Fmt("Qf", 3 + 13))
+    with pytest.raises(FormatError, match="'j' is unknown"):
+        Layout.of(Fmt("Qj", 3 + 12))
+
+
+def test_the_windows_give_the_events_one_pass_gives(tmp_path, monkeypatch):
+    """Decoded a small window at a time (records, and the magnetometer an IMU sample
+    carries, straddling the windows' edges) or whole: the same events, in file order."""
+    path = write_dataflash(tmp_path / "w.bin", seconds=20)
+    whole = list(D.DataFlashSource(str(path)).events())
+    monkeypatch.setattr(D, "WINDOW", 997)  # not a multiple of any record's length
+    windowed = list(D.DataFlashSource(str(path)).events())
+    assert len(windowed) == len(whole) > 2000
+    assert windowed == whole
+    # each IMU sample carries the MAG record written just before it, as DFReader reads it
+    r = DFReader.DFReader_binary(str(path), zero_time_base=True)
+    mags = []
+    while (m := r.recv_match(type={"MAG"})) is not None:
+        if m.get_type() == "MAG":
+            mags.append((m.MagX * 1e-3, m.MagY * 1e-3, m.MagZ * 1e-3))
+    assert [e.mag for e in whole if isinstance(e, ImuSample)] == mags
+
+
+def test_a_stretch_of_damage_is_counted_where_it_is(tmp_path):
+    path = write_dataflash(tmp_path / "w.bin", seconds=20)
+    data = bytearray(open(path, "rb").read())
+    whole = D.DataFlashSource(str(path))
+    assert whole.damage() is None
+    rng = random.Random(2)
+    at = len(data) // 2
+    data[at : at + 300] = bytes(rng.randrange(256) for _ in range(300))
+    bad = tmp_path / "bad.bin"
+    bad.write_bytes(bytes(data))
+    src = D.DataFlashSource(str(bad))
+    n = sum(1 for _ in src.events())
+    d = src.damage()
+    # the noise's bytes, give or take the records it broke (no record is over 60 bytes)
+    assert d["skips"] >= 1 and abs(d["first_skip_at"] - at) <= 60
+    assert abs(d["skipped_bytes"] - 300) <= 60 * d["skips"]
+    assert n > 0.95 * sum(1 for _ in whole.events())
