@@ -38,6 +38,10 @@ from dataclasses import dataclass
 
 from mavkin.vehicle.evidence import GPS_JUMP_M, Evidence
 from mavkin.vehicle.refusals import COMPASS_REFUSED
+from mavkin.vehicle.silence import AP_MISSING, GPS_MISSING, IMU_MISSING
+
+# silence alerts, and the one rule whose evidence explains that stream stopping
+SILENCES = {GPS_MISSING: "gps_glitch", IMU_MISSING: "imu", AP_MISSING: None}
 
 VIBRATION_TEXT = re.compile(r"vibration compensation (on|off)", re.I)
 LANE_TEXT = re.compile(r"lane switch|switching to lane|primary changed", re.I)
@@ -278,6 +282,16 @@ def diagnose(alert: dict, ev: Evidence, now: float, s: DiagnosisSettings, active
         who = None
     name = WHO.get(who, "one of the two estimates")
     cause = None
+    if alert.get("axis") in SILENCES:
+        # a stream that stopped degrades no estimate: its cause is only what would stop
+        # that stream, and only when the evidence says so
+        rule = SILENCES[alert["axis"]]
+        if rule in by_cause:
+            cause = f"{LABELS[rule]} at the time"
+        return {
+            "cause": cause,
+            "evidence": [f.as_dict() for f in by_cause.get(rule, [])][:MAX_EVIDENCE],
+        }
     if alert.get("axis") == COMPASS_REFUSED:
         # no estimate is degraded (the refusal is what keeps ours whole): what is wrong
         cause = "mavkin's estimate refuses the compass"

@@ -11,6 +11,8 @@ from dataclasses import dataclass
 
 from mavkin.vehicle.compare import AXES
 
+EPISODE_GAP_S = 30.0  # silences of one kind closer than this are one episode, one alert
+
 
 @dataclass
 class AlertSettings:
@@ -49,6 +51,8 @@ class DivergenceMonitor:
         self.closed_total = 0
         # explain(alert, t) -> fields to add as a divergence alert starts and as it ends
         self.explain: Callable[[dict, float], dict] | None = None
+        self._last_silence: dict[str, dict] = {}  # by kind, the latest silence alert
+        self._spell: dict[str, tuple[float, float]] = {}  # open: (since, silent_s before)
 
     def update(
         self, t: float, err: tuple[float, float, float], context=None, sigmas=None
@@ -119,26 +123,40 @@ class DivergenceMonitor:
         return out
 
     def raise_silence(self, axis: str, t: float, since: float) -> tuple[str, dict] | None:
+        """A stream silent since ``since`` (session s), seen at ``t``. A silence within
+        ``EPISODE_GAP_S`` of the end of the last one of its kind is the same episode: that
+        alert opens again and counts it (``count``), its ``silent_s`` the sum."""
         if axis in self.active:
             return None
-        cur = {
-            "start_s": since,
-            "end_s": None,
-            "axis": axis,
-            "peak_deg": None,
-            "silent_s": round(t - since, 3),
-        }
+        cur = self._last_silence.get(axis)
+        if cur is not None and cur["end_s"] is not None and since - cur["end_s"] <= EPISODE_GAP_S:
+            self.closed.remove(cur)
+            self.closed_total -= 1
+            cur["end_s"] = None
+            cur["count"] += 1
+        else:
+            cur = {
+                "start_s": since,
+                "end_s": None,
+                "axis": axis,
+                "peak_deg": None,
+                "silent_s": 0.0,
+                "count": 1,
+            }
+        self._spell[axis] = (since, cur["silent_s"])
+        cur["silent_s"] = round(cur["silent_s"] + t - since, 3)
         if self.explain is not None:
             cur.update(self.explain(cur, t))
-        self.active[axis] = cur
+        self.active[axis] = self._last_silence[axis] = cur
         return ("start", dict(cur))
 
     def clear_silence(self, axis: str, t: float) -> tuple[str, dict] | None:
         cur = self.active.pop(axis, None)
         if cur is None:
             return None
+        since, before = self._spell.pop(axis, (cur["start_s"], 0.0))
         cur["end_s"] = t
-        cur["silent_s"] = round(t - cur["start_s"], 3)
+        cur["silent_s"] = round(before + t - since, 3)
         if self.explain is not None:
             cur.update(self.explain(cur, t))
         self._close(cur)

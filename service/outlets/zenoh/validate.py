@@ -23,7 +23,8 @@ _CLASSES = {
     if isinstance(c, type) and issubclass(c, u.Update) and c is not u.Update
 }
 # the alert's own fields, flattened into its payload (AlertUpdate.build_payload)
-_ALERT = {"axis": str, "start_s": float, "end_s": float, "peak_deg": float, "silent_s": float}
+_ALERT = {"axis": str, "start_s": float, "end_s": float, "peak_deg": float, "silent_s": float,
+          "count": int}  # fmt: skip
 _MAX_NUMBERS = 64  # a tuple field is a few numbers: a long list is no vector of ours
 
 
