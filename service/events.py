@@ -85,6 +85,7 @@ class GpsFix(Event):
     satellites: int | None
     source: str
     fix_time: float | None = None
+    hdop: float | None = None  # horizontal dilution of precision, when sent
 
 
 @dataclass(slots=True)
@@ -233,6 +234,39 @@ class SensorHealth(Event):
     health: int
 
 
+@dataclass(slots=True)
+class FlightMode(Event):
+    """The autopilot's flight mode and armed state where a log says them in records of
+    their own (DataFlash MODE, EV and ARM; ULog vehicle_status); over MAVLink they come
+    in the HEARTBEAT. ``mode`` is the autopilot's number (ArduPilot's custom mode, PX4's
+    nav_state), ``name`` its name; None where a record says only the other half."""
+
+    mode: int | None
+    name: str | None
+    armed: bool | None
+
+
+@dataclass(slots=True)
+class Battery(Event):
+    """The main battery (SYS_STATUS, BATTERY_STATUS, DataFlash BAT or CURR, ULog
+    battery_status): ``voltage`` V, ``current`` A, ``consumed_mah`` since boot,
+    ``remaining_pct`` 0-100; each None where the message does not say it."""
+
+    voltage: float | None
+    current: float | None
+    consumed_mah: float | None
+    remaining_pct: float | None
+
+
+@dataclass(slots=True)
+class Firmware(Event):
+    """What the autopilot's firmware says it is (AUTOPILOT_VERSION, DataFlash VER, ULog
+    ``sys_name`` and ``ver_sw_release``), as text, e.g. "ArduCopter 4.5.7"."""
+
+    text: str
+
+
 AUTOPILOT_REPORTS = (StatusText, VibrationReport, EkfStatus, SensorHealth)
+FLIGHT_FACTS = (FlightMode, Battery, Firmware)
 
 ESTIMATOR_EVENTS = (ImuSample, AttitudeReport, GpsFix, GlobalPosition, Speed, Truth)

@@ -286,6 +286,7 @@
       dd.textContent = v;
       dl.append(dt, dd);
     }
+    window.mavkinFlight.render($("flight"), st.flight);
     const o = m.dead_reckoning && m.dead_reckoning.outage;
     $("outage-result").textContent = o
       ? `last drill: ${o.seconds} s from ${fmt(o.start_s)} s, planar DR ${fmt(o.error_m)} m off after ${fmt(o.distance_m, 0)} m`

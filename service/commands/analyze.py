@@ -10,6 +10,7 @@ import os
 import time
 
 from mavkin.commands.progress import ProgressBar
+from mavkin.outlets.report.flight import flight_lines, health_lines
 from mavkin.outlets.report.summary import bad_crc_line
 from mavkin.session import Session
 from mavkin.sources import SourceError, open_source
@@ -182,6 +183,8 @@ def format_table(report: dict) -> str:
             f"vehicle {v['sysid']} (autopilot compid {v['autopilot_compid']}, type {v['vehicle_type']}): "
             f"{len(v['segments'])} segment(s), {v['reboots']} reboot(s)"
         )
+        lines.extend(f"  {line}" for line in flight_lines(v["summary"]))
+        lines.extend(f"  {line}" for line in health_lines(v["autopilot_health"]))
         lag = a.get("mag_delay_s")
         lines.append(
             f"  IMU: {a['imu_source']} at {a['imu_rate_hz']:.1f} Hz; heading reference {a['declination_source']}"
@@ -241,10 +244,13 @@ def format_table(report: dict) -> str:
         for al in v["alerts"][:LISTED]:
             end = f"{al['end_s']:.1f}" if al.get("end_s") is not None else "open"
             # a divergence has its peak; a silence (a stream stopped) its length
-            size = (
-                f"peak {al['peak_deg']:.2f} deg" if al.get("peak_deg") is not None
-                else f"silent {al['silent_s']:.1f} s" if al.get("silent_s") is not None else ""
-            )  # fmt: skip
+            size = ""
+            if al.get("peak_deg") is not None:
+                size = f"peak {al['peak_deg']:.2f} deg"
+            elif al.get("silent_s") is not None:
+                word = "silent" if al["axis"].endswith("_missing") else "for"
+                n = al.get("count") or 1
+                size = f"{word} {al['silent_s']:.1f} s" + (f" in {n} spells" if n > 1 else "")
             lines.append(f"    {al['axis']:<28} {al['start_s']:8.1f} .. {end}  {size}".rstrip())
             if al.get("cause"):
                 lines.append(f"      cause: {al['cause']}")

@@ -200,14 +200,14 @@ HANDLERS[msgid] = global_pos
 
 msgid, dec_gps = decoder(
     "GPS_RAW_INT", "time_usec", "fix_type", "lat", "lon", "alt", "vel", "cog", "satellites_visible",
-    "h_acc", "v_acc",
+    "h_acc", "v_acc", "eph",
 )  # fmt: skip
 
 
 def gps_raw(
     ing: Ingestor, payload: bytes, sysid: int, compid: int, t_host: float, veh, out: list
 ) -> None:
-    us, fix, lat, lon, alt, vel, cog, sats, hacc, vacc = dec_gps(payload)
+    us, fix, lat, lon, alt, vel, cog, sats, hacc, vacc, eph = dec_gps(payload)
     if abs(lat) > 900_000_000 or abs(lon) > 1_800_000_000:
         return ing.reject("GPS_RAW_INT", "out of range")
     # GPS_RAW_INT.time_usec is the receiver's clock (UNIX time on ArduPilot,
@@ -222,7 +222,7 @@ def gps_raw(
     ev = GpsFix(
         sysid, compid, t, t_host, lat * DEGE7, lon * DEGE7, alt * 1e-3, vel_ned, gs, course, fix,
         hacc * 1e-3 if hacc else None, vacc * 1e-3 if vacc else None, None if sats == 255 else sats,
-        "GPS_RAW_INT", us * 1e-6 if us else None,
+        "GPS_RAW_INT", us * 1e-6 if us else None, None if eph == UINT16_MAX else eph * 0.01,
     )  # fmt: skip
     ing.emit(veh, "GPS_RAW_INT", ev, out)
 

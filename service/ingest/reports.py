@@ -1,17 +1,19 @@
 """Handlers for what the autopilot says of itself: STATUSTEXT (chunks joined),
-VIBRATION, EKF_STATUS_REPORT and SYS_STATUS as typed events (:mod:`mavkin.events`), and
-AUTOPILOT_VERSION, which only sets the vehicle's firmware and so its quirks.
+VIBRATION, EKF_STATUS_REPORT, SYS_STATUS (sensor health and the battery) and
+BATTERY_STATUS as typed events (:mod:`mavkin.events`), and AUTOPILOT_VERSION, which
+sets the vehicle's firmware (and so its quirks) and says it.
 
 They register in :data:`mavkin.ingest.handlers.HANDLERS` like the estimator messages and
 are taken from the vehicle's autopilot only. None of them feeds an estimator: they are
-the evidence that the diagnosis of an alert (:mod:`mavkin.vehicle.diagnosis`) weighs.
+the evidence that the diagnosis of an alert (:mod:`mavkin.vehicle.diagnosis`) weighs,
+and the facts of the flight summary (:mod:`mavkin.vehicle.flight`).
 """
 
 from __future__ import annotations
 
 from typing import TYPE_CHECKING
 
-from mavkin.events import EkfStatus, SensorHealth, StatusText, VibrationReport
+from mavkin.events import Battery, EkfStatus, Firmware, SensorHealth, StatusText, VibrationReport
 from mavkin.ingest.checks import finite
 from mavkin.ingest.handlers import HANDLERS
 from mavkin.mavlink.decode import decoder
@@ -21,8 +23,10 @@ if TYPE_CHECKING:
     from mavkin.ingest.ingestor import Ingestor
 
 REPORT_MSGS = frozenset(
-    {"STATUSTEXT", "VIBRATION", "EKF_STATUS_REPORT", "SYS_STATUS", "AUTOPILOT_VERSION"}
-)
+    {"STATUSTEXT", "VIBRATION", "EKF_STATUS_REPORT", "SYS_STATUS", "AUTOPILOT_VERSION",
+     "BATTERY_STATUS"}
+)  # fmt: skip
+UINT16_MAX = 0xFFFF
 TEXT_LEN = 50  # STATUSTEXT.text: a chunk shorter than this (NUL-terminated) is the last
 MAX_CHUNKS = 20  # a long text of more chunks than this is cut (ArduPilot sends at most a few)
 
@@ -133,18 +137,30 @@ HANDLERS[msgid] = ekf_status
 
 msgid, dec_sys = decoder(
     "SYS_STATUS", "onboard_control_sensors_present", "onboard_control_sensors_enabled",
-    "onboard_control_sensors_health",
+    "onboard_control_sensors_health", "voltage_battery", "current_battery", "battery_remaining",
 )  # fmt: skip
+
+
+def _battery(mv: int, ca: int, pct: int) -> tuple:
+    """MAVLink's battery fields (mV, cA, %; UINT16_MAX or -1 when unknown) in V, A, %."""
+    return (
+        None if mv == UINT16_MAX else mv * 1e-3,
+        None if ca < 0 else ca * 0.01,
+        None if not 0 <= pct <= 100 else float(pct),
+    )
 
 
 def sys_status(
     ing: Ingestor, payload: bytes, sysid: int, compid: int, t_host: float, veh, out: list
 ) -> None:
-    present, enabled, health = dec_sys(payload)
+    present, enabled, health, mv, ca, pct = dec_sys(payload)
     t = ing.clock(veh, None, t_host, sysid, compid, out)
     ing.emit(
         veh, "SYS_STATUS", SensorHealth(sysid, compid, t, t_host, present, enabled, health), out
     )
+    volts, amps, pct = _battery(mv, ca, pct)
+    if volts is not None and volts > 0:  # 0: the autopilot has no battery monitor
+        ing.emit(veh, "SYS_STATUS", Battery(sysid, compid, t, t_host, volts, amps, None, pct), out)
 
 
 HANDLERS[msgid] = sys_status
@@ -158,6 +174,31 @@ def autopilot_version(
     (sw,) = dec_version(payload)
     veh.firmware, veh.firmware_kind = firmware_version(sw)
     veh.quirks = quirks_for(veh.autopilot, veh.firmware)
+    t = ing.clock(veh, None, t_host, sysid, compid, out)
+    major, minor, patch = veh.firmware
+    kind = "" if veh.firmware_kind == "official" else f"-{veh.firmware_kind}"
+    text = f"{major}.{minor}.{patch}{kind}"
+    ing.emit(veh, "AUTOPILOT_VERSION", Firmware(sysid, compid, t, t_host, text), out)
 
 
 HANDLERS[msgid] = autopilot_version
+
+msgid, dec_batt = decoder(
+    "BATTERY_STATUS", "id", "current_consumed", "current_battery", "battery_remaining"
+)
+
+
+def battery_status(
+    ing: Ingestor, payload: bytes, sysid: int, compid: int, t_host: float, veh, out: list
+) -> None:
+    """The first battery's charge used (mAh), which SYS_STATUS does not carry."""
+    bid, mah, ca, pct = dec_batt(payload)
+    if bid != 0:
+        return
+    t = ing.clock(veh, None, t_host, sysid, compid, out)
+    _, amps, pct = _battery(UINT16_MAX, ca, pct)
+    used = None if mah < 0 else float(mah)
+    ing.emit(veh, "BATTERY_STATUS", Battery(sysid, compid, t, t_host, None, amps, used, pct), out)
+
+
+HANDLERS[msgid] = battery_status

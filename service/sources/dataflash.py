@@ -17,7 +17,14 @@ from collections.abc import Iterator
 import numpy as np
 from mavkin.events import Event, Heartbeat
 from mavkin.sources.base import Source, SourceError
-from mavkin.sources.dataflash_events import COMPID, READ, SYSID, Carry, window_events
+from mavkin.sources.dataflash_events import (
+    COMPID,
+    READ,
+    SYSID,
+    Carry,
+    began_armed,
+    window_events,
+)  # fmt: skip
 from mavkin.sources.dataflash_records import FormatError, Layout, LogIndex, Records, index_log
 
 log = logging.getLogger("mavkin.dataflash")
@@ -147,7 +154,7 @@ class DataFlashSource(Source):
     def events(self) -> Iterator[Event]:
         yield Heartbeat(SYSID, COMPID, 0.0, 0.0, 0, 3, 0, 0, 0, 3)
         data = self._index.data
-        state = Carry()
+        state = Carry(self._began_armed())
         for lo in range(0, self.size, WINDOW):
             if self._closed.is_set():
                 break
@@ -171,6 +178,14 @@ class DataFlashSource(Source):
                 logging.INFO,
             )  # fmt: skip
         self.pos = self.size
+
+    def _began_armed(self) -> bool:
+        data = self._index.data
+        ev, arm = (
+            Records.read(self._layouts[n], data, self._offsets[n]) if n in self._layouts else None
+            for n in ("EV", "ARM")
+        )
+        return began_armed(ev, arm)
 
     def progress(self) -> tuple[float, float]:
         return float(self.pos), float(self.size)

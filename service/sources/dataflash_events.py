@@ -13,8 +13,11 @@ import re
 import numpy as np
 from mavkin.events import (
     AttitudeReport,
+    Battery,
     EkfStatus,
     Event,
+    Firmware,
+    FlightMode,
     GpsFix,
     Heartbeat,
     ImuSample,
@@ -52,7 +55,22 @@ def firmware_type(text: str) -> int | None:
 _SS_GLITCHING, _SS_INITIALISED = 1 << 14, 1 << 16
 
 # the record types mavkin reads; the rest of a log is never decoded
-READ = ("IMU", "MAG", "ATT", "AHR2", "GPS", "SIM", "MSG", "VIBE", "XKF4")
+READ = ("IMU", "MAG", "ATT", "AHR2", "GPS", "SIM", "MSG", "VIBE", "XKF4", "MODE", "EV", "ARM",
+        "BAT", "CURR", "ERR", "VER")  # fmt: skip
+# types an old log writes without a time: they take the time of the record before
+UNTIMED = frozenset({"MSG", "EV", "ERR", "MODE"})
+# the instance column of types with several instances: mavkin reads the first
+FIRST = {"IMU": "I", "GPS": "I", "VIBE": "IMU", "XKF4": "C", "BAT": "Inst"}
+EV_ARMED, EV_DISARMED = 10, 11  # ArduPilot's LogEvent
+# ArduPilot's LogErrorSubsystem (AP_Logger.h): what an ERR record's Subsys is
+ERR_SUBSYSTEMS = dict(enumerate((
+    None, "MAIN", "RADIO", "COMPASS", "OPTFLOW", "FAILSAFE_RADIO", "FAILSAFE_BATT",
+    "FAILSAFE_GPS", "FAILSAFE_GCS", "FAILSAFE_FENCE", "FLIGHT_MODE", "GPS", "CRASH_CHECK",
+    "FLIP", "AUTOTUNE", "PARACHUTES", "EKFCHECK", "FAILSAFE_EKFINAV", "BARO", "CPU",
+    "FAILSAFE_ADSB", "TERRAIN", "NAVIGATION", "FAILSAFE_TERRAIN", "EKF_PRIMARY",
+    "THRUST_LOSS_CHECK", "FAILSAFE_SENSORS", "FAILSAFE_LEAK", "PILOT_INPUT", "FAILSAFE_VIBE",
+    "INTERNAL_ERROR", "FAILSAFE_DEADRECKON",
+)))  # fmt: skip
 
 
 def _times(rec: Records) -> np.ndarray | None:
@@ -106,14 +124,15 @@ def _gps(rec: Records, t: list) -> list[Event]:
     out = []
     vz = _col(rec, "VZ", None)
     sats = _col(rec, "NSats", None)
+    hdop = _col(rec, "HDop", None)
     lat, lng = (rec.array(c) * DEG for c in ("Lat", "Lng"))
-    for ti, la, ln, alt, spd, crs, vzi, st, ns in zip(
+    for ti, la, ln, alt, spd, crs, vzi, st, ns, hd in zip(
         t, lat.tolist(), lng.tolist(), rec.column("Alt"), rec.column("Spd"),
-        (rec.array("GCrs") * DEG).tolist(), vz, rec.column("Status"), sats, strict=True,
+        (rec.array("GCrs") * DEG).tolist(), vz, rec.column("Status"), sats, hdop, strict=True,
     ):  # fmt: skip
         vel = (spd * math.cos(crs), spd * math.sin(crs), vzi)
         out.append(GpsFix(SYSID, COMPID, ti, ti, la, ln, alt, vel, spd, crs, int(st),
-                          None, None, ns, "GPS", ti))  # fmt: skip
+                          None, None, ns, "GPS", ti, hd))  # fmt: skip
     return out
 
 
@@ -140,6 +159,68 @@ def _vibration(rec: Records, t: list) -> list[Event]:
     ]
 
 
+def began_armed(ev: Records | None, arm: Records | None) -> bool:
+    """Whether the log's first arming record is a disarm: then the vehicle was armed
+    when the log began (ArduPilot logs only while armed unless LOG_DISARMED is set)."""
+    first = []
+    if ev is not None:
+        ids = ev.array("Id")
+        hit = np.flatnonzero((ids == EV_ARMED) | (ids == EV_DISARMED))
+        if len(hit):
+            first.append((int(ev.offsets[hit[0]]), int(ids[hit[0]]) == EV_DISARMED))
+    if arm is not None and len(arm):
+        first.append((int(arm.offsets[0]), not bool(arm.array("ArmState")[0])))
+    return bool(first) and min(first)[1]
+
+
+def _mode(rec: Records, t: list) -> list[Event]:
+    """MODE: the custom mode's number (named by the vehicle's type downstream)."""
+    return [FlightMode(SYSID, COMPID, ti, ti, int(m), None, None)
+            for ti, m in zip(t, rec.column("Mode"), strict=True)]  # fmt: skip
+
+
+def _event(rec: Records, t: list) -> list[Event]:
+    """EV: of its many events, arming and disarming."""
+    return [FlightMode(SYSID, COMPID, ti, ti, None, None, i == EV_ARMED)
+            if i in (EV_ARMED, EV_DISARMED) else None
+            for ti, i in zip(t, rec.column("Id"), strict=True)]  # fmt: skip
+
+
+def _arm(rec: Records, t: list) -> list[Event]:
+    return [FlightMode(SYSID, COMPID, ti, ti, None, None, bool(a))
+            for ti, a in zip(t, rec.column("ArmState"), strict=True)]  # fmt: skip
+
+
+def _battery(rec: Records, t: list) -> list[Event]:
+    """BAT (the first battery) or CURR (older logs; before ArduCopter 3.4 its volts and
+    amps are integers in hundredths)."""
+    scale = {c: (0.01 if rec.has(c) and rec.layout.chars[c] in "hH" else 1.0)
+             for c in ("Volt", "Curr")}  # fmt: skip
+    volt = (rec.array("Volt") * scale["Volt"]).tolist() if rec.has("Volt") else [None] * len(rec)
+    curr = (rec.array("Curr") * scale["Curr"]).tolist() if rec.has("Curr") else [None] * len(rec)
+    used, pct = _col(rec, "CurrTot", None), _col(rec, "RemPct", None)
+    return [
+        Battery(SYSID, COMPID, ti, ti, v, c, u, None if p is None else float(p))
+        for ti, v, c, u, p in zip(t, volt, curr, used, pct, strict=True)
+    ]
+
+
+def _error(rec: Records, t: list) -> list[Event]:
+    """ERR: an error (severity ERROR) or its end (INFO), as text."""
+    out = []
+    for ti, sub, code in zip(t, rec.column("Subsys"), rec.column("ECode"), strict=True):
+        name = ERR_SUBSYSTEMS.get(sub) or f"subsystem {sub}"
+        text = f"ERR {name}: resolved" if code == 0 else f"ERR {name}: code {code}"
+        out.append(StatusText(SYSID, COMPID, ti, ti, 6 if code == 0 else 3, text))
+    return out
+
+
+def _version(rec: Records, t: list) -> list[Event]:
+    """VER: the firmware's own string, its build hash left out."""
+    return [Firmware(SYSID, COMPID, ti, ti, s.split(" (", 1)[0]) if s else None
+            for ti, s in zip(t, rec.column("FWS"), strict=True)]  # fmt: skip
+
+
 def _ekf(rec: Records, t: list) -> list[Event]:
     """XKF4 (core 0) as EKF_STATUS_REPORT: its SS bits as EKF_STATUS_FLAGS."""
     ss = rec.array("SS").astype(np.int64) if rec.has("SS") else np.zeros(len(rec), np.int64)
@@ -156,12 +237,14 @@ def _ekf(rec: Records, t: list) -> list[Event]:
 
 class Carry:
     """What one window passes to the next: the latest magnetometer sample, the last
-    record time, whether the firmware banner has been seen."""
+    record time, whether the firmware banner has been seen, and whether the log began
+    armed (said once, at its first record time)."""
 
-    def __init__(self) -> None:
+    def __init__(self, armed_at_start: bool = False) -> None:
         self.mag: tuple[float, float, float] | None = None
         self.t: float | None = None
         self.typed = False
+        self.armed_at_start = armed_at_start
 
 
 def window_events(window: dict[str, Records], carry: Carry) -> list[Event]:
@@ -169,7 +252,12 @@ def window_events(window: dict[str, Records], carry: Carry) -> list[Event]:
     keys: list[np.ndarray] = []
     made: list[list[Event]] = []
 
-    def add(offsets: np.ndarray, events: list[Event]) -> None:
+    def add(offsets: np.ndarray, events: list[Event | None]) -> None:
+        """A record type's events, one per record at ``offsets`` (None: a record that
+        makes no event)."""
+        keep = [i for i, ev in enumerate(events) if ev is not None]
+        if len(keep) < len(events):
+            offsets, events = offsets[keep], [events[i] for i in keep]
         keys.append(offsets.astype(np.float64))
         made.append(events)
 
@@ -198,14 +286,21 @@ def window_events(window: dict[str, Records], carry: Carry) -> list[Event]:
         xyz = ((mag.array(c) * 1e-3).tolist() for c in ("MagX", "MagY", "MagZ"))
         mags += list(zip(*xyz, strict=True))
     for name, rec in window.items():
+        if name == "MAG":
+            continue
         if name == "MSG":
-            _messages(rec, times.get(name), time_before, carry, add)
+            _messages(rec, times[name][1].tolist() if name in times else None, time_before,
+                      carry, add)  # fmt: skip
             continue
-        if name not in times or name == "MAG":
+        if name in times:
+            rec = _first(rec, FIRST[name]) if name in FIRST else rec
+            t = _times(rec).tolist()
+        elif name in UNTIMED:  # an old log's: when it is written, the last record's time
+            before = time_before(rec.offsets)
+            rec = rec.select(np.array([b is not None for b in before], dtype=bool))
+            t = [b for b in before if b is not None]
+        else:
             continue
-        if name in ("IMU", "GPS", "VIBE", "XKF4"):
-            rec = _first(rec, {"IMU": "I", "GPS": "I", "VIBE": "IMU", "XKF4": "C"}[name])
-        t = _times(rec).tolist()
         if name == "IMU":
             idx = np.searchsorted(mag_at, rec.offsets).tolist()  # the MAG before each IMU
             add(rec.offsets, _imu(rec, t, [mags[i] for i in idx]))
@@ -213,6 +308,10 @@ def window_events(window: dict[str, Records], carry: Carry) -> list[Event]:
             add(rec.offsets, _attitude(rec, t))
         else:
             add(rec.offsets, _BUILDERS[name](rec, t))
+    if carry.armed_at_start and len(timed_t):
+        carry.armed_at_start = False
+        t0 = float(timed_t[0])
+        add(np.array([timed_at[0] - 0.25]), [FlightMode(SYSID, COMPID, t0, t0, None, None, True)])
     if len(mags) > 1:
         carry.mag = mags[-1]
     if len(timed_t):
@@ -223,19 +322,17 @@ def window_events(window: dict[str, Records], carry: Carry) -> list[Event]:
     return [flat[i] for i in np.argsort(np.concatenate(keys), kind="stable").tolist()]
 
 
-def _messages(rec: Records, timed, time_before, carry: Carry, add) -> None:
-    """MSG records as StatusText; an old log's MSG has no time and comes when it is
-    written (the last record's time). The first firmware banner also gives the vehicle's
-    type, as a HEARTBEAT would, just before its text."""
+def _messages(rec: Records, t: list | None, time_before, carry: Carry, add) -> None:
+    """MSG records as StatusText; an old log's MSG has no time (``t`` None) and comes
+    when it is written, at the last record's time (none before it: left out). The first
+    firmware banner also gives the vehicle's type, as a HEARTBEAT would, and the
+    firmware, just before its text."""
     texts = rec.column("Message")
     before = time_before(rec.offsets)
-    t = timed[1].tolist() if timed is not None else before
+    t = before if t is None else t
     sev = _col(rec, "Sev", 6)
-    keep = [i for i, ti in enumerate(t) if ti is not None]
-    add(
-        rec.offsets[keep],
-        [StatusText(SYSID, COMPID, t[i], t[i], int(sev[i]), texts[i]) for i in keep],
-    )
+    add(rec.offsets, [None if ti is None else StatusText(SYSID, COMPID, ti, ti, int(s), x)
+                      for ti, s, x in zip(t, sev, texts, strict=True)])  # fmt: skip
     if carry.typed:
         return
     for i, text in enumerate(texts):
@@ -243,11 +340,13 @@ def _messages(rec: Records, timed, time_before, carry: Carry, add) -> None:
         if mav_type is not None:  # the banner comes first, often before any time
             carry.typed = True
             at = before[i] or 0.0
-            add(
-                np.array([rec.offsets[i] - 0.5]),
-                [Heartbeat(SYSID, COMPID, at, at, mav_type, 3, 0, 0, 0, 3)],
-            )
+            firmware = Firmware(SYSID, COMPID, at, at, text.split(" (", 1)[0])
+            heartbeat = Heartbeat(SYSID, COMPID, at, at, mav_type, 3, 0, 0, 0, 3)
+            add(np.array([rec.offsets[i] - 0.5] * 2), [heartbeat, firmware])
             return
 
 
-_BUILDERS = {"GPS": _gps, "SIM": _truth, "VIBE": _vibration, "XKF4": _ekf}
+_BUILDERS = {
+    "GPS": _gps, "SIM": _truth, "VIBE": _vibration, "XKF4": _ekf, "MODE": _mode, "EV": _event,
+    "ARM": _arm, "BAT": _battery, "CURR": _battery, "ERR": _error, "VER": _version,
+}  # fmt: skip

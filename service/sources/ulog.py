@@ -1,6 +1,9 @@
 """PX4 ULog files (``.ulg``), read with pyulog and mapped onto the same events:
 sensor_combined (+ vehicle_magnetometer) -> ImuSample, vehicle_attitude ->
-AttitudeReport, vehicle_gps_position -> GpsFix. Times from ``timestamp`` (us)."""
+AttitudeReport, vehicle_gps_position -> GpsFix; for the flight summary,
+vehicle_status -> FlightMode (at each change), battery_status -> Battery, the info's
+``ver_sw_release`` -> Firmware, logged messages -> StatusText. Times from
+``timestamp`` (us)."""
 
 from __future__ import annotations
 
@@ -13,8 +16,20 @@ import os
 import threading
 from collections.abc import Iterator
 
-from mavkin.events import AttitudeReport, Event, GpsFix, Heartbeat, ImuSample, StatusText
+from mavkin.events import (
+    AttitudeReport,
+    Battery,
+    EkfStatus,
+    Event,
+    Firmware,
+    FlightMode,
+    GpsFix,
+    Heartbeat,
+    ImuSample,
+    StatusText,
+)
 from mavkin.kinematics.scalar import quat_to_attitude
+from mavkin.mavlink.quirks import firmware_version
 from mavkin.sources.base import Source, SourceError
 
 SYSID, COMPID = 1, 1
@@ -25,7 +40,23 @@ TOPICS = [
     "sensor_gps",
     "vehicle_magnetometer",
     "sensor_mag",  # one sensor's own reading, in its own frame: the last fall-back
+    "vehicle_status",
+    "battery_status",
+    "estimator_status",
 ]
+# vehicle_status.nav_state (PX4's vehicle_status.msg), named as pymavlink names PX4's
+# modes where it has the name
+NAV_STATES = {
+    0: "MANUAL", 1: "ALTCTL", 2: "POSCTL", 3: "MISSION", 4: "LOITER", 5: "RTL",
+    6: "POSITION_SLOW", 10: "ACRO", 12: "DESCEND", 13: "TERMINATION", 14: "OFFBOARD",
+    15: "STABILIZED", 17: "TAKEOFF", 18: "LAND", 19: "FOLLOWME", 20: "PRECLAND", 21: "ORBIT",
+    22: "VTOL_TAKEOFF",
+}  # fmt: skip
+ARMING_STATE_ARMED = 2  # vehicle_status.arming_state
+# estimator_status.solution_status_flags are MAVLink's ESTIMATOR_STATUS_FLAGS (what PX4
+# sends as ESTIMATOR_STATUS.flags); bits 0-9 are EKF_STATUS_FLAGS' too, and its GPS
+# glitch (1024) is EKF_STATUS_FLAGS' 32768
+PX4_GPS_GLITCH, EKF_GPS_GLITCHING = 1024, 32768
 
 
 _HEADER_LEN = 16  # "ULog" magic, version, start timestamp
@@ -49,6 +80,62 @@ def ulog_extent(path: str) -> tuple[int, int | None]:
                     break
                 i = end
             return i, None
+
+
+def _facts(data: dict) -> list:
+    """The flight summary's streams: vehicle_status at each change of mode or arming,
+    EKF2's estimator_status (its test ratios and solution flags, as PX4 sends them in
+    ESTIMATOR_STATUS) and battery_status as they are logged; each ``(t, event)`` in time
+    order."""
+    out = []
+    vs = data.get("vehicle_status")
+    if vs is not None and "nav_state" in vs and "arming_state" in vs:
+
+        def status():
+            last = None
+            for ts, nav, arming in zip(vs["timestamp"], vs["nav_state"], vs["arming_state"],
+                                       strict=True):  # fmt: skip
+                now = (int(nav), int(arming) == ARMING_STATE_ARMED)
+                if now != last:
+                    last, t = now, int(ts) * 1e-6
+                    name = NAV_STATES.get(now[0], f"nav_state {now[0]}")
+                    yield t, FlightMode(SYSID, COMPID, t, t, now[0], name, now[1])
+
+        out.append(status())
+    es = data.get("estimator_status")
+    if es is not None and "vel_test_ratio" in es:
+
+        def ekf():
+            mag = _col(es, "hdg_test_ratio", "mag_test_ratio")
+            cols = [es["vel_test_ratio"], es["pos_test_ratio"], es["hgt_test_ratio"], mag,
+                    _col(es, "hagl_test_ratio")]  # fmt: skip
+            flags = _col(es, "solution_status_flags")
+            for i, ts in enumerate(es["timestamp"]):
+                f = int(flags[i]) if flags is not None else 0
+                f = (f & 0x3FF) | (EKF_GPS_GLITCHING if f & PX4_GPS_GLITCH else 0)
+                vel, hor, ver, mg, hagl = (0.0 if c is None else float(c[i]) for c in cols)
+                t = int(ts) * 1e-6
+                yield t, EkfStatus(SYSID, COMPID, t, t, f, vel, hor, ver, mg, hagl)
+
+        out.append(ekf())
+    bs = data.get("battery_status")
+    if bs is not None and "voltage_v" in bs:
+
+        def battery():
+            cols = [_col(bs, n) for n in ("voltage_v", "current_a", "discharged_mah", "remaining")]
+            for i, ts in enumerate(bs["timestamp"]):
+                v, a, mah, rem = (None if c is None else float(c[i]) for c in cols)
+                if v is None or not v > 0:  # 0: no battery monitor
+                    continue
+                t = int(ts) * 1e-6
+                yield t, Battery(
+                    SYSID, COMPID, t, t, v, a if a is not None and a >= 0 else None,
+                    mah if mah is not None and mah >= 0 else None,
+                    100.0 * rem if rem is not None and 0 <= rem <= 1 else None,
+                )  # fmt: skip
+
+        out.append(battery())
+    return out
 
 
 def _col(d, *names):
@@ -200,6 +287,7 @@ class ULogSource(Source):
                 vn, ve, vd = _col(gp, "vel_n_m_s"), _col(gp, "vel_e_m_s"), _col(gp, "vel_d_m_s")
                 fix = _col(gp, "fix_type")
                 sats = _col(gp, "satellites_used")
+                hdop = _col(gp, "hdop")
                 for i, ts in enumerate(gp["timestamp"]):
                     lat = float(lat_deg[i]) if lat_deg is not None else float(lat_e7[i]) * 1e-7
                     lon = float(lon_deg[i]) if lon_deg is not None else float(lon_e7[i]) * 1e-7
@@ -226,10 +314,12 @@ class ULogSource(Source):
                             int(sats[i]) if sats is not None else None,
                             "vehicle_gps_position",
                             t,
+                            float(hdop[i]) if hdop is not None else None,
                         ),
                     )
 
             streams.append(gps())
+        streams.extend(_facts(data))
         logged = sorted(self._ulog.logged_messages, key=lambda m: m.timestamp)
         if logged:
 
@@ -253,9 +343,21 @@ class ULogSource(Source):
         except (TypeError, ValueError):
             return 0
 
+    def firmware(self) -> str | None:
+        """The firmware's version from the log's info (``ver_sw_release``, laid out as
+        AUTOPILOT_VERSION's ``flight_sw_version``), e.g. "1.15.0-dev"."""
+        v = self._ulog.msg_info_dict.get("ver_sw_release")
+        if not isinstance(v, int) or not v:
+            return None
+        (major, minor, patch), kind = firmware_version(v)
+        return f"{major}.{minor}.{patch}" + ("" if kind == "official" else f"-{kind}")
+
     def events(self) -> Iterator[Event]:
         # MAV_AUTOPILOT_PX4 (12), and the type the log's parameters say
         yield Heartbeat(SYSID, COMPID, 0.0, 0.0, self.vehicle_type(), 12, 0, 0, 0, 3)
+        firmware = self.firmware()
+        if firmware is not None:
+            yield Firmware(SYSID, COMPID, 0.0, 0.0, firmware)
         for _, ev in heapq.merge(*self._streams(), key=lambda x: x[0]):
             if self._closed.is_set():
                 return

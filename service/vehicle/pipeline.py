@@ -36,6 +36,7 @@ from collections.abc import Callable
 
 from mavkin.events import (
     AUTOPILOT_REPORTS,
+    FLIGHT_FACTS,
     ONBOARD_DCM,
     AttitudeReport,
     Event,
@@ -47,6 +48,7 @@ from mavkin.events import (
     LinkWarning,
     Reboot,
     Speed,
+    StatusText,
     Truth,
 )
 from mavkin.kinematics.complementary_compiled import complementary_filter
@@ -63,11 +65,13 @@ from mavkin.mavlink.messages import (
 from mavkin.mavlink.quirks import quirks_for
 from mavkin.vehicle.accels import AccelChoice
 from mavkin.vehicle.autopilot import AutopilotComparator
+from mavkin.vehicle.autopilot_health import AutopilotHealth
 from mavkin.vehicle.clock import SegmentClock
 from mavkin.vehicle.compare import SettledWindow
 from mavkin.vehicle.dead_reckoning_monitor import DeadReckoningMonitor
 from mavkin.vehicle.divergence import DivergenceMonitor
 from mavkin.vehicle.evidence import Evidence
+from mavkin.vehicle.flight import FlightSummary
 from mavkin.vehicle.gps import GpsTrack
 from mavkin.vehicle.heading import HeadingReference
 from mavkin.vehicle.imu import ImuSelector
@@ -140,6 +144,8 @@ class VehiclePipeline(SensorStreams, PipelineViews):
         self.silence = SilenceWatch(self.alerts, s.alerts.silence_s, s.alerts.gps_silence_s)
         self.refusals = RefusalWatch(self.alerts)  # our estimator refusing the compass
         self.evidence = Evidence()  # the autopilot's messages and health, for the diagnosis
+        self.flight = FlightSummary()  # what the vehicle did, as its autopilot tells it
+        self.autopilot_health = AutopilotHealth()  # how its own estimators fared
         self.alerts.explain = self._explain
         self.global_position: GlobalPosition | None = None
         self._reset_estimators()
@@ -209,6 +215,7 @@ class VehiclePipeline(SensorStreams, PipelineViews):
             (Truth, self._on_truth), (GpsFix, self._gps), (AUTOPILOT_REPORTS, self._on_report),
             (Speed, self._on_speed), (GlobalPosition, self._on_global_position),
             (Reboot, self._on_reboot), (Heartbeat, self._on_heartbeat),
+            (FLIGHT_FACTS, self._on_fact),
             (LinkStatus, self._on_link), (LinkWarning, self._on_link_warning),
         ):  # fmt: skip
             if issubclass(cls, types):
@@ -233,15 +240,26 @@ class VehiclePipeline(SensorStreams, PipelineViews):
 
     def _on_report(self, ev: Event) -> list[Update]:
         # reports carry no time of their own: they must not open the session clock
-        m = self.evidence.take(ev, max(0.0, self.clock.at(ev.t)))
+        ts = max(0.0, self.clock.at(ev.t))
+        if isinstance(ev, StatusText):
+            self.flight.take(ev, ts)
+        else:
+            self.autopilot_health.take(ev, ts)
+        m = self.evidence.take(ev, ts)
         return [] if m is None else [AutopilotMessageUpdate(ev.t, ev.t_host, **m.as_dict())]
 
     def _on_speed(self, ev: Speed) -> list[Update]:
         self.gps.take_speed(ev)
+        self.flight.take(ev, max(0.0, self.clock.at(ev.t)))
         return []
 
     def _on_global_position(self, ev: GlobalPosition) -> list[Update]:
         self.global_position = ev
+        self.flight.take(ev, max(0.0, self.clock.at(ev.t)))
+        return []
+
+    def _on_fact(self, ev: Event) -> list[Update]:
+        self.flight.take(ev, max(0.0, self.clock.at(ev.t)))
         return []
 
     def _on_reboot(self, ev: Reboot) -> list[Update]:
@@ -249,12 +267,14 @@ class VehiclePipeline(SensorStreams, PipelineViews):
         self.settled.reset()
         self.clock.reboot(ev)
         self.evidence.reset()
+        self.flight.reset_link()
         if self.series is not None:
             self.series.segment = self.clock.segment
         self._reset_estimators()
         return [RebootUpdate(ev.t, ev.t_host, self.clock.segment, ev.t_before)]
 
     def _on_heartbeat(self, ev: Heartbeat) -> list[Update]:
+        self.flight.take(ev, max(0.0, self.clock.at(ev.t)))
         quirks = quirks_for(ev.autopilot)
         if quirks is not self.imu.quirks:
             self.imu.prefer(quirks)

@@ -59,10 +59,11 @@ def vehicle_report(sysid: int, clock, pipe: VehiclePipeline) -> dict:
         "declination_deg": round(math.degrees(pipe.filter.settings.declination), 3),
         "declination_source": pipe.declination_source,
         "euler321_singular_events": pipe.euler_singular_events,
-        "gps_delay_s": pipe.filter.diag.gps_delay,
-        "mag_delay_s": round(pipe.filter.diag.mag_delay, 4),
-        "estimator_diagnostics": pipe.filter.report(),  # first: it brings diag up to now
-        "accel_bias": accel_bias_summary(pipe.filter.diag),
+        # what our estimator learnt, where its estimate means something
+        "estimator_diagnostics": pipe.filter.report() if ok else None,  # brings diag up to now
+        "gps_delay_s": pipe.filter.diag.gps_delay if ok else None,
+        "mag_delay_s": round(pipe.filter.diag.mag_delay, 4) if ok else None,
+        "accel_bias": accel_bias_summary(pipe.filter.diag) if ok else None,
         "accel_spare": [
             {"t_s": round(t, 3), "to": name, "own_mean_g": round(g, 3)}
             for t, name, g in pipe.accel_changes
@@ -91,6 +92,10 @@ def vehicle_report(sysid: int, clock, pipe: VehiclePipeline) -> dict:
         "sysid": sysid,
         "autopilot_compid": clock.autopilot_compid,
         "vehicle_type": clock.vehicle_type,
+        # what the vehicle did, as its autopilot tells it: there whether or not we scored
+        "summary": pipe.flight.as_dict(pipe.session_time()),
+        # how the autopilot's own estimators fared, by what it says of them
+        "autopilot_health": pipe.autopilot_health.as_dict(),
         "attitude": attitude,
         "dead_reckoning": dead_reckoning,
         "alerts": [

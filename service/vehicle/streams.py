@@ -181,6 +181,7 @@ class SensorStreams:
 
     def _gps(self, ev: GpsFix) -> list[Update]:
         g = self.gps
+        self.flight.take(ev, max(0.0, self.clock.at(ev.t)))  # every report: fix, satellites
         if ev.fix_type < 3:
             return []  # no 3-D fix: nothing to use, and the GPS silence goes on
         ts = self.clock.of(ev)
@@ -199,6 +200,7 @@ class SensorStreams:
             return out
         if GPS_IMPOSSIBLE in self.alerts.active:
             out.append(self._alert_update(self.alerts.clear_silence(GPS_IMPOSSIBLE, ts)))
+        self.flight.place(ev)  # where the vehicle was: altitude, speed, distance
         if g.home is None and self.heading.at_home(ev.lat, ev.lon, self.filter):
             self.own_euler = quat_to_attitude(*self.filter.q)
             self.props = None  # their seed had the old heading reference

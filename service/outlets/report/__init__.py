@@ -16,6 +16,7 @@ import json
 import math
 
 import numpy as np
+from mavkin.outlets.report.flight import flight_lines, health_lines
 from mavkin.outlets.report.plots import (
     attitude_figure,
     decimate_minmax,
@@ -180,8 +181,10 @@ def _plots(v: dict, p, marked: list[dict]) -> list[str]:
     spans = p.settled.spans()
     out = []
     lines = {}
+    ours = p.attitude_validity() is None  # an estimate that means nothing is not drawn
     if s["t"]:
-        lines["ours"] = (s["t"], s["own"])
+        if ours:
+            lines["ours"] = (s["t"], s["own"])
         lines["autopilot"] = (s["t"], s["ap"])
     if s["dcm_t"]:
         lines["onboard DCM"] = (s["dcm_t"], s["dcm"])
@@ -196,7 +199,7 @@ def _plots(v: dict, p, marked: list[dict]) -> list[str]:
                 "Attitude: ours, the autopilot's (EKF), its onboard DCM and truth where the log has them.",
             )
         )
-    if s["t"]:
+    if s["t"] and ours:
         errors = [euler_error_deg(o, ap) for o, ap in zip(s["own"], s["ap"], strict=True)]
         thr = {"roll": p.settings.alerts.roll_deg, "yaw": p.settings.alerts.yaw_deg}
         truth_lines = None
@@ -263,6 +266,13 @@ def html_report(report: dict, pipelines: dict) -> str:
         msgs = v.get("autopilot_messages") or []
         marked = [m for m in msgs if m["severity"] <= WARNING][:MAX_MARKED]
         parts.append(f"<h2>Vehicle {v['sysid']}</h2><div class=summary>")
+        # what the vehicle did first, whether or not our estimate could be scored
+        parts.append(
+            "<ul class=flight>"
+            + "".join(f"<li>{_e(t)}</li>" for t in flight_lines(v["summary"]))
+            + "".join(f"<li>{_e(t)}</li>" for t in health_lines(v["autopilot_health"]))
+            + "</ul>"
+        )
         parts += [f"<p>{_e(t)}</p>" for t in sentences(v)]
         parts.append("</div><h3>Scores</h3>" + _scores(v["attitude"]))
         parts.append("<h3>Alerts</h3>" + _alerts(v["alerts"]))

@@ -97,7 +97,13 @@ class Alert(_Open):
         None, description="the autopilot EKF's 1-sigma on this axis as it started, deg"
     )
     silent_s: float | None = Field(
-        None, description="for silence and refusal alerts: how long so far, s"
+        None,
+        description="for silence and refusal alerts: how long so far, s (summed over the episode)",
+    )
+    count: int | None = Field(
+        None,
+        description="for silence and refusal alerts: the spells in this episode (spells of one "
+        "kind less than 30 s apart are one alert)",
     )
     state: str | None = Field(None, description="start or end (in streams)")
     vs_onboard_dcm_deg: float | None = Field(
@@ -268,6 +274,12 @@ class Status(_Open):
         None, description="why divergence alerts are held now (no reference yet), or null"
     )
     alert_thresholds_deg: dict[str, float] | None = Field(None, description="roll, pitch, yaw")
+    flight: dict | None = Field(
+        None,
+        description="the flight as the autopilot tells it: vehicle, mode times, armed time, "
+        "altitude, distance, speeds, battery, GPS, warnings, failsafes, and `now` (the latest "
+        "mode, armed state, altitude, speeds, battery, GPS fix, warning); docs/api.md",
+    )
     metrics: Metrics | None = None
     link_stats: LinkStats | None = None
 

@@ -1,0 +1,445 @@
+"""The flight summary (``summary`` of each vehicle in the analyze JSON) on every real log
+in ../shared/data, each fact read again here from the log itself with pymavlink or
+pyulog; and the summary's own rules on made-up facts."""
+
+from __future__ import annotations
+
+import contextlib
+import io
+import math
+
+import pytest
+from mavkin.commands.analyze import analyze
+from mavkin.events import Battery, FlightMode, GpsFix, Heartbeat, StatusText
+from mavkin.sources.ulog import NAV_STATES
+from mavkin.vehicle.flight import R_EARTH, FlightSummary
+
+from .conftest import shared_log
+
+REAL = [
+    "copter_real_cmac_dronekit_flight.tlog",
+    "sub_real_ardusub_small.tlog",
+    "copter_real_ardudiscuss_pixhawk_althold_fall.bin",
+    "copter_real_ardudiscuss_pixhawk_althold_hover.bin",
+    "copter_real_dronekit_la_log171.bin",
+    "copter_real_px4_cubeorange_takeoff_land.ulg",
+    "copter_real_px4_fmuv6c_stabilized_nogps.ulg",
+]
+ERR_FAILSAFES = {5, 6, 7, 8, 9, 17, 20, 23, 26, 27, 29, 31}  # ArduPilot's FAILSAFE_* ERR
+
+
+class Facts:
+    """What the test reads from the log: the same definitions, computed here."""
+
+    def __init__(self) -> None:
+        self.modes: list[str] = []
+        self.arms = 0
+        self.armed: bool | None = None
+        self.fixes = 0
+        self.distance = 0.0
+        self.last: tuple[float, float] | None = None
+        self.speed = self.amsl = self.sats = self.hdop = self.volt = self.rel = None
+        self.current = None
+        self.used = self.remaining = None
+        self.warnings = 0
+        self.firmware: str | None = None
+        self.type = 0
+        self.ekf_max = None  # velocity, horizontal, vertical, compass test ratios
+        self.vibe_max = None
+        self.clips: list[int] = []  # each report's count since boot
+
+    def ekf(self, *ratios) -> None:
+        """The largest of each ratio; a NaN is one the EKF does not compute (None)."""
+        got = [r if math.isfinite(r) else None for r in ratios]
+        old = self.ekf_max or (None,) * len(got)
+        self.ekf_max = tuple(
+            o if n is None else n if o is None else max(o, n) for o, n in zip(old, got, strict=True)
+        )
+
+    def vibration(self, level: float, clips: int) -> None:
+        self.vibe_max = max(self.vibe_max or 0.0, level)
+        self.clips.append(clips)
+
+    def clipping(self) -> int:
+        """What the log adds to the counts since boot, boot by boot."""
+        total, first = 0, self.clips[0]
+        for prev, now in zip(self.clips, self.clips[1:], strict=False):
+            if now < prev:
+                total, first = total + prev - first, now
+        return total + self.clips[-1] - first
+
+    def mode(self, name: str) -> None:
+        if not self.modes or self.modes[-1] != name:
+            self.modes.append(name)
+
+    def arm(self, armed: bool) -> None:
+        if armed and self.armed is not True:
+            self.arms += 1
+        self.armed = armed
+
+    @staticmethod
+    def grow(r, v):
+        return (v, v) if r is None else (min(r[0], v), max(r[1], v))
+
+    def fix(self, lat_deg, lon_deg, alt, speed, sats, hdop) -> None:
+        self.fixes += 1
+        lat, lon = math.radians(lat_deg), math.radians(lon_deg)
+        if self.last is not None:
+            dn = lat - self.last[0]
+            de = (lon - self.last[1]) * math.cos(0.5 * (lat + self.last[0]))
+            self.distance += R_EARTH * math.hypot(dn, de)
+        self.last = (lat, lon)
+        self.amsl = self.grow(self.amsl, alt)
+        if speed is not None:
+            self.speed = max(self.speed or 0.0, speed)
+        if sats is not None:
+            self.sats = self.grow(self.sats, sats)
+        if hdop is not None:
+            self.hdop = self.grow(self.hdop, hdop)
+
+    def battery(self, volts=None, amps=None, used=None, remaining=None) -> None:
+        if volts is not None:
+            self.volt = self.grow(self.volt, volts)
+        if amps is not None:
+            self.current = max(self.current or 0.0, amps)
+        if used is not None:
+            self.used = used
+        if remaining is not None:
+            self.remaining = remaining
+
+
+def tlog_facts(path: str) -> Facts:
+    from pymavlink import mavutil
+
+    f = Facts()
+    m = mavutil.mavlink_connection(path, dialect="ardupilotmega", robust_parsing=True)
+    while (msg := m.recv_match()) is not None:
+        if msg.get_srcSystem() != 1 or msg.get_srcComponent() != 1:
+            continue
+        kind = msg.get_type()
+        if kind == "HEARTBEAT" and msg.base_mode & 1:
+            f.type = msg.type
+            f.mode(mavutil.mode_string_v10(msg))
+            f.arm(bool(msg.base_mode & 128))
+        elif kind == "GPS_RAW_INT" and msg.fix_type >= 3:
+            f.fix(msg.lat * 1e-7, msg.lon * 1e-7, msg.alt * 1e-3,
+                  None if msg.vel == 65535 else msg.vel * 0.01,
+                  None if msg.satellites_visible == 255 else msg.satellites_visible,
+                  None if msg.eph == 65535 else msg.eph * 0.01)  # fmt: skip
+        elif kind == "GLOBAL_POSITION_INT" and (msg.lat or msg.lon):
+            f.rel = f.grow(f.rel, msg.relative_alt * 1e-3)
+        elif kind == "SYS_STATUS" and 0 < msg.voltage_battery < 65535:
+            f.battery(msg.voltage_battery * 1e-3,
+                      msg.current_battery * 0.01 if msg.current_battery >= 0 else None,
+                      remaining=msg.battery_remaining if 0 <= msg.battery_remaining <= 100 else None)  # fmt: skip
+        elif kind == "BATTERY_STATUS" and msg.id == 0:
+            f.battery(None, msg.current_battery * 0.01 if msg.current_battery >= 0 else None,
+                      msg.current_consumed if msg.current_consumed >= 0 else None,
+                      msg.battery_remaining if 0 <= msg.battery_remaining <= 100 else None)  # fmt: skip
+        elif kind == "EKF_STATUS_REPORT":
+            f.ekf(msg.velocity_variance, msg.pos_horiz_variance, msg.pos_vert_variance,
+                  msg.compass_variance)  # fmt: skip
+        elif kind == "VIBRATION":
+            f.vibration(max(msg.vibration_x, msg.vibration_y, msg.vibration_z),
+                        msg.clipping_0 + msg.clipping_1 + msg.clipping_2)  # fmt: skip
+        elif kind == "STATUSTEXT":
+            f.warnings += msg.severity <= 4
+            if f.firmware is None and msg.text.startswith(("Ardu", "APM:")):
+                f.firmware = msg.text.split(" (", 1)[0]
+    return f
+
+
+def dataflash_facts(path: str) -> Facts:
+    from pymavlink import DFReader, mavutil
+
+    f = Facts()
+    types = {"MSG", "MODE", "EV", "ARM", "BAT", "CURR", "GPS", "ERR", "XKF4", "VIBE"}
+    with contextlib.redirect_stderr(io.StringIO()), contextlib.redirect_stdout(io.StringIO()):
+        r = DFReader.DFReader_binary(path, zero_time_base=True)
+        msgs = []
+        while (m := r.recv_match(type=types)) is not None:
+            if m.get_type() in types:
+                msgs.append(m)
+    modes, first_arming = [], None
+    for m in msgs:
+        kind = m.get_type()
+        if kind == "MSG" and f.firmware is None and m.Message.startswith(("Ardu", "APM:")):
+            f.firmware = m.Message.split(" (", 1)[0]
+            f.type = 2 if "Copter" in m.Message else 0
+        elif kind == "MODE":
+            modes.append(m.Mode)
+        elif kind == "EV" and m.Id in (10, 11) or kind == "ARM":
+            armed = m.Id == 10 if kind == "EV" else bool(m.ArmState)
+            if first_arming is None:
+                first_arming = armed
+                if not armed:  # a disarm first: the log began armed
+                    f.arm(True)
+            f.arm(armed)
+        elif kind in ("BAT", "CURR") and getattr(m, "Inst", 0) == 0:
+            old = kind == "CURR" and isinstance(m.Volt, int)  # hundredths before 3.4
+            f.battery(m.Volt / 100 if old else m.Volt, m.Curr / 100 if old else m.Curr,
+                      m.CurrTot, getattr(m, "RemPct", None))  # fmt: skip
+        elif kind == "GPS" and getattr(m, "I", 0) == 0 and m.Status >= 3:
+            f.fix(m.Lat, m.Lng, m.Alt, m.Spd, m.NSats, m.HDop)
+        elif kind == "ERR":
+            f.warnings += m.ECode != 0
+        elif kind == "XKF4" and m.C == 0:
+            f.ekf(m.SV, m.SP, m.SH, m.SM)
+        elif kind == "VIBE" and getattr(m, "IMU", 0) == 0:
+            clips = m.Clip if hasattr(m, "Clip") else m.Clip0 + m.Clip1 + m.Clip2
+            f.vibration(max(m.VibeX, m.VibeY, m.VibeZ), clips)
+    names = mavutil.mode_mapping_bynumber(f.type or 2)
+    for n in modes:
+        f.mode(names.get(n, f"Mode({n})"))
+    return f
+
+
+def ulog_facts(path: str) -> Facts:
+    from pyulog import ULog
+
+    f = Facts()
+    u = ULog(path, ["vehicle_status", "battery_status", "vehicle_gps_position", "estimator_status"])
+    data = {d.name: d.data for d in u.data_list if d.multi_id == 0}
+    vs = data["vehicle_status"]
+    for nav, arming in zip(vs["nav_state"], vs["arming_state"], strict=True):
+        f.mode(NAV_STATES.get(int(nav), f"nav_state {nav}"))
+        f.arm(int(arming) == 2)
+    bs = data.get("battery_status")
+    for i in range(len(bs["timestamp"]) if bs else 0):
+        if bs["voltage_v"][i] > 0:
+            f.battery(float(bs["voltage_v"][i]), float(bs["current_a"][i]),
+                      float(bs["discharged_mah"][i]), 100 * float(bs["remaining"][i]))  # fmt: skip
+    gp = data.get("vehicle_gps_position")
+    for i in range(len(gp["timestamp"]) if gp else 0):
+        if gp["fix_type"][i] >= 3:
+            lat = gp["latitude_deg"][i] if "latitude_deg" in gp else gp["lat"][i] * 1e-7
+            lon = gp["longitude_deg"][i] if "longitude_deg" in gp else gp["lon"][i] * 1e-7
+            alt = gp["altitude_msl_m"][i] if "altitude_msl_m" in gp else gp["alt"][i] * 1e-3
+            f.fix(float(lat), float(lon), float(alt),
+                  math.hypot(float(gp["vel_n_m_s"][i]), float(gp["vel_e_m_s"][i])),
+                  int(gp["satellites_used"][i]), float(gp["hdop"][i]))  # fmt: skip
+    es = data["estimator_status"]
+    mag = es["hdg_test_ratio"] if "hdg_test_ratio" in es else es["mag_test_ratio"]
+    for i in range(len(es["timestamp"])):
+        f.ekf(*(float(c[i]) for c in (es["vel_test_ratio"], es["pos_test_ratio"],
+                                      es["hgt_test_ratio"], mag)))  # fmt: skip
+    f.warnings = sum(int(m.log_level) - 48 <= 4 for m in u.logged_messages)
+    v = u.msg_info_dict["ver_sw_release"]
+    kind = {255: "", 192: "-rc", 128: "-beta", 64: "-alpha"}.get(v & 0xFF, "-dev")
+    f.firmware = f"PX4 {v >> 24 & 0xFF}.{v >> 16 & 0xFF}.{v >> 8 & 0xFF}{kind}"
+    return f
+
+
+def facts_of(path: str) -> Facts:
+    if path.endswith(".tlog"):
+        return tlog_facts(path)
+    if path.endswith(".ulg"):
+        return ulog_facts(path)
+    return dataflash_facts(path)
+
+
+def _close(ours: dict | None, theirs: tuple | None, tol: float) -> None:
+    if theirs is None:
+        assert ours is None
+        return
+    assert ours is not None
+    assert abs(ours["min"] - theirs[0]) <= tol and abs(ours["max"] - theirs[1]) <= tol, (
+        ours,
+        theirs,
+    )
+
+
+@pytest.mark.parametrize("name", REAL)
+def test_the_summary_of_each_real_log_is_what_the_log_holds(name):
+    path = shared_log(name)
+    r = analyze(path, progress=False)
+    (v,) = r["vehicles"]
+    s, f = v["summary"], facts_of(path)
+    # the modes in the order entered, each as often as it was entered
+    entered = {}
+    for m in f.modes:
+        entered[m] = entered.get(m, 0) + 1
+    assert [(m["mode"], m["entered"]) for m in s["modes"]] == list(entered.items())
+    assert s["arms"] == f.arms
+    assert sum(m["seconds"] for m in s["modes"]) <= s["duration_s"] + 0.2
+    if s["armed_s"] is not None:
+        assert 0 <= s["armed_s"] <= s["duration_s"] + 0.1
+    if f.firmware is not None:
+        assert s["vehicle"]["firmware"] == f.firmware
+    # GPS: the 3D fixes, their distance, speed, altitude, satellites, HDOP
+    g = s["gps"]
+    assert g["fixes_3d"] == f.fixes
+    if f.fixes:
+        assert s["distance_m"] == pytest.approx(f.distance, rel=0.01, abs=1.0)
+        assert s["speed_max_mps"] == pytest.approx(f.speed, abs=0.06)
+        _close(s["altitude_m"]["amsl"], f.amsl, 0.06)
+        _close(g["satellites"], f.sats, 0)
+        _close(g["hdop"], f.hdop, 0.006)
+    else:
+        assert s["distance_m"] is None and s["altitude_m"] is None
+    if f.rel is not None:
+        _close(s["altitude_m"]["relative"], f.rel, 0.06)
+    b = s["battery"]
+    if f.volt is None:
+        assert b is None
+    else:
+        _close(b["voltage_v"], f.volt, 0.006)
+        assert b["current_max_a"] == pytest.approx(f.current, abs=0.006)
+        assert b["used_mah"] == (None if f.used is None else pytest.approx(f.used, abs=0.5))
+        assert b["remaining_pct"] == (None if f.remaining is None else round(f.remaining))
+    assert s["warnings"]["count"] == f.warnings
+    assert s["warnings"]["more"] == max(0, f.warnings - 10)
+    # how the autopilot's own estimator fared, by its own reports
+    h = v["autopilot_health"]
+    if f.ekf_max is None:
+        assert h["ekf"] is None
+    else:
+        m = h["ekf"]["test_ratio_max"]
+        got = (m["velocity"], m["pos_horiz"], m["pos_vert"], m["compass"])
+        assert [g is None for g in got] == [e is None for e in f.ekf_max]
+        for g, e in zip(got, f.ekf_max, strict=True):
+            assert g is None or g == pytest.approx(e, abs=0.006)
+    if f.vibe_max is None:
+        assert h["vibration"] is None
+    else:
+        assert h["vibration"]["max_mps2"] == pytest.approx(f.vibe_max, abs=0.06)
+        assert h["vibration"]["clipping"] == f.clipping()
+    # no silence alert for a stream the log never had
+    for a in v["alerts"]:
+        if a["axis"] == "gps_missing":
+            assert f.fixes > 0, a
+
+
+def test_a_low_rate_log_is_summarised_and_judged_by_what_it_has_and_nothing_uncomputed_is_drawn():
+    """The CMAC flight's RAW_IMU comes at 3 Hz: ours is not scored, and then nothing of
+    ours is shown as if it were (no accelerometer bias, compass lag, our line or the
+    difference plot), while the flight itself is told whole."""
+    from mavkin.commands.analyze import format_table
+    from mavkin.outlets.report import html_report
+
+    path = shared_log("copter_real_cmac_dronekit_flight.tlog")
+    r = analyze(path, progress=False, keep_pipelines=True)
+    (v,) = r["vehicles"]
+    a = v["attitude"]
+    assert a["reason"] and a["vs_autopilot"] is None
+    assert a["accel_bias"] is None and a["mag_delay_s"] is None
+    assert a["estimator_diagnostics"] is None
+    table = format_table(r)
+    assert "accelerometer bias" not in table and "behind the gyro" not in table
+    assert "modes: STABILIZE" in table and "armed" in table and "battery:" in table
+    page = html_report(r, r.pop("_pipelines"))
+    assert "Ours minus the autopilot" not in page
+    assert "<ul class=flight>" in page and "STABILIZE" in page
+
+
+# ----------------------------------------------------------- the rules themselves
+
+
+def _hb(t, mode, armed, vtype=2):
+    return Heartbeat(1, 1, t, t, vtype, 3, 1 | (128 if armed else 0), mode, 4, 3)
+
+
+def test_mode_and_armed_times_count_only_between_facts_and_not_across_a_hole():
+    s = FlightSummary()
+    for t in range(0, 11):  # STABILIZE (0) disarmed 0-10 s
+        s.take(_hb(t, 0, False), float(t))
+    for t in range(11, 31):  # GUIDED (4) armed 11-30 s
+        s.take(_hb(t, 4, True), float(t))
+    s.take(_hb(60, 4, True), 60.0)  # a 30 s hole: not counted
+    s.take(_hb(61, 9, False), 61.0)  # LAND disarmed
+    d = s.as_dict(61.0)
+    assert [(m["mode"], m["entered"]) for m in d["modes"]] == [
+        ("STABILIZE", 1), ("GUIDED", 1), ("LAND", 1),
+    ]  # fmt: skip
+    # STABILIZE holds 0-11 (the switch is seen at 11), GUIDED 11-30 and 60-61
+    assert [m["seconds"] for m in d["modes"]] == [11.0, 20.0, 0.0]
+    assert d["armed_s"] == 20.0 and d["arms"] == 1
+    assert d["now"]["mode"] == "LAND" and d["now"]["armed"] is False
+
+
+def test_interleaved_streams_do_not_count_time_twice():
+    s = FlightSummary()
+    s.take(_hb(0, 0, True), 0.0)
+    for i in range(100):  # a 10 Hz stream and a late 1 Hz one, out of step
+        t = 0.1 * i
+        s.take(Battery(1, 1, t, t, 12.0, 1.0, None, None), t)
+        if i % 10 == 5:
+            s.take(StatusText(1, 1, t - 0.3, t - 0.3, 6, "x"), t - 0.3)
+    assert s.as_dict(9.9)["armed_s"] == pytest.approx(9.9)
+
+
+def test_distance_is_the_great_circle_steps_between_3d_fixes():
+    s = FlightSummary()
+    lat0, lon0 = math.radians(47.0), math.radians(8.0)
+    for i in range(11):  # 10 steps of 100 m north, with a 2D fix between that is not counted
+        fix = 3 if i != 5 else 2
+        lat = lat0 + i * 100.0 / R_EARTH
+        ev = GpsFix(1, 1, i, i, lat, lon0 + (0.01 if fix == 2 else 0.0), 500.0 + i, None,
+                    5.0, 0.0, fix, None, None, 12, "GPS_RAW_INT", i, 0.9)  # fmt: skip
+        s.take(ev, float(i))
+        if fix == 3:  # as the pipeline places the fixes it takes
+            s.place(ev)
+    d = s.as_dict(10.0)
+    assert d["distance_m"] == pytest.approx(1000.0, abs=0.5)
+    assert d["gps"]["fixes_3d"] == 10 and d["gps"]["fix_best"] == 3
+    assert d["altitude_m"]["relative"] == {"min": 0.0, "max": 10.0}
+    assert d["altitude_m"]["relative_from"] == "GPS above its first 3D fix"
+
+
+def test_failsafes_are_warnings_that_say_so_and_not_that_one_ended():
+    s = FlightSummary()
+    texts = [(4, "Throttle failsafe off"), (2, "Radio Failsafe"), (6, "Radio Failsafe Cleared"),
+             (3, "ERR FAILSAFE_BATT: code 1"), (6, "ERR FAILSAFE_BATT: resolved"), (3, "PreArm: x")]  # fmt: skip
+    for i, (sev, text) in enumerate(texts):
+        s.take(StatusText(1, 1, i, i, sev, text), float(i))
+    d = s.as_dict(6.0)
+    assert [x["text"] for x in d["failsafes"]["first"]] == [
+        "Radio Failsafe",
+        "ERR FAILSAFE_BATT: code 1",
+    ]
+    assert d["warnings"]["count"] == 4
+
+
+def test_a_logs_bare_mode_number_is_named_by_the_type_it_says_later():
+    s = FlightSummary()
+    s.take(FlightMode(1, 1, 0, 0, 4, None, True), 0.0)  # before the firmware banner
+    s.take(Heartbeat(1, 1, 0.5, 0.5, 1, 3, 0, 0, 0, 3), 0.5)  # a log's stand-in: type only
+    s.take(FlightMode(1, 1, 1, 1, 10, None, None), 1.0)
+    assert [m["mode"] for m in s.as_dict(1.0)["modes"]] == ["ACRO", "AUTO"]  # ArduPlane's 4, 10
+
+
+def test_the_autopilots_health_counts_time_past_its_own_thresholds_and_clipping_by_boot():
+    from mavkin.events import EkfStatus, VibrationReport
+    from mavkin.vehicle.autopilot_health import AutopilotHealth
+
+    h = AutopilotHealth()
+    for i in range(21):  # 1 Hz: ratios 0.6 for 0-9 s, 1.2 for 10-14 s, 0.1 after
+        ratio = 0.6 if i < 10 else 1.2 if i < 15 else 0.1
+        h.take(
+            EkfStatus(1, 1, i, i, 32768 if i == 3 else 0, 0.1, ratio, 0.0, float("nan"), 0.0),
+            float(i),
+        )
+    clips = [
+        0,
+        5,
+        9,
+        2,
+        4,
+    ]  # 9 added, then a reboot, then 2 more (the first after it counts from 2)
+    for i, c in enumerate(clips):
+        h.take(
+            VibrationReport(1, 1, i, i, (10.0, 70.0 if i == 1 else 20.0, 5.0), (c, 0, 0)), float(i)
+        )
+    d = h.as_dict()
+    e = d["ekf"]
+    assert e["test_ratio_max"] == {
+        "velocity": 0.1,
+        "pos_horiz": 1.2,
+        "pos_vert": 0.0,
+        "compass": None,
+    }
+    assert e["seconds_over_warning"] == 15.0 and e["seconds_rejecting"] == 5.0
+    assert e["seconds_gps_glitch"] == 1.0 and e["flag_changes"] == 2
+    v = d["vibration"]
+    assert v["max_mps2"] == 70.0 and v["seconds_over_60"] == 1.0 and v["seconds_over_30"] == 1.0
+    assert v["clipping"] == 9 + 2
