@@ -36,3 +36,24 @@ def test_a_silence_is_not_blamed_on_evidence_about_something_else():
     assert "vibration" in diagnose(div, ev, 9.0, s)["cause"]
     alert = {"axis": "gps_missing", "start_s": 6.0, "end_s": 9.0, "peak_deg": None}
     assert diagnose(alert, ev, 9.0, s)["cause"] is None
+
+
+def test_a_stream_slow_by_design_is_not_silent_between_its_reports_but_is_when_it_stops():
+    from mavkin.vehicle.silence import GPS_MISSING, SilenceWatch
+
+    m = DivergenceMonitor(AlertSettings())
+    w = SilenceWatch(m, silence_s=2.0, gps_silence_s=3.0)
+    raised = []
+    t = 0.0
+    for _ in range(60):  # GPS every 4 s (a slow link), the IMU at 10 Hz
+        w.gps(t, t)
+        for k in range(40):
+            raised += w.imu(t + 0.1 * k, t + 0.1 * k)
+        t += 4.0
+    # 4 s apart, past the 3 s floor, is this stream's cadence once two reports taught it
+    # (before the second, the floor is all there is to go by)
+    assert [a[1]["start_s"] for a in raised if a[0] == "start"] == [0.0]
+    raised = []
+    for k in range(200):  # then it stops: silent after three of its intervals (12 s)
+        raised += w.imu(t + 0.1 * k, t + 0.1 * k)
+    assert [(a[1]["axis"], round(a[1]["silent_s"])) for a in raised] == [(GPS_MISSING, 12)]

@@ -64,6 +64,27 @@ def test_the_dashboard_shows_live_numbers_that_match_the_api(browser, service):
         p.close()
 
 
+def test_the_flight_card_says_what_the_api_and_the_simulator_say(browser, service):
+    """The simulator is an armed copter in GUIDED (custom mode 4) on a 12.0 V battery
+    drawing 5 A at 80 %: the card says so, and its altitude is the API's."""
+    p = Page(browser, service.url + "/")
+    try:
+        p.wait("[...document.querySelectorAll('#flight dt')].some((d) => d.textContent === 'battery')",
+               what="the flight card with the battery")  # fmt: skip
+        rows = dict(p.js(
+            "[...document.querySelectorAll('#flight dt')].map((d) => [d.textContent, d.nextElementSibling.textContent])"
+        ))  # fmt: skip
+        assert rows["mode"] == "GUIDED" and rows["armed"] == "armed"
+        assert rows["battery"] == "12.00 V, 5.0 A, 80 %"
+        assert rows["vehicle"].startswith("quadrotor")
+        assert rows["failsafes"] == "none"
+        now = httpx.get(service.url + "/api/vehicles/1/state").json()["status"]["flight"]["now"]
+        shown = float(rows["altitude"].split(" m relative")[0])
+        assert shown == pytest.approx(now["altitude_relative_m"], abs=0.5)
+    finally:
+        p.close()
+
+
 def test_the_outage_drill_shows_on_the_map(browser, service):
     p = Page(browser, service.url + "/")
     try:

@@ -330,6 +330,11 @@ def test_a_low_rate_log_is_summarised_and_judged_by_what_it_has_and_nothing_unco
     page = html_report(r, r.pop("_pipelines"))
     assert "Ours minus the autopilot" not in page
     assert "<ul class=flight>" in page and "STABILIZE" in page
+    # the autopilot judged by its own reports instead: its EKF's test ratios over time,
+    # and its two estimators against each other
+    assert "innovation test ratios" in page
+    assert a["onboard_dcm_vs_autopilot"]["samples"] > 1000
+    assert "onboard DCM vs autopilot" in table
 
 
 # ----------------------------------------------------------- the rules themselves
@@ -443,3 +448,26 @@ def test_the_autopilots_health_counts_time_past_its_own_thresholds_and_clipping_
     v = d["vibration"]
     assert v["max_mps2"] == 70.0 and v["seconds_over_60"] == 1.0 and v["seconds_over_30"] == 1.0
     assert v["clipping"] == 9 + 2
+
+
+def test_the_autopilots_two_estimators_are_compared_and_the_odd_one_is_named():
+    """On the ArduDiscuss hover, ours is 5.5 deg from the onboard DCM in roll and 1 deg
+    from the EKF: the DCM against the EKF, read here from ATT and AHR2 of the same
+    instants, is the third side, and the table names the DCM as the odd one out."""
+    from mavkin.commands.analyze import format_table
+    from pymavlink import DFReader
+
+    path = shared_log("copter_real_ardudiscuss_pixhawk_althold_hover.bin")
+    with contextlib.redirect_stderr(io.StringIO()):
+        r = DFReader.DFReader_binary(path, zero_time_base=True)
+        att, ahr = [], []
+        while (m := r.recv_match(type={"ATT", "AHR2"})) is not None:
+            if m.get_type() == "ATT":
+                att.append((m.TimeUS, m.Roll))
+            elif m.get_type() == "AHR2" and att and abs(m.TimeUS - att[-1][0]) <= 60_000:
+                ahr.append((m.Roll - att[-1][1] + 180) % 360 - 180)
+    rms = math.sqrt(sum(d * d for d in ahr) / len(ahr))
+    rep = analyze(path, progress=False)
+    got = rep["vehicles"][0]["attitude"]["onboard_dcm_vs_autopilot"]
+    assert got["samples"] == len(ahr) and got["roll_rms_deg"] == pytest.approx(rms, abs=0.01)
+    assert "its onboard DCM is the odd one out" in format_table(rep)

@@ -99,12 +99,12 @@ def test_the_page_is_self_contained_and_says_what_happened_at_the_top(fault_page
     assert "<script" not in text and "<link" not in text and "src=" not in text
     urls = set(re.findall(r"https?://[^\"' <>]+", text))
     assert urls <= {"http://www.w3.org/2000/svg", "http://www.w3.org/1999/xlink"}, urls
-    assert len(text) < 1_500_000  # four figures of a 2-minute flight
+    assert len(text) < 1_500_000  # five figures of a 2-minute flight
     summary = text[text.index("class=summary") : text.index("<h3>Scores")]
     assert "Ours agrees with the autopilot within" in summary
     assert "the autopilot&#x27;s EKF is degraded by vibration" in summary
     assert "Vibration compensation ON" in summary
-    assert text.count("<svg") == 4 and "figure class=map" in text
+    assert text.count("<svg") == 5 and "figure class=map" in text  # with the EKF ratios
 
 
 def _look(browser, path, name):

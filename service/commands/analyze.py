@@ -11,7 +11,7 @@ import time
 
 from mavkin.commands.progress import ProgressBar
 from mavkin.outlets.report.flight import flight_lines, health_lines
-from mavkin.outlets.report.summary import bad_crc_line
+from mavkin.outlets.report.summary import bad_crc_line, odd_one_out
 from mavkin.session import Session
 from mavkin.sources import SourceError, open_source
 from mavkin.split import can_split, run_split
@@ -212,6 +212,9 @@ def format_table(report: dict) -> str:
                     f"{_deg(st.get('roll_rms_deg'))}{_deg(st.get('pitch_rms_deg'))}"
                     f"{_deg(st.get('yaw_rms_deg'))}{st.get('samples', 0):>8}"
                 )
+        odd = odd_one_out(a)
+        if odd:
+            rows.append(f"  {odd}")
         if rows:
             sw = a.get("settled") or {}
             start = sw.get("start_s")

@@ -1,33 +1,48 @@
 """The autopilot's second estimator (ArduPilot's onboard DCM: AHRS2, AHRS3, DataFlash AHR2):
-scored against truth and against ours, and a second opinion when an alert starts. It never
-feeds our filter."""
+scored against truth, against ours and against the autopilot's EKF (which needs nothing of
+ours, so it stands where our estimate cannot be scored), and a second opinion when an
+alert starts. It never feeds our filter."""
 
 from __future__ import annotations
 
 from mavkin.events import AttitudeReport
 from mavkin.kinematics.scalar import quat_to_attitude
 from mavkin.vehicle.autopilot import AutopilotComparator
-from mavkin.vehicle.compare import SettledWindow
+from mavkin.vehicle.compare import ErrorStats, SettledWindow
 from mavkin.vehicle.truth import TruthScorer
 from mavkin.vehicle.updates import OnboardDcmUpdate
 
 OPINION_FRESH_S = 1.0  # an opinion older than this (vehicle time) is not given
+SAME_INSTANT_S = 0.06  # an EKF report this close to a DCM report is of the same instant
 
 
 class OnboardDcm:
     def __init__(self, settled: SettledWindow | None = None, deferred: bool = False) -> None:
         # ours minus the DCM, at our IMU times
         self.vs_ours = AutopilotComparator(settled, deferred)
+        # the DCM minus the EKF, at the DCM's reports that have an EKF report beside them
+        self.vs_autopilot = ErrorStats(settled=settled)
 
     def reset(self) -> None:
         self.vs_ours.reset()
 
     def report(
-        self, ev: AttitudeReport, truth: TruthScorer, own_euler, t_imu: float | None, ts_of
+        self,
+        ev: AttitudeReport,
+        truth: TruthScorer,
+        own_euler,
+        t_imu: float | None,
+        ts_of,
+        ekf: AttitudeReport | None = None,
     ) -> OnboardDcmUpdate:
         """A report arrives: score the truth between it and the last one; when ``own_euler``
         (ours at ``t_imu``, or None while ours has no reference) is given, score ours against
-        the DCM interpolated to ``t_imu`` (session time ``ts_of(t_imu)``)."""
+        the DCM interpolated to ``t_imu`` (session time ``ts_of(t_imu)``); when ``ekf`` (the
+        autopilot's latest EKF report) is of the same instant, score the DCM against it."""
+        if ekf is not None and abs(ekf.t - ev.t) <= SAME_INSTANT_S:
+            self.vs_autopilot.add_attitudes(
+                ts_of(ev.t), (ev.roll, ev.pitch, ev.yaw), (ekf.roll, ekf.pitch, ekf.yaw)
+            )
         cmp = self.vs_ours
         cmp.latest = ev
         q = cmp.quat_of(ev)

@@ -15,6 +15,7 @@ COMPARISONS = (
     ("ours vs truth", "vs_truth"),
     ("autopilot vs truth", "autopilot_vs_truth"),
     ("ours vs onboard DCM", "vs_onboard_dcm"),
+    ("onboard DCM vs autopilot", "onboard_dcm_vs_autopilot"),
     ("onboard DCM vs truth", "onboard_dcm_vs_truth"),
     ("gyro-only vs autopilot", "gyro_only_vs_autopilot"),
     ("accel tilt vs truth", "accel_tilt_vs_truth"),
@@ -48,6 +49,8 @@ def vehicle_report(sysid: int, clock, pipe: VehiclePipeline) -> dict:
         # the autopilot's second estimator (AHRS2, AHRS3, DataFlash AHR2): ArduPilot's DCM
         "vs_onboard_dcm": summ(pipe.onboard.vs_ours.own),
         "onboard_dcm_vs_truth": pipe.vs_truth.onboard.summary(),
+        # the autopilot's two estimators against each other: scored whether ours is or not
+        "onboard_dcm_vs_autopilot": pipe.onboard.vs_autopilot.summary(),
         "gyro_only_vs_autopilot": gyro["quat"]["vs_autopilot"],
         "gyro_only": gyro,
         "accel_tilt_vs_truth": summ(pipe.vs_truth.accel_tilt),

@@ -1,5 +1,10 @@
 """Silence alerts: the autopilot's attitude stops while the IMU flows, or the reverse;
-no GPS report with a 3-D fix for a while once there has been one."""
+no GPS report with a 3-D fix for a while once there has been one.
+
+A stream is silent when nothing of it came for the threshold (``silence_s``,
+``gps_silence_s``) or for ``PERIODS`` of its own usual interval, whichever is longer: a
+stream that comes every 2 s by design (a slow telemetry link) is not silent between
+two reports. A stream that never came is never silent."""
 
 from __future__ import annotations
 
@@ -9,6 +14,33 @@ AP_MISSING = "autopilot_attitude_missing"
 IMU_MISSING = "imu_missing"
 GPS_MISSING = "gps_missing"
 GPS_IMPOSSIBLE = "gps_impossible"  # fixes dropped as no vehicle could be there (vehicle.gps)
+PERIODS = 3.0  # silent: this many of the stream's usual intervals with nothing
+GAP_WEIGHT = 0.1  # of each new interval in the usual one (a running mean)
+
+
+class Cadence:
+    """A stream's usual interval (s), a running mean of the intervals between its
+    reports; a gap much longer than it (a silence) does not teach it."""
+
+    __slots__ = ("last", "usual")
+
+    def __init__(self) -> None:
+        self.last: float | None = None
+        self.usual: float | None = None
+
+    def seen(self, t: float) -> None:
+        last, self.last = self.last, t
+        if last is None or t <= last:
+            return
+        dt = t - last
+        if self.usual is None:
+            self.usual = dt
+        elif dt < PERIODS * self.usual:
+            self.usual += GAP_WEIGHT * (dt - self.usual)
+
+    def silent_after(self, floor: float) -> float:
+        """How long without a report makes this stream silent."""
+        return max(floor, PERIODS * self.usual) if self.usual is not None else floor
 
 
 class SilenceWatch:
@@ -26,17 +58,21 @@ class SilenceWatch:
     def reset(self) -> None:
         self.last_attitude_t: float | None = None
         self.last_gps_t: float | None = None
+        self.attitude_cadence = Cadence()
+        self.gps_cadence = Cadence()
+        self.imu_cadence = Cadence()
 
     def imu(self, t: float, ts: float) -> list:
         """An IMU sample at vehicle time ``t`` (session time ``ts``)."""
         out = []
+        self.imu_cadence.seen(t)
         last = self.last_attitude_t
-        if last is not None and t - last > self.silence_s:
+        if last is not None and t - last > self.attitude_cadence.silent_after(self.silence_s):
             a = self.alerts.raise_silence(AP_MISSING, ts, ts - (t - last))
             if a:
                 out.append(a)
         last = self.last_gps_t
-        if last is not None and t - last > self.gps_silence_s:
+        if last is not None and t - last > self.gps_cadence.silent_after(self.gps_silence_s):
             a = self.alerts.raise_silence(GPS_MISSING, ts, ts - (t - last))
             if a:
                 out.append(a)
@@ -45,6 +81,7 @@ class SilenceWatch:
     def gps(self, t: float, ts: float) -> list:
         """A GPS report with a 3-D fix at vehicle time ``t``."""
         self.last_gps_t = t
+        self.gps_cadence.seen(t)
         a = (
             self.alerts.clear_silence(GPS_MISSING, ts)
             if GPS_MISSING in self.alerts.active
@@ -60,7 +97,7 @@ class SilenceWatch:
             a = self.alerts.clear_silence(AP_MISSING, ts)
             if a:
                 out.append(a)
-        if t_imu is not None and t - t_imu > self.silence_s:
+        if t_imu is not None and t - t_imu > self.imu_cadence.silent_after(self.silence_s):
             a = self.alerts.raise_silence(IMU_MISSING, ts, ts - (t - t_imu))
             if a:
                 out.append(a)
@@ -69,4 +106,5 @@ class SilenceWatch:
             if a:
                 out.append(a)
         self.last_attitude_t = t
+        self.attitude_cadence.seen(t)
         return out

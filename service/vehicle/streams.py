@@ -106,7 +106,11 @@ class SensorStreams:
         own = self.own_euler if ready else None
         if self.series is not None and self.clock.segments:
             self.series.onboard(self.clock.at(ev.t), (ev.roll, ev.pitch, ev.yaw))
-        return [self.onboard.report(ev, self.vs_truth, own, self.imu.t, self.clock.at)]
+        return [
+            self.onboard.report(
+                ev, self.vs_truth, own, self.imu.t, self.clock.at, self.vs_autopilot.latest
+            )
+        ]
 
     def _attitude(self, ev: AttitudeReport) -> list[Update]:
         cmp = self.vs_autopilot

@@ -21,6 +21,7 @@ from mavkin.outlets.report.plots import (
     attitude_figure,
     decimate_minmax,
     drift_figure,
+    ekf_figure,
     error_figure,
     to_svg,
     track_figure,
@@ -217,6 +218,19 @@ def _plots(v: dict, p, marked: list[dict]) -> list[str]:
                 "errors",
                 f"Ours minus the autopilot, with the alert thresholds (dashed: roll and pitch, {thr['roll']:g} deg; dotted: yaw, {thr['yaw']:g} deg)"
                 + ("; below, each estimator's tilt error against truth." if truth_lines else "."),
+            )
+        )
+    rows = list(p.evidence.ekf.rows)  # the worst of each second
+    if rows:
+        t = [r[0] for r in rows]
+        names = ("velocity", "horizontal position", "vertical position", "compass")
+        ratios = {n: [r[i] for r in rows] for i, n in enumerate(names, 1)}
+        out.append(
+            _figure(
+                ekf_figure(t, ratios),
+                "ekf",
+                "The autopilot's EKF: its innovation test ratios, the worst of each second "
+                "(dotted: 0.5, where ArduPilot warns; dashed: 1, where the EKF rejects).",
             )
         )
     drifts = _drifts(p)

@@ -244,6 +244,23 @@ def drift_figure(drifts: dict):
     return fig
 
 
+def ekf_figure(t, ratios: dict):
+    """The autopilot EKF's innovation test ratios against time, with its warning (0.5)
+    and rejection (1.0) levels: ``ratios[name] = values`` at times ``t``."""
+    plt = _pyplot()
+    fig, ax = plt.subplots(figsize=(9, 2.4), layout="constrained")
+    for name, vals in ratios.items():
+        x, y = decimate_minmax(t, vals)
+        ax.plot(x, _nan(y), lw=1.0, label=name)
+    for level, style in ((0.5, ":"), (1.0, "--")):
+        ax.axhline(level, color="#888", lw=0.8, ls=style)
+    ax.set_ylabel("test ratio")
+    ax.set_xlabel("time (s from the start)")
+    ax.set_ylim(bottom=0)
+    _legend(fig, [ax])
+    return fig
+
+
 def _scale_length(span: float) -> float:
     """A round length (1, 2 or 5 times a power of ten) about a fifth of ``span`` (m)."""
     target = max(span / 5, 1e-3)

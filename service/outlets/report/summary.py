@@ -25,6 +25,35 @@ def alert_line(i: int, a: dict) -> str:
     return f"A{i} at {a['start_s']:.1f} s ({a['axis'].replace('_', ' ')}{peak}): {cause}"
 
 
+ODD_RATIO = 2.0  # one estimate this many times further from both others than they are apart
+
+
+def odd_one_out(a: dict) -> str | None:
+    """Of ours, the autopilot's EKF and its onboard DCM, the one that disagrees with both
+    others (settled tilt RMS, the worse of roll and pitch), in words; None when none does
+    or a pair is missing. Ours takes part only where it is scored."""
+
+    def tilt(key):
+        t = _triple(a.get(key))
+        return None if t is None else max(t[0], t[1])
+
+    ekf_dcm = tilt("onboard_dcm_vs_autopilot")
+    if ekf_dcm is None:
+        return None
+    ours_ekf, ours_dcm = tilt("vs_autopilot"), tilt("vs_onboard_dcm")
+    if ours_ekf is None or ours_dcm is None:
+        return None
+    pairs = {"ours": (ours_ekf, ours_dcm, ekf_dcm), "the autopilot's EKF": (ours_ekf, ekf_dcm, ours_dcm),
+             "its onboard DCM": (ours_dcm, ekf_dcm, ours_ekf)}  # fmt: skip
+    for who, (d1, d2, others) in pairs.items():
+        if min(d1, d2) > ODD_RATIO * max(others, 0.1):
+            return (
+                f"{who} is the odd one out in roll and pitch: {d1:.1f} and {d2:.1f} deg from "
+                f"the other two, which agree within {others:.1f} deg"
+            )
+    return None
+
+
 def sentences(v: dict) -> list[str]:
     a = v["attitude"]
     out = []
@@ -40,6 +69,13 @@ def sentences(v: dict) -> list[str]:
             f"Ours agrees with the autopilot within {tilt:.1f} deg in roll and pitch{yaw} "
             f"({which})."
         )
+    odd = odd_one_out(a)
+    if odd:
+        out.append(odd[0].upper() + odd[1:] + ".")
+    elif _triple(a.get("onboard_dcm_vs_autopilot")) and a.get("reason"):
+        dcm = _triple(a.get("onboard_dcm_vs_autopilot"))
+        out.append(f"The autopilot's onboard DCM against its EKF ({which}, roll/pitch/yaw deg): "
+                   f"{_deg(dcm)}.")  # fmt: skip
     ours = _triple(a.get("vs_truth"))
     if ours:
         parts = [f"ours {_deg(ours)}"]
