@@ -2,6 +2,7 @@
 service. Screenshots go to .artifacts/ (not committed)."""
 
 import statistics
+import time
 
 import httpx
 import pytest
@@ -85,6 +86,23 @@ def test_the_flight_card_says_what_the_api_and_the_simulator_say(browser, servic
         p.close()
 
 
+def test_each_canvas_keeps_its_css_size_while_it_draws(browser, service):
+    """The drawing size follows the displayed size; the displayed size must not follow
+    the drawing size back (a loop that once grew the heading tape into a square)."""
+    p = Page(browser, service.url + "/")
+    try:
+        p.wait("window.mavkin.frames > 5", what="frames")
+        size = "[...document.querySelectorAll('canvas')].map((c) => [c.id, c.clientWidth, c.clientHeight])"
+        first = p.js(size)
+        t0 = p.js("window.mavkin.last.t")
+        p.wait(f"window.mavkin.last.t > {t0} + 3", timeout=30.0, what="3 s of drawing")
+        assert p.js(size) == first
+        heading = dict((c[0], c[1:]) for c in first)["heading"]
+        assert heading[1] < heading[0] / 4  # a tape, not a square
+    finally:
+        p.close()
+
+
 def test_the_outage_drill_shows_on_the_map(browser, service):
     p = Page(browser, service.url + "/")
     try:
@@ -159,6 +177,17 @@ def test_an_alert_shows_its_cause_and_evidence_as_the_api_gives_them(browser):
         m.wait_up()
         p = Page(browser, m.url + "/")
         try:
+            p.wait("!document.getElementById('alert-banner').hidden", timeout=60.0,
+                   what="the alert banner")  # fmt: skip
+            # the banner lies over the page: shown or hidden, the page is as tall and
+            # everything on it where it was (measured with nothing else changing)
+            shown, hidden = p.js(
+                "(() => { const b = document.getElementById('alert-banner');"
+                " const m = () => [document.documentElement.scrollHeight,"
+                " document.getElementById('attitude-card').getBoundingClientRect().top];"
+                " const a = m(); b.hidden = true; const c = m(); b.hidden = false; return [a, c]; })()"
+            )  # fmt: skip
+            assert shown == hidden
             p.wait("document.querySelector('#alert-list .cause')", timeout=60.0,
                    what="an alert with a cause on the page")  # fmt: skip
             shown = p.js("document.querySelector('#alert-list .cause').textContent")
@@ -185,6 +214,15 @@ def test_a_replay_says_so_and_shows_no_age_against_this_machines_clock(browser):
     with Mavkin("run", log, "--no-zenoh") as m:
         m.wait_up()
         assert httpx.get(m.url + "/api/health").json()["replay"] == {"speed": 1.0}
+        # and every status says it (the zenoh status is this same object)
+        deadline = time.monotonic() + 20
+        status = None
+        while status is None and time.monotonic() < deadline:
+            if httpx.get(m.url + "/api/vehicles").json():
+                status = httpx.get(m.url + "/api/vehicles/1/state").json().get("status")
+            if status is None:
+                time.sleep(0.2)  # the first status comes with the first second of the log
+        assert status and status["replay"] == {"speed": 1.0}
         p = Page(browser, m.url + "/")
         try:
             p.wait("window.mavkin.last && window.mavkin.last.estimate", 30, what="a state frame")

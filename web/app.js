@@ -216,14 +216,15 @@
   }
 
   // ------------------------------------------------------------ rendering
-  const fmt = (v, d = 1) => (v === null || v === undefined || Number.isNaN(v) ? "-" : v.toFixed(d));
+  const { fmt, compass } = window.mavkinDraw; // numbers never "-0.0"; headings 0-360
 
   function renderNumbers() {
     const f = S.state;
     if (!f) return;
     const set = (prefix, a, scale) => {
       for (const ax of ["roll", "pitch", "yaw"]) {
-        $(`${prefix}-${ax}`).textContent = a ? fmt(a[ax] === undefined ? a[ax + "_deg"] : a[ax] * scale) : "-";
+        const v = a ? (a[ax] === undefined ? a[ax + "_deg"] : a[ax] * scale) : null;
+        $(`${prefix}-${ax}`).textContent = v === null ? "-" : fmt(ax === "yaw" ? compass(v) : v);
       }
     };
     set("own", f.estimate, DEG);

@@ -6,7 +6,13 @@ window.mavkinDraw = (function () {
   const DEG = 180 / Math.PI;
   const WINDOW_S = 60; // strip charts
   const css = (name) => getComputedStyle(document.documentElement).getPropertyValue(name).trim();
-  const fmt = (v, d = 1) => (v === null || v === undefined || Number.isNaN(v) ? "-" : v.toFixed(d));
+  // a number as text; never "-0.0" (a value that rounds to zero has no sign)
+  const fmt = (v, d = 1) => {
+    if (v === null || v === undefined || Number.isNaN(v)) return "-";
+    const s = v.toFixed(d);
+    return Number(s) === 0 ? (0).toFixed(d) : s;
+  };
+  const compass = (deg) => ((deg % 360) + 360) % 360; // 0-360, as a compass reads
 
   function fit(canvas) {
     // draw at the displayed size times the pixel ratio, so lines stay sharp
@@ -76,10 +82,36 @@ window.mavkinDraw = (function () {
     ctx.lineTo(w / 2 + 18, h / 2);
     ctx.lineTo(w / 2 + 60, h / 2);
     ctx.stroke();
-    // roll scale at the top
+    // the roll scale: fixed ticks on an arc at the top (0, 10, 20, 30, 45, 60 deg either
+    // side) and a pointer that turns with our roll, as on a pilot's attitude indicator
+    const r = Math.min(w, h) * 0.42;
+    ctx.save();
+    ctx.translate(w / 2, h / 2);
+    ctx.strokeStyle = "#fff";
+    ctx.lineWidth = 1.5;
+    ctx.beginPath();
+    ctx.arc(0, 0, r, (-90 - 60) / DEG, (-90 + 60) / DEG);
+    ctx.stroke();
+    for (const d of [-60, -45, -30, -20, -10, 0, 10, 20, 30, 45, 60]) {
+      const a = (d - 90) / DEG;
+      const len = d % 30 === 0 ? 10 : 6;
+      ctx.beginPath();
+      ctx.moveTo(Math.cos(a) * r, Math.sin(a) * r);
+      ctx.lineTo(Math.cos(a) * (r - len), Math.sin(a) * (r - len));
+      ctx.stroke();
+    }
+    ctx.rotate(-roll);
+    ctx.fillStyle = css("--own");
+    ctx.beginPath();
+    ctx.moveTo(0, -r + 2);
+    ctx.lineTo(-6, -r + 12);
+    ctx.lineTo(6, -r + 12);
+    ctx.closePath();
+    ctx.fill();
+    ctx.restore();
     ctx.fillStyle = "#fff";
     ctx.font = "12px system-ui";
-    ctx.fillText(`roll ${fmt(roll * DEG)}  pitch ${fmt(pitch * DEG)}`, 8, 16);
+    ctx.fillText(`roll ${fmt(roll * DEG)}°  pitch ${fmt(pitch * DEG)}°`, 8, 16);
   }
 
   // the heading tape: ours filled, the autopilot's outlined
@@ -120,6 +152,17 @@ window.mavkinDraw = (function () {
     };
     if (ap) mark(ap.yaw * DEG, css("--ap"), false);
     mark(yaw, css("--own"), true);
+    // the heading box: our heading as a compass reads it, 0-360
+    const text = fmt(compass(yaw), 0).padStart(3, "0") + "°";
+    ctx.font = "bold 13px system-ui";
+    const bw = ctx.measureText(text).width + 12;
+    ctx.fillStyle = "#111820";
+    ctx.fillRect(w / 2 - bw / 2, 11, bw, 17);
+    ctx.strokeStyle = "#fff";
+    ctx.lineWidth = 1;
+    ctx.strokeRect(w / 2 - bw / 2, 11, bw, 17);
+    ctx.fillStyle = "#fff";
+    ctx.fillText(text, w / 2, 24);
     ctx.textAlign = "left";
   }
 
@@ -274,5 +317,5 @@ window.mavkinDraw = (function () {
     chart($("chart-err"), s.t, errs, { label: "ours minus autopilot (deg)", min: 2, marks, spans: alerts });
   }
 
-  return { fit, horizon, heading, chart, charts, map, niceStep };
+  return { fit, horizon, heading, chart, charts, map, niceStep, fmt, compass };
 })();

@@ -163,6 +163,8 @@ async def run_service(opts: RunOptions) -> int:
         settings = opts.settings
         if zsession is not None:
             settings.publish_rate_hz = opts.zenoh.rate_hz
+        if not source.live and source.name != "sim":  # a log, replayed at --speed
+            settings.replay = {"speed": opts.speed}
         session = Session(
             settings, signed_only=key if opts.signed_only else None,
             max_vehicles=opts.max_vehicles,

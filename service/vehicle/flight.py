@@ -122,34 +122,48 @@ class FlightSummary:
         self.failsafes: list[dict] = []
         self.n_failsafes = 0
         self.now: dict = {}  # the latest of each: the pilot's strip
+        # per event type, what it tells (a dict lookup a fact: speeds come at 10 Hz)
+        self._on = {
+            GpsFix: self._fix, Heartbeat: self._heartbeat, FlightMode: self._mode,
+            GlobalPosition: self._position, Speed: self._speed, Battery: self._battery,
+            StatusText: self._text, Firmware: self._firmware,
+        }  # fmt: skip
 
     # ------------------------------------------------------------------ input
 
     def take(self, ev: Event, ts: float) -> None:
         """One fact at session time ``ts`` (s)."""
-        self._advance(ts)
-        if isinstance(ev, GpsFix):
-            self._fix(ev)
-        elif isinstance(ev, Heartbeat):
-            self._heartbeat(ev)
-        elif isinstance(ev, FlightMode):
-            # a log's bare number is named at the end, by the type the log says by then
-            self._state(ev.mode if ev.name is None else ev.name, ev.armed)
-        elif isinstance(ev, GlobalPosition):
-            self.relative = _range(*self.relative, ev.relative_alt)
-            self.relative_source = "GLOBAL_POSITION_INT"
-            self.now["altitude_relative_m"] = ev.relative_alt
-            self.now["altitude_amsl_m"] = ev.alt
-        elif isinstance(ev, Speed):
-            self.airspeed_max = max(self.airspeed_max or 0.0, ev.airspeed)
-            self.climb = _range(*self.climb, ev.climb)
-            self.now.update(airspeed_mps=ev.airspeed, climb_mps=ev.climb)
-        elif isinstance(ev, Battery):
-            self._battery(ev)
-        elif isinstance(ev, StatusText):
-            self._text(ev, ts)
-        elif isinstance(ev, Firmware):
-            self.firmware_said = ev.text
+        if self._last_ts is None or ts > self._last_ts:
+            self._advance(ts)
+        on = self._on.get(type(ev))
+        if on is not None:
+            on(ev, ts)
+
+    def _mode(self, ev: FlightMode, ts: float) -> None:
+        # a log's bare number is named at the end, by the type the log says by then
+        self._state(ev.mode if ev.name is None else ev.name, ev.armed)
+
+    def _position(self, ev: GlobalPosition, ts: float) -> None:
+        rel = ev.relative_alt
+        lo, hi = self.relative
+        self.relative = (
+            rel if lo is None or rel < lo else lo,
+            rel if hi is None or rel > hi else hi,
+        )
+        self.relative_source = "GLOBAL_POSITION_INT"
+        self.now["altitude_relative_m"] = rel
+        self.now["altitude_amsl_m"] = ev.alt
+
+    def _speed(self, ev: Speed, ts: float) -> None:
+        if self.airspeed_max is None or ev.airspeed > self.airspeed_max:
+            self.airspeed_max = ev.airspeed
+        self.climb = _range(*self.climb, ev.climb)
+        now = self.now
+        now["airspeed_mps"] = ev.airspeed
+        now["climb_mps"] = ev.climb
+
+    def _firmware(self, ev: Firmware, ts: float) -> None:
+        self.firmware_said = ev.text
 
     def _advance(self, ts: float) -> None:
         last = self._last_ts
@@ -173,14 +187,14 @@ class FlightSummary:
             self.armed = armed
             self.now["armed"] = armed
 
-    def _heartbeat(self, ev: Heartbeat) -> None:
+    def _heartbeat(self, ev: Heartbeat, ts: float) -> None:
         self.vehicle_type, self.autopilot = ev.vehicle_type, ev.autopilot
         if not ev.base_mode & CUSTOM_MODE_ENABLED:  # a log's stand-in: says no mode
             return
         name = mode_name(ev.vehicle_type, ev.autopilot, ev.base_mode, ev.custom_mode)
         self._state(name, bool(ev.base_mode & ARMED))
 
-    def _fix(self, ev: GpsFix) -> None:
+    def _fix(self, ev: GpsFix, ts: float) -> None:
         self.fix_best = ev.fix_type if self.fix_best is None else max(self.fix_best, ev.fix_type)
         self.now.update(gps_fix=FIX_NAMES.get(ev.fix_type, str(ev.fix_type)),
                         satellites=ev.satellites)  # fmt: skip
@@ -211,7 +225,7 @@ class FlightSummary:
             self.distance_m += R_EARTH * math.hypot(dn, de)
         self._last_fix = ev
 
-    def _battery(self, ev: Battery) -> None:
+    def _battery(self, ev: Battery, ts: float) -> None:
         if ev.voltage is not None:
             self.voltage = _range(*self.voltage, ev.voltage)
             self.now["battery_v"] = ev.voltage

@@ -74,8 +74,8 @@ def vehicle_report(sysid: int, clock, pipe: VehiclePipeline) -> dict:
         "settled": pipe.settled.summary(),
     }
     dr_reason = None if pipe.gps.home is not None else "no 3-D GPS fix from the autopilot"
-    if dr_reason is None and reason is not None:
-        dr_reason = "dead reckoning needs our own heading: " + reason
+    if dr_reason is None and reason is not None:  # said once, under attitude
+        dr_reason = "dead reckoning needs our own heading, which is not scored (see attitude)"
     dr_ok = dr_reason is None
     dead_reckoning = {
         **(pipe.dead_reckoning.scores(pipe.gps.distance) if dr_ok else dict.fromkeys(DR_KEYS)),

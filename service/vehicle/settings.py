@@ -31,3 +31,5 @@ class PipelineSettings:
     publish_rate_hz: float = 50.0  # estimate, autopilot, error, truth updates (0: every sample)
     gps_fresh_s: float = 1.0
     speed_fresh_s: float = 2.0
+    # a replayed log: {"speed": X}, said in every status (its times are the log's, not ours)
+    replay: dict | None = None

@@ -20,11 +20,13 @@ GAP_WEIGHT = 0.1  # of each new interval in the usual one (a running mean)
 
 class Cadence:
     """A stream's usual interval (s), a running mean of the intervals between its
-    reports; a gap much longer than it (a silence) does not teach it."""
+    reports (a gap much longer than it, a silence, does not teach it), and ``after``:
+    how long without a report makes the stream silent, never under ``floor``."""
 
-    __slots__ = ("last", "usual")
+    __slots__ = ("after", "floor", "last", "usual")
 
-    def __init__(self) -> None:
+    def __init__(self, floor: float) -> None:
+        self.floor = self.after = floor
         self.last: float | None = None
         self.usual: float | None = None
 
@@ -33,14 +35,15 @@ class Cadence:
         if last is None or t <= last:
             return
         dt = t - last
-        if self.usual is None:
-            self.usual = dt
-        elif dt < PERIODS * self.usual:
-            self.usual += GAP_WEIGHT * (dt - self.usual)
-
-    def silent_after(self, floor: float) -> float:
-        """How long without a report makes this stream silent."""
-        return max(floor, PERIODS * self.usual) if self.usual is not None else floor
+        u = self.usual
+        if u is None:
+            u = dt
+        elif dt < PERIODS * u:
+            u += GAP_WEIGHT * (dt - u)
+        else:
+            return
+        self.usual = u
+        self.after = max(self.floor, PERIODS * u)
 
 
 class SilenceWatch:
@@ -58,21 +61,20 @@ class SilenceWatch:
     def reset(self) -> None:
         self.last_attitude_t: float | None = None
         self.last_gps_t: float | None = None
-        self.attitude_cadence = Cadence()
-        self.gps_cadence = Cadence()
-        self.imu_cadence = Cadence()
+        # the IMU comes at 10 Hz or more wherever it is used: its floor is enough
+        self.attitude_cadence = Cadence(self.silence_s)
+        self.gps_cadence = Cadence(self.gps_silence_s)
 
     def imu(self, t: float, ts: float) -> list:
         """An IMU sample at vehicle time ``t`` (session time ``ts``)."""
         out = []
-        self.imu_cadence.seen(t)
         last = self.last_attitude_t
-        if last is not None and t - last > self.attitude_cadence.silent_after(self.silence_s):
+        if last is not None and t - last > self.attitude_cadence.after:
             a = self.alerts.raise_silence(AP_MISSING, ts, ts - (t - last))
             if a:
                 out.append(a)
         last = self.last_gps_t
-        if last is not None and t - last > self.gps_cadence.silent_after(self.gps_silence_s):
+        if last is not None and t - last > self.gps_cadence.after:
             a = self.alerts.raise_silence(GPS_MISSING, ts, ts - (t - last))
             if a:
                 out.append(a)
@@ -97,7 +99,7 @@ class SilenceWatch:
             a = self.alerts.clear_silence(AP_MISSING, ts)
             if a:
                 out.append(a)
-        if t_imu is not None and t - t_imu > self.imu_cadence.silent_after(self.silence_s):
+        if t_imu is not None and t - t_imu > self.silence_s:
             a = self.alerts.raise_silence(IMU_MISSING, ts, ts - (t - t_imu))
             if a:
                 out.append(a)

@@ -77,4 +77,5 @@ def vehicle_status(p: VehiclePipeline) -> dict:
         "alerts_held": p.alerts_held(),
         "alert_thresholds_deg": {"roll": a.roll_deg, "pitch": a.pitch_deg, "yaw": a.yaw_deg},
         "flight": p.flight.as_dict(p.session_time()),
+        "replay": p.settings.replay,
     }  # fmt: skip

@@ -274,6 +274,9 @@ class Status(_Open):
         None, description="why divergence alerts are held now (no reference yet), or null"
     )
     alert_thresholds_deg: dict[str, float] | None = Field(None, description="roll, pitch, yaw")
+    replay: dict | None = Field(
+        None, description='a replayed log: {"speed": X} (its times are the log\'s own); null live'
+    )
     flight: dict | None = Field(
         None,
         description="the flight as the autopilot tells it: vehicle, mode times, armed time, "
