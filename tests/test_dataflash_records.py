@@ -108,3 +108,46 @@ def test_a_stretch_of_damage_is_counted_where_it_is(tmp_path):
     assert d["skips"] >= 1 and abs(d["first_skip_at"] - at) <= 60
     assert abs(d["skipped_bytes"] - 300) <= 60 * d["skips"]
     assert n > 0.95 * sum(1 for _ in whole.events())
+
+
+@pytest.mark.parametrize("log", BINS)
+def test_the_array_walk_finds_the_records_pymavlinks_indexer_finds(log):
+    from mavkin.sources.dataflash_records import record_starts
+    from pymavlink import dfindexer
+
+    ix = index_log(shared_log(log))  # a whole log: pymavlink's indexer's offsets
+    theirs = sorted((o, t) for t in range(256) for o in ix.offsets[t])
+    starts, kinds = record_starts(ix.data)
+    assert list(zip(starts.tolist(), kinds.tolist(), strict=True)) == theirs
+    assert dfindexer.available
+
+
+def test_a_log_with_a_long_hole_is_read_past_it_without_the_indexer_line_by_line(
+    tmp_path, capfd, monkeypatch
+):
+    """A log, 64 MB of zeros (a sparse file, as a card's unwritten blocks read), the same
+    log again: both copies read, the hole one skip of its size, and pymavlink's
+    indexer (a line on stderr for every byte it skips) not asked."""
+    from pymavlink import dfindexer
+
+    one = write_dataflash(tmp_path / "one.bin", seconds=10)
+    body = open(one, "rb").read()
+    hole = 64 << 20
+    path = tmp_path / "holed.bin"
+    with open(path, "wb") as f:
+        f.write(body)
+        f.seek(len(body) + hole)
+        f.write(body)
+
+    def refuse(*a, **k):
+        raise AssertionError("the line-by-line indexer was asked")
+
+    whole = sum(isinstance(e, ImuSample) for e in D.DataFlashSource(one).events())
+    monkeypatch.setattr(dfindexer, "build_offsets", refuse)
+    src = D.DataFlashSource(str(path))
+    imu = sum(isinstance(e, ImuSample) for e in src.events())
+    assert imu == 2 * whole
+    d = src.damage()
+    assert d["skips"] == 1 and d["skipped_bytes"] == hole and d["first_skip_at"] == len(body)
+    out, err = capfd.readouterr()
+    assert "bad header" not in out + err

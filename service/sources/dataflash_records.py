@@ -151,6 +151,83 @@ _FMT_TYPE, _FMT_LEN = 0x80, 89  # the FMT record describes itself: type 128, 89 
 _FMT_BODY = struct.Struct("<BB4s16s64s")  # Type, Length, Name, Format, Columns
 
 
+JUNK_GAP = 1024  # bytes with no record header: junk (no DataFlash record is over 255)
+MAX_PASSES = 64  # of the covered-record search; real logs settle in two or three
+
+
+def _lengths(data: np.ndarray, fmts: np.ndarray) -> np.ndarray:
+    """Record length by type, from the FMT records starting at ``fmts`` (FMT's own: 89)."""
+    lengths = np.zeros(256, np.int64)
+    lengths[_FMT_TYPE] = _FMT_LEN
+    fmts = fmts[fmts + _FMT_LEN <= len(data)]
+    lengths[data[fmts + 3]] = data[fmts + 4]  # Type and Length: FMT's first two fields
+    return lengths
+
+
+SEARCH_CHUNK = 1 << 24  # bytes searched at once: the bound on the search's own memory
+
+
+def _headers(data: np.ndarray, release=None) -> np.ndarray:
+    """Offsets of every ``A3 95`` pair with a type byte after it, in order; each chunk
+    searched is handed to ``release(lo, hi)`` (the mapping's pages can go: a long log's
+    junk need not stay in memory)."""
+    n = len(data)
+    out = []
+    for lo in range(0, max(n - 2, 0), SEARCH_CHUNK):
+        hi = min(lo + SEARCH_CHUNK, n - 2)
+        a = np.flatnonzero(data[lo:hi] == 0xA3) + lo
+        out.append(a[data[a + 1] == 0x95])
+        if release is not None:
+            release(lo, hi)
+    return np.concatenate(out) if out else np.zeros(0, np.int64)
+
+
+def record_starts(data: np.ndarray, release=None) -> tuple[np.ndarray, np.ndarray]:
+    """Where the records start and their types, as pymavlink's indexer finds them (a walk
+    from byte 0: at a header ``A3 95 type`` of a type an FMT record gave a length, a
+    record of that length; anywhere else, one byte on), found a whole array at a time.
+
+    A header is taken unless an earlier taken record covers it; which are taken is
+    settled by passes of a running maximum of record ends. Its cost is a few passes
+    over the headers, whatever lies between them: a stretch of junk or of zeros costs a
+    search for two bytes, where the indexer writes a line per byte of it."""
+    hit = _headers(data, release)
+    kinds = data[hit + 2]
+    for _ in range(2):  # lengths from every FMT header, then from the FMT records taken
+        lengths = _lengths(data, hit[kinds == _FMT_TYPE])
+        length = lengths[kinds]
+        known = length > 0
+        starts, span = hit[known], length[known]
+        keep = np.ones(len(starts), dtype=bool)
+        for _ in range(MAX_PASSES):
+            ends = np.maximum.accumulate(np.where(keep, starts + span, 0))
+            now = np.ones(len(starts), dtype=bool)
+            now[1:] = ends[:-1] <= starts[1:]
+            if np.array_equal(now, keep):
+                break
+            keep = now
+        starts = starts[keep]
+        if np.array_equal(_lengths(data, starts[data[starts + 2] == _FMT_TYPE]), lengths):
+            break
+        hit, kinds = starts, data[starts + 2]
+    return starts, data[starts + 2]
+
+
+JUNK_STRIDE = 1 << 16  # bytes between the windows looked into for a record header
+
+
+def _junk(mapped) -> bool:
+    """Whether the log holds junk: a window of ``JUNK_GAP`` bytes, of one every
+    ``JUNK_STRIDE``, with no record header in it (a log's records follow one another,
+    none over 255 bytes). Junk shorter than the stride may go unseen: the indexer's
+    lines for it are then at most that many."""
+    size = len(mapped)
+    return any(
+        mapped.find(b"\xa3\x95", p, min(p + JUNK_GAP, size)) < 0
+        for p in range(0, max(size - 2, 1), JUNK_STRIDE)
+    )
+
+
 def index_log(path: str) -> LogIndex:
     """The index of the DataFlash log at ``path``, as ``DFReader_binary`` makes it
     (without the clock it sets up from the first messages: mavkin reads each record's
@@ -164,8 +241,19 @@ def index_log(path: str) -> LogIndex:
     if not dfindexer.available:  # a pymavlink built without it: DFReader's own index
         r = DFReader.DFReader_binary(path, zero_time_base=True)
         return LogIndex(data, r.offsets, r.formats, r.name_to_id)
-    # FMT's Type and Length are its first two bytes after the 3-byte header
-    offsets = dfindexer.build_offsets(memoryview(mapped), _FMT_TYPE, _FMT_LEN, 3, 4, 0xA3, 0x95)
+    if _junk(mapped):
+        # pymavlink's indexer writes a line to stderr for every byte it skips: through a
+        # long stretch of junk or zeros that is most of the time, so it is not asked
+        def release(lo: int, hi: int) -> None:
+            mapped.madvise(mmap.MADV_DONTNEED, lo, hi - lo)  # read again if needed
+
+        starts, kinds = record_starts(data, release)
+        offsets = [[] for _ in range(256)]
+        for k in np.unique(kinds).tolist():
+            offsets[k] = starts[kinds == k].tolist()
+    else:
+        # FMT's Type and Length are its first two bytes after the 3-byte header
+        offsets = dfindexer.build_offsets(memoryview(mapped), _FMT_TYPE, _FMT_LEN, 3, 4, 0xA3, 0x95)
     formats = {_FMT_TYPE: DFReader.DFFormat(_FMT_TYPE, "FMT", _FMT_LEN, "BBnNZ",
                                            "Type,Length,Name,Format,Columns")}  # fmt: skip
     name_to_id = {"FMT": _FMT_TYPE}
@@ -186,4 +274,4 @@ def index_log(path: str) -> LogIndex:
     return LogIndex(data, offsets, formats, name_to_id)
 
 
-__all__ = ["FormatError", "Layout", "LogIndex", "Records", "index_log"]
+__all__ = ["FormatError", "Layout", "LogIndex", "Records", "index_log", "record_starts"]
