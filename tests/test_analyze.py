@@ -188,9 +188,14 @@ def test_run_serves_the_api_records_and_stops_cleanly_on_sigterm(tmp_path):
         page = urllib.request.urlopen(f"http://127.0.0.1:{port}/", timeout=2).read().decode()
         # the dashboard and everything it loads come from this service, nothing from outside
         refs = re.findall(r'(?:src|href)="([^"]+)"', page)
-        assert {"/static/app.js", "/static/draw.js", "/static/flight.js"} <= set(refs), refs
+        assert {
+            "/static/app.js",
+            "/static/draw.js",
+            "/static/flight.js",
+            "/static/tables.js",
+        } <= set(refs), refs
         assert all(r.startswith("/") for r in refs), refs
-        for js in ("app.js", "draw.js", "flight.js"):
+        for js in ("app.js", "draw.js", "flight.js", "tables.js"):
             body = urllib.request.urlopen(f"http://127.0.0.1:{port}/static/{js}", timeout=2).read()
             assert b"http://" not in body and b"https://" not in body, js
         app_js = urllib.request.urlopen(f"http://127.0.0.1:{port}/static/app.js", timeout=2).read()

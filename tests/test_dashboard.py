@@ -103,6 +103,30 @@ def test_each_canvas_keeps_its_css_size_while_it_draws(browser, service):
         p.close()
 
 
+def test_rates_are_a_table_and_agreeing_propagators_one_row(browser, service):
+    """The message rates as a table, the API's figures; the four gyro-only propagators,
+    which agree within 0.1 deg away from the Euler singularity, as one row."""
+    p = Page(browser, service.url + "/")
+    try:
+        p.wait("document.querySelectorAll('#rates-body tr').length >= 5", what="the rates table")
+        p.wait("document.querySelector('#row-quat th').textContent === 'all four agree'",
+               timeout=30.0, what="the propagators agreeing")  # fmt: skip
+        shown = dict(p.js(
+            "[...document.querySelectorAll('#rates-body tr')].map((r) => [r.cells[0].textContent, Number(r.cells[1].textContent)])"
+        ))  # fmt: skip
+        api = httpx.get(service.url + "/api/vehicles/1/state").json()["status"]["link_stats"][
+            "rates_hz"
+        ]
+        assert set(shown) == set(api)
+        assert shown["RAW_IMU"] == pytest.approx(api["RAW_IMU"], abs=1.0)
+        hidden = p.js(
+            "['dcm', 'mrp', 'euler321'].map((n) => document.getElementById('row-' + n).hidden)"
+        )
+        assert hidden == [True, True, True]
+    finally:
+        p.close()
+
+
 def test_the_outage_drill_shows_on_the_map(browser, service):
     p = Page(browser, service.url + "/")
     try:

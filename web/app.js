@@ -245,13 +245,7 @@
     low.hidden = st.attitude_valid !== false || !st.reason;
     low.textContent = st.reason ? "Not scored: " + st.reason : "";
     const m = st.metrics || {};
-    const g = m.gyro_only_vs_autopilot || {};
-    for (const n of ["quat", "dcm", "mrp", "euler321"]) {
-      for (const ax of ["roll", "pitch", "yaw"]) {
-        const v = g[n] ? g[n][ax + "_recent_rms_deg"] : null;
-        $(`p-${n}-${ax}`).textContent = fmt(v);
-      }
-    }
+    window.mavkinTables.gyroOnly(m.gyro_only_vs_autopilot || {}, fmt);
     const pr = st.propagators;
     const sing = $("singular");
     if (pr && pr.euler321_singular) {
@@ -263,11 +257,9 @@
     }
     const ls = st.link_stats || {};
     const now = Date.now() / 1000;
-    const rates = Object.entries(ls.rates_hz || {}).map(([k, v]) => `${k} ${v.toFixed(1)}`).join(", ");
     const bad = Object.entries(ls.bad_frames || {}).filter(([, v]) => v).map(([k, v]) => `${k.replace("_", " ")} ${v}`).join(", ");
     const rows = [
       ["IMU", `${st.imu_source || "none"} at ${fmt(st.imu_rate_hz)} Hz`],
-      ["rates (Hz)", rates || "-"],
       ["frames", `${ls.received || 0} received, ${ls.lost || 0} lost`],
       ["bad input", bad || "none"],
       ["last heartbeat", S.replay ? "- (replay)"
@@ -278,15 +270,8 @@
       ["heading", `${(st.filter && st.filter.heading_source) || "-"}, declination ${fmt(st.filter && st.filter.declination_deg)} deg (${(st.filter && st.filter.declination_source) || "not yet"})`],
       ["segment", `${st.segment} (${st.reboots} reboots)`],
     ];
-    const dl = $("link");
-    dl.innerHTML = "";
-    for (const [k, v] of rows) {
-      const dt = document.createElement("dt");
-      dt.textContent = k;
-      const dd = document.createElement("dd");
-      dd.textContent = v;
-      dl.append(dt, dd);
-    }
+    window.mavkinTables.kv($("link"), rows);
+    window.mavkinTables.rates($("rates-body"), ls.rates_hz, fmt);
     window.mavkinFlight.render($("flight"), st.flight);
     const o = m.dead_reckoning && m.dead_reckoning.outage;
     $("outage-result").textContent = o

@@ -45,15 +45,7 @@
   }
 
   function render(dl, flight) {
-    dl.innerHTML = "";
-    if (!flight) return;
-    for (const [k, v] of rows(flight)) {
-      const dt = document.createElement("dt");
-      dt.textContent = k;
-      const dd = document.createElement("dd");
-      dd.textContent = v;
-      dl.append(dt, dd);
-    }
+    window.mavkinTables.kv(dl, flight ? rows(flight) : []);
   }
 
   window.mavkinFlight = { render, rows };

@@ -1,0 +1,52 @@
+// mavkin dashboard: the text blocks both scripts fill (definition lists, the message
+// rates, the gyro-only table), built from DOM nodes, never from HTML strings.
+"use strict";
+
+window.mavkinTables = (function () {
+  // a <dl> of [label, text] rows
+  function kv(dl, rows) {
+    dl.innerHTML = "";
+    for (const [k, v] of rows) {
+      const dt = document.createElement("dt");
+      dt.textContent = k;
+      const dd = document.createElement("dd");
+      dd.textContent = v;
+      dl.append(dt, dd);
+    }
+  }
+
+  // the message rates as a table: message, Hz (vehicle clock), most frequent first
+  function rates(tbody, ratesHz, fmt) {
+    tbody.innerHTML = "";
+    const rows = Object.entries(ratesHz || {}).sort((a, b) => b[1] - a[1]);
+    for (const [name, hz] of rows) {
+      const tr = document.createElement("tr");
+      const th = document.createElement("th");
+      th.textContent = name;
+      const td = document.createElement("td");
+      td.textContent = fmt(hz);
+      tr.append(th, td);
+      tbody.append(tr);
+    }
+  }
+
+  // the gyro-only propagators: one row each, or one row for all when they agree within
+  // ``agree`` deg on every axis (they mostly do: the differences are the point when not)
+  const PROPAGATORS = ["quat", "dcm", "mrp", "euler321"];
+  function gyroOnly(gyro, fmt, agree = 0.1) {
+    const v = (n, ax) => (gyro[n] ? gyro[n][ax + "_recent_rms_deg"] : null);
+    let same = PROPAGATORS.every((n) => gyro[n]);
+    for (const ax of ["roll", "pitch", "yaw"]) {
+      const vals = PROPAGATORS.map((n) => v(n, ax)).filter((x) => x !== null && x !== undefined);
+      if (vals.length && Math.max(...vals) - Math.min(...vals) > agree) same = false;
+    }
+    for (const n of PROPAGATORS) {
+      document.getElementById(`row-${n}`).hidden = same && n !== "quat";
+      for (const ax of ["roll", "pitch", "yaw"]) document.getElementById(`p-${n}-${ax}`).textContent = fmt(v(n, ax));
+    }
+    document.getElementById("row-quat").firstElementChild.textContent = same ? "all four agree" : "quaternion";
+    return same;
+  }
+
+  return { kv, rates, gyroOnly };
+})();
