@@ -76,6 +76,7 @@ def test_the_flight_card_says_what_the_api_and_the_simulator_say(browser, servic
             "[...document.querySelectorAll('#flight dt')].map((d) => [d.textContent, d.nextElementSibling.textContent])"
         ))  # fmt: skip
         assert rows["mode"] == "GUIDED" and rows["armed"] == "armed"
+        assert rows["EKF"] == "good"  # every flag the simulator's EKF reports is set
         assert rows["battery"] == "12.00 V, 5.0 A, 80 %"
         assert rows["vehicle"].startswith("quadrotor")
         assert rows["failsafes"] == "none"

@@ -10,7 +10,7 @@ import math
 
 import pytest
 from mavkin.commands.analyze import analyze
-from mavkin.events import Battery, FlightMode, GpsFix, Heartbeat, StatusText
+from mavkin.events import Battery, EkfStatus, FlightMode, GpsFix, Heartbeat, StatusText
 from mavkin.sources.ulog import NAV_STATES
 from mavkin.vehicle.flight import R_EARTH, FlightSummary
 
@@ -471,3 +471,15 @@ def test_the_autopilots_two_estimators_are_compared_and_the_odd_one_is_named():
     got = rep["vehicles"][0]["attitude"]["onboard_dcm_vs_autopilot"]
     assert got["samples"] == len(ahr) and got["roll_rms_deg"] == pytest.approx(rms, abs=0.01)
     assert "its onboard DCM is the odd one out" in format_table(rep)
+
+
+def test_the_ekf_status_in_words_names_what_is_missing():
+    from mavkin.vehicle.flight import ekf_words
+
+    assert ekf_words(831) == "good"  # ArduPilot SITL's, flying: every need set
+    assert ekf_words(831 & ~16 & ~32) == "no horizontal position, no vertical position"
+    assert ekf_words(831 | 32768) == "good; GPS glitch"
+    assert ekf_words(1024 | 831) == "uninitialised"
+    s = FlightSummary()
+    s.take(EkfStatus(1, 1, 0, 0, 831 & ~2, 0.1, 0.1, 0.1, 0.1, 0.0), 0.0)
+    assert s.as_dict(0.0)["now"]["ekf"] == "no horizontal velocity"

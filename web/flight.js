@@ -32,6 +32,7 @@
     if (now.gps_fix !== undefined) {
       out.push(["GPS", `${now.gps_fix}${now.satellites === null || now.satellites === undefined ? "" : `, ${now.satellites} satellites`}`]);
     }
+    if (now.ekf) out.push(["EKF", now.ekf]);
     if (now.warning) out.push(["last warning", now.warning]);
     const sofar = [`${num(f.duration_s)} s`];
     if (f.armed_s !== null && f.armed_s !== undefined) sofar.push(`armed ${num(f.armed_s)} s`);

@@ -32,6 +32,7 @@ import re
 
 from mavkin.events import (
     Battery,
+    EkfStatus,
     Event,
     Firmware,
     FlightMode,
@@ -48,6 +49,23 @@ WARNING = 4  # MAV_SEVERITY_WARNING
 LISTED = 10  # warnings and failsafes listed; the rest counted
 CUSTOM_MODE_ENABLED, ARMED = 1, 128  # MAV_MODE_FLAG bits of HEARTBEAT.base_mode
 PX4 = 12  # MAV_AUTOPILOT_PX4
+# EKF_STATUS_FLAGS (ArduPilot's; PX4's ESTIMATOR_STATUS_FLAGS mapped onto them by the
+# ULog source): what a pilot needs of the estimate, named when it is missing
+EKF_NEEDS = ((1, "attitude"), (2, "horizontal velocity"), (4, "vertical velocity"),
+             (16, "horizontal position"), (32, "vertical position"))  # fmt: skip
+EKF_UNINITIALISED, EKF_GPS_GLITCH = 1024, 32768
+
+
+def ekf_words(flags: int) -> str:
+    """The autopilot EKF's status flags in words: "good", "no horizontal position",
+    "uninitialised", with "; GPS glitch" when it says so."""
+    if flags & EKF_UNINITIALISED:
+        return "uninitialised"
+    missing = [name for bit, name in EKF_NEEDS if not flags & bit]
+    text = "good" if not missing else "no " + ", no ".join(missing)
+    return text + ("; GPS glitch" if flags & EKF_GPS_GLITCH else "")
+
+
 FIX_NAMES = {0: "no GPS", 1: "no fix", 2: "2D", 3: "3D", 4: "DGPS", 5: "RTK float",
              6: "RTK fixed", 7: "static", 8: "PPP"}  # fmt: skip
 
@@ -126,7 +144,7 @@ class FlightSummary:
         self._on = {
             GpsFix: self._fix, Heartbeat: self._heartbeat, FlightMode: self._mode,
             GlobalPosition: self._position, Speed: self._speed, Battery: self._battery,
-            StatusText: self._text, Firmware: self._firmware,
+            StatusText: self._text, Firmware: self._firmware, EkfStatus: self._ekf,
         }  # fmt: skip
 
     # ------------------------------------------------------------------ input
@@ -164,6 +182,9 @@ class FlightSummary:
 
     def _firmware(self, ev: Firmware, ts: float) -> None:
         self.firmware_said = ev.text
+
+    def _ekf(self, ev: EkfStatus, ts: float) -> None:
+        self.now["ekf"] = ekf_words(ev.flags)
 
     def _advance(self, ts: float) -> None:
         last = self._last_ts

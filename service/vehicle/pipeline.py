@@ -241,9 +241,8 @@ class VehiclePipeline(SensorStreams, PipelineViews):
     def _on_report(self, ev: Event) -> list[Update]:
         # reports carry no time of their own: they must not open the session clock
         ts = max(0.0, self.clock.at(ev.t))
-        if isinstance(ev, StatusText):
-            self.flight.take(ev, ts)
-        else:
+        self.flight.take(ev, ts)  # texts and the EKF's status in words
+        if not isinstance(ev, StatusText):
             self.autopilot_health.take(ev, ts)
         m = self.evidence.take(ev, ts)
         return [] if m is None else [AutopilotMessageUpdate(ev.t, ev.t_host, **m.as_dict())]
