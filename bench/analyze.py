@@ -18,6 +18,8 @@ and a one-hour log's wall time and peak memory.
    process and as the command runs it, against a bare pymavlink pass over the same
    record types (``DFReader_binary`` opened, then ``recv_match`` of the types mavkin
    reads until the end), medians of 5 timed in turns. Goal: >= 1.0x.
+   The same log twice with a 500 MB hole of zeros between (a sparse file, as a card's
+   unwritten blocks read) against the same two copies without it: what the hole costs.
 4. A one-hour 50 Hz simulator tlog through ``mavkin analyze --json`` in a child process:
    wall time and peak RSS (the child's VmHWM plus its ingestion process's). Goal:
    <= 10 s and <= 300 MB.
@@ -152,9 +154,43 @@ def dataflash() -> None:
            ratio=b / a1, baseline="pymavlink DFReader recv_match")  # fmt: skip
 
 
+HOLE = int(os.environ.get("MAVKIN_BENCH_HOLE_MB", 500)) << 20
+
+
+def holed() -> None:
+    """analyze of a DataFlash log with a long hole against the same log without it."""
+    if not os.path.isfile(BIN):
+        return
+    body = open(BIN, "rb").read()
+    tmp = tempfile.mkdtemp()
+    plain, holey = os.path.join(tmp, "twice.bin"), os.path.join(tmp, "holed.bin")
+    with open(plain, "wb") as f:
+        f.write(body + body)
+    with open(holey, "wb") as f:
+        f.write(body)
+        f.seek(len(body) + HOLE)
+        f.write(body)
+    m = median_times(
+        {
+            "holed": lambda: analyze(holey, progress=False, jobs=1),
+            "plain": lambda: analyze(plain, progress=False, jobs=1),
+        },
+        repeat=3,
+    )
+    h, p = m["holed"], m["plain"]
+    print(
+        f"  the square's .BIN twice, {HOLE >> 20} MB of zeros between: {h:.2f} s; without: {p:.2f} s"
+    )
+    record(f"analyze of a DataFlash log with a {HOLE >> 20} MB hole, s", h, "s", ratio=p / h,
+           baseline="the same log without the hole")  # fmt: skip
+    os.remove(plain)
+    os.remove(holey)
+
+
 def main() -> None:
     gathering()
     dataflash()
+    holed()
     tmp = tempfile.mkdtemp()
     path = write(os.path.join(tmp, "ten.tlog"), MINUTES * 60)
     blob = b"".join(b for _, b in TlogSource(path).chunks())

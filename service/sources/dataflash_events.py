@@ -87,10 +87,10 @@ def _times(rec: Records) -> np.ndarray | None:
     return None
 
 
-def _first(rec: Records, col: str, value: int = 0) -> Records:
-    """The records of the first instance (``col`` == ``value``), or all where the log has
-    no instance column (older logs give other instances their own record types)."""
-    return rec.select(rec.array(col) == value) if rec.has(col) else rec
+def _first(rec: Records, col: str, value: int = 0) -> np.ndarray | None:
+    """Which records are of the first instance (``col`` == ``value``); None (all) where
+    the log has no instance column (older logs give other instances their own types)."""
+    return rec.array(col) == value if rec.has(col) else None
 
 
 def _col(rec: Records, col: str, default) -> list:
@@ -281,7 +281,8 @@ def window_events(window: dict[str, Records], carry: Carry) -> list[Event]:
     mags: list = [carry.mag]
     mag_at = np.zeros(0, np.int64)
     if mag is not None and "MAG" in times:
-        mag = _first(mag, "I")
+        first = _first(mag, "I")
+        mag = mag if first is None else mag.select(first)
         mag_at = mag.offsets
         xyz = ((mag.array(c) * 1e-3).tolist() for c in ("MagX", "MagY", "MagZ"))
         mags += list(zip(*xyz, strict=True))
@@ -293,8 +294,11 @@ def window_events(window: dict[str, Records], carry: Carry) -> list[Event]:
                       carry, add)  # fmt: skip
             continue
         if name in times:
-            rec = _first(rec, FIRST[name]) if name in FIRST else rec
-            t = _times(rec).tolist()
+            t = times[name][1]  # computed once, above, for every record of the window
+            first = _first(rec, FIRST[name]) if name in FIRST else None
+            if first is not None:
+                rec, t = rec.select(first), t[first]
+            t = t.tolist()
         elif name in UNTIMED:  # an old log's: when it is written, the last record's time
             before = time_before(rec.offsets)
             rec = rec.select(np.array([b is not None for b in before], dtype=bool))

@@ -151,8 +151,7 @@ class FlightSummary:
 
     def take(self, ev: Event, ts: float) -> None:
         """One fact at session time ``ts`` (s)."""
-        if self._last_ts is None or ts > self._last_ts:
-            self._advance(ts)
+        self._advance(ts)
         on = self._on.get(type(ev))
         if on is not None:
             on(ev, ts)
