@@ -151,3 +151,62 @@ def test_a_log_with_a_long_hole_is_read_past_it_without_the_indexer_line_by_line
     assert d["skips"] == 1 and d["skipped_bytes"] == hole and d["first_skip_at"] == len(body)
     out, err = capfd.readouterr()
     assert "bad header" not in out + err
+
+
+def _imu_offsets(path) -> list[int]:
+    ix = index_log(str(path))
+    return ix.offsets[ix.name_to_id["IMU"]]
+
+
+def test_a_flipped_type_byte_does_not_end_the_log_there(tmp_path):
+    """pymavlink's indexer stops for good at a header of a type no FMT gave: one flipped
+    bit there lost the rest of the log. The rest is read (the array walk takes over)."""
+    path = write_dataflash(tmp_path / "w.bin", seconds=20)
+    data = bytearray(open(path, "rb").read())
+    ix = index_log(str(path))
+    unused = next(k for k in range(1, 128) if not ix.offsets[k] and k not in ix.formats)
+    at = _imu_offsets(path)[len(_imu_offsets(path)) // 5]  # a fifth of the way in
+    data[at + 2] = unused
+    bad = tmp_path / "flipped.bin"
+    bad.write_bytes(bytes(data))
+    whole = sum(isinstance(e, ImuSample) for e in D.DataFlashSource(str(path)).events())
+    src = D.DataFlashSource(str(bad))
+    imu = sum(isinstance(e, ImuSample) for e in src.events())
+    assert imu >= whole - 2, (imu, whole)  # the flipped record and at most one more
+    d = src.damage()  # the flipped record's bytes, skipped where they are
+    assert d["skips"] == 1 and d["first_skip_at"] == at and d["skipped_bytes"] < 64
+
+
+def test_the_outlier_rule_against_hand_made_times():
+    from mavkin.sources.dataflash_events import time_outliers
+
+    t = np.array([1.0, 1.01, 1.02, 9e6, 1.04, 1.05, 0.5, 1.07, 1.08])
+    assert time_outliers(t, 0.99).tolist() == [False] * 3 + [True] + [False] * 5
+    # a real reboot: the step back is followed by times that agree with it
+    r = np.array([100.0, 100.01, 0.2, 0.21, 0.22])
+    assert not time_outliers(r, 99.99).any()
+    # the first record against the one before the window; the last is kept
+    assert time_outliers(np.array([5e5, 1.0, 1.01]), 0.99).tolist() == [True, False, False]
+    assert not time_outliers(np.array([1.0, 1.01, 7e5]), None).any()
+    assert time_outliers(np.zeros(0), None).tolist() == []
+
+
+def test_a_flipped_time_byte_is_dropped_not_a_reboot_nor_years_of_log(tmp_path):
+    """A flipped high bit of one IMU record's TimeUS (12.7 days ahead), another's flipped
+    the other way (a step back, which would read as a reboot): both records dropped and
+    counted, the duration and the reboots those of the clean log."""
+    from mavkin.commands.analyze import analyze
+
+    path = write_dataflash(tmp_path / "w.bin", seconds=30)
+    data = bytearray(open(path, "rb").read())
+    imu = _imu_offsets(path)
+    ahead, back = imu[len(imu) // 3], imu[2 * len(imu) // 3]
+    data[ahead + 3 + 5] ^= 0x01  # TimeUS (uint64 us, the first field), bit 40: +2^40 us
+    t_back = int.from_bytes(data[back + 3 : back + 11], "little")
+    data[back + 3 : back + 11] = (t_back - 20_000_000).to_bytes(8, "little")  # 20 s back
+    bad = tmp_path / "flipped.bin"
+    bad.write_bytes(bytes(data))
+    clean, r = analyze(str(path), progress=False), analyze(str(bad), progress=False)
+    assert abs(r["duration_s"] - clean["duration_s"]) < 0.1, r["duration_s"]
+    assert r["damage"]["time_outliers"] == 2
+    assert r["vehicles"][0]["reboots"] == clean["vehicles"][0]["reboots"]

@@ -125,6 +125,7 @@ class DataFlashSource(Source):
                     self._records[fmt.name] = n
         self._stopped: tuple[int, str] | None = None
         self._skips = _gaps(ix, self.size)
+        self._carry: Carry | None = None
 
     def records(self) -> dict[str, int]:
         """Records in the log by type, most first (DFReader's index counts them all)."""
@@ -133,7 +134,11 @@ class DataFlashSource(Source):
     def damage(self) -> dict | None:
         skipped, skips, first_at = self._skips
         bad_headers = self._noise.bad_headers
-        if self._stopped is None and not skips and not bad_headers and not self._bad_formats:
+        outliers = self._carry.time_outliers if self._carry is not None else 0
+        if (
+            self._stopped is None and not skips and not bad_headers and not self._bad_formats
+            and not outliers
+        ):  # fmt: skip
             return None
         out: dict = {"size": self.size}
         if self._stopped is not None:
@@ -144,6 +149,8 @@ class DataFlashSource(Source):
             out["bad_headers"] = bad_headers  # bytes where no record could start
         if self._bad_formats:
             out["bad_formats"] = list(self._bad_formats)
+        if outliers:
+            out["time_outliers"] = outliers  # records dropped: a time far from both neighbours
         return out
 
     def _stop(self, at: int, reason: str, level: int = logging.WARNING) -> None:
@@ -154,7 +161,7 @@ class DataFlashSource(Source):
     def events(self) -> Iterator[Event]:
         yield Heartbeat(SYSID, COMPID, 0.0, 0.0, 0, 3, 0, 0, 0, 3)
         data = self._index.data
-        state = Carry(self._began_armed())
+        state = self._carry = Carry(self._began_armed())
         for lo in range(0, self.size, WINDOW):
             if self._closed.is_set():
                 break

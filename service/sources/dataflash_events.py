@@ -235,6 +235,28 @@ def _ekf(rec: Records, t: list) -> list[Event]:
     ]  # fmt: skip
 
 
+OUTLIER_S = 5.0  # a record this far in time from both its neighbours, which agree, is wrong
+
+
+def time_outliers(t: np.ndarray, before: float | None) -> np.ndarray:
+    """Which of the record times ``t`` (s, file order; ``before``: the time of the record
+    before the first) are wrong on their own: more than :data:`OUTLIER_S` from both
+    neighbours while those two agree within it. A flipped bit in a TimeUS makes one such
+    record (its high bits: years ahead, or a step back that would read as a reboot); a
+    real reboot's step back is followed by records that agree with it. The last record
+    has no next neighbour and is kept."""
+    n = len(t)
+    prev = np.empty(n)
+    nxt = np.empty(n)
+    if n:
+        prev[0] = t[0] if before is None else before
+        prev[1:] = t[:-1]
+        nxt[:-1] = t[1:]
+        nxt[-1] = t[-1]
+    g = OUTLIER_S
+    return (np.abs(t - prev) > g) & (np.abs(nxt - t) > g) & (np.abs(nxt - prev) <= g)
+
+
 class Carry:
     """What one window passes to the next: the latest magnetometer sample, the last
     record time, whether the firmware banner has been seen, and whether the log began
@@ -243,6 +265,7 @@ class Carry:
     def __init__(self, armed_at_start: bool = False) -> None:
         self.mag: tuple[float, float, float] | None = None
         self.t: float | None = None
+        self.time_outliers = 0  # records dropped for a time far from both neighbours
         self.typed = False
         self.armed_at_start = armed_at_start
 
@@ -271,6 +294,16 @@ def window_events(window: dict[str, Records], carry: Carry) -> list[Event]:
     timed_t = np.concatenate([t for _, t in times.values()]) if times else np.zeros(0)
     order = np.argsort(timed_at, kind="stable")
     timed_at, timed_t = timed_at[order], timed_t[order]
+    bad = time_outliers(timed_t, carry.t)
+    if bad.any():
+        carry.time_outliers += int(bad.sum())
+        drop = timed_at[bad]
+        for name, (offs, t) in list(times.items()):
+            ok = ~np.isin(offs, drop)
+            if not ok.all():
+                window[name] = window[name].select(ok)
+                times[name] = (offs[ok], t[ok])
+        timed_at, timed_t = timed_at[~bad], timed_t[~bad]
 
     def time_before(offsets: np.ndarray) -> list[float | None]:
         i = np.searchsorted(timed_at, offsets) - 1

@@ -228,6 +228,17 @@ def _junk(mapped) -> bool:
     )
 
 
+def _stopped_early(data: np.ndarray, offsets: list[list[int]]) -> bool:
+    """Whether the indexer's records end more than one record's span (255 bytes) before
+    the file does: it stopped at a record it could not place, and more may follow."""
+    last = max((o[-1] for o in offsets if o), default=-1)
+    if last < 0:
+        return len(data) > 255
+    fmts = np.asarray(offsets[_FMT_TYPE], dtype=np.int64)
+    end = last + int(_lengths(data, fmts)[data[last + 2]] if last + 2 < len(data) else 0)
+    return len(data) - end > 255
+
+
 def index_log(path: str) -> LogIndex:
     """The index of the DataFlash log at ``path``, as ``DFReader_binary`` makes it
     (without the clock it sets up from the first messages: mavkin reads each record's
@@ -241,9 +252,17 @@ def index_log(path: str) -> LogIndex:
     if not dfindexer.available:  # a pymavlink built without it: DFReader's own index
         r = DFReader.DFReader_binary(path, zero_time_base=True)
         return LogIndex(data, r.offsets, r.formats, r.name_to_id)
-    if _junk(mapped):
-        # pymavlink's indexer writes a line to stderr for every byte it skips: through a
-        # long stretch of junk or zeros that is most of the time, so it is not asked
+    offsets = None
+    if not _junk(mapped):
+        # FMT's Type and Length are its first two bytes after the 3-byte header
+        offsets = dfindexer.build_offsets(memoryview(mapped), _FMT_TYPE, _FMT_LEN, 3, 4, 0xA3, 0x95)
+        if _stopped_early(data, offsets):
+            offsets = None
+    if offsets is None:
+        # pymavlink's indexer writes a line to stderr for every byte it skips (through a
+        # long stretch of junk or zeros, that is most of the time), and stops for good at
+        # a header of a type no FMT gave (one flipped bit in a type byte ends the log
+        # there): the search takes the rest, skipping what is not a record
         def release(lo: int, hi: int) -> None:
             mapped.madvise(mmap.MADV_DONTNEED, lo, hi - lo)  # read again if needed
 
@@ -251,9 +270,6 @@ def index_log(path: str) -> LogIndex:
         offsets = [[] for _ in range(256)]
         for k in np.unique(kinds).tolist():
             offsets[k] = starts[kinds == k].tolist()
-    else:
-        # FMT's Type and Length are its first two bytes after the 3-byte header
-        offsets = dfindexer.build_offsets(memoryview(mapped), _FMT_TYPE, _FMT_LEN, 3, 4, 0xA3, 0x95)
     formats = {_FMT_TYPE: DFReader.DFFormat(_FMT_TYPE, "FMT", _FMT_LEN, "BBnNZ",
                                            "Type,Length,Name,Format,Columns")}  # fmt: skip
     name_to_id = {"FMT": _FMT_TYPE}
