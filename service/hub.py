@@ -27,7 +27,8 @@ from typing import TYPE_CHECKING
 from mavkin.counting import BoundedCounter
 from mavkin.events import Event
 from mavkin.vehicle.pipeline import VehiclePipeline
-from mavkin.vehicle.updates import Update
+from mavkin.vehicle.status import vehicle_metrics
+from mavkin.vehicle.updates import ForgottenUpdate, Update
 
 if TYPE_CHECKING:  # the hub reads the ingestor's counters for status; it never calls it
     from mavkin.ingest import Ingestor
@@ -36,6 +37,7 @@ log = logging.getLogger("mavkin.hub")
 
 Subscriber = Callable[[int, Update], None]
 MAX_VEHICLES = 255  # MAVLink system ids; ``mavkin run`` sets its own (--max-vehicles)
+FORGOTTEN_KEPT = 64  # summaries of forgotten vehicles, the latest
 
 
 class Hub:
@@ -46,13 +48,18 @@ class Hub:
         pipeline_factory: Callable[[int], VehiclePipeline],
         ingest: Ingestor | None = None,
         max_vehicles: int = MAX_VEHICLES,
+        forget_after_s: float | None = None,
     ) -> None:
         """``max_vehicles``: pipelines at most; the events of a vehicle beyond them are
         dropped and counted by sysid in ``refused`` (any sender on a link picks sysids:
-        this number, not the 255 there are, is what bounds the memory)."""
+        this number, not the 255 there are, is what bounds the memory).
+        ``forget_after_s``: a vehicle silent this long (host time) is dropped by
+        :meth:`forget_silent`, its summary kept in ``forgotten`` (None: never)."""
         self._factory = pipeline_factory
         self.ingest = ingest
         self.max_vehicles = max_vehicles
+        self.forget_after_s = forget_after_s
+        self.forgotten: dict[int, dict] = {}  # sysid -> the ForgottenUpdate's payload
         self.refused: BoundedCounter = BoundedCounter(limit=256)
         self.vehicles: dict[int, VehiclePipeline] = {}
         self._subs: list[Subscriber] = []
@@ -85,6 +92,7 @@ class Hub:
                     self.refused.add(ev.sysid)
                     continue
                 p = self.pipeline(ev.sysid)
+            p.heard = ev.t_host
             updates = p.handle(ev)
             if p.status_due:
                 p.status_due = False
@@ -97,6 +105,28 @@ class Hub:
                     self._send(ev.sysid, update)
         if status_now and self._status_due:
             self.publish_status()
+
+    def forget_silent(self, now: float) -> list[int]:
+        """Drop the vehicles that sent nothing for ``forget_after_s`` before ``now`` (host
+        time, s since the epoch): each subscriber hears a ``forgotten`` update first (the
+        web store frees its history, zenoh its keys); the slot is free for another
+        vehicle, and one that talks again starts afresh. Returns their sysids."""
+        after = self.forget_after_s
+        if not after:
+            return []
+        gone = [s for s, p in self.vehicles.items() if now - p.heard > after]
+        for sysid in gone:
+            p = self.vehicles.pop(sysid)
+            self._status_due.pop(sysid, None)
+            summary = {"flight": p.flight.as_dict(p.session_time()), "metrics": vehicle_metrics(p)}
+            update = ForgottenUpdate(p.imu.t, now, round(now - p.heard, 3), summary)
+            self.forgotten.pop(sysid, None)
+            self.forgotten[sysid] = update.payload()
+            while len(self.forgotten) > FORGOTTEN_KEPT:
+                self.forgotten.pop(next(iter(self.forgotten)))
+            self._send(sysid, update)
+            log.info("vehicle %d silent %.0f s: forgotten", sysid, now - p.heard)
+        return gone
 
     @property
     def status_pending(self) -> bool:

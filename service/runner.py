@@ -129,6 +129,14 @@ async def _count_os_drops(source: Source, hand: Handoff, every_s: float = 1.0) -
             base = n
 
 
+async def _forget_silent(hub: Hub, every_s: float = 1.0) -> None:
+    """A live source's vehicles that went silent are forgotten (host time: a live
+    vehicle's events are stamped with it)."""
+    while True:
+        await asyncio.sleep(every_s)
+        hub.forget_silent(time.time())
+
+
 TURN_S = 0.02  # s of ingestion before the loop lets its other tasks run
 # the statuses that fell due in a batch are made this long after it: time enough for the
 # outlets' threads to take the interpreter and send the batch's estimates first
@@ -224,6 +232,9 @@ async def pump(
     drops_task = None
     if source.live and source.dropped_before_reading() is not None:
         drops_task = asyncio.ensure_future(_count_os_drops(source, hand))
+    forget_task = None
+    if source.live and hub.forget_after_s:
+        forget_task = asyncio.ensure_future(_forget_silent(hub))
     thread = threading.Thread(target=reader, name=f"mavkin-{source.name}", daemon=True)
     thread.start()
     pacer = None if source.live else Pacer(speed)
@@ -269,8 +280,9 @@ async def pump(
                 break
     finally:
         statuses.cancel()
-        if drops_task is not None:
-            drops_task.cancel()
+        for task in (drops_task, forget_task):
+            if task is not None:
+                task.cancel()
         stopped.set()
         source.close()
         if waiter is not None:

@@ -34,12 +34,17 @@ class Session:
         settings: PipelineSettings | None = None,
         signed_only: bytes | None = None,
         max_vehicles: int = MAX_VEHICLES,
+        forget_after_s: float | None = None,
     ) -> None:
         """``signed_only``: accept only frames signed with this MAVLink 2 key;
-        ``max_vehicles``: pipelines at most (:class:`~mavkin.hub.Hub`)."""
+        ``max_vehicles``: pipelines at most; ``forget_after_s``: a live vehicle silent
+        this long is dropped (:class:`~mavkin.hub.Hub`)."""
         self.settings = settings or PipelineSettings()
         self.ingestor = Ingestor(signed_only=signed_only)
-        self.hub = Hub(self._new_pipeline, self.ingestor, max_vehicles=max_vehicles)
+        self.hub = Hub(
+            self._new_pipeline, self.ingestor, max_vehicles=max_vehicles,
+            forget_after_s=forget_after_s,
+        )  # fmt: skip
         self._frame_subs: list[FrameSubscriber] = []
         self.handoff: Handoff | None = None
         self.frame_subscriber_errors: Counter = Counter()

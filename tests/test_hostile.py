@@ -350,35 +350,72 @@ def _vehicle_and_mavkin(*args: str):
         sim.wait(10)
 
 
-def test_made_up_system_ids_cannot_grow_the_service_past_max_vehicles():
+def _rss_mb(pid: int) -> float:
+    with open(f"/proc/{pid}/status") as f:
+        for line in f:
+            if line.startswith("VmRSS:"):
+                return int(line.split()[1]) / 1024
+    raise AssertionError("no VmRSS")
+
+
+# the bound docs/reliability.md and the README state for the default --max-vehicles (32)
+MEMORY_BOUND_MB = 400
+
+
+def test_made_up_system_ids_cannot_grow_the_service_past_its_stated_bound():
     """A sender making up system ids 2-255 (a heartbeat and an IMU sample each, over and
-    over) beside a simulated vehicle 1: mavkin follows at most --max-vehicles vehicles,
-    counts the rest's events as refused, and vehicle 1's estimate never goes stale."""
+    over, for 30 s) beside a simulated vehicle 1: mavkin follows at most --max-vehicles (the
+    default, 32), counts the rest's events as refused, stays under its stated memory bound,
+    and vehicle 1's estimate never goes stale; once the sender stops, the made-up vehicles
+    are forgotten (--forget-after) and their slots free for a new vehicle."""
+    from .live import wait_for
+
     flood = socket.socket(socket.AF_INET, socket.SOCK_DGRAM)
     mavs = [mavlink.MAVLink(None, srcSystem=n, srcComponent=1) for n in range(2, 256)]
+
+    def send(m, k):
+        flood.sendto(m.heartbeat_encode(2, 3, 0, 0, 4).pack(m), ("127.0.0.1", port))
+        imu = m.raw_imu_encode(k * 20_000 + 1, 0, 0, -1000, 0, 0, 0, 224, 80, -528, 0, 0)
+        flood.sendto(imu.pack(m), ("127.0.0.1", port))
+
     try:
-        with _vehicle_and_mavkin("--max-vehicles", "8") as (mk, port):
-            stale = 0.0
-            end = time.monotonic() + 8.0
+        with _vehicle_and_mavkin("--forget-after", "3") as (mk, port):
+            stale, rss = 0.0, []
+            end = time.monotonic() + 30.0
             k = 0
             while time.monotonic() < end:
                 for m in mavs:  # 254 made-up vehicles, a heartbeat and a sample each
-                    flood.sendto(m.heartbeat_encode(2, 3, 0, 0, 4).pack(m), ("127.0.0.1", port))
-                    imu = m.raw_imu_encode(
-                        k * 20_000 + 1, 0, 0, -1000, 0, 0, 0, 224, 80, -528, 0, 0
-                    )
-                    flood.sendto(imu.pack(m), ("127.0.0.1", port))
+                    send(m, k)
                 k += 1
                 est = mk.api("/api/vehicles/1/state")["estimate"]
                 stale = max(stale, time.time() - est["t_host"])
+                rss.append(_rss_mb(mk.proc.pid))
                 time.sleep(0.1)
             health = mk.api("/api/health")
+            followed = [v["sysid"] for v in mk.api("/api/vehicles")]
+            # the sender stopped: its vehicles are forgotten, vehicle 1 (still talking) is not
+            gone = wait_for(lambda: len(mk.api("/api/vehicles")) == 1 and mk.api("/api/vehicles"),
+                            10, what="the made-up vehicles forgotten")  # fmt: skip
+            forgotten = mk.api("/api/vehicles/forgotten")
+            for _ in range(20):  # a new vehicle takes a freed slot
+                send(mavs[-1], k)
+                k += 1
+            wait_for(lambda: 255 in [v["sysid"] for v in mk.api("/api/vehicles")], 10,
+                     what="a new vehicle followed")  # fmt: skip
+            fresh = time.time() - mk.api("/api/vehicles/1/state")["estimate"]["t_host"]
     finally:
         flood.close()
-    assert len(health["vehicles"]) <= 8 and 1 in health["vehicles"]
+    print(f"\n254 made-up vehicles for 30 s: RSS {rss[0]:.0f} -> {max(rss):.0f} MB (bound "
+          f"{MEMORY_BOUND_MB} MB), worst staleness {stale:.2f} s")  # fmt: skip
+    assert len(followed) == 32 and 1 in followed
     refused = health["ingest"]["vehicles_refused"]
-    assert health["ingest"]["max_vehicles"] == 8 and len(refused) >= 240
+    assert health["ingest"]["max_vehicles"] == 32 and len(refused) >= 200
     assert stale < 1.0, stale
+    assert max(rss) < MEMORY_BOUND_MB
+    assert [v["sysid"] for v in gone] == [1] and len(forgotten) == 31
+    assert {f["sysid"] for f in forgotten} == set(followed) - {1}
+    assert all(f["silent_s"] >= 3.0 and "flight" in f["summary"] for f in forgotten)
+    assert fresh < 1.0
 
 
 def test_a_flood_of_magic_byte_datagrams_leaves_the_vehicle_fresh():

@@ -4,7 +4,6 @@ the websocket use."""
 
 import pickle
 import random
-from collections import deque
 
 from mavkin.outlets.web.routes.vehicles import state_of
 from mavkin.session import Session
@@ -15,7 +14,8 @@ from mavkin.vehicle.updates import (
     EstimateUpdate,
     LinkUpdate,
 )
-from mavkin.view.mirror import PAYLOADS_MAX, StoreMirror, _unsent, apply_delta
+from mavkin.view.mirror import PAYLOADS_MAX, StoreMirror, apply_delta
+from mavkin.view.ring import Ring
 from mavkin.view.store import VehicleStore
 
 
@@ -137,19 +137,25 @@ def test_alerts_and_events_are_never_coalesced_and_their_overflow_is_counted():
 
 
 def test_rows_go_oldest_first_within_the_budget_and_those_dropped_count_as_sent():
-    ring = deque(range(10), maxlen=10)
-    assert _unsent(ring, 0, 5) == ([], 0) and _unsent(ring, -3, 5) == ([], 0)
-    assert _unsent(ring, 3, 100) == ([7, 8, 9], 3)
-    assert _unsent(ring, 10, 100) == (list(range(10)), 10)
-    assert _unsent(ring, 10, 4) == ([0, 1, 2, 3], 4)  # the oldest unsent first
-    assert _unsent(ring, 10, 0) == ([], 0)
+    def unsent(ring, n, most):
+        rows, k = ring.unsent(n, most)
+        return rows.ravel().tolist(), k
+
+    ring = Ring(1, 10)
+    ring.extend(range(10))
+    assert unsent(ring, 0, 5) == ([], 0) and unsent(ring, -3, 5) == ([], 0)
+    assert unsent(ring, 3, 100) == ([7, 8, 9], 3)
+    assert unsent(ring, 10, 100) == (list(range(10)), 10)
+    assert unsent(ring, 10, 4) == ([0, 1, 2, 3], 4)  # the oldest unsent first
+    assert unsent(ring, 10, 0) == ([], 0)
     ring.extend(range(10, 25))  # 15 added since, 10 kept: 5 are gone
-    assert _unsent(ring, 15, 100) == (list(range(15, 25)), 15)
-    assert _unsent(ring, 15, 3) == ([15, 16, 17], 8)
-    assert _unsent(ring, 15, 0) == ([], 5)
-    big = deque(range(1000))
-    assert _unsent(big, 100, 1000) == (list(range(900, 1000)), 100)
-    assert _unsent(big, 100, 70) == (list(range(900, 970)), 70)
+    assert unsent(ring, 15, 100) == (list(range(15, 25)), 15)
+    assert unsent(ring, 15, 3) == ([15, 16, 17], 8)
+    assert unsent(ring, 15, 0) == ([], 5)
+    big = Ring(1, 1000)
+    big.extend(range(1000))
+    assert unsent(big, 100, 1000) == (list(range(900, 1000)), 100)
+    assert unsent(big, 100, 70) == (list(range(900, 970)), 70)
 
 
 def test_a_mirror_started_late_gets_the_history_in_instalments_in_order():

@@ -529,3 +529,66 @@ def test_forged_samples_are_dropped_and_counted_and_the_viewer_keeps_answering(r
             assert any("axis" in c for c in causes) and any("imu_rate_hz" in c for c in causes)
     finally:
         s.close()
+
+
+def _sockets(pid: int) -> dict[str, list[tuple[str, int]]]:
+    """The process's listening TCP sockets and bound UDP sockets: (address, port) each,
+    read from /proc (the kernel's own tables)."""
+    import os
+
+    inodes = set()
+    for fd in os.listdir(f"/proc/{pid}/fd"):
+        try:
+            link = os.readlink(f"/proc/{pid}/fd/{fd}")
+        except OSError:
+            continue
+        if link.startswith("socket:["):
+            inodes.add(link[8:-1])
+    out: dict[str, list[tuple[str, int]]] = {"tcp": [], "udp": []}
+    for table in ("tcp", "tcp6", "udp", "udp6"):
+        with open(f"/proc/{pid}/net/{table}") as f:
+            for line in f.readlines()[1:]:
+                cols = line.split()
+                if cols[9] not in inodes or (table.startswith("tcp") and cols[3] != "0A"):
+                    continue
+                addr, port = cols[1].split(":")
+                raw = bytes.fromhex(addr)
+                if len(raw) == 4:
+                    host = ".".join(str(b) for b in raw[::-1])
+                else:  # IPv6: four little-endian words
+                    words = [raw[i : i + 4][::-1] for i in range(0, 16, 4)]
+                    host = ":".join(w.hex() for w in words)
+                out[table[:3]].append((host, int(port, 16)))
+    return out
+
+
+def _loopback(host: str) -> bool:
+    return host.startswith("127.") or host in ("00000000:00000000:00000000:00000001",)
+
+
+def test_told_nothing_a_node_stays_on_its_machine_and_the_local_nodes_find_each_other():
+    """With no zenoh option: mavkin listens on loopback only (zenoh's port 7447 or, when
+    that is taken, a free one, connected to the node there), binds no multicast scouting
+    socket, and `mavkin listen` with no option hears both services."""
+    import subprocess
+    import sys
+
+    with Mavkin("run", "sim", "--sysid", "11") as first:
+        first.wait_up()
+        with Mavkin("run", "sim", "--sysid", "12") as second:
+            second.wait_up()
+            for node in (first, second):
+                socks = _sockets(node.proc.pid)
+                zenoh_tcp = [s for s in socks["tcp"] if s[1] != node.port]
+                assert zenoh_tcp and all(_loopback(h) for h, _ in zenoh_tcp), socks
+                assert not [s for s in socks["udp"] if s[1] == 7446], socks  # no scouting
+            held = [p for _, p in _sockets(first.proc.pid)["tcp"]]
+            assert 7447 in held  # the first takes zenoh's port; the second connects to it
+            res = subprocess.run(
+                [sys.executable, "-m", "mavkin", "listen", "mavkin/vehicle/*/status", "--json",
+                 "--count", "40", "--duration", "30"],
+                capture_output=True, text=True, timeout=60,
+            )  # fmt: skip
+    assert res.returncode == 0, res.stderr
+    heard = {json.loads(ln)["key"].split("/")[2] for ln in res.stdout.splitlines()}
+    assert heard == {"11", "12"}, heard

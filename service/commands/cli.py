@@ -325,6 +325,7 @@ def cmd_run(args) -> int:
         cors=list(args.cors), allow_hosts=list(args.allow_host), ws_compression=args.ws_compression, web_process=args.web_process, speed=args.speed, record=args.record, duration=args.duration,
         gcs_sysid=args.gcs_sysid, stream_rate=args.stream_rate, status_every=args.status_every,
         out=list(args.out), passive=args.passive, max_vehicles=args.max_vehicles,
+        forget_after_s=args.forget_after,
         signing_key=args.signing_key, signed_only=args.signed_only,
         zenoh=zenoh_options(args), settings=_pipeline_settings(args), sim=_sim_config(args),
     )  # fmt: skip

@@ -14,7 +14,10 @@ def add_zenoh_options(p: argparse.ArgumentParser, publishing: bool = True) -> No
         "--zenoh-mode",
         choices=("peer", "client", "router"),
         default="peer",
-        help="zenoh session mode (default peer)",
+        help="zenoh session mode (default peer). Told nothing else, every mode stays on "
+        "this machine: a peer or router listens on tcp/127.0.0.1:7447 (a peer that finds "
+        "it taken, by a router or another mavkin, connects to it instead), a client "
+        "connects there, and nobody scouts by multicast",
     )
     g.add_argument(
         "--zenoh-connect",
@@ -28,7 +31,8 @@ def add_zenoh_options(p: argparse.ArgumentParser, publishing: bool = True) -> No
         action="append",
         default=[],
         metavar="EP",
-        help="endpoint to listen on, e.g. tcp/0.0.0.0:7447 (repeatable)",
+        help="endpoint to listen on, e.g. tcp/0.0.0.0:7447 for the LAN (repeatable; "
+        "default tcp/127.0.0.1:7447)",
     )
     g.add_argument(
         "--zenoh-prefix", default="mavkin", metavar="PREFIX", help="key prefix (default mavkin)"
@@ -41,7 +45,8 @@ def add_zenoh_options(p: argparse.ArgumentParser, publishing: bool = True) -> No
     g.add_argument(
         "--zenoh-scouting",
         choices=("on", "off"),
-        help="multicast scouting (default: on for a peer without --zenoh-connect, else off)",
+        help="multicast scouting, to find and be found by zenoh nodes on the LAN (default "
+        "off; with it, give a --zenoh-listen others can reach)",
     )
     if publishing:
         g.add_argument(
@@ -106,6 +111,16 @@ def sysid(text: str) -> int:
     return int(text)
 
 
+def seconds_or_never(text: str) -> float:
+    try:
+        v = float(text)
+    except ValueError:
+        v = -1.0
+    if not (v >= 0 and v < 1e9):
+        raise argparse.ArgumentTypeError(f"a time in seconds (0: never), got {text!r}")
+    return v
+
+
 def vehicle_count(text: str) -> int:
     try:
         n = int(text)
@@ -155,6 +170,16 @@ def add_link_options(p: argparse.ArgumentParser) -> None:
         help="follow at most N vehicles (default 32): the events of more are dropped and "
         "counted (/api/health ingest.vehicles_refused), so that a sender making up system "
         "ids cannot make mavkin's memory grow past N vehicles' worth",
+    )
+    g.add_argument(
+        "--forget-after",
+        type=seconds_or_never,
+        default=300.0,
+        metavar="S",
+        help="a vehicle that sends nothing for S seconds (default 300; 0: never) is no "
+        "longer followed: its history and estimators are freed and its slot of "
+        "--max-vehicles is free again; its flight summary and metrics are kept "
+        "(/api/vehicles/forgotten), and it starts afresh if it talks again",
     )
     g.add_argument(
         "--passive",

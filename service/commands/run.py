@@ -48,6 +48,7 @@ class RunOptions:
     out: list[str] = field(default_factory=list)  # --out: forwarding endpoints of a link
     passive: bool = False  # --passive: send the vehicle nothing of ours
     max_vehicles: int = 32  # --max-vehicles: pipelines at most
+    forget_after_s: float = 300.0  # --forget-after: a live vehicle silent this long is dropped
     stream_rate: float = 50.0
     status_every: float = 5.0
     signing_key: str | None = None  # a key file (never the key itself)
@@ -167,7 +168,7 @@ async def run_service(opts: RunOptions) -> int:
             settings.replay = {"speed": opts.speed}
         session = Session(
             settings, signed_only=key if opts.signed_only else None,
-            max_vehicles=opts.max_vehicles,
+            max_vehicles=opts.max_vehicles, forget_after_s=opts.forget_after_s or None,
         )  # fmt: skip
         if hasattr(source, "wanted"):  # a live link: status names the streams that lack
             session.ingestor.wanted = lambda ap: source.wanted(ap, truth=False)

@@ -145,6 +145,7 @@ class VehiclePipeline(SensorStreams, PipelineViews):
         self.refusals = RefusalWatch(self.alerts)  # our estimator refusing the compass
         self.evidence = Evidence()  # the autopilot's messages and health, for the diagnosis
         self.flight = FlightSummary()  # what the vehicle did, as its autopilot tells it
+        self.heard = 0.0  # host time of its latest event (the hub's, for forgetting)
         self.autopilot_health = AutopilotHealth()  # how its own estimators fared
         self.alerts.explain = self._explain
         self.global_position: GlobalPosition | None = None

@@ -260,6 +260,17 @@ class AutopilotMessageUpdate(Update):
     text: str = ""
 
 
+@dataclass(slots=True)
+class ForgottenUpdate(Update):
+    """The vehicle was silent ``silent_s`` (host time) and is no longer followed: its
+    pipeline, history and track are freed; ``summary`` is what is kept of it (its flight
+    summary and running metrics, as in the last status)."""
+
+    kind: ClassVar[str] = "forgotten"
+    silent_s: float = 0.0
+    summary: dict[str, Any] = field(default_factory=dict)
+
+
 class Decimator:
     """Lets one update through per ``1/rate`` s of session time, on a grid (0: all)."""
 
@@ -295,7 +306,7 @@ STATE_KINDS = (
 )  # fmt: skip
 EVENT_KINDS = (
     "alert", "reboot", "link", "filter_ready", "declination", "euler_singular",
-    "autopilot_message",
+    "autopilot_message", "forgotten",
 )  # fmt: skip
 
 

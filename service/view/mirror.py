@@ -13,11 +13,11 @@ late, or again, needs nothing else.
 
 from __future__ import annotations
 
-import itertools
 from collections import deque
 from dataclasses import dataclass, field
 from typing import Any
 
+import numpy as np
 from mavkin.view.store import VehicleStore
 
 PAYLOADS_MAX = 10_000  # alerts and events waiting for the next delta
@@ -36,8 +36,8 @@ class VehicleDelta:
     online: bool
     last_host: float
     latest: dict[str, dict[str, Any]]
-    rows: list[tuple]
-    track: list[tuple]
+    rows: np.ndarray  # (rows, columns): the store's ring rows, NaN where none was recorded
+    track: np.ndarray
     # the first delta of a vehicle: its alerts, active alerts, events and messages so far
     kept: tuple[list, dict, list, list] | None = None
 
@@ -74,7 +74,11 @@ class StoreMirror:
         self.store.listeners.remove(self._on_payload)
 
     def _on_payload(self, sysid: int, p: dict[str, Any]) -> None:
-        if sysid not in self._sent:
+        if p.get("kind") == "forgotten":
+            # the mirror frees the view too; should the vehicle come back, its first
+            # delta carries everything again
+            self._sent.pop(sysid, None)
+        elif sysid not in self._sent:
             return  # a vehicle's first delta carries what it kept, this too
         if len(self._payloads) >= PAYLOADS_MAX:
             self._payloads.popleft()
@@ -102,10 +106,10 @@ class StoreMirror:
             ):
                 continue
             latest = {k: p for k, p in v.latest.items() if s.latest.get(k) is not p}
-            rows, n = _unsent(v.history, v.rows_added - s.rows_added, budget)
+            rows, n = v.history.unsent(v.rows_added - s.rows_added, budget)
             s.rows_added += n
             budget -= len(rows)
-            track, n = _unsent(v.track, v.track_added - s.track_added, budget)
+            track, n = v.track.unsent(v.track_added - s.track_added, budget)
             s.track_added += n
             budget -= len(track)
             kept = None
@@ -121,24 +125,6 @@ class StoreMirror:
         self._payloads.clear()
         out.dropped_payloads = self.dropped_payloads
         return out
-
-
-def _unsent(ring: deque, n: int, most: int) -> tuple[list, int]:
-    """The oldest ``most`` of the last ``n`` items of ``ring``, and how many of the ``n``
-    that accounts for (those the ring has dropped since count as sent: they are gone)."""
-    if n <= 0:
-        return [], 0
-    size = len(ring)
-    dropped = max(0, n - size)
-    have = n - dropped
-    m = max(0, min(have, most))
-    if m == 0:
-        return [], dropped
-    if m == have and m <= 64:
-        # the usual case, a few new rows: a deque is quick to index near its ends only
-        return [ring[-i] for i in range(m, 0, -1)], n
-    start = size - have
-    return list(itertools.islice(ring, start, start + m)), dropped + m
 
 
 def apply_delta(store: VehicleStore, delta: StoreDelta) -> None:
@@ -166,9 +152,7 @@ def apply_delta(store: VehicleStore, delta: StoreDelta) -> None:
         if len(d.latest) > ("status" in d.latest):
             v.state_version += 1
         v.history.extend(d.rows)
-        v.rows_added += len(d.rows)
         v.track.extend(d.track)
-        v.track_added += len(d.track)
         if v.online != d.online:
             v.online = d.online
             v.state_version += 1

@@ -15,10 +15,12 @@ from __future__ import annotations
 import math
 import time
 from collections import deque
-from collections.abc import Callable
+from collections.abc import Callable, Iterator
 from typing import Any
 
+import numpy as np
 from mavkin.vehicle.updates import STATE_KINDS, Update
+from mavkin.view.ring import Ring
 
 MAX_VEHICLES = 255  # MAVLink system ids
 HISTORY_S = 600.0  # seconds of history kept per vehicle
@@ -26,12 +28,17 @@ HISTORY_HZ = 60.0  # at most this many rows a second are kept
 TRACK_POINTS = 6000  # GPS fixes with dead reckoning (20 min at 5 Hz)
 ALERTS_KEPT = 200
 EVENTS_KEPT = 100
+FORGOTTEN_KEPT = 64  # vehicles no longer followed, what is kept of each (the latest)
 MESSAGES_KEPT = 500  # the autopilot's timeline (STATUSTEXT, EKF flags, sensor health)
 
 COLUMNS = (
     "t", "own_roll", "own_pitch", "own_yaw", "ap_roll", "ap_pitch", "ap_yaw",
     "truth_roll", "truth_pitch", "truth_yaw", "err_roll_deg", "err_pitch_deg", "err_yaw_deg",
 )  # fmt: skip
+TRACK_COLUMNS = ("t", "n", "e", "planar_n", "planar_e", "strapdown_n", "strapdown_e", "outage")
+# what a vehicle's rings hold when full (the rest of a view is a few hundred small dicts)
+HISTORY_BYTES = int(HISTORY_S * HISTORY_HZ) * len(COLUMNS) * 8
+TRACK_BYTES = TRACK_POINTS * len(TRACK_COLUMNS) * 8
 FRESH_S = 0.5  # autopilot/truth/error older than this (vehicle time) are not put in a row
 
 Listener = Callable[[int, dict[str, Any]], None]
@@ -44,17 +51,14 @@ class VehicleView:
         self.sysid = sysid
         self.online = True
         self.latest: dict[str, dict[str, Any]] = {}
-        self.history: deque[tuple] = deque(maxlen=int(HISTORY_S * HISTORY_HZ))
-        self.track: deque[tuple] = deque(maxlen=TRACK_POINTS)
+        self.history = Ring(len(COLUMNS), int(HISTORY_S * HISTORY_HZ))
+        self.track = Ring(len(TRACK_COLUMNS), TRACK_POINTS)
         self.alerts: deque[dict[str, Any]] = deque(maxlen=ALERTS_KEPT)
         self.active_alerts: dict[str, dict[str, Any]] = {}
         self.events: deque[dict[str, Any]] = deque(maxlen=EVENTS_KEPT)
         self.messages: deque[dict[str, Any]] = deque(maxlen=MESSAGES_KEPT)
         self.last_host = 0.0
         self._last_row_t: float | None = None
-        # rows and points ever added (the rings drop the oldest): what a mirror has not had
-        self.rows_added = 0
-        self.track_added = 0
         # bumped by whatever changes what an outlet makes of the state (the state kinds'
         # updates, status apart; an alert; a link change) and of the status (a status; a
         # link change): an outlet sends or re-encodes only when its version moved, and
@@ -123,7 +127,6 @@ class VehicleView:
         if last is not None and 0 <= t - last < 1.0 / HISTORY_HZ * 0.999:
             return
         self._last_row_t = t
-        self.rows_added += 1
         ap, tr, er = self._near("autopilot", t), self._near("truth", t), self._near("error", t)
         self.history.append(
             (
@@ -141,40 +144,69 @@ class VehicleView:
         n, e = gps["ned"][0], gps["ned"][1]
         pl = pos.get("planar") or (None, None)
         sd = pos.get("strapdown") or (None, None)
-        self.track_added += 1
         self.track.append((pos.get("t"), n, e, pl[0], pl[1], sd[0], sd[1], bool(pos.get("outage"))))
 
     # --------------------------------------------------------------- views
 
+    @property
+    def rows_added(self) -> int:
+        """History rows ever added (the ring drops the oldest): what a mirror has not had."""
+        return self.history.added
+
+    @property
+    def track_added(self) -> int:
+        return self.track.added
+
+    def history_arrays(self, seconds: float, hz: float | None) -> dict[str, np.ndarray]:
+        """The last ``seconds`` of history (vehicle time), at most ``hz`` rows a second: a
+        column each, NaN where nothing was recorded (a copy: the ring moves on)."""
+        rows = self.history.tail()
+        if len(rows):
+            t = rows[:, 0]
+            start = t[-1] - seconds
+            # back only as far as time runs in order: a reboot's earlier segment is not in it
+            out = np.flatnonzero((t < start) | (t > t[-1]))
+            if len(out):
+                rows = rows[out[-1] + 1 :]
+            if hz and len(rows):
+                rows = rows[_every(rows[:, 0].tolist(), 1.0 / hz * 0.999)]
+        cols = np.ascontiguousarray(rows.T)  # each column contiguous: orjson writes it as is
+        return {c: cols[i] for i, c in enumerate(COLUMNS)}
+
     def history_columns(self, seconds: float, hz: float | None) -> dict[str, list]:
-        """The last ``seconds`` of history (vehicle time), at most ``hz`` rows a second."""
-        rows = self.history
-        out: dict[str, list] = {c: [] for c in COLUMNS}
-        if not rows:
-            return out
-        t_end = rows[-1][0]
-        start = t_end - seconds
-        picked = []
-        next_t = -math.inf
-        step = 1.0 / hz if hz else 0.0
-        # walk back only as far as needed: the ring is in time order within a segment
-        for r in reversed(rows):
-            if r[0] < start or r[0] > t_end:
-                break
-            picked.append(r)
-        picked.reverse()
-        for r in picked:
-            if r[0] >= next_t:
-                for c, v in zip(COLUMNS, r, strict=True):
-                    out[c].append(v)
-                next_t = r[0] + step * 0.999
+        """:meth:`history_arrays` as lists, None where nothing was recorded."""
+        return {
+            c: [None if v != v else v for v in a.tolist()]
+            for c, a in self.history_arrays(seconds, hz).items()
+        }
+
+    def track_since(self, t0: float | None, every: int = 1) -> list[list]:
+        """Track points (:data:`TRACK_COLUMNS`) from vehicle time ``t0`` on (all without),
+        every ``every``-th; ``outage`` a bool, NaN where a position was not recorded."""
+        pts = self.track.tail()
+        if t0 is not None:
+            pts = pts[pts[:, 0] >= t0]  # a NaN time compares false: left out, as before
+        out = pts[::every].tolist()
+        for p in out:
+            p[7] = p[7] == 1.0
         return out
 
-    def rows_between(self, start: float, end: float):
-        """History rows with ``start <= t <= end`` (vehicle time), oldest first."""
-        for r in list(self.history):
-            if start <= r[0] <= end:
-                yield r
+    def rows_between(self, start: float, end: float) -> Iterator[tuple]:
+        """History rows with ``start <= t <= end`` (vehicle time), oldest first, None where
+        nothing was recorded."""
+        rows = self.history.tail()
+        for r in rows[(rows[:, 0] >= start) & (rows[:, 0] <= end)].tolist():
+            yield tuple(None if v != v else v for v in r)
+
+
+def _every(t: list[float], step: float) -> list[int]:
+    """Indexes of the rows kept when no two kept are closer than ``step`` in time."""
+    keep, next_t = [], -math.inf
+    for i, ti in enumerate(t):
+        if ti >= next_t:
+            keep.append(i)
+            next_t = ti + step
+    return keep
 
 
 class VehicleStore:
@@ -185,6 +217,8 @@ class VehicleStore:
 
     def __init__(self) -> None:
         self.vehicles: dict[int, VehicleView] = {}
+        # vehicles no longer followed (silent past --forget-after): what is kept of each
+        self.forgotten: dict[int, dict[str, Any]] = {}
         self.dropped_vehicles = 0
         self.listeners: list[Listener] = []
 
@@ -198,10 +232,13 @@ class VehicleStore:
         return v
 
     def apply(self, sysid: int, payload: dict[str, Any]) -> None:
+        kind = payload.get("kind")
+        if kind == "forgotten":
+            self._forget(sysid, payload)
+            return
         v = self.view(sysid)
         if v is None:
             return
-        kind = payload.get("kind")
         if kind == "link":
             v.online = payload.get("state") == "up"
         v.apply(payload)
@@ -209,8 +246,25 @@ class VehicleStore:
             for cb in self.listeners:
                 cb(sysid, payload)
 
+    def _forget(self, sysid: int, payload: dict[str, Any]) -> None:
+        """Free the vehicle's view (its rings are most of the store's memory); keep the
+        payload, the latest ``FORGOTTEN_KEPT``; tell the listeners (a websocket client of
+        the vehicle hears of it)."""
+        v = self.vehicles.pop(sysid, None)
+        if v is not None:
+            v.online = False
+            v.wake_waiting()
+        self.forgotten.pop(sysid, None)
+        self.forgotten[sysid] = payload
+        while len(self.forgotten) > FORGOTTEN_KEPT:
+            self.forgotten.pop(next(iter(self.forgotten)))
+        for cb in self.listeners:
+            cb(sysid, payload)
+
     def set_online(self, sysid: int, online: bool) -> None:
-        v = self.view(sysid)
+        # an end never makes a view: a forgotten vehicle's liveliness ending must not
+        # bring it back
+        v = self.view(sysid) if online else self.vehicles.get(sysid)
         if v is not None and v.online != online:
             v.online = online
             self.apply(

@@ -318,6 +318,13 @@ class VehicleSummary(BaseModel):
     age_s: float | None = Field(None, description="seconds since the last update from it")
 
 
+class ForgottenVehicle(BaseModel):
+    sysid: int
+    t_host: float = Field(description="when it was forgotten, s since the epoch")
+    silent_s: float = Field(description="host seconds it had sent nothing")
+    summary: dict = Field(description="its flight summary and running metrics then")
+
+
 class History(BaseModel):
     sysid: int
     seconds: float

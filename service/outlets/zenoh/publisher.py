@@ -147,6 +147,17 @@ class ZenohPublisher:
                     active.pop(payload.get("axis", "?"), None)
             elif SUFFIX[kind] != "event":
                 latest[kind] = payload
+        if kind == "forgotten":  # no longer followed: its token, publishers and latest go
+            self._forget(sysid)
+
+    def _forget(self, sysid: int) -> None:
+        tok = self._tokens.pop(sysid, None)
+        if tok is not None:
+            tok.undeclare()
+        for key in [k for k in self._publishers if k[0] == sysid]:
+            self._publishers.pop(key).undeclare()
+        with self._lock:
+            self._latest.pop(sysid, None)
 
     def _set_alive(self, sysid: int, alive: bool) -> None:
         tok = self._tokens.get(sysid)

@@ -13,6 +13,7 @@ from fastapi.responses import Response, StreamingResponse
 from mavkin.outlets.web.context import WebContext
 from mavkin.outlets.web.models import (
     AutopilotMessage,
+    ForgottenVehicle,
     History,
     Metrics,
     SysId,
@@ -62,6 +63,14 @@ async def vehicles(request: Request) -> list[VehicleSummary]:
     return out
 
 
+@router.get("/api/vehicles/forgotten", response_model=list[ForgottenVehicle])
+async def forgotten(request: Request) -> list[dict]:
+    """Vehicles no longer followed (silent past ``--forget-after``), the latest 64, oldest
+    first: what was kept of each."""
+    ctx: WebContext = request.app.state.ctx
+    return [{"sysid": s, **p} for s, p in ctx.store.forgotten.items()]
+
+
 def state_of(v: VehicleView) -> dict:
     latest = v.latest
     est = latest.get("estimate")
@@ -101,9 +110,9 @@ async def history(
     hit = cache.get((seconds, hz))
     if hit is not None and now - hit[0] < HISTORY_FRESH_S:
         return Response(hit[1], media_type="application/json")
-    cols = v.history_columns(seconds, hz)
-    t0 = cols["t"][0] if cols["t"] else None
-    track = [list(p) for p in v.track if t0 is None or (p[0] is not None and p[0] >= t0 - 1.0)]
+    cols = v.history_arrays(seconds, hz)
+    t0 = float(cols["t"][0]) - 1.0 if len(cols["t"]) else None
+    track = v.track_since(t0)
     if hz and track:
         keep = max(1, int(len(track) / max(1.0, seconds * min(hz, 5.0))))
         track = track[::keep]
