@@ -103,6 +103,9 @@ def _nothing(ev: Event) -> list[Update]:
     return []
 
 
+STREAM_CONFLICT = "stream_conflict"  # the alert: two senders of the autopilot's attitude
+
+
 class VehiclePipeline(SensorStreams, PipelineViews):
     """One vehicle's estimators and comparisons (see the module's docstring); the
     sensor streams' handlers are :class:`~mavkin.vehicle.streams.SensorStreams`', what it
@@ -230,9 +233,34 @@ class VehiclePipeline(SensorStreams, PipelineViews):
         return self._imu(ev)
 
     def _on_attitude(self, ev: AttitudeReport) -> list[Update]:
-        if not self.order.fresh(("AttitudeReport", ev.source, 0), ev.t):
-            return []
+        order = self.order
+        if not order.fresh(("AttitudeReport", ev.source, 0), ev.t):
+            return self._conflict_news(ev) if order.news else []
+        if order.conflict is not None and order.conflict_over(ev.t):
+            a = self.alerts.clear_silence(STREAM_CONFLICT, self.clock.at(ev.t))
+            if a:
+                return [self._alert_update(a), *self._on_attitude_fresh(ev)]
+        return self._on_attitude_fresh(ev)
+
+    def _on_attitude_fresh(self, ev: AttitudeReport) -> list[Update]:
         return self._onboard(ev) if ev.source in ONBOARD_DCM else self._attitude(ev)
+
+    def _conflict_news(self, ev: AttitudeReport) -> list[Update]:
+        """The autopilot's attitude keeps coming well behind its own latest: a second
+        sender claims this vehicle (or a link replays old frames); whichever is ahead
+        holds the reference, so it is said, as an alert, while it goes on."""
+        self.order.news = False
+        message, lag, _ = self.order.conflict
+        ts = max(0.0, self.clock.at(ev.t))
+        a = self.alerts.raise_silence(STREAM_CONFLICT, ts, ts)
+        if not a:
+            return []
+        a[1]["cause"] = self.alerts.active[STREAM_CONFLICT]["cause"] = (
+            f"{message} samples {lag:.2f} s older than the stream's latest keep coming: a "
+            "second sender with this vehicle's system id (or a link replaying old frames); "
+            "the autopilot reference follows whichever runs ahead"
+        )
+        return [self._alert_update(a)]
 
     def _on_truth(self, ev: Truth) -> list[Update]:
         if not self.order.fresh(("Truth", ev.source, 0), ev.t):
