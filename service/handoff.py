@@ -25,6 +25,7 @@ class Handoff:
     """
 
     OVERLOAD_S = 5.0
+    WAIT_WINDOW_S = 5.0  # the worst wait is that of the last one or two of these windows
 
     def __init__(self, loop: asyncio.AbstractEventLoop, capacity: int, drop_oldest: bool) -> None:
         self._loop = loop
@@ -40,6 +41,10 @@ class Handoff:
         self.ended = False
         self.dropped = 0
         self._last_drop: float | None = None
+        # how long reads wait for the loop: when the oldest queued came, and the worst
+        # wait of this window and of the one before
+        self._since = 0.0
+        self._wait = [0.0, 0.0, time.monotonic()]  # this window's, the last one's, start
 
     @property
     def queued(self) -> int:
@@ -50,10 +55,28 @@ class Handoff:
         t = self._last_drop
         return t is not None and time.monotonic() - t < self.OVERLOAD_S
 
+    @property
+    def recent_wait_s(self) -> float:
+        """The longest a read waited here for the loop, over the last 5-10 s: ingestion's
+        latency, whatever else the loop was doing (the API, websockets)."""
+        now, (cur, last, start) = time.monotonic(), self._wait
+        age = now - start
+        w = self.WAIT_WINDOW_S
+        return max(cur, last) if age <= w else cur if age <= 2 * w else 0.0
+
+    def _waited(self, now: float) -> None:
+        cur, last, start = self._wait
+        w = self.WAIT_WINDOW_S
+        if now - start > w:
+            cur, last, start = 0.0, (cur if now - start <= 2 * w else 0.0), now
+        self._wait = [max(cur, now - self._since), last, start]
+
     def put(self, items: list, stop: threading.Event | asyncio.Event | None = None) -> bool:
         """From the reader thread. False when ``stop`` was set while waiting for room."""
         with self._room:
             q = self._items
+            if not q:
+                self._since = time.monotonic()
             if self.drop_oldest:
                 extra = len(q) + len(items) - self.capacity
                 if extra > 0:
@@ -115,6 +138,7 @@ class Handoff:
                     out = list(self._items)
                     self._items.clear()
                     self._room.notify_all()
+                    self._waited(time.monotonic())
                     return out
                 if self.ended:
                     return []

@@ -102,4 +102,4 @@ class Session:
         if h is None:
             return None
         return {"queued": h.queued, "capacity": h.capacity, "dropped": h.dropped,
-                "overloaded": h.overloaded}  # fmt: skip
+                "overloaded": h.overloaded, "wait_ms": round(h.recent_wait_s * 1e3, 1)}  # fmt: skip

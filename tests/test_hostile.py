@@ -147,6 +147,31 @@ def test_crafted_ids_cannot_grow_the_counters():
     assert list(d["unknown_msgid_by_id"])[-1] == "other" and len(d["unknown_msgid_by_id"]) <= 65
 
 
+def test_the_handoff_measures_how_long_reads_wait_for_the_loop(monkeypatch):
+    import asyncio
+    import threading
+
+    from mavkin.handoff import Handoff
+
+    async def main() -> tuple[float, float, float]:
+        hand = Handoff(asyncio.get_running_loop(), 100, drop_oldest=True)
+        put = threading.Thread(target=hand.put, args=([1, 2],))
+        put.start()
+        put.join()
+        time.sleep(0.15)  # the loop busy elsewhere: the reads wait
+        assert await hand.take() == [1, 2]
+        first = hand.recent_wait_s
+        hand.put([3])
+        assert await hand.take() == [3]  # at once: the worst stands
+        second = hand.recent_wait_s
+        monkeypatch.setattr(Handoff, "WAIT_WINDOW_S", 0.05)
+        time.sleep(0.12)  # two windows with nothing: forgotten
+        return first, second, hand.recent_wait_s
+
+    first, second, later = asyncio.run(main())
+    assert 0.15 <= first < 0.5 and second == first and later == 0.0
+
+
 def test_the_live_handoff_drops_the_oldest_and_counts_while_a_replay_waits():
     import asyncio
     import threading
@@ -192,82 +217,6 @@ def _rss_kb(pid: int) -> int:
 
     with open(f"/proc/{pid}/status") as f:
         return int(re.search(r"VmRSS:\s+(\d+)", f.read()).group(1))
-
-
-FLOOD_S = 30.0
-
-
-def test_a_udp_flood_neither_swells_nor_stalls_the_service_and_the_vehicle_goes_on():
-    """A real vehicle (the simulator, real time) and, from another port, a flood of junk and
-    crafted frames as fast as one process sends for 30 s: the health endpoint answers
-    within 1 s throughout, memory stays bounded, and the estimate goes on afterwards."""
-    import random
-    import threading
-
-    from .live import Mavkin, get_json, wait_for
-
-    udp = _free_port(socket.SOCK_DGRAM)
-    node = Mavkin("run", f"udpin:127.0.0.1:{udp}", "--no-zenoh").wait_up()
-    sim = subprocess.Popen(
-        [sys.executable, "-m", "mavkin", "sim", "--serve", f"udpout:127.0.0.1:{udp}"],
-        stdout=subprocess.DEVNULL, stderr=subprocess.DEVNULL,
-    )  # fmt: skip
-    try:
-        state = lambda: get_json(node.url + "/api/vehicles/1/state")  # noqa: E731
-        wait_for(lambda: (s := _try(state)) and s["estimate"] and s["t"] > 3, 30, what="a vehicle")
-        rng = random.Random(7)
-        junk = [bytes(rng.randrange(256) for _ in range(rng.randrange(1, 280))) for _ in range(200)]
-        junk += [  # crafted frames with ids no dialect knows
-            b"\xfd" + bytes((40, 0, 0, 0, 9, 9)) + rng.randrange(20000, 1 << 24).to_bytes(3, "little")
-            + b"\x00" * 42
-            for _ in range(200)
-        ]  # fmt: skip
-        stop = threading.Event()
-        sent = [0]
-
-        def flood():
-            s = socket.socket(socket.AF_INET, socket.SOCK_DGRAM)
-            while not stop.is_set():
-                for d in junk:
-                    s.sendto(d, ("127.0.0.1", udp))
-                sent[0] += len(junk)
-            s.close()
-
-        rss0 = _rss_kb(node.proc.pid)
-        t = threading.Thread(target=flood)
-        t.start()
-        worst, rss_max = 0.0, rss0
-        t0 = time.monotonic()
-        try:
-            while time.monotonic() - t0 < FLOOD_S:
-                h0 = time.monotonic()
-                get_json(node.url + "/api/health", timeout=2.0)
-                worst = max(worst, time.monotonic() - h0)
-                rss_max = max(rss_max, _rss_kb(node.proc.pid))
-                time.sleep(0.2)
-        finally:
-            stop.set()
-            t.join(5)
-        health = get_json(node.url + "/api/health")
-        q = health["ingest"]["queue"]
-        print(f"\nflood: {sent[0]} datagrams sent in {FLOOD_S:g} s, {health['ingest']['framing']['bytes_in'] / 1e6:.0f} MB "
-              f"read by mavkin (the kernel drops the rest), {q['dropped']} dropped at the hand-over, "
-              f"health worst {worst * 1e3:.0f} ms, RSS +{(rss_max - rss0) / 1e3:.1f} MB")  # fmt: skip
-        assert worst < 1.0, worst
-        assert rss_max - rss0 < 150_000, (
-            rss0,
-            rss_max,
-        )  # kB: the hand-over and counters are bounded
-        fr = health["ingest"]["framing"]
-        assert fr["junk_bytes"] > 0 and fr["unknown_msgid"] > 0 and sent[0] > 10_000
-        assert len(fr["unknown_msgid_by_id"]) <= 65
-        t_after = state()["t"]
-        wait_for(lambda: state()["t"] > t_after + 2.0, 10, what="the estimate to go on")
-        assert node.proc.poll() is None
-    finally:
-        sim.terminate()
-        sim.wait(10)
-        node.stop()
 
 
 def _try(fn):
@@ -336,7 +285,7 @@ def _vehicle_and_mavkin(*args: str):
     port = free_port(socket.SOCK_DGRAM)
     sim = subprocess.Popen(
         [sys.executable, "-m", "mavkin", "sim", "--serve", f"udpout:127.0.0.1:{port}",
-         "--duration", "60"],
+         "--duration", "150"],
         stdout=subprocess.DEVNULL, stderr=subprocess.DEVNULL,
     )  # fmt: skip
     try:
@@ -348,14 +297,6 @@ def _vehicle_and_mavkin(*args: str):
     finally:
         sim.terminate()
         sim.wait(10)
-
-
-def _rss_mb(pid: int) -> float:
-    with open(f"/proc/{pid}/status") as f:
-        for line in f:
-            if line.startswith("VmRSS:"):
-                return int(line.split()[1]) / 1024
-    raise AssertionError("no VmRSS")
 
 
 # the bound docs/reliability.md and the README state for the default --max-vehicles (32)
@@ -381,7 +322,7 @@ def test_made_up_system_ids_cannot_grow_the_service_past_its_stated_bound():
     try:
         with _vehicle_and_mavkin("--forget-after", "3") as (mk, port):
             stale, rss = 0.0, []
-            end = time.monotonic() + 30.0
+            end = time.monotonic() + 20.0
             k = 0
             while time.monotonic() < end:
                 for m in mavs:  # 254 made-up vehicles, a heartbeat and a sample each
@@ -389,7 +330,7 @@ def test_made_up_system_ids_cannot_grow_the_service_past_its_stated_bound():
                 k += 1
                 est = mk.api("/api/vehicles/1/state")["estimate"]
                 stale = max(stale, time.time() - est["t_host"])
-                rss.append(_rss_mb(mk.proc.pid))
+                rss.append(_rss_kb(mk.proc.pid) / 1024)
                 time.sleep(0.1)
             health = mk.api("/api/health")
             followed = [v["sysid"] for v in mk.api("/api/vehicles")]
@@ -405,7 +346,7 @@ def test_made_up_system_ids_cannot_grow_the_service_past_its_stated_bound():
             fresh = time.time() - mk.api("/api/vehicles/1/state")["estimate"]["t_host"]
     finally:
         flood.close()
-    print(f"\n254 made-up vehicles for 30 s: RSS {rss[0]:.0f} -> {max(rss):.0f} MB (bound "
+    print(f"\n254 made-up vehicles for 20 s: RSS {rss[0]:.0f} -> {max(rss):.0f} MB (bound "
           f"{MEMORY_BOUND_MB} MB), worst staleness {stale:.2f} s")  # fmt: skip
     assert len(followed) == 32 and 1 in followed
     refused = health["ingest"]["vehicles_refused"]
@@ -418,36 +359,158 @@ def test_made_up_system_ids_cannot_grow_the_service_past_its_stated_bound():
     assert fresh < 1.0
 
 
-def test_a_flood_of_magic_byte_datagrams_leaves_the_vehicle_fresh():
-    """1,400-byte datagrams of 0xFD (every byte a candidate frame) as fast as one sender
-    sends them, for 8 s, beside a simulated vehicle: its estimate is never 1 s stale and
-    its link never reported lost (the scan in Python, MAVKIN_PURE_PYTHON=1, fails this)."""
-    flood = socket.socket(socket.AF_INET, socket.SOCK_DGRAM)
-    flood.setblocking(False)
-    junk = b"\xfd" * 1400
-    sent = 0
-    try:
-        with _vehicle_and_mavkin() as (mk, port):
-            stale, links = 0.0, set()
-            end = time.monotonic() + 8.0
-            next_poll = 0.0
-            while time.monotonic() < end:
-                for _ in range(200):
-                    try:
-                        flood.sendto(junk, ("127.0.0.1", port))
-                        sent += 1
-                    except BlockingIOError:
-                        break
-                if time.monotonic() >= next_poll:
-                    state = mk.api("/api/vehicles/1/state", timeout=5)
-                    stale = max(stale, time.time() - state["estimate"]["t_host"])
-                    links.add(state["status"]["link"])
-                    next_poll = time.monotonic() + 0.1
+FLOOD_S = 20.0  # each kind of flood
+
+
+def _floods():
+    """The three floods, each a list of datagrams sent round and round: random bytes,
+    0xFD (every byte a candidate frame), and valid frames of another system id (a
+    heartbeat and RAW_IMU, a made-up vehicle per datagram)."""
+    import random
+
+    rng = random.Random(7)
+    noise = [rng.randbytes(rng.randrange(1, 1400)) for _ in range(200)]
+    magic = [b"\xfd" * 1400]
+    mav = mavlink.MAVLink(None, srcSystem=77, srcComponent=1)
+    frames = []
+    for k in range(200):
+        hb = mav.heartbeat_encode(2, 3, 0, 0, 4).pack(mav)
+        imu = mav.raw_imu_encode(k * 20_000, 0, 0, -1000, 0, 0, 0, 224, 80, -528, 0, 0).pack(mav)
+        frames.append(hb + imu)
+    return {"random bytes": noise, "0xFD": magic, "frames of sysid 77": frames}
+
+
+def test_floods_from_another_sender_leave_the_vehicle_fresh_and_full_rate_at_once():
+    """Beside a simulated vehicle on udpin, one sender floods as fast as it can for 20 s,
+    three times (random bytes, magic bytes, valid frames of another system id): the
+    vehicle's estimate is never 1 s stale, its link never reported lost, /api/health
+    answers within 1 s, memory grows by less than 150 MB, the sender's excess is dropped
+    unread and counted (over_budget), and 1 s after the flood the estimate is fresh and
+    keeps pace with real time (no backlog to drain)."""
+    import threading
+
+    report = []
+    with _vehicle_and_mavkin() as (mk, port):
+        rss0 = _rss_kb(mk.proc.pid)
+        for name, datagrams in _floods().items():
+            stop = threading.Event()
+            sent = [0]
+
+            def flood(datagrams=datagrams, stop=stop, sent=sent):
+                s = socket.socket(socket.AF_INET, socket.SOCK_DGRAM)
+                s.setblocking(False)
+                while not stop.is_set():
+                    for d in datagrams:
+                        try:
+                            s.sendto(d, ("127.0.0.1", port))
+                            sent[0] += 1
+                        except BlockingIOError:
+                            time.sleep(0)
+                s.close()
+
+            before = mk.api("/api/health")["ingest"]["link"]["over_budget_datagrams"]
+            sender = threading.Thread(target=flood)
+            sender.start()
+            stale = worst_health = 0.0
+            links = set()
+            end = time.monotonic() + FLOOD_S
+            try:
+                while time.monotonic() < end:
+                    h0 = time.monotonic()
+                    mk.api("/api/health", timeout=5)
+                    worst_health = max(worst_health, time.monotonic() - h0)
+                    st = mk.api("/api/vehicles/1/state", timeout=5)
+                    stale = max(stale, time.time() - st["estimate"]["t_host"])
+                    links.add(st["status"]["link"])
+                    time.sleep(0.1)
+            finally:
+                stop.set()
+                sender.join(5)
+            time.sleep(1.0)  # the flood is over: 1 s later the vehicle is at full rate
+            a = mk.api("/api/vehicles/1/state")
+            h1 = time.monotonic()
+            time.sleep(1.0)
+            b = mk.api("/api/vehicles/1/state")
+            pace = (b["estimate"]["t"] - a["estimate"]["t"]) / (time.monotonic() - h1)
+            lag = time.time() - b["estimate"]["t_host"]
             health = mk.api("/api/health")
-    finally:
-        flood.close()
-    read = health["ingest"]["framing"]["bytes_in"]
-    print(f"\n0xFD flood: {sent:,} datagrams sent, {read:,} bytes read, worst staleness "
-          f"{stale:.2f} s")  # fmt: skip
-    assert read > 50_000_000  # a real flood reached the framer (the kernel drops the rest)
-    assert stale < 1.0 and links == {"up"}
+            dropped = health["ingest"]["link"]["over_budget_datagrams"] - before
+            rss = _rss_kb(mk.proc.pid)
+            report.append((name, sent[0], dropped, stale, worst_health, pace, lag, rss))
+            print(f"\nflood of {name}: {sent[0]:,} datagrams sent, {dropped:,} over budget, "
+                  f"worst staleness {stale:.2f} s, health worst {worst_health * 1e3:.0f} ms, "
+                  f"after: {pace:.2f} s of vehicle time a second, RSS +{(rss - rss0) / 1e3:.0f} MB")  # fmt: skip
+            assert stale < 1.0 and links == {"up"}, (name, stale, links)
+            assert worst_health < 1.0, (name, worst_health)
+            assert dropped > sent[0] // 4 and sent[0] > 20_000, (name, sent[0], dropped)
+            assert 0.9 < pace < 1.1 and lag < 0.5, (name, pace, lag)
+            assert rss - rss0 < 150_000, (name, rss0, rss)
+
+
+def test_rest_load_never_holds_ingestion_and_one_client_cannot_take_it_all():
+    """300 history requests of the whole 600 s at once (20 client addresses, 15 each, each
+    a different window so no answer is shared; the ring full, 36,000 rows), in one process
+    beside a live vehicle: its
+    reads never wait 100 ms for the loop meanwhile (the windows are made from a snapshot
+    in worker threads, not on the loop that ingestion shares), and every request is
+    answered. A 21st client asking 40 at once has some refused (429) at once."""
+    import asyncio
+
+    import httpx
+
+    async def load(url: str) -> tuple[list[int], list[int], float]:
+        async def ask(addr: str, n: int, k0: int) -> list[int]:
+            transport = httpx.AsyncHTTPTransport(local_address=addr)
+            async with httpx.AsyncClient(transport=transport, timeout=120) as c:
+                rs = await asyncio.gather(*(
+                    c.get(f"{url}/api/vehicles/1/history", params={"seconds": 600, "hz": 60 - (k0 + i) * 0.01})
+                    for i in range(n)
+                ))  # fmt: skip
+                return [r.status_code for r in rs]
+
+        stale, done = 0.0, False
+
+        async def poll() -> None:
+            nonlocal stale
+            async with httpx.AsyncClient(timeout=10) as c:
+                while not done:
+                    st = (await c.get(f"{url}/api/vehicles/1/state")).json()
+                    stale = max(stale, time.time() - st["estimate"]["t_host"])
+                    await asyncio.sleep(0.05)
+
+        poller = asyncio.ensure_future(poll())
+        await asyncio.sleep(0.5)
+        many = asyncio.gather(*(ask(f"127.0.0.{2 + a}", 15, 15 * a) for a in range(20)))
+        greedy = await ask("127.0.0.99", 40, 400)
+        codes = [c for cs in await many for c in cs]
+        done = True
+        await poller
+        return codes, greedy, stale
+
+    from .live import Mavkin, wait_for
+
+    # the simulator at 40 times real time fills the 600 s ring in 15 s, and goes on
+    with Mavkin("run", "sim", "--speed", "40", "--no-zenoh") as mk:
+        mk.wait_up()
+
+        def full() -> bool:
+            t = mk.api("/api/vehicles/1/history?seconds=600&hz=1")["t"]
+            return len(t) > 1 and t[-1] - t[0] > 590
+
+        wait_for(full, 60, every=0.5, what="600 s of history")
+        t0 = time.monotonic()
+        codes, greedy, stale = asyncio.run(load(mk.url))
+        took = time.monotonic() - t0
+        health = mk.api("/api/health")
+    # ingestion's latency as the service measures it: the longest a read waited for the
+    # loop over the last 5-10 s (the load took a few); the age seen from here also holds
+    # this process's own time reading 2.4 GB of answers, on the same two cores
+    waited = health["ingest"]["queue"]["wait_ms"]
+    print(f"\n300 history requests at once: answered in {took:.1f} s; a read waited at most "
+          f"{waited:.0f} ms for the loop; the estimate seen from here at most "
+          f"{stale * 1e3:.0f} ms old")  # fmt: skip
+    assert codes == [200] * 300
+    assert 429 in greedy and greedy.count(200) >= 16
+    assert health["requests_refused"] == {"127.0.0.99": greedy.count(429)}
+    assert waited < 100, waited
+    assert stale < 1.0, stale

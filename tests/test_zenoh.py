@@ -585,8 +585,8 @@ def test_told_nothing_a_node_stays_on_its_machine_and_the_local_nodes_find_each_
             held = [p for _, p in _sockets(first.proc.pid)["tcp"]]
             assert 7447 in held  # the first takes zenoh's port; the second connects to it
             res = subprocess.run(
-                [sys.executable, "-m", "mavkin", "listen", "mavkin/vehicle/*/status", "--json",
-                 "--count", "40", "--duration", "30"],
+                [sys.executable, "-m", "mavkin", "listen", "mavkin/vehicle/*/estimate/attitude",
+                 "--json", "--count", "200", "--duration", "30"],
                 capture_output=True, text=True, timeout=60,
             )  # fmt: skip
     assert res.returncode == 0, res.stderr

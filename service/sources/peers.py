@@ -94,6 +94,9 @@ class UdpPeer:
         return {
             "peer": None if peer is None else f"{peer[0]}:{peer[1]}",
             "foreign_datagrams": t.foreign,
+            # datagrams (and bytes) dropped unread: their sender was past its budget
+            "over_budget_datagrams": t.over_budget,
+            "over_budget_bytes": t.over_budget_bytes,
             "spoofed_sysid": self.spoofed_sysid,
             "peer_returns": self.returns,
         }

@@ -6,6 +6,12 @@ onto (the link locks onto the peer that sends the autopilot's HEARTBEAT). Datagr
 other peers are delivered and counted in ``foreign``, never answered, so no host on the
 network can redirect our heartbeats and stream requests to itself. The lock moves only
 after the peer has been silent for ``silence_s``.
+
+Every sender but the locked peer has a budget (``SENDER_RATE`` bytes a second, a token
+bucket of ``SENDER_BURST``, a datagram costing at least ``SENDER_MIN_COST``): what it
+sends beyond that is dropped before any parsing and counted (``over_budget``), so one
+flooding host costs ingestion a bounded share, whatever its bytes, and the vehicle's
+own datagrams are never what is dropped.
 """
 
 from __future__ import annotations
@@ -19,6 +25,15 @@ from collections import deque
 RCVBUF_BYTES = 4 << 20  # asked for; Linux caps it at net.core.rmem_max (x2)
 # datagrams taken from the socket per wake-up: one select for a burst instead of one each
 DRAIN = 256
+# bytes a second one sender other than the peer may cost us: ten times what a vehicle's
+# link carries at its fastest (SITL at 400 Hz IMU and every stream: about 100 kB/s)
+SENDER_RATE = 1 << 20
+SENDER_BURST = 256 << 10
+# what a datagram costs at least: a flood of small valid frames (each an IMU sample for
+# a pipeline to run) is held to 2,048 datagrams a second, more than a vehicle sends
+SENDER_MIN_COST = 512
+SENDERS_TRACKED = 256  # budgets kept; past that the oldest sender's is dropped (a new one
+# starts with a full burst)
 
 
 class UdpTransport:
@@ -44,6 +59,9 @@ class UdpTransport:
         self.foreign = 0  # datagrams from peers other than the locked one
         self._peer_seen = 0.0
         self._ready: deque[tuple[bytes, tuple[str, int]]] = deque()
+        self._budgets: dict[tuple[str, int], list[float]] = {}  # addr -> [tokens, when]
+        self.over_budget = 0  # datagrams dropped: their sender was past its budget
+        self.over_budget_bytes = 0
 
     @property
     def pending(self) -> bool:
@@ -59,21 +77,45 @@ class UdpTransport:
 
     def recv(self, timeout: float) -> bytes:
         """One datagram (b"" when none came within ``timeout`` s)."""
-        if not self._ready:
-            r, _, _ = select.select([self.sock], [], [], timeout)
-            if not r:
-                return b""
-            self._drain()
+        while True:
             if not self._ready:
-                return b""
-        data, addr = self._ready.popleft()
-        self.last_addr = addr
-        if self.listen and self.peers:
-            if addr == self.peers[0]:
+                r, _, _ = select.select([self.sock], [], [], timeout)
+                if not r:
+                    return b""
+                self._drain()
+                if not self._ready:
+                    return b""
+            data, addr = self._ready.popleft()
+            if not self.listen:
+                self.last_addr = addr
+                return data
+            peer = self.peers[0] if self.peers else None
+            if addr == peer:
                 self._peer_seen = time.monotonic()
-            else:
+            elif not self._afford(addr, max(len(data), SENDER_MIN_COST)):
+                self.over_budget += 1
+                self.over_budget_bytes += len(data)
+                continue
+            elif peer is not None:
                 self.foreign += 1
-        return data
+            self.last_addr = addr
+            return data
+
+    def _afford(self, addr: tuple[str, int], n: int) -> bool:
+        """Whether ``addr``'s budget has ``n`` bytes left (and spend them)."""
+        now = time.monotonic()
+        b = self._budgets.get(addr)
+        if b is None:
+            if len(self._budgets) >= SENDERS_TRACKED:
+                self._budgets.pop(next(iter(self._budgets)))
+            b = self._budgets[addr] = [float(SENDER_BURST), now]
+        else:
+            b[0] = min(float(SENDER_BURST), b[0] + (now - b[1]) * SENDER_RATE)
+            b[1] = now
+        if b[0] < n:
+            return False
+        b[0] -= n
+        return True
 
     def kernel_drops(self) -> int | None:
         """Datagrams the kernel dropped because the receive buffer was full (Linux: the

@@ -160,18 +160,7 @@ class VehicleView:
     def history_arrays(self, seconds: float, hz: float | None) -> dict[str, np.ndarray]:
         """The last ``seconds`` of history (vehicle time), at most ``hz`` rows a second: a
         column each, NaN where nothing was recorded (a copy: the ring moves on)."""
-        rows = self.history.tail()
-        if len(rows):
-            t = rows[:, 0]
-            start = t[-1] - seconds
-            # back only as far as time runs in order: a reboot's earlier segment is not in it
-            out = np.flatnonzero((t < start) | (t > t[-1]))
-            if len(out):
-                rows = rows[out[-1] + 1 :]
-            if hz and len(rows):
-                rows = rows[_every(rows[:, 0].tolist(), 1.0 / hz * 0.999)]
-        cols = np.ascontiguousarray(rows.T)  # each column contiguous: orjson writes it as is
-        return {c: cols[i] for i, c in enumerate(COLUMNS)}
+        return history_window(self.history.tail(), seconds, hz)
 
     def history_columns(self, seconds: float, hz: float | None) -> dict[str, list]:
         """:meth:`history_arrays` as lists, None where nothing was recorded."""
@@ -183,20 +172,44 @@ class VehicleView:
     def track_since(self, t0: float | None, every: int = 1) -> list[list]:
         """Track points (:data:`TRACK_COLUMNS`) from vehicle time ``t0`` on (all without),
         every ``every``-th; ``outage`` a bool, NaN where a position was not recorded."""
-        pts = self.track.tail()
-        if t0 is not None:
-            pts = pts[pts[:, 0] >= t0]  # a NaN time compares false: left out, as before
-        out = pts[::every].tolist()
-        for p in out:
-            p[7] = p[7] == 1.0
-        return out
+        return track_window(self.track.tail(), t0, every)
 
     def rows_between(self, start: float, end: float) -> Iterator[tuple]:
         """History rows with ``start <= t <= end`` (vehicle time), oldest first, None where
         nothing was recorded."""
-        rows = self.history.tail()
-        for r in rows[(rows[:, 0] >= start) & (rows[:, 0] <= end)].tolist():
-            yield tuple(None if v != v else v for v in r)
+        return rows_in(self.history.tail(), start, end)
+
+
+def history_window(rows: np.ndarray, seconds: float, hz: float | None) -> dict[str, np.ndarray]:
+    """:meth:`VehicleView.history_arrays` of a snapshot of the ring (``Ring.tail()``): it
+    touches nothing of the view, so it may run off the loop."""
+    if len(rows):
+        t = rows[:, 0]
+        start = t[-1] - seconds
+        # back only as far as time runs in order: a reboot's earlier segment is not in it
+        out = np.flatnonzero((t < start) | (t > t[-1]))
+        if len(out):
+            rows = rows[out[-1] + 1 :]
+        if hz and len(rows):
+            rows = rows[_every(rows[:, 0].tolist(), 1.0 / hz * 0.999)]
+    cols = np.ascontiguousarray(rows.T)  # each column contiguous: orjson writes it as is
+    return {c: cols[i] for i, c in enumerate(COLUMNS)}
+
+
+def rows_in(rows: np.ndarray, start: float, end: float) -> Iterator[tuple]:
+    """The rows of a history snapshot with ``start <= t <= end``, None for NaN."""
+    for r in rows[(rows[:, 0] >= start) & (rows[:, 0] <= end)].tolist():
+        yield tuple(None if v != v else v for v in r)
+
+
+def track_window(pts: np.ndarray, t0: float | None, every: int = 1) -> list[list]:
+    """:meth:`VehicleView.track_since` of a snapshot of the track ring."""
+    if t0 is not None:
+        pts = pts[pts[:, 0] >= t0]  # a NaN time compares false: left out
+    out = pts[::every].tolist()
+    for p in out:
+        p[7] = p[7] == 1.0
+    return out
 
 
 def _every(t: list[float], step: float) -> list[int]:

@@ -14,6 +14,7 @@ from fastapi.staticfiles import StaticFiles
 from fastapi_offline import FastAPIOffline
 from mavkin import __version__
 from mavkin.outlets.web.context import WebContext
+from mavkin.outlets.web.limits import ClientLimit
 from mavkin.outlets.web.models import problems
 from mavkin.outlets.web.routes import actions, health, vehicles, ws
 from mavkin.outlets.web.security import BrowserRules, require_token
@@ -64,6 +65,7 @@ def create_app(ctx: WebContext, cors: list[str] | None = None, hosts: frozenset 
             allow_methods=["GET", "POST"],
             allow_headers=["Authorization"],
         )
+    app.add_middleware(ClientLimit, refused=ctx.requests_refused)
     app.add_middleware(BrowserRules, hosts=hosts, origins=cors)  # outermost: first to see
     # StaticFiles resolves every path inside WEB_DIR: nothing outside it is served
     app.mount("/static", StaticFiles(directory=WEB_DIR), name="static")

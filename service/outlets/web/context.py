@@ -8,6 +8,7 @@ from collections.abc import Callable
 from dataclasses import dataclass, field
 from typing import Any, Protocol
 
+from mavkin.counting import BoundedCounter
 from mavkin.view.store import VehicleStore
 
 
@@ -38,6 +39,8 @@ class WebContext:
     token: str | None = None
     started: float = field(default_factory=time.time)
     ws_clients: int = 0
+    # HTTP requests refused (429) by client address: more than PER_CLIENT at once
+    requests_refused: BoundedCounter = field(default_factory=lambda: BoundedCounter(limit=64))
     # a log replayed: {"speed": X} (0: as fast as it reads). Its host times are the log's
     # wall clock, not now: no age or delay against this machine's clock means anything
     replay: dict | None = None

@@ -378,6 +378,9 @@ class Health(BaseModel):
         "coalesced ticks, and how old these counts are (health_age_s)",
     )
     websocket_clients: int = 0
+    requests_refused: dict = Field(
+        default_factory=dict, description="HTTP requests refused (429) by client address"
+    )
 
 
 class ActionResult(BaseModel):

@@ -29,4 +29,5 @@ async def health(request: Request) -> Health:
         recording=extra.get("recording"),
         replay=ctx.replay,
         websocket_clients=ctx.ws_clients,
+        requests_refused=dict(ctx.requests_refused),
     )

@@ -2,14 +2,15 @@
 
 from __future__ import annotations
 
+import asyncio
 import csv
 import io
 import json
 import time
-from collections.abc import Iterator
 
+import numpy as np
 from fastapi import APIRouter, HTTPException, Query, Request
-from fastapi.responses import Response, StreamingResponse
+from fastapi.responses import Response
 from mavkin.outlets.web.context import WebContext
 from mavkin.outlets.web.models import (
     AutopilotMessage,
@@ -22,7 +23,7 @@ from mavkin.outlets.web.models import (
     problems,
 )
 from mavkin.vehicle.updates import to_json_bytes
-from mavkin.view.store import COLUMNS, HISTORY_S, VehicleView
+from mavkin.view.store import COLUMNS, HISTORY_S, VehicleView, history_window, rows_in, track_window
 
 router = APIRouter()
 # A history of 600 s is 36,000 rows, 8 MB of JSON and 150 ms to make (most of it checking
@@ -31,6 +32,7 @@ router = APIRouter()
 # what they get is at most that old; HISTORY_CACHED windows are kept per vehicle.
 HISTORY_FRESH_S = 0.25
 HISTORY_CACHED = 8
+BUILDS = 1  # history windows made at once (worker threads): 2 doubled the loop's worst wait
 NO_VEHICLE = problems(c404="no vehicle with this sysid (yet): see /api/vehicles")
 
 
@@ -110,20 +112,39 @@ async def history(
     hit = cache.get((seconds, hz))
     if hit is not None and now - hit[0] < HISTORY_FRESH_S:
         return Response(hit[1], media_type="application/json")
-    cols = v.history_arrays(seconds, hz)
-    t0 = float(cols["t"][0]) - 1.0 if len(cols["t"]) else None
-    track = v.track_since(t0)
-    if hz and track:
-        keep = max(1, int(len(track) / max(1.0, seconds * min(hz, 5.0))))
-        track = track[::keep]
-    body = to_json_bytes(
-        {"sysid": sysid, "seconds": seconds, "hz": hz, **cols, "track": track,
-         "alerts": list(v.alerts)}
-    )  # fmt: skip
+    # BUILDS windows made at a time, in worker threads, from a snapshot taken on the loop
+    # (two array copies, a few ms): a window of 600 s is several ms that hold the
+    # interpreter, and the six threads of the default pool making windows at once held it
+    # from the loop, which ingestion shares, for seconds (a convoy); queued here, the
+    # rest cost it nothing
+    async with _builds(request):
+        body = await asyncio.to_thread(
+            _history_body, sysid, seconds, hz, v.history.tail(), v.track.tail(), list(v.alerts)
+        )
     if len(cache) >= HISTORY_CACHED:
         cache.pop(next(iter(cache)))
     cache[(seconds, hz)] = (now, body)
     return Response(body, media_type="application/json")
+
+
+def _builds(request: Request) -> asyncio.Semaphore:
+    """The app's slots for making history windows (made on first use, on its loop)."""
+    state = request.app.state
+    if getattr(state, "history_builds", None) is None:
+        state.history_builds = asyncio.Semaphore(BUILDS)
+    return state.history_builds
+
+
+def _history_body(sysid, seconds, hz, rows, pts, alerts) -> bytes:
+    cols = history_window(rows, seconds, hz)
+    t0 = float(cols["t"][0]) - 1.0 if len(cols["t"]) else None
+    track = track_window(pts, t0)
+    if hz and track:
+        keep = max(1, int(len(track) / max(1.0, seconds * min(hz, 5.0))))
+        track = track[::keep]
+    return to_json_bytes(
+        {"sysid": sysid, "seconds": seconds, "hz": hz, **cols, "track": track, "alerts": alerts}
+    )
 
 
 @router.get(
@@ -170,33 +191,35 @@ async def export(
     start: float = Query(0.0, ge=0, description="vehicle time, s"),
     end: float = Query(1e9, ge=0, description="vehicle time, s"),
     format: str = Query("csv", pattern="^(csv|jsonl)$"),
-) -> StreamingResponse:
+) -> Response:
     """History rows with ``start <= t <= end`` (vehicle time, s; angles rad; errors deg),
-    streamed as CSV (a header line first) or JSON lines."""
+    as CSV (a header line first) or JSON lines."""
     v = view_of(request, sysid)
     if end < start:
         raise HTTPException(422, f"end ({end}) is before start ({start})")
-    rows = list(v.rows_between(start, end))  # a snapshot: the ring moves on meanwhile
-
-    def as_csv() -> Iterator[str]:
-        buf = io.StringIO()
-        w = csv.writer(buf)
-        w.writerow(COLUMNS)
-        for i, r in enumerate(rows):
-            w.writerow(["" if x is None else repr(x) for x in r])
-            if i % 500 == 499:
-                yield buf.getvalue()
-                buf.seek(0)
-                buf.truncate()
-        yield buf.getvalue()
-
-    def as_jsonl() -> Iterator[str]:
-        for r in rows:
-            yield json.dumps(dict(zip(COLUMNS, r, strict=True))) + "\n"
-
+    snap = v.history.tail()  # a snapshot: the ring moves on meanwhile
+    # made whole in a worker thread, one at a time with the history windows (a CSV of
+    # 600 s is Python's work for a tenth of a second: several at once would hold the
+    # interpreter from the loop), then sent as it is
+    async with _builds(request):
+        body = await asyncio.to_thread(_export_body, snap, start, end, format)
     name = f"mavkin-{sysid}-{start:g}-{end:g}.{format}"
-    return StreamingResponse(
-        as_csv() if format == "csv" else as_jsonl(),
+    return Response(
+        body,
         media_type="text/csv" if format == "csv" else "application/x-ndjson",
         headers={"Content-Disposition": f'attachment; filename="{name}"'},
     )
+
+
+def _export_body(rows: np.ndarray, start: float, end: float, format: str) -> bytes:
+    """CSV (a header line first) or JSON lines of the snapshot's rows in [start, end]."""
+    buf = io.StringIO()
+    if format == "csv":
+        w = csv.writer(buf)
+        w.writerow(COLUMNS)
+        for r in rows_in(rows, start, end):
+            w.writerow(["" if x is None else repr(x) for x in r])
+    else:
+        for r in rows_in(rows, start, end):
+            buf.write(json.dumps(dict(zip(COLUMNS, r, strict=True))) + "\n")
+    return buf.getvalue().encode()
