@@ -18,8 +18,9 @@ and a one-hour log's wall time and peak memory.
    process and as the command runs it, against a bare pymavlink pass over the same
    record types (``DFReader_binary`` opened, then ``recv_match`` of the types mavkin
    reads until the end), medians of 5 timed in turns. Goal: >= 1.0x.
-   The same log twice with a 500 MB hole of zeros between (a sparse file, as a card's
-   unwritten blocks read) against the same two copies without it: what the hole costs.
+   A log with a 500 MB hole of zeros (a sparse file, as a card's unwritten blocks
+   read) against the same log without it, for each kind: the square's .BIN and tlog
+   twice with the hole between, a PX4 ULog with the hole after it: what the hole costs.
 4. A one-hour 50 Hz simulator tlog through ``mavkin analyze --json`` in a child process:
    wall time and peak RSS (the child's VmHWM plus its ingestion process's). Goal:
    <= 10 s and <= 300 MB.
@@ -157,34 +158,49 @@ def dataflash() -> None:
 HOLE = int(os.environ.get("MAVKIN_BENCH_HOLE_MB", 500)) << 20
 
 
+_DATA = os.path.join(os.path.dirname(_HERE), "..", "shared", "data")
+# a log of each kind with a hole: (path, the hole between two copies, or at the end)
+HOLED = (
+    ("DataFlash", BIN, "between"),
+    ("tlog", os.path.join(_DATA, "copter_guided_square.tlog"), "between"),
+    ("ULog", os.path.join(_DATA, "copter_real_px4_fmuv6c_stabilized_nogps.ulg"), "end"),
+)
+
+
 def holed() -> None:
-    """analyze of a DataFlash log with a long hole against the same log without it."""
-    if not os.path.isfile(BIN):
-        return
-    body = open(BIN, "rb").read()
+    """analyze of a log with a long hole against the same log without it, each kind."""
     tmp = tempfile.mkdtemp()
-    plain, holey = os.path.join(tmp, "twice.bin"), os.path.join(tmp, "holed.bin")
-    with open(plain, "wb") as f:
-        f.write(body + body)
-    with open(holey, "wb") as f:
-        f.write(body)
-        f.seek(len(body) + HOLE)
-        f.write(body)
-    m = median_times(
-        {
-            "holed": lambda: analyze(holey, progress=False, jobs=1),
-            "plain": lambda: analyze(plain, progress=False, jobs=1),
-        },
-        repeat=3,
-    )
-    h, p = m["holed"], m["plain"]
-    print(
-        f"  the square's .BIN twice, {HOLE >> 20} MB of zeros between: {h:.2f} s; without: {p:.2f} s"
-    )
-    record(f"analyze of a DataFlash log with a {HOLE >> 20} MB hole, s", h, "s", ratio=p / h,
-           baseline="the same log without the hole")  # fmt: skip
-    os.remove(plain)
-    os.remove(holey)
+    for kind, path, where in HOLED:
+        if not os.path.isfile(path):
+            continue
+        body = open(path, "rb").read()
+        ext = os.path.splitext(path)[1]
+        plain, holey = os.path.join(tmp, "plain" + ext), os.path.join(tmp, "holed" + ext)
+        twice = where == "between"
+        with open(plain, "wb") as f:
+            f.write(body + body if twice else body)
+        with open(holey, "wb") as f:
+            f.write(body)
+            if twice:
+                f.seek(len(body) + HOLE)
+                f.write(body)
+            else:
+                f.truncate(len(body) + HOLE)
+        m = median_times(
+            {
+                "holed": lambda holey=holey: analyze(holey, progress=False, jobs=1),
+                "plain": lambda plain=plain: analyze(plain, progress=False, jobs=1),
+            },
+            repeat=3,
+        )
+        h, p = m["holed"], m["plain"]
+        shape = "twice, the hole between" if twice else "the hole after it"
+        print(f"  {kind} ({os.path.basename(path)}) {shape}, {HOLE >> 20} MB of zeros: "
+              f"{h:.2f} s; without: {p:.2f} s")  # fmt: skip
+        record(f"analyze of a {kind} log with a {HOLE >> 20} MB hole, s", h, "s", ratio=p / h,
+               baseline="the same log without the hole")  # fmt: skip
+        os.remove(plain)
+        os.remove(holey)
 
 
 def main() -> None:

@@ -341,7 +341,8 @@ def test_series_csv_reproduces_the_scores_with_independent_arithmetic(tmp_path, 
 
 def test_a_fifo_a_dangling_link_and_a_folder_are_refused_by_name(tmp_path):
     """A FIFO named like a log would block the replay for ever: each non-regular file is
-    a one-line error that says what it is, exit 2, from run (analyze reads folders)."""
+    a one-line error that says what it is, exit 2, from run and from analyze (which reads
+    a folder's logs instead)."""
     fifo = tmp_path / "live.tlog"
     os.mkfifo(fifo)
     link = tmp_path / "gone.bin"
@@ -350,6 +351,10 @@ def test_a_fifo_a_dangling_link_and_a_folder_are_refused_by_name(tmp_path):
     folder.mkdir()
     for path, words in ((fifo, "is a FIFO"), (link, "which does not exist"), (folder, "a folder")):
         res = mavkin("run", str(path), "--status-every", "0", "--no-zenoh")
+        assert res.returncode == 2 and words in res.stderr, res.stderr
+        assert "Traceback" not in res.stderr and len(res.stderr.strip().splitlines()) == 1
+    for path, words in ((fifo, "is a FIFO"), (link, "which does not exist")):
+        res = mavkin("analyze", str(path))
         assert res.returncode == 2 and words in res.stderr, res.stderr
         assert "Traceback" not in res.stderr and len(res.stderr.strip().splitlines()) == 1
 

@@ -48,7 +48,7 @@ def test_dask_gives_the_same_results_as_one_local_process(cluster, logs):
     remote = _analyze(*logs, "--dask", cluster)
     assert remote == local
     assert local["summary"]["logs"] == 3 and local["summary"]["failed"] == 1
-    assert "no such log file" in local["logs"][2]["error"]
+    assert "log file not found" in local["logs"][2]["error"]
 
 
 def test_dask_send_ships_the_bytes_to_the_workers(cluster, logs):

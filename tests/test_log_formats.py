@@ -109,3 +109,26 @@ def test_a_ulog_magnetometer_is_read_wherever_the_px4_version_logs_it(tmp_path):
     with_mag = {scores[w] for w in ("vehicle_magnetometer", "sensor_combined", "sensor_mag")}
     # (without it the GPS velocity gives the heading: measured 0.51 against 0.19 deg)
     assert len(with_mag) == 1 and scores["none"] > 2 * with_mag.pop(), scores
+
+
+def test_a_ulog_whose_tail_is_a_hole_is_read_to_the_hole_and_says_so(tmp_path, monkeypatch):
+    """A ULog, then 8 MB of zeros (a card's unwritten blocks) with no sync sequence in
+    them: the log's records all read, the hole named in the damage with its size; pyulog
+    is given the log up to the hole, where it stepped through it a byte at a time (four
+    seconds for these 8 MB, four minutes for 200 MB)."""
+    from mavkin.sources import ulog as U
+
+    path = write_ulog(tmp_path / "w.ulg", seconds=20)
+    body = open(path, "rb").read()
+    holed = tmp_path / "holed.ulg"
+    with open(holed, "wb") as f:
+        f.write(body)
+        f.truncate(len(body) + (8 << 20))
+    clean, src = U.ULogSource(str(path)), U.ULogSource(str(holed))
+    assert src.records() == clean.records() and sum(clean.records().values()) > 1000
+    d = src.damage()
+    assert d["stopped_at"] == len(body) and d["skipped_bytes"] == 8 << 20
+    # where a sync sequence follows the damage, pyulog is given the whole file: it finds it
+    synced = tmp_path / "synced.ulg"
+    synced.write_bytes(body + bytes(1000) + U._SYNC + bytes(10))
+    assert not U.junk_after(str(synced), len(body)) and U.junk_after(str(holed), len(body))

@@ -9,6 +9,7 @@ from mavkin.sim import Simulator
 from mavkin.sim.simulator import EPOCH0
 from mavkin.sources import open_source
 from mavkin.sources.sim import SimSource
+from mavkin.sources.tlog import _JUNK_TO_FRAMER as JUNK_TO_FRAMER
 from mavkin.sources.tlog import TlogSource, TlogWriter
 
 from .conftest import ingest_all, write_sim_tlog
@@ -80,6 +81,17 @@ def test_record_then_replay_is_byte_identical(tmp_path):
     assert hub2.vehicles[1].vs_autopilot.own.summary() == hub.vehicles[1].vs_autopilot.own.summary()
 
 
+def _plain_resync(data: bytes, start: int, n: int, last: float | None) -> int:
+    """The next record start, a byte at a time: a magic byte 8 bytes on, a timestamp
+    within a day of the last."""
+    for j in range(start, n - 9):
+        if data[j + 8] in (0xFE, 0xFD):
+            ts = struct.unpack_from(">Q", data, j)[0] * 1e-6
+            if last is None or abs(ts - last) < 24 * 3600.0:
+                return j
+    return n
+
+
 def _records_one_by_one(data: bytes) -> tuple[list, int]:
     """A tlog read a record at a time, as plainly as it can be written: the reference for
     TlogSource.chunks (its runs, its inlined lengths); returns the chunks and resyncs."""
@@ -91,8 +103,9 @@ def _records_one_by_one(data: bytes) -> tuple[list, int]:
         if m == 0xFD:
             plen = 12 + data[i + 9] + (13 if data[i + 10] & 1 else 0)
         if plen is None:
-            j = TlogSource._resync(data, i + 1, n, last)
-            out.append(((last or 0.0), data[i:j]))
+            j = _plain_resync(data, i + 1, n, last)
+            if j - i <= JUNK_TO_FRAMER:  # a longer stretch is a hole: counted, not passed on
+                out.append(((last or 0.0), data[i:j]))
             resyncs += 1
             i = j
             continue
@@ -172,3 +185,31 @@ def test_a_paced_replay_of_a_slow_log_stops_at_once_on_sigterm():
         t0 = _time.monotonic()
         assert m.stop() == 0
         assert _time.monotonic() - t0 < 5.0
+
+
+def test_a_hole_of_zeros_and_junk_is_skipped_whole_counted_and_never_copied(tmp_path, monkeypatch):
+    """A log, a hole (1 MB of zeros, then junk with magic bytes whose timestamps are not
+    plausible), the log again, read with a small search window so that the hole spans
+    many: every record of both copies comes, in order, the hole is one skip of its size
+    in the damage and none of it goes to the framer."""
+    import random
+
+    from mavkin.sources import tlog as T
+
+    monkeypatch.setattr(T, "_SEARCH_BYTES", 4096)
+    monkeypatch.setattr(T, "_RELEASE_BYTES", 4096)
+    path = write_sim_tlog(tmp_path / "one.tlog", 5, scenario="hover")
+    body = open(path, "rb").read()
+    rng = random.Random(5)
+    junk = bytes(rng.randrange(256) for _ in range(20_000))  # magic bytes after noise
+    hole = bytes(1 << 20) + junk
+    holed = tmp_path / "holed.tlog"
+    holed.write_bytes(body + hole + body)
+    want_one = list(TlogSource(path).chunks())
+    src = TlogSource(str(holed))
+    got = list(src.chunks())
+    assert got == want_one + want_one
+    d = src.damage()
+    assert d["skips"] == 1 and d["first_skip_at"] == len(body)
+    assert d["skipped_bytes"] == len(hole) and d["resyncs"] == 1
+    assert got == _records_one_by_one(body + hole + body)[0]

@@ -13,7 +13,7 @@ from mavkin.commands.progress import ProgressBar
 from mavkin.outlets.report.flight import flight_lines, health_lines
 from mavkin.outlets.report.summary import bad_crc_line, odd_one_out
 from mavkin.session import Session
-from mavkin.sources import SourceError, open_source
+from mavkin.sources import SourceError, check_log_file, open_source
 from mavkin.split import can_split, run_split
 from mavkin.vehicle.pipeline import PipelineSettings
 from mavkin.vehicle.scores import COMPARISONS, vehicle_report
@@ -35,8 +35,7 @@ def analyze(
     reads and ingests the log in a second process, where the machine has two cores and
     the source's reading is worth it (:mod:`mavkin.split`: the same result, sooner;
     ``mavkin analyze`` does by default); 1 does everything in this one."""
-    if not os.path.isfile(path):
-        raise SourceError(f"no such log file: {path!r}")
+    check_log_file(path)  # a FIFO, a device, a dangling link: each named for what it is
     source = open_source(path)
     if source.live:
         raise SourceError(f"{path!r} is not a log file (.tlog, .bin, .ulg)")

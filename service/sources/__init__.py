@@ -37,7 +37,7 @@ def open_source(
     lower = s.lower()
     # a device path is a serial link (parse_link), anything else that exists is a log
     if lower.endswith(LOG_SUFFIXES) or (os.path.lexists(s) and not s.startswith("/dev/")):
-        _check_regular(s)
+        check_log_file(s)
         kind = log_kind(s)
         if kind == "bin":
             from mavkin.sources.dataflash import DataFlashSource
@@ -86,7 +86,7 @@ def log_kind(path: str) -> str:
     )
 
 
-def _check_regular(path: str) -> None:
+def check_log_file(path: str) -> None:
     """A log is a regular file: a FIFO would block the replay for ever, a device never
     ends, a folder is for ``analyze``; each is named for what it is."""
     import stat
@@ -110,4 +110,4 @@ def _check_regular(path: str) -> None:
     raise SourceError(f"{path!r} is {what}, not a log file{hint}")
 
 
-__all__ = ["LOG_SUFFIXES", "Source", "SourceError", "log_kind", "open_source"]
+__all__ = ["LOG_SUFFIXES", "Source", "SourceError", "check_log_file", "log_kind", "open_source"]

@@ -24,6 +24,11 @@ _MAGICS = (0xFE, 0xFD)
 # A record timestamp must lie within this many seconds of the previous one to
 # count as a resynchronisation point (real files have gaps of minutes).
 _RESYNC_WINDOW_S = 24 * 3600.0
+# skipped bytes up to this go to the framer (its junk count); a longer stretch is a hole,
+# counted in the log's damage (skipped_bytes), so that its bytes are never copied
+_JUNK_TO_FRAMER = 4096
+_RELEASE_BYTES = 16 << 20  # pages given back this many bytes at a time
+_SEARCH_BYTES = 16 << 20  # a resync searches this much at once
 
 
 class TlogSource(Source):
@@ -40,6 +45,7 @@ class TlogSource(Source):
         self.size = os.fstat(self._f.fileno()).st_size
         self.pos = 0
         self.resyncs = 0
+        self._holes = [0, 0, None]  # bytes, stretches, where the first began
         self._closed = threading.Event()
 
     def chunks(self) -> Iterator[tuple[float, bytes]]:
@@ -49,6 +55,7 @@ class TlogSource(Source):
             n = self.size
             i = 0
             last_ts: float | None = None
+            self._released = 0  # pages before this are given back (read again if needed)
             unpack, closed = _TS.unpack_from, self._closed.is_set
             while not closed():
                 # records a run at a time between the checks of close() and the position,
@@ -64,9 +71,12 @@ class TlogSource(Source):
                         end = i + 20 + buf[i + 9] + (13 if buf[i + 10] & 1 else 0)
                     else:  # not a packet's start, or too short for its header
                         j = self._resync(buf, i + 1, n, last_ts)
-                        # the skipped bytes still go to the framer, which counts them
-                        yield (last_ts or 0.0), bytes(buf[i:j])
                         self.resyncs += 1
+                        if j - i <= _JUNK_TO_FRAMER:
+                            # the skipped bytes still go to the framer, which counts them
+                            yield (last_ts or 0.0), bytes(buf[i:j])
+                        else:  # a hole (a card's unwritten blocks): counted here
+                            self._skipped(i, j - i)
                         i = j
                         continue
                     last_ts = unpack(buf, i)[0] * 1e-6
@@ -75,27 +85,64 @@ class TlogSource(Source):
                     i = end
                 else:
                     self.pos = i
+                    self._release(buf, i)
                     continue
                 break
             if i < n and not closed():
                 yield (last_ts or 0.0), bytes(buf[i:n])
             self.pos = n
 
-    @staticmethod
-    def _resync(buf, start: int, n: int, last_ts: float | None) -> int:
-        for j in range(start, n - 9):
-            if buf[j + 8] in _MAGICS:
-                ts = _TS.unpack_from(buf, j)[0] * 1e-6
-                if last_ts is None or abs(ts - last_ts) < _RESYNC_WINDOW_S:
-                    return j
+    def _resync(self, buf, start: int, n: int, last_ts: float | None) -> int:
+        """The next record start at or after ``start``: a magic byte 8 bytes on, after a
+        plausible timestamp (``n``: none). The magic bytes are found by ``find`` (C), a
+        chunk of the file at a time, the next of each kept, and each chunk searched is
+        given back: a stretch of zeros or junk costs a search, not a Python step a byte,
+        nor its size in memory."""
+        lo = start + 8
+        while lo < n:
+            hi = min(lo + _SEARCH_BYTES, n)
+            nxt = {m: buf.find(bytes((m,)), lo, hi) for m in _MAGICS}
+            while True:
+                found = [p for p in nxt.values() if p >= 0]
+                if not found:
+                    break
+                p = min(found)
+                j = p - 8
+                if j + 9 < n:
+                    ts = _TS.unpack_from(buf, j)[0] * 1e-6
+                    if last_ts is None or abs(ts - last_ts) < _RESYNC_WINDOW_S:
+                        return j
+                nxt[buf[p]] = buf.find(bytes((buf[p],)), p + 1, hi)
+            self._release(buf, hi - 8)
+            lo = hi
         return n
 
+    def _release(self, buf, upto: int) -> None:
+        """Give back the mapping's pages below ``upto`` (whole pages): what is read stays
+        out of memory, so a log of gigabytes (or a hole of them) costs a window of it."""
+        end = upto - upto % mmap.PAGESIZE
+        if end - self._released >= _RELEASE_BYTES:
+            buf.madvise(mmap.MADV_DONTNEED, self._released, end - self._released)
+            self._released = end
+
+    def _skipped(self, at: int, length: int) -> None:
+        h = self._holes
+        h[0] += length
+        h[1] += 1
+        if h[2] is None:
+            h[2] = at
+
     def damage(self) -> dict | None:
-        # the bytes themselves are judged by the framer (junk, truncated): counted there
+        # the bytes themselves are judged by the framer (junk, truncated): counted there,
+        # but for holes longer than _JUNK_TO_FRAMER, counted here
         if not self.resyncs:
             return None
-        return {"size": self.size, "resyncs": self.resyncs,
-                "reason": f"{self.resyncs} records did not start where the previous one ended"}  # fmt: skip
+        out = {"size": self.size, "resyncs": self.resyncs,
+               "reason": f"{self.resyncs} records did not start where the previous one ended"}  # fmt: skip
+        skipped, skips, first = self._holes
+        if skips:
+            out["skipped_bytes"], out["skips"], out["first_skip_at"] = skipped, skips, first
+        return out
 
     def progress(self) -> tuple[float, float]:
         return float(self.pos), float(self.size)

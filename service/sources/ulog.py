@@ -162,6 +162,58 @@ def _magnetometer(data: dict):
     return None, None
 
 
+_SYNC = b"\x2f\x73\x13\x20\x25\x0c\xbb\x12"  # ULog's sync message body
+
+
+def junk_after(path: str, bad: int) -> bool:
+    """Whether nothing after a corrupt byte at ``bad`` can be read again: no sync
+    sequence follows. pyulog then walks the rest a byte at a time (a 200 MB hole of
+    zeros took it four minutes); it is given the log up to ``bad`` instead."""
+    chunk = 16 << 20
+    with open(path, "rb") as f, mmap.mmap(f.fileno(), 0, access=mmap.ACCESS_READ) as buf:
+        lo = bad - bad % mmap.PAGESIZE
+        while lo < len(buf):
+            hi = min(lo + chunk, len(buf))
+            if buf.find(_SYNC, max(lo, bad), min(hi + len(_SYNC) - 1, len(buf))) >= 0:
+                return False
+            buf.madvise(mmap.MADV_DONTNEED, lo, hi - lo)  # searched: out of memory again
+            lo = hi
+        return True
+
+
+class _Upto(io.RawIOBase):
+    """A file read as if it ended at ``end`` (what pyulog is given of a log whose tail
+    cannot be read again)."""
+
+    def __init__(self, path: str, end: int) -> None:
+        self._f = open(path, "rb")  # noqa: SIM115 - closed with this object
+        self._end = end
+
+    def readable(self) -> bool:
+        return True
+
+    def seekable(self) -> bool:
+        return True
+
+    def readinto(self, b) -> int:
+        n = max(0, min(len(b), self._end - self._f.tell()))
+        data = self._f.read(n)
+        b[: len(data)] = data
+        return len(data)
+
+    def seek(self, offset: int, whence: int = 0) -> int:
+        if whence == 2:
+            offset, whence = self._end + offset, 0
+        return self._f.seek(offset, whence)
+
+    def tell(self) -> int:
+        return self._f.tell()
+
+    def close(self) -> None:
+        self._f.close()
+        super().close()
+
+
 class ULogSource(Source):
     name = "ulog"
     kind = "events"
@@ -177,13 +229,15 @@ class ULogSource(Source):
         self.path = path
         self.size = os.path.getsize(path)
         said = io.StringIO()  # pyulog prints its warnings: they must not reach stdout
+        self._extent = end, bad = ulog_extent(path)
+        self._cut = bad is not None and junk_after(path, bad)
         try:
             with contextlib.redirect_stdout(said):
-                self._ulog = ULog(path, TOPICS)
+                log = io.BufferedReader(_Upto(path, bad), 1 << 16) if self._cut else path
+                self._ulog = ULog(log, TOPICS)
         except Exception as exc:
             raise SourceError(f"cannot read ULog {path!r}: {exc}") from None
         self._warnings = [w for w in said.getvalue().splitlines() if w.strip()][:10]
-        self._extent = ulog_extent(path)
         self._closed = threading.Event()
         self._done = 0
         self._total = 1
@@ -202,7 +256,14 @@ class ULogSource(Source):
         if end >= self.size and not corrupt:
             return None
         out: dict = {"size": self.size}
-        if bad is not None:
+        if bad is not None and self._cut:
+            out["stopped_at"] = bad
+            out["skipped_bytes"] = self.size - bad
+            out["reason"] = (
+                f"corrupt data at byte {bad} and no sync sequence after it: the last "
+                f"{self.size - bad} bytes cannot be read"
+            )
+        elif bad is not None:
             out["stopped_at"] = bad
             out["reason"] = f"corrupt data at byte {bad}: pyulog skips what follows"
         elif end < self.size:
