@@ -108,3 +108,30 @@ class Mavkin:
 
     def __exit__(self, *exc) -> None:
         self.stop()
+
+
+_FAST_THEN_REAL = """
+import socket, sys, time
+from mavkin.sim import Simulator
+port, fast, speed, total = int(sys.argv[1]), float(sys.argv[2]), float(sys.argv[3]), float(sys.argv[4])
+s = socket.socket(socket.AF_INET, socket.SOCK_DGRAM)
+start, base = time.monotonic(), None
+for t, raw in Simulator(scenario="square", seed=1).frames(total):
+    base = t if base is None else base
+    vt = t - base
+    wall = vt / speed if vt < fast else fast / speed + (vt - fast)
+    d = start + wall - time.monotonic()
+    if d > 0.001:
+        time.sleep(d)
+    s.sendto(raw, ("127.0.0.1", port))
+"""
+
+
+def serve_sim_fast_then_real(port: int, fast_s: float, speed: float, total_s: float):
+    """The simulator's frames to ``udpout:127.0.0.1:port`` from a child process: its first
+    ``fast_s`` seconds at ``speed`` times real time (a dashboard's ten minutes of history
+    in seconds), then real time, until ``total_s`` of vehicle time. Stop it by its PID."""
+    return subprocess.Popen(
+        [sys.executable, "-c", _FAST_THEN_REAL, str(port), str(fast_s), str(speed), str(total_s)],
+        cwd=ROOT, stdout=subprocess.DEVNULL, stderr=subprocess.DEVNULL,
+    )  # fmt: skip
