@@ -48,6 +48,9 @@ def test_signed_only_accepts_our_key_and_counts_the_rest():
     assert ing.stats.messages["HEARTBEAT"] == 2  # only the two good ones went on
     assert dict(ing.stats.signing) == {"unsigned": 1, "bad signature": 1, "replayed": 1}
     assert KEY.hex() not in repr(ing._signatures) and str(KEY) not in repr(ing._signatures)
+    # nothing unsigned changes state: a sender of another sysid makes no vehicle entry
+    out = ing.feed(_hb(_vehicle(None, sysid=9)) + _hb(_vehicle(b"\x01" * 32, sysid=8)), time.time())
+    assert out == [] and set(ing.vehicles) == {1}
 
 
 def test_what_we_send_is_signed_with_the_key(tmp_path):
