@@ -117,6 +117,7 @@ def test_a_ulog_whose_tail_is_a_hole_is_read_to_the_hole_and_says_so(tmp_path, m
     is given the log up to the hole, where it stepped through it a byte at a time (four
     seconds for these 8 MB, four minutes for 200 MB)."""
     from mavkin.sources import ulog as U
+    from mavkin.sources import ulog_extent as X
 
     path = write_ulog(tmp_path / "w.ulg", seconds=20)
     body = open(path, "rb").read()
@@ -130,5 +131,5 @@ def test_a_ulog_whose_tail_is_a_hole_is_read_to_the_hole_and_says_so(tmp_path, m
     assert d["stopped_at"] == len(body) and d["skipped_bytes"] == 8 << 20
     # where a sync sequence follows the damage, pyulog is given the whole file: it finds it
     synced = tmp_path / "synced.ulg"
-    synced.write_bytes(body + bytes(1000) + U._SYNC + bytes(10))
-    assert not U.junk_after(str(synced), len(body)) and U.junk_after(str(holed), len(body))
+    synced.write_bytes(body + bytes(1000) + X._SYNC + bytes(10))
+    assert not X.junk_after(str(synced), len(body)) and X.junk_after(str(holed), len(body))

@@ -320,8 +320,8 @@ class VehicleSummary(BaseModel):
 
 class ForgottenVehicle(BaseModel):
     sysid: int
-    t_host: float = Field(description="when it was forgotten, s since the epoch")
-    silent_s: float = Field(description="host seconds it had sent nothing")
+    t_host: float = Field(description="when it was forgotten (s since the epoch), after silent_s")
+    silent_s: float
     summary: dict = Field(description="its flight summary and running metrics then")
 
 
@@ -378,9 +378,7 @@ class Health(BaseModel):
         "coalesced ticks, and how old these counts are (health_age_s)",
     )
     websocket_clients: int = 0
-    requests_refused: dict = Field(
-        default_factory=dict, description="HTTP requests refused (429) by client address"
-    )
+    requests_refused: dict = Field({}, description="HTTP requests refused (429) by client")
 
 
 class ActionResult(BaseModel):
