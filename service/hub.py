@@ -37,7 +37,6 @@ log = logging.getLogger("mavkin.hub")
 
 Subscriber = Callable[[int, Update], None]
 MAX_VEHICLES = 255  # MAVLink system ids; ``mavkin run`` sets its own (--max-vehicles)
-FORGOTTEN_KEPT = 64  # summaries of forgotten vehicles, the latest
 
 
 class Hub:
@@ -54,12 +53,11 @@ class Hub:
         dropped and counted by sysid in ``refused`` (any sender on a link picks sysids:
         this number, not the 255 there are, is what bounds the memory).
         ``forget_after_s``: a vehicle silent this long (host time) is dropped by
-        :meth:`forget_silent`, its summary kept in ``forgotten`` (None: never)."""
+        :meth:`forget_silent` (None: never)."""
         self._factory = pipeline_factory
         self.ingest = ingest
         self.max_vehicles = max_vehicles
         self.forget_after_s = forget_after_s
-        self.forgotten: dict[int, dict] = {}  # sysid -> the ForgottenUpdate's payload
         self.refused: BoundedCounter = BoundedCounter(limit=256)
         self.vehicles: dict[int, VehiclePipeline] = {}
         self._subs: list[Subscriber] = []
@@ -108,9 +106,10 @@ class Hub:
 
     def forget_silent(self, now: float) -> list[int]:
         """Drop the vehicles that sent nothing for ``forget_after_s`` before ``now`` (host
-        time, s since the epoch): each subscriber hears a ``forgotten`` update first (the
-        web store frees its history, zenoh its keys); the slot is free for another
-        vehicle, and one that talks again starts afresh. Returns their sysids."""
+        time, s since the epoch): each subscriber hears a ``forgotten`` update with its
+        summary (the web store keeps that and frees its history, zenoh its keys); the
+        slot is free for another vehicle, and one that talks again starts afresh.
+        Returns their sysids."""
         after = self.forget_after_s
         if not after:
             return []
@@ -119,12 +118,7 @@ class Hub:
             p = self.vehicles.pop(sysid)
             self._status_due.pop(sysid, None)
             summary = {"flight": p.flight.as_dict(p.session_time()), "metrics": vehicle_metrics(p)}
-            update = ForgottenUpdate(p.imu.t, now, round(now - p.heard, 3), summary)
-            self.forgotten.pop(sysid, None)
-            self.forgotten[sysid] = update.payload()
-            while len(self.forgotten) > FORGOTTEN_KEPT:
-                self.forgotten.pop(next(iter(self.forgotten)))
-            self._send(sysid, update)
+            self._send(sysid, ForgottenUpdate(p.imu.t, now, round(now - p.heard, 3), summary))
             log.info("vehicle %d silent %.0f s: forgotten", sysid, now - p.heard)
         return gone
 

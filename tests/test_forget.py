@@ -19,7 +19,7 @@ def test_a_silent_vehicle_is_forgotten_its_summary_kept_and_its_slot_free():
     mirror = StoreMirror(store)
     heard = []
     session.hub.subscribe(store.subscriber())
-    session.hub.subscribe(lambda s, u: heard.append((s, u.kind)))
+    session.hub.subscribe(lambda s, u: heard.append((s, u.kind, u.payload())))
     _fly(session, 1, 20.0, t0=1000.0)
     _fly(session, 2, 20.0, t0=1000.0)
     apply_delta(twin, mirror.delta())
@@ -32,8 +32,9 @@ def test_a_silent_vehicle_is_forgotten_its_summary_kept_and_its_slot_free():
     assert session.hub.forget_silent(last_heard + 59.0) == []  # not yet
     _fly(session, 1, 1.0, t0=last_heard + 50.0)  # vehicle 1 talks again: it stays
     assert session.hub.forget_silent(last_heard + 60.5) == [2]
-    assert sorted(session.hub.vehicles) == [1] and (2, "forgotten") in heard
-    kept = session.hub.forgotten[2]
+    gone = [p for s, kind, p in heard if kind == "forgotten"]
+    assert sorted(session.hub.vehicles) == [1] and len(gone) == 1
+    kept = gone[0]
     assert kept["silent_s"] >= 60.0 and kept["summary"]["flight"]["armed_s"] is not None
     assert kept["summary"]["metrics"]["vs_autopilot"]["samples"] > 500
 
