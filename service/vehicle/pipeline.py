@@ -236,14 +236,18 @@ class VehiclePipeline(SensorStreams, PipelineViews):
         order = self.order
         if not order.fresh(("AttitudeReport", ev.source, 0), ev.t):
             return self._conflict_news(ev) if order.news else []
-        if order.conflict is not None and order.conflict_over(ev.t):
+        out = self._onboard(ev) if ev.source in ONBOARD_DCM else self._attitude(ev)
+        if order.conflict is not None:  # only while one goes on: the hot path pays a test
+            return self._conflict_end(ev, out)
+        return out
+
+    def _conflict_end(self, ev: AttitudeReport, out: list[Update]) -> list[Update]:
+        """A fresh sample while a conflict goes on: the alert ends once it has been quiet."""
+        if self.order.conflict_over(ev.t):
             a = self.alerts.clear_silence(STREAM_CONFLICT, self.clock.at(ev.t))
             if a:
-                return [self._alert_update(a), *self._on_attitude_fresh(ev)]
-        return self._on_attitude_fresh(ev)
-
-    def _on_attitude_fresh(self, ev: AttitudeReport) -> list[Update]:
-        return self._onboard(ev) if ev.source in ONBOARD_DCM else self._attitude(ev)
+                return [self._alert_update(a), *out]
+        return out
 
     def _conflict_news(self, ev: AttitudeReport) -> list[Update]:
         """The autopilot's attitude keeps coming well behind its own latest: a second
