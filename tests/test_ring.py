@@ -83,40 +83,16 @@ def test_the_history_columns_are_written_by_orjson_itself():
 
 
 def test_a_full_view_costs_what_the_docs_say_a_vehicle_costs_the_dashboard():
-    """Every ring and list of one vehicle's view full: under 4.6 MB (docs/reliability.md's
-    figure; a deque of tuples of floats held about 15 MB more)."""
-    import gc
-    import tracemalloc
+    """Every ring and list of one vehicle's view full (bench/memory.py's view, the one
+    docs/reliability.md's figure comes from): under 4.6 MB (a deque of tuples of floats
+    held about 15 MB more)."""
+    from mavkin.view.store import TRACK_POINTS
 
-    from mavkin.vehicle.updates import AlertUpdate, AutopilotMessageUpdate, RebootUpdate
-    from mavkin.view.store import ALERTS_KEPT, EVENTS_KEPT, MESSAGES_KEPT, TRACK_POINTS
+    from bench.memory import full_view, traced
 
-    gc.collect()
-    tracemalloc.start()
-    try:
-        store = VehicleStore()
-        v = store.view(1)
-        store.apply(1, {"kind": "gps", "t": 1.0, "t_host": 0.0, "ned": [5.0, 6.0, 0.0]})
-        for i in range(v.history.maxlen + 10):  # distinct values: no float is shared
-            store.apply(1, EstimateUpdate(i / 60.0, 0.0, roll=i * 1e-5).payload())
-        for i in range(TRACK_POINTS + 5):
-            store.apply(1, {"kind": "position", "t": i * 0.2, "t_host": 0.0,
-                            "planar": [1.0 * i, 2.0], "strapdown": [1.0, 2.0 * i, 3.0],
-                            "outage": False})  # fmt: skip
-        for i in range(ALERTS_KEPT + 5):
-            store.apply(1, AlertUpdate(float(i), 0.0, "start",
-                                       {"axis": "roll", "start_s": float(i), "cause": "x" * 120})
-                        .payload())  # fmt: skip
-        for i in range(MESSAGES_KEPT + 5):
-            store.apply(
-                1, AutopilotMessageUpdate(float(i), 0.0, float(i), "statustext", 6, "y" * 50)
-                .payload()
-            )  # fmt: skip
-        for i in range(EVENTS_KEPT + 5):
-            store.apply(1, RebootUpdate(float(i), 0.0, i, 300.0).payload())
-        assert len(v.history) == v.history.maxlen and len(v.track) == TRACK_POINTS
-        gc.collect()
-        used = tracemalloc.get_traced_memory()[0]
-    finally:
-        tracemalloc.stop()
-    assert used < 4.6e6, used
+    views = []
+    used = traced(lambda: views.append(full_view()) or views[-1])
+    v = views[0].vehicles[1]
+    assert len(v.history) == v.history.maxlen and len(v.track) == TRACK_POINTS
+    assert len(v.alerts) == v.alerts.maxlen and len(v.messages) == v.messages.maxlen
+    assert used < 4.6, used
