@@ -23,18 +23,23 @@ from mavkin.sources.base import Source
 log = logging.getLogger("mavkin.runner")
 
 _CONTROL = (Heartbeat, CommandAck, Reboot)
+_LINK_OWN = (LinkStatus, LinkWarning)
 
 
 def route(
     events: list[Event], ingestor: Ingestor, source: Source, hub: Hub, status_now: bool = True
 ) -> None:
-    """Hand control events back to the source and vehicle events to the hub (which makes
-    the statuses that fell due at once unless ``status_now`` is False)."""
+    """Hand control events back to the source, with the system ids whose frames came,
+    and vehicle events to the hub (which makes the statuses that fell due at once unless
+    ``status_now`` is False)."""
     if not events:
         return
     vehicles = ingestor.vehicles
     keep = []
+    heard = set()
     for ev in events:
+        if not isinstance(ev, _LINK_OWN):  # the link's own word is not a frame heard
+            heard.add(ev.sysid)
         if isinstance(ev, _CONTROL):
             source.on_event(ev)
             if isinstance(ev, CommandAck):
@@ -45,6 +50,8 @@ def route(
         if isinstance(ev, Heartbeat) and veh.autopilot_compid != ev.compid:
             continue
         keep.append(ev)
+    if heard:
+        source.heard(heard)
     if keep:
         hub.publish(keep, status_now=status_now)
 

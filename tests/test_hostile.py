@@ -386,7 +386,8 @@ def test_floods_from_another_sender_leave_the_vehicle_fresh_and_full_rate_at_onc
     """Beside a simulated vehicle on udpin, one sender floods as fast as it can, three
     times (random bytes and magic bytes 8 s each, valid frames of another system id 20 s):
     the
-    vehicle's estimate is never 1 s stale, its link never reported lost, /api/health
+    vehicle's estimate is never 1 s stale, its link never reported lost (nor another
+    claimant of its id, nor its streams asked for again), /api/health
     answers within 1 s, memory grows by less than 150 MB, the sender's excess is dropped
     unread and counted (over_budget), and 1 s after the flood the estimate is fresh and
     keeps pace with real time (no backlog to drain)."""
@@ -411,7 +412,8 @@ def test_floods_from_another_sender_leave_the_vehicle_fresh_and_full_rate_at_onc
                             time.sleep(0)
                 s.close()
 
-            before = mk.api("/api/health")["ingest"]["link"]["over_budget_datagrams"]
+            ingest0 = mk.api("/api/health")["ingest"]
+            before = ingest0["link"]["over_budget_datagrams"]
             sender = threading.Thread(target=flood)
             sender.start()
             stale = worst_health = 0.0
@@ -448,6 +450,12 @@ def test_floods_from_another_sender_leave_the_vehicle_fresh_and_full_rate_at_onc
             assert dropped > sent[0] // 4 and sent[0] > 20_000, (name, sent[0], dropped)
             assert 0.9 < pace < 1.1 and lag < 0.5, (name, pace, lag)
             assert rss - rss0 < 150_000, (name, rss0, rss)
+            # another system id's heartbeats, acks and reboots are not the vehicle's: no
+            # second claimant of its id, its streams not asked for again
+            ingest = health["ingest"]
+            assert ingest["link"]["spoofed_sysid"] == 0, ingest["link"]
+            if name == "frames of sysid 77":  # (the first flood starts as the asking ends)
+                assert ingest["streams"]["sent"] == ingest0["streams"]["sent"], ingest["streams"]
 
 
 def test_rest_load_never_holds_ingestion_and_one_client_cannot_take_it_all():

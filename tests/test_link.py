@@ -56,10 +56,14 @@ class FakeAutopilot(threading.Thread):
         self.stop = threading.Event()
         self.heartbeats = threading.Event()
         self.heartbeats.set() if send_heartbeats else None
+        self.talking = threading.Event()  # cleared: the vehicle sends nothing at all
+        self.talking.set()
         self.sock = None
         self.conn = None
 
     def _send(self, msg):
+        if not self.talking.is_set():
+            return
         data = msg.pack(self.mav)
         self.mav.seq = (self.mav.seq + 1) % 256
         try:
@@ -229,12 +233,12 @@ def test_link_loss_is_reported_and_streams_are_asked_again():
 
     def cond(h):
         if phase["n"] == 0 and "up" in statuses and source.requests_sent >= 3:
-            ap.heartbeats.clear()  # the vehicle goes quiet
+            ap.talking.clear()  # the vehicle goes quiet
             phase["n"] = 1
             phase["sent"] = source.requests_sent
         elif phase["n"] == 1 and "lost" in statuses:
             assert h.vehicles[1].status()["link"] == "lost"  # visible while it lasts
-            ap.heartbeats.set()
+            ap.talking.set()
             phase["n"] = 2
             phase["resumed"] = time.monotonic()
         elif phase["n"] == 2 and statuses.count("up") >= 2 and "up_again" not in phase:
@@ -567,9 +571,11 @@ def test_a_rate_the_autopilot_refuses_is_asked_again_lower():
     assert not ap.types("REQUEST_DATA_STREAM") and source.refused == []
 
 
-def test_each_vehicle_on_one_link_is_lost_by_its_own_heartbeats():
-    """Three vehicles on one UDP link; vehicle 2 goes quiet: it is lost within the
-    heartbeat timeout (3 s), offline in the API with link 'lost', while 1 and 3 stay up."""
+def test_each_vehicle_on_one_link_is_lost_by_its_own_frames():
+    """Three vehicles on one UDP link; vehicle 2 goes quiet: it is lost within the link
+    timeout (3 s), offline in the API with link 'lost', while 1 (the link's first) and 3
+    stay up on their IMU frames alone, their heartbeats missing (as when a congested link
+    or a full receive buffer drops three in a row)."""
     from .live import Mavkin
 
     port = free_port(socket.SOCK_DGRAM)
@@ -579,10 +585,12 @@ def test_each_vehicle_on_one_link_is_lost_by_its_own_heartbeats():
     with Mavkin("run", f"udpin:127.0.0.1:{port}", "--no-zenoh") as mk:
         mk.wait_up()
 
-        def beat(sysids, k):
+        def beat(sysids, k, heartbeat=True):
             for n in sysids:
                 m = mavs[n]
-                sock.sendto(m.heartbeat_encode(2, 3, 0, 0, 4).pack(m), ("127.0.0.1", port))
+                if heartbeat:
+                    hb = m.heartbeat_encode(2, 3, 0, 0, 4).pack(m)
+                    sock.sendto(hb, ("127.0.0.1", port))
                 imu = m.raw_imu_encode(k * 20_000, 0, 0, -1000, 0, 0, 0, 224, 80, -528, 0, 0)
                 sock.sendto(imu.pack(m), ("127.0.0.1", port))
 
@@ -599,7 +607,7 @@ def test_each_vehicle_on_one_link_is_lost_by_its_own_heartbeats():
         t_quiet = time.monotonic()
         lost_at = None
         while time.monotonic() < t_quiet + 5.0:
-            beat((1, 3), k)
+            beat((1, 3), k, heartbeat=False)
             k += 1
             s = summary()
             if lost_at is None and not s[2]["online"]:

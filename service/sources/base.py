@@ -65,5 +65,9 @@ class Source:
     def on_event(self, event: Event) -> None:
         """Control feedback from ingestion of this source's own stream (thread-safe)."""
 
+    def heard(self, sysids: set[int]) -> None:
+        """From ingestion: frames of these system ids just came (thread-safe); a live link
+        keeps a vehicle up by them."""
+
     def close(self) -> None:
         """Stop producing; safe to call from another thread and more than once."""

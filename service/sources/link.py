@@ -8,9 +8,12 @@
   MAV_CMD_SET_MESSAGE_INTERVAL, one command at a time; if a command is refused
   or not acknowledged within ``ack_timeout`` it falls back to
   REQUEST_DATA_STREAM for the whole set.
-- No vehicle heartbeat for ``link_timeout`` (3 s) is a lost link, reported as a
-  LinkStatus event, for each vehicle on the link by its own heartbeats; the TCP client
-  reconnects by itself.
+- A link comes up at a vehicle's first heartbeat and is lost when nothing of its system
+  id has been heard for ``link_timeout`` (3 s), reported as a LinkStatus event, for each
+  vehicle on the link by its own frames. Any frame counts, as in QGroundControl
+  (``VehicleLinkManager::mavlinkMessageReceived``): at 1 Hz, three heartbeats in a row
+  lost to a congested link or a full receive buffer would report a vehicle lost whose
+  50 Hz IMU still arrives. The TCP client reconnects by itself.
 - With ``out`` endpoints, forwards every byte both ways (:mod:`mavkin.sources.forward`).
 
 All link I/O happens in the reader thread that runs :meth:`chunks`; the
@@ -117,6 +120,9 @@ class LinkSource(Source):
         self.target: tuple[int, int] | None = None
         self.autopilot: int | None = None  # MAV_AUTOPILOT of the target's heartbeat
         self.last_vehicle_heartbeat = 0.0
+        # system id -> when ingestion last had a frame of it (time.monotonic), written by
+        # the ingestion loop (heard()), read here
+        self._heard: dict[int, float] = {}
         self.link_up = False
         self.others = OtherVehicles(self.name, link_timeout)
         # stream request state
@@ -146,6 +152,16 @@ class LinkSource(Source):
     def on_event(self, event: Event) -> None:
         if isinstance(event, Heartbeat | CommandAck | Reboot):
             self._control.put(event)
+
+    def heard(self, sysids: set[int]) -> None:
+        """From ingestion: frames of these system ids just came (thread-safe)."""
+        now = time.monotonic()
+        for sysid in sysids:
+            self._heard[sysid] = now
+
+    def _silent_for(self, sysid: int, heartbeat: float, now: float) -> float:
+        """s since the last frame of ``sysid`` (its last heartbeat at ``heartbeat``)."""
+        return now - max(heartbeat, self._heard.get(sysid, 0.0))
 
     # -------------------------------------------------------------- sending
 
@@ -264,6 +280,8 @@ class LinkSource(Source):
                     out.append(LinkStatus(ev.sysid, ev.compid, ev.t, time.time(), "up", self.name))
                     self.autopilot = ev.autopilot
                     self._start_requests(ev.autopilot)
+        elif self.target is None or ev.sysid != self.target[0]:
+            return  # another vehicle's ack or reboot: not about our requests
         elif isinstance(ev, CommandAck):
             if ev.command == MAV_CMD_SET_MESSAGE_INTERVAL and self._awaiting is not None:
                 self._awaiting = None
@@ -307,8 +325,12 @@ class LinkSource(Source):
                 if not self.passive:
                     self._next_request(now)
                 if self.others.seen:
-                    self.others.check(now, out)
-                if self.link_up and now - self.last_vehicle_heartbeat > self.link_timeout:
+                    self.others.check(now, out, self._heard)
+                if (
+                    self.link_up
+                    and self._silent_for(self.target[0], self.last_vehicle_heartbeat, now)
+                    > self.link_timeout
+                ):
                     self.link_up = False
                     sysid, compid = self.target
                     out.append(
@@ -318,7 +340,7 @@ class LinkSource(Source):
                             0.0,
                             time.time(),
                             "lost",
-                            f"no heartbeat for {self.link_timeout:g} s",
+                            f"nothing heard for {self.link_timeout:g} s",
                         )
                     )
                 st = getattr(t, "status", "up")

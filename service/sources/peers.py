@@ -14,8 +14,8 @@ SPOOF_QUIET_S = 10.0  # s without a second claimant's HEARTBEAT: its episode is 
 
 class OtherVehicles:
     """The vehicles heard on a link besides the first (a fleet on one radio or router):
-    each reported up at its first heartbeat and lost after ``timeout`` s without one, as
-    its own :class:`~mavkin.events.LinkStatus`. Bounded by the 255 system ids."""
+    each reported up at its first heartbeat and lost after ``timeout`` s without a frame
+    of its system id, as its own :class:`~mavkin.events.LinkStatus`. Bounded by the 255 system ids."""
 
     def __init__(self, name: str, timeout: float) -> None:
         self.name = name
@@ -28,25 +28,28 @@ class OtherVehicles:
         if known is None or not known[2]:
             out.append(LinkStatus(ev.sysid, ev.compid, ev.t, time.time(), "up", self.name))
 
-    def check(self, now: float, out: list) -> None:
+    def check(self, now: float, out: list, heard: dict[int, float]) -> None:
+        """Each vehicle nothing of which was heard for ``timeout`` s (its heartbeats, or
+        in ``heard``, when a frame of its system id last came) is lost."""
         for sysid, (compid, seen, up) in list(self.seen.items()):
-            if up and now - seen > self.timeout:
+            if up and now - max(seen, heard.get(sysid, 0.0)) > self.timeout:
                 self.seen[sysid] = (compid, seen, False)
                 out.append(LinkStatus(sysid, compid, 0.0, time.time(), "lost",
-                                      f"no heartbeat for {self.timeout:g} s"))  # fmt: skip
+                                      f"nothing heard for {self.timeout:g} s"))  # fmt: skip
 
 
 class UdpPeer:
     """A ``udpin`` link's peer: the first sender of an autopilot HEARTBEAT (with ``key``,
     one signed with it), until it is silent for the link timeout. Another address's
-    HEARTBEAT while it talks is counted (``spoofed_sysid``: a second sender claiming a
-    vehicle); the first peer coming back takes the link back from whoever took it in its
-    silence (``returns``). :meth:`news` tells when a second claimant's episode starts
-    and ends."""
+    HEARTBEAT of the same system id while it talks is counted (``spoofed_sysid``: a second
+    sender claiming the vehicle; another system id is another vehicle, followed as such);
+    the first peer coming back takes the link back from whoever took it in its silence
+    (``returns``). :meth:`news` tells when a second claimant's episode starts and ends."""
 
     def __init__(self, key: bytes | None = None) -> None:
         self.key = key
         self.first: tuple[str, int] | None = None
+        self.sysid: int | None = None  # the system id the first peer's HEARTBEAT gave
         self.spoofed_sysid = 0
         self.returns = 0
         self._spoof: tuple[str, float] | None = None  # the claimant, when it was last heard
@@ -57,18 +60,20 @@ class UdpPeer:
         second sender's HEARTBEAT (counted in ``spoofed_sysid``)."""
         addr = t.last_addr
         if t.wants_peer:
-            if autopilot_heartbeat(data, self.key):
+            sysid = autopilot_heartbeat(data, self.key)
+            if sysid is not None:
                 t.lock(addr)
                 if self.first is None:
-                    self.first = addr
+                    self.first, self.sysid = addr, sysid
             return None
         if addr == t.peers[0] or len(data) > HEARTBEAT_DATAGRAM:
             return None  # the peer's own, or more than a lone heartbeat: not looked into
-        if autopilot_heartbeat(data, self.key):
+        sysid = autopilot_heartbeat(data, self.key)
+        if sysid is not None:
             if addr == self.first:
                 t.lock(addr)  # the vehicle's own address is back
                 self.returns += 1
-            else:
+            elif sysid == self.sysid:
                 self.spoofed_sysid += 1
                 who = f"{addr[0]}:{addr[1]}"
                 if self._spoof is None:
