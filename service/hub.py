@@ -122,6 +122,16 @@ class Hub:
             log.info("vehicle %d silent %.0f s: forgotten", sysid, now - p.heard)
         return gone
 
+    def rewind(self) -> None:
+        """A replayed log starts again: every vehicle is dropped, each subscriber hearing
+        a ``forgotten`` update with reason "rewind" (the store and zenoh free their
+        state), and the refusals are counted afresh."""
+        for sysid in list(self.vehicles):
+            p = self.vehicles.pop(sysid)
+            self._send(sysid, ForgottenUpdate(p.imu.t, p.heard, reason="rewind"))
+        self._status_due.clear()
+        self.refused.clear()
+
     @property
     def status_pending(self) -> bool:
         """A vehicle's status fell due and :meth:`publish_status` has not made it yet."""

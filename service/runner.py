@@ -18,6 +18,7 @@ from mavkin.events import CommandAck, Event, Heartbeat, LinkStatus, LinkWarning,
 from mavkin.handoff import LIVE_CAPACITY, REPLAY_CAPACITY, Handoff
 from mavkin.hub import Hub
 from mavkin.ingest import Ingestor
+from mavkin.replay import ReplayControl
 from mavkin.sources.base import Source
 
 log = logging.getLogger("mavkin.runner")
@@ -109,6 +110,11 @@ class Pacer:
         self._w0 = 0.0
         self._last = 0.0
 
+    def set_speed(self, speed: float) -> None:
+        """A new speed from the next sample on (the clock rebases there, no catching up)."""
+        self.speed = speed
+        self._t0 = None
+
     def delay(self, t: float) -> float:
         if self.speed <= 0 or t <= 0:
             return 0.0
@@ -144,6 +150,7 @@ async def _forget_silent(hub: Hub, every_s: float = 1.0) -> None:
         hub.forget_silent(time.time())
 
 
+MARK_EVERY = 16  # items of a controlled replay between two marks of its position
 TURN_S = 0.02  # s of ingestion before the loop lets its other tasks run
 # the statuses that fell due in a batch are made this long after it: time enough for the
 # outlets' threads to take the interpreter and send the batch's estimates first
@@ -201,9 +208,11 @@ async def pump(
     stop: asyncio.Event | None = None,
     on_progress: Callable[[], None] | None = None,
     handoff: Handoff | None = None,
+    control: ReplayControl | None = None,
 ) -> None:
     """Run ``source`` until it ends or ``stop`` is set. A replay loses nothing; a live
-    source that outruns ingestion loses its oldest chunks, counted in ``handoff``."""
+    source that outruns ingestion loses its oldest chunks, counted in ``handoff``. A
+    replay with ``control`` is paced, paused and sought by it (``speed`` is then its)."""
     loop = asyncio.get_running_loop()
     hand = handoff or Handoff(
         loop, LIVE_CAPACITY if source.live else REPLAY_CAPACITY, drop_oldest=source.live
@@ -215,9 +224,14 @@ async def pump(
         items = source.chunks() if source.kind == "mavlink" else source.events()
         batch: list = []
         last = time.monotonic()
+        total = 0
         try:
             for item in items:
                 batch.append(item)
+                if control is not None:
+                    total += 1
+                    if total % MARK_EVERY == 0:  # where in the log this item ends
+                        control.handed(total, source.progress())
                 now = time.monotonic()
                 # live: hand over once nothing more is already here (under load, a burst
                 # at a time, one wake-up of the loop for it); replay: in batches
@@ -231,6 +245,8 @@ async def pump(
         except Exception as exc:  # reported on the loop, never silently
             failure.append(exc)
         finally:
+            if control is not None:
+                control.handed(total, source.progress())
             if batch:
                 hand.put(batch, stopped)
             hand.end()
@@ -244,7 +260,7 @@ async def pump(
         forget_task = asyncio.ensure_future(_forget_silent(hub))
     thread = threading.Thread(target=reader, name=f"mavkin-{source.name}", daemon=True)
     thread.start()
-    pacer = None if source.live else Pacer(speed)
+    pacer = None if source.live else Pacer(speed if control is None else control.pace)
     waiter = asyncio.ensure_future(stop.wait()) if stop is not None else None
     if waiter is not None:
         waiter.add_done_callback(lambda _: hand.interrupt())
@@ -263,6 +279,16 @@ async def pump(
                 if isinstance(item, tuple):
                     t_last = item[0]
                 route(out, ingestor, source, hub, status_now=False)
+                if control is not None:
+                    control.took(out[-1].t if out else None)
+                if control is not None and out:
+                    if control.paused:
+                        if hub.status_pending:  # the page shows where it stopped
+                            hub.publish_status()
+                        await control.hold(waiter)
+                        turn_end = time.monotonic() + TURN_S
+                    if pacer is not None and control.pace != pacer.speed:
+                        pacer.set_speed(control.pace)
                 if pacer is not None and out:
                     d = pacer.delay(out[-1].t)
                     if d > 0.001:

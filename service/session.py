@@ -19,6 +19,7 @@ from mavkin.handoff import LIVE_CAPACITY, REPLAY_CAPACITY, Handoff
 from mavkin.hub import MAX_VEHICLES, Hub
 from mavkin.ingest import Ingestor
 from mavkin.mavlink.framing import Frame
+from mavkin.replay import ReplayControl
 from mavkin.runner import process, pump, route, run_sync
 from mavkin.sources.base import Source
 from mavkin.vehicle.pipeline import PipelineSettings, VehiclePipeline
@@ -84,8 +85,10 @@ class Session:
         speed: float = 1.0,
         stop: asyncio.Event | None = None,
         on_progress: Callable[[], None] | None = None,
+        control: ReplayControl | None = None,
     ) -> None:
-        """The live loop: ``source`` until it ends or ``stop`` is set."""
+        """The live loop: ``source`` until it ends or ``stop`` is set (a replay with
+        ``control``: paced, paused and sought by it)."""
         self.handoff = Handoff(
             asyncio.get_running_loop(),
             LIVE_CAPACITY if source.live else REPLAY_CAPACITY,
@@ -93,8 +96,57 @@ class Session:
         )
         await pump(
             source, self.ingestor, self.hub, speed=speed, stop=stop, on_progress=on_progress,
-            handoff=self.handoff,
+            handoff=self.handoff, control=control,
         )  # fmt: skip
+
+    async def replay(
+        self,
+        source: Source,
+        reopen: Callable[[], Source],
+        control: ReplayControl,
+        stop: asyncio.Event,
+        *,
+        on_progress: Callable[[], None] | None = None,
+        on_end: Callable[[], None] | None = None,
+    ) -> None:
+        """A log paced, paused and sought by ``control`` until ``stop``: a seek back
+        drops its vehicles and reads it again (``reopen``) from its start; after its end
+        (``on_end`` is told) the last state stays until a seek back or ``stop``."""
+        while True:
+            # the pump stops at a seek back (control.halt) and at the user's stop
+            link = asyncio.ensure_future(stop.wait())
+            link.add_done_callback(lambda f: None if f.cancelled() else control.halt.set())
+            try:
+                await self.pump(source, stop=control.halt, on_progress=on_progress,
+                                control=control)  # fmt: skip
+            finally:
+                link.cancel()
+            if stop.is_set():
+                return
+            if not control.rewind_wanted:
+                control.end()
+                if on_end is not None:
+                    on_end()
+                if not await control.wait_rewind(stop):
+                    return
+            while True:
+                self.rewind()
+                control.rewound()
+                try:
+                    source = reopen()
+                    break
+                except Exception as exc:  # the log went meanwhile: say so, wait for another
+                    log.error("cannot read the log again: %s", exc)
+                    control.error = f"cannot read the log again: {exc}"
+                    control.end()
+                    if not await control.wait_rewind(stop):
+                        return
+
+    def rewind(self) -> None:
+        """A replayed log starts again: its vehicles dropped (subscribers hear each
+        ``forgotten``, reason "rewind") and ingestion as new."""
+        self.hub.rewind()
+        self.ingestor.rewind()
 
     def queue_report(self) -> dict | None:
         """The hand-over from the source's thread: queued, dropped (live only), overloaded."""

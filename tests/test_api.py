@@ -528,3 +528,13 @@ def test_other_sites_in_the_users_browser_are_kept_out(service):
         ).close()
     with _ws(_ws_url(service, vehicle=1), additional_headers={"Origin": own}) as ws:
         assert json.loads(ws.recv(timeout=5))["type"] == "hello"
+
+
+def test_the_replay_controls_are_for_a_log(http):
+    """The simulator is live, not a replay: its replay controls are a 409 that says so
+    (whatever the command), and health's replay is null."""
+    got = http.get("/api/replay")
+    assert got.status_code == 409 and "not a replay" in got.json()["detail"], got.text
+    post = http.post("/api/replay", params={"command": "pause"}, json={})
+    assert post.status_code == 409 and "not a replay" in post.json()["detail"], post.text
+    assert http.get("/api/health").json()["replay"] is None

@@ -45,8 +45,9 @@ def _check(op, base_url: str) -> int:
 def test_every_operation_answers_as_its_schema_says(service):
     schema = schemathesis.openapi.from_url(service.url + "/openapi.json")
     operations = [r.ok() for r in schema.get_all_operations()]
-    # health, vehicles, forgotten, state, history, metrics, messages, export, 2 actions
-    assert len(operations) == 10
+    # health, vehicles, forgotten, state, history, metrics, messages, export, 2 actions,
+    # the replay's state and its command (409 here: the simulator is not a replay)
+    assert len(operations) == 12
     failures, cases = [], 0
     for op in operations:
         try:

@@ -232,13 +232,15 @@ def test_an_alert_shows_its_cause_and_evidence_as_the_api_gives_them(browser):
 def test_a_replay_says_so_and_shows_no_age_against_this_machines_clock(browser):
     """A real tlog from 2015 replayed: its host times are the log's wall clock. The page
     says "replay at 1x" where a live link says "live", and the delay and heartbeat age
-    (which would be years) are not given; health says it too."""
+    (which would be years) are not given; health says it too. Its replay bar pauses it
+    (the page's vehicle time stops), seeks it forward and back (the page follows: its
+    vehicle time and its charts' history are the new position's) and resumes it."""
     from .conftest import shared_log
 
     log = shared_log("sub_real_ardusub_small.tlog")
     with Mavkin("run", log, "--no-zenoh") as m:
         m.wait_up()
-        assert httpx.get(m.url + "/api/health").json()["replay"] == {"speed": 1.0}
+        assert httpx.get(m.url + "/api/health").json()["replay"]["speed"] == 1.0
         # and every status says it (the zenoh status is this same object)
         deadline = time.monotonic() + 20
         status = None
@@ -260,5 +262,94 @@ def test_a_replay_says_so_and_shows_no_age_against_this_machines_clock(browser):
                 ".find((d) => d.textContent === 'last heartbeat').nextElementSibling.textContent"
             )
             assert age == "- (replay)"
+            _replay_bar(p)
         finally:
             p.close()
+
+
+def _replay_bar(p):
+    """The replay bar of a page on a replayed log (about 263 s, paced at 1x)."""
+    est_t = "window.mavkin.last.estimate.t"
+    p.wait("!document.getElementById('replay-bar').hidden && window.mavkin.replay",
+           what="the replay bar")  # fmt: skip
+    p.page.click("#replay-pause")
+    p.wait("window.mavkin.replay.paused", what="paused")
+    assert p.text("#replay-pause") == "Resume"
+    held = p.js(est_t)
+    time.sleep(1.0)  # a pause is nothing happening: watched for a second
+    assert p.js(est_t) - held < 0.2
+
+    def seek(permille, arrived):
+        p.js(f"(() => {{ const s = document.getElementById('replay-seek'); s.value = '{permille}';"
+             " s.dispatchEvent(new Event('change')); })()")  # fmt: skip
+        r = "window.mavkin.replay"
+        p.wait(f"{r}.seeking === null && {arrived} && {r}.position >= {permille / 1000}",
+               30, what=f"the seek to {permille / 10} %")  # fmt: skip
+        # the page follows: its state is the new position's
+        p.wait(f"Math.abs({est_t} - window.mavkin.replay.t) < 2", 10, what="the page there")
+
+    seek(800, "true")
+    far = p.js(est_t)
+    assert far - held > 150, (held, far)  # 80 % of about 263 s of vehicle time
+    assert "paused" in p.text("#replay-where")
+    seek(200, "window.mavkin.replay.rewinds === 1")
+    back = p.js(est_t)
+    assert held + 20 < back < far - 100, (held, back, far)
+    p.shot("dashboard-replay.png")
+    p.page.click("#replay-pause")
+    p.wait("!window.mavkin.replay.paused", what="resumed")
+    p.wait(f"{est_t} > {back} + 1", 10, what="the replay playing again")
+
+
+def test_the_fleet_page_shows_twenty_vehicles_and_opens_each(browser):
+    """``mavkin sim --serve --vehicles 20`` into ``mavkin run udpin:``: the fleet page has
+    a card for each of the 20, with the API's mode and type, updating; at 390 px it does
+    not scroll sideways; a card opens that vehicle's dashboard."""
+    import socket
+    import subprocess
+    import sys
+
+    from .live import free_port, wait_for
+
+    port = free_port(socket.SOCK_DGRAM)
+    sim = subprocess.Popen(
+        [sys.executable, "-m", "mavkin", "sim", "--serve", f"udpout:127.0.0.1:{port}",
+         "--vehicles", "20", "--duration", "120"],
+        stdout=subprocess.DEVNULL, stderr=subprocess.DEVNULL,
+    )  # fmt: skip
+    try:
+        with Mavkin("run", f"udpin:127.0.0.1:{port}", "--no-zenoh") as m:
+            m.wait_up()
+            wait_for(lambda: len([v for v in httpx.get(m.url + "/api/vehicles").json()
+                                  if v["mode"] and v["error_deg"]]) == 20,
+                     30, what="20 vehicles with a mode and an error")  # fmt: skip
+            for width, name in ((1366, "fleet-laptop.png"), (390, "fleet-phone.png")):
+                p = Page(browser, m.url + "/fleet", width=width, height=900)
+                try:
+                    p.wait("document.querySelectorAll('#fleet .vcard').length === 20",
+                           what="20 cards")  # fmt: skip
+                    api = {v["sysid"]: v for v in httpx.get(m.url + "/api/vehicles").json()}
+                    assert sorted(api) == list(range(1, 21))
+                    for sysid in (1, 7, 20):
+                        card = f"#vehicle-{sysid}"
+                        assert p.text(f"{card} .mode") == api[sysid]["mode"]
+                        assert p.text(f"{card} .type") == api[sysid]["type_name"]
+                        assert p.text(f"{card} .link") == "up"
+                    # it updates: the polls go on and a difference shown changes
+                    polls, shown = p.js("window.mavkin.polls"), p.text("#vehicle-7 .err-roll")
+                    p.wait(f"window.mavkin.polls > {polls} + 2 && document.querySelector("
+                           f"'#vehicle-7 .err-roll').textContent !== '{shown}'", 15,
+                           what="the cards to update")  # fmt: skip
+                    assert p.js("document.documentElement.scrollWidth <= window.innerWidth")
+                    p.shot(name)
+                    if width == 390:
+                        p.page.click("#vehicle-7")
+                        p.page.wait_for_url("**/?vehicle=7")
+                        p.wait("window.mavkin && window.mavkin.last && "
+                               "window.mavkin.last.sysid === 7", what="vehicle 7's dashboard")  # fmt: skip
+                    assert not p.errors, p.errors
+                finally:
+                    p.close()
+    finally:
+        sim.terminate()
+        sim.wait(10)

@@ -26,6 +26,7 @@ RANK = {
     "sources": 3,
     "hub": 3,
     "handoff": 3,
+    "replay": 3,
     "runner": 4,
     "view": 4,
     "session": 5,

@@ -114,7 +114,9 @@
   }
 
   function replayText(r) {
-    return r.speed > 0 ? `replay at ${r.speed}x` : "replay, as fast as it reads";
+    const now = M.replay || r; // the replay bar's latest word, once it has one (replay.js)
+    if (now.paused) return "replay paused";
+    return now.speed > 0 ? `replay at ${now.speed}x` : "replay, as fast as it reads";
   }
 
   function conn(text, ok) {
@@ -372,9 +374,16 @@
     action(`gps-outage?seconds=${s}`, "GPS-outage drill");
   });
   $("vehicle-select").addEventListener("change", (e) => select(Number(e.target.value)));
+  // a seek in a replayed log has arrived: the charts and the map from the history there
+  window.addEventListener("mavkin:seeked", () => { if (S.sysid !== null) select(S.sysid); });
   window.addEventListener("resize", () => (S.dirty = true));
 
-  refreshVehicles().then(() => { if (S.sysid === null) connect(); });
+  if (token) $("fleet-link").href = "/fleet?" + new URLSearchParams({ token });
+  const wanted = S.sysid; // ?vehicle=N (a fleet card's link): that vehicle at once
+  refreshVehicles().then(() => {
+    if (wanted !== null) select(wanted);
+    else if (S.sysid === null) connect();
+  });
   setInterval(refreshVehicles, 2000);
   requestAnimationFrame(frame);
 })();

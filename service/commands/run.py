@@ -21,6 +21,7 @@ from mavkin.outlets.web.app import create_app, web_server
 from mavkin.outlets.web.context import ActionError, WebContext
 from mavkin.outlets.web.security import allowed_hosts, is_loopback
 from mavkin.outlets.zenoh.options import ZenohOptions, connectivity, open_session
+from mavkin.replay import ReplayControl, ReplayError
 from mavkin.session import Session
 from mavkin.sim import SimConfig
 from mavkin.sources import SourceError, open_source
@@ -87,8 +88,17 @@ def _bind(host: str, port: int) -> socket.socket:
 class LocalActions:
     """The web outlet's actions on this process's pipelines (on the loop)."""
 
-    def __init__(self, session: Session) -> None:
+    def __init__(self, session: Session, control: ReplayControl | None = None) -> None:
         self.session = session
+        self.control = control  # a log replayed: its controls
+
+    async def replay(self, command: str, value: float | None) -> dict:
+        if self.control is None:
+            raise ActionError(409, "not a replay: the controls are for a log (mavkin run LOG)")
+        try:
+            return self.control.command(command, value)
+        except ReplayError as exc:
+            raise ActionError(422, str(exc)) from None
 
     def _pipe(self, sysid: int):
         p = self.session.hub.vehicles.get(sysid)
@@ -159,13 +169,14 @@ async def run_service(opts: RunOptions) -> int:
     store = VehicleStore()
     zsession = open_session(opts.zenoh) if opts.zenoh.enabled else None
     session = publisher = consumer = recorder = None
-    actions = None
+    actions = control = None
     if source is not None:
         settings = opts.settings
         if zsession is not None:
             settings.publish_rate_hz = opts.zenoh.rate_hz
         if not source.live and source.name != "sim":  # a log, replayed at --speed
-            settings.replay = {"speed": opts.speed}
+            control = ReplayControl(opts.speed)
+            settings.replay = control.said
         session = Session(
             settings, signed_only=key if opts.signed_only else None,
             max_vehicles=opts.max_vehicles, forget_after_s=opts.forget_after_s or None,
@@ -173,7 +184,7 @@ async def run_service(opts: RunOptions) -> int:
         if hasattr(source, "wanted"):  # a live link: status names the streams that lack
             session.ingestor.wanted = lambda ap: source.wanted(ap, truth=False)
         session.hub.subscribe(store.subscriber())
-        actions = LocalActions(session)
+        actions = LocalActions(session, control)
         if opts.record:
             recorder = TlogWriter(opts.record, on_fail=_say)
             # SETUP_SIGNING carries a key: it never goes into a recording
@@ -222,6 +233,8 @@ async def run_service(opts: RunOptions) -> int:
             out["recording"] = recorder.stats()
         if getattr(source, "endpoints", None):
             out["forwarding"] = source.forward_stats()
+        if control is not None:
+            out["replay"] = control.report()
         if hasattr(source, "requests_report"):  # a live link of ours
             out["ingest"]["streams"] = source.requests_report()
             peer = source.peer_report()
@@ -273,7 +286,7 @@ async def run_service(opts: RunOptions) -> int:
     rc = 0
     try:
         if source is not None:
-            await _pump(session, source, opts, stop)
+            await _pump(session, source, opts, stop, control)
         else:
             n = await consumer.fetch_state()
             _say(f"{n} vehicle(s) on zenoh so far")
@@ -306,7 +319,12 @@ async def run_service(opts: RunOptions) -> int:
     return rc
 
 
-async def _pump(session: Session, source, opts: RunOptions, stop: asyncio.Event) -> None:
+async def _pump(
+    session: Session, source, opts: RunOptions, stop: asyncio.Event, control: ReplayControl | None
+) -> None:
+    """The source until it ends or ``stop``; a log with ``control`` paused, paced and
+    sought by it, read again from its start for a seek back, and served after its end
+    until ``stop``."""
     bar = None
     if not source.live and source.progress() is not None:
         from mavkin.commands.progress import ProgressBar
@@ -314,17 +332,38 @@ async def _pump(session: Session, source, opts: RunOptions, stop: asyncio.Event)
         bar = ProgressBar(1.0, f"replay {opts.source}")  # draws only on a terminal
 
     def progress() -> None:
-        p = source.progress()
+        p = src.progress()
         if bar is not None and p is not None:
             bar.total = max(p[1], 1.0)
             bar.update(p[0])
 
-    await session.pump(source, speed=opts.speed, stop=stop, on_progress=progress)
+    src = source
+    if control is None:
+        await session.pump(src, speed=opts.speed, stop=stop, on_progress=progress)
+        if bar is not None:
+            bar.close()
+        if not stop.is_set() and not src.live:
+            _say("end of log; still serving the last state (Ctrl-C to stop)")
+            await stop.wait()
+        return
+
+    def reopen():
+        nonlocal src
+        src = _open_log(opts)
+        return src
+
+    def ended() -> None:
+        _say("end of log; still serving the last state, or seek in it (Ctrl-C to stop)")
+
+    await session.replay(src, reopen, control, stop, on_progress=progress, on_end=ended)
     if bar is not None:
         bar.close()
-    if not stop.is_set() and not source.live:
-        _say("end of log; still serving the last state (Ctrl-C to stop)")
-        await stop.wait()
+
+
+def _open_log(opts: RunOptions):
+    """The log of ``opts.source`` opened again (a seek back reads it from its start)."""
+    return open_source(opts.source, speed=opts.speed, sim_config=opts.sim,
+                       duration=opts.duration)  # fmt: skip
 
 
 async def _status_lines(store: VehicleStore, every: float) -> None:

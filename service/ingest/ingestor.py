@@ -155,15 +155,21 @@ class Ingestor:
     ) -> None:
         """``signed_only``: a MAVLink 2 signing key; frames not signed with it (or replayed)
         are counted in ``stats.signing`` by cause and go no further than ``on_frame``."""
-        self._signatures = SignatureChecker(signed_only) if signed_only else None
-        self.framer = Framer()
-        self.stats = IngestStats()
-        self.vehicles: dict[int, VehicleClock] = {}
+        self._key = signed_only
         self.on_frame = on_frame
-        self._seq = self.stats.seq
+        self.rewind()
         # a live link's streams wanted of an autopilot (MAV_AUTOPILOT -> [(message, Hz)]):
         # the link report then names those that do not come at their rate
         self.wanted: Callable[[int | None], list[tuple[str, float]]] | None = None
+
+    def rewind(self) -> None:
+        """As new: framing, counts, vehicle clocks and signing streams (a replayed log that
+        starts again is read as the first time)."""
+        self._signatures = SignatureChecker(self._key) if self._key else None
+        self.framer = Framer()
+        self.stats = IngestStats()
+        self.vehicles: dict[int, VehicleClock] = {}
+        self._seq = self.stats.seq
 
     # ------------------------------------------------------------------ input
 

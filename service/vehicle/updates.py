@@ -262,13 +262,15 @@ class AutopilotMessageUpdate(Update):
 
 @dataclass(slots=True)
 class ForgottenUpdate(Update):
-    """The vehicle was silent ``silent_s`` (host time) and is no longer followed: its
-    pipeline, history and track are freed; ``summary`` is what is kept of it (its flight
-    summary and running metrics, as in the last status)."""
+    """The vehicle is no longer followed: its pipeline, history and track are freed.
+    ``reason`` "silent": it sent nothing for ``silent_s`` (host time), and ``summary`` is
+    what is kept of it (its flight summary and running metrics, as in the last status);
+    "rewind": the log it came from is replayed again from its start."""
 
     kind: ClassVar[str] = "forgotten"
     silent_s: float = 0.0
     summary: dict[str, Any] = field(default_factory=dict)
+    reason: str = "silent"
 
 
 class Decimator:

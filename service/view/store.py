@@ -261,14 +261,15 @@ class VehicleStore:
 
     def _forget(self, sysid: int, payload: dict[str, Any]) -> None:
         """Free the vehicle's view (its rings are most of the store's memory); keep the
-        payload, the latest ``FORGOTTEN_KEPT``; tell the listeners (a websocket client of
+        payload of a silent one, the latest ``FORGOTTEN_KEPT``; tell the listeners (a websocket client of
         the vehicle hears of it)."""
         v = self.vehicles.pop(sysid, None)
         if v is not None:
             v.online = False
             v.wake_waiting()
         self.forgotten.pop(sysid, None)
-        self.forgotten[sysid] = payload
+        if payload.get("reason") != "rewind":  # a log replayed again forgets nothing
+            self.forgotten[sysid] = payload
         while len(self.forgotten) > FORGOTTEN_KEPT:
             self.forgotten.pop(next(iter(self.forgotten)))
         for cb in self.listeners:

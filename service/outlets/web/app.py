@@ -16,7 +16,7 @@ from mavkin import __version__
 from mavkin.outlets.web.context import WebContext
 from mavkin.outlets.web.limits import ClientLimit
 from mavkin.outlets.web.models import problems
-from mavkin.outlets.web.routes import actions, health, vehicles, ws
+from mavkin.outlets.web.routes import actions, health, replay, vehicles, ws
 from mavkin.outlets.web.security import BrowserRules, require_token
 
 WEB_DIR = os.path.dirname(os.path.abspath(mavkin.dashboard.__file__))
@@ -55,7 +55,7 @@ def create_app(ctx: WebContext, cors: list[str] | None = None, hosts: frozenset 
     app.state.ctx = ctx
     guarded = [Depends(require_token)]
     denied = problems(c401="a token is required (mavkin run --token) and was missing or wrong")
-    for r in (health.router, vehicles.router, actions.router):
+    for r in (health.router, vehicles.router, actions.router, replay.router):
         app.include_router(r, dependencies=guarded, responses=denied)
     app.include_router(ws.router)  # checks its own token (query parameter)
     if cors:
@@ -73,5 +73,9 @@ def create_app(ctx: WebContext, cors: list[str] | None = None, hosts: frozenset 
     @app.get("/", include_in_schema=False)
     async def index() -> FileResponse:
         return FileResponse(os.path.join(WEB_DIR, "index.html"))
+
+    @app.get("/fleet", include_in_schema=False)
+    async def fleet() -> FileResponse:
+        return FileResponse(os.path.join(WEB_DIR, "fleet.html"))
 
     return app

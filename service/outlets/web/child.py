@@ -108,7 +108,7 @@ class ParentLink:
         out["web_process"] = web
         return out
 
-    async def _ask(self, sysid: int, name: str, arg) -> str:
+    async def _ask(self, sysid: int, name: str, arg) -> Any:
         if self.gone.is_set():
             raise ActionError(503, "the ingest process is gone")
         rid = next(self._ids)
@@ -134,6 +134,9 @@ class ParentLink:
 
     async def gps_outage(self, sysid: int, seconds: float) -> str:
         return await self._ask(sysid, "gps_outage", seconds)
+
+    async def replay(self, command: str, value: float | None) -> dict:
+        return await self._ask(0, "replay", (command, value))
 
     def close(self) -> None:
         with contextlib.suppress(ValueError, OSError):

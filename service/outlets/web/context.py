@@ -29,6 +29,10 @@ class Actions(Protocol):
 
     async def gps_outage(self, sysid: int, seconds: float) -> str: ...
 
+    async def replay(self, command: str, value: float | None) -> dict[str, Any]:
+        """A replayed log's ``command`` (pause, resume, speed, seek); its new state."""
+        ...
+
 
 @dataclass
 class WebContext:

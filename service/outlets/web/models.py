@@ -316,6 +316,13 @@ class VehicleSummary(BaseModel):
     attitude_valid: bool | None = None
     reason: str | None = None
     age_s: float | None = Field(None, description="seconds since the last update from it")
+    type_name: str | None = Field(None, description='MAV_TYPE in words ("quadrotor")')
+    mode: str | None = Field(None, description="the flight mode the autopilot reports")
+    armed: bool | None = None
+    error_deg: dict[str, float] | None = Field(
+        None, description="ours minus the autopilot's attitude: roll, pitch, yaw (deg)"
+    )
+    alerts: list[str] = Field(default_factory=list, description="the axes of its active alerts")
 
 
 class ForgottenVehicle(BaseModel):
@@ -401,3 +408,20 @@ def problems(**codes: str) -> dict:
 
 # a MAVLink system id, as a path parameter
 SysId = Annotated[int, Path(ge=0, le=255, description="MAVLink system id of the vehicle")]
+
+
+class ReplayState(BaseModel):
+    """A replayed log's controls and where it is."""
+
+    speed: float = Field(description="x real time; 0: as fast as it reads")
+    paused: bool
+    position: float = Field(description="the fraction of the log through the pipelines, 0-1")
+    t: float | None = Field(description="vehicle time of the latest sample, s")
+    seeking: float | None = Field(
+        description="the position being sought (run as fast as it reads until there), or null"
+    )
+    rewinds: int = Field(description="times the log was started again for a seek back")
+    ended: bool = Field(description="read to its end; the last state is served")
+    error: str | None = Field(
+        None, description="why a seek back could not read the log again (it is gone), or null"
+    )

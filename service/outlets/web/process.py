@@ -201,6 +201,8 @@ class WebProcess:
                 raise ActionError(409, "this service only views vehicles")
             if name == "realign":
                 detail = await self.actions.realign(sysid)
+            elif name == "replay":
+                detail = await self.actions.replay(*arg)
             else:
                 detail = await self.actions.gps_outage(sysid, arg)
             writer.send(("answer", rid, None, detail))

@@ -188,3 +188,10 @@ class ZenohActions:
 
     async def gps_outage(self, sysid: int, seconds: float) -> str:
         return await self._ask(sysid, "gps-outage", f"seconds={seconds:g}")
+
+    async def replay(self, command: str, value: float | None) -> dict:
+        from mavkin.outlets.web.context import ActionError
+
+        raise ActionError(
+            409, "a viewer does not replay: the controls are on the service replaying the log"
+        )

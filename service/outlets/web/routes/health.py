@@ -27,7 +27,7 @@ async def health(request: Request) -> Health:
         web_process=extra.get("web_process"),
         forwarding=extra.get("forwarding"),
         recording=extra.get("recording"),
-        replay=ctx.replay,
+        replay=extra.get("replay", ctx.replay),
         websocket_clients=ctx.ws_clients,
         requests_refused=dict(ctx.requests_refused),
     )

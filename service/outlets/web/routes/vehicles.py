@@ -54,12 +54,22 @@ async def vehicles(request: Request) -> list[VehicleSummary]:
     out = []
     for sysid, v in sorted(ctx.store.vehicles.items()):
         st = v.latest.get("status") or {}
+        flight = st.get("flight") or {}
+        now_ = flight.get("now") or {}
+        err = v.latest.get("error")
         out.append(
             VehicleSummary(
                 sysid=sysid, online=v.online, vehicle_type=st.get("vehicle_type"), link=st.get("link"), imu_source=st.get("imu_source"),
                 imu_rate_hz=st.get("imu_rate_hz"), segment=st.get("segment"),
                 attitude_valid=st.get("attitude_valid"), reason=st.get("reason"),
                 age_s=round(now - v.last_host, 3) if v.last_host else None,
+                type_name=(flight.get("vehicle") or {}).get("type_name"),
+                mode=now_.get("mode"), armed=now_.get("armed"),
+                error_deg=None if err is None else {
+                    ax: round(err[f"{ax}_deg"], 2) for ax in ("roll", "pitch", "yaw")
+                    if err.get(f"{ax}_deg") is not None
+                },
+                alerts=sorted(v.active_alerts),
             )
         )  # fmt: skip
     return out
