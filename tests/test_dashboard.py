@@ -104,6 +104,42 @@ def test_each_canvas_keeps_its_css_size_while_it_draws(browser, service):
         p.close()
 
 
+def test_each_estimator_has_one_colour_and_the_charts_pause_and_widen(browser, service):
+    """Ours, the autopilot's EKF, its onboard DCM and truth each have one colour, none the
+    difference's (whose axes differ by line style); the charts paused hold their picture
+    while the vehicle moves on, and a 10 min window is drawn from the history ring."""
+    p = Page(browser, service.url + "/")
+    try:
+        p.wait("window.mavkin.last && window.mavkin.last.estimate && window.mavkin.frames > 20",
+               what="state frames")  # fmt: skip
+        colour = "(k) => getComputedStyle(document.querySelector('i.k.' + k)).backgroundColor"
+        keys = ["own", "ap", "dcm", "truth", "diff"]
+        shown = p.js(f"{keys}.map({colour})")
+        assert len(set(shown)) == 5, dict(zip(keys, shown, strict=True))
+        styles = p.js("['diff', 'diff.dashed', 'diff.dotted'].map((k) => "
+                      "getComputedStyle(document.querySelector('i.k.' + k)).borderTopStyle)")  # fmt: skip
+        assert styles == ["none", "dashed", "dotted"], styles
+        p.page.click("#chart-pause")
+        p.wait("window.mavkin.chart().paused", what="the charts paused")
+        held = {c: _canvas(p, c) for c in ("chart-roll", "chart-err")}
+        t0 = p.js("window.mavkin.last.t")
+        p.wait(f"window.mavkin.last.t > {t0} + 1", what="a second of vehicle time")
+        assert {c: _canvas(p, c) for c in held} == held  # nothing moved while paused
+        p.page.click("#chart-pause")
+        p.wait("!window.mavkin.chart().paused", what="the charts resumed")
+        p.wait(f"document.getElementById('chart-roll').toDataURL() !== {held['chart-roll']!r}",
+               what="the charts moving again")  # fmt: skip
+        with p.page.expect_request(lambda r: "/history?seconds=600" in r.url):
+            p.page.select_option("#chart-window", "600")
+        h = httpx.get(service.url + "/api/vehicles/1/history?seconds=600&hz=1").json()
+        ring = h["t"][-1] - h["t"][0]
+        p.wait(f"window.mavkin.chart().window === 600 && window.mavkin.chart().span > {ring} - 2",
+               what="the 10 min window from the ring")  # fmt: skip
+        assert not p.errors, p.errors
+    finally:
+        p.close()
+
+
 def test_rates_are_a_table_and_agreeing_propagators_one_row(browser, service):
     """The message rates as a table, the API's figures; the four gyro-only propagators,
     which agree within 0.1 deg away from the Euler singularity, as one row."""

@@ -77,6 +77,16 @@ def test_the_figures_keep_their_legend_clear_their_text_inside_and_their_ticks_r
     fig = error_figure(t, errors, {"roll": 5.0, "yaw": 15.0}, [], alerts, msgs)
     assert fig.axes[0].get_ylim()[1] >= 9.25
     _check_layout(fig)
+    # colour means an estimator in every figure: the three axes of the difference share
+    # one colour that is no estimator's, and differ by line style
+    from matplotlib.colors import to_hex
+    from mavkin.outlets.report.plots import COLORS
+
+    diff = [ln for ln in fig.axes[0].get_lines() if "ours minus autopilot" in ln.get_label()]
+    assert len(diff) == 3 and len({to_hex(ln.get_color()) for ln in diff}) == 1
+    assert to_hex(diff[0].get_color()) not in {c.lower() for c in COLORS.values()}
+    assert len({ln.get_linestyle() for ln in diff}) == 3
+    assert len(set(COLORS.values())) == len(COLORS)
 
 
 def test_the_scale_bar_is_a_round_length():

@@ -4,7 +4,8 @@
 
 (function () {
   const DEG = 180 / Math.PI;
-  const WINDOW_S = 60; // strip charts
+  const WINDOW_S = 60; // strip charts, unless another window is chosen (up to the 600 s ring)
+  const WINDOWS_S = [60, 120, 300, 600];
   const RATE_HZ = 20;
   const params = new URLSearchParams(location.search);
   const token = params.get("token");
@@ -16,12 +17,15 @@
     vehicles: [], sysid: params.get("vehicle") ? Number(params.get("vehicle")) : null,
     series: newSeries(), track: [], alerts: [], active: {}, status: null, state: null,
     online: true, thresholds: { roll: 5, pitch: 5, yaw: 15 }, dirty: true, replay: null,
+    windowS: WINDOW_S, frozen: null, // the charts' window; a copy of the series while paused
   };
   // what the tests (and curious users) can read: last frame, frame times, counts
-  const M = (window.mavkin = { last: null, frameTimes: [], frames: 0, reconnects: 0, outageFixes: 0 });
+  const M = (window.mavkin = { last: null, frameTimes: [], frames: 0, reconnects: 0, outageFixes: 0,
+    chart: () => ({ window: S.windowS, paused: S.frozen !== null,
+      span: S.series.t.length ? S.series.t[S.series.t.length - 1] - S.series.t[0] : 0 }) });
 
   function newSeries() {
-    return { t: [], own: [], ap: [], truth: [], err: [] };
+    return { t: [], own: [], ap: [], dcm: [], truth: [], err: [] };
   }
 
   // ------------------------------------------------------------------ API
@@ -67,19 +71,31 @@
     S.status = null;
     renderAlerts();
     try {
-      const h = await api(`/api/vehicles/${sysid}/history?seconds=${WINDOW_S}&hz=${RATE_HZ}`);
-      for (let i = 0; i < h.t.length; i++) {
-        push(h.t[i], [h.own_roll[i], h.own_pitch[i], h.own_yaw[i]],
-          h.ap_roll[i] === null ? null : [h.ap_roll[i], h.ap_pitch[i], h.ap_yaw[i]],
-          h.truth_roll[i] === null ? null : [h.truth_roll[i], h.truth_pitch[i], h.truth_yaw[i]],
-          h.err_roll_deg[i] === null ? null : [h.err_roll_deg[i], h.err_pitch_deg[i], h.err_yaw_deg[i]]);
-      }
-      S.track = h.track.map((p) => ({ t: p[0], gn: p[1], ge: p[2], pn: p[3], pe: p[4], sn: p[5], se: p[6], outage: p[7] }));
-      for (const a of h.alerts) onAlert(a);
+      await loadHistory(sysid, true);
     } catch (e) {
       /* a vehicle that has no history yet */
     }
     connect();
+    S.dirty = true;
+  }
+
+  // the charts' window from the history ring (at most RATE_HZ rows a second, 6,000 in
+  // all); with ``track``, the map's track and the alerts too
+  async function loadHistory(sysid, track) {
+    const hz = Math.min(RATE_HZ, 6000 / S.windowS);
+    const h = await api(`/api/vehicles/${sysid}/history?seconds=${S.windowS}&hz=${hz}`);
+    if (sysid !== S.sysid) return;
+    S.series = newSeries();
+    for (let i = 0; i < h.t.length; i++) {
+      push(h.t[i], [h.own_roll[i], h.own_pitch[i], h.own_yaw[i]],
+        h.ap_roll[i] === null ? null : [h.ap_roll[i], h.ap_pitch[i], h.ap_yaw[i]],
+        h.truth_roll[i] === null ? null : [h.truth_roll[i], h.truth_pitch[i], h.truth_yaw[i]],
+        h.err_roll_deg[i] === null ? null : [h.err_roll_deg[i], h.err_pitch_deg[i], h.err_yaw_deg[i]], null);
+    }
+    if (track) {
+      S.track = h.track.map((p) => ({ t: p[0], gn: p[1], ge: p[2], pn: p[3], pe: p[4], sn: p[5], se: p[6], outage: p[7] }));
+      for (const a of h.alerts) onAlert(a);
+    }
     S.dirty = true;
   }
 
@@ -155,11 +171,13 @@
       const ap = f.autopilot && Math.abs(f.autopilot.t - e.t) < 0.5 ? f.autopilot : null;
       const tr = f.truth && Math.abs(f.truth.t - e.t) < 0.5 ? f.truth : null;
       const er = f.error && Math.abs(f.error.t - e.t) < 0.5 ? f.error : null;
+      const dc = f.onboard_dcm && Math.abs(f.onboard_dcm.t - e.t) < 0.5 ? f.onboard_dcm : null;
       const last = S.series.t.length ? S.series.t[S.series.t.length - 1] : -Infinity;
       if (e.t < last - 1) S.series = newSeries(); // the boot clock went back: a reboot
       if (e.t > last) {
         push(e.t, [e.roll, e.pitch, e.yaw], ap && [ap.roll, ap.pitch, ap.yaw],
-          tr && [tr.roll, tr.pitch, tr.yaw], er && [er.roll_deg, er.pitch_deg, er.yaw_deg]);
+          tr && [tr.roll, tr.pitch, tr.yaw], er && [er.roll_deg, er.pitch_deg, er.yaw_deg],
+          dc && [dc.roll, dc.pitch, dc.yaw]);
       }
       if (S.replay) $("latency").textContent = "- (replay)";
       else if (e.t_host && f.sent_host) $("latency").textContent = Math.max(0, (f.sent_host - e.t_host) * 1000).toFixed(0);
@@ -172,12 +190,12 @@
     }
   }
 
-  function push(t, own, ap, truth, err) {
+  function push(t, own, ap, truth, err, dcm) {
     const s = S.series;
-    s.t.push(t); s.own.push(own); s.ap.push(ap); s.truth.push(truth); s.err.push(err);
-    while (s.t.length && s.t[0] < t - WINDOW_S) {
-      s.t.shift(); s.own.shift(); s.ap.shift(); s.truth.shift(); s.err.shift();
-    }
+    s.t.push(t); s.own.push(own); s.ap.push(ap); s.truth.push(truth); s.err.push(err); s.dcm.push(dcm);
+    let n = 0;
+    while (n < s.t.length && s.t[n] < t - S.windowS) n++;
+    if (n) for (const k of Object.keys(s)) s[k].splice(0, n);
   }
 
   function onStatus(f) {
@@ -218,7 +236,7 @@
   }
 
   // ------------------------------------------------------------ rendering
-  const { fmt, compass } = window.mavkinDraw; // numbers never "-0.0"; headings 0-360
+  const { fmt, headingText } = window.mavkinDraw; // never "-0.0"; headings 0 to 359.9
 
   function renderNumbers() {
     const f = S.state;
@@ -226,7 +244,7 @@
     const set = (prefix, a, scale) => {
       for (const ax of ["roll", "pitch", "yaw"]) {
         const v = a ? (a[ax] === undefined ? a[ax + "_deg"] : a[ax] * scale) : null;
-        $(`${prefix}-${ax}`).textContent = v === null ? "-" : fmt(ax === "yaw" ? compass(v) : v);
+        $(`${prefix}-${ax}`).textContent = v === null ? "-" : (ax === "yaw" ? headingText(v) : fmt(v));
       }
     };
     set("own", f.estimate, DEG);
@@ -330,7 +348,7 @@
   }
 
   function drawCharts() {
-    D.charts(S.series, S.alerts, S.thresholds);
+    D.charts(S.frozen || S.series, S.alerts, S.thresholds, S.windowS);
   }
 
   function drawMap() {
@@ -374,6 +392,20 @@
     action(`gps-outage?seconds=${s}`, "GPS-outage drill");
   });
   $("vehicle-select").addEventListener("change", (e) => select(Number(e.target.value)));
+  // the charts: a longer window from the history ring; paused, they hold what they show
+  $("chart-window").addEventListener("change", (e) => {
+    S.windowS = WINDOWS_S.includes(Number(e.target.value)) ? Number(e.target.value) : WINDOW_S;
+    if (S.sysid !== null) loadHistory(S.sysid, false).catch(() => {});
+    if (S.frozen) S.frozen = null;
+    $("chart-pause").textContent = "Pause charts";
+  });
+  $("chart-pause").addEventListener("click", () => {
+    const s = S.series;
+    S.frozen = S.frozen ? null : Object.fromEntries(Object.keys(s).map((k) => [k, s[k].slice()]));
+    $("chart-pause").textContent = S.frozen ? "Resume charts" : "Pause charts";
+    $("chart-pause").setAttribute("aria-pressed", String(S.frozen !== null));
+    S.dirty = true;
+  });
   // a seek in a replayed log has arrived: the charts and the map from the history there
   window.addEventListener("mavkin:seeked", () => { if (S.sysid !== null) select(S.sysid); });
   window.addEventListener("resize", () => (S.dirty = true));

@@ -13,6 +13,11 @@ window.mavkinDraw = (function () {
     return Number(s) === 0 ? (0).toFixed(d) : s;
   };
   const compass = (deg) => ((deg % 360) + 360) % 360; // 0-360, as a compass reads
+  // a heading as text, 0 to 359.9 (359.96 would round to "360.0": north is "0.0")
+  const headingText = (deg, d = 1) => {
+    const s = fmt(compass(deg), d);
+    return Number(s) >= 360 ? (0).toFixed(d) : s;
+  };
 
   function fit(canvas) {
     // draw at the displayed size times the pixel ratio, so lines stay sharp
@@ -153,7 +158,7 @@ window.mavkinDraw = (function () {
     if (ap) mark(ap.yaw * DEG, css("--ap"), false);
     mark(yaw, css("--own"), true);
     // the heading box: our heading as a compass reads it, 0-360
-    const text = fmt(compass(yaw), 0).padStart(3, "0") + "°";
+    const text = headingText(yaw, 0).padStart(3, "0") + "°";
     ctx.font = "bold 13px system-ui";
     const bw = ctx.measureText(text).width + 12;
     ctx.fillStyle = "#111820";
@@ -166,42 +171,50 @@ window.mavkinDraw = (function () {
     ctx.textAlign = "left";
   }
 
-  // a strip chart of the last WINDOW_S seconds: ``lines`` [{y, color, width, dash, wrap}]
-  // over times ``t``; opts: label, min (the smallest span), range, marks, spans (alerts)
+  // a strip chart of the last ``opts.window`` seconds (WINDOW_S unless given): ``lines``
+  // [{y, color, width, dash, wrap}] over times ``t``; opts: label, min (the smallest
+  // span), range (fixed, with its tick step), marks (dashed levels), spans (alerts)
   function chart(canvas, t, lines, opts) {
     const [ctx, w, h] = fit(canvas);
     ctx.clearRect(0, 0, w, h);
+    const win = opts.window || WINDOW_S;
     const left = 40;
     const now = t.length ? t[t.length - 1] : 0;
-    const x = (ti) => left + ((ti - (now - WINDOW_S)) / WINDOW_S) * (w - left - 4);
+    const x = (ti) => left + ((ti - (now - win)) / win) * (w - left - 4);
+    let first = 0; // the points in the window only, at most about one a pixel column
+    while (first < t.length && t[first] < now - win) first++;
+    const stride = Math.max(1, Math.floor((t.length - first) / Math.max(1, w - left)));
     let lo = Infinity;
     let hi = -Infinity;
-    for (const l of lines) for (const v of l.y) if (v !== null && v !== undefined) { lo = Math.min(lo, v); hi = Math.max(hi, v); }
+    for (const l of lines) for (let i = first; i < t.length; i++) { const v = l.y[i]; if (v !== null && v !== undefined) { lo = Math.min(lo, v); hi = Math.max(hi, v); } }
     for (const v of opts.marks || []) { lo = Math.min(lo, v); hi = Math.max(hi, v); }
-    if (opts.range) { lo = opts.range[0]; hi = opts.range[1]; }
     if (!Number.isFinite(lo)) { lo = -1; hi = 1; }
     if (hi - lo < opts.min) { const c = (hi + lo) / 2; lo = c - opts.min / 2; hi = c + opts.min / 2; }
-    const pad = (hi - lo) * 0.08;
-    lo -= pad; hi += pad;
-    const y = (v) => 4 + (1 - (v - lo) / (hi - lo)) * (h - 20);
+    if (opts.range) { lo = opts.range[0]; hi = opts.range[1]; } else { const pad = (hi - lo) * 0.08; lo -= pad; hi += pad; }
+    const top = 16;
+    const y = (v) => top + (1 - (v - lo) / (hi - lo)) * (h - top - 18);
     ctx.strokeStyle = "#2b3642";
     ctx.fillStyle = "#8b98a5";
     ctx.lineWidth = 1;
-    ctx.font = "10px system-ui";
-    const step = niceStep((hi - lo) / 4);
-    for (let v = Math.ceil(lo / step) * step; v <= hi; v += step) {
+    ctx.font = `12px system-ui`;
+    const step = opts.step || niceStep((hi - lo) / 4);
+    for (let v = Math.ceil(lo / step - 1e-9) * step; v <= hi + 1e-9; v += step) {
       ctx.beginPath(); ctx.moveTo(left, y(v)); ctx.lineTo(w, y(v)); ctx.stroke();
-      ctx.fillText(String(Math.round(v * 100) / 100), 2, y(v) + 3);
+      ctx.fillText(String(Math.round(v * 100) / 100), 2, y(v) + 4);
     }
-    for (let s = 0; s <= WINDOW_S; s += 10) ctx.fillText(`-${WINDOW_S - s}s`, left + (s / WINDOW_S) * (w - left - 30), h - 3);
+    let tick = win <= 60 ? 10 : win <= 120 ? 20 : win <= 300 ? 60 : 120;
+    while ((w - left) / (win / tick) < 56) tick *= 2; // a narrow chart: fewer labels
+    for (let s = 0; s <= win; s += tick) {
+      ctx.fillText(s === win ? "now" : `-${win - s} s`, left + (s / win) * (w - left - 36), h - 3);
+    }
     ctx.fillText(opts.label, left + 4, 12);
     // alerts, shaded from their start frame to their end frame (vehicle time)
     for (const a of opts.spans || []) {
       const t1 = a.t_end === null || a.t_end === undefined ? now : a.t_end;
-      if (a.t_start === null || a.t_start === undefined || t1 < now - WINDOW_S) continue;
+      if (a.t_start === null || a.t_start === undefined || t1 < now - win) continue;
       ctx.fillStyle = "rgba(255, 107, 107, 0.18)";
       const x0 = Math.max(left, x(a.t_start));
-      ctx.fillRect(x0, 4, Math.max(2, x(t1) - x0), h - 20);
+      ctx.fillRect(x0, top, Math.max(2, x(t1) - x0), h - top - 18);
     }
     for (const v of opts.marks || []) {
       ctx.strokeStyle = css("--bad");
@@ -211,12 +224,12 @@ window.mavkinDraw = (function () {
     }
     for (const l of lines) {
       ctx.strokeStyle = l.color;
-      ctx.lineWidth = l.width || 1.5;
-      ctx.setLineDash(l.dash || []);
+      ctx.lineWidth = (l.width || 1.5);
+      ctx.setLineDash((l.dash || []));
       ctx.beginPath();
       let pen = false;
       let prev = null;
-      for (let i = 0; i < t.length; i++) {
+      for (let i = first; i < t.length; i += stride) {
         const v = l.y[i];
         if (v === null || v === undefined || (l.wrap && prev !== null && Math.abs(v - prev) > 180)) {
           pen = false;
@@ -297,25 +310,34 @@ window.mavkinDraw = (function () {
     return outage;
   }
 
-  // the four strip charts: roll, pitch and yaw (truth, the autopilot's, ours) and our
-  // difference with the thresholds; ``series`` {t, own, ap, truth, err}, rad and deg
-  function charts(s, alerts, th) {
+  // the four strip charts: roll, pitch and yaw (truth, the autopilot's, its onboard
+  // DCM, ours; yaw 0-360) and our difference with the thresholds, the axes told apart by
+  // line style (each estimator keeps its one colour everywhere); ``series`` {t, own, ap,
+  // dcm, truth, err}, rad and deg; ``win`` the seconds shown
+  function charts(s, alerts, th, win) {
     const $ = (id) => document.getElementById(id);
-    const pick = (arr, i, scale = DEG) => arr.map((a) => (a ? a[i] * scale : null));
+    const yaw = (v) => compass(v);
+    const pick = (arr, i, ax) => arr.map((a) => (a ? (ax === "yaw" ? yaw(a[i] * DEG) : a[i] * DEG) : null));
     const axes = ["roll", "pitch", "yaw"];
     axes.forEach((ax, i) => {
+      const wrap = ax !== "pitch";
       chart($(`chart-${ax}`), s.t, [
-        { y: pick(s.truth, i), color: css("--truth"), dash: [2, 3], wrap: ax !== "pitch" },
-        { y: pick(s.ap, i), color: css("--ap"), dash: [6, 4], wrap: ax !== "pitch" },
-        { y: pick(s.own, i), color: css("--own"), width: 2, wrap: ax !== "pitch" },
-      ], { label: `${ax} (deg)`, min: 4, range: ax === "yaw" ? [-180, 180] : null,
+        { y: pick(s.truth, i, ax), color: css("--truth"), dash: [2, 3], wrap },
+        { y: pick(s.dcm, i, ax), color: css("--dcm"), dash: [1, 3], wrap },
+        { y: pick(s.ap, i, ax), color: css("--ap"), dash: [6, 4], wrap },
+        { y: pick(s.own, i, ax), color: css("--own"), width: 2, wrap },
+      ], { label: `${ax} (deg${ax === "yaw" ? ", 0-360" : ""})`, min: 4, window: win,
+        range: ax === "yaw" ? [0, 360] : null, step: ax === "yaw" ? 90 : null,
         spans: alerts.filter((a) => a.axis === ax) });
     });
     const marks = [];
     for (const v of [th.roll, th.pitch]) marks.push(v, -v);
-    const errs = axes.map((ax, i) => ({ y: s.err.map((e) => (e ? e[i] : null)), color: css(`--${ax}`) }));
-    chart($("chart-err"), s.t, errs, { label: "ours minus autopilot (deg)", min: 2, marks, spans: alerts });
+    const styles = { roll: [], pitch: [6, 4], yaw: [1.5, 3] };
+    const errs = axes.map((ax, i) => ({ y: s.err.map((e) => (e ? e[i] : null)), color: css("--diff"),
+      dash: styles[ax], width: ax === "roll" ? 1.5 : 2 }));
+    chart($("chart-err"), s.t, errs, { label: "ours minus autopilot (deg)", min: 2, marks,
+      spans: alerts, window: win });
   }
 
-  return { fit, horizon, heading, chart, charts, map, niceStep, fmt, compass };
+  return { fit, horizon, heading, chart, charts, map, niceStep, fmt, compass, headingText };
 })();

@@ -11,6 +11,9 @@ import re
 COLORS = {"ours": "#1f5fbf", "autopilot": "#c0392b", "onboard DCM": "#2e8b57", "truth": "#222222"}
 STYLES = {"ours": "-", "autopilot": "--", "onboard DCM": ":", "truth": "-"}
 WIDTHS = {"ours": 1.3, "autopilot": 1.1, "onboard DCM": 1.3, "truth": 0.8}
+# ours minus the autopilot, per axis (no estimator's colour: it is the two's difference)
+DIFF_COLOR = "#333333"
+AXIS_STYLES = {"roll": "-", "pitch": "--", "yaw": "-."}
 ALERT_COLOR = "#e67e22"
 SETTLED_COLOR = "#e8eef7"
 MAX_POINTS = 1500  # decimation buckets per line
@@ -203,11 +206,11 @@ def error_figure(t, errors, thresholds, spans, alerts, messages, truth_lines=Non
     )
     ax = axes[0][0]
     _settled(ax, spans)
-    for i, (axis, color) in enumerate(
-        zip(("roll", "pitch", "yaw"), ("#1f5fbf", "#c0392b", "#7d3c98"), strict=True)
-    ):
+    # the axes told apart by line style: colour means an estimator in every figure
+    for i, axis in enumerate(("roll", "pitch", "yaw")):
         x, y = decimate_minmax(t, [None if e is None else e[i] for e in errors])
-        ax.plot(x, _nan(y), color=color, lw=1.0, label=f"{axis}: ours minus autopilot")
+        ax.plot(x, _nan(y), AXIS_STYLES[axis], color=DIFF_COLOR, lw=1.0,
+                label=f"{axis}: ours minus autopilot")  # fmt: skip
     for thr, ls in ((thresholds.get("roll"), "--"), (thresholds.get("yaw"), ":")):
         if thr:
             ax.axhline(thr, color="#888888", lw=0.8, ls=ls)
