@@ -18,7 +18,7 @@ FLAGS = [
 class Page:
     """A page with its console errors collected."""
 
-    def __init__(self, browser, url, width=1280, height=900):
+    def __init__(self, browser, url, width=1366, height=900):
         self.errors = []
         self.ctx = browser.new_context(viewport={"width": width, "height": height})
         self.page = self.ctx.new_page()

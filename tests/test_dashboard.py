@@ -65,10 +65,12 @@ def test_the_dashboard_shows_live_numbers_that_match_the_api(browser, service):
         p.close()
 
 
-def test_the_flight_card_says_what_the_api_and_the_simulator_say(browser, service):
+@pytest.mark.parametrize("width", [1366, 390])
+def test_the_flight_card_says_what_the_api_and_the_simulator_say(browser, service, width):
     """The simulator is an armed copter in GUIDED (custom mode 4) on a 12.0 V battery
-    drawing 5 A at 80 %: the card says so, and its altitude is the API's."""
-    p = Page(browser, service.url + "/")
+    drawing 5 A at 80 %: the card says so, and its altitude is the API's, on a laptop
+    and on a phone."""
+    p = Page(browser, service.url + "/", width=width, height=900)
     try:
         p.wait("[...document.querySelectorAll('#flight dt')].some((d) => d.textContent === 'battery')",
                what="the flight card with the battery")  # fmt: skip
@@ -389,3 +391,73 @@ def test_the_fleet_page_shows_twenty_vehicles_and_opens_each(browser):
     finally:
         sim.terminate()
         sim.wait(10)
+
+
+def _png(path, rgb, size=256):
+    """A solid-colour PNG tile (written by hand: zlib and the chunk layout)."""
+    import struct
+    import zlib
+
+    def chunk(kind, data):
+        return (
+            struct.pack(">I", len(data)) + kind + data + struct.pack(">I", zlib.crc32(kind + data))
+        )
+
+    raw = b"".join(b"\x00" + bytes(rgb) * size for _ in range(size))
+    ihdr = struct.pack(">IIBBBBB", size, size, 8, 2, 0, 0, 0)
+    path.write_bytes(b"\x89PNG\r\n\x1a\n" + chunk(b"IHDR", ihdr) + chunk(b"IDAT", zlib.compress(raw))
+                     + chunk(b"IEND", b""))  # fmt: skip
+
+
+def test_the_map_has_a_grid_and_draws_the_users_own_tiles(browser, tmp_path):
+    """With --tiles DIR (Z/X/Y.png, here solid magenta squares around the simulator's
+    home at every zoom), the map draws them under the track, with latitude and longitude
+    lines; a missing tile or a path out of the folder is a 404; a --tiles that is not a
+    folder is refused in words."""
+    import math
+    import subprocess
+    import sys
+
+    bad = subprocess.run([sys.executable, "-m", "mavkin", "run", "sim", "--no-zenoh", "--tiles",
+                          str(tmp_path / "none")], capture_output=True, text=True, timeout=60)  # fmt: skip
+    assert bad.returncode != 0 and "is not a folder" in bad.stderr, bad.stderr
+    tiles = tmp_path / "tiles"
+    tiles.mkdir()
+    with Mavkin("run", "sim", "--no-zenoh", "--tiles", str(tiles)) as m:
+        m.wait_up()
+        assert httpx.get(m.url + "/api/health").json()["tiles"] is True
+        deadline = time.monotonic() + 20
+        gps = None
+        while gps is None:
+            assert time.monotonic() < deadline, "no GPS fix from the simulator"
+            gps = (httpx.get(m.url + "/api/vehicles/1/state").json() or {}).get("gps")
+            time.sleep(0.1) if gps is None else None
+        lat, lon = gps["lat"], gps["lon"]
+        for z in range(14, 23):
+            n = 2**z
+            x = int((lon + 180) / 360 * n)
+            y = int((1 - math.asinh(math.tan(math.radians(lat))) / math.pi) / 2 * n)
+            for dx in range(-3, 4):
+                for dy in range(-3, 4):
+                    (tiles / str(z) / str(x + dx)).mkdir(parents=True, exist_ok=True)
+                    _png(tiles / str(z) / str(x + dx) / f"{y + dy}.png", (255, 0, 255))
+        assert httpx.get(m.url + "/tiles/3/1/2.png").status_code == 404
+        assert httpx.get(m.url + "/tiles/..%2f..%2fetc/passwd").status_code == 404
+        p = Page(browser, m.url + "/")
+        try:
+            p.wait("document.getElementById('map').dataset.zoom", what="the map's tiles")
+            magenta = (
+                "(() => { const c = document.getElementById('map');"
+                " const d = c.getContext('2d').getImageData(0, 0, c.width, c.height).data;"
+                " let k = 0; for (let i = 0; i < d.length; i += 4)"
+                " if (d[i] === 255 && d[i + 1] === 0 && d[i + 2] === 255) k++; return k; })()"
+            )
+            p.wait(f"{magenta} > 5000", what="the tiles drawn")
+            lat_lines, lon_lines = map(
+                int, p.js("document.getElementById('map').dataset.grid").split(",")
+            )
+            assert lat_lines >= 2 and lon_lines >= 2, (lat_lines, lon_lines)
+            p.shot("dashboard-map-tiles.png")
+            assert not p.errors, p.errors
+        finally:
+            p.close()

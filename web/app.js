@@ -18,6 +18,7 @@
     series: newSeries(), track: [], alerts: [], active: {}, status: null, state: null,
     online: true, thresholds: { roll: 5, pitch: 5, yaw: 15 }, dirty: true, replay: null,
     windowS: WINDOW_S, frozen: null, // the charts' window; a copy of the series while paused
+    home: null, tiles: false, // the map: home's latitude and longitude; tiles served (--tiles)
   };
   // what the tests (and curious users) can read: last frame, frame times, counts
   const M = (window.mavkin = { last: null, frameTimes: [], frames: 0, reconnects: 0, outageFixes: 0,
@@ -69,6 +70,7 @@
     S.alerts = [];
     S.active = {};
     S.status = null;
+    S.home = null;
     renderAlerts();
     try {
       await loadHistory(sysid, true);
@@ -182,6 +184,7 @@
       if (S.replay) $("latency").textContent = "- (replay)";
       else if (e.t_host && f.sent_host) $("latency").textContent = Math.max(0, (f.sent_host - e.t_host) * 1000).toFixed(0);
     }
+    if (!S.home && f.gps && f.gps.ned) S.home = D.homeOf(f.gps); // for the map's grid
     const p = f.position;
     if (p && f.gps && (!S.track.length || S.track[S.track.length - 1].t !== p.t)) {
       S.track.push({ t: p.t, gn: f.gps.ned[0], ge: f.gps.ned[1], pn: p.planar[0], pe: p.planar[1],
@@ -352,7 +355,8 @@
   }
 
   function drawMap() {
-    M.outageFixes = D.map($("map"), S.track);
+    M.outageFixes = D.map($("map"), S.track, { home: S.home, tiles: S.tiles,
+      onTile: () => (S.dirty = true) });
   }
 
   function frame() {
@@ -411,6 +415,7 @@
   window.addEventListener("resize", () => (S.dirty = true));
 
   if (token) $("fleet-link").href = "/fleet?" + new URLSearchParams({ token });
+  api("/api/health").then((h) => { S.tiles = !!h.tiles; S.dirty = true; }).catch(() => {});
   const wanted = S.sysid; // ?vehicle=N (a fleet card's link): that vehicle at once
   refreshVehicles().then(() => {
     if (wanted !== null) select(wanted);

@@ -322,7 +322,7 @@ def cmd_run(args) -> int:
 
     opts = RunOptions(
         source=args.source, http=args.http, token=args.token or None, insecure=args.insecure,
-        cors=list(args.cors), allow_hosts=list(args.allow_host), ws_compression=args.ws_compression, web_process=args.web_process, speed=args.speed, record=args.record, duration=args.duration,
+        cors=list(args.cors), allow_hosts=list(args.allow_host), ws_compression=args.ws_compression, web_process=args.web_process, tiles=args.tiles, speed=args.speed, record=args.record, duration=args.duration,
         gcs_sysid=args.gcs_sysid, stream_rate=args.stream_rate, status_every=args.status_every,
         out=list(args.out), passive=args.passive, max_vehicles=args.max_vehicles,
         forget_after_s=args.forget_after,

@@ -363,6 +363,12 @@ def add_web_options(p: argparse.ArgumentParser) -> None:
         "updates (a second core; default: one process)",
     )
     g.add_argument(
+        "--tiles",
+        metavar="DIR",
+        help="map tiles for the dead-reckoning map from this folder, as any tile downloader "
+        "writes them (DIR/Z/X/Y.png, web-Mercator); nothing is ever fetched from the internet",
+    )
+    g.add_argument(
         "--cors",
         action="append",
         default=[],

@@ -10,6 +10,7 @@ from __future__ import annotations
 
 import asyncio
 import contextlib
+import os
 import signal
 import socket
 import sys
@@ -42,6 +43,7 @@ class RunOptions:
     allow_hosts: list[str] = field(default_factory=list)  # --allow-host: Host names besides --http
     ws_compression: bool = True  # per-message deflate on the websocket
     web_process: bool = False  # the web outlet in a child process (mavkin.outlets.web.process)
+    tiles: str | None = None  # --tiles: a folder of map tiles, Z/X/Y.png
     speed: float = 1.0
     record: str | None = None
     duration: float | None = None
@@ -137,6 +139,11 @@ async def run_service(opts: RunOptions) -> int:
     """Run until the source ends (then keep serving) or SIGINT/SIGTERM; returns the exit code."""
 
     check_http(opts)
+    if opts.tiles is not None and not os.path.isdir(opts.tiles):
+        raise SourceError(
+            f"--tiles {opts.tiles!r} is not a folder: give the folder that holds the map "
+            "tiles as Z/X/Y.png"
+        )
     viewer = opts.source == "zenoh"
     if viewer and not opts.zenoh.enabled:
         raise SourceError("'mavkin run zenoh' takes its vehicles from zenoh: drop --no-zenoh")
@@ -255,6 +262,7 @@ async def run_service(opts: RunOptions) -> int:
             source=name, token=opts.token, cors=list(opts.cors),
             ws_compression=opts.ws_compression, actions=actions is not None,
             hosts=allowed_hosts(opts.http[0], opts.allow_hosts), replay=replay,
+            tiles=opts.tiles,
         )  # fmt: skip
         web_proc = WebProcess(store, sock, config, actions=actions, health=health, say=_say)
         try:
@@ -265,7 +273,7 @@ async def run_service(opts: RunOptions) -> int:
     else:
         ctx = WebContext(
             store=store, source=name, actions=actions, health=health, token=opts.token,
-            replay=replay,
+            replay=replay, tiles=opts.tiles,
         )  # fmt: skip
         app = create_app(ctx, cors=opts.cors, hosts=allowed_hosts(opts.http[0], opts.allow_hosts))
         server = web_server(app, ws_compression=opts.ws_compression)

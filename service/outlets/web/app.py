@@ -69,6 +69,8 @@ def create_app(ctx: WebContext, cors: list[str] | None = None, hosts: frozenset 
     app.add_middleware(BrowserRules, hosts=hosts, origins=cors)  # outermost: first to see
     # StaticFiles resolves every path inside WEB_DIR: nothing outside it is served
     app.mount("/static", StaticFiles(directory=WEB_DIR), name="static")
+    if ctx.tiles is not None:  # the user's own map tiles, nothing outside their folder
+        app.mount("/tiles", StaticFiles(directory=ctx.tiles), name="tiles")
 
     @app.get("/", include_in_schema=False)
     async def index() -> FileResponse:

@@ -35,6 +35,7 @@ class WebConfig:
     actions: bool = True  # whether the ingest process takes the dashboard's actions
     hosts: frozenset | None = None  # the Host names allowed (security.allowed_hosts)
     replay: dict | None = None  # WebContext.replay
+    tiles: str | None = None  # WebContext.tiles
 
 
 class ParentLink:
@@ -161,6 +162,7 @@ async def _serve(down, up, sock: socket.socket, config: WebConfig) -> None:
     ctx = WebContext(
         store=store, source=config.source, actions=link if config.actions else None,
         health=link.health, token=config.token, started=config.started, replay=config.replay,
+        tiles=config.tiles,
     )  # fmt: skip
     app = create_app(ctx, cors=config.cors, hosts=config.hosts)
     server = web_server(app, ws_compression=config.ws_compression)

@@ -48,3 +48,4 @@ class WebContext:
     # a log replayed: {"speed": X} (0: as fast as it reads). Its host times are the log's
     # wall clock, not now: no age or delay against this machine's clock means anything
     replay: dict | None = None
+    tiles: str | None = None  # --tiles: a folder of map tiles (Z/X/Y.png), served at /tiles

@@ -385,6 +385,7 @@ class Health(BaseModel):
         "coalesced ticks, and how old these counts are (health_age_s)",
     )
     websocket_clients: int = 0
+    tiles: bool = Field(False, description="map tiles are served at /tiles/Z/X/Y.png (--tiles)")
     requests_refused: dict = Field({}, description="HTTP requests refused (429) by client")
 
 

@@ -29,5 +29,6 @@ async def health(request: Request) -> Health:
         recording=extra.get("recording"),
         replay=extra.get("replay", ctx.replay),
         websocket_clients=ctx.ws_clients,
+        tiles=ctx.tiles is not None,
         requests_refused=dict(ctx.requests_refused),
     )
