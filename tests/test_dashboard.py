@@ -1,6 +1,8 @@
 """The dashboard in a real headless Chromium (Debian's, driven by Playwright) against a real
 service. Screenshots go to .artifacts/ (not committed)."""
 
+import json
+import os
 import statistics
 import time
 
@@ -91,14 +93,32 @@ def test_the_flight_card_says_what_the_api_and_the_simulator_say(browser, servic
 
 def test_each_canvas_keeps_its_css_size_while_it_draws(browser, service):
     """The drawing size follows the displayed size; the displayed size must not follow
-    the drawing size back (a loop that once grew the heading tape into a square)."""
+    the drawing size back (a loop that once grew the heading tape into a square): every
+    canvas's size, read every 0.1 s over 3 s of drawing (60 s with MAVKIN_SOAK=1), never
+    changes."""
+    seconds = 60 if os.environ.get("MAVKIN_SOAK") == "1" else 3
     p = Page(browser, service.url + "/")
     try:
         p.wait("window.mavkin.frames > 5", what="frames")
         size = "[...document.querySelectorAll('canvas')].map((c) => [c.id, c.clientWidth, c.clientHeight])"
         first = p.js(size)
+        # sampled by the page itself, so that no change between two reads goes unseen
+        p.js(f"window.sizes = new Set(); window.sizer = setInterval(() => "
+             f"window.sizes.add(JSON.stringify({size})), 100)")  # fmt: skip
         t0 = p.js("window.mavkin.last.t")
-        p.wait(f"window.mavkin.last.t > {t0} + 3", timeout=30.0, what="3 s of drawing")
+        p.wait(f"window.mavkin.last.t > {t0} + {seconds}", timeout=seconds + 30.0,
+               what=f"{seconds} s of drawing")  # fmt: skip
+        p.js("clearInterval(window.sizer)")
+        assert p.js("[...window.sizes]") == [json.dumps(first, separators=(",", ":"))]
+        assert p.js(size) == first
+        # drawn while hidden (no layout: no width), then shown again: each canvas takes
+        # its CSS size back, not the size it was drawn at meanwhile
+        for display in ("none", ""):
+            p.js(
+                f"document.querySelectorAll('.card').forEach((c) => (c.style.display = '{display}'))"
+            )
+            n = p.js("window.mavkin.frames")
+            p.wait(f"window.mavkin.frames > {n} + 5", what="frames drawn")
         assert p.js(size) == first
         heading = dict((c[0], c[1:]) for c in first)["heading"]
         assert heading[1] < heading[0] / 4  # a tape, not a square

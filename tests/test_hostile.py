@@ -2,6 +2,7 @@
 
 import contextlib
 import json
+import os
 import socket
 import subprocess
 import sys
@@ -301,11 +302,16 @@ def _vehicle_and_mavkin(*args: str):
 
 # the bound docs/reliability.md and the README state for the default --max-vehicles (32)
 MEMORY_BOUND_MB = 400
+# MAVKIN_SOAK=1: the long forms (every flood 20 s, the made-up vehicles 60 s); the suite
+# runs shorter ones, whose steady state is the same (a receive buffer fills in well under
+# a second, and 32 pipelines are the most there can be from the first second on)
+SOAK = os.environ.get("MAVKIN_SOAK") == "1"
+MADE_UP_S = 60.0 if SOAK else 10.0
 
 
 def test_made_up_system_ids_cannot_grow_the_service_past_its_stated_bound():
     """A sender making up system ids 2-255 (a heartbeat and an IMU sample each, over and
-    over, for 10 s) beside a simulated vehicle 1: mavkin follows at most --max-vehicles (the
+    over, for 10 s; 60 s with MAVKIN_SOAK=1) beside a simulated vehicle 1: mavkin follows at most --max-vehicles (the
     default, 32), counts the rest's events as refused, stays under its stated memory bound,
     and vehicle 1's estimate never goes stale; once the sender stops, the made-up vehicles
     are forgotten (--forget-after) and their slots free for a new vehicle."""
@@ -322,7 +328,7 @@ def test_made_up_system_ids_cannot_grow_the_service_past_its_stated_bound():
     try:
         with _vehicle_and_mavkin("--forget-after", "3") as (mk, port):
             stale, rss = 0.0, []
-            end = time.monotonic() + 10.0
+            end = time.monotonic() + MADE_UP_S
             k = 0
             while time.monotonic() < end:
                 for m in mavs:  # 254 made-up vehicles, a heartbeat and a sample each
@@ -346,7 +352,7 @@ def test_made_up_system_ids_cannot_grow_the_service_past_its_stated_bound():
             fresh = time.time() - mk.api("/api/vehicles/1/state")["estimate"]["t_host"]
     finally:
         flood.close()
-    print(f"\n254 made-up vehicles for 10 s: RSS {rss[0]:.0f} -> {max(rss):.0f} MB (bound "
+    print(f"\n254 made-up vehicles for {MADE_UP_S:g} s: RSS {rss[0]:.0f} -> {max(rss):.0f} MB (bound "
           f"{MEMORY_BOUND_MB} MB), worst staleness {stale:.2f} s")  # fmt: skip
     assert len(followed) == 32 and 1 in followed
     refused = health["ingest"]["vehicles_refused"]
@@ -360,8 +366,10 @@ def test_made_up_system_ids_cannot_grow_the_service_past_its_stated_bound():
 
 
 # each kind of flood, s: valid frames of another sysid, which cost a pipeline, the full
-# 20 s; bytes that never make a frame, whose cost is the framer's alone, 8 s each
-FLOOD_S = {"random bytes": 8.0, "0xFD": 8.0, "frames of sysid 77": 20.0}
+# 20 s; bytes that never make a frame, whose cost is the framer's alone, 8 s each (20 s
+# with MAVKIN_SOAK=1)
+FLOOD_S = {"random bytes": 20.0 if SOAK else 8.0, "0xFD": 20.0 if SOAK else 8.0,
+           "frames of sysid 77": 20.0}  # fmt: skip
 
 
 def _floods():

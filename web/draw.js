@@ -203,7 +203,7 @@ window.mavkinDraw = (function () {
       ctx.fillText(String(Math.round(v * 100) / 100), 2, y(v) + 4);
     }
     let tick = win <= 60 ? 10 : win <= 120 ? 20 : win <= 300 ? 60 : 120;
-    while ((w - left) / (win / tick) < 56) tick *= 2; // a narrow chart: fewer labels
+    while (tick < win && (w - left) / (win / tick) < 56) tick *= 2; // narrow: fewer labels
     for (let s = 0; s <= win; s += tick) {
       ctx.fillText(s === win ? "now" : `-${win - s} s`, left + (s / win) * (w - left - 36), h - 3);
     }
