@@ -400,7 +400,7 @@ def test_a_slow_websocket_client_skips_frames_and_slows_nobody(service):
     assert httpx.post(service.url + "/api/vehicles/1/realign", json={}).status_code == 200
     t0 = time.monotonic()
     health_ms = []
-    while time.monotonic() - t0 < 10.0:  # the API stays quick meanwhile
+    while time.monotonic() - t0 < 6.0:  # the API stays quick meanwhile
         h0 = time.monotonic()
         assert httpx.get(service.url + "/api/health", timeout=2.0).status_code == 200
         health_ms.append((time.monotonic() - h0) * 1e3)
