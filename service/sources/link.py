@@ -8,12 +8,10 @@
   MAV_CMD_SET_MESSAGE_INTERVAL, one command at a time; if a command is refused
   or not acknowledged within ``ack_timeout`` it falls back to
   REQUEST_DATA_STREAM for the whole set.
-- A link comes up at a vehicle's first heartbeat and is lost when nothing of its system
-  id has been heard for ``link_timeout`` (3 s), reported as a LinkStatus event, for each
-  vehicle on the link by its own frames. Any frame counts, as in QGroundControl
-  (``VehicleLinkManager::mavlinkMessageReceived``): at 1 Hz, three heartbeats in a row
-  lost to a congested link or a full receive buffer would report a vehicle lost whose
-  50 Hz IMU still arrives. The TCP client reconnects by itself.
+- A vehicle is up from its first heartbeat and lost (a LinkStatus event) when no frame
+  of its system id came for ``link_timeout`` (3 s). Any frame counts, as in
+  QGroundControl: three 1 Hz heartbeats lost in a row to a full receive buffer are not
+  a lost vehicle whose 50 Hz IMU still comes. The TCP client reconnects by itself.
 - With ``out`` endpoints, forwards every byte both ways (:mod:`mavkin.sources.forward`).
 
 All link I/O happens in the reader thread that runs :meth:`chunks`; the
@@ -120,8 +118,7 @@ class LinkSource(Source):
         self.target: tuple[int, int] | None = None
         self.autopilot: int | None = None  # MAV_AUTOPILOT of the target's heartbeat
         self.last_vehicle_heartbeat = 0.0
-        # system id -> when ingestion last had a frame of it (time.monotonic), written by
-        # the ingestion loop (heard()), read here
+        # system id -> time.monotonic() of its last frame, from the ingestion loop (heard())
         self._heard: dict[int, float] = {}
         self.link_up = False
         self.others = OtherVehicles(self.name, link_timeout)
@@ -332,17 +329,8 @@ class LinkSource(Source):
                     > self.link_timeout
                 ):
                     self.link_up = False
-                    sysid, compid = self.target
-                    out.append(
-                        LinkStatus(
-                            sysid,
-                            compid,
-                            0.0,
-                            time.time(),
-                            "lost",
-                            f"nothing heard for {self.link_timeout:g} s",
-                        )
-                    )
+                    out.append(LinkStatus(*self.target, 0.0, time.time(), "lost",
+                                          f"nothing heard for {self.link_timeout:g} s"))  # fmt: skip
                 st = getattr(t, "status", "up")
                 if st != status:
                     if st == "up" and self.target is not None:

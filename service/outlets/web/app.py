@@ -13,9 +13,9 @@ from fastapi.responses import FileResponse
 from fastapi.staticfiles import StaticFiles
 from fastapi_offline import FastAPIOffline
 from mavkin import __version__
+from mavkin.outlets.web.answers import problems
 from mavkin.outlets.web.context import WebContext
 from mavkin.outlets.web.limits import ClientLimit
-from mavkin.outlets.web.models import problems
 from mavkin.outlets.web.routes import actions, health, replay, vehicles, ws
 from mavkin.outlets.web.security import BrowserRules, require_token
 

@@ -3,8 +3,9 @@
 from __future__ import annotations
 
 from fastapi import APIRouter, Body, HTTPException, Query, Request
+from mavkin.outlets.web.answers import POST_REFUSALS, ActionResult, problems
 from mavkin.outlets.web.context import ActionError, WebContext
-from mavkin.outlets.web.models import ActionResult, SysId, problems
+from mavkin.outlets.web.models import SysId
 from mavkin.outlets.web.routes.vehicles import view_of
 
 router = APIRouter()
@@ -14,9 +15,7 @@ NO_BODY = Body(..., description="{} (the parameters are in the query)")
 FAILURES = problems(
     c404="no vehicle with this sysid",
     c409="this service only views vehicles (mavkin run zenoh without an ingest node's actions)",
-    c403="a page of another site (its Origin) may not act here",
-    c415="not sent as Content-Type: application/json",
-    c421="the Host header is not this service's (see --allow-host)",
+    **POST_REFUSALS,
     c422="a bad parameter",
     c502="the ingest node refused or failed (mavkin run zenoh)",
     c504="no ingest node answered in time (mavkin run zenoh)",

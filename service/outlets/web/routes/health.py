@@ -6,8 +6,8 @@ import time
 
 from fastapi import APIRouter, Request
 from mavkin import __version__
+from mavkin.outlets.web.answers import Health
 from mavkin.outlets.web.context import WebContext
-from mavkin.outlets.web.models import Health
 
 router = APIRouter()
 

@@ -5,16 +5,14 @@ from __future__ import annotations
 from typing import Literal
 
 from fastapi import APIRouter, HTTPException, Query, Request
+from mavkin.outlets.web.answers import POST_REFUSALS, ReplayState, problems
 from mavkin.outlets.web.context import ActionError, WebContext
-from mavkin.outlets.web.models import ReplayState, problems
 from mavkin.outlets.web.routes.actions import NO_BODY
 
 router = APIRouter()
 FAILURES = problems(
     c409="not a replay (a live link, the simulator, or a viewer of zenoh)",
-    c403="a page of another site (its Origin) may not act here",
-    c415="not sent as Content-Type: application/json",
-    c421="the Host header is not this service's (see --allow-host)",
+    **POST_REFUSALS,
     c422="a bad command or value",
 )
 

@@ -11,6 +11,7 @@ import time
 import numpy as np
 from fastapi import APIRouter, HTTPException, Query, Request
 from fastapi.responses import Response
+from mavkin.outlets.web.answers import problems
 from mavkin.outlets.web.context import WebContext
 from mavkin.outlets.web.models import (
     AutopilotMessage,
@@ -20,7 +21,6 @@ from mavkin.outlets.web.models import (
     SysId,
     VehicleState,
     VehicleSummary,
-    problems,
 )
 from mavkin.vehicle.updates import to_json_bytes
 from mavkin.view.store import COLUMNS, HISTORY_S, VehicleView, history_window, rows_in, track_window
