@@ -6,18 +6,20 @@ what the loop took from the reader thread, not by what the thread read ahead. Se
 forward runs the log as fast as it reads up to the position sought, every sample
 through the pipelines as in a plain replay; seeking back starts the log again
 (the vehicles' state is dropped, :meth:`mavkin.session.Session.rewind`) and runs to
-the position the same way. A position, not a vehicle time, is what is sought: a log's
-clock starts again at each reboot.
+the position the same way. A seek goes to a position (unambiguous) or to a vehicle
+time (the first time the log's clock reaches it: the clock starts again at each
+reboot).
 """
 
 from __future__ import annotations
 
 import asyncio
+import math
 from collections import deque
 from typing import Any
 
 MAX_SPEED = 100.0  # x real time; 0 is "as fast as it reads"
-COMMANDS = ("pause", "resume", "speed", "seek")
+COMMANDS = ("pause", "resume", "speed", "seek", "seek_t")
 
 
 class ReplayError(ValueError):
@@ -35,6 +37,7 @@ class ReplayControl:
         self.position = 0.0  # fraction of the log through the pipelines
         self.t: float | None = None  # vehicle time of the latest event, s
         self.target: float | None = None  # a position being sought
+        self.target_t: float | None = None  # a vehicle time being sought, s
         self.rewinds = 0
         self.ended = False
         self.error: str | None = None  # why the log could not be read again, if it could not
@@ -48,8 +51,9 @@ class ReplayControl:
 
     def command(self, name: str, value: float | None = None) -> dict[str, Any]:
         """Do ``name`` (pause, resume, speed with ``value`` x real time, 0 for as fast as
-        it reads; seek to ``value``, a fraction of the log 0-1; state: nothing); the new
-        state."""
+        it reads; seek to ``value``, a fraction of the log 0-1; seek_t to ``value``, a
+        vehicle time, s: the first time the log's clock reaches it, reboots and all;
+        state: nothing); the new state."""
         if name == "state":
             return self.report()
         if name == "pause":
@@ -70,6 +74,15 @@ class ReplayControl:
                 self.halt.set()  # the pump stops; the log starts again
             elif not self.ended:  # (past the end of a log that ended: nothing to run)
                 self.target = float(value)
+        elif name == "seek_t":
+            if value is None or not math.isfinite(value) or value < 0:
+                raise ReplayError(f"seek takes t, a vehicle time in s (0 or more), got {value!r}")
+            if self.t is not None and value < self.t:
+                self.ended = False
+                self.target_t = float(value)
+                self.halt.set()
+            elif not self.ended:
+                self.target_t = float(value)
         else:
             raise ReplayError(f"no replay command {name!r}: one of {', '.join(COMMANDS)}")
         self._changed.set()
@@ -78,10 +91,11 @@ class ReplayControl:
     def report(self) -> dict[str, Any]:
         """``speed``, ``paused``, ``position`` (0-1), ``t`` (vehicle time, s), ``seeking``
         (the position sought, or None), ``rewinds`` (times the log started again),
-        ``ended``, ``error`` (why a seek back could not read the log again)."""
+        ``seeking_t`` (the vehicle time sought, or None), ``ended``, ``error`` (why a seek back could not read the log again)."""
         return {
             "speed": self.speed, "paused": self.paused, "position": round(self.position, 4),
             "t": None if self.t is None else round(self.t, 3), "seeking": self.target,
+            "seeking_t": self.target_t,
             "rewinds": self.rewinds, "ended": self.ended, "error": self.error,
         }  # fmt: skip
 
@@ -90,7 +104,7 @@ class ReplayControl:
     def end(self) -> None:
         """The log has been read to its end (the last state stays served)."""
         self.ended = True
-        self.target = None
+        self.target = self.target_t = None
         self.position = 1.0
 
     async def wait_rewind(self, stop: asyncio.Event) -> bool:
@@ -137,17 +151,25 @@ class ReplayControl:
             marks.popleft()
         (n0, f0), nxt = marks[0], (marks[1] if len(marks) > 1 else None)
         self.position = f0 if nxt is None else f0 + (n - n0) / (nxt[0] - n0) * (nxt[1] - f0)
-        if self.target is not None and self.position >= self.target and not self.halt.is_set():
-            self.target = None  # there (not past it, before a seek back): paced again
+        if self.halt.is_set():
+            return  # (a seek back waits for the log to start again: this is not there)
+        if self.target is not None and self.position >= self.target:
+            self.target = None  # there: paced again
+        if self.target_t is not None and t is not None and t >= self.target_t:
+            self.target_t = None
 
     @property
     def pace(self) -> float:
         """The speed the pacer keeps now: 0 while seeking."""
-        return 0.0 if self.target is not None else self.speed
+        return 0.0 if self.seeking else self.speed
+
+    @property
+    def seeking(self) -> bool:
+        return self.target is not None or self.target_t is not None
 
     async def hold(self, stop: asyncio.Future | None) -> None:
         """While paused (and not seeking): wait for a command, ``stop`` or a rewind."""
-        while self.paused and self.target is None and not self.halt.is_set():
+        while self.paused and not self.seeking and not self.halt.is_set():
             if stop is not None and stop.done():
                 return
             self._changed.clear()

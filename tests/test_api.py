@@ -535,6 +535,6 @@ def test_the_replay_controls_are_for_a_log(http):
     (whatever the command), and health's replay is null."""
     got = http.get("/api/replay")
     assert got.status_code == 409 and "not a replay" in got.json()["detail"], got.text
-    post = http.post("/api/replay", params={"command": "pause"}, json={})
+    post = http.post("/api/replay", json={"action": "pause"})
     assert post.status_code == 409 and "not a replay" in post.json()["detail"], post.text
     assert http.get("/api/health").json()["replay"] is None

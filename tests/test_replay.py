@@ -29,12 +29,15 @@ def test_commands_are_checked_and_say_what_to_give():
         ("speed", None, "speed must be"),
         ("seek", 1.5, "from 0 to 1"),
         ("seek", None, "from 0 to 1"),
+        ("seek_t", -1.0, "vehicle time"),
+        ("seek_t", float("nan"), "vehicle time"),
         ("jump", None, "pause, resume, speed, seek"),
     ):
         with pytest.raises(ReplayError, match=says):
             c.command(name, value)
     assert c.report() == {"speed": 1.0, "paused": False, "position": 0.0, "t": None,
-                          "seeking": None, "rewinds": 0, "ended": False, "error": None}  # fmt: skip
+                          "seeking": None, "seeking_t": None, "rewinds": 0, "ended": False,
+                          "error": None}  # fmt: skip
     assert c.command("speed", 0)["speed"] == 0.0 and c.command("pause")["paused"] is True
     # a seek back halts the pump (the log is read again); forward is run to, fast
     c.position = 0.5
@@ -114,16 +117,16 @@ def test_the_service_is_controlled_over_http(square_log, web):
         url = mk.url + "/api/replay"
         wait_for(lambda: (mk.api("/api/replay") or {}).get("t"), 20, what="the replay")
 
-        def post(**q):
-            return httpx.post(url, params=q, json={}, timeout=10)
+        def post(**body):
+            return httpx.post(url, json=body, timeout=10)
 
-        assert post(command="seek", value=0.5).status_code == 200
+        assert post(action="seek", position=0.5).status_code == 200
         wait_for(lambda: mk.api("/api/replay")["seeking"] is None, 30, what="half way")
-        st = post(command="pause").json()
+        st = post(action="pause").json()
         assert st["paused"] and st["position"] >= 0.5 and st["t"] > 55, st
         assert mk.api("/api/health")["replay"]["paused"] is True or web  # (mirrored at 1 Hz)
 
-        assert post(command="seek", value=0.1).status_code == 200
+        assert post(action="seek", position=0.1).status_code == 200
         wait_for(lambda: mk.api("/api/replay")["rewinds"] == 1
                  and mk.api("/api/replay")["seeking"] is None, 30, what="back")  # fmt: skip
         st = mk.api("/api/replay")
@@ -132,10 +135,21 @@ def test_the_service_is_controlled_over_http(square_log, web):
         assert hist["t"] and hist["t"][-1] < st["t"] + 1 and hist["t"][-1] < 20, hist["t"][-3:]
         assert mk.api("/api/vehicles/forgotten") == []
 
-        bad = post(command="speed", value=500)
+        # by vehicle time, as the design's {"action": "seek", "t": S}: forward, then back
+        assert post(action="seek", t=80.0).status_code == 200
+        wait_for(lambda: mk.api("/api/replay")["seeking_t"] is None, 30, what="t = 80 s")
+        assert 80.0 <= mk.api("/api/replay")["t"] < 81.0
+        assert post(action="seek", t=40.0).status_code == 200
+        wait_for(lambda: mk.api("/api/replay")["rewinds"] == 2
+                 and mk.api("/api/replay")["seeking_t"] is None, 30, what="t = 40 s")  # fmt: skip
+        assert 40.0 <= mk.api("/api/replay")["t"] < 41.0
+
+        bad = post(speed=500)
         assert bad.status_code == 422 and "speed must be" in bad.json()["detail"], bad.text
-        assert post(command="jump").status_code == 422
-        assert post(command="seek").status_code == 422
-        st = post(command="resume").json()
-        assert not st["paused"]
+        assert post(action="jump").status_code == 422
+        assert post(action="seek").status_code == 422  # neither t nor position
+        assert post(action="seek", t=-1.0).status_code == 422
+        assert post().status_code == 422
+        st = post(action="resume", speed=2).json()
+        assert not st["paused"] and st["speed"] == 2.0
         wait_for(lambda: mk.api("/api/replay")["t"] > st["t"] + 0.5, 10, what="playing again")

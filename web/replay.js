@@ -8,11 +8,11 @@
   let seeking = false; // a seek was asked and has not arrived yet
   let dragging = false; // the slider is in the user's hand: the poll does not move it
 
-  async function call(method, query, path = "/api/replay") {
+  async function call(method, body, path = "/api/replay") {
     const headers = { "Content-Type": "application/json" };
     if (token) headers.Authorization = "Bearer " + token;
-    const r = await fetch(path + (query ? "?" + query : ""),
-      method === "POST" ? { method, headers, body: "{}" } : { headers });
+    const r = await fetch(path,
+      method === "POST" ? { method, headers, body: JSON.stringify(body) } : { headers });
     const body = await r.json().catch(() => ({}));
     if (!r.ok) throw Object.assign(new Error(body.detail || String(r.status)), { status: r.status });
     return body;
@@ -27,6 +27,7 @@
     const where = (st.position * 100).toFixed(1) + " %";
     const t = st.t === null ? "" : ", vehicle time " + st.t.toFixed(1) + " s";
     const state = st.seeking !== null ? "seeking " + (st.seeking * 100).toFixed(1) + " %"
+      : st.seeking_t !== null ? "seeking t " + st.seeking_t.toFixed(1) + " s"
       : st.ended ? "end of log" : st.paused ? "paused" : "playing";
     $("replay-where").textContent = `${where}${t}; ${state}`;
     window.mavkin && (window.mavkin.replay = st);
@@ -35,7 +36,7 @@
       conn.textContent = st.paused ? "replay paused"
         : st.speed > 0 ? `replay at ${st.speed}x` : "replay, as fast as it reads";
     }
-    if (seeking && st.seeking === null) {
+    if (seeking && st.seeking === null && st.seeking_t === null) {
       seeking = false; // there: the page reloads the history up to the new position
       window.dispatchEvent(new CustomEvent("mavkin:seeked", { detail: st }));
     }
@@ -50,9 +51,9 @@
     setTimeout(poll, 500);
   }
 
-  async function command(query) {
+  async function command(body) {
     try {
-      show(await call("POST", query));
+      show(await call("POST", body));
       $("replay-error").textContent = "";
     } catch (e) {
       $("replay-error").textContent = e.message;
@@ -60,18 +61,18 @@
   }
 
   $("replay-pause").addEventListener("click", () =>
-    command($("replay-pause").getAttribute("aria-pressed") === "true" ? "command=resume" : "command=pause"));
-  $("replay-speed").addEventListener("change", (e) => command("command=speed&value=" + e.target.value));
+    command({ action: $("replay-pause").getAttribute("aria-pressed") === "true" ? "resume" : "pause" }));
+  $("replay-speed").addEventListener("change", (e) => command({ speed: Number(e.target.value) }));
   $("replay-seek").addEventListener("input", () => (dragging = true));
   $("replay-seek").addEventListener("change", (e) => {
     dragging = false;
     seeking = true;
-    command("command=seek&value=" + (Number(e.target.value) / 1000).toFixed(4));
+    command({ action: "seek", position: Number(e.target.value) / 1000 });
   });
   // health says whether this is a replay (asking /api/replay of a live link is a 409)
   (async function start() {
     try {
-      if ((await call("GET", "", "/api/health")).replay) poll();
+      if ((await call("GET", null, "/api/health")).replay) poll();
     } catch (e) {
       setTimeout(start, 2000); // the service is restarting
     }

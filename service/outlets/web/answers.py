@@ -78,6 +78,7 @@ class ReplayState(BaseModel):
     seeking: float | None = Field(
         description="the position being sought (run as fast as it reads until there), or null"
     )
+    seeking_t: float | None = Field(None, description="the vehicle time being sought, or null")
     rewinds: int = Field(description="times the log was started again for a seek back")
     ended: bool = Field(description="read to its end; the last state is served")
     error: str | None = Field(

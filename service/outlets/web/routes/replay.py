@@ -4,10 +4,10 @@ from __future__ import annotations
 
 from typing import Literal
 
-from fastapi import APIRouter, HTTPException, Query, Request
+from fastapi import APIRouter, HTTPException, Request
 from mavkin.outlets.web.answers import POST_REFUSALS, ReplayState, problems
 from mavkin.outlets.web.context import ActionError, WebContext
-from mavkin.outlets.web.routes.actions import NO_BODY
+from pydantic import BaseModel, Field
 
 router = APIRouter()
 FAILURES = problems(
@@ -33,16 +33,42 @@ async def replay_state(request: Request) -> dict:
     return await _replay(request, "state", None)
 
 
+class ReplayCommand(BaseModel):
+    """A replay command (``{"action": "seek", "t": 120}``): an action, a new speed, or
+    both (``{"action": "resume", "speed": 2}``)."""
+
+    action: Literal["pause", "resume", "seek"] | None = Field(
+        None, description="pause; resume; seek (to t or to position)"
+    )
+    t: float | None = Field(
+        None, description="seek: a vehicle time, s (the first time the log's clock reaches it)"
+    )
+    position: float | None = Field(
+        None, description="seek: a position in the log, 0-1 (the dashboard's slider)"
+    )
+    speed: float | None = Field(
+        None, description="x real time, 0 (as fast as it reads) to 100; with any action or alone"
+    )
+
+
 @router.post("/api/replay", response_model=ReplayState, responses=FAILURES)
-async def replay_command(
-    request: Request,
-    command: Literal["pause", "resume", "speed", "seek"] = Query(
-        description="pause; resume; speed (value: x real time, 0 as fast as it reads, "
-        "up to 100); seek (value: a position in the log, 0-1; back: the log is read again "
-        "from its start, its vehicles dropped, then run as fast as it reads to there)"
-    ),
-    value: float | None = Query(None, description="the speed, or the position sought"),
-    _body: dict = NO_BODY,
-) -> dict:
-    """Pause, resume, change the speed of, or seek in the replayed log; its new state."""
-    return await _replay(request, command, value)
+async def replay_command(request: Request, cmd: ReplayCommand) -> dict:
+    """Pause, resume, change the speed of, or seek in the replayed log; its new state.
+    A seek forward runs the log as fast as it reads to there, every sample through the
+    pipelines; back, the log's vehicles are dropped and it is read again from its start,
+    then run to there the same way."""
+    if cmd.action is None and cmd.speed is None:
+        raise HTTPException(422, "give an action (pause, resume, seek) or a speed, or both")
+    if cmd.action == "seek" and (cmd.t is None) == (cmd.position is None):
+        raise HTTPException(422, "seek takes t (a vehicle time, s) or position (0-1), one of them")
+    state = None
+    if cmd.speed is not None:
+        state = await _replay(request, "speed", cmd.speed)
+    if cmd.action == "seek":
+        if cmd.t is not None:
+            state = await _replay(request, "seek_t", cmd.t)
+        else:
+            state = await _replay(request, "seek", cmd.position)
+    elif cmd.action is not None:
+        state = await _replay(request, cmd.action, None)
+    return state
