@@ -430,10 +430,10 @@ def _png(path, rgb, size=256):
 
 
 def test_the_map_has_a_grid_and_draws_the_users_own_tiles(browser, tmp_path):
-    """With --tiles DIR (Z/X/Y.png, here solid magenta squares around the simulator's
-    home at every zoom), the map draws them under the track, with latitude and longitude
-    lines; a missing tile or a path out of the folder is a 404; a --tiles that is not a
-    folder is refused in words."""
+    """With --tiles DIR (Z/X/Y.png, here solid squares around the simulator's home), the
+    map draws them under the track, with latitude and longitude lines; where the folder
+    lacks the map's zoom, the part of a coarser tile; a missing tile or a path out of the
+    folder is a 404; a --tiles that is not a folder is refused in words."""
     import math
     import subprocess
     import sys
@@ -453,29 +453,43 @@ def test_the_map_has_a_grid_and_draws_the_users_own_tiles(browser, tmp_path):
             gps = (httpx.get(m.url + "/api/vehicles/1/state").json() or {}).get("gps")
             time.sleep(0.1) if gps is None else None
         lat, lon = gps["lat"], gps["lon"]
-        for z in range(14, 23):
-            n = 2**z
-            x = int((lon + 180) / 360 * n)
-            y = int((1 - math.asinh(math.tan(math.radians(lat))) / math.pi) / 2 * n)
-            for dx in range(-3, 4):
-                for dy in range(-3, 4):
-                    (tiles / str(z) / str(x + dx)).mkdir(parents=True, exist_ok=True)
-                    _png(tiles / str(z) / str(x + dx) / f"{y + dy}.png", (255, 0, 255))
+
+        def write(zooms, rgb):
+            for z in zooms:
+                n = 2**z
+                x = int((lon + 180) / 360 * n)
+                y = int((1 - math.asinh(math.tan(math.radians(lat))) / math.pi) / 2 * n)
+                for dx in range(-3, 4):
+                    for dy in range(-3, 4):
+                        (tiles / str(z) / str(x + dx)).mkdir(parents=True, exist_ok=True)
+                        _png(tiles / str(z) / str(x + dx) / f"{y + dy}.png", rgb)
+
+        def pixels(rgb):
+            r, g, b = rgb
+            return ("(() => { const c = document.getElementById('map');"
+                    " const d = c.getContext('2d').getImageData(0, 0, c.width, c.height).data;"
+                    " let k = 0; for (let i = 0; i < d.length; i += 4)"
+                    f" if (d[i] === {r} && d[i + 1] === {g} && d[i + 2] === {b}) k++; return k; }})()")  # fmt: skip
+
         assert httpx.get(m.url + "/tiles/3/1/2.png").status_code == 404
         assert httpx.get(m.url + "/tiles/..%2f..%2fetc/passwd").status_code == 404
+        # a folder that stops at zoom 17 (as downloads often do): the map, wanting a deeper
+        # zoom for so small a flight, draws the part of the coarser tile that covers it
+        write(range(14, 18), (0, 255, 255))
         p = Page(browser, m.url + "/")
         try:
             p.wait("document.getElementById('map').dataset.zoom", what="the map's tiles")
-            magenta = (
-                "(() => { const c = document.getElementById('map');"
-                " const d = c.getContext('2d').getImageData(0, 0, c.width, c.height).data;"
-                " let k = 0; for (let i = 0; i < d.length; i += 4)"
-                " if (d[i] === 255 && d[i + 1] === 0 && d[i + 2] === 255) k++; return k; })()"
-            )
-            p.wait(f"{magenta} > 5000", what="the tiles drawn")
-            lat_lines, lon_lines = map(
-                int, p.js("document.getElementById('map').dataset.grid").split(",")
-            )
+            assert int(p.js("document.getElementById('map').dataset.zoom")) > 17
+            p.wait(f"{pixels((0, 255, 255))} > 5000", what="the coarser tiles drawn")
+            assert all("404" in e for e in p.errors), p.errors  # the deeper tiles it asked
+        finally:
+            p.close()
+        write(range(18, 23), (255, 0, 255))  # every zoom: the map's own is drawn
+        p = Page(browser, m.url + "/")
+        try:
+            p.wait(f"{pixels((255, 0, 255))} > 5000", what="the tiles drawn")
+            grid = p.js("document.getElementById('map').dataset.grid")
+            lat_lines, lon_lines = map(int, grid.split(","))
             assert lat_lines >= 2 and lon_lines >= 2, (lat_lines, lon_lines)
             p.shot("dashboard-map-tiles.png")
             assert not p.errors, p.errors

@@ -268,19 +268,36 @@ window.mavkinDraw = (function () {
     return { lat, lon };
   };
 
-  // offline map tiles (--tiles: /tiles/Z/X/Y.png, web-Mercator), the latest 256 kept
+  // offline map tiles (--tiles: /tiles/Z/X/Y.png, web-Mercator), the latest 512 kept,
+  // a missing one (404) remembered as missing
   const tiles = new Map();
+  const COARSER = 6; // zoom levels looked down for a tile the folder lacks
   function tileImage(z, x, y, onLoad) {
     const key = `${z}/${x}/${y}`;
     let img = tiles.get(key);
     if (!img) {
-      if (tiles.size >= 256) tiles.delete(tiles.keys().next().value);
+      if (tiles.size >= 512) tiles.delete(tiles.keys().next().value);
       img = new Image();
       img.onload = () => { img.ready = true; if (onLoad) onLoad(); };
-      img.src = `/tiles/${key}.png`; // a missing tile is a 404: that square stays plain
+      img.onerror = () => { img.missing = true; if (onLoad) onLoad(); };
+      img.src = `/tiles/${key}.png`;
       tiles.set(key, img);
     }
-    return img.ready ? img : null;
+    return img;
+  }
+
+  // the tile (x, y) of zoom z, or the part of a coarser one that covers it (a downloader
+  // rarely goes as deep as a small flight's map): [image, sx, sy, size] or null
+  function tileOrCoarser(z, x, y, onLoad) {
+    for (let k = 0; k <= COARSER && k <= z; k++) {
+      const img = tileImage(z - k, x >> k, y >> k, onLoad);
+      if (img.ready) {
+        const part = img.naturalWidth / 2 ** k; // (256 px tiles, or 512 for a sharp screen)
+        return [img, (x % 2 ** k) * part, (y % 2 ** k) * part, part];
+      }
+      if (!img.missing) return null; // still loading: drawn when it comes
+    }
+    return null;
   }
 
   function drawTiles(ctx, home, view, X, Y, sc, onLoad) {
@@ -299,11 +316,12 @@ window.mavkinDraw = (function () {
     if ((x1 - x0 + 1) * (y1 - y0 + 1) > 64) return z;
     for (let x = x0; x <= x1; x++) {
       for (let y = y0; y <= y1; y++) {
-        const img = tileImage(z, x, y, onLoad);
-        if (!img) continue;
+        const found = tileOrCoarser(z, x, y, onLoad);
+        if (!found) continue;
+        const [img, sx, sy, part] = found;
         const [nTop, eLeft] = toNE(home, latOf(y), lonOf(x));
         const [nBottom, eRight] = toNE(home, latOf(y + 1), lonOf(x + 1));
-        ctx.drawImage(img, X(eLeft), Y(nTop), X(eRight) - X(eLeft), Y(nBottom) - Y(nTop));
+        ctx.drawImage(img, sx, sy, part, part, X(eLeft), Y(nTop), X(eRight) - X(eLeft), Y(nBottom) - Y(nTop));
       }
     }
     return z;

@@ -13,9 +13,9 @@
     if (token) headers.Authorization = "Bearer " + token;
     const r = await fetch(path,
       method === "POST" ? { method, headers, body: JSON.stringify(body) } : { headers });
-    const body = await r.json().catch(() => ({}));
-    if (!r.ok) throw Object.assign(new Error(body.detail || String(r.status)), { status: r.status });
-    return body;
+    const answer = await r.json().catch(() => ({}));
+    if (!r.ok) throw Object.assign(new Error(answer.detail || String(r.status)), { status: r.status });
+    return answer;
   }
 
   function show(st) {
