@@ -37,10 +37,10 @@ def route(
         return
     vehicles = ingestor.vehicles
     keep = []
-    heard = set()
+    # a live link keeps its vehicles up by their frames (not the link's own word of them);
+    # a log needs no such count
+    heard = {ev.sysid for ev in events if not isinstance(ev, _LINK_OWN)} if source.live else None
     for ev in events:
-        if not isinstance(ev, _LINK_OWN):  # the link's own word is not a frame heard
-            heard.add(ev.sysid)
         if isinstance(ev, _CONTROL):
             source.on_event(ev)
             if isinstance(ev, CommandAck):
