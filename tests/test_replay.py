@@ -145,11 +145,12 @@ def test_the_service_is_controlled_over_http(square_log, web):
         assert 40.0 <= mk.api("/api/replay")["t"] < 41.0
 
         bad = post(speed=500)
-        assert bad.status_code == 422 and "speed must be" in bad.json()["detail"], bad.text
+        assert bad.status_code == 422 and "less than or equal to 100" in bad.text, bad.text
         assert post(action="jump").status_code == 422
         assert post(action="seek").status_code == 422  # neither t nor position
         assert post(action="seek", t=-1.0).status_code == 422
-        assert post().status_code == 422
+        assert post(action="seek", t=1.0, position=0.5).status_code == 422  # which?
+        assert post().json() == mk.api("/api/replay")  # nothing asked: the state
         st = post(action="resume", speed=2).json()
         assert not st["paused"] and st["speed"] == 2.0
         wait_for(lambda: mk.api("/api/replay")["t"] > st["t"] + 0.5, 10, what="playing again")

@@ -41,27 +41,29 @@ class ReplayCommand(BaseModel):
         None, description="pause; resume; seek (to t or to position)"
     )
     t: float | None = Field(
-        None, description="seek: a vehicle time, s (the first time the log's clock reaches it)"
+        None,
+        ge=0,
+        description="seek: a vehicle time, s (the first time the log's clock reaches it)",
     )
     position: float | None = Field(
-        None, description="seek: a position in the log, 0-1 (the dashboard's slider)"
+        None, ge=0, le=1, description="seek: a position in the log, 0-1 (the dashboard's slider)"
     )
     speed: float | None = Field(
-        None, description="x real time, 0 (as fast as it reads) to 100; with any action or alone"
-    )
+        None, ge=0, le=100,
+        description="x real time, 0 (as fast as it reads) to 100; with any action or alone",
+    )  # fmt: skip
 
 
 @router.post("/api/replay", response_model=ReplayState, responses=FAILURES)
 async def replay_command(request: Request, cmd: ReplayCommand) -> dict:
-    """Pause, resume, change the speed of, or seek in the replayed log; its new state.
+    """Pause, resume, change the speed of, or seek in the replayed log; its new state
+    (``{}`` changes nothing: the state, as GET).
     A seek forward runs the log as fast as it reads to there, every sample through the
     pipelines; back, the log's vehicles are dropped and it is read again from its start,
     then run to there the same way."""
-    if cmd.action is None and cmd.speed is None:
-        raise HTTPException(422, "give an action (pause, resume, seek) or a speed, or both")
+    state = await _replay(request, "state", None)  # (409 first where nothing is replayed)
     if cmd.action == "seek" and (cmd.t is None) == (cmd.position is None):
         raise HTTPException(422, "seek takes t (a vehicle time, s) or position (0-1), one of them")
-    state = None
     if cmd.speed is not None:
         state = await _replay(request, "speed", cmd.speed)
     if cmd.action == "seek":
