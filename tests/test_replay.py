@@ -124,7 +124,9 @@ def test_the_service_is_controlled_over_http(square_log, web):
         wait_for(lambda: mk.api("/api/replay")["seeking"] is None, 30, what="half way")
         st = post(action="pause").json()
         assert st["paused"] and st["position"] >= 0.5 and st["t"] > 55, st
-        assert mk.api("/api/health")["replay"]["paused"] is True or web  # (mirrored at 1 Hz)
+        # health says so too (with --web-process, once its mirrored copy comes, about 1 Hz)
+        wait_for(lambda: mk.api("/api/health")["replay"]["paused"] is True, 5,
+                 what="health's replay paused")  # fmt: skip
 
         assert post(action="seek", position=0.1).status_code == 200
         wait_for(lambda: mk.api("/api/replay")["rewinds"] == 1
