@@ -13,9 +13,9 @@ $(BIN)/python:
 	$(BIN)/python -m pip install --quiet --upgrade pip
 
 # setup.py and the C source too: an edit of the extension rebuilds it
-BUILD := pyproject.toml setup.py kinematics/propagators.py kinematics/_complementary.c \
+BUILD := pyproject.toml setup.py kinematics/propagators.py \
 	kinematics/accelbias_kf.py kinematics/navigation.py kinematics/scalar.py kinematics/eskf.py \
-	kinematics/_kernel.h service/mavlink/_framing.c \
+	service/mavlink/_framing.c \
 	service/vehicle/_rows.c
 
 $(VENV)/.installed: $(BUILD) | $(BIN)/python

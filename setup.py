@@ -3,15 +3,14 @@
 Cython pure-Python-mode modules, one file that runs as Python and compiles to C as a
 module of its own beside it (``scalar.py`` -> ``_scalar``): the per-sample conversions
 (kinematics/scalar.py), the gyro-only propagators (kinematics/propagators.py), the
-accelerometer-bias Kalman arithmetic (kinematics/accelbias_kf.py) and the dead reckoning
-(kinematics/navigation.py). C: the complementary filter's per-sample update
-(kinematics/_complementary.c), the framer's one-whole-frame path
-(service/mavlink/_framing.c) and the deferred statistics' gathering buffer
-(service/vehicle/_rows.c).
+accelerometer-bias Kalman arithmetic (kinematics/accelbias_kf.py), the dead reckoning
+(kinematics/navigation.py) and the error-state filter's kernel (kinematics/eskf.py). C:
+the framer's one-whole-frame path (service/mavlink/_framing.c) and the deferred
+statistics' gathering buffer (service/vehicle/_rows.c).
 
 Everything else is in pyproject.toml. The extensions are optional: where no C compiler is
 found, pip installs mavkin without them and the Python references run instead (the
-``COMPILED`` of ``mavkin.kinematics.propagators``, ``.complementary_compiled``,
+``COMPILED`` of ``mavkin.kinematics.propagators``, ``.eskf``,
 ``.navigation`` and ``.scalar``, of ``mavkin.mavlink.framing``, of ``mavkin.vehicle.rows``
 and of ``mavkin.transport.udp``, say which).
 """
@@ -47,17 +46,6 @@ def cython_extensions() -> list[Extension]:
 
 setup(
     ext_modules=cython_extensions()
-    + [
-        Extension(
-            f"mavkin.kinematics.{name}",
-            [f"kinematics/{name}.c"],
-            depends=["kinematics/_kernel.h"],
-            # no fused multiply-add: the C must round where the Python reference rounds
-            extra_compile_args=["-O2", "-ffp-contract=off"],
-            optional=True,
-        )
-        for name in ("_complementary",)
-    ]
     + [
         Extension(
             "mavkin.mavlink._framing",

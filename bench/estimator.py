@@ -4,9 +4,8 @@ All run on 60 s of the simulator's square flight at 200 Hz (gyro, accelerometer,
 magnetometer); the same Python loop drives each, so the loop overhead is in every
 figure. The error-state Kalman filter (mavkin's estimate; its kernel compiled from
 ``kinematics/eskf.py`` where built) with and without GPS velocity and position at 5 Hz,
-and the same file run as Python; the complementary filter as the pipeline runs it (its
-per-sample update compiled, ``kinematics/_complementary.c``, where built) and its Python
-reference. Also the four gyro-only propagators' cost (step and quaternions, as the
+and the same file run as Python; the complementary filter (``--estimator complementary``,
+Python only). Also the four gyro-only propagators' cost (step and quaternions, as the
 pipeline calls them), compiled against the Python reference on the same samples.
 """
 
@@ -24,12 +23,6 @@ from mavkin.kinematics import eskf  # noqa: E402
 from mavkin.kinematics.complementary import (  # noqa: E402
     ComplementaryFilter,
     ComplementarySettings,
-)
-from mavkin.kinematics.complementary_compiled import (  # noqa: E402
-    COMPILED as FILTER_COMPILED,
-)
-from mavkin.kinematics.complementary_compiled import (  # noqa: E402
-    CompiledComplementaryFilter,
 )
 from mavkin.kinematics.error_state import ErrorStateFilter  # noqa: E402
 from mavkin.kinematics.propagators import (  # noqa: E402
@@ -66,9 +59,7 @@ def main() -> None:
         )
     )
 
-    Filter = CompiledComplementaryFilter if FILTER_COMPILED else ComplementaryFilter
-
-    def ours(cls=Filter):
+    def ours(cls=ComplementaryFilter):
         f = cls()
         up = f.update
         for ti, gi, ai, mi in rows:
@@ -76,7 +67,7 @@ def main() -> None:
 
     vel = [tuple(v) for v in Simulator(scenario="square", seed=1).truth(t)["vel"].tolist()]
 
-    def ours_gps(settings=None, cls=Filter):
+    def ours_gps(settings=None, cls=ComplementaryFilter):
         f = cls(settings)
         up = f.update
         for i, (ti, gi, ai, mi) in enumerate(rows):
@@ -128,20 +119,11 @@ def main() -> None:
         record("the error-state filter per sample, compiled, with GPS", t_e / n * 1e6, "us",
                ratio=t_ep / t_e, baseline="the same file run as Python, same loop")  # fmt: skip
     t_ours = median_time(ours, repeat=7)
-    kind = "compiled" if FILTER_COMPILED else "the Python reference: no kernel built"
-    print(f"  mavkin complementary filter : {t_ours / n * 1e6:6.2f} us/sample  ({kind})")
+    print(f"  mavkin complementary filter : {t_ours / n * 1e6:6.2f} us/sample  (Python)")
     t_gps = median_time(ours_gps, repeat=7)
     print(f"    with GPS velocity at 5 Hz : {t_gps / n * 1e6:6.2f} us/sample")
-    if FILTER_COMPILED:
-        t_ref = median_time(lambda: ours(ComplementaryFilter), repeat=7)
-        t_ref_gps = median_time(lambda: ours_gps(cls=ComplementaryFilter), repeat=7)
-        print(
-            f"    the Python reference      : {t_ref / n * 1e6:6.2f} us/sample, with GPS "
-            f"{t_ref_gps / n * 1e6:6.2f} ({t_ref / t_ours:.2f}x and {t_ref_gps / t_gps:.2f}x "
-            "the compiled filter's time)"
-        )
-        record("the complementary filter per sample, compiled, with GPS", t_gps / n * 1e6, "us",
-               ratio=t_ref_gps / t_gps, baseline="the Python reference, same loop")  # fmt: skip
+    record("the complementary filter per sample (Python), with GPS", t_gps / n * 1e6, "us",
+           ratio=t_gps / t_e, baseline="the error-state filter compiled, with GPS, same loop")  # fmt: skip
     # the accelerometer-bias estimate (kinematics/accelbias.py) is the difference
     t_nob = median_time(lambda: ours_gps(ComplementarySettings(accel_bias=False)), repeat=7)
     print(

@@ -17,7 +17,6 @@ RUN apt-get update && apt-get install -y --no-install-recommends gcc libc6-dev \
     && python3 -m venv /opt/mavkin \
     && pip install --no-cache-dir . \
     && python -c "from mavkin.kinematics.propagators import COMPILED; assert COMPILED" \
-    && python -c "from mavkin.kinematics.complementary_compiled import COMPILED; assert COMPILED" \
     && python -c "from mavkin.kinematics.navigation import COMPILED; assert COMPILED" \
     && python -c "from mavkin.kinematics.scalar import COMPILED; assert COMPILED" \
     && python -c "from mavkin.kinematics.accelbias_kf import COMPILED; assert COMPILED" \

@@ -18,8 +18,9 @@ of g and the body rate is below ``turn_rate_rejection``; with a GPS velocity,
 the centripetal term ``w x v_B`` is removed from the specific force first
 (as ArduPilot's DCM does), so coordinated turns keep their tilt reference.
 
-The per-sample :meth:`update` is plain floats: no numpy on the hot path. This is the
-reference; :mod:`.complementary_compiled` runs the same update in C, to the same bits.
+The per-sample :meth:`update` is plain floats: no numpy on the hot path. It runs as
+Python only: mavkin's estimate is the error-state filter (:mod:`.error_state`), and this
+filter is the alternative that ``--estimator complementary`` selects.
 """
 
 from __future__ import annotations
@@ -94,9 +95,9 @@ class ComplementaryFilter:
         if self._ab.started:
             self._ab.lose_track(self.bias)
 
-    def _gather_alignment(self, t: float, gyro, accel, mag=None, *_) -> None:
+    def _gather_alignment(self, t: float, gyro, accel, mag=None) -> None:
         # before the first attitude: the sample (``mag`` as checked) into the alignment,
-        # which aligns once it has enough; the rest of the update's arguments are unused
+        # which aligns once it has enough
         if not self._align.add(accel, mag):
             self.t = t
             return

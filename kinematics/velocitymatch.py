@@ -47,8 +47,7 @@ def scan_window(hist, t0: float, t: float, cands, oldest: float, mid: float):
     """The history's ``[NB] f dt`` summed over ``(t0 - d, t - d]`` for each candidate delay
     ``d``, newest first, back to ``oldest``: per candidate ``[north, east, down, the first
     sample's time or None, samples]``, and the attitude of the newest sample at or before
-    ``mid`` (None if none). The loop of :meth:`VelocityMatch._window_sums`; the compiled
-    filter runs the same in C (``_complementary.scan_window``)."""
+    ``mid`` (None if none). The loop of :meth:`VelocityMatch._window_sums`."""
     sums = [[0.0, 0.0, 0.0, None, 0] for _ in cands]
     q_mid = None
     for ts, ix, iy, iz, q in reversed(hist):
@@ -82,7 +81,6 @@ class VelocityMatch:
         self._delay_index = cands.index(0.1) if 0.1 in cands else 0
         self._delay_updates = 0
         self.delay: float | None = None  # s, the delay in use once a fix has been matched
-        self.scan = scan_window  # the window's sums: replaced by the compiled filter's
 
     @property
     def delay_chosen(self) -> bool:
@@ -162,7 +160,7 @@ class VelocityMatch:
             hist.popleft()  # older than any window can reach
         use = self._delay_index if s.gps_delay is None else 0
         mid = 0.5 * (t0 + t) - cands[use]
-        sums, q_mid = self.scan(hist, t0, t, cands, oldest, mid)
+        sums, q_mid = scan_window(hist, t0, t, cands, oldest, mid)
         pick = sums[use]
         if pick[3] is None or pick[3] - (t0 - cands[use]) > 0.2 * span:
             return None

@@ -68,7 +68,7 @@ def test_every_mavkin_command_is_a_valid_invocation(compose):
     # what pip builds from reaches the image: the C extension's setup.py and its source
     assert "COPY pyproject.toml setup.py README.md ./" in docker and "COPY kinematics " in docker
     assert "gcc" in docker
-    for module in ("kinematics.propagators", "kinematics.complementary_compiled",
+    for module in ("kinematics.propagators", "kinematics.eskf",
                    "kinematics.navigation", "kinematics.scalar", "kinematics.accelbias_kf",
                    "mavlink.framing", "vehicle.rows"):  # fmt: skip
         assert f"from mavkin.{module} import COMPILED; assert COMPILED" in docker  # all built

@@ -51,7 +51,7 @@ from mavkin.events import (
     StatusText,
     Truth,
 )
-from mavkin.kinematics.complementary_compiled import complementary_filter
+from mavkin.kinematics.complementary import ComplementaryFilter
 from mavkin.kinematics.error_state import ErrorStateFilter, ErrorStateSettings
 from mavkin.kinematics.propagators import (
     CompiledGyroPropagators,
@@ -162,7 +162,7 @@ class VehiclePipeline(SensorStreams, PipelineViews):
         if self.vehicle_type not in NOSE_FIRST:
             fs.use_gps_course = False  # multirotors and subs need not move nose-first
         if s.estimator == "complementary":
-            self.filter = complementary_filter(fs)
+            self.filter = ComplementaryFilter(fs)
         else:
             self.filter = ErrorStateFilter(fs)
         self.props: GyroPropagators | CompiledGyroPropagators | None = None
