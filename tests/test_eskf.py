@@ -1,7 +1,7 @@
 """The error-state Kalman filter's kernel (mavkin.kinematics.eskf): as Python against the
 textbook equations in numpy and scipy's rotations (the dense ``F P F^T + Q``, the Kalman
-update ``(I - K H) P``, the injection ``Exp(dtheta) [NB]``), its measurement rows against
-finite differences, the Euler sigmas at and away from the singularity, and the same file
+update ``(I - K H) P``, the injection ``Exp(dtheta) [NB]``), the measurement rows
+(mavkin.kinematics.error_state_models) against finite differences, the Euler sigmas at and away from the singularity, and the same file
 compiled by Cython (``_eskf``) against the Python, to the bit."""
 
 from __future__ import annotations
@@ -13,6 +13,7 @@ import numpy as np
 import pytest
 from mavkin.kinematics import eskf
 from mavkin.kinematics.deadreckoning import STANDARD_GRAVITY
+from mavkin.kinematics.error_state_models import angle_sigma, gravity_rows, heading_row
 from scipy.spatial.transform import Rotation
 
 from .conftest import assert_built_on_ci, skip_without_kernel
@@ -40,7 +41,7 @@ def _random(rng: random.Random):
     k = eskf.ErrorStateKernel(*WALKS)
     k.set_attitude(*(rng.gauss(0, 1) for _ in range(4)))
     k.shift([rng.gauss(0, 5) for _ in range(3)], [rng.gauss(0, 50) for _ in range(3)])
-    k.set_gyro_bias(*(rng.gauss(0, 0.01) for _ in range(3)))
+    k.bg = [rng.gauss(0, 0.01) for _ in range(3)]  # the Python class: its state is open
     k.ba = [rng.gauss(0, 0.1) for _ in range(3)]
     A = np.array([[rng.gauss(0, 0.1) for _ in range(15)] for _ in range(15)])
     P = A @ A.T + np.diag([rng.uniform(1e-4, 1e-2) for _ in range(15)])
@@ -148,7 +149,7 @@ def test_heading_row_is_the_yaw_derivative(seed: int) -> None:
     w, x, y, z = Rotation.from_euler("ZYX", euler[::-1]).as_quat()[[3, 0, 1, 2]]
     k.set_attitude(w, x, y, z)
     C = _rot(k).as_matrix()
-    row = k.heading_row()
+    row = heading_row(k.rotation())
     eps = 1e-7
     for i in range(3):
         d = np.zeros(3)
@@ -167,7 +168,7 @@ def test_gravity_rows_are_the_residual_and_its_derivatives(seed: int) -> None:
     ba = np.array(k.accel_bias())
     accel = np.array([rng.gauss(0, 2) for _ in range(3)]) + [0, 0, -9.8]
     an, ae = rng.gauss(0, 1), rng.gauss(0, 1)
-    yn, hn, ye, he = k.gravity_rows(*accel, an, ae)
+    yn, hn, ye, he = gravity_rows(k.rotation(), k.accel_bias(), accel, (an, ae))
 
     def residual(dtheta, dba):
         f = Rotation.from_rotvec(dtheta).as_matrix() @ C @ (accel - ba - dba)
@@ -210,7 +211,7 @@ def test_angle_sigma_is_the_euler_covariance_to_first_order(seed: int) -> None:
         )
         J[:, i] = ((diff + math.pi) % (2 * math.pi) - math.pi) / (2 * eps)
     expected = np.sqrt(np.diag(J @ Pt @ J.T))
-    got = eskf.angle_sigma(list(Pt.ravel()), tuple(C.ravel()))
+    got = angle_sigma(list(Pt.ravel()), tuple(C.ravel()))
     assert got == pytest.approx(tuple(expected), rel=1e-5, abs=1e-9)
 
 
@@ -220,7 +221,7 @@ def test_angle_sigma_at_the_singularity_is_finite(pitch_deg: float) -> None:
     # is the tilt's; roll and yaw are one angle there, reported finite
     C = Rotation.from_euler("ZYX", [0.3, math.radians(pitch_deg), 0.2]).as_matrix()
     Pt = np.diag([1e-4, 1e-4, 1e-4])
-    roll, pitch, yaw = eskf.angle_sigma(list(Pt.ravel()), tuple(C.ravel()))
+    roll, pitch, yaw = angle_sigma(list(Pt.ravel()), tuple(C.ravel()))
     assert all(math.isfinite(v) for v in (roll, pitch, yaw))
     assert pitch == pytest.approx(0.01, rel=1e-6)
 
@@ -228,7 +229,7 @@ def test_angle_sigma_at_the_singularity_is_finite(pitch_deg: float) -> None:
 def test_angle_sigma_near_the_singularity_grows_as_tan_pitch() -> None:
     C = Rotation.from_euler("ZYX", [0.3, math.radians(89.9), 0.2]).as_matrix()
     Pt = np.diag([1e-4, 1e-4, 0.0])  # tilt only: yaw and roll move by tan(pitch) of it
-    roll, pitch, yaw = eskf.angle_sigma(list(Pt.ravel()), tuple(C.ravel()))
+    roll, pitch, yaw = angle_sigma(list(Pt.ravel()), tuple(C.ravel()))
     assert pitch == pytest.approx(0.01, rel=1e-4)
     assert yaw == pytest.approx(0.01 * math.tan(math.radians(89.9)), rel=1e-3)
 
@@ -280,9 +281,10 @@ def _drive(k, rng: random.Random) -> list:
             H[3 + rng.randrange(6)] = 1.0
             out.append(k.fuse(H, rng.gauss(0, 0.5), rng.uniform(0.01, 0.5), 5.0))
         elif c < 0.3:
-            out.append(k.fuse(k.heading_row(), rng.gauss(0, 0.2), 0.04, 5.0))
+            out.append(k.fuse(heading_row(k.rotation()), rng.gauss(0, 0.2), 0.04, 5.0))
         elif c < 0.4:
-            yn, hn, ye, he = k.gravity_rows(*(rng.gauss(0, 2) for _ in range(2)), -9.8, 0.1, 0.0)
+            accel = (rng.gauss(0, 2), rng.gauss(0, 2), -9.8)
+            yn, hn, ye, he = gravity_rows(k.rotation(), k.accel_bias(), accel, (0.1, 0.0))
             out.append((k.fuse(hn, yn, 0.5, 5.0), k.fuse(he, ye, 0.5, 5.0)))
         elif c < 0.42:
             k.set_block(rng.choice([0, 3, 6, 9, 12]), [0.01, 0.02, 0.03])
