@@ -246,7 +246,7 @@ def test_truth_between_imu_samples_is_scored_against_our_interpolated_estimate()
     own1 = list(scipy_to_quat(Rotation.from_euler("ZYX", [0.0, 0.0, 0.2])))
     s.imu(1.01, own1, None, G)  # halfway: ours interpolates to roll 0.1 rad, as truth
     assert not s.waiting and s.own.n == 1
-    assert abs(s.own.last[0]) < 1e-3 and s.angle.max < 1e-3
+    assert abs(s.own.last[0]) < 1e-3 and s.angle.summary()["angle_max_deg"] < 1e-3
 
 
 # ---------------------------------------------------- alert thresholds from sigma

@@ -9,7 +9,7 @@ from __future__ import annotations
 
 from mavkin.events import AttitudeReport
 from mavkin.kinematics.scalar import attitude_to_quat, nlerp
-from mavkin.vehicle.compare import ErrorStats, SettledWindow, euler_error_deg
+from mavkin.vehicle.compare import SettledWindow, euler_error_deg
 from mavkin.vehicle.deferred import BLOCK, LIVE_BLOCK, DeferredErrorStats
 from mavkin.vehicle.deferred_groups import DeferredQuatGroup
 from mavkin.vehicle.truth import PROPAGATORS
@@ -23,12 +23,10 @@ class AutopilotComparator:
     ) -> None:
         """``deferred``: statistics computed a block at a time (analyze); ``keep``: and the
         gyro-only errors kept for a report's drift plot."""
-        self.own = DeferredErrorStats(settled=settled) if deferred else ErrorStats(settled=settled)
-        # the four gyro-only propagators, gathered with one call a sample and scored a block
-        # at a time, live too: nothing reads them per sample (the status, once a second)
-        self._gyro_group = DeferredQuatGroup(
-            PROPAGATORS, settled=settled, keep=keep, block=BLOCK if deferred else LIVE_BLOCK
-        )
+        block = BLOCK if deferred else LIVE_BLOCK
+        self.own = DeferredErrorStats(settled=settled, block=block)
+        # the four gyro-only propagators, gathered with one call a sample
+        self._gyro_group = DeferredQuatGroup(PROPAGATORS, settled=settled, keep=keep, block=block)
         self.gyro = self._gyro_group.members
         self.reset()
 

@@ -1,12 +1,13 @@
-"""Running comparison statistics (plain floats, per sample): errors, the settled window,
-angles and distances; the alarms on them are in :mod:`mavkin.vehicle.divergence`."""
+"""What the comparison statistics share: the error of two attitudes, the settled window,
+the summaries' definitions (the statistics that gather and sum the samples are
+:mod:`mavkin.vehicle.deferred` and :mod:`mavkin.vehicle.deferred_angles`), and the dead
+reckoning's distance statistics; the alarms on them are in
+:mod:`mavkin.vehicle.divergence`."""
 
 from __future__ import annotations
 
 import math
 from collections import deque
-
-from mavkin.kinematics.scalar import quat_to_attitude
 
 AXES = ("roll", "pitch", "yaw")
 
@@ -98,112 +99,12 @@ class SettledWindow:
         }
 
 
-class ErrorStats:
-    """RMS, max and a recent-window RMS of three error series (degrees); the same over the
-    settled window when one is given. ``yaw=False`` for a reference that has no yaw.
-    Running sums, for the live service; ``analyze`` uses the deferred twin
-    (:class:`mavkin.vehicle.deferred.DeferredErrorStats`)."""
-
-    deferred = False
-    keep = False  # running sums keep no samples: no errors() for a plot
-
-    def __init__(
-        self, window_s: float = 10.0, settled: SettledWindow | None = None, yaw: bool = True
-    ) -> None:
-        self.n = 0
-        self.sq = [0.0, 0.0, 0.0]
-        self.max = [0.0, 0.0, 0.0]
-        self.window_s = window_s
-        self._recent: deque = deque()
-        self._recent_sq = [0.0, 0.0, 0.0]
-        self.last: tuple[float, float, float] | None = None
-        self.settled = settled
-        self.yaw = yaw
-        self.s_n = 0
-        self.s_sq = [0.0, 0.0, 0.0]
-        self.s_max = [0.0, 0.0, 0.0]
-
-    def add(self, t: float, err: tuple[float, float, float]) -> None:
-        # unrolled: this runs about a dozen times per truth sample in analyze
-        self.n += 1
-        self.last = err
-        e0, e1, e2 = err
-        q0, q1, q2 = e0 * e0, e1 * e1, e2 * e2
-        sq = self.sq
-        sq[0] += q0
-        sq[1] += q1
-        sq[2] += q2
-        rq = self._recent_sq
-        rq[0] += q0
-        rq[1] += q1
-        rq[2] += q2
-        a0, a1, a2 = abs(e0), abs(e1), abs(e2)
-        mx = self.max
-        if a0 > mx[0]:
-            mx[0] = a0
-        if a1 > mx[1]:
-            mx[1] = a1
-        if a2 > mx[2]:
-            mx[2] = a2
-        sw = self.settled
-        if sw is not None and sw.start is not None and t >= sw.start:
-            self.s_n += 1
-            ss, sm = self.s_sq, self.s_max
-            ss[0] += q0
-            ss[1] += q1
-            ss[2] += q2
-            if a0 > sm[0]:
-                sm[0] = a0
-            if a1 > sm[1]:
-                sm[1] = a1
-            if a2 > sm[2]:
-                sm[2] = a2
-        rec = self._recent
-        rec.append((t, err))
-        lo = t - self.window_s
-        while rec and (rec[0][0] < lo or rec[0][0] > t):
-            _, old = rec.popleft()
-            rq[0] -= old[0] * old[0]
-            rq[1] -= old[1] * old[1]
-            rq[2] -= old[2] * old[2]
-
-    def add_attitudes(self, t: float, est, ref) -> tuple[float, float, float]:
-        """The error of 3-2-1 angles ``est`` against ``ref`` (rad); returns it (deg)."""
-        err = euler_error_deg(est, ref)
-        self.add(t, err)
-        return err
-
-    def add_quat(self, t: float, q, ref) -> tuple[float, float, float]:
-        """The error of quaternion ``q`` against 3-2-1 angles ``ref`` (rad); returns it (deg)."""
-        return self.add_attitudes(t, quat_to_attitude(*q), ref)
-
-    def rms(self) -> tuple[float, float, float] | None:
-        if not self.n:
-            return None
-        return tuple(math.sqrt(s / self.n) for s in self.sq)
-
-    def summary(self) -> dict | None:
-        """The contract's ``{"roll_rms_deg", "pitch_rms_deg", "yaw_rms_deg", "samples"}`` plus extras."""
-        if not self.n:
-            return None
-        m = len(self._recent)
-        settled = None
-        if self.settled is not None:
-            settled = (self.s_n, self.s_sq, self.s_max)
-        return error_summary(self.n, self.sq, self.max, m, self._recent_sq, settled, self.yaw)
-
-    def settled_summary(self) -> dict | None:
-        """RMS and max over the settled window, or None before it began."""
-        return settled_summary(self.s_n, self.s_sq, self.s_max, self.yaw)
-
-
 def error_summary(n: int, sq, mx, m: int, recent_sq, settled, yaw: bool) -> dict:
     """The summary of ``n`` errors (deg) with sums of squares ``sq`` and maxima ``mx`` per
     axis; ``m`` of them in the recent window with sums of squares ``recent_sq``;
     ``settled`` the ``(n, sq, max)`` of the settled window, or None without one; the yaw
-    figures None unless ``yaw``; ``n`` at least 1. One definition for :class:`ErrorStats`
-    and its deferred twin, written out key by key (a live status makes a dozen of these a
-    vehicle a second)."""
+    figures None unless ``yaw``; ``n`` at least 1. Written out key by key: a live status
+    makes a dozen of these a vehicle a second."""
     out = settled_summary(n, sq, mx, yaw)  # the same first keys: RMS, samples, max
     if m:
         r0, r1, r2 = recent_sq
@@ -239,29 +140,6 @@ def angle_between_deg(q1, q2) -> float:
     """Angle (deg) of the rotation between two quaternions, sign-insensitive."""
     d = abs(q1[0] * q2[0] + q1[1] * q2[1] + q1[2] * q2[2] + q1[3] * q2[3])
     return math.degrees(2.0 * math.acos(min(1.0, d)))
-
-
-class AngleStats:
-    """RMS and max of an angle error (deg)."""
-
-    def __init__(self) -> None:
-        self.n = 0
-        self.sq = 0.0
-        self.max = 0.0
-
-    def add(self, a: float) -> None:
-        self.n += 1
-        self.sq += a * a
-        self.max = max(self.max, a)
-
-    def add_quats(self, q1, q2) -> float:
-        """The rotation angle between two unit quaternions; returns it (deg)."""
-        a = angle_between_deg(q1, q2)
-        self.add(a)
-        return a
-
-    def summary(self) -> dict | None:
-        return angle_summary(self.n, self.sq, self.max)
 
 
 def angle_summary(n: int, sq: float, mx: float) -> dict | None:

@@ -1,12 +1,13 @@
-"""Deferred statistics, for ``analyze``: samples gathered in flat arrays and, a block at a
-time, turned into errors and summed with numpy.
+"""The error statistics, live and in ``analyze``: samples gathered in flat arrays and, a
+block at a time (or when read), turned into errors and summed with numpy.
 
-:class:`~mavkin.vehicle.compare.ErrorStats` keeps running sums, because the live service
-shows them every second. A whole-log analysis needs them only at the end: appending a few
-floats per sample costs a fraction of updating a dozen sums, and the arithmetic that turns
-two attitudes into an error (3-2-1 angles of a quaternion, wrapping) runs in batches.
-Same definitions, same summaries (:func:`~mavkin.vehicle.compare.error_summary`): the
-streaming and batch analyses agree to rounding (tests/test_batch.py).
+Appending a few floats per sample costs a fraction of updating a dozen running sums, and
+the arithmetic that turns two attitudes into an error (3-2-1 angles of a quaternion,
+wrapping) runs in batches. ``analyze`` folds a block of :data:`BLOCK` samples at a time;
+the live service a block of :data:`LIVE_BLOCK`, and whatever is gathered whenever the
+status reads the figures (once a second). The summaries' definitions are
+:func:`~mavkin.vehicle.compare.error_summary`'s; tests/test_batch.py holds the figures to
+the definitions summed sample by sample, whatever the block.
 
 Memory: a block of samples and the recent window, whatever the log's length. The
 rotation-angle statistics are in :mod:`mavkin.vehicle.deferred_angles`.
@@ -51,11 +52,12 @@ def quats_to_attitudes(q: np.ndarray) -> np.ndarray:
 
 
 def recent_start(t: np.ndarray, window_s: float, present: int = 1) -> int:
-    """Index of the first sample still in ErrorStats' recent window after the last add,
-    the first ``present`` samples being its window before the rest were added.
+    """Index of the first sample still in the recent window after the last add, the first
+    ``present`` samples being the window before the rest were added.
 
-    ErrorStats drops samples from the front of its window while the front is older than
-    ``window_s`` before, or later than, the sample just added: replayed here on the times."""
+    The window is defined sample by sample: as each is added, samples leave its front
+    while the front is older than ``window_s`` before, or later than, the one just added
+    (a log's clock may step back). Replayed here on the times."""
     n = len(t)
     if n == 0:
         return 0
@@ -74,22 +76,22 @@ def recent_start(t: np.ndarray, window_s: float, present: int = 1) -> int:
 
 
 BLOCK = 4096  # samples gathered before they are turned into errors and summed
-# the live service's block: its gyro-only scores are deferred too (four comparisons a
-# sample, read once a second by the status), in a block that 255 vehicles can hold
+# the live service's block, which 255 vehicles can hold: the status reads the figures once
+# a second, and a read folds what is gathered
 LIVE_BLOCK = 256
 
 
 class DeferredErrorStats:
-    """:class:`~mavkin.vehicle.compare.ErrorStats`' twin for batches: samples are gathered
-    and, every :data:`BLOCK` of them, turned into errors and summed with numpy.
+    """RMS, max and a recent-window RMS of three error series (degrees); the same over
+    the settled window when one is given (``yaw=False``: a reference with no yaw).
+    Samples are gathered and, every ``block`` of them or when a figure is read, turned
+    into errors and summed with numpy.
 
     ``add(t, err)`` takes an error (deg); ``add_attitudes(t, est, ref)`` two sets of 3-2-1
     angles (rad); ``add_quat(t, q, ref)`` a quaternion and the angles it is compared with.
     One object takes one kind. Whether a sample is in the settled window is decided as it
-    is added, as in ErrorStats. Memory is a block and the recent window, unless ``keep``
-    keeps every error for :meth:`errors` (a report's plots)."""
-
-    deferred = True
+    is added. Memory is a block and the recent window, unless ``keep`` keeps every error
+    for :meth:`errors` (a report's plots)."""
 
     def __init__(
         self,
@@ -115,7 +117,7 @@ class DeferredErrorStats:
         self._s_n = 0
         self._s_sq = np.zeros(3)
         self._s_max = np.zeros(3)
-        self._recent_t = np.empty(0)  # ErrorStats' recent window after the folded samples
+        self._recent_t = np.empty(0)  # the recent window after the folded samples
         self._recent_e = np.empty((0, 3))
         self._kept_t: list[np.ndarray] = []
         self._kept_e: list[np.ndarray] = []

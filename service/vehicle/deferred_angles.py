@@ -1,10 +1,8 @@
-"""Deferred rotation-angle statistics, for ``analyze``: the angle between two attitudes
-(our filter or a gyro-only propagator against truth), gathered as quaternion pairs and
-summed a block at a time with numpy.
-
-The twin of :class:`~mavkin.vehicle.compare.AngleStats` (same summary,
-:func:`~mavkin.vehicle.compare.angle_summary`), as :mod:`mavkin.vehicle.deferred` is
-of the 3-2-1 error statistics (tests/test_batch.py holds them equal).
+"""The rotation-angle statistics, live and in ``analyze``: the angle between two
+attitudes (our filter or a gyro-only propagator against truth), gathered as quaternion
+pairs and summed a block at a time with numpy, as :mod:`mavkin.vehicle.deferred` sums
+the 3-2-1 errors (summary: :func:`~mavkin.vehicle.compare.angle_summary`;
+tests/test_batch.py holds it to the definition summed sample by sample).
 """
 
 from __future__ import annotations
@@ -30,10 +28,11 @@ def _member_rows(v: np.ndarray, names: tuple[str, ...]):
 
 
 class DeferredAngleStats:
-    """:class:`~mavkin.vehicle.compare.AngleStats`' twin: the rotation angle (deg) between
-    pairs of unit quaternions, gathered as the pairs and summed a block at a time."""
+    """RMS and max of the rotation angle (deg) between pairs of unit quaternions,
+    gathered as the pairs and summed every ``block`` of them or when read."""
 
-    def __init__(self) -> None:
+    def __init__(self, block: int = BLOCK) -> None:
+        self.block = block
         self._rows = Rows()  # a row a pair: the two quaternions
         self._m = 0
         self.n = 0
@@ -50,7 +49,7 @@ class DeferredAngleStats:
         self._rows.add(q1, q2)
         self.n += 1
         self._m += 1
-        if self._m >= BLOCK:
+        if self._m >= self.block:
             self._fold()
 
     def _fold(self) -> None:

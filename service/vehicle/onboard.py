@@ -8,7 +8,8 @@ from __future__ import annotations
 from mavkin.events import AttitudeReport
 from mavkin.kinematics.scalar import quat_to_attitude
 from mavkin.vehicle.autopilot import AutopilotComparator
-from mavkin.vehicle.compare import ErrorStats, SettledWindow
+from mavkin.vehicle.compare import SettledWindow
+from mavkin.vehicle.deferred import BLOCK, LIVE_BLOCK, DeferredErrorStats
 from mavkin.vehicle.truth import TruthScorer
 from mavkin.vehicle.updates import OnboardDcmUpdate
 
@@ -21,7 +22,9 @@ class OnboardDcm:
         # ours minus the DCM, at our IMU times
         self.vs_ours = AutopilotComparator(settled, deferred)
         # the DCM minus the EKF, at the DCM's reports that have an EKF report beside them
-        self.vs_autopilot = ErrorStats(settled=settled)
+        self.vs_autopilot = DeferredErrorStats(
+            settled=settled, block=BLOCK if deferred else LIVE_BLOCK
+        )
 
     def reset(self) -> None:
         self.vs_ours.reset()

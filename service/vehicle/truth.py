@@ -13,12 +13,7 @@ from typing import TYPE_CHECKING
 
 from mavkin.events import Truth
 from mavkin.kinematics.scalar import attitude_to_quat, nlerp, quat_to_attitude
-from mavkin.vehicle.compare import (
-    AngleStats,
-    ErrorStats,
-    SettledWindow,
-    euler_error_deg,
-)
+from mavkin.vehicle.compare import SettledWindow, angle_between_deg, euler_error_deg
 from mavkin.vehicle.deferred import (
     BLOCK,
     LIVE_BLOCK,
@@ -46,31 +41,33 @@ class TruthScorer:
         settled: SettledWindow | None = None,
         deferred: bool = False,
     ) -> None:
-        """``deferred``: statistics computed a block at a time (analyze)."""
+        """``deferred``: statistics folded in analyze's blocks, not the live service's."""
         self.series = series
-        stats = DeferredErrorStats if deferred else ErrorStats
-        angles = DeferredAngleStats if deferred else AngleStats
-        self.own = stats(settled=settled)
-        self.autopilot = stats(settled=settled)
-        self.onboard = stats(settled=settled)  # the autopilot's onboard DCM (AHRS2)
-        # the four gyro-only propagators gathered with one call a sample, live too (as
-        # AutopilotComparator's), unless a streaming series wants their angles per sample
         block = BLOCK if deferred else LIVE_BLOCK
-        group = deferred or series is None
+
+        def stats(yaw: bool = True) -> DeferredErrorStats:
+            return DeferredErrorStats(settled=settled, yaw=yaw, block=block)
+
+        self.own = stats()
+        self.autopilot = stats()
+        self.onboard = stats()  # the autopilot's onboard DCM (AHRS2)
+        # a live series wants the rotation angles sample by sample: they are worked out
+        # here then (analyze's series has none); else the four gyro-only propagators are
+        # gathered with one call a sample
+        self._angles_now = series is not None and not deferred
+        group = not self._angles_now
         self.gyro_group = (
             DeferredQuatGroup(PROPAGATORS, settled=settled, block=block) if group else None
         )
-        self.gyro = (
-            self.gyro_group.members
-            if group
-            else {n: ErrorStats(settled=settled) for n in PROPAGATORS}
-        )
+        self.gyro = self.gyro_group.members if group else {n: stats() for n in PROPAGATORS}
         # a plain accelerometer-tilt "filter", for reference: it has no yaw of its own
-        self.accel_tilt = stats(settled=settled, yaw=False)
-        self.angle = angles()
+        self.accel_tilt = stats(yaw=False)
+        self.angle = DeferredAngleStats(block)
         self.angle_group = DeferredAngleGroup(PROPAGATORS, block) if group else None
         self.gyro_angle = (
-            self.angle_group.members if group else {n: AngleStats() for n in PROPAGATORS}
+            self.angle_group.members
+            if group
+            else {n: DeferredAngleStats(block) for n in PROPAGATORS}
         )
         self.latest: Truth | None = None
         # analyze: one row a truth sample for all of the above instead of a call each
@@ -136,7 +133,7 @@ class TruthScorer:
         self._report(self._for_onboard, self.onboard, t0, q0, t1, q1, None)
 
     @staticmethod
-    def _report(pend: deque, stats: ErrorStats, t0, q0, t1, q1, series) -> None:
+    def _report(pend: deque, stats: DeferredErrorStats, t0, q0, t1, q1, series) -> None:
         while pend and pend[0][0] <= t1:
             tt, ts_t, truth_e = pend.popleft()
             if tt >= t0:
@@ -159,9 +156,9 @@ class TruthScorer:
             own_e = quat_to_attitude(*own_q)
             self.own.add_attitudes(ts, own_e, truth_e)
         self.accel_tilt.add_attitudes(ts, _tilt(accel, truth_e), truth_e)
-        # Euler errors mean little near pitch +-90 deg: the rotation angle always does;
-        # deferred statistics give no angle now (None), and the series then has none
-        angle = self.angle.add_quats(own_q, q_true)
+        # Euler errors mean little near pitch +-90 deg: the rotation angle always does
+        self.angle.add_quats(own_q, q_true)
+        angle = angle_between_deg(own_q, q_true) if self._angles_now else None
         angles = {}
         if self.gyro_group is not None:  # gathered: no angles now
             self.gyro_group.add_quats(ts, props_q, truth_e)
@@ -170,7 +167,8 @@ class TruthScorer:
             for name, qg in props_q.items():
                 if qg is not None:
                     self.gyro[name].add_quat(ts, qg, truth_e)
-                    angles[name] = self.gyro_angle[name].add_quats(qg, q_true)
+                    self.gyro_angle[name].add_quats(qg, q_true)
+                    angles[name] = angle_between_deg(qg, q_true)
         if self.series is not None:
             self.series.truth(ts, truth_e, own_e, angle, angles, t)
 
