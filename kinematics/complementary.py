@@ -32,12 +32,12 @@ from .alignment import SensorAlignment, tilt_of
 from .compass import CompassHeading
 from .complementary_settings import ComplementaryDiagnostics, ComplementarySettings
 from .deadreckoning import STANDARD_GRAVITY as G
+from .propagators import QuaternionPropagator
 from .reference import AccelReference
 from .scalar import (
     attitude_to_quat,
     body_to_nav,
     nav_to_body,
-    quat_step,
     quat_to_attitude,
     wrap_pi,
 )
@@ -306,7 +306,9 @@ class ComplementaryFilter:
                 cz - 0.5 * (gz + gpz), dt, d.gyro_noise, spin,
             )  # fmt: skip
         # exact quaternion step for the constant corrected rate, q (x) exp(w dt / 2)
-        q = quat_step(self.q, cx, cy, cz, dt)
+        step = QuaternionPropagator(self.q)
+        step.step(cx, cy, cz, dt)
+        q = step.q
         self.q = q if q[0] >= 0 else [-v for v in q]
         d.bias = (bx, by, bz)
         return d

@@ -22,9 +22,9 @@ C doubles, a step one C call, ``bench/estimator.py`` measures both).
 from __future__ import annotations
 
 import math
-import os
 
-from .scalar import attitude_to_quat, quat_to_attitude
+from .compiled import PURE_PYTHON, twin
+from .scalar import DOMAIN, attitude_to_quat, quat_to_attitude
 
 try:
     import cython
@@ -32,9 +32,9 @@ except ModuleNotFoundError:  # running as Python without Cython installed
     from . import _cython as cython
 
 if cython.compiled:  # the C library's, which Python's math calls for finite floats
-    from cython.cimports.libc.math import cos, sin, sqrt
+    from cython.cimports.libc.math import cos, isinf, sin, sqrt
 else:
-    from math import cos, sin, sqrt
+    from math import cos, isinf, sin, sqrt
 
 PI = cython.declare(cython.double, math.pi)
 NAN4 = (math.nan, math.nan, math.nan, math.nan)  # a row's four floats for no quaternion
@@ -61,6 +61,7 @@ class QuaternionPropagator:
 
     @cython.ccall
     def step(self, wx: cython.double, wy: cython.double, wz: cython.double, dt: cython.double):
+        """``q (x) exp(w dt / 2)`` for the constant body rate ``w`` (rad/s) over ``dt`` (s)."""
         w, x, y, z = self.w, self.x, self.y, self.z
         hx, hy, hz = 0.5 * wx * dt, 0.5 * wy * dt, 0.5 * wz * dt
         a2 = hx * hx + hy * hy + hz * hz
@@ -68,6 +69,8 @@ class QuaternionPropagator:
             c, sc = 1.0 - 0.5 * a2, 1.0 - a2 / 6.0
         else:
             a = sqrt(a2)
+            if isinf(a):  # as Python's cos(inf) does: compiled, C's would give NaN
+                raise ValueError(DOMAIN)
             c, sc = cos(a), sin(a) / a
         px, py, pz = hx * sc, hy * sc, hz * sc
         nw = w * c - x * px - y * py - z * pz
@@ -379,19 +382,8 @@ class GyroPropagators:
         return self._row
 
 
-def _compiled_twin():
-    """This file compiled (``_propagators``), when this is the Python and pip built it."""
-    if cython.compiled:
-        return None
-    try:
-        from . import _propagators
-    except ImportError:  # built without a C compiler: the Python runs
-        return None
-    return _propagators
-
-
-_twin = _compiled_twin()
-COMPILED = _twin is not None and os.environ.get("MAVKIN_PURE_PYTHON") != "1"
+_twin = twin("_propagators", cython.compiled)
+COMPILED = _twin is not None and not PURE_PYTHON
 CompiledGyroPropagators = _twin.GyroPropagators if _twin is not None else None
 
 

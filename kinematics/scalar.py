@@ -8,8 +8,8 @@ A Cython pure-Python-mode module: this file runs as Python, and pip compiles the
 file to C as ``mavkin.kinematics._scalar`` where it finds a compiler. The functions of
 the compiled module are bound here in place of the Python ones (:data:`COMPILED`;
 ``MAVKIN_PURE_PYTHON=1`` keeps the Python), which stay as ``py_quat_to_attitude``,
-``py_attitude_to_quat``, ``py_nlerp``, ``py_quat_step``, ``py_body_to_nav`` and
-``py_nav_to_body``.
+``py_attitude_to_quat``, ``py_nlerp``, ``py_body_to_nav`` and ``py_nav_to_body``. The
+exact quaternion step for a constant rate is :class:`.propagators.QuaternionPropagator`'s.
 """
 
 from __future__ import annotations
@@ -87,36 +87,6 @@ def turn_about_down(q, delta: float) -> list[float]:
     return [c * w - s * z, c * x - s * y, c * y + s * x, c * z + s * w]
 
 
-@cython.locals(
-    w=cython.double, x=cython.double, y=cython.double, z=cython.double, hx=cython.double,
-    hy=cython.double, hz=cython.double, a2=cython.double, a=cython.double, c=cython.double,
-    sc=cython.double, px=cython.double, py=cython.double, pz=cython.double,
-    nw=cython.double, nx=cython.double, ny=cython.double, nz=cython.double, inv=cython.double,
-)  # fmt: skip
-def quat_step(
-    q, wx: cython.double, wy: cython.double, wz: cython.double, dt: cython.double
-) -> list[float]:
-    """Exact step for a constant body rate: ``q (x) exp(w dt / 2)``, renormalised
-    (cf. :func:`kinematics.quat_step`); not sign-canonical."""
-    w, x, y, z = q
-    hx, hy, hz = 0.5 * wx * dt, 0.5 * wy * dt, 0.5 * wz * dt
-    a2 = hx * hx + hy * hy + hz * hz
-    if a2 < 1e-8:
-        c, sc = 1.0 - 0.5 * a2, 1.0 - a2 / 6.0
-    else:
-        a = sqrt(a2)
-        if isinf(a):
-            raise ValueError(DOMAIN)
-        c, sc = cos(a), sin(a) / a
-    px, py, pz = hx * sc, hy * sc, hz * sc
-    nw = w * c - x * px - y * py - z * pz
-    nx = w * px + x * c + y * pz - z * py
-    ny = w * py - x * pz + y * c + z * px
-    nz = w * pz + x * py - y * px + z * c
-    inv = 1.0 / sqrt(nw * nw + nx * nx + ny * ny + nz * nz)
-    return [nw * inv, nx * inv, ny * inv, nz * inv]
-
-
 def nav_to_body(q, v) -> tuple[float, float, float]:
     """``[BN] v``: a NED vector in body axes (``q`` scalar-first, [NB] = R(q))."""
     w, x, y, z = q
@@ -167,7 +137,7 @@ def geodetic_to_ned(
 
 
 py_quat_to_attitude, py_attitude_to_quat, py_nlerp = quat_to_attitude, attitude_to_quat, nlerp
-py_quat_step, py_body_to_nav, py_nav_to_body = quat_step, body_to_nav, nav_to_body
+py_body_to_nav, py_nav_to_body = body_to_nav, nav_to_body
 
 
 _scalar = twin("_scalar", cython.compiled)
@@ -176,6 +146,5 @@ if COMPILED:
     quat_to_attitude = _scalar.quat_to_attitude
     attitude_to_quat = _scalar.attitude_to_quat
     nlerp = _scalar.nlerp
-    quat_step = _scalar.quat_step
     body_to_nav = _scalar.body_to_nav
     nav_to_body = _scalar.nav_to_body

@@ -5,6 +5,8 @@ import math
 import random
 
 import pytest
+from hypothesis import given, settings
+from hypothesis import strategies as st
 from mavkin.commands.analyze import analyze
 from mavkin.kinematics import propagators
 from mavkin.kinematics.propagators import (
@@ -18,6 +20,34 @@ from mavkin.vehicle.pipeline import VehiclePipeline
 from tests.conftest import assert_built_on_ci, skip_without_kernel, write_sim_tlog
 
 needs_kernel = skip_without_kernel(COMPILED)
+
+
+def _step_outcome(cls, q, w, dt):
+    """The quaternion after one step, or the error raised."""
+    try:
+        p = cls(q)
+        p.step(*w, dt)
+        return [v if v == v else "nan" for v in p.q]
+    except ValueError as e:
+        return ("ValueError", str(e))
+    except ZeroDivisionError:  # a zero quaternion (Cython words it otherwise)
+        return "ZeroDivisionError"
+
+
+@needs_kernel
+@settings(max_examples=300, deadline=None)
+@given(st.lists(st.floats(allow_nan=True, allow_infinity=True), min_size=8, max_size=8))
+def test_the_quaternion_step_gives_the_same_bits_or_the_same_error(v):
+    """Any floats, infinite rates among them (Python's cos raises, C's gives NaN: the step
+    raises as Python does, compiled too)."""
+    q, w, dt = v[:4], v[4:7], v[7]
+    py = _step_outcome(propagators.QuaternionPropagator, q, w, dt)
+    assert py == _step_outcome(propagators._twin.QuaternionPropagator, q, w, dt)
+
+
+def test_an_infinite_rate_is_a_domain_error():
+    with pytest.raises(ValueError, match="math domain error"):
+        propagators.QuaternionPropagator([1.0, 0.0, 0.0, 0.0]).step(math.inf, 0.0, 0.0, 0.01)
 
 
 def test_ci_runs_the_compiled_kernel():

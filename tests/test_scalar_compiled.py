@@ -164,11 +164,10 @@ def test_analyze_with_every_kernel_says_what_every_reference_says(tmp_path):
 
 @skip_without_kernel(scalar.COMPILED)
 @settings(max_examples=300, deadline=None)
-@given(st.lists(st.floats(allow_nan=True, allow_infinity=True), min_size=11, max_size=11))
-def test_the_steps_and_rotations_give_the_same_bits_or_the_same_error(v):
-    q, w, dt, vec = v[:4], v[4:7], v[7], v[8:11]
+@given(st.lists(st.floats(allow_nan=True, allow_infinity=True), min_size=7, max_size=7))
+def test_the_rotations_give_the_same_bits_or_the_same_error(v):
+    q, vec = v[:4], v[4:7]
     for py, c, args in (
-        (scalar.py_quat_step, C.quat_step, (q, *w, dt)),
         (scalar.py_body_to_nav, C.body_to_nav, (q, vec)),
         (scalar.py_nav_to_body, C.nav_to_body, (q, vec)),
     ):
