@@ -129,6 +129,11 @@ class ErrorStateFilter(GpsAiding):
     def update(
         self, t: float, gyro, accel, mag=None, vel_ned=None, acc_ned=None
     ) -> ErrorStateDiagnostics:
+        """One IMU sample at ``t`` (s): ``gyro`` (rad/s) and ``accel`` (m/s^2, specific
+        force) in body FRD, ``mag`` (body, any unit) when read with it, ``acc_ned`` the
+        kinematic acceleration (NED, m/s^2) when known. ``vel_ned`` is taken for the
+        complementary filter's interface: here the GPS velocity comes by
+        :meth:`gps_velocity`."""
         s = self.settings
         d = self.diag
         d.samples += 1
