@@ -203,6 +203,34 @@ def holed() -> None:
         os.remove(holey)
 
 
+def rows_end_to_end(path: str, n: int) -> None:
+    """analyze in one process with the statistics buffer's C kernel and with its Python
+    (``PyRows`` in every module that gathers rows): an extension is kept only where its
+    gain end to end is beyond the machine's noise."""
+    from mavkin.vehicle import deferred, deferred_angles, deferred_groups, truth
+
+    users = (deferred, deferred_angles, deferred_groups, truth)
+
+    def python_rows():
+        for m in users:
+            m.Rows = _rows.PyRows
+        try:
+            return analyze(path, progress=False, jobs=1)
+        finally:
+            for m in users:
+                m.Rows = _rows.Rows
+
+    m = median_times(
+        {"c": lambda: analyze(path, progress=False, jobs=1), "python": python_rows}, repeat=3
+    )
+    gain = m["python"] / m["c"]
+    print(
+        f"  analyze in one process with the rows' Python instead of their C: {gain:.2f}x the time"
+    )
+    record("analyze with the statistics buffer's C kernel, msg/s", n / m["c"], "msg/s",
+           ratio=gain, baseline="the same analyze with its Python (PyRows)")  # fmt: skip
+
+
 def main() -> None:
     gathering()
     dataflash()
@@ -231,6 +259,8 @@ def main() -> None:
            baseline="pymavlink parse_buffer", goal=">= 1.0x")  # fmt: skip
     record("analyze in one process, msg/s", n / a1, "msg/s", ratio=b / a1,
            baseline="pymavlink parse_buffer")  # fmt: skip
+    if _rows.COMPILED:
+        rows_end_to_end(path, n)
 
     long = write(os.path.join(tmp, "hour.tlog"), HOUR_S)
     size = os.path.getsize(long)

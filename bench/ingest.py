@@ -18,6 +18,7 @@ sys.path[:] = [p for p in sys.path if os.path.abspath(p or ".") != _HERE]
 sys.path.insert(0, os.path.dirname(_HERE))
 
 from mavkin.ingest import Ingestor  # noqa: E402
+from mavkin.mavlink import framing  # noqa: E402
 from mavkin.sim import Simulator  # noqa: E402
 from mavkin.sim.simulator import EPOCH0  # noqa: E402
 from mavkin.sources.tlog import TlogSource, TlogWriter  # noqa: E402
@@ -45,6 +46,14 @@ def main() -> None:
             feed(b, t)
         ing.flush(0.0)
         return ing
+
+    def ours_python_framer():
+        # the same ingestion with the framer's Python (a Framer takes COMPILED when made)
+        was, framing.COMPILED = framing.COMPILED, False
+        try:
+            return ours()
+        finally:
+            framing.COMPILED = was
 
     def bare():
         p = mavlink.MAVLink(None)
@@ -79,6 +88,13 @@ def main() -> None:
     )
     record("ingest, msg/s", n / a, "msg/s", ratio=b / a, baseline="pymavlink parse_buffer",
            goal=">= 0.8x")  # fmt: skip
+    if framing.COMPILED:
+        # the C framer's gain end to end: an extension is kept only where this is beyond noise
+        m = median_times({"ours": ours, "python framer": ours_python_framer}, repeat=5)
+        gain = m["python framer"] / m["ours"]
+        print(f"  with the framer's Python instead of its C: {gain:.2f}x the time")
+        record("ingest with the framer's C kernel, msg/s", n / m["ours"], "msg/s", ratio=gain,
+               baseline="the same ingestion with the framer's Python")  # fmt: skip
 
 
 if __name__ == "__main__":
