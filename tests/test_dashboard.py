@@ -15,7 +15,8 @@ from .live import Mavkin
 
 @pytest.fixture(scope="module", params=["one process", "web process"])
 def service(request):
-    """The service, and the same with --web-process (the page cannot tell them apart)."""
+    """The service, and the same with --web-process: the tests of what reaches the page
+    (the websocket, the actions) run on both; those of the page alone on one process."""
     web = ["--web-process"] if request.param == "web process" else []
     with Mavkin("run", "sim", "--no-zenoh", *web) as m:
         m.wait_up()
@@ -67,6 +68,7 @@ def test_the_dashboard_shows_live_numbers_that_match_the_api(browser, service):
         p.close()
 
 
+@pytest.mark.parametrize("service", ["one process"], indirect=True)  # the page alone
 @pytest.mark.parametrize("width", [1366, 390])
 def test_the_flight_card_says_what_the_api_and_the_simulator_say(browser, service, width):
     """The simulator is an armed copter in GUIDED (custom mode 4) on a 12.0 V battery
@@ -91,6 +93,7 @@ def test_the_flight_card_says_what_the_api_and_the_simulator_say(browser, servic
         p.close()
 
 
+@pytest.mark.parametrize("service", ["one process"], indirect=True)  # the page alone
 def test_each_canvas_keeps_its_css_size_while_it_draws(browser, service):
     """The drawing size follows the displayed size; the displayed size must not follow
     the drawing size back (a loop that once grew the heading tape into a square): every
@@ -126,6 +129,7 @@ def test_each_canvas_keeps_its_css_size_while_it_draws(browser, service):
         p.close()
 
 
+@pytest.mark.parametrize("service", ["one process"], indirect=True)  # the page alone
 def test_each_estimator_has_one_colour_and_the_charts_pause_and_widen(browser, service):
     """Ours, the autopilot's EKF, its onboard DCM and truth each have one colour, none the
     difference's (whose axes differ by line style); the charts paused hold their picture
@@ -162,6 +166,7 @@ def test_each_estimator_has_one_colour_and_the_charts_pause_and_widen(browser, s
         p.close()
 
 
+@pytest.mark.parametrize("service", ["one process"], indirect=True)  # the page alone
 def test_rates_are_a_table_and_agreeing_propagators_one_row(browser, service):
     """The message rates as a table, the API's figures; the four gyro-only propagators,
     which agree within 0.1 deg away from the Euler singularity, as one row."""
@@ -205,6 +210,7 @@ def test_the_outage_drill_shows_on_the_map(browser, service):
         p.close()
 
 
+@pytest.mark.parametrize("service", ["one process"], indirect=True)  # the page alone
 def test_a_phone_sized_viewport_has_no_horizontal_scroll(browser, service):
     p = Page(browser, service.url + "/", width=390, height=844)
     try:
@@ -253,10 +259,10 @@ def test_no_vehicles_yet_is_said_in_words(browser):
 
 
 def test_an_alert_shows_its_cause_and_evidence_as_the_api_gives_them(browser):
-    """A vibration fault in the simulator (at 4x real time): the EKF is pulled off, the
+    """A vibration fault in the simulator (at 8x real time): the EKF is pulled off, the
     alert appears in the list with its cause in words and the evidence behind it on hover,
     the same words as ``/api/vehicles/1/history``'s alerts."""
-    with Mavkin("run", "sim", "--no-zenoh", "--speed", "4", "--fault", "vibration@30:40") as m:
+    with Mavkin("run", "sim", "--no-zenoh", "--speed", "8", "--fault", "vibration@30:40") as m:
         m.wait_up()
         p = Page(browser, m.url + "/")
         try:

@@ -365,11 +365,11 @@ def test_made_up_system_ids_cannot_grow_the_service_past_its_stated_bound():
     assert fresh < 1.0
 
 
-# each kind of flood, s: valid frames of another sysid, which cost a pipeline, 12 s;
-# bytes that never make a frame, whose cost is the framer's alone, 8 s each (all 20 s
-# with MAVKIN_SOAK=1)
-FLOOD_S = {"random bytes": 20.0 if SOAK else 8.0, "0xFD": 20.0 if SOAK else 8.0,
-           "frames of sysid 77": 20.0 if SOAK else 12.0}  # fmt: skip
+# each kind of flood, s: valid frames of another sysid, which cost a pipeline, 10 s (three
+# heartbeat timeouts); bytes that never make a frame, whose cost is the framer's alone,
+# 6 s each (all 20 s with MAVKIN_SOAK=1)
+FLOOD_S = {"random bytes": 20.0 if SOAK else 6.0, "0xFD": 20.0 if SOAK else 6.0,
+           "frames of sysid 77": 20.0 if SOAK else 10.0}  # fmt: skip
 
 
 def _floods():
@@ -392,7 +392,7 @@ def _floods():
 
 def test_floods_from_another_sender_leave_the_vehicle_fresh_and_full_rate_at_once():
     """Beside a simulated vehicle on udpin, one sender floods as fast as it can, three
-    times (random bytes and magic bytes 8 s each, valid frames of another system id 12 s;
+    times (random bytes and magic bytes 6 s each, valid frames of another system id 10 s;
     each 20 s with MAVKIN_SOAK=1):
     the
     vehicle's estimate is never 1 s stale, its link never reported lost (nor another
