@@ -194,8 +194,13 @@ def outage_goal(tmp: str) -> None:
     )
     for scenario in ("square", "fixed-wing"):
         p = os.path.join(tmp, f"{scenario}.tlog")
-        for est in ("eskf", COMPLEMENTARY):
-            st = PipelineSettings(estimator=est, gps_outage=(120.0, 60.0))
+        # the fixed wing's airspeed turn off the up reference, and without it (use_airspeed)
+        variants = ["eskf", COMPLEMENTARY] + (
+            ["eskf, no airspeed"] if scenario == "fixed-wing" else []
+        )
+        for est in variants:
+            st = PipelineSettings(estimator=est.split(",")[0], gps_outage=(120.0, 60.0))
+            st.filter.use_airspeed = est != "eskf, no airspeed"
             r = analyze(p, progress=False, settings=st, keep_pipelines=True)
             c = _columns(r["_pipelines"][1])
             t = c["t"]
@@ -205,7 +210,7 @@ def outage_goal(tmp: str) -> None:
             tilt = np.degrees(np.hypot(_wrap(c["own_roll"] - c["truth_roll"]),
                                        c["own_pitch"] - c["truth_pitch"]))  # fmt: skip
             alerts = [a for a in r["vehicles"][0]["alerts"] if a["axis"] in ("roll", "pitch")]
-            print(f"  {scenario:<11} {est:<14} worst tilt {np.nanmax(tilt[inside]):5.2f} deg,"
+            print(f"  {scenario:<11} {est:<17} worst tilt {np.nanmax(tilt[inside]):5.2f} deg,"
                   f" RMS {np.sqrt(np.nanmean(tilt[inside] ** 2)):.2f}; divergence alerts {len(alerts)}")  # fmt: skip
             if est == "eskf":
                 record(f"60 s GPS outage, {scenario}: worst tilt (accuracy)",

@@ -155,6 +155,9 @@ class ComplementaryFilter:
     def gps_position(self, t: float, ned) -> None:
         """A GPS position (NED about home, m): this filter does not use it."""
 
+    def airspeed(self, t: float, airspeed: float) -> None:
+        """A fixed wing's airspeed (m/s): this filter does not use it."""
+
     # ---------------------------------------------------------------- update
 
     def update(

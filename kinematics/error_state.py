@@ -21,7 +21,7 @@ from .alignment import SensorAlignment, tilt_of
 from .compass import CompassHeading
 from .deadreckoning import STANDARD_GRAVITY as G
 from .error_state_gps import GpsAiding
-from .error_state_models import UNIT_ROWS, angle_sigma, gravity_rows
+from .error_state_models import UNIT_ROWS, angle_sigma, gravity_rows, turn_acceleration
 from .error_state_settings import ErrorStateDiagnostics, ErrorStateSettings
 from .eskf import BA, BG, POS, THETA, VEL, error_state_kernel
 from .gps_delay import GpsDelay
@@ -60,6 +60,7 @@ class ErrorStateFilter(GpsAiding):
         self._have_vel = self._have_pos = False
         self._next_heading = self._next_gravity = -1e9
         self._last_heading: float | None = None  # s, of the last compass heading taken
+        self._airspeed: tuple[float, float] | None = None  # (t, m/s) of the last airspeed
         prior = s.gps_delay if s.gps_delay is not None else s.gps_delay_prior
         self._delay_choice = GpsDelay(
             s.gps_delay_candidates, s.gps_delay_min_dv, s.gps_delay_fixes, prior
@@ -208,7 +209,7 @@ class ErrorStateFilter(GpsAiding):
             d.accel_ignored = False
         elif t >= self._next_gravity:
             self._next_gravity = t + s.gravity_interval
-            self._gravity(ax, ay, az, gx, gy, gz, acc_ned, initialising)
+            self._gravity(t, ax, ay, az, gx, gy, gz, acc_ned)
         d.bias = k.gyro_bias()
         return d
 
@@ -224,7 +225,7 @@ class ErrorStateFilter(GpsAiding):
         self._coarse = k.variances()[0] > s.coarse_tilt_sigma**2
         self._coarse_from = None
 
-    def _gravity(self, ax, ay, az, gx, gy, gz, acc_ned, initialising: bool) -> None:
+    def _gravity(self, t: float, ax, ay, az, gx, gy, gz, acc_ned) -> None:
         s = self.settings
         d = self.diag
         k = self.k
@@ -232,10 +233,27 @@ class ErrorStateFilter(GpsAiding):
         rate = math.sqrt(gx * gx + gy * gy + gz * gz)
         d.accel_norm = fnorm
         an = ae = 0.0
-        d.centripetal_corrected = False
+        source = "none"
+        turn_scale = s.gravity_turn_scale
+        air = self._airspeed
         if acc_ned is not None and s.use_centripetal:
             an, ae = acc_ned[0], acc_ned[1]
-            d.centripetal_corrected = True
+            source = "given"
+        elif air is not None and s.use_airspeed and t - air[0] <= s.airspeed_valid_s:
+            # a fixed wing: its airspeed along its nose, turning at w (wind or not: a steady
+            # wind adds no acceleration, and our velocity drifts without GPS)
+            bg = k.gyro_bias()
+            w_body = (gx - bg[0], gy - bg[1], gz - bg[2])
+            R = k.rotation()
+            an, ae = turn_acceleration(R, w_body, air[1])
+            source = "airspeed"
+            # the turn accounted for: what is left of the specific force is to read g, and
+            # the turn rate says less of the model's error (sideslip, incidence, airspeed)
+            fn_ = R[0] * ax + R[1] * ay + R[2] * az - an
+            fe_ = R[3] * ax + R[4] * ay + R[5] * az - ae
+            fd_ = R[6] * ax + R[7] * ay + R[8] * az
+            fnorm = math.sqrt(fn_ * fn_ + fe_ * fe_ + fd_ * fd_)
+            turn_scale = s.airspeed_turn_scale
         elif self._have_vel and s.use_centripetal:
             # turning at w with our velocity v: w x v of the specific force is no gravity
             # (a coordinated turn's; a straight line's acceleration stays unknown)
@@ -247,10 +265,10 @@ class ErrorStateFilter(GpsAiding):
             wd = R[6] * bx + R[7] * by + R[8] * bz
             vn, ve, vd = k.velocity()
             an, ae = we * vd - wd * ve, wd * vn - wn * vd
-            d.centripetal_corrected = True
-        sigma = (
-            s.gravity_noise + s.gravity_norm_scale * abs(fnorm - G) + s.gravity_turn_scale * rate
-        )
+            source = "velocity"
+        d.centripetal_source = source
+        d.centripetal_corrected = source != "none"
+        sigma = s.gravity_noise + s.gravity_norm_scale * abs(fnorm - G) + turn_scale * rate
         d.accel_weight = (s.gravity_noise / sigma) ** 2
         if fnorm <= 0.0 or abs(fnorm - G) > s.accel_rejection * G:
             d.accel_ignored = True
@@ -290,6 +308,13 @@ class ErrorStateFilter(GpsAiding):
         d.fused[name] = d.fused.get(name, 0) + 1
         return True
 
+    def airspeed(self, t: float, airspeed: float) -> None:
+        """A fixed wing's airspeed (m/s, VFR_HUD) at ``t`` (s): with no fresh GPS velocity,
+        the turn it makes is taken off the up reference (``use_airspeed``). Below
+        ``airspeed_min`` (on the ground, a stall) it is not used."""
+        s = self.settings
+        self._airspeed = (t, airspeed) if airspeed >= s.airspeed_min else None
+
     def accelerometer_changed(self) -> None:
         """The accelerometer fed is another sensor's from now on: its bias is not known."""
         if self.diag.aligned:
@@ -321,7 +346,8 @@ class ErrorStateFilter(GpsAiding):
         """The named diagnostics beyond the complementary filter's, for status and
         ``analyze --json``: 1-sigma roll, pitch, yaw (deg) and velocity (m/s, NED), each
         measurement's last test ratio (1: at the gate) and how many were fused and gated,
-        the restarts from the GPS, the coarse alignments, a stuck IMU."""
+        the restarts from the GPS, the coarse alignments, a stuck IMU, what the up
+        reference's kinematic acceleration came from."""
         self._report()
         d = self.diag
         return {
@@ -332,6 +358,7 @@ class ErrorStateFilter(GpsAiding):
             "fused": dict(sorted(d.fused.items())), "gated": dict(sorted(d.gated.items())),
             "gps_resets": d.gps_resets, "coarse_alignments": d.coarse_alignments,
             "imu_stuck": d.imu_stuck, "imu_stuck_runs": d.imu_stuck_runs,
+            "centripetal_source": d.centripetal_source,
         }  # fmt: skip
 
     def sigma(self) -> tuple[float, float, float]:

@@ -8,6 +8,8 @@ and the error ``dtheta`` as the kernel holds it: a rotation vector in the naviga
 frame, the true ``[NB]`` being ``Exp(dtheta) [NB]``. Body FRD, navigation NED; rad,
 m/s^2. The derivations are in ``docs/estimator.md``. These run a few times a second
 (the compass at 10 Hz, the up reference at 20 Hz, GPS at its rate), so they are Python.
+:func:`turn_acceleration` is the kinematic acceleration the up reference takes off the
+accelerometer in a coordinated turn.
 """
 
 from __future__ import annotations
@@ -30,6 +32,20 @@ def heading_row(R: tuple[float, ...]) -> list[float]:
     row[1] = -R[6] * R[3] / h2
     row[2] = 1.0
     return row
+
+
+def turn_acceleration(
+    R: tuple[float, ...], rate: tuple[float, float, float], airspeed: float
+) -> tuple[float, float]:
+    """The kinematic acceleration (north and east, m/s^2) of a vehicle flying nose-first at
+    ``airspeed`` (m/s) along its body x axis while it turns at the body ``rate`` (rad/s,
+    the gyro's bias off): ``a = [NB] (w x v_B)`` with ``v_B = (V, 0, 0)``, so
+    ``w x v_B = (0, w_z V, -w_y V)``. Coordinated flight at a steady airspeed: no sideslip,
+    no angle of attack, a steady wind (which adds no acceleration, so the airspeed, not the
+    ground speed, is the speed to take). Premerlani and Bizard's centripetal correction
+    of the accelerometer (the DCM's, with the airspeed)."""
+    ay, az = rate[2] * airspeed, -rate[1] * airspeed
+    return (R[1] * ay + R[2] * az, R[4] * ay + R[5] * az)
 
 
 def gravity_rows(

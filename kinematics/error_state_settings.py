@@ -41,6 +41,15 @@ class ErrorStateSettings(ComplementarySettings):
     gravity_norm_scale: float = 5.0  # per m/s^2 of |f| off g
     gravity_turn_scale: float = 20.0  # m/s^2 per rad/s of body rate
     gravity_interval: float = 0.05  # s between up references fused
+    # a fixed wing's airspeed (VFR_HUD): with no fresh GPS velocity, the turn's centripetal
+    # acceleration w x (V, 0, 0) comes off the up reference (turn_acceleration); used while
+    # at most airspeed_valid_s old and at least airspeed_min (below it the wings do not fly)
+    use_airspeed: bool = True
+    airspeed_valid_s: float = 1.0  # s
+    airspeed_min: float = 5.0  # m/s
+    # the turn accounted for, the up reference's noise grows with the body rate by this
+    # much instead of gravity_turn_scale (the model's own errors: sideslip, incidence)
+    airspeed_turn_scale: float = 5.0  # m/s^2 per rad/s
     gate: float = 5.0  # sigmas: an innovation beyond is not used
     # s of GPS velocities all beyond the gate: ours is the wrong one (a sensor's fault, a
     # bias that jumped), and the velocity and position restart from the GPS, the tilt and
@@ -82,3 +91,6 @@ class ErrorStateDiagnostics(ComplementaryDiagnostics):
     coarse_alignments: int = 0  # tilts taken whole from two GPS velocities (coarse_tilt_sigma)
     imu_stuck: bool = False  # the IMU repeats one sample (STUCK_SAMPLES in a row, or more)
     imu_stuck_runs: int = 0
+    # what the up reference's kinematic acceleration came from: "given" (acc_ned),
+    # "airspeed" (a fixed wing's turn), "velocity" (our velocity's turn) or "none"
+    centripetal_source: str = "none"

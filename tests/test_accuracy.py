@@ -71,14 +71,17 @@ def test_our_sigma_is_honest_on_the_simulator(tmp_path):
         assert 0.90 <= v <= 0.98, share
 
 
-@pytest.mark.parametrize(("scenario", "bound"), [("square", 2.0), ("fixed-wing", 2.0)])
-def test_a_60_s_gps_outage_keeps_the_tilt_within_2_deg(tmp_path, scenario, bound):
-    """The issue's drill: GPS hidden from 120 s for 60 s of a 5-minute flight (seed 11):
-    the worst tilt (hypot of roll and pitch against truth) inside the outage, measured
-    1.72 deg (square) and 0.70 (fixed-wing); the complementary filter's 5.6 and 16.4."""
+@pytest.mark.parametrize(
+    ("scenario", "seed", "bound"), [("square", 11, 2.0), ("fixed-wing", 12, 2.0)]
+)
+def test_a_60_s_gps_outage_keeps_the_tilt_within_2_deg(tmp_path, scenario, seed, bound):
+    """The issue's drill: GPS hidden from 120 s for 60 s of a 5-minute flight: the worst
+    tilt (hypot of roll and pitch against truth) inside the outage, measured 1.72 deg
+    (the square, seed 11) and 1.33 (the fixed wing, seed 12, its hardest of seeds 11-13;
+    2.36 without its airspeed's turn taken off the up reference, ``use_airspeed``)."""
     from mavkin.vehicle.series import SERIES_COLUMNS, series_rows
 
-    path = write_sim_tlog(tmp_path / "s.tlog", 300.0, scenario=scenario, seed=11)
+    path = write_sim_tlog(tmp_path / "s.tlog", 300.0, scenario=scenario, seed=seed)
     r = analyze(path, progress=False, keep_pipelines=True,
                 settings=PipelineSettings(gps_outage=(120.0, 60.0)))  # fmt: skip
     rows = np.array(

@@ -13,7 +13,12 @@ import numpy as np
 import pytest
 from mavkin.kinematics import eskf
 from mavkin.kinematics.deadreckoning import STANDARD_GRAVITY
-from mavkin.kinematics.error_state_models import angle_sigma, gravity_rows, heading_row
+from mavkin.kinematics.error_state_models import (
+    angle_sigma,
+    gravity_rows,
+    heading_row,
+    turn_acceleration,
+)
 from scipy.spatial.transform import Rotation
 
 from .conftest import assert_built_on_ci, skip_without_kernel
@@ -232,6 +237,31 @@ def test_angle_sigma_near_the_singularity_grows_as_tan_pitch() -> None:
     roll, pitch, yaw = angle_sigma(list(Pt.ravel()), tuple(C.ravel()))
     assert pitch == pytest.approx(0.01, rel=1e-4)
     assert yaw == pytest.approx(0.01 * math.tan(math.radians(89.9)), rel=1e-3)
+
+
+@pytest.mark.parametrize("bank_deg", [-60.0, -20.0, 0.0, 15.0, 45.0])
+@pytest.mark.parametrize("heading_deg", [0.0, 120.0, -75.0])
+def test_turn_acceleration_is_the_level_turns_centripetal(bank_deg, heading_deg) -> None:
+    """A coordinated level turn at bank phi and airspeed V turns at g tan(phi) / V about
+    the vertical: its acceleration is horizontal, V times that rate, at right angles to
+    the heading, towards the low wing (closed form)."""
+    V, phi, psi = 25.0, math.radians(bank_deg), math.radians(heading_deg)
+    turn = STANDARD_GRAVITY * math.tan(phi) / V  # rad/s about down
+    C = Rotation.from_euler("ZYX", [psi, 0.0, phi]).as_matrix()  # [NB]
+    rate = C.T @ np.array([0.0, 0.0, turn])  # the body rate of a turn about down
+    an, ae = turn_acceleration(tuple(C.ravel()), tuple(rate), V)
+    right = np.array([-math.sin(psi), math.cos(psi)])  # the right wing's direction, level
+    assert (an, ae) == pytest.approx(tuple(V * turn * right), abs=1e-12)
+
+
+@pytest.mark.parametrize("seed", range(5))
+def test_turn_acceleration_is_the_rate_cross_the_airspeed_in_ned(seed) -> None:
+    rng = np.random.default_rng(seed)
+    r = Rotation.random(random_state=rng)
+    w, V = rng.normal(0, 0.5, 3), rng.uniform(5, 40)
+    want = r.as_matrix() @ np.cross(w, [V, 0.0, 0.0])
+    got = turn_acceleration(tuple(r.as_matrix().ravel()), tuple(w), V)
+    assert got == pytest.approx(tuple(want[:2]), abs=1e-12)
 
 
 def test_state_at_interpolates_the_history_and_knows_its_span() -> None:

@@ -282,6 +282,8 @@ class VehiclePipeline(SensorStreams, PipelineViews):
 
     def _on_speed(self, ev: Speed) -> list[Update]:
         self.gps.take_speed(ev)
+        if self.vehicle_type == MAV_TYPE_FIXED_WING:  # flies on its wings, nose first
+            self.filter.airspeed(ev.t, ev.airspeed)
         self.flight.take(ev, max(0.0, self.clock.at(ev.t)))
         return []
 
