@@ -36,7 +36,7 @@ def service(request):
     web = ["--web-process"] if request.param == "web process" else []
     # a low alert threshold, so that alerts start and end within seconds
     m = Mavkin("run", "sim", "--no-zenoh", "--alert-roll-pitch", "0.1", "--alert-hold", "0.2",
-               "--alert-sigmas", "0", *web)  # fmt: skip
+               "--alert-sigmas", "0", "--speed", "4", *web)  # fmt: skip
     m.wait_up()
 
     def seconds_of_history():

@@ -18,7 +18,7 @@ def service(request):
     """The service, and the same with --web-process: the tests of what reaches the page
     (the websocket, the actions) run on both; those of the page alone on one process."""
     web = ["--web-process"] if request.param == "web process" else []
-    with Mavkin("run", "sim", "--no-zenoh", *web) as m:
+    with Mavkin("run", "sim", "--no-zenoh", "--speed", "4", *web) as m:
         m.wait_up()
         yield m
 

@@ -479,7 +479,7 @@ def test_alerts_carry_their_cause_and_the_autopilots_messages_have_their_own_key
     s = router.client()
     try:
         col = Collector(s, "mavkin/vehicle/7/**")
-        with _ingest(router, "--sysid", "7", "--fault", "vibration@3:60"):
+        with _ingest(router, "--sysid", "7", "--fault", "vibration@3:60", "--speed", "4"):
             wait_for(
                 lambda: [a for a in col.by_key("alert") if a.get("cause")]
                 and col.by_key("autopilot/message"),
