@@ -191,11 +191,12 @@ def test_run_serves_the_api_records_and_stops_cleanly_on_sigterm(tmp_path):
         assert {
             "/static/app.js",
             "/static/draw.js",
+            "/static/map.js",
             "/static/flight.js",
             "/static/tables.js",
         } <= set(refs), refs
         assert all(r.startswith("/") for r in refs), refs
-        for js in ("app.js", "draw.js", "flight.js", "tables.js"):
+        for js in ("app.js", "draw.js", "map.js", "flight.js", "tables.js", "replay.js"):
             body = urllib.request.urlopen(f"http://127.0.0.1:{port}/static/{js}", timeout=2).read()
             assert b"http://" not in body and b"https://" not in body, js
         app_js = urllib.request.urlopen(f"http://127.0.0.1:{port}/static/app.js", timeout=2).read()

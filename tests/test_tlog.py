@@ -102,6 +102,16 @@ def _records_one_by_one(data: bytes) -> tuple[list, int]:
         plen = 8 + data[i + 9] if m == 0xFE else None
         if m == 0xFD:
             plen = 12 + data[i + 9] + (13 if data[i + 10] & 1 else 0)
+        if plen is not None and last is not None and abs(ts - last) >= 24 * 3600.0:
+            # a day from the last: a record only if another starts where it ends, with a
+            # timestamp within a day of its own (the clock jumped), else junk
+            nxt = i + 8 + plen
+            chained = nxt == n or (
+                nxt + 9 <= n and data[nxt + 8] in (0xFE, 0xFD)
+                and abs(struct.unpack_from(">Q", data, nxt)[0] * 1e-6 - ts) < 24 * 3600.0
+            )  # fmt: skip
+            if not chained:
+                plen = None
         if plen is None:
             j = _plain_resync(data, i + 1, n, last)
             if j - i <= JUNK_TO_FRAMER:  # a longer stretch is a hole: counted, not passed on
@@ -213,3 +223,44 @@ def test_a_hole_of_zeros_and_junk_is_skipped_whole_counted_and_never_copied(tmp_
     assert d["skips"] == 1 and d["first_skip_at"] == len(body)
     assert d["skipped_bytes"] == len(hole) and d["resyncs"] == 1
     assert got == _records_one_by_one(body + hole + body)[0]
+
+
+def test_junk_read_as_a_record_loses_no_packet_after_it(tmp_path):
+    """Fuzz cases (junk, damaged and valid frames) each written as a record: a record's
+    junk may end where bytes that look like a record (a magic byte 8 bytes on) begin, with
+    a timestamp years away; that is not taken as the log's time, so every valid frame after
+    it is still framed, as many as the cases hold alone."""
+    from mavkin.mavlink.framing import Framer
+    from mavkin.sim.hostile import fuzz_cases
+
+    cases = list(fuzz_cases(1, 3000))
+    alone = 0
+    for c in cases:
+        fr = Framer()
+        alone += len(fr.feed(c.data) + fr.flush())
+    path = tmp_path / "fuzz.tlog"
+    t_us = 1_700_000_000_000_000
+    with open(path, "wb") as f:
+        for c in cases:
+            t_us += 1000
+            f.write(t_us.to_bytes(8, "big") + c.data)
+    fr = Framer()
+    frames = 0
+    for _, chunk in TlogSource(str(path)).chunks():
+        frames += len(fr.feed(chunk))
+    frames += len(fr.flush())
+    assert alone > 1000 and frames >= alone, (frames, alone)
+
+
+def test_a_clock_that_jumps_by_years_keeps_every_record(tmp_path):
+    """A host clock set mid-log (1970 to 2026): the records after the jump follow one
+    another, so they are records, not junk, and every one comes with its own time."""
+    raws = [raw for _, raw in Simulator(scenario="square", seed=3).frames(2.0)]
+    path = tmp_path / "jump.tlog"
+    with open(path, "wb") as f:
+        for k, raw in enumerate(raws):
+            t_us = (k * 10_000) if k < len(raws) // 2 else 1_767_000_000_000_000 + k * 10_000
+            f.write(t_us.to_bytes(8, "big") + raw)
+    got = list(TlogSource(str(path)).chunks())
+    assert [c for _, c in got] == raws
+    assert got[-1][0] > 1.7e9 and got[0][0] < 1.0

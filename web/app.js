@@ -10,7 +10,8 @@
   const params = new URLSearchParams(location.search);
   const token = params.get("token");
   const $ = (id) => document.getElementById(id);
-  const css = (name) => getComputedStyle(document.documentElement).getPropertyValue(name).trim();
+  const D = window.mavkinDraw;
+  const { fmt, headingText } = D; // never "-0.0"; headings 0 to 359.9
 
   // ---------------------------------------------------------------- state
   const S = {
@@ -184,7 +185,7 @@
       if (S.replay) $("latency").textContent = "- (replay)";
       else if (e.t_host && f.sent_host) $("latency").textContent = Math.max(0, (f.sent_host - e.t_host) * 1000).toFixed(0);
     }
-    if (!S.home && f.gps && f.gps.ned) S.home = D.homeOf(f.gps); // for the map's grid
+    if (!S.home && f.gps && f.gps.ned) S.home = window.mavkinMap.homeOf(f.gps); // the map's grid
     const p = f.position;
     if (p && f.gps && (!S.track.length || S.track[S.track.length - 1].t !== p.t)) {
       S.track.push({ t: p.t, gn: f.gps.ned[0], ge: f.gps.ned[1], pn: p.planar[0], pe: p.planar[1],
@@ -239,8 +240,6 @@
   }
 
   // ------------------------------------------------------------ rendering
-  const { fmt, headingText } = window.mavkinDraw; // never "-0.0"; headings 0 to 359.9
-
   function renderNumbers() {
     const f = S.state;
     if (!f) return;
@@ -310,35 +309,9 @@
       ? `${a.axis.replace(/_/g, " ")}`
       : `${a.axis} differs: ${fmt(a.peak_deg)} deg (threshold ${fmt(a.threshold_deg)})`) +
       (a.cause ? `: ${a.cause}` : "")).join(" · ");
-    const ul = $("alert-list");
-    ul.innerHTML = "";
-    const list = S.alerts.slice(-50).reverse();
     $("alerts-count").textContent = S.alerts.length ? `${S.alerts.length} (newest first)` : "";
-    if (!list.length) {
-      const li = document.createElement("li");
-      li.className = "meta";
-      li.textContent = "none";
-      ul.appendChild(li);
-    }
-    for (const a of list) {
-      const li = document.createElement("li");
-      const open = a.end_s === null || a.end_s === undefined;
-      li.className = open ? "active" : "";
-      li.textContent = `${a.axis.replace(/_/g, " ")}: ${fmt(a.start_s)} s` + (open ? " .. now" : ` .. ${fmt(a.end_s)} s`) +
-        (a.peak_deg !== null && a.peak_deg !== undefined ? `, peak ${fmt(a.peak_deg)} deg` : "");
-      if (a.cause) {
-        // why, in words, with the evidence behind it on hover
-        const c = document.createElement("div");
-        c.className = "cause";
-        c.textContent = a.cause;
-        c.title = (a.evidence || []).map((e) => e.text).join("\n");
-        li.appendChild(c);
-      }
-      ul.appendChild(li);
-    }
+    window.mavkinTables.alerts($("alert-list"), S.alerts.slice(-50).reverse(), fmt);
   }
-
-  const D = window.mavkinDraw;
 
   function drawHorizon() {
     const f = S.state;
@@ -355,7 +328,7 @@
   }
 
   function drawMap() {
-    M.outageFixes = D.map($("map"), S.track, { home: S.home, tiles: S.tiles,
+    M.outageFixes = window.mavkinMap.map($("map"), S.track, { home: S.home, tiles: S.tiles,
       onTile: () => (S.dirty = true) });
   }
 

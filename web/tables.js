@@ -1,5 +1,5 @@
 // mavkin dashboard: the text blocks both scripts fill (definition lists, the message
-// rates, the gyro-only table), built from DOM nodes, never from HTML strings.
+// rates, the gyro-only table, the alerts), built from DOM nodes, never from HTML strings.
 "use strict";
 
 window.mavkinTables = (function () {
@@ -48,5 +48,32 @@ window.mavkinTables = (function () {
     return same;
   }
 
-  return { kv, rates, gyroOnly };
+  // the alerts, newest first: axis, span and peak, and the cause in words with the
+  // evidence behind it on hover
+  function alerts(ul, list, fmt) {
+    ul.innerHTML = "";
+    if (!list.length) {
+      const li = document.createElement("li");
+      li.className = "meta";
+      li.textContent = "none";
+      ul.appendChild(li);
+    }
+    for (const a of list) {
+      const li = document.createElement("li");
+      const open = a.end_s === null || a.end_s === undefined;
+      li.className = open ? "active" : "";
+      li.textContent = `${a.axis.replace(/_/g, " ")}: ${fmt(a.start_s)} s` + (open ? " .. now" : ` .. ${fmt(a.end_s)} s`) +
+        (a.peak_deg !== null && a.peak_deg !== undefined ? `, peak ${fmt(a.peak_deg)} deg` : "");
+      if (a.cause) {
+        const c = document.createElement("div");
+        c.className = "cause";
+        c.textContent = a.cause;
+        c.title = (a.evidence || []).map((e) => e.text).join("\n");
+        li.appendChild(c);
+      }
+      ul.appendChild(li);
+    }
+  }
+
+  return { kv, rates, gyroOnly, alerts };
 })();

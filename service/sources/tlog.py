@@ -31,6 +31,19 @@ _RELEASE_BYTES = 16 << 20  # pages given back this many bytes at a time
 _SEARCH_BYTES = 16 << 20  # a resync searches this much at once
 
 
+def _chained(buf, j: int, n: int) -> bool:
+    """The record at ``j`` (its magic 8 bytes on) ends where the log ends, or where
+    another record begins whose timestamp is within a day of its own."""
+    m = buf[j + 8]
+    end = j + 16 + buf[j + 9] if m == 0xFE else j + 20 + buf[j + 9] + (13 if buf[j + 10] & 1 else 0)
+    if end >= n:
+        return end == n
+    if end + 9 > n or buf[end + 8] not in _MAGICS:
+        return False
+    gap = _TS.unpack_from(buf, end)[0] - _TS.unpack_from(buf, j)[0]
+    return abs(gap) * 1e-6 < _RESYNC_WINDOW_S
+
+
 class TlogSource(Source):
     name = "tlog"
     kind = "mavlink"
@@ -69,7 +82,15 @@ class TlogSource(Source):
                         end = i + 16 + buf[i + 9]
                     elif m == 0xFD:
                         end = i + 20 + buf[i + 9] + (13 if buf[i + 10] & 1 else 0)
-                    else:  # not a packet's start, or too short for its header
+                    if m == 0xFE or m == 0xFD:
+                        ts = unpack(buf, i)[0] * 1e-6
+                        # a timestamp a day from the last is a record only if another
+                        # follows it (the clock jumped); else junk that looks like one,
+                        # whose time would make every real record after it implausible
+                        if (last_ts is not None and abs(ts - last_ts) >= _RESYNC_WINDOW_S
+                                and not _chained(buf, i, n)):  # fmt: skip
+                            m = None
+                    if m != 0xFE and m != 0xFD:  # not a packet's start, or too short for one
                         j = self._resync(buf, i + 1, n, last_ts)
                         self.resyncs += 1
                         if j - i <= _JUNK_TO_FRAMER:
@@ -79,7 +100,7 @@ class TlogSource(Source):
                             self._skipped(i, j - i)
                         i = j
                         continue
-                    last_ts = unpack(buf, i)[0] * 1e-6
+                    last_ts = ts
                     end = min(end, n)
                     yield last_ts, buf[i + 8 : end]  # an mmap's slice is bytes
                     i = end
