@@ -229,6 +229,7 @@ class ErrorStateFilter(GpsAiding):
         s = self.settings
         d = self.diag
         k = self.k
+        R = k.rotation()  # [NB], for the turn and the rows alike
         fnorm = math.sqrt(ax * ax + ay * ay + az * az)
         rate = math.sqrt(gx * gx + gy * gy + gz * gz)
         d.accel_norm = fnorm
@@ -244,7 +245,6 @@ class ErrorStateFilter(GpsAiding):
             # wind adds no acceleration, and our velocity drifts without GPS)
             bg = k.gyro_bias()
             w_body = (gx - bg[0], gy - bg[1], gz - bg[2])
-            R = k.rotation()
             an, ae = turn_acceleration(R, w_body, air[1])
             source = "airspeed"
             # the turn accounted for: what is left of the specific force is to read g, and
@@ -257,7 +257,6 @@ class ErrorStateFilter(GpsAiding):
         elif self._have_vel and s.use_centripetal:
             # turning at w with our velocity v: w x v of the specific force is no gravity
             # (a coordinated turn's; a straight line's acceleration stays unknown)
-            R = k.rotation()
             bg = k.gyro_bias()
             bx, by, bz = gx - bg[0], gy - bg[1], gz - bg[2]
             wn = R[0] * bx + R[1] * by + R[2] * bz
@@ -277,7 +276,7 @@ class ErrorStateFilter(GpsAiding):
             return
         d.accel_ignored = False
         d.tilt_source = "accelerometer"
-        yn, hn, ye, he = gravity_rows(k.rotation(), k.accel_bias(), (ax, ay, az), (an, ae))
+        yn, hn, ye, he = gravity_rows(R, k.accel_bias(), (ax, ay, az), (an, ae))
         d.error_angle = math.atan2(math.hypot(yn, ye), fnorm)
         self._fuse("gravity_n", hn, yn, sigma * sigma)
         self._fuse("gravity_e", he, ye, sigma * sigma)
