@@ -16,6 +16,37 @@ import urllib.request
 ROOT = os.path.dirname(os.path.dirname(os.path.abspath(__file__)))
 
 
+def mavkin(*args: str, timeout: float = 120) -> subprocess.CompletedProcess:
+    """``mavkin ARGS`` run to its end as a user runs it, from the repository's root; its
+    output captured as text."""
+    return subprocess.run(
+        [sys.executable, "-m", "mavkin", *args], capture_output=True, text=True,
+        timeout=timeout, cwd=ROOT,
+    )  # fmt: skip
+
+
+def rss_kb(pid: int) -> int:
+    """A process's resident memory, kB (Linux /proc)."""
+    import re
+
+    with open(f"/proc/{pid}/status") as f:
+        return int(re.search(r"VmRSS:\s+(\d+)", f.read()).group(1))
+
+
+def ws_connect(url: str, **kw):
+    """An open websocket connection to the service (a context manager too); the errors a
+    refused or broken one raises are ``ws_errors()``."""
+    from websockets.sync.client import connect
+
+    return connect(url, proxy=None, open_timeout=5, **kw)
+
+
+def ws_errors() -> tuple[type[BaseException], ...]:
+    from websockets.exceptions import WebSocketException
+
+    return (OSError, TimeoutError, WebSocketException)
+
+
 def free_port(kind=socket.SOCK_STREAM) -> int:
     s = socket.socket(socket.AF_INET, kind)
     s.bind(("127.0.0.1", 0))

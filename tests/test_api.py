@@ -3,11 +3,8 @@ port), with httpx and a real websocket client."""
 
 import csv
 import io
-import itertools
 import json
 import re
-import subprocess
-import sys
 import threading
 import time
 
@@ -16,18 +13,10 @@ import pytest
 from mavkin.view.store import COLUMNS
 
 from .conftest import require
-from .live import ROOT, Mavkin, free_port, listening, wait_for
+from .live import Mavkin, rss_kb, wait_for, ws_connect, ws_errors
 
 require("websockets")
-from websockets.exceptions import WebSocketException  # noqa: E402
-from websockets.sync.client import connect  # noqa: E402
-
-WS_ERRORS = (OSError, TimeoutError, WebSocketException)
-
-
-def _ws(url: str, **kw):
-    """An open websocket connection (a context manager too)."""
-    return connect(url, proxy=None, open_timeout=5, **kw)
+WS_ERRORS = ws_errors()
 
 
 @pytest.fixture(scope="module", params=["one process", "web process"])
@@ -209,7 +198,7 @@ def test_websocket_rejects_bad_parameters(service):
         {"rate": "5e-324"}, {"rate": 0.09}, {"vehicle": "%C2%B2"}, {"vehicle": "0"},
     ):  # fmt: skip
         with pytest.raises(WS_ERRORS) as info:
-            _ws(_ws_url(service, **params)).close()
+            ws_connect(_ws_url(service, **params)).close()
         assert "422" in str(info.value), params
 
 
@@ -223,7 +212,7 @@ def test_a_slow_websocket_client_that_closes_is_let_go_at_once(service):
     come and go; none is left counted."""
     before = _clients(service)
     for _ in range(20):
-        ws = _ws(_ws_url(service, vehicle=7, rate=0.1))
+        ws = ws_connect(_ws_url(service, vehicle=7, rate=0.1))
         ws.recv(timeout=5)  # hello
         ws.close()
     wait_for(lambda: _clients(service) == before, 3, what="the closed clients let go")
@@ -235,7 +224,7 @@ def test_a_client_gone_mid_websocket_is_let_go_and_the_others_go_on(service):
     import socket
     import struct
 
-    with _ws(_ws_url(service, vehicle=1, rate=20)) as other:
+    with ws_connect(_ws_url(service, vehicle=1, rate=20)) as other:
         assert json.loads(other.recv(timeout=5))["type"] == "hello"
         base = _clients(service)
         raw = socket.create_connection(("127.0.0.1", service.port), timeout=5)
@@ -263,7 +252,7 @@ def test_a_client_gone_mid_websocket_is_let_go_and_the_others_go_on(service):
 def test_an_oversized_websocket_message_closes_only_that_client(service):
     from mavkin.outlets.web.app import WS_MAX_BYTES
 
-    with _ws(_ws_url(service, vehicle=1, rate=5), max_size=None) as big:
+    with ws_connect(_ws_url(service, vehicle=1, rate=5), max_size=None) as big:
         assert json.loads(big.recv(timeout=5))["type"] == "hello"
         big.send("x" * (WS_MAX_BYTES + 1))
         with pytest.raises(WS_ERRORS) as info:
@@ -271,90 +260,8 @@ def test_an_oversized_websocket_message_closes_only_that_client(service):
                 big.recv(timeout=5)
         assert "1009" in str(info.value)  # "message too big"
     assert httpx.get(service.url + "/api/health").status_code == 200
-    with _ws(_ws_url(service, vehicle=1, rate=5)) as ws:
+    with ws_connect(_ws_url(service, vehicle=1, rate=5)) as ws:
         assert json.loads(ws.recv(timeout=5))["type"] == "hello"
-
-
-def _rss_kb(pid: int) -> int:
-    with open(f"/proc/{pid}/status") as f:
-        return int(re.search(r"VmRSS:\s+(\d+)", f.read()).group(1))
-
-
-def test_state_ticks_keep_their_phase_on_a_busy_loop():
-    """A loop that now and then sends a frame late (by up to 1.4 periods here) still gives
-    20 Hz: a late tick is made up at once, ticks more than a period late are skipped."""
-    from mavkin.outlets.web.routes.ws import next_tick
-
-    p = 0.05
-    assert next_tick(1.0, 1.0, p) == pytest.approx(1.05)  # on time
-    assert next_tick(1.0, 1.04, p) == pytest.approx(1.05)  # late, within a period
-    assert next_tick(1.0, 1.13, p) == pytest.approx(1.10)  # 1.05 skipped, 1.10 due at once
-    lateness = itertools.cycle([0.0, 0.07, 0.0, 0.02])  # s, of the loop's turn at each tick
-    tick = now = 0.0
-    sent = []
-    while now <= 10.0:
-        now = max(tick, now) + next(lateness)  # the loop's turn: never before the tick
-        sent.append(now)
-        tick = next_tick(tick, now, p)
-    assert len(sent) == pytest.approx(200, abs=2)  # 20 Hz over 10 s (re-phasing gave 15)
-    gaps = [b - a for a, b in itertools.pairwise(sent)]
-    assert min(gaps) >= 0.0 and max(gaps) <= 2.5 * p  # no burst, no long gap
-
-
-def test_updates_that_come_in_pairs_still_give_every_client_its_rate():
-    """A vehicle's state changing twice in 2 ms every 100 ms (as a web process's deltas or
-    zenoh's samples can come: unevenly) at 20 changes a second: a tick that finds nothing
-    new sends at the next change, so every client still gets 20 frames a second, whatever
-    its phase (a tick that simply passed would give 10 to most). A real uvicorn on a free
-    port, the store fed on its loop, three clients connected at different phases."""
-    import asyncio
-
-    from mavkin.outlets.web.app import create_app, web_server
-    from mavkin.outlets.web.context import WebContext
-    from mavkin.vehicle.updates import EstimateUpdate
-    from mavkin.view.store import VehicleStore
-    from websockets.asyncio.client import connect as aconnect
-
-    async def main():
-        store = VehicleStore()
-        server = web_server(create_app(WebContext(store=store, source="test")))
-        sock, port = listening()
-        web = asyncio.create_task(server.serve(sockets=[sock]))
-        t = [0.0]
-
-        async def feed():
-            while True:
-                for _ in range(2):
-                    t[0] += 0.05
-                    store.apply(1, EstimateUpdate(t[0], time.time()).payload())
-                    await asyncio.sleep(0.002)
-                await asyncio.sleep(0.098)
-
-        feeder = asyncio.create_task(feed())
-
-        async def client(delay: float) -> float:
-            await asyncio.sleep(delay)  # a phase of its own
-            url = f"ws://127.0.0.1:{port}/ws?vehicle=1&rate=20"
-            async with aconnect(url, proxy=None, open_timeout=10) as ws:
-                assert json.loads(await ws.recv())["type"] == "hello"
-                start = time.monotonic() + 0.5  # settled
-                n = 0
-                while time.monotonic() < start + 3.0:
-                    frame = json.loads(await asyncio.wait_for(ws.recv(), 2.0))
-                    if frame["type"] == "state" and time.monotonic() >= start:
-                        n += 1
-                return n / 3.0
-
-        try:
-            return await asyncio.gather(*(client(d) for d in (0.0, 0.017, 0.033)))
-        finally:
-            feeder.cancel()
-            server.should_exit = True
-            await asyncio.wait_for(web, 10)
-            sock.close()
-
-    rates = asyncio.run(main())
-    assert all(17.0 <= r <= 21.0 for r in rates), rates
 
 
 def test_a_slow_websocket_client_skips_frames_and_slows_nobody(service):
@@ -377,7 +284,7 @@ def test_a_slow_websocket_client_skips_frames_and_slows_nobody(service):
                 return
 
     def reader(name, pause):
-        with _ws(_ws_url(service, vehicle=1, rate=20)) as ws:
+        with ws_connect(_ws_url(service, vehicle=1, rate=20)) as ws:
             assert json.loads(ws.recv(timeout=5))["type"] == "hello"
             ready[name].set()
             while not stop.is_set():
@@ -389,9 +296,9 @@ def test_a_slow_websocket_client_skips_frames_and_slows_nobody(service):
             if pause:
                 drain(ws, got[name], 0.5, seconds=3.0)  # the rest: alerts are never skipped
 
-    stuck_conn = _ws(_ws_url(service, vehicle=1, rate=60), close_timeout=1)
+    stuck_conn = ws_connect(_ws_url(service, vehicle=1, rate=60), close_timeout=1)
     stuck_conn.__enter__()  # connected, never reads
-    rss0 = _rss_kb(service.proc.pid)
+    rss0 = rss_kb(service.proc.pid)
     threads = [threading.Thread(target=reader, args=a) for a in (("fast", 0), ("slow", 2.0))]
     for t in threads:
         t.start()
@@ -411,7 +318,7 @@ def test_a_slow_websocket_client_skips_frames_and_slows_nobody(service):
         t.join(10)
         assert not t.is_alive()
     stuck_conn.__exit__(None, None, None)
-    rss1 = _rss_kb(service.proc.pid)
+    rss1 = rss_kb(service.proc.pid)
     states = [f for f in got["fast"] if f["type"] == "state"]
     in_window = [f for f in states if t0 <= f["_received"] <= t1]
     rate = len(in_window) / (t1 - t0)
@@ -433,31 +340,8 @@ def test_a_slow_websocket_client_skips_frames_and_slows_nobody(service):
     assert max(health_ms) < 1000.0
 
 
-def test_with_a_token_rest_and_websocket_answer_401_without_it():
-    token = "s3cret-token"
-    with Mavkin("run", "sim", "--no-zenoh", "--token", token) as m:
-        m.wait_up(headers={"Authorization": f"Bearer {token}"})
-        assert httpx.get(m.url + "/api/health").status_code == 401
-        assert (
-            httpx.get(m.url + "/api/health", headers={"Authorization": "Bearer wrong"}).status_code
-            == 401
-        )
-        # the token in the wrong place (a query parameter on REST) is not accepted
-        assert httpx.get(m.url + "/api/health", params={"token": token}).status_code == 401
-        assert httpx.get(m.url + "/api/vehicles/1/state").status_code == 401
-        assert httpx.post(m.url + "/api/vehicles/1/realign", json={}).status_code == 401
-        assert httpx.get(m.url + "/").status_code == 200  # the page holds no data
-        with pytest.raises(WS_ERRORS) as info:
-            _ws(f"ws://127.0.0.1:{m.port}/ws?vehicle=all").close()
-        assert "401" in str(info.value)
-        with pytest.raises(WS_ERRORS):
-            _ws(f"ws://127.0.0.1:{m.port}/ws?token=nope").close()
-        with _ws(f"ws://127.0.0.1:{m.port}/ws?token={token}") as ws:
-            assert json.loads(ws.recv(timeout=5))["type"] == "hello"
-
-
 def _extensions(port: int) -> str:
-    with _ws(f"ws://127.0.0.1:{port}/ws?vehicle=all") as ws:
+    with ws_connect(f"ws://127.0.0.1:{port}/ws?vehicle=all") as ws:
         assert json.loads(ws.recv(timeout=5))["type"] == "hello"
         return ws.response.headers.get("Sec-WebSocket-Extensions", "")
 
@@ -468,33 +352,6 @@ def test_websocket_compression_is_on_unless_switched_off(service):
     with Mavkin("run", "sim", "--no-zenoh", "--no-ws-compression") as m:
         m.wait_up()
         assert _extensions(m.port) == ""
-
-
-def test_a_non_loopback_http_without_a_token_refuses_to_start():
-    res = subprocess.run(
-        [sys.executable, "-m", "mavkin", "run", "sim", "--no-zenoh", "--http", f"0.0.0.0:{free_port()}"],
-        cwd=ROOT, capture_output=True, text=True, timeout=60, env={"PATH": "/usr/bin:/bin"},
-    )  # fmt: skip
-    assert res.returncode == 2
-    assert "--token" in res.stderr and "--insecure" in res.stderr and "Traceback" not in res.stderr
-
-
-def test_a_busy_http_port_is_a_clear_error():
-    import socket
-
-    s = socket.socket()
-    s.bind(("127.0.0.1", 0))
-    s.listen(1)
-    port = s.getsockname()[1]
-    try:
-        res = subprocess.run(
-            [sys.executable, "-m", "mavkin", "run", "sim", "--no-zenoh", "--http", f"127.0.0.1:{port}"],
-            cwd=ROOT, capture_output=True, text=True, timeout=60,
-        )  # fmt: skip
-    finally:
-        s.close()
-    assert res.returncode == 2 and f"cannot serve HTTP on 127.0.0.1:{port}" in res.stderr
-    assert "Traceback" not in res.stderr
 
 
 def test_other_sites_in_the_users_browser_are_kept_out(service):
@@ -523,10 +380,10 @@ def test_other_sites_in_the_users_browser_are_kept_out(service):
         == 200
     )
     with pytest.raises(WS_ERRORS):
-        _ws(
+        ws_connect(
             _ws_url(service, vehicle=1), additional_headers={"Origin": "http://evil.example"}
         ).close()
-    with _ws(_ws_url(service, vehicle=1), additional_headers={"Origin": own}) as ws:
+    with ws_connect(_ws_url(service, vehicle=1), additional_headers={"Origin": own}) as ws:
         assert json.loads(ws.recv(timeout=5))["type"] == "hello"
 
 

@@ -1,11 +1,15 @@
 """The compass guard: the field's inclination from our attitude (checked with scipy), the
-strength and dip checks, and the innovation gate's three ways out."""
+strength and dip checks, the innovation gate's three ways out, and a step disturbance
+through the whole pipeline."""
 
 import math
 
 import numpy as np
 from hypothesis import given
 from mavkin.kinematics.compass import CompassGuard
+from mavkin.session import Session
+from mavkin.sim import SimConfig, Simulator
+from mavkin.vehicle.updates import EstimateUpdate, StatusUpdate
 from scipy.spatial.transform import Rotation
 
 from .conftest import unit_quaternions
@@ -139,3 +143,48 @@ def test_a_compass_80_ms_behind_is_learnt_and_its_cost_to_the_heading_halves():
     # a compass on time: nothing learnt, nothing lost
     err0, d0 = _heading_errors(ComplementarySettings(declination=east), *_yawing_flight(0.0))
     assert d0.mag_delay < 0.005 and np.sqrt(np.mean(err0**2)) < 0.01
+
+
+def _yaw_error_deg(simulator, estimates, t_from, t_to) -> float:
+    est = [u for u in estimates if t_from <= u.t_host <= t_to]
+    assert est, f"no estimate between {t_from} and {t_to} s"
+    q = simulator.truth(np.array([u.t_host for u in est]))["q"]
+    truth = Rotation.from_quat(q[:, [1, 2, 3, 0]]).as_euler("ZYX", degrees=True)[:, 0]
+    ours = np.degrees([u.yaw for u in est])
+    return float(np.max(np.abs((ours - truth + 180.0) % 360.0 - 180.0)))
+
+
+def test_a_sudden_magnetic_disturbance_is_not_followed(monkeypatch):
+    """A step of 0.4 gauss on the magnetometer (a motor current, a steel hangar door) turns
+    its heading by tens of degrees at once: our filter's innovation gate holds the heading
+    on the gyro; without the compass's gate and field-strength check and the Kalman
+    filter's innovation gate, trusting the compass to 0.02 rad, it follows the compass."""
+    from mavkin.kinematics.error_state import ErrorStateSettings
+    from mavkin.sim import faults
+    from mavkin.vehicle.settings import PipelineSettings
+
+    monkeypatch.setattr(faults, "COMPASS_RAMP_S", 0.0)
+    s = Simulator(
+        SimConfig(scenario="square", seed=3, faults=(faults.parse_fault("compass@60:30"),))
+    )
+    frames = list(s.frames(100.0))
+
+    def run(settings, kind=EstimateUpdate):
+        session = Session(settings)
+        ups = []
+        session.hub.subscribe(lambda sysid, u: ups.append(u))
+        session.feed(frames)
+        return [u for u in ups if isinstance(u, kind)]
+
+    guarded = _yaw_error_deg(s, run(PipelineSettings()), 60.0, 90.0)
+    gated = [
+        u.t_host for u in run(PipelineSettings(), StatusUpdate) if u.status["filter"]["mag_gated"]
+    ]
+    assert gated and 60.0 <= min(gated) <= 62.0 and max(gated) <= 91.0, gated
+    blind = ErrorStateSettings(
+        mag_gate=math.pi, mag_reject=1e9, mag_dip_reject=math.pi, heading_noise=0.02, gate=1e9
+    )
+    followed = _yaw_error_deg(s, run(PipelineSettings(filter=blind)), 60.0, 90.0)
+    print(f"yaw error in the disturbance: gated {guarded:.1f} deg, followed {followed:.1f} deg")
+    # gated, the heading coasts on the gyro: its bias, not the compass, sets the error
+    assert guarded < 10.0 and followed > 30.0, (guarded, followed)

@@ -314,49 +314,6 @@ def test_no_divergence_alert_before_our_heading_has_a_reference():
     assert held[-1] is None  # armed once the reference is there
 
 
-def _yaw_error_deg(simulator, estimates, t_from, t_to) -> float:
-    est = [u for u in estimates if t_from <= u.t_host <= t_to]
-    assert est, f"no estimate between {t_from} and {t_to} s"
-    q = simulator.truth(np.array([u.t_host for u in est]))["q"]
-    truth = Rotation.from_quat(q[:, [1, 2, 3, 0]]).as_euler("ZYX", degrees=True)[:, 0]
-    ours = np.degrees([u.yaw for u in est])
-    return float(np.max(np.abs((ours - truth + 180.0) % 360.0 - 180.0)))
-
-
-def test_a_sudden_magnetic_disturbance_is_not_followed(monkeypatch):
-    """A step of 0.4 gauss on the magnetometer (a motor current, a steel hangar door) turns
-    its heading by tens of degrees at once: our filter's innovation gate holds the heading
-    on the gyro; without the compass's gate and field-strength check and the Kalman
-    filter's innovation gate, trusting the compass to 0.02 rad, it follows the compass."""
-    from mavkin.kinematics.error_state import ErrorStateSettings
-    from mavkin.sim import faults
-    from mavkin.vehicle.settings import PipelineSettings
-
-    monkeypatch.setattr(faults, "COMPASS_RAMP_S", 0.0)
-    s = sim(faults=(faults.parse_fault("compass@60:30"),))
-    frames = list(s.frames(100.0))
-
-    def run(settings, kind=EstimateUpdate):
-        session = Session(settings)
-        ups = []
-        session.hub.subscribe(lambda sysid, u: ups.append(u))
-        session.feed(frames)
-        return of(ups, kind)
-
-    guarded = _yaw_error_deg(s, run(PipelineSettings()), 60.0, 90.0)
-    gated = [
-        u.t_host for u in run(PipelineSettings(), StatusUpdate) if u.status["filter"]["mag_gated"]
-    ]
-    assert gated and 60.0 <= min(gated) <= 62.0 and max(gated) <= 91.0, gated
-    blind = ErrorStateSettings(
-        mag_gate=math.pi, mag_reject=1e9, mag_dip_reject=math.pi, heading_noise=0.02, gate=1e9
-    )
-    followed = _yaw_error_deg(s, run(PipelineSettings(filter=blind)), 60.0, 90.0)
-    print(f"yaw error in the disturbance: gated {guarded:.1f} deg, followed {followed:.1f} deg")
-    # gated, the heading coasts on the gyro: its bias, not the compass, sets the error
-    assert guarded < 10.0 and followed > 30.0, (guarded, followed)
-
-
 def test_a_gps_teleport_is_dropped_alerted_and_the_dead_reckoning_stays(square):
     """GPS_RAW_INT and GLOBAL_POSITION_INT 9 deg of latitude (1,000 km) away for 3 s: the
     fixes are dropped as no vehicle could make them, counted, and alerted once for the

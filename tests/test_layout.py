@@ -180,3 +180,36 @@ def test_the_private_reach_check_finds_one():
     here = os.path.join(ROOT, "kinematics")
     tree = ast.parse("from mavkin.vehicle.deferred import _in_window\nfrom . import _cython")
     assert private_imports(tree, here) == [(1, "from mavkin.vehicle.deferred import _in_window")]
+
+
+MAX_LINES = 400
+SOURCE_ENDINGS = (".py", ".pyx", ".c", ".h", ".js", ".html", ".css")
+
+
+def _tracked_sources() -> list[str]:
+    out = subprocess.run(
+        ["git", "ls-files"], cwd=ROOT, capture_output=True, text=True, check=True
+    ).stdout.split()
+    return [p for p in out if p.endswith(SOURCE_ENDINGS)]
+
+
+def test_every_source_file_is_400_lines_or_fewer():
+    """The package, its tests, benchmarks and the dashboard alike: a file longer than this
+    is split by what its parts do (helpers of several test files live in tests/ as
+    modules of their own)."""
+    long = {}
+    for path in _tracked_sources():
+        with open(os.path.join(ROOT, path), encoding="utf-8") as f:
+            n = sum(1 for _ in f)
+        if n > MAX_LINES:
+            long[path] = n
+    assert long == {}
+
+
+def test_the_serial_files_are_test_files_that_exist():
+    """A name in conftest's SERIAL that matches no file would let its tests run two at a
+    time, against the clocks they measure."""
+    from .conftest import SERIAL
+
+    here = set(os.listdir(os.path.join(ROOT, "tests")))
+    assert SERIAL <= here, SERIAL - here
