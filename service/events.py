@@ -226,6 +226,19 @@ class EkfStatus(Event):
 
 
 @dataclass(slots=True)
+class EkfInnovations(Event):
+    """The autopilot EKF's innovations, measurement minus prediction, as its log records
+    them (DataFlash XKF3 / NKF3 / EKF3, PX4's estimator_innovations): GPS velocity north,
+    east, down (m/s), GPS position north, east, down (m), the magnetometer's body axes
+    (gauss) and the heading (rad); NaN where the log has no such field."""
+
+    vel_ned: tuple[float, float, float]
+    pos_ned: tuple[float, float, float]
+    mag: tuple[float, float, float]
+    heading: float
+
+
+@dataclass(slots=True)
 class SensorHealth(Event):
     """SYS_STATUS: MAV_SYS_STATUS_SENSOR bitmasks of the sensors present, enabled, healthy."""
 
@@ -266,7 +279,7 @@ class Firmware(Event):
     text: str
 
 
-AUTOPILOT_REPORTS = (StatusText, VibrationReport, EkfStatus, SensorHealth)
+AUTOPILOT_REPORTS = (StatusText, VibrationReport, EkfStatus, EkfInnovations, SensorHealth)
 FLIGHT_FACTS = (FlightMode, Battery, Firmware)
 
 ESTIMATOR_EVENTS = (ImuSample, AttitudeReport, GpsFix, GlobalPosition, Speed, Truth)

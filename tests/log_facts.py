@@ -32,6 +32,22 @@ class Facts:
         self.ekf_max = None  # velocity, horizontal, vertical, compass test ratios
         self.vibe_max = None
         self.clips: list[int] = []  # each report's count since boot
+        self.innov: dict[str, list[float]] = {}  # each channel's sizes, report by report
+
+    def innovations(self, vel, pos, mag_gauss, heading_deg=math.nan) -> None:
+        """One report of the EKF's innovations: velocity and position north, east, down
+        (m/s, m), the magnetometer's three axes (gauss), the heading (deg)."""
+        sizes = {
+            "velocity_horizontal_mps": math.hypot(vel[0], vel[1]),
+            "velocity_vertical_mps": abs(vel[2]),
+            "position_horizontal_m": math.hypot(pos[0], pos[1]),
+            "position_vertical_m": abs(pos[2]),
+            "magnetometer_gauss": math.sqrt(sum(m * m for m in mag_gauss)),
+            "heading_deg": abs(heading_deg),
+        }
+        for k, v in sizes.items():
+            if not math.isnan(v):
+                self.innov.setdefault(k, []).append(v)
 
     def ekf(self, *ratios) -> None:
         """The largest of each ratio; a NaN is one the EKF does not compute (None)."""
@@ -138,7 +154,8 @@ def dataflash_facts(path: str) -> Facts:
     from pymavlink import DFReader, mavutil
 
     f = Facts()
-    types = {"MSG", "MODE", "EV", "ARM", "BAT", "CURR", "GPS", "ERR", "XKF4", "VIBE"}
+    types = {"MSG", "MODE", "EV", "ARM", "BAT", "CURR", "GPS", "ERR", "XKF4", "NKF4", "EKF4",
+             "XKF3", "NKF3", "EKF3", "VIBE"}  # fmt: skip
     with contextlib.redirect_stderr(io.StringIO()), contextlib.redirect_stdout(io.StringIO()):
         r = DFReader.DFReader_binary(path, zero_time_base=True)
         msgs = []
@@ -146,6 +163,10 @@ def dataflash_facts(path: str) -> Facts:
             if m.get_type() in types:
                 msgs.append(m)
     modes, first_arming = [], None
+    # the EKF's status: EKF3's XKF4 where the log has it, else EKF2's NKF4, else the first
+    # EKF's EKF4, whose compass ratio is the length of its three (ArduPilot sends that)
+    ekf = [k for k in ("XKF4", "NKF4", "EKF4") if any(m.get_type() == k for m in msgs)][:1]
+    innov = [k for k in ("XKF3", "NKF3", "EKF3") if any(m.get_type() == k for m in msgs)][:1]
     for m in msgs:
         kind = m.get_type()
         if kind == "MSG" and f.firmware is None and m.Message.startswith(("Ardu", "APM:")):
@@ -168,8 +189,14 @@ def dataflash_facts(path: str) -> Facts:
             f.fix(m.Lat, m.Lng, m.Alt, m.Spd, m.NSats, m.HDop)
         elif kind == "ERR":
             f.warnings += m.ECode != 0
-        elif kind == "XKF4" and m.C == 0:
-            f.ekf(m.SV, m.SP, m.SH, m.SM)
+        elif [kind] == ekf and getattr(m, "C", 0) == 0:
+            sm = m.SM if kind != "EKF4" else math.sqrt(m.SMX**2 + m.SMY**2 + m.SMZ**2)
+            f.ekf(m.SV, m.SP, m.SH, sm)
+        elif [kind] == innov and getattr(m, "C", 0) == 0:
+            # ArduPilot logs the magnetometer's innovations in milligauss
+            f.innovations((m.IVN, m.IVE, m.IVD), (m.IPN, m.IPE, m.IPD),
+                          (m.IMX / 1000, m.IMY / 1000, m.IMZ / 1000),
+                          getattr(m, "IYAW", math.nan))  # fmt: skip
         elif kind == "VIBE" and getattr(m, "IMU", 0) == 0:
             clips = m.Clip if hasattr(m, "Clip") else m.Clip0 + m.Clip1 + m.Clip2
             f.vibration(max(m.VibeX, m.VibeY, m.VibeZ), clips)
@@ -183,7 +210,8 @@ def ulog_facts(path: str) -> Facts:
     from pyulog import ULog
 
     f = Facts()
-    u = ULog(path, ["vehicle_status", "battery_status", "vehicle_gps_position", "estimator_status"])
+    u = ULog(path, ["vehicle_status", "battery_status", "vehicle_gps_position", "estimator_status",
+                    "estimator_innovations"])  # fmt: skip
     data = {d.name: d.data for d in u.data_list if d.multi_id == 0}
     vs = data["vehicle_status"]
     for nav, arming in zip(vs["nav_state"], vs["arming_state"], strict=True):
@@ -208,6 +236,13 @@ def ulog_facts(path: str) -> Facts:
     for i in range(len(es["timestamp"])):
         f.ekf(*(float(c[i]) for c in (es["vel_test_ratio"], es["pos_test_ratio"],
                                       es["hgt_test_ratio"], mag)))  # fmt: skip
+    ei = data.get("estimator_innovations")
+    for i in range(len(ei["timestamp"]) if ei else 0):  # PX4 1.12 on: the names below
+        at = lambda k, i=i: float(ei[k][i])  # noqa: E731
+        f.innovations((at("gps_hvel[0]"), at("gps_hvel[1]"), at("gps_vvel")),
+                      (at("gps_hpos[0]"), at("gps_hpos[1]"), at("gps_vpos")),
+                      [at(f"mag_field[{k}]") for k in range(3)],
+                      math.degrees(at("heading")))  # fmt: skip
     f.warnings = sum(int(m.log_level) - 48 <= 4 for m in u.logged_messages)
     v = u.msg_info_dict["ver_sw_release"]
     kind = {255: "", 192: "-rc", 128: "-beta", 64: "-alpha"}.get(v & 0xFF, "-dev")

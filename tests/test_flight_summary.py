@@ -88,6 +88,22 @@ def test_the_summary_of_each_real_log_is_what_the_log_holds(name):
         assert [g is None for g in got] == [e is None for e in f.ekf_max]
         for g, e in zip(got, f.ekf_max, strict=True):
             assert g is None or g == pytest.approx(e, abs=0.006)
+    # the EKF's innovations, each channel's RMS and largest, none for a channel never fused
+    if not f.innov:
+        assert h["innovations"] is None
+    else:
+        for k, sizes in f.innov.items():
+            got = h["innovations"][k]
+            if max(sizes) == 0.0:
+                assert got is None, k
+                continue
+            rms = math.sqrt(sum(x * x for x in sizes) / len(sizes))
+            assert got["reports"] == len(sizes), k
+            assert got["rms"] == pytest.approx(rms, abs=6e-4) and got["max"] == pytest.approx(
+                max(sizes), abs=6e-4
+            ), (k, got, rms, max(sizes))
+        for k in set(h["innovations"]) - set(f.innov):  # a field the log does not have
+            assert h["innovations"][k] is None, k
     if f.vibe_max is None:
         assert h["vibration"] is None
     else:
@@ -272,3 +288,23 @@ def test_the_ekf_status_in_words_names_what_is_missing():
     s = FlightSummary()
     s.take(EkfStatus(1, 1, 0, 0, 831 & ~2, 0.1, 0.1, 0.1, 0.1, 0.0), 0.0)
     assert s.as_dict(0.0)["now"]["ekf"] == "no horizontal velocity"
+
+
+def test_an_ekf2_status_of_16_bits_is_read_as_it_is_and_never_as_uninitialised():
+    """EKF2's NKF4.SS in these ArduCopter 3.4 logs is 16 bits wide, from before the
+    "initialised" bit 16 existed: the EKF is judged by the bits it has (attitude,
+    velocities, positions: all set in every record, read here with pymavlink)."""
+    from pymavlink import DFReader
+
+    path = shared_log("copter_real_ardudiscuss_pixhawk_althold_hover.bin")
+    with contextlib.redirect_stderr(io.StringIO()), contextlib.redirect_stdout(io.StringIO()):
+        r = DFReader.DFReader_binary(path, zero_time_base=True)
+        assert r.formats[r.name_to_id["NKF4"]].format[11] == "H"  # SS, the 12th field
+        ss, n = set(), 0
+        while (m := r.recv_match(type="NKF4")) is not None:
+            ss.add(m.SS)
+            n += 1
+    assert ss and all(v & 0b111111 == 0b111111 for v in ss), ss
+    (v,) = analyze(path, progress=False)["vehicles"]
+    assert v["summary"]["now"]["ekf"] == "good"
+    assert v["autopilot_health"]["ekf"]["reports"] == n

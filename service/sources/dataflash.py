@@ -1,7 +1,7 @@
 """ArduPilot DataFlash logs (``.bin``), indexed by pymavlink and decoded a column at a
 time (:mod:`mavkin.sources.dataflash_records`), mapped onto the same events as MAVLink:
 IMU -> ImuSample (with the latest MAG), ATT / AHR2 -> AttitudeReport, GPS -> GpsFix,
-SIM -> Truth, MSG / VIBE / XKF4 -> the autopilot's reports. Times from each record's
+SIM -> Truth, MSG / VIBE / XKF4 (NKF4, EKF4) -> the autopilot's reports. Times from each record's
 own ``TimeUS`` (``TimeMS`` in older logs)."""
 
 from __future__ import annotations
@@ -19,6 +19,8 @@ from mavkin.events import Event, Heartbeat
 from mavkin.sources.base import Source, SourceError
 from mavkin.sources.dataflash_events import (
     COMPID,
+    EKF_INNOVATIONS,
+    EKF_STATUS,
     READ,
     SYSID,
     Carry,
@@ -115,6 +117,10 @@ class DataFlashSource(Source):
                 self._bad_formats.append(str(exc))
                 continue
             self._offsets[name] = np.asarray(ix.offsets[mtype], dtype=np.int64)
+        # one EKF's reports: a log that runs two EKFs (EKF2 and EKF3) gives the newest's
+        for group in (EKF_STATUS, EKF_INNOVATIONS):
+            for name in [name for name in group if name in self._layouts][1:]:
+                del self._layouts[name], self._offsets[name]
         self._records = {}
         for t in range(256):
             if ix.count(t) and t in ix.formats:

@@ -1,19 +1,19 @@
 """DataFlash records as mavkin's events: IMU -> ImuSample (with the latest MAG),
 ATT / AHR2 -> AttitudeReport, GPS -> GpsFix, SIM -> Truth, MSG -> StatusText (and the
-firmware banner -> the vehicle's type), VIBE -> VibrationReport, XKF4 -> EkfStatus.
-
-Each type's events are made from its columns at once (:class:`Records`), one window of
-the log at a time, and put back in file order."""
+firmware banner -> the vehicle's type), VIBE -> VibrationReport, XKF4 / NKF4 / EKF4 ->
+EkfStatus, XKF3 / NKF3 / EKF3 -> EkfInnovations. Each type's events are made from its
+columns at once (:class:`Records`), one window of the log at a time, and put back in
+file order."""
 
 from __future__ import annotations
 
 import math
-import re
 
 import numpy as np
 from mavkin.events import (
     AttitudeReport,
     Battery,
+    EkfInnovations,
     EkfStatus,
     Event,
     Firmware,
@@ -25,52 +25,30 @@ from mavkin.events import (
     Truth,
     VibrationReport,
 )
+from mavkin.sources.dataflash_names import ERR_SUBSYSTEMS, EV_ARMED, EV_DISARMED, firmware_type
 from mavkin.sources.dataflash_records import Records
 
 SYSID, COMPID = 1, 1
 DEG = math.pi / 180.0
 
 
-# The firmware's first MSG names it ("ArduCopter V4.7.0-dev", "APM:Copter V3.3"): the
-# vehicle's MAV_TYPE, as its HEARTBEAT would say (a copter as a quadrotor; its frame
-# class is in FRAME_CLASS, which older logs lack)
-FIRMWARE_TYPES = (
-    (re.compile(r"^(ArduCopter|APM:Copter|ArduHeli)\b"), 2),
-    (re.compile(r"^(ArduPlane|APM:Plane)\b"), 1),
-    (re.compile(r"^(ArduRover|APM:Rover|Rover)\b"), 10),
-    (re.compile(r"^(ArduSub|APM:Sub)\b"), 12),
-    (re.compile(r"^(Blimp)\b"), 7),
-)
-
-
-def firmware_type(text: str) -> int | None:
-    """MAV_TYPE from a firmware banner MSG, or None when the text is not one."""
-    for pattern, mav_type in FIRMWARE_TYPES:
-        if pattern.match(text):
-            return mav_type
-    return None
-
-
-# XKF4.SS (the EKF's nav_filter_status bits) -> EKF_STATUS_FLAGS: bits 0-9 are the same
+# XKF4.SS (the EKF's nav_filter_status bits) -> EKF_STATUS_FLAGS: bits 0-9 are the same;
+# "initialised" is bit 16, which only a 32-bit SS has (EKF3's; EKF2's and the first EKF's
+# are 16-bit, from before the bit)
 _SS_GLITCHING, _SS_INITIALISED = 1 << 14, 1 << 16
 
+# the EKF status records, newest EKF first: EKF3 (XKF4), EKF2 (NKF4), ArduPilot's first EKF
+# (EKF4, whose compass ratio is three axes, SMX SMY SMZ); a log gives the newest it has
+EKF_STATUS = ("XKF4", "NKF4", "EKF4")
+EKF_INNOVATIONS = ("XKF3", "NKF3", "EKF3")  # the same EKFs' innovations
 # the record types mavkin reads; the rest of a log is never decoded
-READ = ("IMU", "MAG", "ATT", "AHR2", "GPS", "SIM", "MSG", "VIBE", "XKF4", "MODE", "EV", "ARM",
-        "BAT", "CURR", "ERR", "VER")  # fmt: skip
+READ = ("IMU", "MAG", "ATT", "AHR2", "GPS", "SIM", "MSG", "VIBE", *EKF_STATUS, *EKF_INNOVATIONS, "MODE", "EV",
+        "ARM", "BAT", "CURR", "ERR", "VER")  # fmt: skip
 # types an old log writes without a time: they take the time of the record before
 UNTIMED = frozenset({"MSG", "EV", "ERR", "MODE"})
 # the instance column of types with several instances: mavkin reads the first
-FIRST = {"IMU": "I", "GPS": "I", "VIBE": "IMU", "XKF4": "C", "BAT": "Inst"}
-EV_ARMED, EV_DISARMED = 10, 11  # ArduPilot's LogEvent
-# ArduPilot's LogErrorSubsystem (AP_Logger.h): what an ERR record's Subsys is
-ERR_SUBSYSTEMS = dict(enumerate((
-    None, "MAIN", "RADIO", "COMPASS", "OPTFLOW", "FAILSAFE_RADIO", "FAILSAFE_BATT",
-    "FAILSAFE_GPS", "FAILSAFE_GCS", "FAILSAFE_FENCE", "FLIGHT_MODE", "GPS", "CRASH_CHECK",
-    "FLIP", "AUTOTUNE", "PARACHUTES", "EKFCHECK", "FAILSAFE_EKFINAV", "BARO", "CPU",
-    "FAILSAFE_ADSB", "TERRAIN", "NAVIGATION", "FAILSAFE_TERRAIN", "EKF_PRIMARY",
-    "THRUST_LOSS_CHECK", "FAILSAFE_SENSORS", "FAILSAFE_LEAK", "PILOT_INPUT", "FAILSAFE_VIBE",
-    "INTERNAL_ERROR", "FAILSAFE_DEADRECKON",
-)))  # fmt: skip
+FIRST = {"IMU": "I", "GPS": "I", "VIBE": "IMU", "XKF4": "C", "NKF4": "C", "XKF3": "C", "NKF3": "C",
+         "BAT": "Inst"}  # fmt: skip
 
 
 def _times(rec: Records) -> np.ndarray | None:
@@ -222,17 +200,39 @@ def _version(rec: Records, t: list) -> list[Event]:
 
 
 def _ekf(rec: Records, t: list) -> list[Event]:
-    """XKF4 (core 0) as EKF_STATUS_REPORT: its SS bits as EKF_STATUS_FLAGS."""
+    """XKF4, NKF4 (core 0) or EKF4 as EKF_STATUS_REPORT: its SS bits as EKF_STATUS_FLAGS,
+    and for EKF4 the compass ratio as the length of its three axes' (SMX, SMY, SMZ), which
+    is what that firmware sends as EKF_STATUS_REPORT's compass_variance."""
     ss = rec.array("SS").astype(np.int64) if rec.has("SS") else np.zeros(len(rec), np.int64)
     flags = (ss & 0x3FF) | np.where(ss & _SS_GLITCHING, 32768, 0)
-    flags |= np.where(ss & _SS_INITIALISED, 0, 1024)
+    if rec.has("SS") and rec.layout.chars["SS"] in "Ii":
+        flags |= np.where(ss & _SS_INITIALISED, 0, 1024)
+    axes = ("SMX", "SMY", "SMZ")
+    sm = (
+        rec.column("SM")
+        if rec.has("SM")
+        else np.sqrt(sum(rec.array(c) ** 2 for c in axes)).tolist()
+    )
     return [
-        EkfStatus(SYSID, COMPID, ti, ti, f, sv, sp, sh, sm, svt)
-        for ti, f, sv, sp, sh, sm, svt in zip(
-            t, flags.tolist(), rec.column("SV"), rec.column("SP"), rec.column("SH"),
-            rec.column("SM"), _col(rec, "SVT", 0.0), strict=True,
+        EkfStatus(SYSID, COMPID, ti, ti, f, sv, sp, sh, m, svt)
+        for ti, f, sv, sp, sh, m, svt in zip(
+            t, flags.tolist(), rec.column("SV"), rec.column("SP"), rec.column("SH"), sm,
+            _col(rec, "SVT", 0.0), strict=True,
         )
     ]  # fmt: skip
+
+
+def _innovations(rec: Records, t: list) -> list[Event]:
+    """XKF3, NKF3 (core 0) or EKF3: velocity (m/s) and position (m) innovations, the
+    magnetometer's in milligauss (as ArduPilot logs them: gauss here) and the heading's
+    in degrees (IYAW, which the first EKF lacks: NaN)."""
+    col = lambda c, k=1.0: (rec.array(c) * k).tolist()  # noqa: E731
+    vel = zip(col("IVN"), col("IVE"), col("IVD"), strict=True)
+    pos = zip(col("IPN"), col("IPE"), col("IPD"), strict=True)
+    mag = zip(col("IMX", 1e-3), col("IMY", 1e-3), col("IMZ", 1e-3), strict=True)
+    yaw = col("IYAW", DEG) if rec.has("IYAW") else [math.nan] * len(rec)
+    return [EkfInnovations(SYSID, COMPID, ti, ti, v, p, m, y)
+            for ti, v, p, m, y in zip(t, vel, pos, mag, yaw, strict=True)]  # fmt: skip
 
 
 OUTLIER_S = 5.0  # a record this far in time from both its neighbours, which agree, is wrong
@@ -384,6 +384,8 @@ def _messages(rec: Records, t: list | None, time_before, carry: Carry, add) -> N
 
 
 _BUILDERS = {
-    "GPS": _gps, "SIM": _truth, "VIBE": _vibration, "XKF4": _ekf, "MODE": _mode, "EV": _event,
-    "ARM": _arm, "BAT": _battery, "CURR": _battery, "ERR": _error, "VER": _version,
+    "GPS": _gps, "SIM": _truth, "VIBE": _vibration, **dict.fromkeys(EKF_STATUS, _ekf),
+    **dict.fromkeys(EKF_INNOVATIONS, _innovations),
+    "MODE": _mode, "EV": _event, "ARM": _arm, "BAT": _battery, "CURR": _battery,
+    "ERR": _error, "VER": _version,
 }  # fmt: skip

@@ -18,6 +18,7 @@ from collections.abc import Iterator
 from mavkin.events import (
     AttitudeReport,
     Battery,
+    EkfInnovations,
     EkfStatus,
     Event,
     Firmware,
@@ -43,6 +44,7 @@ TOPICS = [
     "vehicle_status",
     "battery_status",
     "estimator_status",
+    "estimator_innovations",
 ]
 # vehicle_status.nav_state (PX4's vehicle_status.msg), named as pymavlink names PX4's
 # modes where it has the name
@@ -95,6 +97,9 @@ def _facts(data: dict) -> list:
                 yield t, EkfStatus(SYSID, COMPID, t, t, f, vel, hor, ver, mg, hagl)
 
         out.append(ekf())
+    ei = data.get("estimator_innovations")
+    if ei is not None:
+        out.append(_innovations(ei))
     bs = data.get("battery_status")
     if bs is not None and "voltage_v" in bs:
 
@@ -113,6 +118,30 @@ def _facts(data: dict) -> list:
 
         out.append(battery())
     return out
+
+
+# estimator_innovations' fields (PX4's EstimatorInnovations.msg), newer names first:
+# GPS velocity north, east, down (m/s), position (m), the magnetometer's axes (gauss), the
+# heading (rad); PX4 before 1.12 logged velocity and position as one vel_pos_innov[6]
+INNOVATION_FIELDS = (
+    ("gps_hvel[0]", "vel_pos_innov[0]"), ("gps_hvel[1]", "vel_pos_innov[1]"),
+    ("gps_vvel", "vel_pos_innov[2]"), ("gps_hpos[0]", "vel_pos_innov[3]"),
+    ("gps_hpos[1]", "vel_pos_innov[4]"), ("gps_vpos", "vel_pos_innov[5]"),
+    ("mag_field[0]", "mag_innov[0]"), ("mag_field[1]", "mag_innov[1]"),
+    ("mag_field[2]", "mag_innov[2]"), ("heading", "heading_innov"),
+)  # fmt: skip
+
+
+def _innovations(ei: dict):
+    """estimator_innovations as EkfInnovations, ``(t, event)`` in time order; a field the
+    log lacks is NaN."""
+    nan = [math.nan] * len(ei["timestamp"])
+    cols = [(c if (c := _col(ei, *names)) is not None else nan) for names in INNOVATION_FIELDS]
+    for i, ts in enumerate(ei["timestamp"]):
+        v = [float(c[i]) for c in cols]
+        t = int(ts) * 1e-6
+        yield t, EkfInnovations(SYSID, COMPID, t, t, tuple(v[0:3]), tuple(v[3:6]),
+                                tuple(v[6:9]), v[9])  # fmt: skip
 
 
 def _col(d, *names):

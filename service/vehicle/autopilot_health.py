@@ -1,7 +1,9 @@
 """How the autopilot's own estimators fared, from what it says of them: its EKF's
-innovation test ratios and flags (EKF_STATUS_REPORT, DataFlash XKF4), vibration and
-clipping (VIBRATION, DataFlash VIBE). A judgement of the autopilot that needs none of
-mavkin's estimates, so it stands where a log's IMU is too slow for ours to be scored.
+innovation test ratios and flags (EKF_STATUS_REPORT, DataFlash XKF4 / NKF4 / EKF4), its
+innovations where a log has them (XKF3 / NKF3 / EKF3, PX4's estimator_innovations), and
+vibration and clipping (VIBRATION, DataFlash VIBE). A judgement of the autopilot that
+needs none of mavkin's estimates, so it stands where a log's IMU is too slow for ours to
+be scored.
 
 Thresholds are ArduPilot's: an innovation test ratio of 0.5 is where it warns and 1.0
 where the EKF rejects the measurement; vibration over 30 m/s^2 is where its docs call
@@ -12,9 +14,12 @@ from __future__ import annotations
 
 import math
 
-from mavkin.events import EkfStatus, Event, VibrationReport
+from mavkin.events import EkfInnovations, EkfStatus, Event, VibrationReport
 
 RATIOS = ("velocity", "pos_horiz", "pos_vert", "compass")
+# the innovations' channels as the JSON names them, with their units
+INNOVATIONS = ("velocity_horizontal_mps", "velocity_vertical_mps", "position_horizontal_m",
+               "position_vertical_m", "magnetometer_gauss", "heading_deg")  # fmt: skip
 RATIO_WARN, RATIO_REJECT = 0.5, 1.0
 VIBE_HIGH, VIBE_BAD = 30.0, 60.0  # m/s^2
 GAP_S = 10.0  # a longer hole between two reports: nothing is counted across it
@@ -38,13 +43,29 @@ class AutopilotHealth:
         self._clips_done = 0  # clipping added in the boots before this one
         self._clip_first: int | None = None  # this boot's first count
         self._clip_last = 0
+        # per innovation channel: reports, sum of squares, largest magnitude
+        self._innov = {k: [0, 0.0, 0.0] for k in INNOVATIONS}
 
     def take(self, ev: Event, ts: float) -> None:
-        """An EkfStatus or VibrationReport at session time ``ts`` (s); others are ignored."""
+        """An EkfStatus, EkfInnovations or VibrationReport at session time ``ts`` (s);
+        others are ignored."""
         if isinstance(ev, EkfStatus):
             self._ekf(ev, ts)
         elif isinstance(ev, VibrationReport):
             self._vibration(ev, ts)
+        elif isinstance(ev, EkfInnovations):
+            self._innovations(ev)
+
+    def _innovations(self, ev: EkfInnovations) -> None:
+        (vn, ve, vd), (pn, pe, pd) = ev.vel_ned, ev.pos_ned
+        sizes = (math.hypot(vn, ve), abs(vd), math.hypot(pn, pe), abs(pd),
+                 math.hypot(*ev.mag), abs(math.degrees(ev.heading)))  # fmt: skip
+        for k, v in zip(INNOVATIONS, sizes, strict=True):
+            if math.isfinite(v):  # NaN: a field this log does not have
+                acc = self._innov[k]
+                acc[0] += 1
+                acc[1] += v * v
+                acc[2] = max(acc[2], v)
 
     def _ekf(self, ev: EkfStatus, ts: float) -> None:
         self.ekf_reports += 1
@@ -88,8 +109,8 @@ class AutopilotHealth:
         self._clip_last = clips
 
     def as_dict(self) -> dict:
-        """``ekf`` and ``vibration`` (docs/api.md, "autopilot health"); each None when the
-        autopilot sent no such report."""
+        """``ekf``, ``innovations`` and ``vibration`` (docs/api.md, "autopilot health");
+        each None when the autopilot sent no such report."""
         r = lambda v, n=2: round(v, n) + 0.0  # noqa: E731
         ekf = None
         if self.ekf_reports:
@@ -112,4 +133,12 @@ class AutopilotHealth:
                 "seconds_over_60": r(self.vibe_bad_s, 1),
                 "clipping": self._clips_done + self._clip_last - (self._clip_first or 0),
             }
-        return {"ekf": ekf, "vibration": vibe}
+        innovations = None
+        if any(n for n, _, _ in self._innov.values()):
+            # a channel the EKF never fused is all zeros in the log: said as None
+            innovations = {
+                k: {"rms": r(math.sqrt(sq / n), 3), "max": r(mx, 3), "reports": n}
+                if n and mx > 0.0 else None
+                for k, (n, sq, mx) in self._innov.items()
+            }  # fmt: skip
+        return {"ekf": ekf, "innovations": innovations, "vibration": vibe}

@@ -106,7 +106,7 @@ class Evidence:
 
     def ekf_ratios(self, ts: float, fresh_s: float = 5.0) -> tuple[float, float] | None:
         """The autopilot EKF's latest (velocity, compass) innovation test ratios
-        (EKF_STATUS_REPORT, DataFlash XKF4), the worst of their second, if reported within
+        (EKF_STATUS_REPORT, DataFlash XKF4 / NKF4 / EKF4), the worst of their second, if reported within
         ``fresh_s`` of session time ``ts``; else None."""
         rows = self.ekf.rows
         if not rows or ts - rows[-1][0] > fresh_s:

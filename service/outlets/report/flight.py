@@ -88,6 +88,14 @@ def health_lines(h: dict) -> list[str]:
             f"(ArduPilot's warning), {e['seconds_rejecting']:.1f} s at 1 or more (rejected); "
             f"GPS glitch {e['seconds_gps_glitch']:.1f} s; {e['flag_changes']} flag changes"
         )
+    i = h.get("innovations")
+    if i:
+        names = (("velocity_horizontal_mps", "velocity", "m/s"), ("position_horizontal_m",
+                 "position", "m"), ("position_vertical_m", "height", "m"),
+                 ("magnetometer_gauss", "magnetometer", "gauss"), ("heading_deg", "heading",
+                 "deg"))  # fmt: skip
+        said = [f"{label} {i[k]['rms']:.3g} {unit}" for k, label, unit in names if i[k]]
+        out.append(f"autopilot's EKF innovations, RMS: {', '.join(said) or 'none fused'}")
     v = h.get("vibration")
     if v:
         out.append(
