@@ -36,7 +36,7 @@ lint: $(VENV)/.installed-dev
 # the tests with no clock in them two at a time, then those against real time (live
 # services, links, browsers) one at a time; both always run, and either failing fails
 test: lint
-	$(BIN)/python -m pytest -n 2 -m "not serial" $(PYTEST_ARGS); a=$$?; \
+	$(BIN)/python -m pytest -n 2 --dist worksteal -m "not serial" $(PYTEST_ARGS); a=$$?; \
 	$(BIN)/python -m pytest -m serial $(PYTEST_ARGS); b=$$?; \
 	exit $$((a | b))
 

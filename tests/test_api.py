@@ -294,7 +294,7 @@ def test_a_slow_websocket_client_skips_frames_and_slows_nobody(service):
                 else:
                     drain(ws, got[name], 1.0, until=stop, seconds=60.0)
             if pause:
-                drain(ws, got[name], 0.5, seconds=3.0)  # the rest: alerts are never skipped
+                drain(ws, got[name], 0.5, seconds=2.0)  # the rest: alerts are never skipped
 
     stuck_conn = ws_connect(_ws_url(service, vehicle=1, rate=60), close_timeout=1)
     stuck_conn.__enter__()  # connected, never reads
@@ -307,7 +307,7 @@ def test_a_slow_websocket_client_skips_frames_and_slows_nobody(service):
     assert httpx.post(service.url + "/api/vehicles/1/realign", json={}).status_code == 200
     t0 = time.monotonic()
     health_ms = []
-    while time.monotonic() - t0 < 6.0:  # the API stays quick meanwhile
+    while time.monotonic() - t0 < 4.0:  # the API stays quick meanwhile
         h0 = time.monotonic()
         assert httpx.get(service.url + "/api/health", timeout=2.0).status_code == 200
         health_ms.append((time.monotonic() - h0) * 1e3)

@@ -143,6 +143,10 @@ def test_a_client_that_stops_reading_slows_nobody():
         sim.wait(10)
 
 
+def _kinds(datagrams) -> set[str]:
+    return {m.get_type() for m in _msgs(datagrams)}
+
+
 def test_passive_sends_the_vehicle_not_one_byte_and_names_what_it_lacks():
     """With --passive mavkin only listens: over 4 s of a vehicle's heartbeats and a 10 Hz
     RAW_IMU, the vehicle's socket receives nothing, and status names RAW_IMU among the
@@ -165,6 +169,8 @@ def test_passive_sends_the_vehicle_not_one_byte_and_names_what_it_lacks():
                 m = vmav.raw_imu_encode(k * 100_000, 0, 0, -1000, 0, 0, 0, 224, 80, -528, 0, 0)
                 vehicle.sendto(m.pack(vmav), ("127.0.0.1", vport))
                 heard += _drain(vehicle, 0.1)
+                if not passive and {"HEARTBEAT", "COMMAND_LONG"} <= _kinds(heard):
+                    break  # what the vehicle was to hear has come: no need of the 4 s
             link = mk.api("/api/vehicles/1/state")["status"]["link_stats"]
         if passive:
             assert heard == []
@@ -173,5 +179,5 @@ def test_passive_sends_the_vehicle_not_one_byte_and_names_what_it_lacks():
             assert lacking["RAW_IMU"]["wanted_hz"] == 50.0 and "ATTITUDE" in lacking
             assert "SIM_STATE" not in lacking  # only a simulator has it
         else:
-            kinds = {m.get_type() for m in _msgs(heard)}
+            kinds = _kinds(heard)
             assert "HEARTBEAT" in kinds and "COMMAND_LONG" in kinds

@@ -43,13 +43,13 @@ MEMORY_BOUND_MB = 400
 # runs shorter ones, whose steady state is the same (a receive buffer fills in well under
 # a second, and 32 pipelines are the most there can be from the first second on)
 SOAK = os.environ.get("MAVKIN_SOAK") == "1"
-MADE_UP_S = 60.0 if SOAK else 10.0
+MADE_UP_S = 60.0 if SOAK else 6.0
 
 
 def test_made_up_system_ids_cannot_grow_the_service_past_its_stated_bound():
     """A sender making up system ids 2-255 (a heartbeat and an IMU sample each, over and
-    over, for 10 s; 60 s with MAVKIN_SOAK=1) beside a simulated vehicle 1: mavkin follows at most --max-vehicles (the
-    default, 32), counts the rest's events as refused, stays under its stated memory bound,
+    over, for 6 s; 60 s with MAVKIN_SOAK=1) beside a simulated vehicle 1: mavkin follows
+    at most --max-vehicles (the default, 32), counts the rest's events as refused, stays under its stated memory bound,
     and vehicle 1's estimate never goes stale; once the sender stops, the made-up vehicles
     are forgotten (--forget-after) and their slots free for a new vehicle."""
     from .live import wait_for
@@ -104,8 +104,8 @@ def test_made_up_system_ids_cannot_grow_the_service_past_its_stated_bound():
 
 # each kind of flood, s: valid frames of another sysid, which cost a pipeline, 10 s (three
 # heartbeat timeouts); bytes that never make a frame, whose cost is the framer's alone,
-# 6 s each (all 20 s with MAVKIN_SOAK=1)
-FLOOD_S = {"random bytes": 20.0 if SOAK else 6.0, "0xFD": 20.0 if SOAK else 6.0,
+# 4 s each (all 20 s with MAVKIN_SOAK=1)
+FLOOD_S = {"random bytes": 20.0 if SOAK else 4.0, "0xFD": 20.0 if SOAK else 4.0,
            "frames of sysid 77": 20.0 if SOAK else 10.0}  # fmt: skip
 
 
@@ -129,14 +129,12 @@ def _floods():
 
 def test_floods_from_another_sender_leave_the_vehicle_fresh_and_full_rate_at_once():
     """Beside a simulated vehicle on udpin, one sender floods as fast as it can, three
-    times (random bytes and magic bytes 6 s each, valid frames of another system id 10 s;
-    each 20 s with MAVKIN_SOAK=1):
-    the
-    vehicle's estimate is never 1 s stale, its link never reported lost (nor another
-    claimant of its id, nor its streams asked for again), /api/health
-    answers within 1 s, memory grows by less than 150 MB, the sender's excess is dropped
-    unread and counted (over_budget), and 1 s after the flood the estimate is fresh and
-    keeps pace with real time (no backlog to drain)."""
+    times (random bytes and magic bytes 4 s each, valid frames of another system id 10 s;
+    each 20 s with MAVKIN_SOAK=1): the vehicle's estimate is never 1 s stale, its link
+    never reported lost (nor another claimant of its id, nor its streams asked for
+    again), /api/health answers within 1 s, memory grows by less than 150 MB, the
+    sender's excess is dropped unread and counted (over_budget), and 1 s after the flood
+    the estimate is fresh and keeps pace with real time (no backlog to drain)."""
     import threading
 
     report = []

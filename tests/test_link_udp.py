@@ -291,7 +291,9 @@ def test_the_vehicles_own_address_takes_the_udpin_link_back_and_a_second_claiman
         except TimeoutError:
             return got
 
-    def talk(senders, seconds):
+    def talk(senders, seconds, until=None):
+        """Heartbeats from ``senders`` at 10 Hz for ``seconds`` (or until ``until(got_a,
+        got_b)`` holds); what A and B heard meanwhile."""
         out = {id(s): [] for s in (a, b)}
         end = time.monotonic() + seconds
         while time.monotonic() < end:
@@ -299,15 +301,19 @@ def test_the_vehicles_own_address_takes_the_udpin_link_back_and_a_second_claiman
                 s.sendto(hb(), ("127.0.0.1", port))
             for s in (a, b):
                 out[id(s)] += heard(s)
+            if until is not None and until(len(out[id(a)]), len(out[id(b)])):
+                break
             time.sleep(0.1)
         return len(out[id(a)]), len(out[id(b)])
 
     with Mavkin("run", f"udpin:127.0.0.1:{port}", "--no-zenoh") as mk:
         mk.wait_up()
-        got_a, got_b = talk([a], 2.0)
+        got_a, got_b = talk([a], 2.0, until=lambda got_a, _: got_a > 0)
         assert got_a > 0 and got_b == 0  # A is the peer
-        got_a, got_b = talk([b], 5.0)  # A silent past the 3 s timeout: B takes the link
-        assert got_b > 0
+        # A silent past the 3 s timeout: B takes the link (not before)
+        t0 = time.monotonic()
+        got_a, got_b = talk([b], 5.0, until=lambda _, got_b: got_b > 0)
+        assert got_b > 0 and time.monotonic() - t0 > 2.5
         talk([a, b], 1.0)  # A is back: it takes the link back
         got_a, got_b = talk([a, b], 2.0)
         link = mk.api("/api/health")["ingest"]["link"]

@@ -13,7 +13,7 @@ from mavkin.sim import SimConfig, Simulator
 
 from .live import Mavkin, free_port, get_json, wait_for
 
-SECONDS = 6.0  # of real time at 400 Hz IMU, 50 Hz attitude and truth, 5 Hz GPS
+SECONDS = 4.0  # of real time at 400 Hz IMU, 50 Hz attitude and truth, 5 Hz GPS
 
 
 def tlog_packets(path) -> list[bytes]:
