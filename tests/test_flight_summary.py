@@ -308,3 +308,40 @@ def test_an_ekf2_status_of_16_bits_is_read_as_it_is_and_never_as_uninitialised()
     (v,) = analyze(path, progress=False)["vehicles"]
     assert v["summary"]["now"]["ekf"] == "good"
     assert v["autopilot_health"]["ekf"]["reports"] == n
+
+
+@pytest.mark.parametrize(
+    "name",
+    ["copter_real_dronekit_la_log171.bin", "copter_real_ardudiscuss_pixhawk_althold_hover.bin",
+     "copter_real_px4_cubeorange_takeoff_land.ulg", "copter_real_cmac_dronekit_flight.tlog"],
+)  # fmt: skip
+def test_the_report_draws_the_ekfs_innovations_over_time_where_the_log_has_them(name):
+    """The largest of each second, per channel: over the log, their largest is the
+    largest the log holds (read again here); the report draws a panel for each channel
+    the EKF fused, and no figure for a log without innovations (a tlog)."""
+    from mavkin.outlets.report import html_report
+    from mavkin.vehicle.autopilot_health import INNOVATIONS
+
+    path = shared_log(name)
+    r = analyze(path, progress=False, keep_pipelines=True)
+    pipes = r.pop("_pipelines")
+    rows = list(pipes[1].evidence.innovations.rows)
+    page = html_report(r, pipes)
+    f = facts_of(path)
+    if not f.innov:
+        assert rows == [] and "its innovations (measurement minus prediction)" not in page
+        return
+    assert "its innovations (measurement minus prediction)" in page
+    for i, k in enumerate(INNOVATIONS, 1):
+        drawn = max(row[i] for row in rows)
+        if k in f.innov:
+            assert drawn == pytest.approx(max(f.innov[k]), rel=1e-6), k
+        else:
+            assert math.isnan(drawn), k
+    # the figure has a line for each channel the log fused and none for the others (the
+    # hover log's EKF2 fuses the heading, never the magnetometer's three axes)
+    caption = page.index("its innovations (measurement minus prediction)")
+    figure = page[page.rindex("<figure", 0, caption) : caption]
+    for k, label in (("magnetometer_gauss", "magnetometer"), ("heading_deg", "heading")):
+        fused = k in f.innov and max(f.innov[k]) > 0.0
+        assert (label in figure) == fused, (k, fused)

@@ -26,6 +26,15 @@ GAP_S = 10.0  # a longer hole between two reports: nothing is counted across it
 GPS_GLITCHING = 32768  # EKF_STATUS_FLAGS
 
 
+def innovation_sizes(ev: EkfInnovations) -> tuple[float, ...]:
+    """The innovations' sizes in the order of :data:`INNOVATIONS`: the north-east length of
+    velocity (m/s) and position (m), the vertical ones' magnitudes, the magnetometer's
+    length (gauss), the heading's magnitude (deg); NaN where the log has no such field."""
+    (vn, ve, vd), (pn, pe, pd) = ev.vel_ned, ev.pos_ned
+    return (math.hypot(vn, ve), abs(vd), math.hypot(pn, pe), abs(pd), math.hypot(*ev.mag),
+            abs(math.degrees(ev.heading)))  # fmt: skip
+
+
 class AutopilotHealth:
     """Running maxima and time spent past the thresholds; bounded (a few numbers)."""
 
@@ -57,10 +66,7 @@ class AutopilotHealth:
             self._innovations(ev)
 
     def _innovations(self, ev: EkfInnovations) -> None:
-        (vn, ve, vd), (pn, pe, pd) = ev.vel_ned, ev.pos_ned
-        sizes = (math.hypot(vn, ve), abs(vd), math.hypot(pn, pe), abs(pd),
-                 math.hypot(*ev.mag), abs(math.degrees(ev.heading)))  # fmt: skip
-        for k, v in zip(INNOVATIONS, sizes, strict=True):
+        for k, v in zip(INNOVATIONS, innovation_sizes(ev), strict=True):
             if math.isfinite(v):  # NaN: a field this log does not have
                 acc = self._innov[k]
                 acc[0] += 1

@@ -19,7 +19,15 @@ import math
 from collections import deque
 from dataclasses import dataclass
 
-from mavkin.events import EkfStatus, GpsFix, SensorHealth, StatusText, VibrationReport
+from mavkin.events import (
+    EkfInnovations,
+    EkfStatus,
+    GpsFix,
+    SensorHealth,
+    StatusText,
+    VibrationReport,
+)
+from mavkin.vehicle.autopilot_health import innovation_sizes
 
 MESSAGES_KEPT = 500
 SECONDS_KEPT = 1800  # one bucket a second: half an hour of measures
@@ -88,6 +96,7 @@ class Evidence:
         self.messages_total = 0
         self.vibration = Buckets()  # (max level m/s^2, clips since boot, summed)
         self.ekf = Buckets()  # (velocity, pos_horiz, pos_vert, compass ratios)
+        self.innovations = Buckets()  # the EKF's, as autopilot_health.INNOVATIONS
         self.gps = Buckets()  # (jump m, h_acc m, -satellites): worst is largest
         self.own = Buckets()  # (accel noise m/s^2, 1 - reference weight, |mag| deviation)
         self.stuck: deque[list] = deque(maxlen=200)  # [start ts, end ts, samples]
@@ -123,6 +132,8 @@ class Evidence:
         elif isinstance(ev, EkfStatus):
             self.ekf.add(ts, ev.velocity, ev.pos_horiz, ev.pos_vert, ev.compass)
             return self._ekf_flags_change(ev.flags, ts)
+        elif isinstance(ev, EkfInnovations):
+            self.innovations.add(ts, *innovation_sizes(ev))
         elif isinstance(ev, SensorHealth):
             return self._health_change(ev, ts)
         return None

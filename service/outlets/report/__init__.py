@@ -23,6 +23,7 @@ from mavkin.outlets.report.plots import (
     drift_figure,
     ekf_figure,
     error_figure,
+    innovations_figure,
     to_svg,
     track_figure,
 )
@@ -158,6 +159,30 @@ def _tilt(err) -> float:
     return math.hypot(err[0], err[1])
 
 
+# the innovations' channels (autopilot_health.INNOVATIONS, in order) by panel
+_INNOVATION_PANELS = (
+    ("m/s", (("horizontal velocity", 1), ("vertical velocity", 2))),
+    ("m", (("horizontal position", 3), ("height", 4))),
+    ("gauss", (("magnetometer", 5),)),
+    ("deg", (("heading", 6),)),
+)
+
+
+def _innovations(rows: list[list]):
+    """The innovations figure from the evidence's rows, or None: channels all zero or
+    never sent (never fused) are left out, and panels left empty."""
+    if not rows:
+        return None
+    t = [r[0] for r in rows]
+    panels = {}
+    for unit, channels in _INNOVATION_PANELS:
+        lines = {name: [r[i] for r in rows] for name, i in channels
+                 if any(r[i] > 0.0 for r in rows)}  # fmt: skip
+        if lines:
+            panels[unit] = lines
+    return innovations_figure(t, panels) if panels else None
+
+
 def _drifts(p) -> dict:
     """Each gyro-only propagator's drift from the autopilot, ``{label: (t, deg)}``, from the
     errors deferred statistics keep for a report (analyze's ``keep``); empty otherwise."""
@@ -231,6 +256,16 @@ def _plots(v: dict, p, marked: list[dict]) -> list[str]:
                 "ekf",
                 "The autopilot's EKF: its innovation test ratios, the worst of each second "
                 "(dotted: 0.5, where ArduPilot warns; dashed: 1, where the EKF rejects).",
+            )
+        )
+    fig = _innovations(list(p.evidence.innovations.rows))
+    if fig is not None:
+        out.append(
+            _figure(
+                fig,
+                "innovations",
+                "The autopilot's EKF: its innovations (measurement minus prediction), the "
+                "largest of each second; a channel it never fused is left out.",
             )
         )
     drifts = _drifts(p)

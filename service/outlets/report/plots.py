@@ -264,6 +264,24 @@ def ekf_figure(t, ratios: dict):
     return fig
 
 
+def innovations_figure(t, panels: dict):
+    """The autopilot EKF's innovations against time, one panel a unit:
+    ``panels[ylabel] = {name: values}`` at times ``t``."""
+    plt = _pyplot()
+    fig, axes = plt.subplots(len(panels), 1, figsize=(9, 1.6 * len(panels) + 0.6),
+                             sharex=True, layout="constrained", squeeze=False)  # fmt: skip
+    axes = [a[0] for a in axes]
+    for ax, (label, lines) in zip(axes, panels.items(), strict=True):
+        for name, vals in lines.items():
+            x, y = decimate_minmax(t, vals)
+            ax.plot(x, _nan(y), lw=1.0, label=name)
+        ax.set_ylabel(label)
+        ax.set_ylim(bottom=0)
+    axes[-1].set_xlabel("time (s from the start)")
+    _legend(fig, axes)
+    return fig
+
+
 def _scale_length(span: float) -> float:
     """A round length (1, 2 or 5 times a power of ten) about a fifth of ``span`` (m)."""
     target = max(span / 5, 1e-3)
