@@ -77,6 +77,8 @@ def test_the_flight_card_says_what_the_api_and_the_simulator_say(browser, servic
     try:
         p.wait("[...document.querySelectorAll('#flight dt')].some((d) => d.textContent === 'battery')",
                what="the flight card with the battery")  # fmt: skip
+        state = service.url + "/api/vehicles/1/state"
+        before = httpx.get(state).json()["status"]["flight"]["now"]["altitude_relative_m"]
         rows = dict(p.js(
             "[...document.querySelectorAll('#flight dt')].map((d) => [d.textContent, d.nextElementSibling.textContent])"
         ))  # fmt: skip
@@ -85,9 +87,11 @@ def test_the_flight_card_says_what_the_api_and_the_simulator_say(browser, servic
         assert rows["battery"] == "12.00 V, 5.0 A, 80 %"
         assert rows["vehicle"].startswith("quadrotor")
         assert rows["failsafes"] == "none"
-        now = httpx.get(service.url + "/api/vehicles/1/state").json()["status"]["flight"]["now"]
+        after = httpx.get(state).json()["status"]["flight"]["now"]["altitude_relative_m"]
         shown = float(rows["altitude"].split(" m relative")[0])
-        assert shown == pytest.approx(now["altitude_relative_m"], abs=0.5)
+        # the vehicle climbs while the page and the API are read: the page's altitude lies
+        # between the API's just before and just after (to its 0.1 m and a status's age)
+        assert min(before, after) - 0.5 <= shown <= max(before, after) + 0.5, (before, shown, after)
     finally:
         p.close()
 
