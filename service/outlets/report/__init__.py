@@ -28,6 +28,7 @@ from mavkin.outlets.report.plots import (
     track_figure,
 )
 from mavkin.outlets.report.summary import WARNING, alert_line, bad_crc_line, sentences
+from mavkin.vehicle.autopilot_health import INNOVATIONS
 from mavkin.vehicle.compare import euler_error_deg
 from mavkin.vehicle.scores import COMPARISONS
 from mavkin.vehicle.truth import PROPAGATORS
@@ -159,13 +160,14 @@ def _tilt(err) -> float:
     return math.hypot(err[0], err[1])
 
 
-# the innovations' channels (autopilot_health.INNOVATIONS, in order) by panel
+# the innovations' channels (autopilot_health.INNOVATIONS) by panel, with their labels
 _INNOVATION_PANELS = (
-    ("m/s", (("horizontal velocity", 1), ("vertical velocity", 2))),
-    ("m", (("horizontal position", 3), ("height", 4))),
-    ("gauss", (("magnetometer", 5),)),
-    ("deg", (("heading", 6),)),
-)
+    ("m/s", (("horizontal velocity", "velocity_horizontal_mps"),
+             ("vertical velocity", "velocity_vertical_mps"))),
+    ("m", (("horizontal position", "position_horizontal_m"), ("height", "position_vertical_m"))),
+    ("gauss", (("magnetometer", "magnetometer_gauss"),)),
+    ("deg", (("heading", "heading_deg"),)),
+)  # fmt: skip
 
 
 def _innovations(rows: list[list]):
@@ -174,10 +176,11 @@ def _innovations(rows: list[list]):
     if not rows:
         return None
     t = [r[0] for r in rows]
+    column = {k: i for i, k in enumerate(INNOVATIONS, 1)}  # a row is [second, *sizes]
     panels = {}
     for unit, channels in _INNOVATION_PANELS:
-        lines = {name: [r[i] for r in rows] for name, i in channels
-                 if any(r[i] > 0.0 for r in rows)}  # fmt: skip
+        lines = {name: [r[column[k]] for r in rows] for name, k in channels
+                 if any(r[column[k]] > 0.0 for r in rows)}  # fmt: skip
         if lines:
             panels[unit] = lines
     return innovations_figure(t, panels) if panels else None
