@@ -228,7 +228,7 @@ class EkfStatus(Event):
 @dataclass(slots=True)
 class EkfInnovations(Event):
     """The autopilot EKF's innovations, measurement minus prediction, as its log records
-    them (DataFlash XKF3 / NKF3 / EKF3, PX4's estimator_innovations): GPS velocity north,
+    them (DataFlash XKF3 / NKF3 / EKF3, PX4's estimator_innovations or, before 1.11, ekf2_innovations): GPS velocity north,
     east, down (m/s), GPS position north, east, down (m), the magnetometer's body axes
     (gauss) and the heading (rad); NaN where the log has no such field."""
 

@@ -82,11 +82,24 @@ def _ulog_msg(kind: bytes, payload: bytes) -> bytes:
     return struct.pack("<HB", len(payload), kind[0]) + payload
 
 
-def write_ulog(path, scenario="square", seconds=60.0, mag_in="vehicle_magnetometer"):
+# EKF2's innovations as PX4 1.11 on logs them, and as 1.10 and before did: the same ten
+# floats (GPS velocity NED, position NED, magnetometer xyz, heading) under other names
+INNOVATION_TOPICS = {
+    "estimator_innovations": "float[2] gps_hvel;float gps_vvel;float[2] gps_hpos;"
+    "float gps_vpos;float[3] mag_field;float heading;",
+    "ekf2_innovations": "float[6] vel_pos_innov;float[3] mag_innov;float heading_innov;",
+}
+# what each innovations record holds, times 1 on even records and 2 on odd ones
+INNOVATIONS = (0.3, -0.4, 0.2, 1.2, 0.5, -0.7, 0.003, -0.004, 0.012, 0.02)
+
+
+def write_ulog(path, scenario="square", seconds=60.0, mag_in="vehicle_magnetometer",
+               innovations=None):  # fmt: skip
     """``mag_in``: where the magnetometer is, as PX4 versions log it:
     ``vehicle_magnetometer`` (``magnetometer_ga``), ``sensor_combined`` (its own
     ``magnetometer_ga`` fields, older logs), ``sensor_mag`` (``x``, ``y``, ``z``) or
-    ``none``."""
+    ``none``. ``innovations``: a topic of :data:`INNOVATION_TOPICS` to log
+    :data:`INNOVATIONS` in at 5 Hz, or None."""
     t, tr, g, a, m, (lat, lon, alt) = sim_samples(scenario, seconds)
     sc = "uint64_t timestamp;float[3] gyro_rad;float[3] accelerometer_m_s2;"
     mag_topic, mag_fields = {
@@ -106,6 +119,8 @@ def write_ulog(path, scenario="square", seconds=60.0, mag_in="vehicle_magnetomet
             "uint64_t timestamp;int32_t lat;int32_t lon;int32_t alt;float vel_n_m_s;float vel_e_m_s;float vel_d_m_s;uint8_t fix_type;uint8_t satellites_used;",
         ),
     ]
+    if innovations is not None:
+        formats.append((innovations, "uint64_t timestamp;" + INNOVATION_TOPICS[innovations]))
     out = bytearray(b"ULog\x01\x12\x35\x00" + struct.pack("<Q", 0))
     for name, fields in formats:
         out += _ulog_msg(b"F", f"{name}:{fields}".encode())
@@ -120,6 +135,9 @@ def write_ulog(path, scenario="square", seconds=60.0, mag_in="vehicle_magnetomet
             out += _ulog_msg(b"D", struct.pack("<HQ3f", 2, us, *m[i]))
         if i % 2 == 0:
             out += _ulog_msg(b"D", struct.pack("<HQ4f", 1, us, *tr["q"][i]))
+        if i % 10 == 0 and innovations is not None:
+            scale = 1 + (i // 10) % 2
+            out += _ulog_msg(b"D", struct.pack("<HQ10f", 4, us, *(scale * x for x in INNOVATIONS)))
         if i % 10 == 0:
             v = tr["vel"][i]
             out += _ulog_msg(

@@ -8,7 +8,7 @@ from mavkin.commands.analyze import analyze
 from mavkin.events import AttitudeReport, GpsFix, ImuSample
 from mavkin.sources import SourceError, open_source
 
-from .logwriters import write_dataflash, write_ulog
+from .logwriters import INNOVATIONS, write_dataflash, write_ulog
 
 
 @pytest.mark.parametrize("writer, suffix", [(write_dataflash, "bin"), (write_ulog, "ulg")])
@@ -133,3 +133,29 @@ def test_a_ulog_whose_tail_is_a_hole_is_read_to_the_hole_and_says_so(tmp_path, m
     synced = tmp_path / "synced.ulg"
     synced.write_bytes(body + bytes(1000) + X._SYNC + bytes(10))
     assert not X.junk_after(str(synced), len(body)) and X.junk_after(str(holed), len(body))
+
+
+@pytest.mark.parametrize("topic", ["estimator_innovations", "ekf2_innovations"])
+def test_a_ulogs_ekf_innovations_are_read_under_either_px4_versions_names(tmp_path, topic):
+    """EKF2's innovations as PX4 1.11 on logs them (estimator_innovations: gps_hvel,
+    mag_field, heading) and as 1.10 and before did (ekf2_innovations: vel_pos_innov[6],
+    mag_innov, heading_innov): the same values, so the same sizes. The writer logs one set
+    of values, doubled on every other record, so each channel's RMS is its size times
+    sqrt(5 / 2) and its largest twice the size."""
+    path = write_ulog(tmp_path / f"{topic}.ulg", seconds=20, innovations=topic)
+    (v,) = analyze(path, progress=False)["vehicles"]
+    got = v["autopilot_health"]["innovations"]
+    vn, ve, vd, pn, pe, pd, mx, my, mz, hdg = INNOVATIONS
+    sizes = {
+        "velocity_horizontal_mps": math.hypot(vn, ve),
+        "velocity_vertical_mps": abs(vd),
+        "position_horizontal_m": math.hypot(pn, pe),
+        "position_vertical_m": abs(pd),
+        "magnetometer_gauss": math.sqrt(mx * mx + my * my + mz * mz),
+        "heading_deg": math.degrees(abs(hdg)),
+    }
+    assert set(got) == set(sizes)
+    for k, size in sizes.items():
+        assert got[k]["reports"] == 100, k  # 5 Hz over 20 s
+        assert got[k]["rms"] == pytest.approx(size * math.sqrt(2.5), abs=2e-3), k
+        assert got[k]["max"] == pytest.approx(2 * size, abs=2e-3), k

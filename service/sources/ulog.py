@@ -45,6 +45,7 @@ TOPICS = [
     "battery_status",
     "estimator_status",
     "estimator_innovations",
+    "ekf2_innovations",  # PX4 1.10 and before: the same innovations under older names
 ]
 # vehicle_status.nav_state (PX4's vehicle_status.msg), named as pymavlink names PX4's
 # modes where it has the name
@@ -97,7 +98,7 @@ def _facts(data: dict) -> list:
                 yield t, EkfStatus(SYSID, COMPID, t, t, f, vel, hor, ver, mg, hagl)
 
         out.append(ekf())
-    ei = data.get("estimator_innovations")
+    ei = data.get("estimator_innovations", data.get("ekf2_innovations"))
     if ei is not None:
         out.append(_innovations(ei))
     bs = data.get("battery_status")
@@ -120,9 +121,10 @@ def _facts(data: dict) -> list:
     return out
 
 
-# estimator_innovations' fields (PX4's EstimatorInnovations.msg), newer names first:
-# GPS velocity north, east, down (m/s), position (m), the magnetometer's axes (gauss), the
-# heading (rad); PX4 before 1.12 logged velocity and position as one vel_pos_innov[6]
+# the innovations' fields, estimator_innovations' names (PX4's EstimatorInnovations.msg, 1.11
+# on) first, then ekf2_innovations' (ekf2_innovations.msg, 1.10 and before, where velocity
+# and position are one vel_pos_innov[6]): GPS velocity north, east, down (m/s), position
+# (m), the magnetometer's axes (gauss), the heading (rad)
 INNOVATION_FIELDS = (
     ("gps_hvel[0]", "vel_pos_innov[0]"), ("gps_hvel[1]", "vel_pos_innov[1]"),
     ("gps_vvel", "vel_pos_innov[2]"), ("gps_hpos[0]", "vel_pos_innov[3]"),

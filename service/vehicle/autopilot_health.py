@@ -1,6 +1,6 @@
 """How the autopilot's own estimators fared, from what it says of them: its EKF's
 innovation test ratios and flags (EKF_STATUS_REPORT, DataFlash XKF4 / NKF4 / EKF4), its
-innovations where a log has them (XKF3 / NKF3 / EKF3, PX4's estimator_innovations), and
+innovations where a log has them (XKF3 / NKF3 / EKF3, PX4's estimator_innovations / ekf2_innovations), and
 vibration and clipping (VIBRATION, DataFlash VIBE). A judgement of the autopilot that
 needs none of mavkin's estimates, so it stands where a log's IMU is too slow for ours to
 be scored.
