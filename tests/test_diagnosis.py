@@ -247,8 +247,9 @@ def test_the_evidence_says_what_was_measured(fault_reports):
     assert "field strength" in mag and "compass innovations at 0.90" in mag
     # our filter took the run for what it is: no samples, a gap (docs/reliability.md)
     assert fault_reports["imu-stuck"]["attitude"]["estimator_diagnostics"]["imu_stuck_runs"] == 1
+    # the last good sample, then the 10 s window's 500 samples at 50 Hz all equal to it
     stuck = fault_reports["imu-stuck"]["alerts"][0]["evidence"][0]["text"]
-    assert stuck.startswith("RAW_IMU repeated one sample 500 times (10.0 s)"), stuck
+    assert stuck.startswith("RAW_IMU repeated one sample 501 times (10.0 s)"), stuck
     poor = fault_reports["accel"]["alerts"][0]["evidence"][0]["text"]
     assert poor.startswith("RAW_IMU's accelerometer disagreed with the GPS velocity"), poor
 

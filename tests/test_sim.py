@@ -16,12 +16,20 @@ def test_same_seed_same_bytes_other_seed_other_bytes():
     assert a == b and a != c
 
 
-def test_block_size_does_not_change_the_output():
-    s1 = Simulator(scenario="rover", seed=1)
-    s2 = Simulator(scenario="rover", seed=1)
-    a = list(s1.frames(6, block=1.0))
-    b = list(s2.frames(6, block=0.25))
-    assert [x[1] for x in a] == [x[1] for x in b]
+@pytest.mark.parametrize("options", [
+    {"scenario": "rover"},
+    # faults whose windows start on a block's first sample (a stuck IMU holds the sample
+    # before it, which is in the block before) and inside one; a second IMU; HIGHRES_IMU
+    {"scenario": "square", "imus": 2, "faults": ("imu-stuck@4:2", "vibration@6.3:1")},
+    {"scenario": "fixed-wing", "imu_message": "HIGHRES_IMU", "faults": ("imu-stuck@5.5:3",)},
+])  # fmt: skip
+def test_block_size_does_not_change_the_output(options):
+    from mavkin.sim.faults import parse_fault
+
+    options = {**options, "faults": tuple(parse_fault(f) for f in options.get("faults", ()))}
+    made = [[raw for _, raw in Simulator(seed=1, **options).frames(12, block=block)]
+            for block in (10.0, 1.0, 0.25)]  # fmt: skip
+    assert made[0] == made[1] == made[2]
 
 
 def test_served_vehicles_are_staggered_in_blocks_and_lose_or_repeat_no_frame():

@@ -77,8 +77,14 @@ class FaultSet:
 
     def __init__(self, faults, rng: np.random.Generator) -> None:
         self.faults = tuple(faults)
+        # each IMU's vibration noise from a generator of its own: one shared would hand
+        # them its draws in turns, a block at a time, and the frames would depend on the blocks
         self._rng = rng
+        self._rng2 = np.random.default_rng(rng.bit_generator.seed_seq.spawn(1)[0])
         self._held: np.ndarray | None = None  # the stuck IMU's last good sample (9 values)
+        # the first IMU's newest sample of the last block: what a fault starting at a
+        # block's first sample holds, so that the frames do not depend on the blocks
+        self._last: np.ndarray | None = None
 
     def of(self, kind: str):
         return [f for f in self.faults if f.kind == kind]
@@ -106,7 +112,7 @@ class FaultSet:
             a[vib] = np.clip(a[vib] + tone, -accel_range, accel_range)
             clipped[vib] = (np.abs(a[vib]) >= accel_range).sum(axis=1)
             g = g.copy()
-            g[vib] += self._rng.normal(0.0, VIBRATION_GYRO, (n, 3))
+            g[vib] += (self._rng if first else self._rng2).normal(0.0, VIBRATION_GYRO, (n, 3))
         for f in self.of("compass"):
             on = f.active(t)
             if on.any():
@@ -130,9 +136,9 @@ class FaultSet:
             for i in range(t.size):
                 if stuck[i]:
                     if self._held is None:
-                        prev = i - 1
                         self._held = (
-                            np.concatenate([g[prev], a[prev], m[prev]]) if prev >= 0
+                            np.concatenate([g[i - 1], a[i - 1], m[i - 1]]) if i > 0
+                            else self._last if self._last is not None
                             else np.concatenate([g[i], a[i], m[i]])
                         )  # fmt: skip
                     g[i], a[i], m[i] = self._held[:3], self._held[3:6], self._held[6:]
@@ -140,6 +146,8 @@ class FaultSet:
                     self._held = None
         elif t.size:
             self._held = None
+        if t.size:
+            self._last = np.concatenate([g[-1], a[-1], m[-1]])
         return g, a, m, clipped
 
     # ------------------------------------------------------------ autopilot

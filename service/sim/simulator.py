@@ -27,6 +27,11 @@ __all__ = ["EPOCH0", "HOME", "SimConfig", "Simulator"]
 from pymavlink.dialects.v20 import ardupilotmega as mavlink
 
 _H = 1e-4  # central-difference step (s) for rates and accelerations
+# s of frames made at once where nothing waits on them (a log written, a run as fast as it
+# goes): the truth of every stream is computed a block at a time, with a cost per block
+# that 10 s blocks make small (a 300 s square in 2.3 s, 5.5 s in 1 s blocks). A served
+# vehicle is made in 1 s blocks (serve.SERVE_BLOCK_S), so that a request is soon honoured.
+BLOCK_S = 10.0
 
 
 class _Sink:
@@ -188,9 +193,10 @@ class Simulator(SimStreams):
         return default if iv is None else (1.0 / iv if iv > 0 else 0.0)
 
     def frames(
-        self, duration: float | None = None, block: float = 1.0
+        self, duration: float | None = None, block: float = BLOCK_S
     ) -> Iterator[tuple[float, bytes]]:
-        """Frames in time order from where the last call stopped, for ``duration`` s (None: for ever)."""
+        """Frames in time order from where the last call stopped, for ``duration`` s (None:
+        for ever), made ``block`` s at a time; the frames are the same whatever the blocks."""
         end = None if duration is None else self._t + duration
         while end is None or self._t < end - 1e-12:
             t1 = self._t + block if end is None else min(self._t + block, end)

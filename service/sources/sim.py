@@ -7,6 +7,8 @@ import time
 from collections.abc import Iterator
 
 from mavkin.sim import SimConfig, Simulator
+from mavkin.sim.serve import SERVE_BLOCK_S
+from mavkin.sim.simulator import BLOCK_S
 from mavkin.sources.base import Source
 
 
@@ -25,7 +27,10 @@ class SimSource(Source):
 
     def chunks(self) -> Iterator[tuple[float, bytes]]:
         start = time.time()
-        for t, raw in self.sim.frames(self.duration):
+        # in real time, a block of frames made at once holds this thread (and the GIL)
+        # for its making: served blocks are short
+        block = SERVE_BLOCK_S if self.speed > 0 else BLOCK_S
+        for t, raw in self.sim.frames(self.duration, block=block):
             if self._closed.is_set():
                 return
             if self.speed > 0:
