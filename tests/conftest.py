@@ -19,14 +19,14 @@ IN_CI = os.environ.get("CI", "").lower() in ("1", "true", "yes")
 
 # Files whose tests run live services, links or browsers against real time (staleness,
 # rates, answer times): `make test` runs them one at a time, after the rest, which run
-# two at a time (pytest -n 2; the rest are numbers and files, with no clock in them).
+# two at a time (pytest -n 2; the rest are numbers and files, with no clock in them). A
+# test marked ``serial`` in another file is one of them too.
 SERIAL = frozenset({
-    "test_analyze.py", "test_api.py", "test_api_options.py", "test_api_schema.py",
+    "test_api.py", "test_api_options.py", "test_api_schema.py",
     "test_compose.py", "test_dashboard.py", "test_dashboard_pages.py", "test_forward.py",
     "test_hostile.py", "test_hostile_load.py", "test_link.py", "test_link_udp.py",
-    "test_record.py", "test_signing.py", "test_sim.py", "test_sitl_copter.py",
-    "test_sitl_plane.py", "test_tlog.py", "test_web_process.py", "test_zenoh.py",
-    "test_zenoh_network.py",
+    "test_record.py", "test_signing.py", "test_sitl_copter.py", "test_sitl_plane.py",
+    "test_web_process.py", "test_zenoh.py", "test_zenoh_network.py",
 })  # fmt: skip
 
 

@@ -149,6 +149,7 @@ def _get(url, timeout=1.0):
         return json.loads(r.read())
 
 
+@pytest.mark.serial  # a live service at 4x: the rest of this file has no clock in it
 def test_run_serves_the_api_records_and_stops_cleanly_on_sigterm(tmp_path):
     port = _free_tcp_port()
     rec = tmp_path / "live.tlog"

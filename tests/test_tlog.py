@@ -3,6 +3,7 @@
 import asyncio
 import struct
 
+import pytest
 from mavkin.events import Event
 from mavkin.session import Session
 from mavkin.sim import Simulator
@@ -179,6 +180,7 @@ def test_progress_moves_while_a_long_log_is_read(tmp_path):
     src.close()
 
 
+@pytest.mark.serial  # paced in real time: the rest of this file has no clock in it
 def test_a_paced_replay_of_a_slow_log_stops_at_once_on_sigterm():
     """The real copter tlog streams at 3.7 Hz: a batch of its records spans minutes of
     log time: a stop must end the pacer's wait, not wait out the batch; what was read is
