@@ -106,7 +106,7 @@ def test_made_up_system_ids_cannot_grow_the_service_past_its_stated_bound():
 # heartbeat timeouts); bytes that never make a frame, whose cost is the framer's alone,
 # 4 s each (all 20 s with MAVKIN_SOAK=1)
 FLOOD_S = {"random bytes": 20.0 if SOAK else 4.0, "0xFD": 20.0 if SOAK else 4.0,
-           "frames of sysid 77": 20.0 if SOAK else 10.0}  # fmt: skip
+           "frames of sysid 77": 20.0 if SOAK else 6.0}  # fmt: skip
 
 
 def _floods():
@@ -129,8 +129,8 @@ def _floods():
 
 def test_floods_from_another_sender_leave_the_vehicle_fresh_and_full_rate_at_once():
     """Beside a simulated vehicle on udpin, one sender floods as fast as it can, three
-    times (random bytes and magic bytes 4 s each, valid frames of another system id 10 s;
-    each 20 s with MAVKIN_SOAK=1): the vehicle's estimate is never 1 s stale, its link
+    times (random bytes and magic bytes 4 s each, valid frames of another system id 6 s,
+    twice the link timeout; each 20 s with MAVKIN_SOAK=1): the vehicle's estimate is never 1 s stale, its link
     never reported lost (nor another claimant of its id, nor its streams asked for
     again), /api/health answers within 1 s, memory grows by less than 150 MB, the
     sender's excess is dropped unread and counted (over_budget), and 1 s after the flood
