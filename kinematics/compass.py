@@ -44,6 +44,7 @@ class CompassGuard:
         self.norm: float | None = None  # the usual field strength
         self.dip = 0.0  # rad, the usual inclination (positive: the field points down)
         self.deviation = 0.0  # fraction, of the last sample's strength from the usual
+        self.dip_deviation = 0.0  # rad, of the last sample's inclination from the usual
         self._gated_s = 0.0
 
     def check(self, mag, q, aligned: bool) -> bool:
@@ -59,11 +60,11 @@ class CompassGuard:
                 + mag[2] * (w * w - x * x - y * y + z * z))  # fmt: skip
         dip = math.asin(max(-1.0, min(1.0, down / m)))
         if self.norm is None or not aligned:
-            self.norm, self.dip, self.deviation = m, dip, 0.0
+            self.norm, self.dip, self.deviation, self.dip_deviation = m, dip, 0.0, 0.0
             return False
         dev = abs(m / self.norm - 1.0)
         ddip = abs(dip - self.dip)
-        self.deviation = dev
+        self.deviation, self.dip_deviation = dev, ddip
         if dev < 0.5 * self.reject and ddip < 0.5 * self.dip_reject:
             self.norm += self.rate * (m - self.norm)
             self.dip += self.rate * (dip - self.dip)
@@ -150,6 +151,7 @@ class CompassHeading:
         g = self.guard
         rejected = g.check(mag, q, d.aligned)
         d.mag_deviation, d.mag_norm = g.deviation, g.norm
+        d.mag_dip_deviation, d.mag_dip = g.dip_deviation, g.dip
         d.mag_rejected = rejected
         if rejected:
             d.mag_rejected_count += 1

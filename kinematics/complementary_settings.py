@@ -106,12 +106,14 @@ class ComplementaryDiagnostics:
     accel_noise: float = 0.0  # m/s^2, running sample-to-sample noise of the accelerometer (1 sigma)
     gyro_noise: float = 0.0  # rad/s, the same for the gyro
     bias_held: bool = False  # the gyro bias is not learnt: the reference is poor
-    mag_rejected: bool = False  # the magnetometer's field strength is off its usual value
+    mag_rejected: bool = False  # the field's strength or inclination is off its usual one
     mag_rejected_count: int = 0
     mag_gated: bool = False  # the compass heading is outside the innovation gate
     mag_gated_count: int = 0
     mag_deviation: float = 0.0  # fraction: the field strength off its usual value
     mag_norm: float | None = None  # the usual field strength (the magnetometer's unit)
+    mag_dip_deviation: float = 0.0  # rad: the field's inclination off its usual one
+    mag_dip: float = 0.0  # rad, the usual inclination (positive: the field points down)
     mag_delay: float = 0.0  # s, how long the compass lags the gyro (compensated)
     accel_bias: tuple[float, float, float] | None = None  # m/s^2, body; None: not learnt yet
     accel_bias_sigma: tuple[float, float, float] | None = None  # m/s^2, its 1 sigma

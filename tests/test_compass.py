@@ -3,6 +3,7 @@ strength and dip checks, the innovation gate's three ways out, and a step distur
 through the whole pipeline."""
 
 import math
+import re
 
 import numpy as np
 from hypothesis import given
@@ -188,3 +189,40 @@ def test_a_sudden_magnetic_disturbance_is_not_followed(monkeypatch):
     print(f"yaw error in the disturbance: gated {guarded:.1f} deg, followed {followed:.1f} deg")
     # gated, the heading coasts on the gyro: its bias, not the compass, sets the error
     assert guarded < 10.0 and followed > 30.0, (guarded, followed)
+
+
+def test_a_compass_the_motors_turn_is_refused_and_the_alert_says_by_how_much():
+    """The ArduDiscuss hover log (a real Pixhawk over Argentina): the field the
+    magnetometer reads points down 42 deg on the ground and 32-33 deg in flight (the motors'
+    currents' field), which the guard refuses; the alert names the interference and the
+    inclination's shift, checked against the dip the test computes itself from the log's
+    MAG (the first compass) turned by the autopilot's ATT with pymavlink."""
+    import statistics
+
+    from mavkin.commands.analyze import analyze
+    from pymavlink import DFReader
+
+    from .conftest import shared_log
+
+    path = shared_log("copter_real_ardudiscuss_pixhawk_althold_hover.bin")
+    r, att, dips, t0 = DFReader.DFReader_binary(path), None, [], None
+    while (m := r.recv_match(type=["ATT", "MAG"])) is not None:
+        t0 = m.TimeUS * 1e-6 if t0 is None else t0
+        if m.get_type() == "ATT":
+            att = Rotation.from_euler("ZYX", [m.Yaw, m.Pitch, m.Roll], degrees=True)
+        elif att is not None and getattr(m, "I", 0) == 0:  # older logs: one compass, no I
+            down = att.apply([m.MagX, m.MagY, m.MagZ])
+            dips.append(
+                (m.TimeUS * 1e-6 - t0, math.degrees(math.asin(down[2] / np.linalg.norm(down))))
+            )
+    ground = statistics.median(d for t, d in dips if t < 4.0)
+    flight = statistics.median(d for t, d in dips if 10.0 < t < 85.0)
+
+    (v,) = analyze(path, progress=False)["vehicles"]
+    (alert,) = [a for a in v["alerts"] if a["axis"] == "compass_refused"]
+    assert "compass interference" in alert["cause"]
+    (text,) = [e["text"] for e in alert["evidence"] if "inclination" in e["text"]]
+    off, usual = (float(x) for x in re.findall(r"(-?\d+) deg", text)[:2])
+    assert abs(usual - ground) <= 2.0, (text, ground)
+    # the median of each second's worst sample: somewhat above the samples' own median
+    assert abs(flight - ground) <= off <= abs(flight - ground) + 4.0, (text, ground, flight)

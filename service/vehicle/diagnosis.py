@@ -16,8 +16,8 @@ starts with the episode's first) is searched by one rule per cause. Each rule tu
   position innovations at ``ekf_ratio`` of its limit; few satellites or a poor accuracy;
 - ``compass``: a STATUSTEXT naming the compass (weak when it names the GPS too, as
   "GPS Glitch or Compass error" does); the EKF's compass innovations at ``ekf_ratio``;
-  the magnetometer's field strength ``mag_deviation`` off its usual value; SYS_STATUS
-  reporting the magnetometer unhealthy;
+  the magnetometer's field strength ``mag_deviation`` off its usual value, or its
+  inclination ``mag_dip_deg``; SYS_STATUS reporting the magnetometer unhealthy;
 - ``imu``: the IMU that feeds us repeating one sample for ``STUCK_MIN_S`` or more (a stuck
   sensor: real noise changes the last bit of a sample at every read); SYS_STATUS reporting a gyro or accelerometer unhealthy;
   as a hint, our tilt reference weighing under half for ``poor_reference_s`` seconds
@@ -34,6 +34,7 @@ The cause reads "<who> is degraded by <cause>", with the EKF's lane switches aft
 from __future__ import annotations
 
 import re
+import statistics
 from dataclasses import dataclass
 
 from mavkin.vehicle.evidence import GPS_JUMP_M, Evidence
@@ -67,6 +68,7 @@ class DiagnosisSettings:
     own_accel_noise: float = 1.0  # m/s^2, 1 sigma sample to sample, of the IMU that feeds us
     ekf_ratio: float = 0.5  # an innovation test ratio this high: the EKF struggles
     mag_deviation: float = 0.25  # fraction: the field strength this far off its usual value
+    mag_dip_deg: float = 10.0  # deg: the field's inclination this far off its usual value
     gps_h_acc_m: float = 5.0
     gps_min_satellites: int = 6
     poor_reference: float = 0.5  # 1 - our tilt reference's weight: this high, the gyro bias is held
@@ -178,6 +180,17 @@ def compass(ev: Evidence, t0: float, t1: float, s: DiagnosisSettings) -> list[Fi
         out += _peak("compass", 3, ev.own.between(t0, t1), 3, s.mag_deviation,
                      lambda v: f"the magnetometer's field strength {100 * v:.0f} % off its "
                      f"usual {ref:.2f} gauss")  # fmt: skip
+        # the inclination as it is through the span (a second's worst is often a turn's
+        # moment of attitude error): the median of the seconds' worst, and the worst
+        rows = [r for r in ev.own.between(t0, t1) if r[4] > 0.0]
+        typical = statistics.median(r[4] for r in rows) if rows else 0.0
+        if typical >= s.mag_dip_deg:
+            worst = max(rows, key=lambda r: r[4])
+            out.append(Finding(
+                "compass", 3, worst[0],
+                f"the magnetometer's field inclination {typical:.0f} deg off its usual "
+                f"{ev.dip_reference():.0f} deg through the span (at most {worst[4]:.0f})",
+            ))  # fmt: skip
     out += [
         Finding("compass", 3, t, f"the autopilot: {text}")
         for t, text in ev.unhealthy_between(t0, t1)

@@ -33,6 +33,7 @@ MESSAGES_KEPT = 500
 SECONDS_KEPT = 1800  # one bucket a second: half an hour of measures
 STUCK_MIN_SAMPLES = 10  # this many identical IMU samples in a row is a stuck sensor
 TURNING_RAD_S = 0.05  # the autopilot's body rate (any axis) that says the vehicle turns
+TILT_AGREES_RAD = math.radians(3.0)  # our roll and pitch this close to the autopilot's
 GPS_JUMP_M = 10.0  # a fix this far from where the last one and its velocity put it
 
 # MAV_SYS_STATUS_SENSOR bits the diagnosis reads, and EKF_STATUS_FLAGS
@@ -98,7 +99,8 @@ class Evidence:
         self.ekf = Buckets()  # (velocity, pos_horiz, pos_vert, compass ratios)
         self.innovations = Buckets()  # the EKF's, as autopilot_health.INNOVATIONS
         self.gps = Buckets()  # (jump m, h_acc m, -satellites): worst is largest
-        self.own = Buckets()  # (accel noise m/s^2, 1 - reference weight, |mag| deviation)
+        # (accel noise m/s^2, 1 - reference weight, |mag| deviation, inclination's deg)
+        self.own = Buckets()
         self.stuck: deque[list] = deque(maxlen=200)  # [start ts, end ts, samples]
         self.imu_source: str | None = None
         self._ekf_flags: int | None = None
@@ -109,6 +111,7 @@ class Evidence:
         self._run_turning = False
         self._run_logged = False
         self._mag_ref: float | None = None
+        self._dip_ref = 0.0
         self._fix_prev: tuple | None = None  # (ts, n, e, vn, ve)
 
     # ------------------------------------------------------------ the autopilot
@@ -183,9 +186,12 @@ class Evidence:
 
     # ------------------------------------------------------------------ ours
 
-    def imu(self, ts: float, source: str, gyro, accel, mag, diag, turning: bool) -> None:
+    def imu(self, ts: float, source: str, gyro, accel, mag, diag, turning: bool,
+            tilt_agrees: bool = False) -> None:  # fmt: skip
         """Every IMU sample that feeds our filter, after the filter's update (``diag``);
-        ``turning``: the autopilot reports the vehicle rotating (its body rates)."""
+        ``turning``: the autopilot reports the vehicle rotating (its body rates);
+        ``tilt_agrees``: its roll and pitch are within ``TILT_AGREES_RAD`` of ours, so the
+        field's inclination measured with ours says something of the compass."""
         self.imu_source = source
         sample = (gyro, accel)
         if sample == self._last_imu:
@@ -206,14 +212,21 @@ class Evidence:
             self._run_turning = turning
             self._run_logged = False
             self._last_imu = sample
-        # the filter's compass guard measures the field strength against its usual value
+        # the filter's compass guard measures the field's strength and inclination
+        # against their usual values
         dev = diag.mag_deviation if mag is not None else 0.0
+        dip = math.degrees(diag.mag_dip_deviation) if mag is not None and tilt_agrees else 0.0
         self._mag_ref = diag.mag_norm
-        self.own.add(ts, diag.accel_noise, 1.0 - diag.accel_weight, dev)
+        self._dip_ref = math.degrees(diag.mag_dip)
+        self.own.add(ts, diag.accel_noise, 1.0 - diag.accel_weight, dev, dip)
 
     def mag_reference(self) -> float | None:
         """The usual field strength (gauss), as the filter's compass guard learnt it."""
         return self._mag_ref
+
+    def dip_reference(self) -> float:
+        """The usual inclination of the field (deg, positive down), as the guard learnt it."""
+        return self._dip_ref
 
     def fix(self, ts: float, ev: GpsFix, ned) -> None:
         """A new GPS fix at ``ned`` (m about home): its quality and any position jump."""

@@ -10,8 +10,8 @@ import math
 
 from mavkin.events import AttitudeReport, GpsFix, ImuSample, Truth
 from mavkin.kinematics.propagators import gyro_propagators
-from mavkin.kinematics.scalar import quat_to_attitude
-from mavkin.vehicle.evidence import TURNING_RAD_S
+from mavkin.kinematics.scalar import quat_to_attitude, wrap_pi
+from mavkin.vehicle.evidence import TILT_AGREES_RAD, TURNING_RAD_S
 from mavkin.vehicle.heading import ALIGNED
 from mavkin.vehicle.silence import GPS_IMPOSSIBLE, IMU_MISSING
 from mavkin.vehicle.updates import (
@@ -53,7 +53,15 @@ class SensorStreams:
         else:
             r = ap.rates  # three, always (a generator over them cost 1 % of analyze)
             turning = max(abs(r[0]), abs(r[1]), abs(r[2])) >= TURNING_RAD_S
-        self.evidence.imu(ts, ev.source, ev.gyro, ev.accel, ev.mag, f.diag, turning)
+        # the field's inclination is measured with our attitude: evidence about the
+        # compass only while the autopilot's tilt agrees with ours (a wrong tilt of ours
+        # turns the inclination as much)
+        tilt_agrees = False
+        if ev.mag is not None and ap is not None and f.diag.aligned:
+            roll, pitch, _ = quat_to_attitude(*f.q)
+            tilt_agrees = (abs(wrap_pi(roll - ap.roll)) < TILT_AGREES_RAD
+                           and abs(pitch - ap.pitch) < TILT_AGREES_RAD)  # fmt: skip
+        self.evidence.imu(ts, ev.source, ev.gyro, ev.accel, ev.mag, f.diag, turning, tilt_agrees)
         out: list[Update] = []
         if not f.diag.aligned:
             return self._status_due(ts, out)  # status goes on while nothing is aligned
