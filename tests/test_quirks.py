@@ -7,6 +7,7 @@ live): RAW_IMU ``xmag 224, ymag 80, zmag -528`` (mgauss) beside HIGHRES_IMU ``22
 
 import math
 
+import numpy as np
 import pytest
 from mavkin.events import ImuSample
 from mavkin.ingest import Ingestor
@@ -126,12 +127,12 @@ def test_imu_priority_follows_the_autopilot():
         return ImuSample(1, 1, t, t, (0, 0, 0), (0, 0, -9.8), None, 0, src)
 
     s = ImuSelector()
-    s.prefer(ARDUPILOT)
+    s.prefer(ARDUPILOT, 2)
     assert s.accept(sample("HIGHRES_IMU", 0.0))  # alone, it is taken
     assert s.accept(sample("RAW_IMU", 0.01))  # then RAW_IMU takes over
     assert not s.accept(sample("HIGHRES_IMU", 0.02))
     s = ImuSelector()
-    s.prefer(PX4)
+    s.prefer(PX4, 2)
     assert s.accept(sample("RAW_IMU", 0.0))
     assert s.accept(sample("HIGHRES_IMU", 0.01)) and not s.accept(sample("RAW_IMU", 0.02))
 
@@ -168,3 +169,39 @@ def test_a_compass_only_scaled_imu_is_no_sample_and_no_fault():
     assert [e for e in ing.feed(pack(msg), 1.1) if isinstance(e, ImuSample)] == []
     assert ing.vehicles[1].field_checks == {}
     assert ing.stats.rejected["SCALED_IMU3: no accelerometer or gyro (all zero)"] == 1
+
+
+def test_ardupilots_imu_lag_is_its_low_pass_group_delay_and_our_attitude_is_led_by_it():
+    """ArduPilot's IMU samples come through a second-order Butterworth low-pass (20 Hz; 10
+    on a rover): the lag is the filter's group delay well below its cutoff, checked
+    against scipy's for the digital filter at a 1 kHz raw rate; PX4's and others' none.
+    The selector leads our attitude by that lag at the last sample's body rate, as
+    scipy's rotation of the same rate vector does."""
+    from mavkin.mavlink.quirks import lowpass_lag_s
+    from scipy.signal import butter, freqs, group_delay
+    from scipy.spatial.transform import Rotation
+
+    for hz in (20.0, 10.0):
+        # the analog prototype's phase slope at 0.01 Hz, and the digital filter's delay
+        b, a = butter(2, 2 * math.pi * hz, analog=True)
+        w = 2 * math.pi * np.array([0.01, 0.02])
+        phase = np.unwrap(np.angle(freqs(b, a, worN=w)[1]))
+        assert lowpass_lag_s(hz) == pytest.approx(-(phase[1] - phase[0]) / (w[1] - w[0]), rel=1e-5)
+        b, a = butter(2, hz, fs=1000.0)
+        _, gd = group_delay((b, a), w=[0.5], fs=1000.0)
+        assert lowpass_lag_s(hz) == pytest.approx(gd[0] / 1000.0, rel=5e-3), hz
+    assert ARDUPILOT.imu_lag_s(2) == pytest.approx(math.sqrt(2) / (2 * math.pi * 20.0))
+    assert ARDUPILOT.imu_lag_s(10) == pytest.approx(2 * ARDUPILOT.imu_lag_s(2))  # a rover
+    assert PX4.imu_lag_s(2) == 0.0 and GENERIC.imu_lag_s(2) == 0.0
+
+    s = ImuSelector()
+    s.prefer(ARDUPILOT, 2)
+    w = (0.8, -1.5, 2.5)  # rad/s
+    s.advance(ImuSample(1, 1, 1.0, 1.0, w, (0, 0, -9.8), None, 0, "RAW_IMU"))
+    q = Rotation.from_euler("ZYX", [40, 10, -20], degrees=True)
+    x, y, z, w0 = q.as_quat()
+    led = s.lead([w0, x, y, z])
+    want = (q * Rotation.from_rotvec(np.array(w) * s.lag)).as_quat()
+    assert np.allclose([led[1], led[2], led[3], led[0]], want, atol=1e-12)
+    s.prefer(PX4, 2)
+    assert s.lead([w0, x, y, z]) == [w0, x, y, z]

@@ -78,11 +78,11 @@ def test_sitl_log_scores_ours_and_the_autopilot_against_truth(sitl_report):
     assert ours["samples"] > 5000
     assert v["dead_reckoning"]["vs_gps"]["distance_m"] > 100
     # docs/accuracy.md's claim, over the settled window (the same samples for both): roll and pitch
-    # within 1.2x of ArduPilot's EKF against truth, yaw bounded
+    # no worse than ArduPilot's EKF against truth (0.10 / 0.08 against 0.13 / 0.11), yaw bounded
     so, sa = ours["settled"], ap["settled"]
     assert a["settled"]["start_s"] is not None and so["samples"] > 5000
-    assert so["roll_rms_deg"] <= 1.2 * sa["roll_rms_deg"], (so, sa)
-    assert so["pitch_rms_deg"] <= 1.2 * sa["pitch_rms_deg"], (so, sa)
+    assert so["roll_rms_deg"] <= sa["roll_rms_deg"], (so, sa)
+    assert so["pitch_rms_deg"] <= sa["pitch_rms_deg"], (so, sa)
     assert so["yaw_rms_deg"] < 1.5
     # SITL's compass lags RAW_IMU by about 95 ms (test below); learnt and compensated, the
     # settled yaw error is 0.5 deg (0.8 before: every 90 deg/s turn pulled it 1-2 deg off)
@@ -273,3 +273,31 @@ def test_a_ulogs_own_messages_are_in_the_autopilots_timeline(name):
     (v,) = analyze(path, progress=False)["vehicles"]
     got = [(m["text"], m["severity"]) for m in v["autopilot_messages"]]
     assert got == [(m.message.rstrip(), m.log_level - 48) for m in logged]
+
+
+def test_on_the_sitl_plane_ours_led_by_the_imu_low_pass_lag_beats_the_ekf_and_not_led_it_does_not(
+    monkeypatch,
+):
+    """ArduPilot's IMU samples lag the motion by its 20 Hz low-pass (11 ms): ours, led by
+    that lag, is no worse than the EKF against truth in roll and pitch on the plane's SITL
+    figure-eight (0.10 / 0.13 against 0.17 / 0.24 deg settled); the same log with the lag
+    taken as none puts ours behind the EKF in roll (0.18)."""
+    import dataclasses
+
+    from mavkin.mavlink import quirks
+    from mavkin.vehicle import pipeline
+
+    def settled(report):
+        a = report["vehicles"][0]["attitude"]
+        return a["vs_truth"]["settled"], a["autopilot_vs_truth"]["settled"]
+
+    log = shared_log("plane_sitl_figure8.tlog")
+    ours, ekf = settled(analyze(log, progress=False, jobs=1))
+    assert (
+        ours["roll_rms_deg"] <= ekf["roll_rms_deg"]
+        and ours["pitch_rms_deg"] <= ekf["pitch_rms_deg"]
+    )
+    unled = dataclasses.replace(quirks.ARDUPILOT, imu_lowpass_hz=None, imu_lowpass_rover_hz=None)
+    monkeypatch.setattr(pipeline, "quirks_for", lambda autopilot: unled)
+    ours_unled, ekf_unled = settled(analyze(log, progress=False, jobs=1))
+    assert ekf_unled == ekf and ours_unled["roll_rms_deg"] > ekf["roll_rms_deg"], (ours_unled, ekf)

@@ -11,7 +11,12 @@ HEARTBEAT's ``autopilot`` and, once known, the firmware version of AUTOPILOT_VER
   accelerometer and gyro are the *primary* IMU's, which can change in flight. RAW_IMU is
   IMU 0 and SCALED_IMU2/3 the others, in mG, mrad/s and mgauss as the spec says. Every IMU
   message is stamped with ``AP_HAL::micros64()`` when it is sent, not when the sample was
-  taken: the sample is the latest of the 400 Hz loop, at most one loop old. RAW_IMU is the
+  taken: the sample is the latest of the 400 Hz loop, at most one loop old. The gyro and
+  accelerometer they carry are ``get_gyro()`` and ``get_accel()``, the output of the
+  ``INS_GYRO_FILTER`` / ``INS_ACCEL_FILTER`` low-pass (``AP_InertialSensor_Backend``: a
+  second-order Butterworth, 20 Hz by default, 10 Hz on a rover or boat), where the EKF
+  integrates the unfiltered delta angles: a sample describes the vehicle
+  :func:`lowpass_lag_s` (11 ms at 20 Hz) before its stamp. RAW_IMU is the
   sample stream; HIGHRES_IMU is taken only when nothing else comes, with its units fixed.
   ``send_scaled_imu`` sends SCALED_IMU2/3 whenever a compass of that number exists, with
   a zero accelerometer and gyro where no IMU does (ArduPlane SITL's SCALED_IMU3): such a
@@ -27,6 +32,7 @@ Whatever the quirks say, every value still passes the physics checks of
 
 from __future__ import annotations
 
+import math
 from dataclasses import dataclass
 
 from mavkin.mavlink.messages import dialect
@@ -35,6 +41,16 @@ MAV_AUTOPILOT_ARDUPILOTMEGA = dialect.MAV_AUTOPILOT_ARDUPILOTMEGA
 MAV_AUTOPILOT_PX4 = dialect.MAV_AUTOPILOT_PX4
 
 IMU_MESSAGES = ("HIGHRES_IMU", "RAW_IMU", "SCALED_IMU", "SCALED_IMU2", "SCALED_IMU3")
+# MAV_TYPEs that run ArduPilot's Rover, whose IMU low-pass defaults to 10 Hz
+ROVERS = (dialect.MAV_TYPE_GROUND_ROVER, dialect.MAV_TYPE_SURFACE_BOAT)
+
+
+def lowpass_lag_s(cutoff_hz: float) -> float:
+    """How far (s) the output of a second-order Butterworth low-pass at ``cutoff_hz`` runs
+    behind its input at frequencies well below the cutoff: its group delay there,
+    ``sqrt(2) / (2 pi fc)``, the slope of its phase ``-atan2(sqrt(2) u, 1 - u^2)`` in
+    ``w`` at ``u = w / wc = 0``."""
+    return math.sqrt(2.0) / (2.0 * math.pi * cutoff_hz)
 
 
 @dataclass(frozen=True)
@@ -45,8 +61,9 @@ class Quirks:
     first is the autopilot's own sample stream). ``highres_mag_gauss``: gauss per unit of
     HIGHRES_IMU's ``xmag``/``ymag``/``zmag``. ``imu_stamp``: what the IMU messages'
     time fields stamp, ``"sample"`` or ``"send"``. ``imu_requests``: the IMU messages a
-    ground station should ask this autopilot for. ``notes``: the quirks in words, for
-    status.
+    ground station should ask this autopilot for. ``imu_lowpass_hz`` and
+    ``imu_lowpass_rover_hz``: the cutoff of the low-pass its IMU samples come through
+    (None: none), by default and on a rover. ``notes``: the quirks in words, for status.
     """
 
     family: str
@@ -55,6 +72,14 @@ class Quirks:
     imu_stamp: str
     imu_requests: tuple[str, ...]
     notes: tuple[str, ...] = ()
+    imu_lowpass_hz: float | None = None
+    imu_lowpass_rover_hz: float | None = None
+
+    def imu_lag_s(self, vehicle_type: int | None) -> float:
+        """How long before its stamp an IMU sample describes the vehicle (s): the lag of
+        the low-pass it came through on a vehicle of ``vehicle_type`` (MAV_TYPE), else 0."""
+        hz = self.imu_lowpass_rover_hz if vehicle_type in ROVERS else self.imu_lowpass_hz
+        return 0.0 if hz is None else lowpass_lag_s(hz)
 
     def rank(self, message: str) -> int:
         """Lower is preferred; a message not in the list ranks last."""
@@ -75,7 +100,11 @@ ARDUPILOT = Quirks(
         "HIGHRES_IMU is the primary IMU, which may change: RAW_IMU (IMU 0) is used first",
         "IMU time_usec is the send time, not the sample's (within one 400 Hz loop)",
         "SCALED_IMU2/3 of a compass with no IMU behind it has zero accelerometer and gyro",
+        "IMU samples are INS_GYRO_FILTER's low-pass output (20 Hz; rover 10): our attitude "
+        "is led by its lag (11 ms; 22 ms)",
     ),
+    imu_lowpass_hz=20.0,  # AP_InertialSensor's DEFAULT_GYRO_FILTER / DEFAULT_ACCEL_FILTER
+    imu_lowpass_rover_hz=10.0,
 )
 
 PX4 = Quirks(

@@ -4,6 +4,7 @@ from __future__ import annotations
 
 from mavkin.events import ImuSample
 from mavkin.kinematics import STANDARD_GRAVITY
+from mavkin.kinematics.propagators import QuaternionPropagator
 from mavkin.mavlink.quirks import GENERIC, Quirks
 
 
@@ -20,12 +21,29 @@ class ImuSelector:
     def __init__(self) -> None:
         self.rate_hz = 0.0
         self.quirks: Quirks = GENERIC
+        # s: how long before its stamp a sample describes the vehicle (the autopilot's
+        # IMU low-pass, Quirks.imu_lag_s); survives a reset, as the autopilot does
+        self.lag = 0.0
         self.reset()
 
-    def prefer(self, quirks: Quirks) -> None:
-        """Rank the IMU messages as this autopilot family sends them; a stream now ranked
-        below another that comes gives way at that one's next sample."""
+    def prefer(self, quirks: Quirks, vehicle_type: int | None) -> None:
+        """Rank the IMU messages as this autopilot family sends them (a stream now ranked
+        below another that comes gives way at that one's next sample), and take the lag of
+        its samples on a vehicle of ``vehicle_type``."""
         self.quirks = quirks
+        self.lag = quirks.imu_lag_s(vehicle_type)
+
+    def lead(self, q) -> list[float]:
+        """Our attitude ``q`` (scalar first), made at the last sample, carried on by its
+        body rate for :attr:`lag`: where the vehicle is at the sample's stamp, as the
+        autopilot's estimate and truth are (the lag of a low-pass is that of a delay well
+        below its cutoff); ``q`` itself without a lag."""
+        if self.lag <= 0.0:
+            return q
+        p = QuaternionPropagator(q)
+        g = self.gyro
+        p.step(g[0], g[1], g[2], self.lag)
+        return p.q
 
     def reset(self) -> None:
         self.source: str | None = None

@@ -167,6 +167,7 @@ class VehiclePipeline(SensorStreams, PipelineViews):
             self.filter = ErrorStateFilter(fs)
         self.props: GyroPropagators | CompiledGyroPropagators | None = None
         self.own_euler: tuple[float, float, float] | None = None
+        self.own_q: list[float] | None = None  # ours at the last sample's stamp (ImuSelector.lead)
         if self.accels.source is not None:  # a restart goes back to our own accelerometer
             self.accel_changes.append((self.clock.now, None, self.accels.own_norm_g))
         for part in (
@@ -310,8 +311,8 @@ class VehiclePipeline(SensorStreams, PipelineViews):
     def _on_heartbeat(self, ev: Heartbeat) -> list[Update]:
         self.flight.take(ev, max(0.0, self.clock.at(ev.t)))
         quirks = quirks_for(ev.autopilot)
-        if quirks is not self.imu.quirks:
-            self.imu.prefer(quirks)
+        if quirks is not self.imu.quirks or ev.vehicle_type != self.vehicle_type:
+            self.imu.prefer(quirks, ev.vehicle_type)
         if ev.vehicle_type != self.vehicle_type:
             self.vehicle_type = ev.vehicle_type
             if self.filter.t is None:

@@ -65,7 +65,7 @@ class SensorStreams:
         out: list[Update] = []
         if not f.diag.aligned:
             return self._status_due(ts, out)  # status goes on while nothing is aligned
-        q = f.q
+        q = self.own_q = self.imu.lead(f.q)
         # seed the gyro-only propagators once the filter has settled and the heading is known
         if self.props is None:
             if not f.diag.initialising and (not self.heading.learning or ev.mag is None):
@@ -81,7 +81,7 @@ class SensorStreams:
         prev_yaw = self.own_euler[2] if self.own_euler is not None else None
         self.own_euler = quat_to_attitude(*q)
         if self.vs_truth.waiting:
-            self.vs_truth.imu(ev.t, f.q, self.props, self.imu.accel)
+            self.vs_truth.imu(ev.t, q, self.props, self.imu.accel)
         if was_init and not f.diag.initialising:
             out.append(FilterReadyUpdate(ev.t, ev.t_host))
         self.settled.check(ts, not f.diag.initialising and not self.heading.learning)
@@ -153,7 +153,8 @@ class SensorStreams:
             # no heading reference was given or found: learn it from the autopilot
             done = self.heading.learn(ti, ev.t_host, ap_e[2], self.own_euler[2], f)
             if done is not None:
-                self.own_euler = quat_to_attitude(*f.q)
+                self.own_q = self.imu.lead(f.q)
+                self.own_euler = quat_to_attitude(*self.own_q)
                 out.append(done)
             return out
         own = self.own_euler
@@ -178,12 +179,12 @@ class SensorStreams:
             qc = (s * q_true[0], s * q_true[1], s * q_true[2], s * q_true[3])
             out.append(TruthUpdate(ev.t, ev.t_host, qc, *truth_e))
         f = self.filter
-        if self.imu.t is None or not f.diag.aligned or f.diag.initialising:
-            return out
+        if self.own_q is None or not f.diag.aligned or f.diag.initialising:
+            return out  # (own_q: None until an IMU sample after alignment)
         if self.heading.learning and f.diag.heading_source == "mag":
             return out  # yaw not referenced yet
         self.vs_truth.score_own(
-            ev, ts, truth_e, q_true, self.imu.t, f.q, self.props, self.imu.accel
+            ev, ts, truth_e, q_true, self.imu.t, self.own_q, self.props, self.imu.accel
         )
         if self.series is not None:
             sigma = f.sigma()
@@ -214,7 +215,8 @@ class SensorStreams:
             out.append(self._alert_update(self.alerts.clear_silence(GPS_IMPOSSIBLE, ts)))
         self.flight.place(ev)  # where the vehicle was: altitude, speed, distance
         if g.home is None and self.heading.at_home(ev.lat, ev.lon, self.filter):
-            self.own_euler = quat_to_attitude(*self.filter.q)
+            self.own_q = self.imu.lead(self.filter.q)
+            self.own_euler = quat_to_attitude(*self.own_q)
             self.props = None  # their seed had the old heading reference
         ned = g.place(ev)
         out.append(

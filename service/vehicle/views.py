@@ -99,7 +99,7 @@ class PipelineViews:
         f = self.filter
         r, p, y = self.own_euler
         return EstimateUpdate(
-            ev.t, ev.t_host, tuple(f.q), r, p, y, ev.gyro, tuple(f.bias),
+            ev.t, ev.t_host, tuple(self.own_q), r, p, y, ev.gyro, tuple(f.bias),
             f.diag.accel_ignored, f.diag.heading_source,
         )  # fmt: skip
 
