@@ -108,6 +108,9 @@ def aerobatic_ideal():
         imu_message="HIGHRES_IMU",
         imu_rate=200.0,
         imu_errors=ImuErrors.ideal(),
+        # the gyro-only propagators integrate the samples as they come, not led by the
+        # low-pass's lag as our estimate is: in loops at 3 rad/s a lag would add its 2 deg
+        imu_lag=0.0,
     )
     return run_pipeline(Simulator(cfg).frames(120.0), PipelineSettings(record=True)).vehicles[1]
 

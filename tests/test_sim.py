@@ -217,3 +217,33 @@ def test_a_compass_behind_the_imu_reads_the_attitude_of_that_long_before():
     same_time = max(np.abs(late[k] - on_time[k]).max() for k in keys)
     assert behind <= 1.0  # mgauss: the integer rounding
     assert same_time >= 10.0  # the turns move the field by more in 80 ms
+
+
+def test_the_imu_samples_lag_the_motion_by_the_autopilots_low_pass():
+    """As ArduPilot's low-passed samples do, the simulator's IMU samples carry the motion
+    of ``imu_lag`` (11 ms) before their stamp, while SIM_STATE is the truth at it: each
+    HIGHRES_IMU gyro (an ideal IMU, 200 Hz) matches SIM_STATE's rate interpolated 11 ms
+    earlier, far better than at its own stamp."""
+    from mavkin.sim.sensors import ImuErrors
+    from mavkin.sim.simulator import IMU_LAG_S
+    from pymavlink.dialects.v20 import ardupilotmega as mavlink
+
+    assert IMU_LAG_S == pytest.approx(np.sqrt(2) / (2 * np.pi * 20.0))
+    cfg = SimConfig(scenario="aerobatic", seed=1, imu_message="HIGHRES_IMU", imu_rate=200.0,
+                    imu_errors=ImuErrors.ideal())  # fmt: skip
+    mav = mavlink.MAVLink(None)
+    imu, truth = [], []
+    for t, raw in Simulator(cfg).frames(20.0):
+        m = mav.parse_char(raw)
+        if m.get_type() == "HIGHRES_IMU":
+            imu.append((t, m.xgyro, m.ygyro, m.zgyro))
+        elif m.get_type() == "SIM_STATE":
+            truth.append((t, m.xgyro, m.ygyro, m.zgyro))
+    imu, truth = np.array(imu), np.array(truth)
+
+    def misfit(lag):
+        at = imu[:, 0] - lag
+        ref = np.stack([np.interp(at, truth[:, 0], truth[:, i]) for i in (1, 2, 3)], axis=1)
+        return np.sqrt(np.mean((imu[:, 1:] - ref) ** 2))
+
+    assert misfit(IMU_LAG_S) < 0.05 * misfit(0.0), (misfit(IMU_LAG_S), misfit(0.0))

@@ -97,9 +97,10 @@ def test_attitude_against_truth_airborne(flight):
     ours, ap = airborne_scores(flight.history, flight.truth, flight.attitude, flight.window)
     print(f"airborne RMS deg: ours {ours}, autopilot {ap}")
     assert ours["n"] > 1000 and ap["n"] > 1000
-    # Ours is 0.75-1.70x the EKF's error in roll and pitch over four runs (0.07-0.23
-    # against 0.10-0.13 deg RMS; three within 1.14x, one at 1.70x in pitch), yaw 0.32-0.43
-    # deg against 0.81-0.93: the goal of 1.2x is not met run after run. Held at 2x and
+    # Ours is 0.6-0.8x the EKF's error in roll and 1.1-1.3x in pitch (0.07-0.08 and
+    # 0.14-0.17 deg RMS against 0.11 and 0.12; the pitch mostly a bias, as an unlearnt x
+    # accelerometer bias gives), yaw 0.37-0.41 deg against 0.81: the goal of 1.2x is not
+    # met run after run. Held at 2x and
     # 0.3 deg, which the same flight with ArduPilot's HIGHRES_IMU taken as the spec says
     # (1.2, 0.7, 10 deg) fails.
     for axis in ("roll", "pitch"):

@@ -18,6 +18,7 @@ from dataclasses import dataclass, field
 
 import numpy as np
 from mavkin import kinematics as k
+from mavkin.mavlink.quirks import ARDUPILOT, lowpass_lag_s
 from mavkin.sim.faults import Fault, FaultSet
 from mavkin.sim.scenarios import Scenario, make_scenario
 from mavkin.sim.sensors import EARTH_FIELD_NED, EstimatorDrift, GaussMarkov, ImuErrors, ImuModel
@@ -27,6 +28,7 @@ __all__ = ["EPOCH0", "HOME", "SimConfig", "Simulator"]
 from pymavlink.dialects.v20 import ardupilotmega as mavlink
 
 _H = 1e-4  # central-difference step (s) for rates and accelerations
+IMU_LAG_S = lowpass_lag_s(ARDUPILOT.imu_lowpass_hz)
 # s of frames made at once where nothing waits on them (a log written, a run as fast as it
 # goes): the truth of every stream is computed a block at a time, with a cost per block
 # that 10 s blocks make small (a 300 s square in 2.3 s, 5.5 s in 1 s blocks). A served
@@ -57,6 +59,9 @@ class SimConfig:
     imu_errors: ImuErrors = field(default_factory=ImuErrors)
     gps_delay: float = 0.2
     mag_delay: float = 0.0  # s the magnetometer lags the IMU (ArduPilot SITL's: 80-95 ms)
+    # s an IMU sample lags its stamp: ArduPilot's INS low-pass (20 Hz, mavlink.quirks), whose
+    # lag well below the cutoff is a delay's; the samples are the motion of that long before
+    imu_lag: float = IMU_LAG_S
     gps_noise: float = 0.5  # m, horizontal, correlated over 30 s
     autopilot_tilt_deg: float = 0.15
     autopilot_heading_deg: float = 1.0
@@ -231,8 +236,9 @@ class Simulator(SimStreams):
 
     def _mag_true(self, t: np.ndarray, tr: dict[str, np.ndarray]) -> np.ndarray:
         """The earth's field in body (gauss) as the compass reads it at ``t``: the attitude
-        of ``mag_delay`` before (a compass read at its own rate, behind the IMU)."""
-        lag = self.cfg.mag_delay
+        of ``mag_delay`` before the IMU's samples (a compass read at its own rate, behind
+        the IMU, whose samples are themselves ``imu_lag`` behind)."""
+        lag = self.cfg.mag_delay + self.cfg.imu_lag
         dcm = tr["dcm"] if not lag else k.quat_to_dcm(self.scenario.attitude(t - lag))
         return np.einsum("nij,j->ni", dcm, EARTH_FIELD_NED)
 

@@ -61,7 +61,8 @@ class SimStreams:
             return out
         tr = self.truth(ti)
         mag_true = self._mag_true(ti, tr)
-        g, a, m, _ = self._imu.measure(tr["gyro"], tr["accel"], mag_true, 1.0 / imu_rate)
+        g, a = self._filtered_motion(ti, tr)
+        g, a, m, _ = self._imu.measure(g, a, mag_true, 1.0 / imu_rate)
         rng_a = cfg.imu_errors.accel_range
         g, a, m, _ = self._faults.imu(ti, g, a, m, rng_a)
         counts = self._clips + np.cumsum((np.abs(a) >= rng_a).sum(axis=1))
@@ -234,6 +235,15 @@ class SimStreams:
             for n in range(th.size) if not silent[n]
         ]  # fmt: skip
 
+    def _filtered_motion(self, t, tr):
+        """The body rate and specific force an IMU sample at ``t`` carries: the motion of
+        ``imu_lag`` before (the autopilot's low-pass; ``tr`` is the truth at ``t``)."""
+        lag = self.cfg.imu_lag
+        if not lag:
+            return tr["gyro"], tr["accel"]
+        before = self.truth(t - lag)
+        return before["gyro"], before["accel"]
+
     def _second_imu(self, t0: float, t1: float) -> list[tuple[float, int, object]]:
         """SCALED_IMU2 (mG, mrad/s, mgauss) from the second IMU: its own noise and bias, the
         board's vibration and magnetic disturbance, none of the first IMU's own faults."""
@@ -244,7 +254,8 @@ class SimStreams:
             return []
         tr = self.truth(t)
         mag_true = self._mag_true(t, tr)
-        g, a, m, _ = self._imu2.measure(tr["gyro"], tr["accel"], mag_true, 1.0 / rate)
+        g, a = self._filtered_motion(t, tr)
+        g, a, m, _ = self._imu2.measure(g, a, mag_true, 1.0 / rate)
         g, a, m, _ = self._faults.imu(t, g, a, m, cfg.imu_errors.accel_range, first=False)
         ai, gi, mi = _i16(a / G * 1000.0), _i16(g * 1000.0), _i16(m * 1000.0)
         boot_ms = np.rint(self.boot_time(t) * 1000).astype(np.int64)
