@@ -279,6 +279,18 @@ class Firmware(Event):
     text: str
 
 
+@dataclass(slots=True)
+class Parameter(Event):
+    """One of the autopilot's parameters that mavkin uses (:data:`PARAMETERS`), as the
+    autopilot has it: PARAM_VALUE (when a ground station fetched them), DataFlash PARM."""
+
+    name: str
+    value: float
+
+
+# the parameters mavkin reads: the cutoff (Hz) of ArduPilot's IMU low-pass
+PARAMETERS = frozenset({"INS_GYRO_FILTER"})
+
 AUTOPILOT_REPORTS = (StatusText, VibrationReport, EkfStatus, EkfInnovations, SensorHealth)
 FLIGHT_FACTS = (FlightMode, Battery, Firmware)
 

@@ -205,3 +205,49 @@ def test_ardupilots_imu_lag_is_its_low_pass_group_delay_and_our_attitude_is_led_
     assert np.allclose([led[1], led[2], led[3], led[0]], want, atol=1e-12)
     s.prefer(PX4, 2)
     assert s.lead([w0, x, y, z]) == [w0, x, y, z]
+
+
+@pytest.mark.parametrize("cutoff, lag_ms", [(40.0, 5.63), (0.0, 0.0)])
+def test_the_vehicles_own_imu_low_pass_cutoff_sets_the_lead(tmp_path, cutoff, lag_ms):
+    """A vehicle whose INS_GYRO_FILTER says another cutoff (PARAM_VALUE, as a ground
+    station's fetch brings it into a tlog; 0: no low-pass) is led by that cutoff's lag,
+    not the default's; said in analyze's JSON and its table."""
+    from mavkin.commands.analyze import analyze, format_table
+    from mavkin.sim import Simulator
+    from mavkin.sim.simulator import EPOCH0
+    from mavkin.sources.tlog import TlogWriter
+
+    mav = mavlink.MAVLink(None, srcSystem=1, srcComponent=1)
+    param = mav.param_value_encode(
+        b"INS_GYRO_FILTER", cutoff, mavlink.MAV_PARAM_TYPE_REAL32, 900, 7
+    )
+    path = str(tmp_path / "p.tlog")
+    w = TlogWriter(path)
+    for i, (t, raw) in enumerate(Simulator(scenario="square", seed=2).frames(40.0)):
+        w.write(EPOCH0 + t, raw)
+        if i == 50:
+            w.write(EPOCH0 + t, param.pack(mav))
+    w.close()
+    r = analyze(path, progress=False)
+    lag = r["vehicles"][0]["attitude"]["imu_lag"]
+    assert lag == {"ms": lag_ms, "lowpass_hz": cutoff, "from": "INS_GYRO_FILTER"}, lag
+    assert (
+        f"ours led {lag_ms:.1f} ms (the {cutoff:g} Hz IMU low-pass, INS_GYRO_FILTER)"
+        in format_table(r)
+    )
+
+
+def test_a_dataflash_logs_parameters_give_the_low_pass_even_before_any_timed_record():
+    """ArduCopter 3.3's log171 writes its PARM records untimed at the start: its
+    INS_GYRO_FILTER (20 Hz, read again here with pymavlink) is taken, not the default."""
+    from mavkin.commands.analyze import analyze
+    from pymavlink import DFReader
+
+    from .conftest import shared_log
+
+    path = shared_log("copter_real_dronekit_la_log171.bin")
+    r = DFReader.DFReader_binary(path)
+    while (m := r.recv_match(type="PARM")) is not None and m.Name != "INS_GYRO_FILTER":
+        pass
+    lag = analyze(path, progress=False)["vehicles"][0]["attitude"]["imu_lag"]
+    assert lag["from"] == "INS_GYRO_FILTER" and lag["lowpass_hz"] == m.Value == 20.0, lag

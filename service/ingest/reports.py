@@ -1,19 +1,30 @@
 """Handlers for what the autopilot says of itself: STATUSTEXT (chunks joined),
 VIBRATION, EKF_STATUS_REPORT, SYS_STATUS (sensor health and the battery) and
-BATTERY_STATUS as typed events (:mod:`mavkin.events`), and AUTOPILOT_VERSION, which
-sets the vehicle's firmware (and so its quirks) and says it.
+BATTERY_STATUS as typed events (:mod:`mavkin.events`), AUTOPILOT_VERSION, which
+sets the vehicle's firmware (and so its quirks) and says it, and PARAM_VALUE of the
+parameters mavkin uses (its IMU low-pass, which times our estimate).
 
 They register in :data:`mavkin.ingest.handlers.HANDLERS` like the estimator messages and
-are taken from the vehicle's autopilot only. None of them feeds an estimator: they are
-the evidence that the diagnosis of an alert (:mod:`mavkin.vehicle.diagnosis`) weighs,
+are taken from the vehicle's autopilot only. None of them feeds an estimator (the low-pass's cutoff times
+what it gives): they are the evidence that the diagnosis of an alert (:mod:`mavkin.vehicle.diagnosis`) weighs,
 and the facts of the flight summary (:mod:`mavkin.vehicle.flight`).
 """
 
 from __future__ import annotations
 
+import math
 from typing import TYPE_CHECKING
 
-from mavkin.events import Battery, EkfStatus, Firmware, SensorHealth, StatusText, VibrationReport
+from mavkin.events import (
+    PARAMETERS,
+    Battery,
+    EkfStatus,
+    Firmware,
+    Parameter,
+    SensorHealth,
+    StatusText,
+    VibrationReport,
+)
 from mavkin.ingest.checks import finite
 from mavkin.ingest.handlers import HANDLERS
 from mavkin.mavlink.decode import decoder
@@ -24,7 +35,7 @@ if TYPE_CHECKING:
 
 REPORT_MSGS = frozenset(
     {"STATUSTEXT", "VIBRATION", "EKF_STATUS_REPORT", "SYS_STATUS", "AUTOPILOT_VERSION",
-     "BATTERY_STATUS"}
+     "BATTERY_STATUS", "PARAM_VALUE"}
 )  # fmt: skip
 UINT16_MAX = 0xFFFF
 TEXT_LEN = 50  # STATUSTEXT.text: a chunk shorter than this (NUL-terminated) is the last
@@ -202,3 +213,23 @@ def battery_status(
 
 
 HANDLERS[msgid] = battery_status
+
+msgid, dec_param = decoder("PARAM_VALUE", "param_id", "param_value")
+
+
+def param_value(
+    ing: Ingestor, payload: bytes, sysid: int, compid: int, t_host: float, veh, out: list
+) -> None:
+    """A parameter mavkin uses (events.PARAMETERS), as the autopilot answers a ground
+    station's fetch (16 characters, NUL-padded unless the name is 16 long)."""
+    raw, value = dec_param(payload)
+    name = bytes(raw).split(b"\0", 1)[0].decode("ascii", "replace")
+    if name not in PARAMETERS:
+        return
+    if not math.isfinite(value):
+        return ing.reject("PARAM_VALUE", "non-finite")
+    t = ing.clock(veh, None, t_host, sysid, compid, out)
+    ing.emit(veh, "PARAM_VALUE", Parameter(sysid, compid, t, t_host, name, float(value)), out)
+
+
+HANDLERS[msgid] = param_value

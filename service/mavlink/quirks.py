@@ -100,8 +100,8 @@ ARDUPILOT = Quirks(
         "HIGHRES_IMU is the primary IMU, which may change: RAW_IMU (IMU 0) is used first",
         "IMU time_usec is the send time, not the sample's (within one 400 Hz loop)",
         "SCALED_IMU2/3 of a compass with no IMU behind it has zero accelerometer and gyro",
-        "IMU samples are INS_GYRO_FILTER's low-pass output (20 Hz; rover 10): our attitude "
-        "is led by its lag (11 ms; 22 ms)",
+        "IMU samples are INS_GYRO_FILTER's low-pass output: our attitude is led by its lag "
+        "(11 ms at the default 20 Hz; the vehicle's own cutoff where its parameters say)",
     ),
     imu_lowpass_hz=20.0,  # AP_InertialSensor's DEFAULT_GYRO_FILTER / DEFAULT_ACCEL_FILTER
     imu_lowpass_rover_hz=10.0,

@@ -24,9 +24,9 @@ from mavkin.sources.dataflash_events import (
     READ,
     SYSID,
     Carry,
-    began_armed,
     window_events,
 )  # fmt: skip
+from mavkin.sources.dataflash_facts import began_armed
 from mavkin.sources.dataflash_records import FormatError, Layout, LogIndex, Records, index_log
 
 log = logging.getLogger("mavkin.dataflash")

@@ -1,9 +1,10 @@
 """DataFlash records as mavkin's events: IMU -> ImuSample (with the latest MAG),
 ATT / AHR2 -> AttitudeReport, GPS -> GpsFix, SIM -> Truth, MSG -> StatusText (and the
 firmware banner -> the vehicle's type), VIBE -> VibrationReport, XKF4 / NKF4 / EKF4 ->
-EkfStatus, XKF3 / NKF3 / EKF3 -> EkfInnovations. Each type's events are made from its
-columns at once (:class:`Records`), one window of the log at a time, and put back in
-file order."""
+EkfStatus, XKF3 / NKF3 / EKF3 -> EkfInnovations, and the flight's facts (MODE, EV, ARM,
+BAT, CURR, ERR, VER, PARM) by :mod:`mavkin.sources.dataflash_facts`. Each type's events
+are made from its columns at once (:class:`Records`), one window of the log at a time,
+and put back in file order."""
 
 from __future__ import annotations
 
@@ -12,7 +13,6 @@ import math
 import numpy as np
 from mavkin.events import (
     AttitudeReport,
-    Battery,
     EkfInnovations,
     EkfStatus,
     Event,
@@ -25,10 +25,10 @@ from mavkin.events import (
     Truth,
     VibrationReport,
 )
-from mavkin.sources.dataflash_names import ERR_SUBSYSTEMS, EV_ARMED, EV_DISARMED, firmware_type
+from mavkin.sources.dataflash_facts import FACT_BUILDERS
+from mavkin.sources.dataflash_names import COMPID, SYSID, firmware_type
 from mavkin.sources.dataflash_records import Records
 
-SYSID, COMPID = 1, 1
 DEG = math.pi / 180.0
 
 
@@ -43,9 +43,10 @@ EKF_STATUS = ("XKF4", "NKF4", "EKF4")
 EKF_INNOVATIONS = ("XKF3", "NKF3", "EKF3")  # the same EKFs' innovations
 # the record types mavkin reads; the rest of a log is never decoded
 READ = ("IMU", "MAG", "ATT", "AHR2", "GPS", "SIM", "MSG", "VIBE", *EKF_STATUS, *EKF_INNOVATIONS, "MODE", "EV",
-        "ARM", "BAT", "CURR", "ERR", "VER")  # fmt: skip
-# types an old log writes without a time: they take the time of the record before
-UNTIMED = frozenset({"MSG", "EV", "ERR", "MODE"})
+        "ARM", "BAT", "CURR", "ERR", "VER", "PARM")  # fmt: skip
+# types an old log writes without a time: they take the time of the record before (PARM,
+# written at boot before any timed record, the boot's start)
+UNTIMED = frozenset({"MSG", "EV", "ERR", "MODE", "PARM"})
 # the instance column of types with several instances: mavkin reads the first
 FIRST = {"IMU": "I", "GPS": "I", "VIBE": "IMU", "XKF4": "C", "NKF4": "C", "XKF3": "C", "NKF3": "C",
          "BAT": "Inst"}  # fmt: skip
@@ -69,10 +70,6 @@ def _first(rec: Records, col: str, value: int = 0) -> np.ndarray | None:
     """Which records are of the first instance (``col`` == ``value``); None (all) where
     the log has no instance column (older logs give other instances their own types)."""
     return rec.array(col) == value if rec.has(col) else None
-
-
-def _col(rec: Records, col: str, default) -> list:
-    return rec.column(col) if rec.has(col) else [default] * len(rec)
 
 
 def _imu(rec: Records, t: list, mag: list) -> list[Event]:
@@ -100,9 +97,9 @@ def _attitude(rec: Records, t: list) -> list[Event]:
 
 def _gps(rec: Records, t: list) -> list[Event]:
     out = []
-    vz = _col(rec, "VZ", None)
-    sats = _col(rec, "NSats", None)
-    hdop = _col(rec, "HDop", None)
+    vz = rec.column_or("VZ", None)
+    sats = rec.column_or("NSats", None)
+    hdop = rec.column_or("HDop", None)
     lat, lng = (rec.array(c) * DEG for c in ("Lat", "Lng"))
     for ti, la, ln, alt, spd, crs, vzi, st, ns, hd in zip(
         t, lat.tolist(), lng.tolist(), rec.column("Alt"), rec.column("Spd"),
@@ -118,7 +115,7 @@ def _truth(rec: Records, t: list) -> list[Event]:
     roll, pitch, yaw = ((rec.array(c) * DEG).tolist() for c in ("Roll", "Pitch", "Yaw"))
     lat = (rec.array("Lat") * DEG).tolist() if rec.has("Lat") else [0.0] * len(rec)
     lng = (rec.array("Lng") * DEG).tolist() if rec.has("Lng") else [0.0] * len(rec)
-    alt = _col(rec, "Alt", None)
+    alt = rec.column_or("Alt", None)
     return [
         Truth(SYSID, COMPID, ti, ti, r, p, y, None, None, None, la, ln, al, None, "SIM")
         for ti, r, p, y, la, ln, al in zip(t, roll, pitch, yaw, lat, lng, alt, strict=True)
@@ -129,74 +126,12 @@ def _vibration(rec: Records, t: list) -> list[Event]:
     if rec.has("Clip0"):  # older logs: one count per accelerometer
         clips = zip(rec.column("Clip0"), rec.column("Clip1"), rec.column("Clip2"), strict=True)
     else:
-        clips = ((c, 0, 0) for c in _col(rec, "Clip", 0))
+        clips = ((c, 0, 0) for c in rec.column_or("Clip", 0))
     levels = zip(rec.column("VibeX"), rec.column("VibeY"), rec.column("VibeZ"), strict=True)
     return [
         VibrationReport(SYSID, COMPID, ti, ti, lv, tuple(int(c) for c in cl))
         for ti, lv, cl in zip(t, levels, clips, strict=True)
     ]
-
-
-def began_armed(ev: Records | None, arm: Records | None) -> bool:
-    """Whether the log's first arming record is a disarm: then the vehicle was armed
-    when the log began (ArduPilot logs only while armed unless LOG_DISARMED is set)."""
-    first = []
-    if ev is not None:
-        ids = ev.array("Id")
-        hit = np.flatnonzero((ids == EV_ARMED) | (ids == EV_DISARMED))
-        if len(hit):
-            first.append((int(ev.offsets[hit[0]]), int(ids[hit[0]]) == EV_DISARMED))
-    if arm is not None and len(arm):
-        first.append((int(arm.offsets[0]), not bool(arm.array("ArmState")[0])))
-    return bool(first) and min(first)[1]
-
-
-def _mode(rec: Records, t: list) -> list[Event]:
-    """MODE: the custom mode's number (named by the vehicle's type downstream)."""
-    return [FlightMode(SYSID, COMPID, ti, ti, int(m), None, None)
-            for ti, m in zip(t, rec.column("Mode"), strict=True)]  # fmt: skip
-
-
-def _event(rec: Records, t: list) -> list[Event]:
-    """EV: of its many events, arming and disarming."""
-    return [FlightMode(SYSID, COMPID, ti, ti, None, None, i == EV_ARMED)
-            if i in (EV_ARMED, EV_DISARMED) else None
-            for ti, i in zip(t, rec.column("Id"), strict=True)]  # fmt: skip
-
-
-def _arm(rec: Records, t: list) -> list[Event]:
-    return [FlightMode(SYSID, COMPID, ti, ti, None, None, bool(a))
-            for ti, a in zip(t, rec.column("ArmState"), strict=True)]  # fmt: skip
-
-
-def _battery(rec: Records, t: list) -> list[Event]:
-    """BAT (the first battery) or CURR (older logs; before ArduCopter 3.4 its volts and
-    amps are integers in hundredths)."""
-    scale = {c: (0.01 if rec.has(c) and rec.layout.chars[c] in "hH" else 1.0)
-             for c in ("Volt", "Curr")}  # fmt: skip
-    volt = (rec.array("Volt") * scale["Volt"]).tolist() if rec.has("Volt") else [None] * len(rec)
-    curr = (rec.array("Curr") * scale["Curr"]).tolist() if rec.has("Curr") else [None] * len(rec)
-    used, pct = _col(rec, "CurrTot", None), _col(rec, "RemPct", None)
-    return [
-        Battery(SYSID, COMPID, ti, ti, v, c, u, None if p is None else float(p))
-        for ti, v, c, u, p in zip(t, volt, curr, used, pct, strict=True)
-    ]
-
-
-def _error(rec: Records, t: list) -> list[Event]:
-    """ERR: an error (severity ERROR) or its end (INFO), as text."""
-    out = []
-    for ti, sub, code in zip(t, rec.column("Subsys"), rec.column("ECode"), strict=True):
-        name = ERR_SUBSYSTEMS.get(sub) or f"subsystem {sub}"
-        text = f"ERR {name}: resolved" if code == 0 else f"ERR {name}: code {code}"
-        out.append(StatusText(SYSID, COMPID, ti, ti, 6 if code == 0 else 3, text))
-    return out
-
-
-def _version(rec: Records, t: list) -> list[Event]:
-    """VER: the firmware's own string, its build hash left out."""
-    return [Firmware(SYSID, COMPID, ti, ti, s.split(" (", 1)[0]) if s else None
-            for ti, s in zip(t, rec.column("FWS"), strict=True)]  # fmt: skip
 
 
 def _ekf(rec: Records, t: list) -> list[Event]:
@@ -217,7 +152,7 @@ def _ekf(rec: Records, t: list) -> list[Event]:
         EkfStatus(SYSID, COMPID, ti, ti, f, sv, sp, sh, m, svt)
         for ti, f, sv, sp, sh, m, svt in zip(
             t, flags.tolist(), rec.column("SV"), rec.column("SP"), rec.column("SH"), sm,
-            _col(rec, "SVT", 0.0), strict=True,
+            rec.column_or("SVT", 0.0), strict=True,
         )
     ]  # fmt: skip
 
@@ -334,6 +269,8 @@ def window_events(window: dict[str, Records], carry: Carry) -> list[Event]:
             t = t.tolist()
         elif name in UNTIMED:  # an old log's: when it is written, the last record's time
             before = time_before(rec.offsets)
+            if name == "PARM":
+                before = [0.0 if b is None else b for b in before]
             rec = rec.select(np.array([b is not None for b in before], dtype=bool))
             t = [b for b in before if b is not None]
         else:
@@ -367,7 +304,7 @@ def _messages(rec: Records, t: list | None, time_before, carry: Carry, add) -> N
     texts = rec.column("Message")
     before = time_before(rec.offsets)
     t = before if t is None else t
-    sev = _col(rec, "Sev", 6)
+    sev = rec.column_or("Sev", 6)
     add(rec.offsets, [None if ti is None else StatusText(SYSID, COMPID, ti, ti, int(s), x)
                       for ti, s, x in zip(t, sev, texts, strict=True)])  # fmt: skip
     if carry.typed:
@@ -386,6 +323,5 @@ def _messages(rec: Records, t: list | None, time_before, carry: Carry, add) -> N
 _BUILDERS = {
     "GPS": _gps, "SIM": _truth, "VIBE": _vibration, **dict.fromkeys(EKF_STATUS, _ekf),
     **dict.fromkeys(EKF_INNOVATIONS, _innovations),
-    "MODE": _mode, "EV": _event, "ARM": _arm, "BAT": _battery, "CURR": _battery,
-    "ERR": _error, "VER": _version,
+    **FACT_BUILDERS,
 }  # fmt: skip

@@ -1,9 +1,12 @@
 """ArduPilot's meanings of a DataFlash log's numbers and texts: the vehicle type a
-firmware banner names, the LogEvent ids of arming, and the subsystems of ERR records."""
+firmware banner names, the LogEvent ids of arming, and the subsystems of ERR records;
+and the ids a log's events carry."""
 
 from __future__ import annotations
 
 import re
+
+SYSID, COMPID = 1, 1  # a log is one vehicle's, as its autopilot would send it
 
 # The firmware's first MSG names it ("ArduCopter V4.7.0-dev", "APM:Copter V3.3"): the
 # vehicle's MAV_TYPE, as its HEARTBEAT would say (a copter as a quadrotor; its frame

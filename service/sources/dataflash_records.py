@@ -127,6 +127,10 @@ class Records:
             return [_text(b) for b in self._rows[col].tolist()]
         return self.array(col).tolist()
 
+    def column_or(self, col: str, default) -> list:
+        """:meth:`column`, or ``default`` for every record where the log has no ``col``."""
+        return self.column(col) if self.has(col) else [default] * len(self)
+
     def select(self, mask: np.ndarray) -> Records:
         """The records where ``mask`` is true."""
         return Records(self.layout, self.offsets[mask], self._rows[mask])

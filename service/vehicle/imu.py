@@ -5,7 +5,7 @@ from __future__ import annotations
 from mavkin.events import ImuSample
 from mavkin.kinematics import STANDARD_GRAVITY
 from mavkin.kinematics.propagators import QuaternionPropagator
-from mavkin.mavlink.quirks import GENERIC, Quirks
+from mavkin.mavlink.quirks import GENERIC, ROVERS, Quirks, lowpass_lag_s
 
 
 class ImuSelector:
@@ -22,8 +22,11 @@ class ImuSelector:
         self.rate_hz = 0.0
         self.quirks: Quirks = GENERIC
         # s: how long before its stamp a sample describes the vehicle (the autopilot's
-        # IMU low-pass, Quirks.imu_lag_s); survives a reset, as the autopilot does
+        # IMU low-pass, Quirks.imu_lag_s, or its own cutoff where it said it); survives a
+        # reset, as the autopilot does
         self.lag = 0.0
+        self.lowpass_hz: float | None = None  # the vehicle's own cutoff (INS_GYRO_FILTER)
+        self._vehicle_type: int | None = None
         self.reset()
 
     def prefer(self, quirks: Quirks, vehicle_type: int | None) -> None:
@@ -31,7 +34,35 @@ class ImuSelector:
         below another that comes gives way at that one's next sample), and take the lag of
         its samples on a vehicle of ``vehicle_type``."""
         self.quirks = quirks
-        self.lag = quirks.imu_lag_s(vehicle_type)
+        self._vehicle_type = vehicle_type
+        self._set_lag()
+
+    def set_lowpass(self, hz: float) -> None:
+        """The vehicle's own IMU low-pass cutoff (Hz; 0: none), as its parameters say:
+        used instead of its family's default where that family low-passes its samples."""
+        self.lowpass_hz = max(0.0, hz)
+        self._set_lag()
+
+    def _set_lag(self) -> None:
+        own, q = self.lowpass_hz, self.quirks
+        if own is not None and q.imu_lowpass_hz is not None:
+            self.lag = lowpass_lag_s(own) if own > 0 else 0.0
+        else:
+            self.lag = q.imu_lag_s(self._vehicle_type)
+
+    def lag_summary(self) -> dict | None:
+        """The lag our attitude is led by: ``ms``, the cutoff ``lowpass_hz`` and where it is
+        from (``"INS_GYRO_FILTER"``, the vehicle's parameter, or ``"default"``, its
+        family's); None without a low-pass."""
+        if self.quirks.imu_lowpass_hz is None:
+            return None
+        own = self.lowpass_hz is not None
+        hz = self.lowpass_hz if own else (
+            self.quirks.imu_lowpass_rover_hz if self._vehicle_type in ROVERS
+            else self.quirks.imu_lowpass_hz
+        )  # fmt: skip
+        return {"ms": round(1e3 * self.lag, 2), "lowpass_hz": hz,
+                "from": "INS_GYRO_FILTER" if own else "default"}  # fmt: skip
 
     def lead(self, q) -> list[float]:
         """Our attitude ``q`` (scalar first), made at the last sample, carried on by its

@@ -46,6 +46,7 @@ from mavkin.events import (
     ImuSample,
     LinkStatus,
     LinkWarning,
+    Parameter,
     Reboot,
     Speed,
     StatusText,
@@ -220,7 +221,7 @@ class VehiclePipeline(SensorStreams, PipelineViews):
             (Truth, self._on_truth), (GpsFix, self._gps), (AUTOPILOT_REPORTS, self._on_report),
             (Speed, self._on_speed), (GlobalPosition, self._on_global_position),
             (Reboot, self._on_reboot), (Heartbeat, self._on_heartbeat),
-            (FLIGHT_FACTS, self._on_fact),
+            (FLIGHT_FACTS, self._on_fact), (Parameter, self._on_parameter),
             (LinkStatus, self._on_link), (LinkWarning, self._on_link_warning),
         ):  # fmt: skip
             if issubclass(cls, types):
@@ -291,6 +292,11 @@ class VehiclePipeline(SensorStreams, PipelineViews):
     def _on_global_position(self, ev: GlobalPosition) -> list[Update]:
         self.global_position = ev
         self.flight.take(ev, max(0.0, self.clock.at(ev.t)))
+        return []
+
+    def _on_parameter(self, ev: Parameter) -> list[Update]:
+        if ev.name == "INS_GYRO_FILTER":  # the cutoff of the IMU low-pass our attitude is led by
+            self.imu.set_lowpass(ev.value)
         return []
 
     def _on_fact(self, ev: Event) -> list[Update]:
