@@ -133,6 +133,28 @@ def test_gps_and_speed_units():
     assert spd.heading == pytest.approx(math.pi / 2) and spd.climb == 1.5
 
 
+def test_a_fix_is_timed_by_its_own_boot_clock_stamp_where_it_can_be():
+    """ArduPilot stamps GPS_RAW_INT with the fix's arrival from the receiver (boot ms),
+    and sends it at the stream's rate: the fix is timed by that stamp, not by when the
+    message came. A stamp that is UNIX time, ahead of the vehicle's clock or more than
+    1 s behind it (a receiver's time that stopped) leaves the message's arrival, and no
+    stamp moves the clock or makes a reboot."""
+    ing = Ingestor()
+
+    def fix_at(imu_us, stamp_us):
+        d = pack(enc().raw_imu_encode(imu_us, 0, 0, -1000, 0, 0, 0, 250, 0, 400, 0, 0))
+        d += pack(enc().gps_raw_int_encode(stamp_us, 3, 1, 1, 0, 80, 120, 0, 0, 12))
+        return [e for e in ing.feed(d, 0.0) if isinstance(e, GpsFix)][0]
+
+    assert fix_at(50_000_000, 49_830_000).t == pytest.approx(49.83)
+    assert fix_at(50_100_000, 50_030_000).t == pytest.approx(50.03)
+    assert fix_at(50_200_000, 50_200_000).t == pytest.approx(50.2)  # not before its fix
+    assert fix_at(50_300_000, 50_400_000).t == pytest.approx(50.3)  # ahead: not the clock's
+    assert fix_at(50_400_000, 1_700_000_000_000_000).t == pytest.approx(50.4)  # UNIX time
+    assert fix_at(54_000_000, 50_030_000).t == pytest.approx(54.0)  # stopped 4 s ago
+    assert ing.vehicles[1].t == pytest.approx(54.0) and ing.vehicles[1].reboots == 0
+
+
 def test_only_the_autopilot_feeds_the_vehicle():
     ing = Ingestor()
     hb_ap = pack(enc().heartbeat_encode(12, 3, 0, 0, 4), sysid=1, compid=1)

@@ -18,8 +18,12 @@ DEGE7 = 1e-7 * DEG
 CDEG = 0.01 * DEG
 UINT16_MAX = 65535
 
-# time_usec above this (s) is UNIX time, not time since boot (ArduPilot's GPS_RAW_INT).
+# time_usec above this (s) is UNIX time, not time since boot (the MAVLink spec lets a
+# sender use either and the receiver tell them apart by size).
 EPOCH_THRESHOLD_S = 1e9
+# A fix's own boot-clock stamp is taken as its time up to this long (s) before the
+# vehicle's clock; older, it is a receiver time that stopped, not the fix's.
+FIX_STAMP_AGE_S = 1.0
 # A boot clock that goes back by more than this (s) is a reboot, not jitter between streams.
 REBOOT_BACKSTEP_S = 2.0
 MAX_GYRO = 40.0  # rad/s: beyond any MEMS gyro's range (2000 deg/s = 34.9 rad/s)
@@ -37,6 +41,22 @@ REST_GYRO = 0.05  # rad/s: a window's mean rate below this on every axis is at r
 REST_WINDOW = 25  # samples at rest per verdict (0.5 s at 50 Hz)
 REST_ACCEL_MIN_G = 0.3
 REST_ACCEL_MAX_G = 3.0
+
+
+def fix_time(stamp_s: float, now_s: float) -> float:
+    """The vehicle time (s since boot) a GPS fix describes: its own stamp ``stamp_s``
+    where that is on the boot clock, at most ``now_s`` and at most
+    :data:`FIX_STAMP_AGE_S` before it; else ``now_s``, the vehicle's time when it arrived.
+
+    GPS_RAW_INT is sent at the stream's rate, not when the fix comes: the message goes
+    out up to a stream period after the fix, at a phase that is the same all through a
+    connection and different in the next, and timed by its arrival the fix would carry a
+    GPS delay that changes from one connection to the next. ArduPilot stamps the fix's
+    arrival from the receiver (``last_fix_time_ms``), PX4 the sample's time.
+    """
+    if 0.0 < stamp_s < EPOCH_THRESHOLD_S and now_s - FIX_STAMP_AGE_S <= stamp_s <= now_s:
+        return stamp_s
+    return now_s
 
 
 def imu_problem(gyro, accel) -> str | None:

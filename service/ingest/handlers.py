@@ -31,6 +31,7 @@ from mavkin.ingest.checks import (
     UINT16_MAX,
     attitude_problem,
     finite,
+    fix_time,
 )
 from mavkin.kinematics.scalar import quat_to_attitude
 from mavkin.mavlink.decode import decoder
@@ -210,9 +211,9 @@ def gps_raw(
     us, fix, lat, lon, alt, vel, cog, sats, hacc, vacc, eph = dec_gps(payload)
     if abs(lat) > 900_000_000 or abs(lon) > 1_800_000_000:
         return ing.reject("GPS_RAW_INT", "out of range")
-    # GPS_RAW_INT.time_usec is the receiver's clock (UNIX time on ArduPilot,
-    # offset by seconds on some vehicles), not the boot clock.
-    t = ing.clock(veh, None, t_host, sysid, compid, out)
+    # the fix's own stamp never moves the boot clock: a receiver's time that stopped
+    # or is UNIX time would make a reboot of it
+    t = fix_time(us * 1e-6, ing.clock(veh, None, t_host, sysid, compid, out))
     gs = None if vel == UINT16_MAX else vel * 0.01
     course = None if cog == UINT16_MAX else cog * CDEG
     vel_ned = None
