@@ -4,8 +4,11 @@ Each candidate delay ``c`` is scored, per pair of GPS fixes at most 1 s apart wh
 velocity changes by ``min_dv`` or more (else the candidates cannot be told apart), by how
 well our own velocity's change between the two fix times taken ``c`` earlier matches the
 GPS's: a change, so that a constant error of our velocity cancels. After ``fixes`` such
-pairs the candidate with the least summed squared difference is the delay; until then
-``prior``. Horizontal only; NED, m/s, s.
+pairs the delay is the least of the parabola through the best candidate's summed squared
+difference and its two neighbours' (a velocity change's difference grows with the square
+of the delay's error, so the sums are a parabola in the delay; the candidates 0.05 s apart,
+a receiver's lag between them would otherwise be 0.025 s off); until then ``prior``.
+Horizontal only; NED, m/s, s.
 """
 
 from __future__ import annotations
@@ -49,6 +52,22 @@ class GpsDelay:
             self._scores[i] += v
         self._n += 1
         if self._n >= self.fixes:
-            best = min(range(len(self._scores)), key=self._scores.__getitem__)
-            self.delay = self.candidates[best]
+            self.delay = vertex(self.candidates, self._scores)
             self.chosen = True
+
+
+def vertex(xs: tuple[float, ...], ys: list[float]) -> float:
+    """Where the parabola through the least of ``ys`` and its two neighbours is least,
+    kept between the neighbours' ``xs``; the least's own ``x`` at either end or when the
+    three do not curve upwards."""
+    i = min(range(len(ys)), key=ys.__getitem__)
+    if i == 0 or i == len(ys) - 1:
+        return xs[i]
+    x0, x1, x2 = xs[i - 1], xs[i], xs[i + 1]
+    y0, y1, y2 = ys[i - 1], ys[i], ys[i + 1]
+    # the vertex of the Lagrange parabola through the three points
+    num = (x1 - x0) ** 2 * (y1 - y2) - (x1 - x2) ** 2 * (y1 - y0)
+    den = (x1 - x0) * (y1 - y2) - (x1 - x2) * (y1 - y0)
+    if den >= 0.0:  # flat or curving down: no least between them
+        return x1
+    return min(max(x1 - 0.5 * num / den, x0), x2)

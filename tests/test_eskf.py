@@ -256,10 +256,12 @@ def test_turn_to_declination_about_the_field_itself_is_none():
     assert turn_to_declination((0.0, 0.0, 1.0), (0.0, 0.0, 0.5), 0.1) is None
 
 
-def test_the_gps_delay_is_the_candidate_whose_velocity_changes_match():
+@pytest.mark.parametrize("true_delay", [0.15, 0.12, 0.072])
+def test_the_gps_delay_is_where_the_velocity_changes_match_best(true_delay):
     """Our velocity the truth with an error of its own that drifts (the velocity change
-    all but cancels it), the GPS's the same truth 0.15 s late, at 5 Hz: 0.15 s is chosen,
-    the prior in use until then (the candidates taken later, not earlier, fail it)."""
+    all but cancels it), the GPS's the same truth ``true_delay`` late, at 5 Hz: that delay
+    is found to 5 ms, between the candidates (0.05 s apart) where it lies between them,
+    the prior in use until then."""
     from mavkin.kinematics.gps_delay import GpsDelay
 
     def truth(t):
@@ -272,8 +274,20 @@ def test_the_gps_delay_is_the_candidate_whose_velocity_changes_match():
     g = GpsDelay((0.0, 0.05, 0.1, 0.15, 0.2, 0.25, 0.3), 0.2, 50, 0.1)
     for k in range(1, 200):
         t = 10.0 + 0.2 * k
-        vn, ve = truth(t - 0.15)
+        vn, ve = truth(t - true_delay)
         g.fix(t, (vn, ve, None), ours)
         if not g.chosen:
             assert g.delay == 0.1  # the prior meanwhile
-    assert g.chosen and g.delay == 0.15
+    assert g.chosen and g.delay == pytest.approx(true_delay, abs=0.005)
+
+
+def test_the_delays_parabola_has_its_least_between_the_neighbours():
+    """The vertex of the parabola through three points of ``(x - 0.072)^2``; at an end of
+    the candidates, or where the three do not curve upwards, the least candidate."""
+    from mavkin.kinematics.gps_delay import vertex
+
+    xs = (0.0, 0.05, 0.1, 0.15, 0.2)
+    assert vertex(xs, [(x - 0.072) ** 2 + 1.0 for x in xs]) == pytest.approx(0.072, abs=1e-12)
+    assert vertex(xs, [(x - 0.3) ** 2 for x in xs]) == 0.2  # beyond the last: the last
+    assert vertex(xs, [(x + 0.1) ** 2 for x in xs]) == 0.0
+    assert vertex(xs, [3.0, 2.0, 1.0, 1.0, 2.0]) == pytest.approx(0.125)  # a flat bottom
