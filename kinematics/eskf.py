@@ -86,8 +86,7 @@ class ErrorStateKernel:
         self.h_t = [0.0] * 512  # HISTORY
         self.h_v = [0.0] * 1536
         self.h_p = [0.0] * 1536
-        self.h_n = 0
-        self.h_head = 0
+        self.h_n, self.h_head = 0, 0
         self.gyro_walk, self.accel_walk = gyro_walk, accel_walk
         self.bias_limit_g, self.bias_limit_a = bias_limit_g, bias_limit_a
 
@@ -186,7 +185,7 @@ class ErrorStateKernel:
         fn=cython.double, fe=cython.double, fd=cython.double, a=cython.double,
         s=cython.double, c=cython.double, h=cython.double, rw=cython.double,
         rx=cython.double, ry=cython.double, rz=cython.double, vn=cython.double,
-        ve=cython.double, vd=cython.double, dt2=cython.double, gb=cython.double,
+        ve=cython.double, vd=cython.double, gb=cython.double,
         ab=cython.double,
     )  # fmt: skip
     def predict(
@@ -202,21 +201,24 @@ class ErrorStateKernel:
         P: cython.p_double = self.P
         B: cython.p_double = self.B
         D: cython.p_double = self.D
-        fx, fy, fz = ax - self.ba[0], ay - self.ba[1], az - self.ba[2]
+        wx, wy, wz = gx - self.bg[0], gy - self.bg[1], gz - self.bg[2]
+        ax, ay, az = ax - self.ba[0], ay - self.ba[1], az - self.ba[2]
+        # f + (w dt / 2) x f: f in the axes of the interval's middle (the start's errs in turns)
+        fx = ax + 0.5 * dt * (wy * az - wz * ay)
+        fy = ay + 0.5 * dt * (wz * ax - wx * az)
+        fz = az + 0.5 * dt * (wx * ay - wy * ax)
         fn = R[0] * fx + R[1] * fy + R[2] * fz
         fe = R[3] * fx + R[4] * fy + R[5] * fz
         fd = R[6] * fx + R[7] * fy + R[8] * fz
         # B = A P, then D = A B^T = A P A^T: the same rows of A applied twice
         self._times_a(P, B, N, 1, fn, fe, fd)
         self._times_a(B, D, 1, N, fn, fe, fd)
-        dt2 = dt * dt
         for i in range(N):
             for j in range(i, N):
-                a = P[N * i + j] + dt * (B[N * i + j] + B[N * j + i]) + dt2 * D[N * i + j]
+                a = P[N * i + j] + dt * (B[N * i + j] + B[N * j + i]) + dt * dt * D[N * i + j]
                 P[N * i + j] = a
                 P[N * j + i] = a
-        gb = self.gyro_walk * self.gyro_walk * dt
-        ab = self.accel_walk * self.accel_walk * dt
+        gb, ab = self.gyro_walk * self.gyro_walk * dt, self.accel_walk * self.accel_walk * dt
         for k in range(3):
             P[16 * (THETA + k)] += q_theta
             P[16 * (VEL + k)] += q_vel
@@ -231,11 +233,9 @@ class ErrorStateKernel:
         self.p[1] += 0.5 * (ve + self.v[1]) * dt
         self.p[2] += 0.5 * (vd + self.v[2]) * dt
         # q (x) exp(w dt / 2), exact for a constant rate
-        wx, wy, wz = gx - self.bg[0], gy - self.bg[1], gz - self.bg[2]
         a = sqrt(wx * wx + wy * wy + wz * wz)
         h = 0.5 * a * dt
-        c = cos(h)
-        s = 0.5 * dt * (sin(h) / h if h > 1e-9 else 1.0)
+        c, s = cos(h), 0.5 * dt * (sin(h) / h if h > 1e-9 else 1.0)
         rw, rx, ry, rz = c, s * wx, s * wy, s * wz
         self._set_product(self.q[0], self.q[1], self.q[2], self.q[3], rw, rx, ry, rz)
         self._remember(t)
