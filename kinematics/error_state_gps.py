@@ -59,7 +59,8 @@ class GpsAiding:
             if t - self._coarse_from[0] >= s.coarse_span:
                 self._coarse_align(t, vel_ned)
             return
-        n2 = s.gps_velocity_noise**2
+        ea = self._delay_sigma() * self._acceleration_at(t - delay)
+        n2 = s.gps_velocity_noise**2 + ea * ea
         ok = self._fuse("gps_vn", UNIT_ROWS[VEL], vel_ned[0] - v_est[0], n2)
         ok = self._fuse("gps_ve", UNIT_ROWS[VEL + 1], vel_ned[1] - v_est[1], n2) or ok
         if vel_ned[2] is not None:
@@ -163,6 +164,21 @@ class GpsAiding:
         self._fuse("gps_pn", UNIT_ROWS[POS], ned[0] - p_est[0], n2)
         self._fuse("gps_pe", UNIT_ROWS[POS + 1], ned[1] - p_est[1], n2)
         self._fuse("gps_pd", UNIT_ROWS[POS + 2], ned[2] - p_est[2], s.gps_position_noise_down**2)
+
+    def _delay_sigma(self) -> float:
+        """How far (s, 1 sigma) the GPS delay in use may be from the true one."""
+        s = self.settings
+        if s.gps_delay is not None:
+            return 0.0
+        return s.gps_delay_sigma if self._delay_choice.chosen else s.gps_delay_sigma_prior
+
+    def _acceleration_at(self, t: float) -> float:
+        """Our horizontal acceleration (m/s^2) over the 0.1 s before ``t``, from the
+        velocity's history; 0 where it does not reach back."""
+        a, b = self.k.state_at(t), self.k.state_at(t - 0.1)
+        if a is None or b is None:
+            return 0.0
+        return math.hypot(a[0][0] - b[0][0], a[0][1] - b[0][1]) / 0.1
 
     def _velocity_at(self, t: float):
         at = self.k.state_at(t)

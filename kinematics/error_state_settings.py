@@ -64,6 +64,15 @@ class ErrorStateSettings(ComplementarySettings):
     init_accel_bias_sigma: float = 0.05  # m/s^2
     gps_delay_fixes: int = 50  # fixes with enough velocity change before a delay is chosen
     gps_delay_prior: float = 0.1  # s, in use until then (a receiver's and link's usual lag)
+    # s, 1 sigma: how far the delay in use may be from the true one, until it is chosen
+    # and after. A GPS velocity compared with ours of the wrong time differs from it by the
+    # acceleration times the error: that is added to its noise, so that a manoeuvre flown
+    # before the delay is known neither turns the attitude nor teaches the bias. Not to
+    # the position's (the speed times the error): on a fixed wing that is a metre, and so
+    # slighted the positions were the simulator's fixed wing left its bias 3 sigma off.
+    # Neither while a delay is given.
+    gps_delay_sigma_prior: float = 0.05
+    gps_delay_sigma: float = 0.01
     # aligned with a tilt this uncertain (in flight: the accelerometer read thrust), the tilt
     # is first taken whole from two GPS velocities at least coarse_span s apart: the turn
     # from our integral of the specific force to the GPS's, as in-motion alignment does

@@ -62,8 +62,9 @@ def test_predict_is_the_dense_linearised_step(seed: int) -> None:
     dt = rng.uniform(0.002, 0.05)
     q_theta, q_vel = rng.uniform(1e-8, 1e-6), rng.uniform(1e-6, 1e-4)
     k.predict(10.0, dt, *gyro, *accel, q_theta, q_vel)
-    # A: the error dynamics, dense
-    f_n = C @ (accel - ba)
+    # A: the error dynamics, dense, with the specific force of the interval's middle
+    w, f_b = gyro - bg, accel - ba
+    f_n = C @ (f_b + 0.5 * dt * np.cross(w, f_b))
     A = np.zeros((15, 15))
     A[0:3, 9:12] = -C
     A[3:6, 0:3] = -_skew(f_n)
@@ -83,6 +84,33 @@ def test_predict_is_the_dense_linearised_step(seed: int) -> None:
     R1 = R0 * Rotation.from_rotvec((gyro - bg) * dt)
     assert (_rot(k).inv() * R1).magnitude() < 1e-12
     assert np.allclose(np.array(k.rotation()).reshape(3, 3), R1.as_matrix(), atol=1e-12)
+
+
+@pytest.mark.parametrize("seed", range(10))
+def test_the_velocity_step_of_a_turning_vehicle_is_the_rotated_forces_integral(seed):
+    """A constant body rate and specific force over the interval: the velocity gained is
+    the integral of the turning attitude times the force (scipy's rotations, a fine sum).
+    Taken at the middle of the interval the error is second order in the angle turned;
+    at its start (the force rotated by the start's attitude) first order, and over 10x
+    larger here."""
+    rng = random.Random(300 + seed)
+    k, _ = _random(rng)
+    R0 = _rot(k)
+    v0 = np.array(k.velocity())
+    bg, ba = np.array(k.gyro_bias()), np.array(k.accel_bias())
+    gyro = np.array([rng.gauss(0, 1.5) for _ in range(3)])
+    accel = np.array([rng.gauss(0, 4) for _ in range(3)]) + [0, 0, -9.8]
+    dt = 0.02
+    k.predict(10.0, dt, *gyro, *accel, 1e-8, 1e-6)
+    w, f_b = gyro - bg, accel - ba
+    ts = (np.arange(4000) + 0.5) * dt / 4000
+    turned = (R0 * Rotation.from_rotvec(np.outer(ts, w))).apply(f_b)
+    exact = turned.mean(axis=0) * dt + [0.0, 0.0, STANDARD_GRAVITY * dt]
+    err = np.linalg.norm(np.array(k.velocity()) - v0 - exact)
+    at_start = np.linalg.norm(R0.apply(f_b) * dt + [0.0, 0.0, STANDARD_GRAVITY * dt] - exact)
+    angle = np.linalg.norm(w) * dt
+    assert err <= 0.2 * angle**2 * np.linalg.norm(f_b) * dt + 1e-12
+    assert err * 10 < at_start
 
 
 @pytest.mark.parametrize("seed", range(20))
