@@ -92,19 +92,18 @@ def test_the_streams_asked_arrive_at_their_rates_with_no_loss(flight):
 
 
 def test_attitude_against_truth_airborne(flight):
-    """Roll and pitch against SIM_STATE within the bounds below of the autopilot's own
-    EKF3 over the same samples, yaw within 3 deg RMS; no divergence alert."""
+    """Roll and pitch against SIM_STATE within 1.2x the autopilot's own EKF3's error over
+    the same samples, yaw within 3 deg RMS; no divergence alert."""
     ours, ap = airborne_scores(flight.history, flight.truth, flight.attitude, flight.window)
     print(f"airborne RMS deg: ours {ours}, autopilot {ap}")
     assert ours["n"] > 1000 and ap["n"] > 1000
-    # Ours is 0.6-0.8x the EKF's error in roll and 1.1-1.3x in pitch (0.07-0.08 and
-    # 0.14-0.17 deg RMS against 0.11 and 0.12; the pitch mostly a bias, as an unlearnt x
-    # accelerometer bias gives), yaw 0.37-0.41 deg against 0.81: the goal of 1.2x is not
-    # met run after run. Held at 2x and
-    # 0.3 deg, which the same flight with ArduPilot's HIGHRES_IMU taken as the spec says
-    # (1.2, 0.7, 10 deg) fails.
+    # Over four runs ours is 0.74-0.89x the EKF's error in roll and 0.47-0.56x in pitch
+    # (0.08-0.09 and 0.06-0.07 deg RMS against 0.10-0.11 and 0.12-0.13), yaw 0.27-0.29 deg
+    # against 0.8-0.9. Held at 1.2x and 0.3 deg. Fixes timed by their arrival instead of
+    # their stamp put pitch at 1.2-1.6x in half of the runs; ArduPilot's HIGHRES_IMU taken
+    # as the spec says puts the flight at 1.2, 0.7 and 10 deg.
     for axis in ("roll", "pitch"):
-        assert ours[axis] <= 2.0 * ap[axis] and ours[axis] <= 0.3, (axis, ours, ap)
+        assert ours[axis] <= 1.2 * ap[axis] and ours[axis] <= 0.3, (axis, ours, ap)
     assert ours["yaw"] <= 3.0
     assert flight.metrics["alerts_total"] == 0, flight.metrics["alerts"]
 
