@@ -67,7 +67,7 @@ class ErrorStateSettings(ComplementarySettings):
     # s, 1 sigma: how far the delay in use may be from the true one, until it is chosen
     # and after. A GPS velocity compared with ours of the wrong time differs from it by the
     # acceleration times the error: that is added to its noise, so that a manoeuvre flown
-    # before the delay is known neither turns the attitude nor teaches the bias. Not to
+    # before the delay is known turns the attitude and teaches the bias far less. Not to
     # the position's (the speed times the error): on a fixed wing that is a metre, and so
     # slighted the positions were the simulator's fixed wing left its bias 3 sigma off.
     # Neither while a delay is given.
