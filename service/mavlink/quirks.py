@@ -75,10 +75,15 @@ class Quirks:
     imu_lowpass_hz: float | None = None
     imu_lowpass_rover_hz: float | None = None
 
+    def imu_lowpass_for(self, vehicle_type: int | None) -> float | None:
+        """The default cutoff (Hz) of the low-pass the IMU samples come through on a
+        vehicle of ``vehicle_type`` (MAV_TYPE); None without one."""
+        return self.imu_lowpass_rover_hz if vehicle_type in ROVERS else self.imu_lowpass_hz
+
     def imu_lag_s(self, vehicle_type: int | None) -> float:
         """How long before its stamp an IMU sample describes the vehicle (s): the lag of
         the low-pass it came through on a vehicle of ``vehicle_type`` (MAV_TYPE), else 0."""
-        hz = self.imu_lowpass_rover_hz if vehicle_type in ROVERS else self.imu_lowpass_hz
+        hz = self.imu_lowpass_for(vehicle_type)
         return 0.0 if hz is None else lowpass_lag_s(hz)
 
     def rank(self, message: str) -> int:

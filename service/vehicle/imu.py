@@ -5,7 +5,7 @@ from __future__ import annotations
 from mavkin.events import ImuSample
 from mavkin.kinematics import STANDARD_GRAVITY
 from mavkin.kinematics.propagators import QuaternionPropagator
-from mavkin.mavlink.quirks import GENERIC, ROVERS, Quirks, lowpass_lag_s
+from mavkin.mavlink.quirks import GENERIC, Quirks, lowpass_lag_s
 
 
 class ImuSelector:
@@ -57,10 +57,7 @@ class ImuSelector:
         if self.quirks.imu_lowpass_hz is None:
             return None
         own = self.lowpass_hz is not None
-        hz = self.lowpass_hz if own else (
-            self.quirks.imu_lowpass_rover_hz if self._vehicle_type in ROVERS
-            else self.quirks.imu_lowpass_hz
-        )  # fmt: skip
+        hz = self.lowpass_hz if own else self.quirks.imu_lowpass_for(self._vehicle_type)
         return {"ms": round(1e3 * self.lag, 2), "lowpass_hz": hz,
                 "from": "INS_GYRO_FILTER" if own else "default"}  # fmt: skip
 

@@ -53,19 +53,23 @@ class SensorStreams:
         else:
             r = ap.rates  # three, always (a generator over them cost 1 % of analyze)
             turning = max(abs(r[0]), abs(r[1]), abs(r[2])) >= TURNING_RAD_S
+        aligned = f.diag.aligned
+        prev_yaw = self.own_euler[2] if self.own_euler is not None else None
+        if aligned:
+            q = self.own_q = self.imu.lead(f.q)
+            self.own_euler = quat_to_attitude(*q)
         # the field's inclination is measured with our attitude: evidence about the
         # compass only while the autopilot's tilt agrees with ours (a wrong tilt of ours
         # turns the inclination as much)
         tilt_agrees = False
-        if ev.mag is not None and ap is not None and f.diag.aligned:
-            roll, pitch, _ = quat_to_attitude(*f.q)
+        if ev.mag is not None and ap is not None and aligned:
+            roll, pitch, _ = self.own_euler
             tilt_agrees = (abs(wrap_pi(roll - ap.roll)) < TILT_AGREES_RAD
                            and abs(pitch - ap.pitch) < TILT_AGREES_RAD)  # fmt: skip
         self.evidence.imu(ts, ev.source, ev.gyro, ev.accel, ev.mag, f.diag, turning, tilt_agrees)
         out: list[Update] = []
-        if not f.diag.aligned:
+        if not aligned:
             return self._status_due(ts, out)  # status goes on while nothing is aligned
-        q = self.own_q = self.imu.lead(f.q)
         # seed the gyro-only propagators once the filter has settled and the heading is known
         if self.props is None:
             if not f.diag.initialising and (not self.heading.learning or ev.mag is None):
@@ -76,10 +80,8 @@ class SensorStreams:
             euler = self.props.euler
             if euler.singular and euler.singular_events > self.euler_singular_events:
                 self.euler_singular_events = euler.singular_events
-                pitch = round(math.degrees(quat_to_attitude(*q)[1]), 2)
+                pitch = round(math.degrees(self.own_euler[1]), 2)
                 out.append(EulerSingularUpdate(ev.t, ev.t_host, pitch))
-        prev_yaw = self.own_euler[2] if self.own_euler is not None else None
-        self.own_euler = quat_to_attitude(*q)
         if self.vs_truth.waiting:
             self.vs_truth.imu(ev.t, q, self.props, self.imu.accel)
         if was_init and not f.diag.initialising:
