@@ -390,3 +390,8 @@ CompiledGyroPropagators = _twin.GyroPropagators if _twin is not None else None
 def gyro_propagators(q) -> GyroPropagators:
     """The four propagators seeded from ``q``: compiled where built (:data:`COMPILED`)."""
     return CompiledGyroPropagators(q) if COMPILED else GyroPropagators(q)
+
+
+def quaternion_propagator(q) -> QuaternionPropagator:
+    """A :class:`QuaternionPropagator` seeded from ``q``: compiled where built."""
+    return _twin.QuaternionPropagator(q) if COMPILED else QuaternionPropagator(q)

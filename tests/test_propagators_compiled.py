@@ -14,6 +14,7 @@ from mavkin.kinematics.propagators import (
     CompiledGyroPropagators,
     GyroPropagators,
     gyro_propagators,
+    quaternion_propagator,
 )
 from mavkin.vehicle.pipeline import VehiclePipeline
 
@@ -48,6 +49,13 @@ def test_the_quaternion_step_gives_the_same_bits_or_the_same_error(v):
 def test_an_infinite_rate_is_a_domain_error():
     with pytest.raises(ValueError, match="math domain error"):
         propagators.QuaternionPropagator([1.0, 0.0, 0.0, 0.0]).step(math.inf, 0.0, 0.0, 0.01)
+
+
+def test_the_quaternion_propagator_handed_out_is_the_compiled_one_where_built():
+    """What leads our attitude every IMU sample (``ImuSelector.lead``): the Python
+    class there is 4x the time of the compiled one."""
+    want = propagators._twin.QuaternionPropagator if COMPILED else propagators.QuaternionPropagator
+    assert type(quaternion_propagator([1.0, 0.0, 0.0, 0.0])) is want
 
 
 def test_ci_runs_the_compiled_kernel():

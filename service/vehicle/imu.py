@@ -4,7 +4,7 @@ from __future__ import annotations
 
 from mavkin.events import ImuSample
 from mavkin.kinematics import STANDARD_GRAVITY
-from mavkin.kinematics.propagators import QuaternionPropagator
+from mavkin.kinematics.propagators import quaternion_propagator
 from mavkin.mavlink.quirks import GENERIC, Quirks, lowpass_lag_s
 
 
@@ -68,7 +68,7 @@ class ImuSelector:
         below its cutoff); ``q`` itself without a lag."""
         if self.lag <= 0.0:
             return q
-        p = QuaternionPropagator(q)
+        p = quaternion_propagator(q)
         g = self.gyro
         p.step(g[0], g[1], g[2], self.lag)
         return p.q
