@@ -217,31 +217,51 @@ def outage_goal(tmp: str) -> None:
                        float(np.nanmax(tilt[inside])), "deg", goal="<= 2 deg")  # fmt: skip
 
 
+def _coverage(path: str, settings: PipelineSettings | None = None) -> tuple[np.ndarray, int]:
+    """Truth samples whose error is within our 2-sigma, per axis, and the samples."""
+    c = _columns(analyze(path, progress=False, keep_pipelines=True,
+                         settings=settings)["_pipelines"][1])  # fmt: skip
+    have = ~np.isnan(c["truth_roll"]) & ~np.isnan(c["own_sigma_roll"])
+    k = []
+    for ax in ("roll", "pitch", "yaw"):
+        err = _wrap(c[f"own_{ax}"][have] - c[f"truth_{ax}"][have])
+        k.append(int(np.sum(np.abs(err) <= 2 * c[f"own_sigma_{ax}"][have])))
+    return np.array(k, float), int(have.sum())
+
+
 def coverage_goal(tmp: str) -> None:
-    """The share of truth samples whose error is within our 2-sigma, per axis, over six
-    flights (square and fixed-wing, seeds 1-3, 150 s): tests/test_accuracy.py asserts it."""
+    """The share of truth samples whose error is within our 2-sigma, per axis, over twelve
+    flights (square and fixed-wing, seeds 1-6, 150 s), without the declination's term of
+    the yaw sigma (the simulator's field is the model's): tests/test_accuracy.py asserts
+    it. Then the SITL logs with truth, as the filter runs on them."""
+    from mavkin.kinematics.error_state import ErrorStateSettings
+
+    no_declination = PipelineSettings(filter=ErrorStateSettings(declination_sigma=0.0))
     inside = np.zeros(3)
     total = 0
-    print("2-sigma coverage of our sigma (goal 90-98 %), per flight and together")
+    print("2-sigma coverage of our sigma (goal 90-98 %), roll pitch yaw, per flight and together")
     for scenario in ("square", "fixed-wing"):
-        for seed in (1, 2, 3):
+        for seed in range(1, 7):
             p = os.path.join(tmp, f"cov-{scenario}-{seed}.tlog")
             w = TlogWriter(p)
             for t, raw in Simulator(SimConfig(scenario=scenario, seed=seed)).frames(150.0):
                 w.write(EPOCH0 + t, raw)
             w.close()
-            c = _columns(analyze(p, progress=False, keep_pipelines=True)["_pipelines"][1])
-            have = ~np.isnan(c["truth_roll"]) & ~np.isnan(c["own_sigma_roll"])
-            n = []
-            for i, ax in enumerate(("roll", "pitch", "yaw")):
-                err = _wrap(c[f"own_{ax}"][have] - c[f"truth_{ax}"][have])
-                k = int(np.sum(np.abs(err) <= 2 * c[f"own_sigma_{ax}"][have]))
-                inside[i] += k
-                n.append(100.0 * k / have.sum())
-            total += int(have.sum())
-            print(f"  {scenario:<11} seed {seed}: {n[0]:5.1f} {n[1]:5.1f} {n[2]:5.1f} %")
+            k, n = _coverage(p, no_declination)
+            inside += k
+            total += n
+            share = 100.0 * k / n
+            print(f"  {scenario:<11} seed {seed}: "
+                  f"{share[0]:5.1f} {share[1]:5.1f} {share[2]:5.1f} %")  # fmt: skip
     share = 100.0 * inside / total
     print(f"  together ({total} samples): {share[0]:.1f} {share[1]:.1f} {share[2]:.1f} %")
+    print("  ArduPilot SITL logs, the declination's term in:")
+    for name in SITL_LOGS:
+        path = os.path.join(DATA, name)
+        if os.path.exists(path):
+            k, n = _coverage(path)
+            share = 100.0 * k / n
+            print(f"  {name:<38} {share[0]:5.1f} {share[1]:5.1f} {share[2]:5.1f} %")
 
 
 def alerts_goal(tmp: str, calm: list[str]) -> None:

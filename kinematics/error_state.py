@@ -24,7 +24,7 @@ from .error_state_gps import GpsAiding
 from .error_state_models import UNIT_ROWS, angle_sigma, gravity_rows, turn_acceleration
 from .error_state_settings import ErrorStateDiagnostics, ErrorStateSettings
 from .eskf import BA, BG, POS, THETA, VEL, error_state_kernel
-from .gps_delay import GpsDelay
+from .gps_delay import Corrections, GpsDelay
 from .scalar import attitude_to_quat, quat_to_attitude
 
 STUCK_SAMPLES = 10  # IMU samples alike in a row: a stuck IMU (as the diagnosis's rule)
@@ -63,8 +63,11 @@ class ErrorStateFilter(GpsAiding):
         self._airspeed: tuple[float, float] | None = None  # (t, m/s) of the last airspeed
         prior = s.gps_delay if s.gps_delay is not None else s.gps_delay_prior
         self._delay_choice = GpsDelay(
-            s.gps_delay_candidates, s.gps_delay_min_dv, s.gps_delay_fixes, prior
-        )
+            s.gps_delay_candidates, s.gps_delay_min_dv, s.gps_delay_fixes, prior,
+            s.gps_delay_early_fixes,
+        )  # fmt: skip
+        # the fusions' velocity corrections, as long as the delay's scoring reaches back
+        self._corrections = Corrections(max(s.gps_delay_candidates) + 2.0)
         self._delay = prior
         self.diag = ErrorStateDiagnostics()
         self.diag.gps_delay = self._delay
@@ -298,7 +301,12 @@ class ErrorStateFilter(GpsAiding):
 
     def _fuse(self, name: str, H, y: float, r: float) -> bool:
         d = self.diag
-        ratio = self.k.fuse(H, y, r, self.settings.gate)
+        k = self.k
+        v0 = k.velocity()
+        ratio = k.fuse(H, y, r, self.settings.gate)
+        v1 = k.velocity()
+        if v1[0] != v0[0] or v1[1] != v0[1]:
+            self._corrections.add(self.t, v1[0] - v0[0], v1[1] - v0[1])
         d.innovations[name] = y
         d.test_ratios[name] = ratio
         if ratio > 1.0:

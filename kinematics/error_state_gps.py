@@ -34,7 +34,7 @@ class GpsAiding:
             return
         k = self.k
         if s.gps_delay is None:
-            self._delay_choice.fix(t, vel_ned, self._velocity_at)
+            self._delay_choice.fix(t, vel_ned, self._imu_velocity_at)
             self._delay = d.gps_delay = self._delay_choice.delay
         delay = self._delay
         now = k.state_at(t - delay)
@@ -180,9 +180,14 @@ class GpsAiding:
             return 0.0
         return math.hypot(a[0][0] - b[0][0], a[0][1] - b[0][1]) / 0.1
 
-    def _velocity_at(self, t: float):
+    def _imu_velocity_at(self, t: float):
+        """Our horizontal velocity at ``t`` less the fusions' corrections made before it:
+        its changes are the IMU's alone (m/s, NED)."""
         at = self.k.state_at(t)
-        return None if at is None else at[0]
+        if at is None:
+            return None
+        n, e = self._corrections.before(t)
+        return (at[0][0] - n, at[0][1] - e)
 
     def _stale(self, t: float) -> bool:
         # no IMU sample integrated for max_dt (a gap, a stuck IMU): the state is not now's

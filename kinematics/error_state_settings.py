@@ -63,6 +63,7 @@ class ErrorStateSettings(ComplementarySettings):
     init_gyro_bias_sigma: float = 0.005  # rad/s
     init_accel_bias_sigma: float = 0.05  # m/s^2
     gps_delay_fixes: int = 50  # fixes with enough velocity change before a delay is chosen
+    gps_delay_early_fixes: int = 10  # fixes before the delay found so far is in use
     gps_delay_prior: float = 0.1  # s, in use until then (a receiver's usual lag behind a fix)
     # s, 1 sigma: how far the delay in use may be from the true one, until it is chosen
     # and after. A GPS velocity compared with ours of the wrong time differs from it by the

@@ -4,16 +4,21 @@ Each candidate delay ``c`` is scored, per pair of GPS fixes at most 1 s apart wh
 velocity changes by ``min_dv`` or more (else the candidates cannot be told apart), by how
 well our own velocity's change between the two fix times taken ``c`` earlier matches the
 GPS's: a change, so that a constant error of our velocity cancels. After ``fixes`` such
-pairs the delay is the least of the parabola through the best candidate's summed squared
-difference and its two neighbours' (a velocity change's difference grows with the square
-of the delay's error, so the sums are a parabola in the delay; the candidates 0.05 s apart,
-a receiver's lag between them would otherwise be 0.025 s off); until then ``prior``.
-Horizontal only; NED, m/s, s.
+pairs the delay is chosen: the least of the parabola through the best candidate's summed
+squared difference and its two neighbours' (a velocity change's difference grows with the
+square of the delay's error, so the sums are a parabola in the delay; the candidates 0.05
+s apart, a receiver's lag between them would otherwise be 0.025 s off). From ``early``
+pairs on that parabola's least is in use, before that ``prior``.
+
+Our velocity's changes are taken as the IMU made them (:class:`Corrections`): a velocity
+corrected by the GPS fixes of the delay in use would otherwise draw the choice towards
+that delay. Horizontal only; NED, m/s, s.
 """
 
 from __future__ import annotations
 
 import math
+from collections import deque
 from collections.abc import Callable
 
 
@@ -22,11 +27,17 @@ class GpsDelay:
     ``chosen`` once the candidates have been told apart."""
 
     def __init__(
-        self, candidates: tuple[float, ...], min_dv: float, fixes: int, prior: float
+        self,
+        candidates: tuple[float, ...],
+        min_dv: float,
+        fixes: int,
+        prior: float,
+        early: int | None = None,
     ) -> None:
         self.candidates = candidates
         self.min_dv = min_dv  # m/s
         self.fixes = fixes
+        self.early = fixes if early is None else min(early, fixes)
         self.delay = prior  # s
         self.chosen = False
         self._scores = [0.0] * len(candidates)
@@ -51,9 +62,39 @@ class GpsDelay:
         for i, v in enumerate(diffs):
             self._scores[i] += v
         self._n += 1
-        if self._n >= self.fixes:
+        if self._n >= self.early:
             self.delay = vertex(self.candidates, self._scores)
-            self.chosen = True
+            self.chosen = self._n >= self.fixes
+
+
+class Corrections:
+    """The horizontal velocity changes (NED, m/s) the filter's fusions made, by the time
+    they were made, kept for ``span`` s: our velocity's history less the corrections
+    made before each time is the IMU's own integral, to within a constant."""
+
+    def __init__(self, span: float) -> None:
+        self.span = span  # s
+        self._sums: deque[tuple[float, float, float]] = deque()  # (t, north, east before it)
+        self._n = self._e = 0.0
+
+    def add(self, t: float, dn: float, de: float) -> None:
+        """A fusion at ``t`` (s) moved the velocity by ``(dn, de)``."""
+        sums = self._sums
+        sums.append((t, self._n, self._e))  # with the sum before it
+        self._n += dn
+        self._e += de
+        while sums[0][0] < t - self.span:
+            sums.popleft()
+
+    def before(self, t: float) -> tuple[float, float]:
+        """The sum of the corrections made before ``t``: the ones our history's entry at
+        ``t`` holds (an entry is kept before that sample's fusions)."""
+        n, e = self._n, self._e
+        for ti, bn, be in reversed(self._sums):
+            if ti < t:
+                break
+            n, e = bn, be
+        return n, e
 
 
 def vertex(xs: tuple[float, ...], ys: list[float]) -> float:

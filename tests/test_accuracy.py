@@ -51,20 +51,25 @@ def coverage_counts(pipe) -> dict[str, tuple[int, int]]:
 
 def test_our_sigma_is_honest_on_the_simulator(tmp_path):
     """Our 2-sigma holds the true error 90-98 % of the time (calibrated, not just wide),
-    over six simulated flights (square and fixed-wing, three seeds each): one flight's
-    errors are dominated by what its few minutes leave unlearnt (one seed's roll 79 %,
-    another's 99.7 %), so the claim is of the flights together."""
+    over twelve simulated flights (square and fixed-wing, six seeds each): one flight's
+    errors are dominated by what its few minutes leave unlearnt (one seed's roll 76 %,
+    another's 100 %), so the claim is of the flights together. The simulator's field is
+    the magnetic model's own, so the declination's term of the yaw sigma (the model's
+    error on a real flight) is not in the test."""
+    from mavkin.kinematics.error_state import ErrorStateSettings
+
+    settings = PipelineSettings(filter=ErrorStateSettings(declination_sigma=0.0))
     inside = dict.fromkeys(("roll", "pitch", "yaw"), 0)
     total = 0
     for scenario in ("square", "fixed-wing"):
-        for seed in (1, 2, 3):
+        for seed in range(1, 7):
             path = write_sim_tlog(tmp_path / "s.tlog", 150.0, scenario=scenario, seed=seed)
-            r = analyze(path, progress=False, keep_pipelines=True)
+            r = analyze(path, progress=False, keep_pipelines=True, settings=settings)
             c = coverage_counts(r["_pipelines"][1])
             for ax in inside:
                 inside[ax] += c[ax][0]
             total += c["roll"][1]
-    assert total > 30_000
+    assert total > 60_000
     share = {ax: n / total for ax, n in inside.items()}
     print("2-sigma coverage:", {ax: round(100 * v, 1) for ax, v in share.items()})
     for v in share.values():

@@ -319,3 +319,50 @@ def test_the_delays_parabola_has_its_least_between_the_neighbours():
     assert vertex(xs, [(x - 0.3) ** 2 for x in xs]) == 0.2  # beyond the last: the last
     assert vertex(xs, [(x + 0.1) ** 2 for x in xs]) == 0.0
     assert vertex(xs, [3.0, 2.0, 1.0, 1.0, 2.0]) == pytest.approx(0.125)  # a flat bottom
+
+
+def test_the_delay_found_so_far_is_in_use_from_the_early_fixes():
+    """With ``early`` 10: the prior for the first 9 scored pairs, the parabola's least of
+    the pairs so far from the 10th (near the true delay already), chosen at the 50th."""
+    from mavkin.kinematics.gps_delay import GpsDelay
+
+    def truth(t):
+        return (3.0 * math.sin(0.8 * t), 2.0 * math.cos(0.5 * t), 0.0)
+
+    g = GpsDelay((0.0, 0.05, 0.1, 0.15, 0.2, 0.25, 0.3), 0.2, 50, 0.1, early=10)
+    delays = []
+    for k in range(1, 200):
+        t = 10.0 + 0.2 * k
+        g.fix(t, truth(t - 0.17), truth)
+        delays.append((g._n, g.delay, g.chosen))
+    assert all(d == 0.1 for n, d, _ in delays if n < 10)
+    assert all(abs(d - 0.17) < 0.005 for n, d, _ in delays if n >= 10)
+    assert all(c == (n >= 50) for n, _, c in delays)
+
+
+def test_corrections_before_a_time_are_the_ones_made_before_it():
+    """The sum of the corrections made strictly before ``t`` (an entry of the history at
+    a fusion's own time was kept before it), and at most ``span`` s of them kept."""
+    from mavkin.kinematics.gps_delay import Corrections
+
+    c = Corrections(span=2.0)
+    for i in range(1, 101):
+        c.add(0.1 * i, 1.0, -2.0)  # one of (1, -2) at 0.1, 0.2, ..., 10.0 s
+    assert c.before(100.0) == (100.0, -200.0)
+    assert c.before(9.0) == pytest.approx((89.0, -178.0))  # those at 0.1 .. 8.9 s
+    assert c.before(9.05) == pytest.approx((90.0, -180.0))
+    assert len(c._sums) <= 22
+
+
+def test_the_filter_finds_the_simulators_gps_delay(tmp_path):
+    """The simulator's GPS is 0.2 s late: the delay our filter finds on its square, scored
+    on the IMU's own velocity changes, is that to 10 ms (scored on our velocity as the
+    fixes corrected it, the delay in use draws the choice: 0.27 s)."""
+    from mavkin.commands.analyze import analyze
+
+    from .conftest import write_sim_tlog
+
+    path = write_sim_tlog(tmp_path / "s.tlog", 150.0, scenario="square", seed=1)
+    r = analyze(path, progress=False, keep_pipelines=True)
+    d = r["_pipelines"][1].filter.diag.gps_delay
+    assert d == pytest.approx(0.2, abs=0.01)

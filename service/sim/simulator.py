@@ -63,6 +63,9 @@ class SimConfig:
     # lag well below the cutoff is a delay's; the samples are the motion of that long before
     imu_lag: float = IMU_LAG_S
     gps_noise: float = 0.5  # m, horizontal, correlated over 30 s
+    # m/s per axis, white: what receivers report as their speed accuracy in flight (the
+    # median DataFlash GPA.SAcc of the two real ArduDiscuss flights: 0.14 and 0.26)
+    gps_velocity_noise: float = 0.2
     autopilot_tilt_deg: float = 0.15
     autopilot_heading_deg: float = 1.0
     ahrs2_rate: float = 10.0  # the autopilot's onboard DCM (AHRS2), a second, rougher estimate

@@ -156,7 +156,7 @@ class SimStreams:
         white = self._gps_white.normal(0.0, 1.0, (tg.size, 3)) * np.array([0.1, 0.1, 0.2])
         pos = tr["pos"] + err + white + self._faults.gps_offset(tg)
         glitch = self._faults.window("gps-glitch", tg)
-        vel = tr["vel"] + self._gps_vel_noise.normal(0.0, 0.05, (tg.size, 3))
+        vel = tr["vel"] + self._gps_vel_noise.normal(0.0, cfg.gps_velocity_noise, (tg.size, 3))
         lat, lon, alt = k.ned_to_geodetic(pos, *HOME)
         silent = self._silent(tg)
         for n in range(tg.size):
