@@ -42,9 +42,10 @@ def test_an_auto_circuit_scored_against_truth():
     ours, ap = airborne_scores(h, pilot.truth, pilot.attitude, (up, down))
     print(f"plane airborne RMS deg: ours {ours}, autopilot {ap}")
     assert ours["n"] > 1000 and ap["n"] > 1000
-    # Over seven runs ours is 1.05-1.36x the EKF's error in roll and 0.90-1.21x in pitch
-    # (0.10-0.13 and 0.15-0.21 deg RMS against 0.09 and 0.17): held at 1.5x and 0.5 deg
+    # Over six runs ours is 0.94-1.00x the EKF's error in roll and 0.85-0.90x in pitch
+    # (0.089-0.093 and 0.147-0.155 deg RMS against 0.093-0.094 and 0.17), yaw 0.30-0.33
+    # deg against 0.44-0.45
     for axis in ("roll", "pitch"):
-        assert ours[axis] <= 1.5 * ap[axis] and ours[axis] <= 0.5, (axis, ours, ap)
+        assert ours[axis] <= 1.2 * ap[axis] and ours[axis] <= 0.3, (axis, ours, ap)
     assert ours["yaw"] <= 3.0
     assert metrics["alerts_total"] == 0, metrics["alerts"]
