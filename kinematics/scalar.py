@@ -80,6 +80,19 @@ def nlerp(q0, q1, a: cython.double) -> list[float]:
     return [w / n, x / n, y / n, z / n]
 
 
+def times_conjugate(q, p) -> list[float]:
+    """``q (x) conj(p)`` of quaternions ``[w, x, y, z]``: with ``[NB] = R(q)``, the
+    attitude of a frame that ``p`` turns the body into (``R(q) R(p)^T``)."""
+    w0, x0, y0, z0 = q
+    w1, x1, y1, z1 = p
+    return [
+        w0 * w1 + x0 * x1 + y0 * y1 + z0 * z1,
+        -w0 * x1 + x0 * w1 - y0 * z1 + z0 * y1,
+        -w0 * y1 + x0 * z1 + y0 * w1 - z0 * x1,
+        -w0 * z1 - x0 * y1 + y0 * x1 + z0 * w1,
+    ]
+
+
 def turn_about_down(q, delta: float) -> list[float]:
     """``q_z(delta) (x) q``: the attitude turned by ``delta`` (rad) about the navigation down axis."""
     c, s = math.cos(delta / 2), math.sin(delta / 2)

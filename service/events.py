@@ -289,7 +289,7 @@ class Parameter(Event):
 
 
 # the parameters mavkin reads: the cutoff (Hz) of ArduPilot's IMU low-pass
-PARAMETERS = frozenset({"INS_GYRO_FILTER"})
+PARAMETERS = frozenset({"INS_GYRO_FILTER", "AHRS_TRIM_X", "AHRS_TRIM_Y"})
 
 AUTOPILOT_REPORTS = (StatusText, VibrationReport, EkfStatus, EkfInnovations, SensorHealth)
 FLIGHT_FACTS = (FlightMode, Battery, Firmware)

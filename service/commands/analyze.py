@@ -184,12 +184,14 @@ def format_table(report: dict) -> str:
         )
         lines.extend(f"  {line}" for line in flight_lines(v["summary"]))
         lines.extend(f"  {line}" for line in health_lines(v["autopilot_health"]))
-        lag, low = a.get("mag_delay_s"), a.get("imu_lag")
+        lag, low, trim = a.get("mag_delay_s"), a.get("imu_lag"), a.get("trim")
         lines.append(
             f"  IMU: {a['imu_source']} at {a['imu_rate_hz']:.1f} Hz; heading reference {a['declination_source']}"
             + (f"; compass {1000 * lag:.0f} ms behind the gyro" if lag else "")
             + (f"; ours led {low['ms']:.1f} ms (the {low['lowpass_hz']:g} Hz IMU low-pass, "
                f"{'INS_GYRO_FILTER' if low['from'] != 'default' else 'its default'})" if low else "")
+            + (f"; ours turned by the board's trim (AHRS_TRIM, roll {trim['roll_deg']:.2f}, "
+               f"pitch {trim['pitch_deg']:.2f} deg)" if trim else "")
         )  # fmt: skip
         bias_line = _accel_bias_line(a.get("accel_bias"))
         if bias_line:

@@ -83,6 +83,7 @@ from mavkin.vehicle.series import SeriesRecorder
 from mavkin.vehicle.settings import PipelineSettings
 from mavkin.vehicle.silence import SilenceWatch
 from mavkin.vehicle.streams import SensorStreams
+from mavkin.vehicle.trim import TRIM_PARAMETERS, BoardTrim
 from mavkin.vehicle.truth import PROPAGATORS, TruthScorer
 from mavkin.vehicle.updates import (
     AutopilotMessageUpdate,
@@ -132,6 +133,7 @@ class VehiclePipeline(SensorStreams, PipelineViews):
         self.series = SeriesRecorder() if s.record else None
         self.clock = SegmentClock()
         self.imu = ImuSelector()
+        self.trim = BoardTrim()  # the autopilot's board-to-vehicle trim: survives a reboot
         self.accels = AccelChoice()  # a spare IMU's accelerometer, when ours goes wrong
         # (session time s, spare in use or None, our IMU's mean |f| in g) at each change
         self.accel_changes: deque = deque(maxlen=64)
@@ -297,6 +299,8 @@ class VehiclePipeline(SensorStreams, PipelineViews):
     def _on_parameter(self, ev: Parameter) -> list[Update]:
         if ev.name == "INS_GYRO_FILTER":  # the cutoff of the IMU low-pass our attitude is led by
             self.imu.set_lowpass(ev.value)
+        elif ev.name in TRIM_PARAMETERS:
+            self.trim.set(ev.name, ev.value)
         return []
 
     def _on_fact(self, ev: Event) -> list[Update]:

@@ -60,6 +60,7 @@ def vehicle_report(sysid: int, clock, pipe: VehiclePipeline) -> dict:
         "imu_source": pipe.imu_source,
         "imu_rate_hz": round(pipe.imu_rate_hz, 3),
         "imu_lag": pipe.imu.lag_summary(),
+        "trim": pipe.trim.summary(),
         "declination_deg": round(math.degrees(pipe.filter.settings.declination), 3),
         "declination_source": pipe.declination_source,
         "euler321_singular_events": pipe.euler_singular_events,

@@ -56,8 +56,8 @@ class SensorStreams:
         aligned = f.diag.aligned
         prev_yaw = self.own_euler[2] if self.own_euler is not None else None
         if aligned:
-            q = self.own_q = self.imu.lead(f.q)
-            self.own_euler = quat_to_attitude(*q)
+            q = self.imu.lead(f.q)  # the board's: the propagators and dead reckoning use it
+            self._set_own(q)
         # the field's inclination is measured with our attitude: evidence about the
         # compass only while the autopilot's tilt agrees with ours (a wrong tilt of ours
         # turns the inclination as much)
@@ -83,7 +83,7 @@ class SensorStreams:
                 pitch = round(math.degrees(self.own_euler[1]), 2)
                 out.append(EulerSingularUpdate(ev.t, ev.t_host, pitch))
         if self.vs_truth.waiting:
-            self.vs_truth.imu(ev.t, q, self.props, self.imu.accel)
+            self.vs_truth.imu(ev.t, self.own_q, self.props, self.imu.accel)
         if was_init and not f.diag.initialising:
             out.append(FilterReadyUpdate(ev.t, ev.t_host))
         self.settled.check(ts, not f.diag.initialising and not self.heading.learning)
@@ -103,6 +103,12 @@ class SensorStreams:
         if self._estimates.due(ts):
             out.append(self.estimate_update(ev))
         return self._status_due(ts, out)
+
+    def _set_own(self, q) -> None:
+        """Our attitude, from the board's led ``q``, as the vehicle's: the autopilot's trim
+        taken off, as the autopilot takes it off its own (:mod:`~mavkin.vehicle.trim`)."""
+        self.own_q = self.trim.vehicle(q)
+        self.own_euler = quat_to_attitude(*self.own_q)
 
     def _status_due(self, ts: float, out: list[Update]) -> list[Update]:
         # marked, not made: the hub makes it once this sample's own updates are out
@@ -155,8 +161,7 @@ class SensorStreams:
             # no heading reference was given or found: learn it from the autopilot
             done = self.heading.learn(ti, ev.t_host, ap_e[2], self.own_euler[2], f)
             if done is not None:
-                self.own_q = self.imu.lead(f.q)
-                self.own_euler = quat_to_attitude(*self.own_q)
+                self._set_own(self.imu.lead(f.q))
                 out.append(done)
             return out
         own = self.own_euler
@@ -217,8 +222,7 @@ class SensorStreams:
             out.append(self._alert_update(self.alerts.clear_silence(GPS_IMPOSSIBLE, ts)))
         self.flight.place(ev)  # where the vehicle was: altitude, speed, distance
         if g.home is None and self.heading.at_home(ev.lat, ev.lon, self.filter):
-            self.own_q = self.imu.lead(self.filter.q)
-            self.own_euler = quat_to_attitude(*self.own_q)
+            self._set_own(self.imu.lead(self.filter.q))
             self.props = None  # their seed had the old heading reference
         ned = g.place(ev)
         out.append(
