@@ -37,12 +37,32 @@ def test_the_vehicles_attitude_is_the_boards_times_the_trims_transpose(seed):
     assert np.allclose(got, board.as_matrix() @ t.T, atol=1e-12)
 
 
+def test_the_boards_rates_turned_move_the_vehicles_attitude_as_the_boards_moves():
+    """A step of the board's attitude at its rates, turned into the vehicle's, is the
+    vehicle's attitude stepped at the rates turned (the propagators run so)."""
+    from mavkin.kinematics.propagators import QuaternionPropagator
+    from mavkin.vehicle.trim import BoardTrim
+
+    trim = BoardTrim()
+    trim.set("AHRS_TRIM_X", 0.05)
+    trim.set("AHRS_TRIM_Y", -0.08)
+    x, y, z, w0 = Rotation.from_euler("ZYX", [70, 12, -25], degrees=True).as_quat()
+    w = (0.9, -0.4, 1.3)
+    board = QuaternionPropagator([w0, x, y, z])
+    vehicle = QuaternionPropagator(trim.vehicle([w0, x, y, z]))
+    for _ in range(100):
+        board.step(*w, 0.01)
+        vehicle.step(*trim.rates(w), 0.01)
+    assert np.allclose(_dcm(vehicle.q), _dcm(trim.vehicle(board.q)), atol=1e-12)
+    assert not np.allclose(trim.rates(w), w, atol=1e-3)
+
+
 def test_no_trim_is_the_boards_own_and_a_trim_is_at_most_ardupilots_limit():
     from mavkin.vehicle.trim import TRIM_LIMIT_RAD, BoardTrim
 
     trim = BoardTrim()
     q = [0.9, 0.1, -0.3, 0.2]
-    assert trim.vehicle(q) is q and trim.summary() is None
+    assert trim.vehicle(q) is q and trim.summary() is None and trim.rates((1, 2, 3)) == (1, 2, 3)
     trim.set("AHRS_TRIM_X", 1.0)  # far beyond the 10 deg ArduPilot allows
     assert trim.roll == TRIM_LIMIT_RAD == math.radians(10.0)
     trim.set("AHRS_TRIM_X", 0.0)

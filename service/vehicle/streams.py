@@ -56,7 +56,7 @@ class SensorStreams:
         aligned = f.diag.aligned
         prev_yaw = self.own_euler[2] if self.own_euler is not None else None
         if aligned:
-            q = self.imu.lead(f.q)  # the board's: the propagators and dead reckoning use it
+            q = self.imu.lead(f.q)  # the board's: dead reckoning uses it
             self._set_own(q)
         # the field's inclination is measured with our attitude: evidence about the
         # compass only while the autopilot's tilt agrees with ours (a wrong tilt of ours
@@ -73,10 +73,11 @@ class SensorStreams:
         # seed the gyro-only propagators once the filter has settled and the heading is known
         if self.props is None:
             if not f.diag.initialising and (not self.heading.learning or ev.mag is None):
-                self.props = gyro_propagators(q)
+                self.props = gyro_propagators(self.own_q)  # the vehicle's, as they are scored
         else:
             # the actual interval of this sample (the propagators skip dt <= 0)
-            self.props.step(ev.gyro[0], ev.gyro[1], ev.gyro[2], dt)
+            w = self.trim.rates(ev.gyro)
+            self.props.step(w[0], w[1], w[2], dt)
             euler = self.props.euler
             if euler.singular and euler.singular_events > self.euler_singular_events:
                 self.euler_singular_events = euler.singular_events

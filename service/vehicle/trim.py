@@ -9,13 +9,14 @@ turned by it: ``[NB]_vehicle = [NB]_board R(trim)^T``. RAW_IMU, SCALED_IMU and t
 DataFlash IMU are the board's. Our estimate, made from those samples, is the board's;
 it is compared, scored and reported as the vehicle's, turned the same way: a 1 deg
 trim left out is 1 deg of difference from the autopilot in every sample, which no
-estimator can remove."""
+estimator can remove. The gyro-only propagators run in the vehicle's frame too, on the
+board's rates turned into it (``q_v = q_b (x) conj(t)`` moves with the rate ``R(t) w_b``)."""
 
 from __future__ import annotations
 
 import math
 
-from mavkin.kinematics.scalar import attitude_to_quat, times_conjugate
+from mavkin.kinematics.scalar import attitude_to_quat, body_to_nav, times_conjugate
 
 TRIM_PARAMETERS = ("AHRS_TRIM_X", "AHRS_TRIM_Y")
 TRIM_LIMIT_RAD = math.radians(10.0)  # AP_AHRS_TRIM_LIMIT: no trim is larger
@@ -44,6 +45,12 @@ class BoardTrim:
     def vehicle(self, q) -> list[float]:
         """The vehicle's attitude ``[w, x, y, z]`` of the board's ``q`` (``[NB] = R(q)``)."""
         return q if self._q is None else times_conjugate(q, self._q)
+
+    def rates(self, w) -> tuple[float, float, float]:
+        """The board's body rates ``w`` (rad/s) in the vehicle's body frame."""
+        if self._q is None:
+            return (w[0], w[1], w[2])
+        return body_to_nav(self._q, w)
 
     def summary(self) -> dict | None:
         """``roll_deg`` and ``pitch_deg`` of the trim in use; None without one."""
