@@ -76,6 +76,10 @@ def test_gcs_heartbeat_stream_requests_and_fallback(mode):
     # the firmware first, once, then the streams one at a time
     assert every[0].command == mavlink.MAV_CMD_REQUEST_MESSAGE
     assert int(every[0].param1) == mavlink.MAVLINK_MSG_ID_AUTOPILOT_VERSION
+    # and the parameters mavkin uses, by name, once (an ArduPilot heartbeat: its names)
+    asked = sorted(m.param_id for m in ap.types("PARAM_REQUEST_READ"))
+    assert asked == ["AHRS_TRIM_X", "AHRS_TRIM_Y", "INS_GYRO_FILTER"], asked
+    assert all(m.param_index == -1 and m.target_system == 1 for m in ap.types("PARAM_REQUEST_READ"))
     cmds = [c for c in every if c.command != mavlink.MAV_CMD_REQUEST_MESSAGE]
     assert cmds and cmds[0].command == MAV_CMD_SET_MESSAGE_INTERVAL and cmds[0].target_system == 1
     if mode == "ack":

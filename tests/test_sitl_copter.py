@@ -89,6 +89,10 @@ def test_the_streams_asked_arrive_at_their_rates_with_no_loss(flight):
     assert link["field_checks"] == {}  # every IMU field as physics allows
     ap = link["autopilot"]
     assert ap["name"] == "ArduPilot 4.7.0-dev" and ap["imu_stamp"] == "send"
+    # the parameters mavkin asked for by name came back: the low-pass is the vehicle's
+    # own (INS_GYRO_FILTER, 20 Hz in SITL), and the board is level (no trim)
+    assert st["imu_lag"] == {"ms": 11.25, "lowpass_hz": 20.0, "from": "INS_GYRO_FILTER"}, st
+    assert st["trim"] is None
 
 
 def test_attitude_against_truth_airborne(flight):

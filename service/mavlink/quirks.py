@@ -63,7 +63,9 @@ class Quirks:
     time fields stamp, ``"sample"`` or ``"send"``. ``imu_requests``: the IMU messages a
     ground station should ask this autopilot for. ``imu_lowpass_hz`` and
     ``imu_lowpass_rover_hz``: the cutoff of the low-pass its IMU samples come through
-    (None: none), by default and on a rover. ``notes``: the quirks in words, for status.
+    (None: none), by default and on a rover. ``parameters``: the parameters of this
+    family that mavkin uses (asked for by name at link-up). ``notes``: the quirks in
+    words, for status.
     """
 
     family: str
@@ -74,6 +76,7 @@ class Quirks:
     notes: tuple[str, ...] = ()
     imu_lowpass_hz: float | None = None
     imu_lowpass_rover_hz: float | None = None
+    parameters: tuple[str, ...] = ()
 
     def imu_lowpass_for(self, vehicle_type: int | None) -> float | None:
         """The default cutoff (Hz) of the low-pass the IMU samples come through on a
@@ -107,9 +110,12 @@ ARDUPILOT = Quirks(
         "SCALED_IMU2/3 of a compass with no IMU behind it has zero accelerometer and gyro",
         "IMU samples are INS_GYRO_FILTER's low-pass output: our attitude is led by its lag "
         "(11 ms at the default 20 Hz; the vehicle's own cutoff where its parameters say)",
+        "the attitude it reports is the vehicle's, its IMU samples the board's: ours is "
+        "turned by AHRS_TRIM_X / _Y as its own is",
     ),
     imu_lowpass_hz=20.0,  # AP_InertialSensor's DEFAULT_GYRO_FILTER / DEFAULT_ACCEL_FILTER
     imu_lowpass_rover_hz=10.0,
+    parameters=("INS_GYRO_FILTER", "AHRS_TRIM_X", "AHRS_TRIM_Y"),
 )
 
 PX4 = Quirks(

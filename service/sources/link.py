@@ -194,7 +194,9 @@ class LinkSource(Source):
     def _start_requests(self, autopilot: int | None) -> None:
         """Ask for the streams: the IMU messages this autopilot family samples in
         (:func:`~mavkin.mavlink.quirks.quirks_for`), then the rest of :data:`WANTED`; and
-        once, unacknowledged, for AUTOPILOT_VERSION (the firmware, for status and quirks)."""
+        once, unacknowledged, for AUTOPILOT_VERSION (the firmware, for status and quirks)
+        and the family's parameters mavkin uses, by name (PARAM_REQUEST_READ; the answer,
+        PARAM_VALUE, is read as a ground station's fetch is)."""
         self._to_request = self.wanted(autopilot)
         if self.target is not None and not self.passive:
             sysid, compid = self.target
@@ -204,6 +206,8 @@ class LinkSource(Source):
                     0, 0, 0, 0, 0, 0,
                 )
             )  # fmt: skip
+            for name in quirks_for(autopilot).parameters:
+                self._send(self.mav.param_request_read_encode(sysid, compid, name.encode(), -1))
         self._awaiting = None
         self.stream_mode = "interval"
         self.accepted = 0

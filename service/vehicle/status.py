@@ -57,7 +57,7 @@ def vehicle_status(p: VehiclePipeline) -> dict:
         }
     return {
         "t": p.imu.t, "vehicle_type": p.vehicle_type, "segment": p.clock.segment, "reboots": p.clock.reboots,
-        "link": p.link_state, "stale_samples": p.stale_samples(), "gps_impossible": p.gps.impossible, "imu_source": p.imu.source, "imu_rate_hz": round(p.imu.rate_hz, 2),
+        "link": p.link_state, "stale_samples": p.stale_samples(), "gps_impossible": p.gps.impossible, "imu_source": p.imu.source, "imu_rate_hz": round(p.imu.rate_hz, 2), "imu_lag": p.imu.lag_summary(), "trim": p.trim.summary(),
         "attitude_valid": p.attitude_validity() is None, "reason": p.attitude_validity(),
         "filter": {
             "aligned": f.diag.aligned, "initialising": f.diag.initialising,
