@@ -281,15 +281,12 @@ class Firmware(Event):
 
 @dataclass(slots=True)
 class Parameter(Event):
-    """One of the autopilot's parameters that mavkin uses (:data:`PARAMETERS`), as the
+    """One of the autopilot's parameters that mavkin uses (``mavlink.quirks.PARAMETERS``), as the
     autopilot has it: PARAM_VALUE (when a ground station fetched them), DataFlash PARM."""
 
     name: str
     value: float
 
-
-# the parameters mavkin reads: the cutoff (Hz) of ArduPilot's IMU low-pass
-PARAMETERS = frozenset({"INS_GYRO_FILTER", "AHRS_TRIM_X", "AHRS_TRIM_Y"})
 
 AUTOPILOT_REPORTS = (StatusText, VibrationReport, EkfStatus, EkfInnovations, SensorHealth)
 FLIGHT_FACTS = (FlightMode, Battery, Firmware)

@@ -16,7 +16,6 @@ import math
 from typing import TYPE_CHECKING
 
 from mavkin.events import (
-    PARAMETERS,
     Battery,
     EkfStatus,
     Firmware,
@@ -28,7 +27,7 @@ from mavkin.events import (
 from mavkin.ingest.checks import finite
 from mavkin.ingest.handlers import HANDLERS
 from mavkin.mavlink.decode import decoder
-from mavkin.mavlink.quirks import firmware_version, quirks_for
+from mavkin.mavlink.quirks import PARAMETERS, firmware_version, quirks_for
 
 if TYPE_CHECKING:
     from mavkin.ingest.ingestor import Ingestor
@@ -220,7 +219,7 @@ msgid, dec_param = decoder("PARAM_VALUE", "param_id", "param_value")
 def param_value(
     ing: Ingestor, payload: bytes, sysid: int, compid: int, t_host: float, veh, out: list
 ) -> None:
-    """A parameter mavkin uses (events.PARAMETERS), as the autopilot answers a ground
+    """A parameter mavkin uses (mavlink.quirks.PARAMETERS), as the autopilot answers a ground
     station's fetch (16 characters, NUL-padded unless the name is 16 long)."""
     raw, value = dec_param(payload)
     name = bytes(raw).split(b"\0", 1)[0].decode("ascii", "replace")

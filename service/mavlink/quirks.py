@@ -118,6 +118,9 @@ ARDUPILOT = Quirks(
     parameters=("INS_GYRO_FILTER", "AHRS_TRIM_X", "AHRS_TRIM_Y"),
 )
 
+# every family's parameters that mavkin uses, as PARAM_VALUE or DataFlash PARM has them
+PARAMETERS = frozenset(ARDUPILOT.parameters)
+
 PX4 = Quirks(
     family="PX4",
     imu_priority=("HIGHRES_IMU", "SCALED_IMU", "RAW_IMU", "SCALED_IMU2", "SCALED_IMU3"),

@@ -1,13 +1,14 @@
 """DataFlash records of the flight's facts as mavkin's events: MODE -> FlightMode, EV and
 ARM -> arming, BAT / CURR -> Battery, ERR -> StatusText, VER -> Firmware, PARM -> the
-parameters mavkin uses (events.PARAMETERS). A builder per record type, each taking a
+parameters mavkin uses (mavlink.quirks.PARAMETERS). A builder per record type, each taking a
 window's records of its type and their times (s) and giving an event (or None) a record;
 :data:`FACT_BUILDERS` is their table for :func:`mavkin.sources.dataflash_events.window_events`."""
 
 from __future__ import annotations
 
 import numpy as np
-from mavkin.events import PARAMETERS, Battery, Event, Firmware, FlightMode, Parameter, StatusText
+from mavkin.events import Battery, Event, Firmware, FlightMode, Parameter, StatusText
+from mavkin.mavlink.quirks import PARAMETERS
 from mavkin.sources.dataflash_names import COMPID, ERR_SUBSYSTEMS, EV_ARMED, EV_DISARMED, SYSID
 from mavkin.sources.dataflash_records import Records
 
@@ -69,7 +70,7 @@ def _error(rec: Records, t: list) -> list[Event]:
 
 
 def _parameter(rec: Records, t: list) -> list[Event]:
-    """PARM: the parameters mavkin uses (events.PARAMETERS), as the autopilot has them."""
+    """PARM: the parameters mavkin uses (mavlink.quirks.PARAMETERS), as the autopilot has them."""
     return [Parameter(SYSID, COMPID, ti, ti, n, float(v)) if n in PARAMETERS else None
             for ti, n, v in zip(t, rec.column("Name"), rec.column("Value"), strict=True)]  # fmt: skip
 
