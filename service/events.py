@@ -281,8 +281,9 @@ class Firmware(Event):
 
 @dataclass(slots=True)
 class Parameter(Event):
-    """One of the autopilot's parameters that mavkin uses (``mavlink.quirks.PARAMETERS``), as the
-    autopilot has it: PARAM_VALUE (when a ground station fetched them), DataFlash PARM."""
+    """One of the autopilot's parameters that mavkin uses (``mavlink.quirks.PARAMETERS``),
+    as the autopilot has it: PARAM_VALUE (its answer to mavkin's request at link-up or to
+    a ground station's fetch), DataFlash PARM."""
 
     name: str
     value: float
