@@ -46,11 +46,10 @@ class BoardTrim:
         """The vehicle's attitude ``[w, x, y, z]`` of the board's ``q`` (``[NB] = R(q)``)."""
         return q if self._q is None else times_conjugate(q, self._q)
 
-    def rates(self, w) -> tuple[float, float, float]:
-        """The board's body rates ``w`` (rad/s) in the vehicle's body frame."""
-        if self._q is None:
-            return (w[0], w[1], w[2])
-        return body_to_nav(self._q, w)
+    def rates(self, w):
+        """The board's body rates ``w`` (rad/s, three) in the vehicle's body frame: ``w``
+        itself without a trim (per IMU sample: nothing made for nothing)."""
+        return w if self._q is None else body_to_nav(self._q, w)
 
     def summary(self) -> dict | None:
         """``roll_deg`` and ``pitch_deg`` of the trim in use; None without one."""
