@@ -81,8 +81,8 @@ def test_our_sigma_is_honest_on_the_simulator(tmp_path):
 )
 def test_a_60_s_gps_outage_keeps_the_tilt_within_2_deg(tmp_path, scenario, seed, bound):
     """The issue's drill: GPS hidden from 120 s for 60 s of a 5-minute flight: the worst
-    tilt (hypot of roll and pitch against truth) inside the outage, measured 1.72 deg
-    (the square, seed 11) and 1.33 (the fixed wing, seed 12, its hardest of seeds 11-13;
+    tilt (hypot of roll and pitch against truth) inside the outage, measured 1.66 deg
+    (the square, seed 11) and 1.43 (the fixed wing, seed 12, its hardest of seeds 11-13;
     2.36 without its airspeed's turn taken off the up reference, ``use_airspeed``)."""
     from mavkin.vehicle.series import SERIES_COLUMNS, series_rows
 

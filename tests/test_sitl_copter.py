@@ -101,9 +101,9 @@ def test_attitude_against_truth_airborne(flight):
     ours, ap = airborne_scores(flight.history, flight.truth, flight.attitude, flight.window)
     print(f"airborne RMS deg: ours {ours}, autopilot {ap}")
     assert ours["n"] > 1000 and ap["n"] > 1000
-    # Over four runs ours is 0.53-0.67x the EKF's error in roll and 0.48-0.51x in pitch
-    # (0.059-0.072 and 0.061-0.063 deg RMS against 0.11 and 0.12-0.13), yaw 0.28-0.32 deg
-    # against 0.81-0.84. Held at 1.2x and 0.3 deg. Fixes timed by their arrival instead of
+    # Over five runs ours is 0.53-0.67x the EKF's error in roll and 0.47-0.51x in pitch
+    # (0.059-0.072 and 0.059-0.063 deg RMS against 0.10-0.11 and 0.12-0.13), yaw 0.28-0.32
+    # deg against 0.81-0.88. Held at 1.2x and 0.3 deg. Fixes timed by their arrival instead of
     # their stamp put pitch at 1.2-1.6x in half of the runs; ArduPilot's HIGHRES_IMU taken
     # as the spec says puts the flight at 1.2, 0.7 and 10 deg.
     for axis in ("roll", "pitch"):
