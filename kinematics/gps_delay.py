@@ -41,7 +41,7 @@ class GpsDelay:
         self.delay = prior  # s
         self.chosen = False
         self._scores = [0.0] * len(candidates)
-        self._n = 0
+        self.pairs = 0  # pairs of fixes scored
         self._last: tuple[float, float, float] | None = None  # (t, vn, ve) of the last fix
 
     def fix(self, t: float, vel_ned, velocity_at: Callable[[float], tuple | None]) -> None:
@@ -61,10 +61,10 @@ class GpsDelay:
             diffs.append(en * en + ee * ee)
         for i, v in enumerate(diffs):
             self._scores[i] += v
-        self._n += 1
-        if self._n >= self.early:
+        self.pairs += 1
+        if self.pairs >= self.early:
             self.delay = vertex(self.candidates, self._scores)
-            self.chosen = self._n >= self.fixes
+            self.chosen = self.pairs >= self.fixes
 
 
 class Corrections:
@@ -85,6 +85,10 @@ class Corrections:
         self._e += de
         while sums[0][0] < t - self.span:
             sums.popleft()
+
+    def __len__(self) -> int:
+        """Corrections kept (those of the last ``span`` s)."""
+        return len(self._sums)
 
     def before(self, t: float) -> tuple[float, float]:
         """The sum of the corrections made before ``t``: the ones our history's entry at

@@ -334,7 +334,7 @@ def test_the_delay_found_so_far_is_in_use_from_the_early_fixes():
     for k in range(1, 200):
         t = 10.0 + 0.2 * k
         g.fix(t, truth(t - 0.17), truth)
-        delays.append((g._n, g.delay, g.chosen))
+        delays.append((g.pairs, g.delay, g.chosen))
     assert all(d == 0.1 for n, d, _ in delays if n < 10)
     assert all(abs(d - 0.17) < 0.005 for n, d, _ in delays if n >= 10)
     assert all(c == (n >= 50) for n, _, c in delays)
@@ -351,7 +351,7 @@ def test_corrections_before_a_time_are_the_ones_made_before_it():
     assert c.before(100.0) == (100.0, -200.0)
     assert c.before(9.0) == pytest.approx((89.0, -178.0))  # those at 0.1 .. 8.9 s
     assert c.before(9.05) == pytest.approx((90.0, -180.0))
-    assert len(c._sums) <= 22
+    assert len(c) <= 22
 
 
 def test_the_filter_finds_the_simulators_gps_delay(tmp_path):
