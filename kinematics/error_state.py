@@ -66,8 +66,11 @@ class ErrorStateFilter(GpsAiding):
             s.gps_delay_candidates, s.gps_delay_min_dv, s.gps_delay_fixes, prior,
             s.gps_delay_early_fixes,
         )  # fmt: skip
-        # the fusions' velocity corrections, as long as the delay's scoring reaches back
-        self._corrections = Corrections(max(s.gps_delay_candidates) + 2.0)
+        # the fusions' velocity corrections, as long as the delay's scoring reaches back;
+        # none to keep where the delay is given
+        self._corrections = (
+            Corrections(max(s.gps_delay_candidates) + 2.0) if s.gps_delay is None else None
+        )
         self._delay = prior
         self.diag = ErrorStateDiagnostics()
         self.diag.gps_delay = self._delay
@@ -302,11 +305,15 @@ class ErrorStateFilter(GpsAiding):
     def _fuse(self, name: str, H, y: float, r: float) -> bool:
         d = self.diag
         k = self.k
-        v0 = k.velocity()
-        ratio = k.fuse(H, y, r, self.settings.gate)
-        v1 = k.velocity()
-        if v1[0] != v0[0] or v1[1] != v0[1]:
-            self._corrections.add(self.t, v1[0] - v0[0], v1[1] - v0[1])
+        ledger = self._corrections
+        if ledger is None:
+            ratio = k.fuse(H, y, r, self.settings.gate)
+        else:
+            v0 = k.velocity()
+            ratio = k.fuse(H, y, r, self.settings.gate)
+            if ratio <= 1.0:  # a gated measurement changes nothing
+                v1 = k.velocity()
+                ledger.add(self.t, v1[0] - v0[0], v1[1] - v0[1])
         d.innovations[name] = y
         d.test_ratios[name] = ratio
         if ratio > 1.0:
